@@ -1,0 +1,184 @@
+"""C99 emitter: SymPy's C printer + common-subexpression elimination, laid out by Jinja2 templates.
+
+Independent of CasADi's code generator on purpose, so that ``verify``
+comparing C against CasADi compares two derivations of the same maths.
+All maths and naming is decided here; the templates only lay out text.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+
+import jinja2
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from .geometry import FunctionSpec, Geometry
+
+ABI_VERSION = 1
+MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
+MAX_MUL_POWER = 16
+
+
+class RealPrinter(C99CodePrinter):
+    """C printer for ``NAME_real`` code that is valid in double and float builds alike.
+
+    Literals go through ``NAME_LIT(c)`` (``c`` or ``c##f``), maths calls through
+    ``NAME_SIN`` etc. (``sin`` or ``sinf``), integer powers become products
+    and half-integer powers products with one ``sqrt`` — never ``pow(t, 2)``.
+    """
+
+    def __init__(self, prefix: str, names: dict[sp.Symbol, str]):
+        super().__init__()
+        self.macro = prefix.upper()
+        self.names = names
+
+    def lit(self, value: float) -> str:
+        text = repr(float(value))
+        if "e" not in text and "." not in text:
+            text += ".0"
+        return f"{self.macro}_LIT({text})"
+
+    def call(self, fn: str, *args: str) -> str:
+        return f"{self.macro}_{fn.upper()}({', '.join(args)})"
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:
+        if expr in self.names:
+            return self.names[expr]
+        raise KeyError(f"no C name for symbol {expr}")
+
+    def _print_Integer(self, expr) -> str:
+        return str(int(expr)) if abs(int(expr)) < 2**24 else self.lit(float(expr))
+
+    def _print_Rational(self, expr) -> str:
+        return self.lit(float(expr))
+
+    def _print_Float(self, expr) -> str:
+        return self.lit(float(expr))
+
+    def _print_Pi(self, expr) -> str:
+        return self.lit(math.pi)
+
+    def _print_Exp1(self, expr) -> str:
+        return self.lit(math.e)
+
+    def _print_Function(self, expr) -> str:
+        name = expr.func.__name__
+        if name not in MATH_FUNCS:
+            raise TypeError(f"function {name} has no C translation")
+        return self.call(name, *(self._print(a) for a in expr.args))
+
+
+    def _print_Pow(self, expr) -> str:
+        base, expo = self.parenthesize(expr.base, 100), expr.exp
+        if expo.is_Integer or (expo.is_Rational and expo.q == 2):
+            k2 = int(expo * 2)
+            whole, half = divmod(abs(k2), 2)
+            if whole <= MAX_MUL_POWER:
+                parts = [base] * whole + ([self.call("sqrt", self._print(expr.base))] if half else [])
+                body = "*".join(parts) if parts else "1"
+                return f"({body})" if k2 > 0 else f"({self.lit(1.0)}/({body}))"
+        return self.call("pow", self._print(expr.base), self._print(expo))
+
+
+for _fn in MATH_FUNCS:
+    setattr(RealPrinter, f"_print_{_fn}", RealPrinter._print_Function)
+
+
+@dataclass(frozen=True)
+class CFunction:
+    """A printed C function: what the templates lay out (no maths left to do)."""
+
+    name: str
+    doc: str
+    args: tuple[tuple[str, str], ...]   # (name, C length macro)
+    unused: tuple[str, ...]
+    temps: tuple[str, ...]
+    assigns: tuple[str, ...]
+    length_macro: str
+    rhs: str | None = None
+
+
+def _input_names(spec: FunctionSpec, params: tuple[sp.Symbol, ...]) -> dict[sp.Symbol, str]:
+    names = {s: f"p[{k}]" for k, s in enumerate(params)}
+    for arg, syms in spec.inputs:
+        names.update({s: f"{arg}[{k}]" for k, s in enumerate(syms)})
+    return names
+
+
+def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction:
+    """CSE the outputs of one spec and print them as C statements over ``x``, ``p`` (and ``u``, ``v``)."""
+    macro = prefix.upper()
+    n = geom.dim
+    by_len = {n: f"{macro}_DIM", 2 * n: f"{macro}_GEODESIC_STATE_LEN", 4 * n: f"{macro}_JACOBI_STATE_LEN"}
+    length_macro = f"{macro}_{spec.name.upper()}_LEN"
+    if spec.rhs is not None:
+        return CFunction(spec.name, spec.doc, (), (), (), (), by_len[spec.length], rhs=spec.rhs)
+    names = _input_names(spec, geom.params)
+    used = set().union(*(sp.sympify(o).free_symbols for o in spec.outputs))
+    temps_syms = sp.numbered_symbols("_t")
+    replacements, reduced = sp.cse(list(spec.outputs), symbols=temps_syms, order="canonical")
+    temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(replacements)}
+    printer = RealPrinter(prefix, {**names, **temp_names})
+    real = f"{prefix}_real"
+    temps = tuple(f"const {real} {temp_names[s]} = {printer.doprint(e)};" for s, e in replacements)
+    assigns = tuple(f"out[{k}] = {printer.doprint(e)};" for k, e in enumerate(reduced))
+    args = tuple((arg, by_len[len(syms)]) for arg, syms in spec.inputs)
+    unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
+    if not used & set(geom.params):
+        unused.append("p")
+    return CFunction(spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro)
+
+
+def _environment() -> jinja2.Environment:
+    loader = jinja2.FunctionLoader(
+        lambda name: resources.files("geoswarm.templates").joinpath("c", name).read_text(encoding="utf-8"))
+    return jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
+                              trim_blocks=True, lstrip_blocks=True, autoescape=False)
+
+
+def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict]:
+    """Reference values for the self-test, evaluated by SymPy at 30 digits (not by the C printer's path)."""
+    box = [geom.source.domain[c.name] for c in geom.coords]
+    cases = []
+    for frac in (0.3, 0.71):
+        pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
+        subs = {**dict(zip(geom.coords, map(sp.Float, pt))), **dict(zip(geom.params, map(sp.Float, param_values)))}
+        for name, expr in (("scalar_curvature", geom.scalar_curvature), ("gaussian_curvature", geom.gaussian_curvature)):
+            if expr is None:
+                continue
+            val = complex(sp.sympify(expr).evalf(30, subs=subs))
+            if math.isfinite(val.real) and abs(val.imag) < 1e-30:
+                cases.append({"fn": name, "x": [repr(v) for v in pt], "ref": repr(val.real)})
+    return cases
+
+
+def render_c(geom: Geometry, header: dict) -> dict[str, str]:
+    """Render ``NAME.h``, ``NAME.c``, ``NAME_selftest.c``, ``CMakeLists.txt`` and ``Makefile`` as text.
+
+    ``header`` carries the strings the generated-file comment names: the
+    source expression, the command and the versions (no paths, no times).
+    """
+    prefix = geom.source.name
+    specs = geom.functions()
+    funcs = [print_function(s, geom, prefix) for s in specs]
+    lengths = [(f"{prefix.upper()}_{s.name.upper()}_LEN", s.length) for s in specs if s.rhs is None]
+    defaults = header.get("defaults", {})
+    param_values = [float(defaults.get(p.name, 1.0)) for p in geom.params]
+    ctx = {
+        "prefix": prefix, "macro": prefix.upper(), "header": header, "abi": ABI_VERSION,
+        "dim": geom.dim, "params": [p.name for p in geom.params], "funcs": funcs,
+        "lengths": lengths, "math_funcs": MATH_FUNCS,
+        "param_values": [repr(v) for v in param_values],
+        "cases": _selftest_cases(geom, param_values),
+        "geodesic_len": 2 * geom.dim, "jacobi_len": 4 * geom.dim,
+    }
+    env = _environment()
+    out = {}
+    for template, target in (("header.h.j2", f"{prefix}.h"), ("source.c.j2", f"{prefix}.c"),
+                             ("selftest.c.j2", f"{prefix}_selftest.c"), ("CMakeLists.txt.j2", "CMakeLists.txt"),
+                             ("Makefile.j2", "Makefile")):
+        out[target] = env.get_template(template).render(**ctx)
+    return out

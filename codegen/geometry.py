@@ -1,0 +1,260 @@
+"""Symbolic Riemannian geometry of a graph potential or a general metric (DESIGN §3).
+
+No ``simplify`` on the hot path. For a graph ``x ↦ (x, F(x))`` every quantity
+has an exact closed form in the derivatives of F (Sherman–Morrison inverse,
+``Γ^a_bc = F_a F_bc / W²``, Gauss equation ``R_abcd = (F_ac F_bd − F_ad F_bc)/W²``);
+``method="general"`` derives the same quantities from the metric alone, which
+is what a :class:`Metric` always uses and what the tests compare against.
+Symmetries (Γ^a_bc = Γ^a_cb, R^e_bcd = −R^e_bdc) halve the work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import combinations
+from typing import Sequence
+
+import sympy as sp
+
+from .potential import Metric, Potential
+
+
+def state_symbols(prefix: str, n: int) -> tuple[sp.Symbol, ...]:
+    """Symbols ``_<prefix>0..`` for velocity/Jacobi state slots (coordinates never start with '_')."""
+    return tuple(sp.Symbol(f"_{prefix}{i}", real=True) for i in range(n))
+
+
+@dataclass(frozen=True)
+class FunctionSpec:
+    """One generated function: its name, its array inputs and its flattened outputs.
+
+    ``inputs`` is a tuple of (argument name, symbols); ``outputs`` the list of
+    SymPy expressions in the flattened order of DESIGN §3. A stepper has
+    ``rhs`` set to the name of the right-hand side it integrates by RK4 and no
+    outputs of its own.
+    """
+
+    name: str
+    inputs: tuple[tuple[str, tuple[sp.Symbol, ...]], ...]
+    outputs: tuple[sp.Expr, ...] = ()
+    rhs: str | None = None
+    doc: str = ""
+
+    @property
+    def length(self) -> int:
+        return len(self.outputs) if self.rhs is None else len(self.inputs[0][1])
+
+
+@dataclass
+class Geometry:
+    """Every derived quantity of DESIGN §3 as SymPy objects, in the geoswarm layouts.
+
+    ``christoffel[a, b, c] = Γ^a_bc``, ``riemann[e, b, c, d] = R^e_bcd``,
+    ``riemann_lower[a, b, c, d] = R_abcd``, ``dchristoffel[a, b, c, d] = ∂_d Γ^a_bc``.
+    """
+
+    source: Potential | Metric
+    metric: sp.Matrix
+    metric_inv: sp.Matrix
+    christoffel: sp.Array
+    dchristoffel: sp.Array
+    riemann: sp.Array
+    riemann_lower: sp.Array
+    ricci: sp.Matrix
+    scalar_curvature: sp.Expr
+    gaussian_curvature: sp.Expr | None
+    geodesic_rhs: tuple[sp.Expr, ...]
+    jacobi_rhs: tuple[sp.Expr, ...]
+    method: str = "closed"
+    _sectional: sp.Expr | None = field(default=None, repr=False)
+
+    @property
+    def coords(self) -> tuple[sp.Symbol, ...]:
+        return self.source.coords
+
+    @property
+    def params(self) -> tuple[sp.Symbol, ...]:
+        return self.source.runtime_params
+
+    @property
+    def dim(self) -> int:
+        return self.source.dim
+
+    def sectional_curvature(self, u: Sequence, v: Sequence) -> sp.Expr:
+        """κ(u,v) = R_abcd u^a v^b u^c v^d / (g(u,u) g(v,v) − g(u,v)²) (paper eq. sectional curvature).
+
+        Uses the antisymmetry of R in (a,b) and (c,d): the numerator is
+        Σ_{a<b, c<d} R_abcd ω^ab ω^cd with ω^ab = u^a v^b − u^b v^a.
+        """
+        n, R, g = self.dim, self.riemann_lower, self.metric
+        pairs = list(combinations(range(n), 2))
+        omega = {(a, b): u[a] * v[b] - u[b] * v[a] for a, b in pairs}
+        num = sum(R[a, b, c, d] * omega[a, b] * omega[c, d] for a, b in pairs for c, d in pairs)
+        guv = lambda s, t: sum(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n))  # noqa: E731
+        return num / (guv(u, u) * guv(v, v) - guv(u, v) ** 2)
+
+    def functions(self) -> list[FunctionSpec]:
+        """The generated API of DESIGN §6.2–6.3 in a fixed order, shared by every emitter."""
+        n, x = self.dim, self.coords
+        flat = lambda arr: tuple(sp.flatten(arr))  # noqa: E731
+        v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
+        u, w = state_symbols("u", n), state_symbols("w", n)
+        specs = [
+            FunctionSpec("metric", (("x", x),), flat(self.metric), doc="g_ij = δ_ij + F_i F_j, g[i*n+j]"),
+            FunctionSpec("metric_inv", (("x", x),), flat(self.metric_inv), doc="g^ij, g_inv[i*n+j]"),
+            FunctionSpec("christoffel", (("x", x),), flat(self.christoffel), doc="Γ^a_bc at [(a*n+b)*n+c]"),
+            FunctionSpec("riemann", (("x", x),), flat(self.riemann), doc="R^e_bcd at [((e*n+b)*n+c)*n+d]"),
+            FunctionSpec("ricci", (("x", x),), flat(self.ricci), doc="R_bd = R^a_bad at [b*n+d]"),
+            FunctionSpec("scalar_curvature", (("x", x),), (self.scalar_curvature,), doc="S = g^bd R_bd"),
+        ]
+        if self.gaussian_curvature is not None:
+            specs.append(FunctionSpec("gaussian_curvature", (("x", x),), (self.gaussian_curvature,),
+                                      doc="K = R_0101 / det g"))
+        kappa = self.sectional_curvature(u, w)
+        specs += [
+            FunctionSpec("sectional_curvature", (("x", x), ("u", u), ("v", w)), (kappa,),
+                         doc="κ(u,v) = R(u,v,u,v) / (g(u,u) g(v,v) − g(u,v)²)"),
+            FunctionSpec("geodesic_rhs", (("x", x + v),), self.geodesic_rhs,
+                         doc="state (x, v): (v, −Γ^a_bc v^b v^c)"),
+            FunctionSpec("jacobi_rhs", (("x", x + v + J + Jd),), self.jacobi_rhs,
+                         doc="state (x, v, J, J'): geodesic flow and its variational equation"),
+            FunctionSpec("geodesic_rk4", (("state", x + v),), rhs="geodesic_rhs",
+                         doc="one classical RK4 step of geodesic_rhs, in place"),
+            FunctionSpec("jacobi_rk4", (("state", x + v + J + Jd),), rhs="jacobi_rhs",
+                         doc="one classical RK4 step of jacobi_rhs, in place"),
+        ]
+        return specs
+
+
+def _sym_array(n: int, rank: int, fill) -> sp.Array:
+    return sp.ImmutableDenseNDimArray(fill, (n,) * rank)
+
+
+def _gamma_contract(G, dG, x, v, J, Jd):
+    """Geodesic and Jacobi right-hand sides (DESIGN §3) by contraction of Γ and ∂Γ, using b↔c symmetry."""
+    n = len(x)
+    def quad(a, s, t):  # Σ_bc Γ^a_bc s^b t^c
+        return sum(G[a, b, c] * s[b] * t[c] for b in range(n) for c in range(n))
+    acc = [-quad(a, v, v) for a in range(n)]
+    jacc = [-2 * quad(a, v, Jd) - sum(dG[a, b, c, d] * v[b] * v[c] * J[d]
+                                      for b in range(n) for c in range(n) for d in range(n))
+            for a in range(n)]
+    return tuple(v) + tuple(acc), tuple(v) + tuple(acc) + tuple(Jd) + tuple(jacc)
+
+
+def _graph_parts(pot: Potential):
+    """Closed forms for the graph of F: returns g, g⁻¹, Γ, ∂Γ, R_lower, K and the two ODE right-hand sides."""
+    x, F, n = pot.coords, pot.F, pot.dim
+    d1 = [sp.diff(F, xi) for xi in x]
+    d2 = {}
+    for i in range(n):
+        for j in range(i, n):
+            d2[i, j] = d2[j, i] = sp.diff(d1[i], x[j])
+    d3 = {}
+    for i in range(n):
+        for j in range(i, n):
+            for k in range(j, n):
+                val = sp.diff(d2[i, j], x[k])
+                for key in {(i, j, k), (i, k, j), (j, i, k), (j, k, i), (k, i, j), (k, j, i)}:
+                    d3[key] = val
+    W2 = 1 + sum(f * f for f in d1)
+    iW2 = 1 / W2
+    g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
+    ginv = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) - d1[i] * d1[j] * iW2)
+    G = _sym_array(n, 3, [d1[a] * d2[b, c] * iW2 for a in range(n) for b in range(n) for c in range(n)])
+    dW2 = [2 * sum(d1[k] * d2[k, d] for k in range(n)) for d in range(n)]
+    dG = _sym_array(n, 4, [(d2[a, d] * d2[b, c] + d1[a] * d3[b, c, d]) * iW2 - d1[a] * d2[b, c] * dW2[d] * iW2**2
+                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    Rl = _sym_array(n, 4, [(d2[a, c] * d2[b, d] - d2[a, d] * d2[b, c]) * iW2
+                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    K = (d2[0, 0] * d2[1, 1] - d2[0, 1] ** 2) * iW2**2 if n == 2 else None
+
+    v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
+    hess = lambda s, t: sum(d2[b, c] * s[b] * t[c] for b in range(n) for c in range(n))  # noqa: E731
+    Q = hess(v, v)
+    dQ = sum(d3[b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n))
+    dW2J = sum(dW2[d] * J[d] for d in range(n))
+    HJ = [sum(d2[a, d] * J[d] for d in range(n)) for a in range(n)]
+    acc = [-d1[a] * Q * iW2 for a in range(n)]
+    jacc = [-2 * d1[a] * hess(v, Jd) * iW2 - (HJ[a] * Q + d1[a] * dQ) * iW2 + d1[a] * Q * dW2J * iW2**2
+            for a in range(n)]
+    geo = tuple(v) + tuple(acc)
+    return g, ginv, G, dG, Rl, K, geo, geo + tuple(Jd) + tuple(jacc)
+
+
+def _inverse(g: sp.Matrix) -> sp.Matrix:
+    """Adjugate inverse: SymPy's default ``Matrix.inv()`` is orders of magnitude slower on metrics (DESIGN §3)."""
+    return g.inv(method="ADJ")
+
+
+def _metric_parts(source: Potential | Metric):
+    """General path from g alone: Γ^a_bc = ½ g^ad (∂_c g_db + ∂_b g_dc − ∂_d g_bc), R^e_bcd from Γ."""
+    x, n = source.coords, source.dim
+    if isinstance(source, Potential):
+        d1 = [sp.diff(source.F, xi) for xi in x]
+        g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
+    else:
+        g = source.g
+    ginv = _inverse(g)
+    dg = [[[sp.diff(g[i, j], x[k]) for k in range(n)] for j in range(n)] for i in range(n)]
+    Gl = {}
+    for d in range(n):
+        for b in range(n):
+            for c in range(b, n):
+                Gl[d, b, c] = Gl[d, c, b] = (dg[d][b][c] + dg[d][c][b] - dg[b][c][d]) / 2
+    Gd = {}
+    for a in range(n):
+        for b in range(n):
+            for c in range(b, n):
+                Gd[a, b, c] = Gd[a, c, b] = sum(ginv[a, d] * Gl[d, b, c] for d in range(n))
+    G = _sym_array(n, 3, [Gd[a, b, c] for a in range(n) for b in range(n) for c in range(n)])
+    dGd = {}
+    for a in range(n):
+        for b in range(n):
+            for c in range(b, n):
+                for d in range(n):
+                    dGd[a, b, c, d] = dGd[a, c, b, d] = sp.diff(Gd[a, b, c], x[d])
+    dG = _sym_array(n, 4, [dGd[a, b, c, d] for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    Ru = {}
+    for e in range(n):
+        for b in range(n):
+            for c in range(n):
+                for d in range(n):
+                    if c == d:
+                        Ru[e, b, c, d] = sp.S.Zero
+                    elif c < d:
+                        val = dGd[e, d, b, c] - dGd[e, c, b, d] + sum(
+                            Gd[e, c, l] * Gd[l, d, b] - Gd[e, d, l] * Gd[l, c, b] for l in range(n))
+                        Ru[e, b, c, d], Ru[e, b, d, c] = val, -val
+    Rl = _sym_array(n, 4, [sum(g[a, e] * Ru[e, b, c, d] for e in range(n))
+                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    K = Rl[0, 1, 0, 1] / g.det(method="berkowitz") if n == 2 else None
+    v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
+    geo, jac = _gamma_contract(G, dG, x, v, J, Jd)
+    return g, ginv, G, dG, Rl, K, geo, jac, Ru
+
+
+def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
+    """Derive the geometry of DESIGN §3 for a potential's graph or a general metric.
+
+    ``method="auto"`` uses the exact graph closed forms for a :class:`Potential`
+    and the general formulas for a :class:`Metric`; ``"general"`` forces the
+    general formulas (an independent path for tests). Raised Riemann
+    ``R^e_bcd = g^ea R_abcd``, Ricci ``R_bd = R^a_bad``, scalar ``S = g^bd R_bd``.
+    """
+    if method not in ("auto", "closed", "general"):
+        raise ValueError(f"unknown method {method!r}")
+    n = source.dim
+    closed = isinstance(source, Potential) and method != "general"
+    if closed:
+        g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
+        R = _sym_array(n, 4, [sum(ginv[e, a] * Rl[a, b, c, d] for a in range(n))
+                              for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    else:
+        g, ginv, G, dG, Rl, K, geo, jac, Ru = _metric_parts(source)
+        R = _sym_array(n, 4, [Ru[e, b, c, d] for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    ricci = sp.Matrix(n, n, lambda b, d: sum(R[a, b, a, d] for a in range(n)))
+    scalar = sum(ginv[b, d] * ricci[b, d] for b in range(n) for d in range(n))
+    return Geometry(source=source, metric=g, metric_inv=ginv, christoffel=G, dchristoffel=dG, riemann=R,
+                    riemann_lower=Rl, ricci=ricci, scalar_curvature=scalar, gaussian_curvature=K,
+                    geodesic_rhs=geo, jacobi_rhs=jac, method="closed" if closed else "general")

@@ -1,0 +1,186 @@
+"""Compile a generated folder for the host or a Cortex-M4 (DESIGN §6.2 build products)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+from geoswarm.codegen.folder import read_manifest
+from geoswarm.codegen.potential import InputError
+
+HOST_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+M4_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os",
+            "-ffunction-sections", "-fdata-sections", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor", "none",
+        "-serial", "none", "-semihosting-config", "enable=on,target=native", "-kernel"]
+SELFTEST_LINE = re.compile(r"^(\d+) passed, (\d+) failed$", re.M)
+
+
+class BuildError(RuntimeError):
+    """A compiler or tool failure; the message carries the tool's first error line."""
+
+
+def _run(cmd: list[str], timeout: float = 300, check: bool = True) -> subprocess.CompletedProcess:
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except FileNotFoundError:
+        raise InputError(f"{cmd[0]} not found") from None
+    except subprocess.TimeoutExpired:
+        raise BuildError(f"{cmd[0]} timed out after {timeout:.0f} s") from None
+    if check and proc.returncode != 0:
+        first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:300])
+        raise BuildError(f"{' '.join(cmd[:2])} failed: {first}")
+    return proc
+
+
+def _tool(name: str, package: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        raise InputError(f"{name} not found; install it (Debian/Ubuntu: apt-get install {package})")
+    return path
+
+
+def _stamp(folder: Path, name: str, flags: list[str]) -> str:
+    h = hashlib.sha256(" ".join(flags).encode())
+    for f in (f"{name}.c", f"{name}.h", f"{name}_selftest.c"):
+        h.update((folder / f).read_bytes())
+    return h.hexdigest()
+
+
+def _parse_selftest(text: str) -> dict:
+    m = SELFTEST_LINE.findall(text)
+    if not m:
+        return {"passed": 0, "failed": 1, "output": text[-2000:]}
+    passed, failed = map(int, m[-1])
+    return {"passed": passed, "failed": failed, "output": text[-2000:]}
+
+
+def _finish(tmp: Path, dest: Path) -> None:
+    if dest.exists():
+        shutil.rmtree(dest)
+    tmp.rename(dest)
+
+
+def build_host(folder: str | Path, precision: str = "double", run_selftest: bool = True,
+               force: bool = False) -> dict:
+    """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``: libNAME.a, libNAME.so, NAME_selftest."""
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    name = manifest["name"]
+    if not (folder / f"{name}.c").is_file():
+        raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
+    cc = os.environ.get("CC") or _tool("cc", "gcc")
+    flags = HOST_FLAGS + (["-DNAME_REAL_FLOAT".replace("NAME", name.upper())] if precision == "float" else [])
+    dest = folder / "build" / f"host-{precision}"
+    stamp = _stamp(folder, name, flags)
+    artifacts = [dest / f"lib{name}.a", dest / f"lib{name}.so", dest / f"{name}_selftest"]
+    if not force and (dest / "stamp").is_file() and (dest / "stamp").read_text() == stamp:
+        result = {"target": "host", "precision": precision, "artifacts": [str(a) for a in artifacts],
+                  "sizes": None, "cached": True}
+    else:
+        (folder / "build").mkdir(exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".host-", dir=folder / "build"))
+        try:
+            src = str((folder / f"{name}.c").resolve())
+            _run([cc, *flags, "-c", src, "-o", str(tmp / f"{name}.o")])
+            _run(["ar", "rcs", str(tmp / f"lib{name}.a"), str(tmp / f"{name}.o")])
+            _run([cc, *flags, "-fPIC", "-shared", src, "-o", str(tmp / f"lib{name}.so"), "-lm"])
+            _run([cc, *flags, str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm",
+                  "-o", str(tmp / f"{name}_selftest")])
+            (tmp / "stamp").write_text(stamp)
+            _finish(tmp, dest)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        result = {"target": "host", "precision": precision, "artifacts": [str(a) for a in artifacts],
+                  "sizes": None, "cached": False}
+    if run_selftest:
+        proc = _run([str(dest / f"{name}_selftest")], check=False)
+        result["selftest"] = _parse_selftest(proc.stdout)
+    return result
+
+
+def _m4_startup() -> str:
+    return resources.files("geoswarm.templates").joinpath("c", "m4_startup.c").read_text(encoding="utf-8")
+
+
+def sizes(obj: Path) -> dict:
+    """``.text``/``.data``/``.bss`` in bytes from ``arm-none-eabi-size`` (Berkeley format)."""
+    out = _run([_tool("arm-none-eabi-size", "gcc-arm-none-eabi"), str(obj)]).stdout.splitlines()
+    text, data, bss = (int(v) for v in out[1].split()[:3])
+    return {"text": text, "data": data, "bss": bss}
+
+
+def build_m4(folder: str | Path, precision: str = "float", run: bool = False) -> dict:
+    """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
+
+    The self-test links newlib's ``rdimon.specs`` (semihosting) with a minimal
+    vector table whose reset handler enables the FPU; ``run=True`` executes it
+    under ``qemu-system-arm -M mps2-an386``.
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    name = manifest["name"]
+    gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
+    flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    dest = folder / "build" / f"cortex-m4-{precision}"
+    (folder / "build").mkdir(exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".m4-", dir=folder / "build"))
+    try:
+        src = str((folder / f"{name}.c").resolve())
+        _run([gcc, *flags, "-c", src, "-o", str(tmp / f"{name}.o")])
+        _run([_tool("arm-none-eabi-ar", "gcc-arm-none-eabi"), "rcs", str(tmp / f"lib{name}.a"), str(tmp / f"{name}.o")])
+        # The start-up casts the stack address into the vector table, which ISO C
+        # (and so -pedantic) forbids; it is tooling, compiled with the ABI flags only.
+        (tmp / "m4_startup.c").write_text(_m4_startup())
+        _run([gcc, *M4_FLAGS[:5], "-c", str(tmp / "m4_startup.c"), "-o", str(tmp / "m4_startup.o")])
+        _run([gcc, *flags, "--specs=rdimon.specs", "-Wl,--gc-sections", "-Wl,--undefined=geoswarm_vectors", "-Wl,--section-start=.vectors=0x0",
+              str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"),
+              "-lm", "-o", str(tmp / f"{name}_selftest.elf")])
+        for junk in ("m4_startup.c", "m4_startup.o"):
+            (tmp / junk).unlink()
+        _finish(tmp, dest)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    result = {"target": "cortex-m4", "precision": precision,
+              "artifacts": [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")],
+              "sizes": sizes(dest / f"{name}.o")}
+    if run:
+        result["selftest"] = run_qemu(dest / f"{name}_selftest.elf")
+    return result
+
+
+def run_qemu(elf: Path, timeout: float = 120) -> dict:
+    """Run a semihosting ELF on an emulated Cortex-M4F; returns the self-test counts, exit code and output."""
+    qemu = _tool("qemu-system-arm", "qemu-system-arm")
+    proc = _run([qemu, *QEMU[1:], str(elf)], timeout=timeout, check=False)
+    result = _parse_selftest(proc.stdout)
+    result["exit_code"] = proc.returncode
+    return result
+
+
+def build(folder: str | Path, target: str = "host", precision: str = "double", run: bool = False) -> dict:
+    """Dispatch ``geoswarm build``: returns the ``build --json`` record of DESIGN §6.5."""
+    if target == "host":
+        return build_host(folder, precision, run_selftest=True, force=True)
+    if target == "cortex-m4":
+        return build_m4(folder, precision, run=run)
+    raise InputError(f"unknown target {target!r} (host or cortex-m4)")
+
+
+def host_library(folder: str | Path, precision: str = "double") -> Path:
+    """Path of the host shared library, building it on demand (what the runtime loads)."""
+    build_host(folder, precision, run_selftest=False)
+    return Path(folder) / "build" / f"host-{precision}" / f"lib{read_manifest(folder)['name']}.so"
+
+
+def dump(result: dict) -> str:
+    return json.dumps(result, indent=2)
