@@ -149,6 +149,8 @@ def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.
         raise ParseError(f"expression is {len(text)} characters long; the limit is {MAX_LENGTH}")
     if not text.strip():
         raise ParseError("empty expression")
+    if "__" in text:
+        raise ParseError(f"'__' is not allowed at column {text.index('__') + 1}")
     if ";" in text:
         raise ParseError(f"';' is not allowed at column {text.index(';') + 1}")
     try:

@@ -1,0 +1,36 @@
+# geoswarm: `make demo` and `make test` set everything up on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+GEOSWARM := $(VENV)/bin/geoswarm
+DEMO := out/demo
+
+.PHONY: demo test generated clean venv
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+# The main job: generate the sincos potential, build it for the host, verify, simulate, figures.
+demo: venv
+	mkdir -p $(DEMO)
+	$(GEOSWARM) generate 'sin(x/a) + cos(y/a)' --coords x,y --param a --default a=2 --name sincos --out $(DEMO)/sincos --force
+	$(GEOSWARM) build $(DEMO)/sincos --target host --precision double
+	$(GEOSWARM) build $(DEMO)/sincos --target host --precision float
+	@if command -v arm-none-eabi-gcc >/dev/null; then $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float; \
+	else echo "arm-none-eabi-gcc not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi)"; fi
+	$(GEOSWARM) bench codegen
+
+test: venv
+	$(PY) -m pytest
+
+# The one update switch for the checked-in generated/ folders (DESIGN §6.4).
+generated: venv
+	$(PY) -m geoswarm.runtime.regenerate generated
+
+clean:
+	rm -rf out build generated/*/build

@@ -1,0 +1,230 @@
+"""``geoswarm bench``: medians measured side by side with the baselines an expert would use.
+
+Every row has the shape of DESIGN §6.5, ``ratio = peer_value / value``
+(bigger is better). Peers that may hang run in a subprocess with a 60 s cap.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PEER_CAP_S = 60.0
+CODEGEN_CASES = [
+    ("elliptic", "(x**2+y**2)/a", "x,y", "a"),
+    ("hyperbolic", "(x**2-y**2)/a", "x,y", "a"),
+    ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a"),
+    ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", ""),
+]
+
+# The peer: Γ, Riemann and scalar curvature through sympy.diffgeom, timed inside its own process.
+DIFFGEOM_PEER = r"""
+import sys, time
+import sympy as sp
+from sympy.diffgeom import (CoordSystem, Manifold, Patch, TensorProduct, metric_to_Christoffel_2nd,
+                            metric_to_Ricci_components, metric_to_Riemann_components)
+expr, coords, params = sys.argv[1], sys.argv[2].split(","), [p for p in sys.argv[3].split(",") if p]
+syms = sp.symbols(coords, real=True)
+ns = {c: s for c, s in zip(coords, syms)}
+ns.update({p: sp.Symbol(p, real=True) for p in params})
+t0 = time.perf_counter()
+F = sp.parse_expr(expr, local_dict=ns)  # trusted: the benchmark's own fixed cases
+n = len(syms)
+M = Manifold("M", n); P = Patch("P", M); C = CoordSystem("C", P, syms)
+dx = C.base_oneforms()
+d1 = [sp.diff(F, s) for s in syms]
+g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
+metric = sum(g[i, j] * TensorProduct(dx[i], dx[j]) for i in range(n) for j in range(n))
+Gam = metric_to_Christoffel_2nd(metric)
+Rie = metric_to_Riemann_components(metric)
+Ric = metric_to_Ricci_components(metric)
+ginv = g.inv()
+S = sum(ginv[i, j] * Ric[i, j] for i in range(n) for j in range(n))
+print(time.perf_counter() - t0)
+"""
+
+
+def row(section, case, value, unit, peer=None, peer_value=None, note="") -> dict:
+    ratio = (peer_value / value) if (peer_value is not None and value) else None
+    return {"section": section, "case": case, "value": value, "unit": unit, "peer": peer,
+            "peer_value": peer_value, "ratio": ratio, "note": note}
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def run_peer(code: str, args: list[str], cap: float = PEER_CAP_S) -> float | None:
+    """Run a peer script in a subprocess; its last stdout line is its time in seconds, None on timeout."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=cap)
+    except subprocess.TimeoutExpired:
+        return None
+    if proc.returncode != 0:
+        raise RuntimeError(f"peer failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_codegen(repeats: int = 5) -> list[dict]:
+    """Median time of derive + CasADi emit per case, beside sympy.diffgeom for Γ, Riemann and scalar curvature."""
+    from sympy.core.cache import clear_cache
+
+    from geoswarm.codegen import Potential, derive
+    from geoswarm.codegen.casadi_emit import build_functions
+
+    rows = []
+    for name, expr, coords, params in CODEGEN_CASES:
+        pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
+
+        def job():
+            clear_cache()  # cold SymPy cache each time, as in a fresh process
+            build_functions(derive(pot))
+        ours = _median_time(job, repeats)
+        peer = run_peer(DIFFGEOM_PEER, [expr, coords, params])
+        rows.append(row("codegen", f"{name}: {expr}", ours, "s", "sympy.diffgeom", peer,
+                        "timeout" if peer is None else "derive + CasADi emit vs diffgeom Γ, Riemann, scalar"))
+    return rows
+
+
+C_TIMER = r"""
+#include <stdio.h>
+#include <time.h>
+#include "@p@.h"
+#define NPTS 1024
+int main(void)
+{
+    static @p@_real x[NPTS * @P@_DIM], G[@P@_CHRISTOFFEL_LEN], K[1];
+    @p@_real p[@P@_NPARAM + 1] = {2};
+    struct timespec t0, t1;
+    double best = 1e30, sink = 0;
+    int rep, i, k;
+    for (i = 0; i < NPTS * @P@_DIM; ++i) x[i] = (@p@_real)(-2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0);
+    for (rep = 0; rep < 15; ++rep) {
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (k = 0; k < 20; ++k)
+            for (i = 0; i < NPTS; ++i) {
+                @p@_christoffel(x + i * @P@_DIM, p, G);
+                @p@_gaussian_curvature(x + i * @P@_DIM, p, K);
+                sink += (double)G[0] + (double)K[0];
+            }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        {
+            double ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (20.0 * NPTS);
+            if (ns < best) best = ns;
+        }
+    }
+    fprintf(stderr, "%g\n", sink);
+    printf("%.3f\n", best);
+    return 0;
+}
+"""
+
+
+def _c_ns_per_point(folder: Path, name: str) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "timer.c"
+        src.write_text(C_TIMER.replace("@p@", name).replace("@P@", name.upper()))
+        exe = Path(tmp) / "timer"
+        subprocess.run(["cc", "-std=gnu99", "-O2", f"-I{folder}", str(src), str(folder / f"{name}.c"), "-lm",
+                        "-o", str(exe)], check=True, capture_output=True)
+        return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
+
+
+def bench_c(points: int = 100_000) -> list[dict]:
+    """ns per point of christoffel + gaussian_curvature: C loop vs CasADi VM (map) vs sympy.lambdify (NumPy)."""
+    import casadi as ca
+    import sympy as sp
+    from importlib import resources
+
+    from geoswarm.codegen import derive
+    from geoswarm.codegen.folder import load_casadi, read_manifest, source_from_manifest
+    from geoswarm.runtime.build import build_m4
+
+    root = Path(str(resources.files("geoswarm.generated")))
+    rng = np.random.default_rng(0)
+    rows = []
+    for name in ("elliptic", "hyperbolic", "sincos"):
+        folder = root / name
+        c_ns = _c_ns_per_point(folder, name)
+        funcs = load_casadi(folder)
+        X = rng.uniform(-2, 2, (2, points))
+        P = np.full((1, points), 2.0)
+        fG, fK = funcs["christoffel"].map(points), funcs["gaussian_curvature"].map(points)
+        ca_s = _median_time(lambda: (fG(X, P), fK(X, P)), 5)
+        geom = derive(source_from_manifest(read_manifest(folder)))
+        args = (*geom.coords, *geom.params)
+        lam = sp.lambdify(args, [*sp.flatten(geom.christoffel), geom.gaussian_curvature], "numpy")
+        lam_s = _median_time(lambda: lam(X[0], X[1], P[0]), 5)
+        rows.append(row("c", f"{name} christoffel+gaussian_curvature", c_ns, "ns/point", "casadi VM (map)",
+                        ca_s / points * 1e9, "C timing loop, best of 15 x 20480 calls"))
+        rows.append(row("c", f"{name} christoffel+gaussian_curvature", c_ns, "ns/point", "sympy.lambdify numpy",
+                        lam_s / points * 1e9, "vectorised over 1e5 points"))
+    rows += _m4_size_rows(root, build_m4)
+    del ca
+    return rows
+
+
+def _m4_size_rows(root: Path, build_m4) -> list[dict]:
+    import shutil
+    rows = []
+    if shutil.which("arm-none-eabi-gcc") is None:
+        return [row("c", "cortex-m4 .text", None, "B", note="arm-none-eabi-gcc not installed")]
+    for name in ("elliptic", "hyperbolic", "sincos", "wavy3"):
+        for precision in ("float", "double"):
+            with tempfile.TemporaryDirectory() as tmp:
+                folder = Path(tmp) / name
+                shutil.copytree(root / name, folder, ignore=shutil.ignore_patterns("build"))
+                sizes = build_m4(folder, precision)["sizes"]
+            rows.append(row("c", f"{name} cortex-m4 {precision} {name}.o .text", sizes["text"], "B",
+                            note=f"data {sizes['data']} B, bss {sizes['bss']} B"))
+    return rows
+
+
+SECTIONS = {"codegen": bench_codegen, "c": bench_c}
+LATER = {"verify": 4, "swarm": 5, "dmd": 6}
+
+
+def run_bench(section: str = "all") -> dict:
+    """Run one section (or all implemented ones) and return ``{"rows": [...]}``."""
+    from geoswarm.codegen.potential import InputError
+    if section in LATER:
+        raise InputError(f"bench section '{section}' is not implemented yet (it arrives with issue {LATER[section]})")
+    names = list(SECTIONS) if section == "all" else [section]
+    rows = []
+    for name in names:
+        print(f"bench {name} ...", file=sys.stderr, flush=True)
+        rows += SECTIONS[name]()
+    return {"rows": rows}
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def format_rows(rows: list[dict]) -> str:
+    """A plain table of the rows for people."""
+    head = ["section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"]
+    table = [head] + [[_fmt(r[k]) if k in ("value", "peer_value", "ratio") else str(r[k] or "-") for k in head]
+                      for r in rows]
+    widths = [max(len(line[i]) for line in table) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in table)
+
+
+if __name__ == "__main__":
+    print(json.dumps(run_bench(sys.argv[1] if len(sys.argv) > 1 else "all"), indent=2))

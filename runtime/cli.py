@@ -1,0 +1,203 @@
+"""The ``geoswarm`` command line (DESIGN §6.1). User errors: one line on stderr, exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import sympy as sp
+
+from geoswarm.codegen.parser import ParseError, parse_number
+from geoswarm.codegen.potential import InputError, Metric, Potential, check_name
+
+
+class UserError(Exception):
+    """Raised for any input problem the CLI reports in one line."""
+
+
+def _split_assign(text: str, flag: str) -> tuple[str, str | None]:
+    name, eq, value = text.partition("=")
+    name = name.strip()
+    if not name.isidentifier():
+        raise UserError(f"{flag} {text!r}: expected NAME or NAME=VALUE")
+    return name, (value if eq else None)
+
+
+def parse_params(items: list[str] | None) -> dict[str, sp.Expr | None]:
+    """``--param a`` (runtime) / ``--param a=pi/2`` (baked, read by the whitelist parser)."""
+    out = {}
+    for item in items or []:
+        name, value = _split_assign(item, "--param")
+        out[name] = None if value is None else parse_number(value)
+    return out
+
+
+def parse_defaults(items: list[str] | None) -> dict[str, sp.Expr]:
+    out = {}
+    for item in items or []:
+        name, value = _split_assign(item, "--default")
+        if value is None:
+            raise UserError(f"--default {item!r}: expected NAME=VALUE")
+        out[name] = parse_number(value)
+    return out
+
+
+def parse_domain(items: list[str] | None) -> dict[str, tuple[float, float]]:
+    out = {}
+    for item in items or []:
+        name, value = _split_assign(item, "--domain")
+        lo, colon, hi = (value or "").partition(":")
+        if not colon:
+            raise UserError(f"--domain {item!r}: expected NAME=LO:HI")
+        out[name] = (float(parse_number(lo)), float(parse_number(hi)))
+    return out
+
+
+def _load_from(spec: str):
+    path, colon, attr = spec.rpartition(":")
+    if not colon or not path or not attr:
+        raise UserError(f"--from {spec!r}: expected FILE.py:ATTR")
+    if not Path(path).is_file():
+        raise UserError(f"--from: no file {path}")
+    mod_spec = importlib.util.spec_from_file_location(f"_geoswarm_user_{Path(path).stem}", path)
+    module = importlib.util.module_from_spec(mod_spec)
+    try:
+        mod_spec.loader.exec_module(module)  # the user's own trusted file, as DESIGN §6.1 says
+    except Exception as exc:  # noqa: BLE001 - any error in user code becomes one line
+        raise UserError(f"--from {path}: importing it failed: {type(exc).__name__}: {exc}") from None
+    if not hasattr(module, attr):
+        raise UserError(f"--from {path}: it has no attribute {attr!r}")
+    return getattr(module, attr)
+
+
+def source_from_args(args) -> Potential | Metric:
+    """Build the Potential or Metric a ``generate`` invocation describes."""
+    params, defaults, domain = parse_params(args.param), parse_defaults(args.default), parse_domain(args.domain)
+    if args.from_ and args.expr:
+        raise UserError("give either EXPR or --from, not both")
+    if not args.from_ and not args.expr:
+        raise UserError("give the potential as EXPR (with --coords) or as --from FILE.py:ATTR")
+    check_name(args.name)
+    if args.expr:
+        if not args.coords:
+            raise UserError("EXPR needs --coords, e.g. --coords x,y")
+        return Potential.parse(args.expr, args.coords.split(","), params, name=args.name, domain=domain,
+                               defaults=defaults)
+    obj = _load_from(args.from_)
+    if isinstance(obj, (Potential, Metric)):
+        by_name = {s.name: s for s in (*obj.coords, *obj.params)}
+        merged = {**obj.params, **{by_name.get(k, sp.Symbol(k, real=True)): v for k, v in params.items()}}
+        first = obj.expr if isinstance(obj, Potential) else obj.expr_matrix
+        return type(obj)(first, obj.coords, merged, name=args.name, domain=domain or obj.domain,
+                         defaults={**obj.defaults, **defaults})
+    if isinstance(obj, sp.Basic):
+        if not args.coords:
+            raise UserError("--from with a bare expression needs --coords")
+        by_name = {s.name: s for s in obj.free_symbols}
+        coords = [by_name.get(c, sp.Symbol(c)) for c in args.coords.split(",")]
+        psyms = {by_name.get(k, sp.Symbol(k)): v for k, v in params.items()}
+        return Potential(obj, coords, psyms, name=args.name, domain=domain, defaults=defaults)
+    raise UserError(f"--from: {args.from_} is a {type(obj).__name__}, not a SymPy expression, Potential or Metric")
+
+
+def cmd_generate(args) -> dict:
+    from geoswarm.codegen.folder import write_generated
+    source = source_from_args(args)
+    return write_generated(source, args.out, force=args.force)
+
+
+def cmd_build(args) -> dict:
+    from geoswarm.runtime.build import build
+    result = build(args.dir, args.target, args.precision, run=args.run)
+    if args.target == "host" or args.run:
+        st = result.get("selftest") or {}
+        if st.get("failed") or st.get("exit_code"):
+            result["error"] = f"self-test failed: {st.get('failed')} failed"
+    return result
+
+
+def cmd_bench(args) -> dict:
+    from geoswarm.runtime.bench import run_bench
+    return run_bench(args.section)
+
+
+def _print_human(command: str, result: dict) -> None:
+    if command == "generate":
+        print(f"wrote {result['out']} ({len(result['files'])} files)")
+    elif command == "build":
+        print(f"built {result['target']} {result['precision']}:")
+        for a in result["artifacts"]:
+            print(f"  {a}")
+        if result.get("sizes"):
+            s = result["sizes"]
+            print(f"  size of the library object: text {s['text']} B, data {s['data']} B, bss {s['bss']} B")
+        if result.get("selftest"):
+            print(f"  self-test: {result['selftest']['passed']} passed, {result['selftest']['failed']} failed")
+    elif command == "bench":
+        from geoswarm.runtime.bench import format_rows
+        print(format_rows(result["rows"]))
+    else:
+        print(json.dumps(result, indent=2))
+
+
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="geoswarm", description="Curvature-sensing swarms: symbolic geometry to code.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="derive the geometry of a potential and emit CasADi and C")
+    g.add_argument("expr", nargs="?", help="the potential F, e.g. 'sin(x/a) + cos(y/a)'")
+    g.add_argument("--coords", help="comma-separated coordinate names, e.g. x,y")
+    g.add_argument("--from", dest="from_", metavar="FILE.py:ATTR", help="a SymPy expression, Potential or Metric")
+    g.add_argument("--param", action="append", metavar="NAME[=VALUE]", help="runtime parameter, or baked value")
+    g.add_argument("--default", action="append", metavar="NAME=VALUE", help="default of a runtime parameter")
+    g.add_argument("--domain", action="append", metavar="NAME=LO:HI", help="sampling box of a coordinate")
+    g.add_argument("--name", required=True, help="C identifier used as the prefix of every symbol")
+    g.add_argument("--out", required=True, help="output folder")
+    g.add_argument("--force", action="store_true", help="replace an existing geoswarm output folder")
+
+    b = sub.add_parser("build", help="compile a generated folder for the host or a Cortex-M4")
+    b.add_argument("dir")
+    b.add_argument("--target", choices=["host", "cortex-m4"], default="host")
+    b.add_argument("--precision", choices=["double", "float"], default="double")
+    b.add_argument("--run", action="store_true", help="cortex-m4: run the self-test under qemu-system-arm")
+
+    be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
+    be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
+
+    for p in (g, b, be):
+        p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+    return ap
+
+
+COMMANDS = {"generate": cmd_generate, "build": cmd_build, "bench": cmd_bench}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``geoswarm`` console script."""
+    args = make_parser().parse_args(argv)
+    from geoswarm.runtime.build import BuildError
+    try:
+        result = COMMANDS[args.command](args)
+    except (UserError, InputError, ParseError, BuildError) as exc:
+        print(f"geoswarm {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"geoswarm {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        _print_human(args.command, result)
+    if result.get("error"):
+        print(f"geoswarm {args.command}: error: {result['error']}", file=sys.stderr)
+        return 1
+    if result.get("pass") is False:
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""The compiled C library of a generated folder, called through its batched ``_n`` functions (ctypes)."""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from geoswarm.codegen.folder import read_manifest
+from geoswarm.codegen.potential import InputError
+
+from .build import host_library
+
+
+class NonFiniteError(ArithmeticError):
+    """A generated function returned a non-finite value; ``row`` is the 0-based row that did."""
+
+    def __init__(self, fn: str, row: int):
+        super().__init__(f"{fn} returned a non-finite value at row {row}")
+        self.fn, self.row = fn, row
+
+
+class CLibrary:
+    """ctypes view of ``libNAME.so``: each method takes rows of inputs and returns rows of outputs.
+
+    ``lib.christoffel(X, p)`` with ``X`` of shape (count, n) returns (count, n³),
+    computed by one call of ``NAME_christoffel_n``; steppers advance states in
+    place with ``NAME_geodesic_rk4_n``.
+    """
+
+    def __init__(self, folder: str | Path, precision: str = "double"):
+        self.folder = Path(folder)
+        self.manifest = read_manifest(folder)
+        self.name, self.dim = self.manifest["name"], self.manifest["dim"]
+        self.nparam = sum(v is None for v in self.manifest["params"].values())
+        self.lengths = self.manifest["functions"]
+        self.dtype = np.float64 if precision == "double" else np.float32
+        self._lib = ctypes.CDLL(str(host_library(folder, precision)))
+        self._ptr = ctypes.POINTER(ctypes.c_double if precision == "double" else ctypes.c_float)
+        self._real = ctypes.c_double if precision == "double" else ctypes.c_float
+
+    def _arr(self, a, width: int) -> np.ndarray:
+        a = np.ascontiguousarray(np.asarray(a, dtype=self.dtype).reshape(-1, width))
+        return a
+
+    def _params(self, p) -> np.ndarray:
+        p = np.ascontiguousarray(np.asarray([] if p is None else p, dtype=self.dtype).reshape(-1))
+        if p.size != self.nparam:
+            raise InputError(f"{self.name} takes {self.nparam} runtime parameter(s), got {p.size}")
+        return p if p.size else np.zeros(1, self.dtype)
+
+    def _fn(self, name: str):
+        try:
+            return getattr(self._lib, f"{self.name}_{name}_n")
+        except AttributeError:
+            raise InputError(f"{self.name} has no C function {name}") from None
+
+    def call(self, name: str, x, p=None, *extra, check: bool = True) -> np.ndarray:
+        """Evaluate ``NAME_<name>_n`` on rows ``x`` (and ``u``, ``v`` rows for sectional_curvature)."""
+        width = {"geodesic_rhs": 2 * self.dim, "jacobi_rhs": 4 * self.dim}.get(name, self.dim)
+        X = self._arr(x, width)
+        rows = [self._arr(e, self.dim) for e in extra]
+        out = np.empty((X.shape[0], self.lengths[name]), self.dtype)
+        pv = self._params(p)
+        rc = self._fn(name)(ctypes.c_int(X.shape[0]), X.ctypes.data_as(self._ptr), pv.ctypes.data_as(self._ptr),
+                            *(r.ctypes.data_as(self._ptr) for r in rows), out.ctypes.data_as(self._ptr))
+        if check and rc:
+            raise NonFiniteError(name, rc - 1)
+        return out
+
+    def step(self, name: str, states, p, h: float, steps: int = 1, check: bool = True) -> np.ndarray:
+        """Advance rows of states by ``steps`` RK4 steps of size ``h`` (``geodesic_rk4`` or ``jacobi_rk4``)."""
+        width = {"geodesic_rk4": 2 * self.dim, "jacobi_rk4": 4 * self.dim}[name]
+        S = np.array(self._arr(states, width), copy=True)
+        pv = self._params(p)
+        rc = self._fn(name)(ctypes.c_int(S.shape[0]), S.ctypes.data_as(self._ptr), pv.ctypes.data_as(self._ptr),
+                            self._real(h), ctypes.c_int(steps))
+        if check and rc:
+            raise NonFiniteError(name, rc - 1)
+        return S

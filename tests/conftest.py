@@ -1,0 +1,41 @@
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+GOLDEN = ["elliptic", "hyperbolic", "sincos", "wavy3"]
+
+
+def rel_err(a, b) -> float:
+    """DESIGN §3: max|a − b| / max|b| over the whole sample and all components."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def need_tool(*tools: str) -> None:
+    """Skip when a cross tool is missing, or fail when GEOSWARM_REQUIRE_CROSS=1 (as CI sets)."""
+    missing = [t for t in tools if shutil.which(t) is None]
+    if missing:
+        msg = f"missing {', '.join(missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
+        if os.environ.get("GEOSWARM_REQUIRE_CROSS") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def golden_copy(tmp_path):
+    """A private copy of a generated/ folder (tests build into it without touching the tree)."""
+    def make(name: str) -> Path:
+        dest = tmp_path / name
+        shutil.copytree(GENERATED / name, dest, ignore=shutil.ignore_patterns("build"))
+        return dest
+    return make

@@ -1,0 +1,77 @@
+import re
+
+import pytest
+import sympy as sp
+
+from geoswarm.codegen import InputError, Metric, Potential
+
+x, y, a = sp.symbols("x y a", real=True)
+
+
+@pytest.mark.parametrize("expr, fragment", [
+    (sp.Abs(x) + y, "Abs is not smooth"),
+    (sp.sign(x) * y, "sign is not smooth"),
+    (sp.Piecewise((x, x > 0), (y, True)), "Piecewise is not smooth"),
+    (sp.floor(x) + y, "floor is not smooth"),
+    (sp.Heaviside(x) + y, "Heaviside is not smooth"),
+    (sp.Min(x, y), "Min is not smooth"),
+    (sp.Max(x, y), "Max is not smooth"),
+    (sp.I * x + y, "complex numbers"),
+    (x + sp.Symbol("b"), "symbol(s) b are neither coordinates nor parameters"),
+    (sp.gamma(x) + y, "gamma is not supported"),
+])
+def test_rejects_non_smooth_and_unknown(expr, fragment):
+    with pytest.raises(InputError, match=re.escape(fragment)):
+        Potential(expr, [x, y], name="p")
+
+
+@pytest.mark.parametrize("name, fragment", [
+    ("Sincos", "not a C identifier"), ("1abc", "not a C identifier"), ("a-b", "not a C identifier"),
+    ("x" * 33, "not a C identifier"), ("double", "C keyword"), ("int", "C keyword"), ("", "not a C identifier"),
+])
+def test_rejects_bad_names(name, fragment):
+    with pytest.raises(InputError, match=fragment):
+        Potential(x * y, [x, y], name=name)
+
+
+def test_parse_rejects_through_whitelist():
+    with pytest.raises(InputError, match="potential rejected: unknown function 'Abs'"):
+        Potential.parse("Abs(x)", ["x", "y"], name="p")
+
+
+def test_params_baked_and_runtime():
+    p = Potential.parse("(x**2+y**2)/a", ["x", "y"], {"a": 2}, name="p")
+    assert p.runtime_params == ()
+    assert sp.simplify(p.F - (x**2 + y**2) / 2) == 0
+    q = Potential.parse("(x**2+y**2)/a", ["x", "y"], {"a": None}, name="p", defaults={"a": 2})
+    assert [s.name for s in q.runtime_params] == ["a"] and q.defaults == {"a": 2}
+
+
+def test_default_for_unknown_param_rejected():
+    with pytest.raises(InputError, match="not a runtime parameter"):
+        Potential.parse("x*y", ["x", "y"], name="p", defaults={"b": 1})
+
+
+def test_domain_default_and_validation():
+    p = Potential(x * y, [x, y], name="p", domain={"x": (-1, 3)})
+    assert p.domain == {"x": (-1.0, 3.0), "y": (-2.0, 2.0)}
+    with pytest.raises(InputError, match="empty"):
+        Potential(x * y, [x, y], name="p", domain={"x": (1, 1)})
+    with pytest.raises(InputError, match="unknown coordinate"):
+        Potential(x * y, [x, y], name="p", domain={"z": (0, 1)})
+
+
+def test_metric_must_be_symmetric_and_square():
+    with pytest.raises(InputError, match="not symmetric"):
+        Metric(sp.Matrix([[1, x], [0, 1]]), [x, y], name="m")
+    with pytest.raises(InputError, match="must be 2x2"):
+        Metric(sp.eye(3), [x, y], name="m")
+    with pytest.raises(InputError, match="Abs is not smooth"):
+        Metric(sp.Matrix([[1, 0], [0, sp.Abs(x) + 1]]), [x, y], name="m")
+
+
+def test_reserved_coordinate_names():
+    with pytest.raises(InputError, match="must not start with '_'"):
+        Potential.parse("_v0 * y", ["_v0", "y"], name="p")
+    with pytest.raises(InputError, match="keyword, function or constant"):
+        Potential.parse("x", ["x", "sin"], name="p")
