@@ -21,9 +21,9 @@ demo: venv
 	$(GEOSWARM) generate 'sin(x/a) + cos(y/a)' --coords x,y --param a --default a=2 --name sincos --out $(DEMO)/sincos --force
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision double
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision float
-	@if command -v arm-none-eabi-gcc >/dev/null; then $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float; \
-	else echo "arm-none-eabi-gcc not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi)"; fi
-	$(GEOSWARM) bench codegen
+	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
+	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
+	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi
 
 test: venv
 	$(PY) -m pytest

@@ -36,6 +36,8 @@ def golden_copy(tmp_path):
     """A private copy of a generated/ folder (tests build into it without touching the tree)."""
     def make(name: str) -> Path:
         dest = tmp_path / name
+        if dest.exists():
+            return dest
         shutil.copytree(GENERATED / name, dest, ignore=shutil.ignore_patterns("build"))
         return dest
     return make

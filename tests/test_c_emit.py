@@ -1,0 +1,160 @@
+"""The generated C: strict compilation, sanitizers, agreement with CasADi through ctypes, float purity."""
+
+import ctypes
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from geoswarm.codegen import load
+from geoswarm.codegen.folder import read_manifest
+from geoswarm.runtime.clib import CLibrary, NonFiniteError
+
+from conftest import GOLDEN, rel_err
+
+STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wdouble-promotion",
+          "-Wshadow", "-Wmissing-prototypes", "-Wcast-qual"]
+DOUBLE_MATH = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow"}
+
+
+def cc(*args, cwd):
+    proc = subprocess.run(["cc", *args], cwd=cwd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == "", proc.stderr  # not one warning
+
+
+@pytest.mark.parametrize("name", GOLDEN)
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_strict_flags_and_sanitizers(name, precision, golden_copy):
+    d = golden_copy(name)
+    defs = [f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else []
+    cc(*STRICT, *defs, "-c", f"{name}.c", "-o", "lib.o", cwd=d)
+    cc(*STRICT, *defs, "-c", f"{name}_selftest.c", "-o", "st.o", cwd=d)
+    san = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1"]
+    cc(*STRICT[:6], *defs, *san, f"{name}.c", f"{name}_selftest.c", "-lm", "-o", "selftest_san", cwd=d)
+    proc = subprocess.run(["./selftest_san"], cwd=d, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stderr == "", proc.stderr
+    assert re.search(r"^\d+ passed, 0 failed$", proc.stdout, re.M)
+    if precision == "float":
+        undefined = subprocess.run(["nm", "-u", "lib.o"], cwd=d, capture_output=True, text=True).stdout.split()
+        assert not DOUBLE_MATH & set(undefined), undefined
+
+
+def _plane(rng, n, count=40):
+    """Well-conditioned 2-planes: v has its Euclidean projection on u removed (float cancels nothing)."""
+    u = rng.uniform(-1, 1, (count, n)) + np.eye(n)[0]
+    v = rng.uniform(-1, 1, (count, n))
+    v -= (np.sum(u * v, axis=1) / np.sum(u * u, axis=1))[:, None] * u
+    return [u, v + 0.1 * np.eye(n)[1]]
+
+
+@pytest.mark.parametrize("name", GOLDEN)
+@pytest.mark.parametrize("precision, tol", [("double", 1e-12), ("float", 1e-5)])
+def test_c_matches_casadi_for_every_function(name, precision, tol, golden_copy, rng):
+    d = golden_copy(name)
+    lib = CLibrary(d, precision)
+    funcs = load(d)
+    n = lib.dim
+    p = [2.0] * lib.nparam
+    widths = {"geodesic_rhs": 2 * n, "jacobi_rhs": 4 * n}
+    for fn, length in read_manifest(d)["functions"].items():
+        if fn.endswith("_rk4"):
+            continue
+        X = rng.uniform(-1.5, 1.5, (40, widths.get(fn, n)))
+        extra = _plane(rng, n) if fn == "sectional_curvature" else []
+        got = lib.call(fn, X.astype(lib.dtype), p, *extra)
+        X64 = X.astype(lib.dtype).astype(float)
+        want = np.array([np.array(funcs[fn](X64[i], p, *(e.astype(lib.dtype).astype(float)[i] for e in extra))).ravel()
+                         for i in range(40)])
+        assert got.shape == (40, length)
+        assert rel_err(got, want) < tol, fn
+
+
+def _np_rk4(f, s, h):
+    k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
+    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@pytest.mark.parametrize("name", ["sincos", "wavy3"])
+def test_c_steppers_match_numpy_rk4_over_casadi_rhs(name, golden_copy, rng):
+    d = golden_copy(name)
+    lib, funcs = CLibrary(d), load(d)
+    p = [2.0] * lib.nparam
+    for stepper, rhs, width in (("geodesic_rk4", "geodesic_rhs", 2 * lib.dim), ("jacobi_rk4", "jacobi_rhs", 4 * lib.dim)):
+        S0 = rng.uniform(-1, 1, (5, width))
+        got = lib.step(stepper, S0, p, 0.02, steps=30)
+        want = []
+        for s in S0:
+            for _ in range(30):
+                s = _np_rk4(lambda q: np.array(funcs[rhs](q, p)).ravel(), s, 0.02)
+            want.append(s)
+        assert rel_err(got, want) < 1e-12, stepper
+
+
+def test_non_finite_is_reported_with_row(golden_copy):
+    lib = CLibrary(golden_copy("sincos"))
+    X = np.array([[0.1, 0.2], [0.3, 0.4]])
+    with pytest.raises(NonFiniteError) as info:
+        lib.call("christoffel", X, [0.0])  # a = 0 divides by zero
+    assert info.value.row == 0
+    out = lib.call("christoffel", X, [2.0])
+    assert np.all(np.isfinite(out))
+    S = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, np.nan, 0.0]])
+    with pytest.raises(NonFiniteError) as info:
+        lib.step("geodesic_rk4", S, [2.0], 0.01, steps=3)
+    assert info.value.row == 1
+
+
+def test_null_p_when_no_parameters(golden_copy):
+    d = golden_copy("wavy3")
+    lib = CLibrary(d)
+    raw = ctypes.CDLL(str(d / "build" / "host-double" / "libwavy3.so"))
+    x = (ctypes.c_double * 3)(0.1, 0.2, 0.3)
+    out = (ctypes.c_double * 1)()
+    assert raw.wavy3_scalar_curvature(x, None, out) == 0
+    assert out[0] == pytest.approx(float(lib.call("scalar_curvature", [[0.1, 0.2, 0.3]])[0, 0]), rel=1e-15)
+
+
+def test_header_contract(golden_copy):
+    h = (golden_copy("sincos") / "sincos.h").read_text()
+    for macro in ("SINCOS_DIM 2", "SINCOS_NPARAM 1", 'SINCOS_PARAM_NAMES {"a"}', "SINCOS_ABI_VERSION 1",
+                  "SINCOS_CHRISTOFFEL_LEN 8", "SINCOS_GEODESIC_STATE_LEN 4", "SINCOS_JACOBI_STATE_LEN 8"):
+        assert f"#define {macro}" in h
+    assert "typedef double sincos_real;" in h and "typedef float sincos_real;" in h
+    assert "int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps);" in h
+    c = (golden_copy("sincos") / "sincos.c").read_text()
+    assert "pow(" not in c.replace("SINCOS_POW", "") and "malloc" not in c
+    assert re.search(r"^static [a-z_]+ [a-z_]+ *=", c, re.M) is None  # no mutable static state
+    wavy = (golden_copy("wavy3") / "wavy3.h").read_text()
+    assert "WAVY3_PARAM_NAMES" not in wavy and "gaussian_curvature" not in wavy
+
+
+def test_exported_symbols_carry_prefix(golden_copy):
+    d = golden_copy("hyperbolic")
+    CLibrary(d)
+    syms = subprocess.run(["nm", "-g", "--defined-only", str(d / "build" / "host-double" / "libhyperbolic.a")],
+                          capture_output=True, text=True).stdout
+    names = [ln.split()[-1] for ln in syms.splitlines() if re.match(r"^[0-9a-f]+ T ", ln)]
+    assert names and all(s.startswith("hyperbolic_") for s in names)
+
+
+@pytest.mark.parametrize("tool", ["make", "cmake"])
+def test_vendored_build_without_geoswarm(tool, golden_copy, tmp_path):
+    if shutil.which(tool) is None:
+        pytest.skip(f"{tool} not installed")
+    d = golden_copy("elliptic")
+    env = {"PATH": "/usr/bin:/bin"}
+    if tool == "make":
+        for prec in ("double", "float"):
+            proc = subprocess.run(["make", "-s", f"PRECISION={prec}", "check"], cwd=d, capture_output=True, text=True,
+                                  env=env)
+            assert proc.returncode == 0 and " 0 failed" in proc.stdout, proc.stdout + proc.stderr
+    else:
+        b = tmp_path / "cm"
+        subprocess.run(["cmake", "-S", str(d), "-B", str(b)], check=True, capture_output=True, env=env)
+        subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True, env=env)
+        proc = subprocess.run([str(b / "elliptic_selftest")], capture_output=True, text=True)
+        assert proc.returncode == 0 and " 0 failed" in proc.stdout

@@ -1,0 +1,77 @@
+"""CasADi functions (as saved in generated/) against sympy.lambdify of the Geometry."""
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+from geoswarm.codegen import derive, load
+from geoswarm.codegen.folder import read_manifest, source_from_manifest
+from geoswarm.codegen.geometry import state_symbols
+
+from conftest import GENERATED, GOLDEN, rel_err
+
+
+def _setup(name):
+    folder = GENERATED / name
+    geo = derive(source_from_manifest(read_manifest(folder)))
+    return folder, geo, [2.0] * len(geo.params)
+
+
+@pytest.mark.parametrize("name", GOLDEN)
+def test_casadi_matches_lambdify(name, rng):
+    folder, geo, pv = _setup(name)
+    funcs = load(folder)
+    n = geo.dim
+    for spec in geo.functions():
+        if spec.rhs:
+            continue
+        syms = [s for _, group in spec.inputs for s in group]
+        f = sp.lambdify((*syms, *geo.params), list(spec.outputs), "numpy")
+        got, want = [], []
+        for _ in range(25):
+            vals = [rng.uniform(-1.5, 1.5, len(group)) for _, group in spec.inputs]
+            args = [vals[0], pv, *vals[1:]]
+            got.append(np.array(funcs[spec.name](*args)).ravel())
+            want.append(np.broadcast_to(np.array(f(*np.concatenate(vals), *pv), dtype=float), got[-1].shape))
+        assert rel_err(got, want) < 1e-12, spec.name
+        assert funcs[spec.name].sparsity_out(0).is_dense()
+    assert set(funcs) == set(read_manifest(folder)["functions"])
+    assert funcs["christoffel"].size1_out(0) == n**3
+
+
+def _np_rk4(f, s, h):
+    k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
+    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@pytest.mark.parametrize("name", ["sincos", "wavy3"])
+def test_steppers_match_numpy_rk4(name, rng):
+    folder, geo, pv = _setup(name)
+    funcs = load(folder)
+    n = geo.dim
+    v, J, Jd = (state_symbols(p, n) for p in ("v", "J", "Jd"))
+    for stepper, rhs, syms in (("geodesic_rk4", geo.geodesic_rhs, (*geo.coords, *v)),
+                               ("jacobi_rk4", geo.jacobi_rhs, (*geo.coords, *v, *J, *Jd))):
+        f = sp.lambdify((syms, geo.params), list(rhs), "numpy")
+        rhs_np = lambda s: np.array(f(s, pv), dtype=float)  # noqa: E731
+        s0 = rng.uniform(-1, 1, len(syms))
+        got, want = s0.copy(), s0.copy()
+        for _ in range(20):
+            got = np.array(funcs[stepper](got, pv, 0.05)).ravel()
+            want = _np_rk4(rhs_np, want, 0.05)
+        assert rel_err(got, want) < 1e-12, stepper
+
+
+def test_plain_casadi_load_without_geoswarm(tmp_path):
+    """A saved function loads in a CasADi program that never imports geoswarm."""
+    import subprocess, sys
+    code = ("import casadi, sys; f = casadi.Function.load(sys.argv[1]); "
+            "print(f.name_in(), float(f([0.3, -0.2], [2.0])[0]))")
+    out = subprocess.run([sys.executable, "-c", code, str(GENERATED / "sincos" / "casadi" / "gaussian_curvature.casadi")],
+                         capture_output=True, text=True, check=True).stdout
+    assert "['x', 'p']" in out
+    x, y, a = 0.3, -0.2, 2.0
+    hxx, hyy = -np.sin(x / a) / a**2, -np.cos(y / a) / a**2
+    W2 = 1 + (np.cos(x / a) / a) ** 2 + (np.sin(y / a) / a) ** 2
+    assert float(out.split()[-1]) == pytest.approx(hxx * hyy / W2**2, rel=1e-12)

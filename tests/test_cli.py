@@ -1,0 +1,113 @@
+"""`geoswarm generate` and friends as a user runs them: exit codes, one-line errors, no half-written folders."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from geoswarm.codegen import load
+from geoswarm.runtime.cli import main
+
+
+def run(*args, cwd=None):
+    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True,
+                          cwd=cwd)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def assert_one_line_error(rc, err, fragment):
+    assert rc == 2
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1, err
+    assert fragment in err
+
+
+def test_generate_json_and_manifest(tmp_path):
+    out = tmp_path / "sc"
+    rc, stdout, err = run("generate", "sin(x/a) + cos(y/a)", "--coords", "x,y", "--param", "a", "--default", "a=2",
+                          "--domain", "x=-3:3", "--name", "sincos", "--out", str(out), "--json")
+    assert rc == 0, err
+    summary = json.loads(stdout)
+    assert summary["name"] == "sincos" and summary["out"] == str(out)
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["kind"] == "graph" and m["expression"] == "sin(x/a) + cos(y/a)" and m["metric"] is None
+    assert m["params"] == {"a": None} and m["defaults"] == {"a": 2} and m["dim"] == 2
+    assert m["domain"] == {"x": [-3.0, 3.0], "y": [-2.0, 2.0]}
+    assert m["functions"]["christoffel"] == 8 and m["functions"]["riemann"] == 16
+    assert m["sympy_version"] == "1.14.0" and m["casadi_version"] == "3.8.2"
+    assert set(m["files"]) == set(summary["files"]) - {"manifest.json"}
+    assert "--out sc" in m["command"] and str(tmp_path) not in m["command"]
+    assert set(load(out)) == set(m["functions"])
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_generate_refuses_existing_and_force_replaces(tmp_path):
+    out = tmp_path / "e"
+    args = ["generate", "(x**2+y**2)/a", "--coords", "x,y", "--param", "a=2", "--name", "ell", "--out", str(out)]
+    assert run(*args)[0] == 0
+    before = (out / "manifest.json").read_bytes()
+    rc, _, err = run(*args)
+    assert_one_line_error(rc, err, "already exists; pass --force")
+    assert (out / "manifest.json").read_bytes() == before
+    assert run(*args, "--force")[0] == 0
+    assert json.loads((out / "manifest.json").read_text())["params"] == {"a": 2}
+
+
+def test_force_never_replaces_a_foreign_folder(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(out), "--force")
+    assert_one_line_error(rc, err, "is not a geoswarm output")
+    assert (out / "thesis.tex").read_text() == "precious"
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["Abs(x)", "--coords", "x,y", "--name", "p"], "unknown function 'Abs'"),
+    (["x*b", "--coords", "x,y", "--name", "p"], "unknown name 'b'"),
+    (["x*y", "--coords", "x,y", "--name", "Bad-Name"], "not a C identifier"),
+    (["x*y", "--coords", "x,y", "--name", "double"], "C keyword"),
+    (["x*y", "--name", "p"], "needs --coords"),
+    (["x*y", "--coords", "x,y", "--param", "a=foo", "--name", "p"], "unknown name 'foo'"),
+    (["x*y", "--coords", "x,y", "--domain", "x=1", "--name", "p"], "expected NAME=LO:HI"),
+    (["__import__('os').system('true')", "--coords", "x,y", "--name", "p"], "'__' is not allowed"),
+])
+def test_bad_input_is_one_line(tmp_path, args, fragment):
+    rc, _, err = run("generate", *args, "--out", str(tmp_path / "o"))
+    assert_one_line_error(rc, err, fragment)
+    assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_out(tmp_path):
+    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "no" / "such" / "o"))
+    assert_one_line_error(rc, err, "does not exist")
+
+
+def test_generate_from_file_metric(tmp_path):
+    src = tmp_path / "sphere.py"
+    src.write_text("import sympy as sp\nfrom geoswarm.codegen import Metric\n"
+                   "th, ph = sp.symbols('theta phi', real=True)\n"
+                   "SPHERE = Metric(sp.Matrix([[1, 0], [0, sp.sin(th)**2]]), [th, ph], name='sphere',"
+                   " domain={'theta': (0.3, 2.8), 'phi': (-3, 3)})\n"
+                   "EXPR = sp.sin(th) * sp.cos(ph)\n")
+    rc, _, err = run("generate", "--from", f"{src}:SPHERE", "--name", "sph", "--out", str(tmp_path / "s"))
+    assert rc == 0, err
+    m = json.loads((tmp_path / "s" / "manifest.json").read_text())
+    assert m["kind"] == "metric" and m["expression"] is None
+    assert m["metric"] == [["1", "0"], ["0", "sin(theta)**2"]]
+    f = load(tmp_path / "s")["gaussian_curvature"]
+    assert float(f([1.0, 0.2], [])) == pytest.approx(1.0, rel=1e-13)
+    rc, _, err = run("generate", "--from", f"{src}:EXPR", "--coords", "theta,phi", "--name", "w",
+                     "--out", str(tmp_path / "w"))
+    assert rc == 0, err
+    rc, _, err = run("generate", "--from", f"{src}:NOPE", "--name", "w", "--out", str(tmp_path / "w2"))
+    assert_one_line_error(rc, err, "no attribute 'NOPE'")
+
+
+def test_main_in_process_returns_codes(tmp_path, capsys):
+    assert main(["generate", "x**2 - y", "--coords", "x,y", "--name", "q", "--out", str(tmp_path / "q")]) == 0
+    assert main(["build", str(tmp_path)]) == 2
+    assert "not a geoswarm output" in capsys.readouterr().err
