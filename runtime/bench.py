@@ -192,8 +192,29 @@ def _m4_size_rows(root: Path, build_m4) -> list[dict]:
     return rows
 
 
-SECTIONS = {"codegen": bench_codegen, "c": bench_c}
-LATER = {"verify": 4, "swarm": 5, "dmd": 6}
+def bench_verify(repeats: int = 3) -> list[dict]:
+    """Wall time of a full ``verify`` (N = 1000) for each paper potential (target: under 10 s)."""
+    import shutil
+    from importlib import resources
+
+    from geoswarm.runtime.verify import verify
+
+    root = Path(str(resources.files("geoswarm.generated")))
+    rows = []
+    for name in ("elliptic", "hyperbolic", "sincos"):
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp) / name
+            shutil.copytree(root / name, folder, ignore=shutil.ignore_patterns("build"))
+            verify(folder, points=10)  # builds the host libraries once, outside the timing
+            ok = []
+            t = _median_time(lambda: ok.append(verify(folder, points=1000)["pass"]), repeats)
+        rows.append(row("verify", f"{name} verify --points 1000", t, "s",
+                        note=f"median of {repeats}, all checks {'pass' if all(ok) else 'FAIL'}"))
+    return rows
+
+
+SECTIONS = {"codegen": bench_codegen, "c": bench_c, "verify": bench_verify}
+LATER = {"swarm": 5, "dmd": 6}
 
 
 def run_bench(section: str = "all") -> dict:

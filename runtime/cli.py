@@ -119,6 +119,19 @@ def cmd_build(args) -> dict:
     return result
 
 
+def cmd_verify(args) -> dict:
+    from geoswarm.runtime.verify import verify
+    given = {}
+    for item in args.param or []:
+        name, value = _split_assign(item, "--param")
+        if value is None:
+            raise UserError(f"--param {item!r}: verify needs NAME=VALUE")
+        given[name] = float(parse_number(value))
+    box = None if args.box is None else float(parse_number(args.box))
+    say = None if args.json else (lambda msg: print(f"verify: {msg} ...", file=sys.stderr, flush=True))
+    return verify(args.dir, points=args.points, seed=args.seed, box=box, params=given, progress=say)
+
+
 def cmd_bench(args) -> dict:
     from geoswarm.runtime.bench import run_bench
     return run_bench(args.section)
@@ -136,6 +149,9 @@ def _print_human(command: str, result: dict) -> None:
             print(f"  size of the library object: text {s['text']} B, data {s['data']} B, bss {s['bss']} B")
         if result.get("selftest"):
             print(f"  self-test: {result['selftest']['passed']} passed, {result['selftest']['failed']} failed")
+    elif command == "verify":
+        from geoswarm.runtime.verify import format_table
+        print(format_table(result))
     elif command == "bench":
         from geoswarm.runtime.bench import format_rows
         print(format_rows(result["rows"]))
@@ -164,15 +180,22 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--precision", choices=["double", "float"], default="double")
     b.add_argument("--run", action="store_true", help="cortex-m4: run the self-test under qemu-system-arm")
 
+    v = sub.add_parser("verify", help="check generated code against independent numeric paths (exit 1 on failure)")
+    v.add_argument("dir")
+    v.add_argument("--points", type=int, default=1000, help="random sample size (default 1000)")
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--box", help="sample [-L, L]^n instead of the manifest's domain")
+    v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
+
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
 
-    for p in (g, b, be):
+    for p in (g, b, v, be):
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     return ap
 
 
-COMMANDS = {"generate": cmd_generate, "build": cmd_build, "bench": cmd_bench}
+COMMANDS = {"generate": cmd_generate, "build": cmd_build, "verify": cmd_verify, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,101 @@
+"""Gauss–Bonnet for geodesic triangles (n = 2): a global check of the geodesic stepper against K.
+
+For a geodesic triangle, ``α + β + γ − π = ∫∫ K dA`` with ``dA = √det g dx dy``.
+Sides are integrated with the generated RK4 stepper (the third side by
+shooting with SciPy's ``root``); the area integral uses Green's theorem,
+``∫∫ f dx dy = ∮ P dy`` with ``P(x, y) = ∫_{x_A}^{x} f(t, y) dt`` by
+Gauss–Legendre, and Simpson's rule along the sides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import simpson
+from scipy.optimize import root
+
+from .clib import CLibrary
+
+STEPS = 800
+LEGENDRE = np.polynomial.legendre.leggauss(24)
+
+
+def _path(lib: CLibrary, x0, v0, p, T: float) -> np.ndarray:
+    """States (STEPS+1, 4) of the geodesic from x0 with chart velocity v0 over time T."""
+    s = np.hstack([x0, v0])[None, :]
+    out = [s[0]]
+    for _ in range(STEPS):
+        s = lib.step("geodesic_rk4", s, p, T / STEPS)
+        out.append(s[0])
+    return np.array(out)
+
+
+def _angle(lib, x, a, b, p) -> float:
+    g = lib.call("metric", x[None, :], p).reshape(2, 2)
+    wedge = np.sqrt(np.linalg.det(g)) * abs(a[0] * b[1] - a[1] * b[0])
+    return float(np.arctan2(wedge, a @ g @ b))
+
+
+def _unit(lib, x, v, p):
+    g = lib.call("metric", x[None, :], p).reshape(2, 2)
+    return v / np.sqrt(v @ g @ v)
+
+
+def _density(lib, pts, p) -> np.ndarray:
+    K = lib.call("gaussian_curvature", pts, p)[:, 0]
+    g = lib.call("metric", pts, p).reshape(-1, 2, 2)
+    return K * np.sqrt(np.linalg.det(g))
+
+
+def _green(lib, sides, x_ref: float, p) -> float:
+    """∮ P dy over the closed boundary given as (states, T, sign) sides, counterclockwise-normalised."""
+    nodes, weights = LEGENDRE
+    total, signed_area = 0.0, 0.0
+    for states, T, sign in sides:
+        x, y, vy = states[:, 0], states[:, 1], states[:, 3]
+        half = (x - x_ref) / 2
+        ts = x_ref + half[:, None] * (nodes[None, :] + 1)
+        f = _density(lib, np.column_stack([ts.ravel(), np.repeat(y, len(nodes))]), p).reshape(ts.shape)
+        P = half * (f @ weights)
+        t = np.linspace(0, T, len(x))
+        total += sign * simpson(P * vy, x=t)
+        signed_area += sign * simpson((x - x_ref) * vy, x=t)
+    return total if signed_area > 0 else -total
+
+
+def triangle(lib: CLibrary, A, theta: float, psi: float, L: float, p) -> tuple[float, float]:
+    """Angle excess and ∫∫K dA of the geodesic triangle with vertex A and sides of length L at angles θ, θ+ψ."""
+    u = _unit(lib, A, np.array([np.cos(theta), np.sin(theta)]), p)
+    w = _unit(lib, A, np.array([np.cos(theta + psi), np.sin(theta + psi)]), p)
+    AB, AC = _path(lib, A, u, p, L), _path(lib, A, w, p, L)
+    B, C = AB[-1, :2], AC[-1, :2]
+
+    def miss(q):
+        return lib.step("geodesic_rk4", np.hstack([B, q])[None, :], p, 1.0 / STEPS, steps=STEPS)[0, :2] - C
+    sol = root(miss, C - B, method="hybr", tol=1e-14)
+    BC = _path(lib, B, sol.x, p, 1.0)
+    alpha = _angle(lib, A, u, w, p)
+    beta = _angle(lib, B, -AB[-1, 2:], sol.x, p)
+    gamma = _angle(lib, C, -BC[-1, 2:], -AC[-1, 2:], p)
+    excess = alpha + beta + gamma - np.pi
+    integral = _green(lib, [(AB, L, 1.0), (BC, 1.0, 1.0), (AC, L, -1.0)], float(A[0]), p)
+    return excess, integral
+
+
+def gauss_bonnet_rows(lib: CLibrary, sample, p, seed: int, count: int = 3) -> list[dict]:
+    """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box."""
+    rng = np.random.default_rng(seed + 1)
+    width = float(np.min(sample.hi - sample.lo))
+    centre = (sample.lo + sample.hi) / 2
+    got, want = [], []
+    for _ in range(count):
+        A = centre + rng.uniform(-0.25, 0.25, 2) * (sample.hi - sample.lo)
+        e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width, p)
+        got.append(e)
+        want.append(i)
+    got, want = np.array(got), np.array(want)
+    max_abs = float(np.max(np.abs(got - want)))
+    scale = float(np.max(np.abs(want)))
+    tol = 1e-9 + 1e-6 * scale
+    return [{"name": "gauss_bonnet", "quantity": "angle_excess", "max_abs": max_abs,
+             "max_rel": max_abs / scale if scale > 0 else max_abs, "tol": tol,
+             "pass": bool(np.isfinite(max_abs) and max_abs <= tol)}]

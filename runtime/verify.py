@@ -1,0 +1,254 @@
+"""``geoswarm verify``: the generated code of a folder against paths that share nothing with its derivation.
+
+Rows of DESIGN §6.5; relative error as DESIGN §3 (max|a − b| / max|b| over
+the whole sample). Tolerances and why:
+
+- C double vs CasADi, CasADi vs SymPy: 1e-10 (two evaluations of one formula;
+  they agree to ~1e-14, the margin absorbs ill-conditioned sample points);
+  C float vs CasADi: 1e-4 (float epsilon 6e-8 times the condition of Riemann).
+- fd_vs_generated: three nested Richardson central differences with h = 4e-3
+  (numeric_geometry.STEP); truncation O(h⁴) and roundoff O(eps/h³) are both
+  near 1e-9, so metric 1e-8, Christoffel 1e-7, curvature 1e-6.
+- closed forms (Hess F by two nested differences): 1e-7.
+- Gauss–Bonnet: the triangles' sides are RK4 geodesics (h = 1/800 of the
+  side) and the area integral is Gauss–Legendre × Simpson; 1e-7 absolute.
+- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3 has error
+  O(h⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10 (DESIGN).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+from geoswarm.codegen.folder import load_casadi, read_manifest, source_from_manifest
+from geoswarm.codegen.geometry import derive
+from geoswarm.codegen.potential import InputError, Potential
+
+from .clib import CLibrary
+from .gauss_bonnet import gauss_bonnet_rows
+from .numeric_geometry import graph_metric, numeric_geometry, richardson_grad, richardson_hessian
+
+SAMPLE_FNS = ("metric", "metric_inv", "christoffel", "riemann", "ricci", "scalar_curvature", "gaussian_curvature",
+              "sectional_curvature", "geodesic_rhs", "jacobi_rhs", "geodesic_rk4", "jacobi_rk4")
+STEP_H = 0.01
+
+
+def rel(a, b) -> tuple[float, float]:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    err = float(np.max(np.abs(a - b))) if a.size else 0.0
+    scale = float(np.max(np.abs(b))) if b.size else 0.0
+    return err, (err / scale if scale > 0 else err)
+
+
+def check(name: str, quantity: str, got, want, tol: float) -> dict:
+    max_abs, max_rel = rel(got, want)
+    ok = bool(np.all(np.isfinite(np.asarray(got, float)))) and max_rel <= tol
+    return {"name": name, "quantity": quantity, "max_abs": max_abs, "max_rel": max_rel, "tol": tol, "pass": ok}
+
+
+def skipped(name: str, quantity: str, why: str) -> dict:
+    return {"name": name, "quantity": quantity, "max_abs": None, "max_rel": None, "tol": None, "pass": None,
+            "skipped": why}
+
+
+def param_values(manifest: dict, given: dict[str, float]) -> list[float]:
+    """Values of the runtime parameters: ``--param`` first, then the manifest's defaults."""
+    runtime = [k for k, v in manifest["params"].items() if v is None]
+    unknown = set(given) - set(runtime)
+    if unknown:
+        raise InputError(f"--param {', '.join(sorted(unknown))}: not a runtime parameter of {manifest['name']}"
+                         f" (runtime: {', '.join(runtime) or 'none'})")
+    out = []
+    for k in runtime:
+        if k in given:
+            out.append(float(given[k]))
+        elif k in (manifest.get("defaults") or {}):
+            out.append(float(manifest["defaults"][k]))
+        else:
+            raise InputError(f"no value for runtime parameter {k}: pass --param {k}=VALUE "
+                             f"(or generate with --default {k}=VALUE)")
+    return out
+
+
+class Sample:
+    """Seeded random inputs for every function of the C API, inside the manifest's domain or ``[-L, L]^n``."""
+
+    def __init__(self, manifest: dict, points: int, seed: int, box: float | None):
+        n = manifest["dim"]
+        rng = np.random.default_rng(seed)
+        if box is not None:
+            lo, hi = np.full(n, -box), np.full(n, box)
+        else:
+            lo = np.array([manifest["domain"][c][0] for c in manifest["coords"]])
+            hi = np.array([manifest["domain"][c][1] for c in manifest["coords"]])
+        self.lo, self.hi, self.n = lo, hi, n
+        self.x = rng.uniform(lo, hi, (points, n))
+        self.vel = rng.uniform(-1, 1, (points, 3 * n))
+        u = rng.uniform(-1, 1, (points, n)) + np.eye(n)[0]
+        v = rng.uniform(-1, 1, (points, n))
+        v -= (np.sum(u * v, 1) / np.sum(u * u, 1))[:, None] * u
+        self.u, self.v = u, v + 0.1 * np.eye(n)[1]
+
+    def inputs(self, fn: str) -> tuple[np.ndarray, list[np.ndarray]]:
+        n = self.n
+        if fn in ("geodesic_rhs", "geodesic_rk4"):
+            return np.hstack([self.x, self.vel[:, :n]]), []
+        if fn in ("jacobi_rhs", "jacobi_rk4"):
+            return np.hstack([self.x, self.vel]), []
+        if fn == "sectional_curvature":
+            return self.x, [self.u, self.v]
+        return self.x, []
+
+
+def _c_eval(lib: CLibrary, fn: str, X, extra, p):
+    if fn.endswith("_rk4"):
+        return lib.step(fn, X, p, STEP_H, check=False)
+    return lib.call(fn, X, p, *extra, check=False)
+
+
+def _casadi_eval(funcs, fn: str, X, extra, p):
+    f = funcs[fn].map(X.shape[0])
+    pm = np.tile(np.asarray(p, float).reshape(-1, 1), (1, X.shape[0]))
+    args = [X.T, pm] + ([np.full((1, X.shape[0]), STEP_H)] if fn.endswith("_rk4") else [e.T for e in extra])
+    return np.array(f(*args)).T
+
+
+def code_rows(folder, manifest, sample: Sample, p, funcs) -> list[dict]:
+    rows = []
+    names = [fn for fn in SAMPLE_FNS if fn in manifest["functions"]]
+    for precision, tol in (("double", 1e-10), ("float", 1e-4)):
+        lib = CLibrary(folder, precision)
+        for fn in names:
+            X, extra = sample.inputs(fn)
+            if precision == "float":
+                X, extra = X.astype(np.float32).astype(float), [e.astype(np.float32).astype(float) for e in extra]
+            want = _casadi_eval(funcs, fn, X, extra, p)
+            rows.append(check(f"c_{precision}_vs_casadi", fn, _c_eval(lib, fn, X, extra, p), want, tol))
+    return rows
+
+
+def sympy_rows(geom, sample: Sample, p, funcs) -> list[dict]:
+    rows = []
+    for spec in geom.functions():
+        if spec.rhs:
+            continue
+        syms = [s for _, group in spec.inputs for s in group]
+        f = sp.lambdify((*syms, *geom.params), list(spec.outputs), "numpy")
+        X, extra = sample.inputs(spec.name)
+        cols = [*X.T, *(c for e in extra for c in e.T), *p]
+        want = np.stack([np.broadcast_to(np.asarray(v, float), (X.shape[0],)) for v in f(*cols)], axis=1)
+        rows.append(check("casadi_vs_sympy", spec.name, _casadi_eval(funcs, spec.name, X, extra, p), want, 1e-10))
+    return rows
+
+
+def numeric_F(source, p):
+    """F (graph) or g (metric) as a NumPy evaluator of rows, from the manifest's expression alone."""
+    subs = dict(zip(source.runtime_params, p))
+    if isinstance(source, Potential):
+        f = sp.lambdify(source.coords, source.F.xreplace(subs), "numpy")
+        return lambda X: np.broadcast_to(np.asarray(f(*X.T), float), (X.shape[0],)).copy()
+    g = sp.lambdify(source.coords, source.g.xreplace(subs), "numpy")
+    n = source.dim
+    return lambda X: np.stack([np.broadcast_to(np.asarray(g(*row), float), (n, n)) for row in X])
+
+
+def fd_rows(source, lib: CLibrary, X, p) -> list[dict]:
+    ev = numeric_F(source, p)
+    gfun = graph_metric(ev) if isinstance(source, Potential) else ev
+    num = numeric_geometry(gfun, X)
+    tols = {"metric": 1e-8, "christoffel": 1e-7, "riemann": 1e-6, "ricci": 1e-6, "scalar_curvature": 1e-6,
+            "gaussian_curvature": 1e-6}
+    return [check("fd_vs_generated", q, lib.call(q, X, p, check=False), num[q], tols[q]) for q in num]
+
+
+def closed_rows(source, lib: CLibrary, X, p) -> list[dict]:
+    if not isinstance(source, Potential):
+        why = "closed forms hold for graphs of a potential; this folder is a general metric"
+        return [skipped("closed_form_gaussian", "gaussian_curvature", why), skipped("gauss_equation", "riemann", why)]
+    F = numeric_F(source, p)
+    n = source.dim
+    dF = richardson_grad(F, X)
+    H = richardson_hessian(F, X)
+    W2 = 1 + np.sum(dF**2, axis=1)
+    rows = []
+    if n == 2:
+        K = np.linalg.det(H) / W2**2
+        rows.append(check("closed_form_gaussian", "gaussian_curvature", lib.call("gaussian_curvature", X, p)[:, 0], K,
+                          1e-7))
+    else:
+        rows.append(skipped("closed_form_gaussian", "gaussian_curvature", "Gaussian curvature needs n = 2"))
+    h = H / np.sqrt(W2)[:, None, None]
+    gauss = np.einsum("xac,xbd->xabcd", h, h) - np.einsum("xad,xbc->xabcd", h, h)
+    g = lib.call("metric", X, p).reshape(-1, n, n)
+    R = lib.call("riemann", X, p).reshape(-1, n, n, n, n)
+    rows.append(check("gauss_equation", "riemann_lower", np.einsum("xae,xebcd->xabcd", g, R), gauss, 1e-7))
+    return rows
+
+
+def stepper_rows(lib: CLibrary, funcs, sample: Sample, p, count: int = 12) -> list[dict]:
+    """C steppers over one unit of arclength against DOP853 on the CasADi RHS, and speed conservation."""
+    rows = []
+    n = sample.n
+    X = sample.x[:count]
+    g = lib.call("metric", X, p).reshape(-1, n, n)
+    v = sample.vel[:count, :n]
+    v = v / np.sqrt(np.einsum("xi,xij,xj->x", v, g, v))[:, None]  # unit metric speed: one unit of arclength
+    jac0 = np.hstack([X, v, sample.vel[:count, n:]])
+    steps = 1000
+    for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, :2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
+        got = lib.step(fn, S0, p, 1.0 / steps, steps=steps, check=False)
+        f = funcs[rhs]
+        want = np.array([solve_ivp(lambda t, s: np.array(f(s, p)).ravel(), (0, 1), s0, method="DOP853",
+                                   rtol=1e-12, atol=1e-12).y[:, -1] for s0 in S0])
+        rows.append(check("steppers_vs_solve_ivp", fn, got, want, 1e-9))
+        if fn == "geodesic_rk4":
+            g1 = lib.call("metric", got[:, :n], p).reshape(-1, n, n)
+            speed = np.sqrt(np.einsum("xi,xij,xj->x", got[:, n:], g1, got[:, n:]))
+            rows.append(check("speed_conservation", "geodesic_rk4", speed, np.ones(count), 1e-10))
+    return rows
+
+
+def verify(folder, points: int = 1000, seed: int = 0, box: float | None = None,
+           params: dict[str, float] | None = None, progress=None) -> dict:
+    """Run every check of DESIGN §6.5 on ``folder``; returns ``{"pass", "checks"}``."""
+    say = progress or (lambda msg: None)
+    if points < 1:
+        raise InputError("--points must be at least 1")
+    if box is not None and not box > 0:
+        raise InputError("--box must be positive")
+    manifest = read_manifest(folder)
+    p = param_values(manifest, params or {})
+    source = source_from_manifest(manifest)
+    sample = Sample(manifest, points, seed, box)
+    funcs = load_casadi(folder)
+    say("C vs CasADi")
+    rows = code_rows(folder, manifest, sample, p, funcs)
+    say("CasADi vs SymPy")
+    rows += sympy_rows(derive(source), sample, p, funcs)
+    lib = CLibrary(folder, "double")
+    fd_x = sample.x[: min(points, 200)]
+    say("finite differences")
+    rows += fd_rows(source, lib, fd_x, p)
+    rows += closed_rows(source, lib, fd_x, p)
+    say("Gauss-Bonnet")
+    rows += gauss_bonnet_rows(lib, sample, p, seed) if manifest["dim"] == 2 else \
+        [skipped("gauss_bonnet", "angle_excess", "Gauss-Bonnet for geodesic triangles needs n = 2")]
+    say("steppers")
+    rows += stepper_rows(lib, funcs, sample, p)
+    return {"pass": all(r["pass"] for r in rows if r["pass"] is not None), "checks": rows}
+
+
+def format_table(result: dict) -> str:
+    """The verify rows as a table for people, with a closing verdict line."""
+    lines = [f"{'check':24} {'quantity':22} {'max_abs':>10} {'max_rel':>10} {'tol':>8}  result"]
+    for r in result["checks"]:
+        if r["pass"] is None:
+            lines.append(f"{r['name']:24} {r['quantity']:22} {'':>10} {'':>10} {'':>8}  skipped: {r['skipped']}")
+            continue
+        lines.append(f"{r['name']:24} {r['quantity']:22} {r['max_abs']:10.2e} {r['max_rel']:10.2e} {r['tol']:8.0e}  "
+                     + ("pass" if r["pass"] else "FAIL"))
+    failed = [f"{r['name']}/{r['quantity']}" for r in result["checks"] if r["pass"] is False]
+    lines.append("all checks pass" if not failed else f"FAILED: {', '.join(failed)}")
+    return "\n".join(lines)
