@@ -127,6 +127,15 @@ def _norm_defaults(defaults: Mapping | None, runtime: Sequence[sp.Symbol]) -> di
     return out
 
 
+def _text_symbols(coords: Sequence[str], params: Mapping | None):
+    """Real symbols for coordinate and parameter names given as text, and the parser's name lookup."""
+    if isinstance(coords, str) or not all(isinstance(c, str) for c in coords):
+        raise InputError("coordinates must be a list of names")
+    csyms = [sp.Symbol(c.strip(), real=True) for c in coords]
+    psyms = {sp.Symbol(str(k), real=True): v for k, v in (params or {}).items()}
+    return csyms, psyms, {s.name: s for s in (*csyms, *psyms)}
+
+
 class _Input:
     kind = ""
 
@@ -179,9 +188,7 @@ class Potential(_Input):
               name: str = "potential", domain: Mapping | None = None, *,
               defaults: Mapping | None = None) -> "Potential":
         """Build a Potential from untrusted text with the whitelist parser."""
-        csyms = [sp.Symbol(c.strip(), real=True) for c in coords]
-        psyms = {sp.Symbol(str(k), real=True): v for k, v in (params or {}).items()}
-        lookup = {s.name: s for s in (*csyms, *psyms)}
+        csyms, psyms, lookup = _text_symbols(coords, params)
         try:
             expr = parse_expr(text, lookup)
         except ParseError as exc:
@@ -215,9 +222,11 @@ class Metric(_Input):
               name: str = "metric", domain: Mapping | None = None, *,
               defaults: Mapping | None = None) -> "Metric":
         """Build a Metric from untrusted component texts (row-major n×n)."""
-        csyms = [sp.Symbol(c.strip(), real=True) for c in coords]
-        psyms = {sp.Symbol(str(k), real=True): v for k, v in (params or {}).items()}
-        lookup = {s.name: s for s in (*csyms, *psyms)}
+        csyms, psyms, lookup = _text_symbols(coords, params)
+        n = len(csyms)
+        if not (isinstance(rows, (list, tuple)) and len(rows) == n
+                and all(isinstance(r, (list, tuple)) and len(r) == n for r in rows)):
+            raise InputError(f"metric must be given as {n} rows of {n} component texts")
         try:
             g = [[parse_expr(t, lookup) for t in row] for row in rows]
         except ParseError as exc:

@@ -191,6 +191,7 @@ def stepper_rows(lib: CLibrary, funcs, sample: Sample, p, count: int = 12) -> li
     """C steppers over one unit of arclength against DOP853 on the CasADi RHS, and speed conservation."""
     rows = []
     n = sample.n
+    count = min(count, sample.x.shape[0])
     X = sample.x[:count]
     g = lib.call("metric", X, p).reshape(-1, n, n)
     v = sample.vel[:count, :n]

@@ -16,6 +16,15 @@ def rel_err(a, b) -> float:
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
 
 
+def np_rk4(f, s, h):
+    """One classical RK4 step in NumPy: the reference the generated steppers are held to."""
+    k1 = f(s)
+    k2 = f(s + h / 2 * k1)
+    k3 = f(s + h / 2 * k2)
+    k4 = f(s + h * k3)
+    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def need_tool(*tools: str) -> None:
     """Skip when a cross tool is missing, or fail when GEOSWARM_REQUIRE_CROSS=1 (as CI sets)."""
     missing = [t for t in tools if shutil.which(t) is None]

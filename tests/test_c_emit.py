@@ -7,12 +7,14 @@ import subprocess
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
-from geoswarm.codegen import load
+from geoswarm.codegen import Potential, load
+from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.folder import read_manifest
 from geoswarm.runtime.clib import CLibrary, NonFiniteError
 
-from conftest import GOLDEN, rel_err
+from conftest import GOLDEN, np_rk4, rel_err
 
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wdouble-promotion",
           "-Wshadow", "-Wmissing-prototypes", "-Wcast-qual"]
@@ -73,11 +75,6 @@ def test_c_matches_casadi_for_every_function(name, precision, tol, golden_copy, 
         assert rel_err(got, want) < tol, fn
 
 
-def _np_rk4(f, s, h):
-    k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
-    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 @pytest.mark.parametrize("name", ["sincos", "wavy3"])
 def test_c_steppers_match_numpy_rk4_over_casadi_rhs(name, golden_copy, rng):
     d = golden_copy(name)
@@ -89,7 +86,7 @@ def test_c_steppers_match_numpy_rk4_over_casadi_rhs(name, golden_copy, rng):
         want = []
         for s in S0:
             for _ in range(30):
-                s = _np_rk4(lambda q: np.array(funcs[rhs](q, p)).ravel(), s, 0.02)
+                s = np_rk4(lambda q: np.array(funcs[rhs](q, p)).ravel(), s, 0.02)
             want.append(s)
         assert rel_err(got, want) < 1e-12, stepper
 
@@ -158,3 +155,28 @@ def test_vendored_build_without_geoswarm(tool, golden_copy, tmp_path):
         subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True, env=env)
         proc = subprocess.run([str(b / "elliptic_selftest")], capture_output=True, text=True)
         assert proc.returncode == 0 and " 0 failed" in proc.stdout
+
+
+_ATOMS = ["x", "y", "x*y", "(x - y/3)", "(1 + x**2)", "(2 + sin(y))"]
+_WRAP = ["sin({})", "cos({})", "exp({}/4)", "sqrt(1 + {}**2)", "atan({})", "tanh({})", "log(3 + cos({}))",
+         "({})**3", "1/(2 + ({})**2)", "({})**(3/2)", "cosh({}/3)"]
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(_WRAP), st.sampled_from(_ATOMS), st.integers(-3, 3)), min_size=1,
+                max_size=3))
+def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, terms):
+    """Random trigonometric/polynomial potentials: the printed C compiles warning-free and equals CasADi."""
+    text = " + ".join(f"({k}/2)*" + w.format(a) for w, a, k in terms if k) or "x*y"
+    pot = Potential.parse(text, ["x", "y"], {"a": None}, name="rnd", domain={"x": (0.1, 1.5), "y": (0.1, 1.5)})
+    d = tmp_path_factory.mktemp("rnd") / "rnd"
+    write_generated(pot, d)
+    for defs in ([], ["-DRND_REAL_FLOAT"]):
+        cc(*STRICT, *defs, "-c", "rnd.c", "-o", "rnd.o", cwd=d)
+    lib, funcs = CLibrary(d), load(d)
+    X = np.random.default_rng(3).uniform(0.1, 1.5, (30, 2))
+    for fn in ("christoffel", "riemann", "gaussian_curvature", "metric_inv"):
+        got = lib.call(fn, X, [1.0], check=False)
+        want = np.array([np.array(funcs[fn](x, [1.0])).ravel() for x in X])
+        # Developable draws (F of one linear combination) have K = 0: compare against max(1, max|want|).
+        assert np.max(np.abs(got - want)) <= 1e-11 * max(1.0, np.max(np.abs(want))), (text, fn)

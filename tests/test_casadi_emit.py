@@ -9,7 +9,7 @@ from geoswarm.codegen import derive, load
 from geoswarm.codegen.folder import read_manifest, source_from_manifest
 from geoswarm.codegen.geometry import state_symbols
 
-from conftest import GENERATED, GOLDEN, rel_err
+from conftest import GENERATED, GOLDEN, np_rk4, rel_err
 
 
 def _setup(name):
@@ -40,11 +40,6 @@ def test_casadi_matches_lambdify(name, rng):
     assert funcs["christoffel"].size1_out(0) == n**3
 
 
-def _np_rk4(f, s, h):
-    k1 = f(s); k2 = f(s + h / 2 * k1); k3 = f(s + h / 2 * k2); k4 = f(s + h * k3)
-    return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 @pytest.mark.parametrize("name", ["sincos", "wavy3"])
 def test_steppers_match_numpy_rk4(name, rng):
     folder, geo, pv = _setup(name)
@@ -59,7 +54,7 @@ def test_steppers_match_numpy_rk4(name, rng):
         got, want = s0.copy(), s0.copy()
         for _ in range(20):
             got = np.array(funcs[stepper](got, pv, 0.05)).ravel()
-            want = _np_rk4(rhs_np, want, 0.05)
+            want = np_rk4(rhs_np, want, 0.05)
         assert rel_err(got, want) < 1e-12, stepper
 
 

@@ -101,6 +101,10 @@ def test_verify_is_seeded(golden_copy):
     assert [c["max_abs"] for c in a] == [c["max_abs"] for c in b]
 
 
+def test_tiny_sample(golden_copy):
+    assert verify(golden_copy("sincos"), points=1)["pass"]
+
+
 def test_box_option(golden_copy):
     proc = cli(str(golden_copy("hyperbolic")), "--points", "50", "--box", "1", "--json")
     assert proc.returncode == 0 and json.loads(proc.stdout)["pass"]
