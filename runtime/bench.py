@@ -144,7 +144,6 @@ def _c_ns_per_point(folder: Path, name: str) -> float:
 
 def bench_c(points: int = 100_000) -> list[dict]:
     """ns per point of christoffel + gaussian_curvature: C loop vs CasADi VM (map) vs sympy.lambdify (NumPy)."""
-    import casadi as ca
     import sympy as sp
     from importlib import resources
 
@@ -172,7 +171,6 @@ def bench_c(points: int = 100_000) -> list[dict]:
         rows.append(row("c", f"{name} christoffel+gaussian_curvature", c_ns, "ns/point", "sympy.lambdify numpy",
                         lam_s / points * 1e9, "vectorised over 1e5 points"))
     rows += _m4_size_rows(root, build_m4)
-    del ca
     return rows
 
 

@@ -1,6 +1,5 @@
 """CasADi functions (as saved in generated/) against sympy.lambdify of the Geometry."""
 
-import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp

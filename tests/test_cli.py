@@ -1,10 +1,8 @@
 """`geoswarm generate` and friends as a user runs them: exit codes, one-line errors, no half-written folders."""
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
