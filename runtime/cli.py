@@ -132,6 +132,17 @@ def cmd_verify(args) -> dict:
     return verify(args.dir, points=args.points, seed=args.seed, box=box, params=given, progress=say)
 
 
+def cmd_simulate(args) -> dict:
+    from geoswarm.codegen.folder import read_manifest
+    from geoswarm.runtime.run import config_from_args, simulate
+    manifest = read_manifest(args.dir)
+    cfg = config_from_args(args, manifest)
+    summary = simulate(args.dir, cfg, args.out, backend=args.backend)
+    if summary["status"] != "ok":
+        raise UserError(f"{summary['error']} (partial results in {args.out}/summary.json)")
+    return summary
+
+
 def cmd_bench(args) -> dict:
     from geoswarm.runtime.bench import run_bench
     return run_bench(args.section)
@@ -152,6 +163,9 @@ def _print_human(command: str, result: dict) -> None:
     elif command == "verify":
         from geoswarm.runtime.verify import format_table
         print(format_table(result))
+    elif command == "simulate":
+        from geoswarm.runtime.run import format_summary
+        print(format_summary(result))
     elif command == "bench":
         from geoswarm.runtime.bench import format_rows
         print(format_rows(result["rows"]))
@@ -187,15 +201,30 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--box", help="sample [-L, L]^n instead of the manifest's domain")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
 
+    s = sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder")
+    s.add_argument("dir")
+    s.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
+    s.add_argument("--followers", type=int, required=True, help="number of followers N")
+    s.add_argument("--d", required=True, help="inter-agent geodesic distance")
+    s.add_argument("--ts", required=True, help="communication period")
+    s.add_argument("--T", required=True, help="travel time of the head")
+    s.add_argument("--side", choices=["left", "right"], default="left")
+    s.add_argument("--param", action="append", metavar="NAME=VALUE")
+    s.add_argument("--backend", choices=["c", "casadi"], default="c")
+    s.add_argument("--step", default="0.01", help="RK4 step in arclength (default 0.01)")
+    s.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
+    s.add_argument("--out", required=True, help="run folder")
+
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
 
-    for p in (g, b, v, be):
+    for p in (g, b, v, s, be):
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     return ap
 
 
-COMMANDS = {"generate": cmd_generate, "build": cmd_build, "verify": cmd_verify, "bench": cmd_bench}
+COMMANDS = {"generate": cmd_generate, "build": cmd_build, "verify": cmd_verify, "simulate": cmd_simulate,
+            "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,7 +8,7 @@ Nothing here reads the symbolic derivation.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -79,3 +79,22 @@ def numeric_geometry(g: Callable[[Array], Array], X: Array, h: float = STEP) -> 
         Rl = np.einsum("xae,xebcd->xabcd", G, R)
         out["gaussian_curvature"] = (Rl[:, 0, 1, 0, 1] / np.linalg.det(G))[:, None]
     return out
+
+
+def numeric_F(source, p: Sequence[float]) -> Callable[[Array], Array]:
+    """F (graph) or g (metric) as a NumPy evaluator of rows, from the manifest's expression alone.
+
+    ``lambdify`` of F only — none of the derived geometry — with runtime
+    parameters substituted by the values ``p``.
+    """
+    import sympy as sp
+
+    from geoswarm.codegen.potential import Potential
+
+    subs = dict(zip(source.runtime_params, p))
+    if isinstance(source, Potential):
+        f = sp.lambdify(source.coords, source.F.xreplace(subs), "numpy")
+        return lambda X: np.broadcast_to(np.asarray(f(*X.T), float), (X.shape[0],)).copy()
+    g = sp.lambdify(source.coords, source.g.xreplace(subs), "numpy")
+    n = source.dim
+    return lambda X: np.stack([np.broadcast_to(np.asarray(g(*row), float), (n, n)) for row in X])

@@ -28,7 +28,7 @@ from geoswarm.codegen.potential import InputError, Potential
 
 from .clib import CLibrary
 from .gauss_bonnet import gauss_bonnet_rows
-from .numeric_geometry import graph_metric, numeric_geometry, richardson_grad, richardson_hessian
+from .numeric_geometry import graph_metric, numeric_F, numeric_geometry, richardson_grad, richardson_hessian
 
 SAMPLE_FNS = ("metric", "metric_inv", "christoffel", "riemann", "ricci", "scalar_curvature", "gaussian_curvature",
               "sectional_curvature", "geodesic_rhs", "jacobi_rhs", "geodesic_rk4", "jacobi_rk4")
@@ -141,17 +141,6 @@ def sympy_rows(geom, sample: Sample, p, funcs) -> list[dict]:
         want = np.stack([np.broadcast_to(np.asarray(v, float), (X.shape[0],)) for v in f(*cols)], axis=1)
         rows.append(check("casadi_vs_sympy", spec.name, _casadi_eval(funcs, spec.name, X, extra, p), want, 1e-10))
     return rows
-
-
-def numeric_F(source, p):
-    """F (graph) or g (metric) as a NumPy evaluator of rows, from the manifest's expression alone."""
-    subs = dict(zip(source.runtime_params, p))
-    if isinstance(source, Potential):
-        f = sp.lambdify(source.coords, source.F.xreplace(subs), "numpy")
-        return lambda X: np.broadcast_to(np.asarray(f(*X.T), float), (X.shape[0],)).copy()
-    g = sp.lambdify(source.coords, source.g.xreplace(subs), "numpy")
-    n = source.dim
-    return lambda X: np.stack([np.broadcast_to(np.asarray(g(*row), float), (n, n)) for row in X])
 
 
 def fd_rows(source, lib: CLibrary, X, p) -> list[dict]:

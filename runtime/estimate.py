@@ -1,0 +1,149 @@
+"""Curvature from the formation (paper eq. Wfinalfinal, W = −κ S), its exclusion rule and statistics (DESIGN §4).
+
+Every estimator is ``κ_i = −σ''_i / σ_i`` on the follower index, with σ the
+signed speed of follower i measured at t_j from positions at t_{j±1}:
+
+- ``jacobi``: σ = exact J (isolates the O(d²) stencil error);
+- ``metric``: σ = sgn(g(v, e))·|v|_g — the paper's recipe, which ends at the
+  first conjugate point of each orthogonal geodesic;
+- ``metric_signed``: the same σ, trusted through a zero of J (the signed J
+  keeps W = −κS valid), so only the stencils that contain the zero are lost;
+- ``ambient``: chord length in R^{n+1}, sign from g(v, e);
+- ``chart``: Euclidean chart length, sign from g(v, e);
+- ``chart_vector``: κ = −W·v_i/|v_i|² with W the chart second difference of v;
+- ``metric4``: fourth-order time difference (t_{j±1}, t_{j±2}) and the
+  fourth-order second difference across neighbours (one-sided 6-point at i = 1, N−1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .swarm import PAD, Lattice, gdot
+
+ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed")
+J_MIN, K_FRACTION = 0.1, 0.01
+# f''(x_1) from f(x_0..x_5) to O(h⁴); mirrored at the far end.
+EDGE4 = np.array([10.0, -15.0, -4.0, 14.0, -6.0, 1.0]) / 12.0
+CENTRE4 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
+
+
+def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
+    """σ''·d² across the agent axis (last): 3-point (order 2) or 5-point with 6-point edges (order 4).
+
+    NaN at agents 0 and N (and everywhere for order 4 with fewer than 6 followers).
+    """
+    out = np.full(sig.shape, np.nan)
+    N = sig.shape[-1] - 1
+    if order == 2:
+        out[..., 1:-1] = sig[..., 2:] - 2 * sig[..., 1:-1] + sig[..., :-2]
+        return out
+    if N < 6:
+        return out
+    out[..., 2:N - 1] = sum(c * sig[..., 2 + off:N - 1 + off] for off, c in zip(range(-2, 3), CENTRE4))
+    out[..., 1] = sig[..., 0:6] @ EDGE4
+    out[..., N - 1] = sig[..., N - 5:N + 1][..., ::-1] @ EDGE4
+    return out
+
+
+def _stencil(i: int, N: int, width: int) -> tuple[int, int]:
+    if width == 1:
+        return i - 1, i + 1
+    return (0, 5) if i == 1 else (N - 5, N) if i == N - 1 else (i - 2, i + 2)
+
+
+def _signed_speeds(lib, lat: Lattice, ts: float, p, F) -> dict[str, np.ndarray]:
+    """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
+    n = lat.x.shape[-1]
+    K = slice(PAD, lat.x.shape[0] - PAD)
+    x = lat.x[K]
+    v2 = (lat.x[PAD + 1:lat.x.shape[0] - PAD + 1] - lat.x[PAD - 1:lat.x.shape[0] - PAD - 1]) / (2 * ts)
+    xs = lat.x
+    v4 = (-xs[PAD + 2:] + 8 * xs[PAD + 1:-1] - 8 * xs[PAD - 1:-3] + xs[PAD - 2:-4]) / (12 * ts)
+    flat = lambda a: a.reshape(-1, n)  # noqa: E731
+    shape = x.shape[:2]
+    e = lat.e[K]
+    speed_g = lambda v: np.sqrt(np.maximum(gdot(lib, flat(x), flat(v), flat(v), p), 0)).reshape(shape)  # noqa: E731
+    sign = np.sign(gdot(lib, flat(x), flat(v2), flat(e), p)).reshape(shape)
+    sign4 = np.sign(gdot(lib, flat(x), flat(v4), flat(e), p)).reshape(shape)
+    sig = {"jacobi": lat.J[K], "metric": sign * speed_g(v2), "metric_signed": sign * speed_g(v2),
+           "metric4": sign4 * speed_g(v4), "chart": sign * np.linalg.norm(v2, axis=-1), "chart_vector": v2}
+    if F is not None:
+        lift = lambda X: np.concatenate([X, F(X.reshape(-1, n)).reshape(*X.shape[:-1], 1)], axis=-1)  # noqa: E731
+        P = lift(lat.x)
+        chord = np.linalg.norm(P[PAD + 1:lat.x.shape[0] - PAD + 1] - P[PAD - 1:lat.x.shape[0] - PAD - 1], axis=-1)
+        sig["ambient"] = sign * chord / (2 * ts)
+    else:
+        sig["ambient"] = np.full(shape, np.nan)
+    return sig
+
+
+def estimates(lib, lat: Lattice, ts: float, d: float, p, F=None) -> dict[str, np.ndarray]:
+    """κ_est per estimator at t_0..t_J, shape [j, agent], NaN at agents 0 and N."""
+    sig = _signed_speeds(lib, lat, ts, p, F)
+    out = {}
+    for name, s in sig.items():
+        if name == "chart_vector":
+            v = s
+            W = np.full(v.shape, np.nan)
+            W[:, 1:-1] = (v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2]) / d**2
+            out[name] = -np.sum(W * v, axis=-1) / np.sum(v * v, axis=-1)
+        else:
+            out[name] = -second_difference(s, 4 if name == "metric4" else 2) / (d**2 * s)
+    return {k: out[k] for k in ESTIMATORS}
+
+
+def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
+    """Rule (ii): J keeps one sign over the estimator's stencil at agent i (no conjugate point inside)."""
+    N = J.shape[1] - 1
+    sg = np.sign(J)
+    ok = np.zeros(J.shape, bool)
+    for i in range(1, N):
+        lo, hi = _stencil(i, N, width)
+        if lo < 0 or hi > N:
+            continue
+        seg = sg[:, lo:hi + 1]
+        ok[:, i] = np.all(seg == seg[:, :1], axis=1) & (seg[:, 0] != 0)
+    return ok
+
+
+def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
+    """True where a zero of J lies at or before the far end i+w of agent i's stencil (J_0 = 1 > 0)."""
+    nonpos = np.cumsum(J <= 0, axis=1) > 0
+    out = np.ones(J.shape, bool)
+    out[:, :J.shape[1] - width] = nonpos[:, width:]
+    return out
+
+
+def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tuple[dict, dict]:
+    """Exclusion rule (i)–(iii) of DESIGN §4 and the statistics; returns (stats, kept masks).
+
+    ``metric_signed`` applies rule (ii) as DESIGN states it: only stencils that
+    contain the zero are lost. The paper's estimators stop at the first
+    conjugate point of each orthogonal geodesic (the paper: the algorithm
+    fails there), so they also lose every point beyond it.
+    ``n_lost_conjugate`` counts points that pass (i) and (iii) but are lost to
+    a conjugate point.
+    """
+    interior = np.zeros(J.shape, bool)
+    interior[:, 1:-1] = True
+    rule_i = interior & (np.abs(J) >= J_MIN)
+    base = rule_i & _same_sign(J, 1)
+    kmax = float(np.max(np.abs(K[base]))) if base.any() else 0.0
+    candidates = rule_i & (np.abs(K) >= K_FRACTION * kmax)
+    stats, masks = {}, {}
+    for name, kap in kappa.items():
+        width = 2 if name == "metric4" else 1
+        usable = _same_sign(J, width)
+        if name != "metric_signed":
+            usable &= ~_past_zero(J, width)
+        keep = candidates & usable & np.isfinite(kap)
+        masks[name] = keep
+        err = 100 * np.abs(kap[keep] - K[keep]) / np.abs(K[keep])
+        scaled = 100 * np.abs(kap[keep] - K[keep]) / kmax if kmax > 0 else np.array([])
+        stat = lambda f, a: float(f(a)) if a.size else None  # noqa: E731
+        stats[name] = {"mean_pct": stat(np.mean, err), "median_pct": stat(np.median, err),
+                       "p90_pct": stat(lambda a: np.percentile(a, 90), err), "max_pct": stat(np.max, err),
+                       "scaled_mean_pct": stat(np.mean, scaled), "n_kept": int(keep.sum()),
+                       "n_lost_conjugate": int((candidates & ~usable).sum())}
+    return stats, masks

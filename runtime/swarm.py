@@ -1,0 +1,194 @@
+"""The swarm lattice of DESIGN §4: head geodesic, orthogonal geodesic family, followers at i·d.
+
+All integration is batched: the head is one state, the orthogonal geodesics
+are one batch of Jacobi states integrated together (C ``_n`` steppers or
+CasADi ``map``); Python only loops over the output stations s = i·d.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from geoswarm.codegen.potential import InputError
+
+from .clib import NonFiniteError
+
+EPS = np.array([[0.0, -1.0], [1.0, 0.0]])
+PAD = 2  # extra communication times on each side: central (±1) and fourth-order (±2) differences
+
+
+class SimulationError(RuntimeError):
+    """The run produced a non-finite value; the message names the agent and the time."""
+
+
+@dataclass
+class SwarmConfig:
+    """Parameters of one run (DESIGN §6.1 ``simulate``)."""
+
+    head: tuple[float, float, float, float]
+    followers: int
+    d: float
+    ts: float
+    T: float
+    side: str = "left"
+    step: float = 0.01
+    reference: bool = False
+    params: list[float] = field(default_factory=list)
+
+    def validate(self) -> None:
+        if self.followers < 3:
+            raise InputError(f"--followers must be at least 3 (got {self.followers})")
+        for name in ("d", "ts", "T", "step"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"--{name} must be a positive number (got {value})")
+        if self.side not in ("left", "right"):
+            raise InputError(f"--side must be left or right (got {self.side})")
+        if len(self.head) != 4 or not all(math.isfinite(v) for v in self.head):
+            raise InputError("--head must be four finite numbers x0,y0,vx,vy")
+        if self.head[2] == 0 and self.head[3] == 0:
+            raise InputError("--head velocity is zero: the head needs a direction")
+
+    @property
+    def steps(self) -> int:
+        """Index J of the last communication time t_J = J·t_s."""
+        return int(round(self.T / self.ts))
+
+
+@dataclass
+class Lattice:
+    """Agent states at the padded communication times t_{−2}..t_{J+2} (index k = j + PAD).
+
+    ``x``, ``vel``, ``jac``: [k, agent, coord] positions, geodesic tangents γ_j'
+    and Jacobi vectors; ``e``: orientation; ``J``: signed scalar Jacobi field
+    g(J, e); ``jac_d``: Jacobi derivative vectors (for root refinement).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    vel: np.ndarray
+    jac: np.ndarray
+    jac_d: np.ndarray
+    e: np.ndarray
+    J: np.ndarray
+
+
+def rotate(lib, X: np.ndarray, V: np.ndarray, p, sign: float = 1.0) -> np.ndarray:
+    """R₊ v = √det g · g⁻¹ ε v (a +90° turn in the metric); ``sign = −1`` gives R₋."""
+    g = lib.call("metric", X, p).reshape(-1, 2, 2)
+    ginv = lib.call("metric_inv", X, p).reshape(-1, 2, 2)
+    ev = V @ EPS.T
+    return sign * np.sqrt(np.linalg.det(g))[:, None] * np.einsum("xij,xj->xi", ginv, ev)
+
+
+def gdot(lib, X, A, B, p) -> np.ndarray:
+    g = lib.call("metric", X, p).reshape(-1, 2, 2)
+    return np.einsum("xi,xij,xj->x", A, g, B)
+
+
+def _substeps(length: float, step: float) -> tuple[int, float]:
+    m = max(1, int(math.ceil(abs(length) / step - 1e-9)))
+    return m, length / m
+
+
+def _ivp(lib, rhs: str, S0: np.ndarray, p, t_eval: np.ndarray) -> np.ndarray:
+    """DOP853 over the whole batch as one system; returns states at t_eval, shape (len(t_eval), *S0.shape)."""
+    shape = S0.shape
+    fun = lambda t, y: lib.call(rhs, y.reshape(shape), p).ravel()  # noqa: E731
+    sol = solve_ivp(fun, (t_eval[0], t_eval[-1]), S0.ravel(), method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
+    if not sol.success:
+        raise SimulationError(f"reference integration failed: {sol.message}")
+    return sol.y.T.reshape(len(t_eval), *shape)
+
+
+def _march(lib, stepper: str, S: np.ndarray, p, length: float, stations: int, step: float) -> np.ndarray:
+    """RK4 from S through ``stations`` equal intervals of ``length``; returns states at every station (incl. 0)."""
+    m, h = _substeps(length, step)
+    out = [S]
+    for _ in range(stations):
+        S = lib.step(stepper, S, p, h, steps=m)
+        out.append(S)
+    return np.stack(out)
+
+
+def head_states(lib, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Head geodesic at t_{−PAD}..t_{J+PAD}: times and (x, ḣ) states, ḣ(0) rescaled to unit metric speed."""
+    p = cfg.params
+    x0, v0 = np.array(cfg.head[:2]), np.array(cfg.head[2:])
+    speed = math.sqrt(float(gdot(lib, x0[None], v0[None], v0[None], p)[0]))
+    s0 = np.hstack([x0, v0 / speed])[None, :]
+    J = cfg.steps
+    if cfg.reference:
+        fwd = _ivp(lib, "geodesic_rhs", s0, p, np.arange(J + PAD + 1) * cfg.ts)[:, 0]
+        back = _ivp(lib, "geodesic_rhs", s0, p, -np.arange(PAD + 1) * cfg.ts)[:, 0]
+    else:
+        fwd = _march(lib, "geodesic_rk4", s0, p, cfg.ts, J + PAD, cfg.step)[:, 0]
+        back = _march(lib, "geodesic_rk4", s0, p, -cfg.ts, PAD, cfg.step)[:, 0]
+    states = np.vstack([back[:0:-1], fwd])
+    return np.arange(-PAD, J + PAD + 1) * cfg.ts, states
+
+
+def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
+    """Head, orthogonal geodesics γ_j from h(t_j) with n_j = R± ḣ(t_j), followers at γ_j(i·d) (DESIGN §4)."""
+    cfg.validate()
+    p, n = cfg.params, 2
+    side = 1.0 if cfg.side == "left" else -1.0
+    try:
+        t, H = head_states(lib, cfg)
+    except NonFiniteError:
+        raise SimulationError(f"the head (agent 0) went non-finite before t = {cfg.T + PAD * cfg.ts:g}; "
+                              "it left the domain where F is finite") from None
+    X0, hd = H[:, :n], H[:, n:]
+    nrm = rotate(lib, X0, hd, p, side)
+    G = lib.call("christoffel", X0, p).reshape(-1, n, n, n)
+    jd0 = -np.einsum("xabc,xb,xc->xa", G, nrm, hd)
+    S0 = np.hstack([X0, nrm, hd, jd0])
+    try:
+        if cfg.reference:
+            traj = _ivp(lib, "jacobi_rhs", S0, p, np.arange(cfg.followers + 1) * cfg.d)
+        else:
+            traj = _march(lib, "jacobi_rk4", S0, p, cfg.d, cfg.followers, cfg.step)
+    except NonFiniteError as exc:
+        k = exc.row
+        raise SimulationError(f"orthogonal geodesic at t = {t[k]:g} went non-finite before follower "
+                              f"{cfg.followers}: it left the domain where F is finite") from None
+    traj = np.transpose(traj, (1, 0, 2))  # [k, agent, state]
+    flat = traj.reshape(-1, 4 * n)
+    x, vel, jac, jac_d = (flat[:, i * n:(i + 1) * n] for i in range(4))
+    e = rotate(lib, x, vel, p, -side)
+    Jsc = gdot(lib, x, jac, e, p)
+    shape = traj.shape[:2]
+    bad = ~np.isfinite(Jsc.reshape(shape))
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise SimulationError(f"agent {i} at t = {t[k]:g} is not finite")
+    return Lattice(t=t, x=x.reshape(*shape, n), vel=vel.reshape(*shape, n), jac=jac.reshape(*shape, n),
+                   jac_d=jac_d.reshape(*shape, n), e=e.reshape(*shape, n), J=Jsc.reshape(shape))
+
+
+def conjugate_points(lib, cfg: SwarmConfig, lat: Lattice) -> dict:
+    """Zeros of J along each γ_j (j = 0..J) within s ≤ N·d: bracketed between agents, refined by bisection
+    on re-integrated Jacobi states; returns ``{"geodesics_with_zero", "min_s", "roots"}``."""
+    from scipy.optimize import brentq
+
+    side = 1.0 if cfg.side == "left" else -1.0
+    p, d = cfg.params, cfg.d
+    roots: dict[int, list[float]] = {}
+    for k in range(PAD, PAD + cfg.steps + 1):
+        Jk = lat.J[k]
+        for i in np.nonzero(np.sign(Jk[:-1]) * np.sign(Jk[1:]) < 0)[0]:
+            state = np.hstack([lat.x[k, i], lat.vel[k, i], lat.jac[k, i], lat.jac_d[k, i]])[None, :]
+
+            def J_at(s, state=state):
+                m, h = _substeps(s, cfg.step / 4)
+                S = lib.step("jacobi_rk4", state, p, h, steps=m) if s > 0 else state
+                e = rotate(lib, S[:, :2], S[:, 2:4], p, -side)
+                return float(gdot(lib, S[:, :2], S[:, 4:6], e, p)[0])
+            roots.setdefault(k - PAD, []).append(i * d + brentq(J_at, 0.0, d, xtol=1e-12))
+    firsts = [min(r) for r in roots.values()]
+    return {"geodesics_with_zero": len(roots), "min_s": min(firsts) if firsts else None,
+            "roots": {str(j): r for j, r in sorted(roots.items())}}
