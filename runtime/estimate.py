@@ -130,7 +130,7 @@ def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tu
     rule_i = interior & (np.abs(J) >= J_MIN)
     base = rule_i & _same_sign(J, 1)
     kmax = float(np.max(np.abs(K[base]))) if base.any() else 0.0
-    candidates = rule_i & (np.abs(K) >= K_FRACTION * kmax)
+    candidates = rule_i & (np.abs(K) >= K_FRACTION * kmax) & (np.abs(K) > 0)
     stats, masks = {}, {}
     for name, kap in kappa.items():
         width = 2 if name == "metric4" else 1

@@ -18,6 +18,10 @@ def _formation_axes(ax, arrays: dict, every: int | None = None, cbar=True):
     lim = max(np.nanmax(np.abs(K)), 1e-12)
     for j in range(0, T, every):
         ax.plot(x[j, :, 0], x[j, :, 1], color="0.75", lw=0.6, zorder=1)
+    tracks = np.unique(np.linspace(1, x.shape[1] - 1, 5).astype(int))
+    for k, i in enumerate(tracks):
+        ax.plot(x[:, i, 0], x[:, i, 1], color="tab:green", lw=0.8, alpha=0.7, zorder=1,
+                label="follower trajectories (integral curves of S)" if k == 0 else None)
     sc = ax.scatter(x[::every, 1:, 0], x[::every, 1:, 1], c=K[::every, 1:], cmap="coolwarm", vmin=-lim, vmax=lim,
                     s=4, zorder=2, label="followers (colour: exact K)")
     ax.plot(x[:, 0, 0], x[:, 0, 1], "k-", lw=2, zorder=3, label="head geodesic h(t)")

@@ -105,12 +105,21 @@ def _ivp(lib, rhs: str, S0: np.ndarray, p, t_eval: np.ndarray) -> np.ndarray:
     return sol.y.T.reshape(len(t_eval), *shape)
 
 
+class _MarchError(Exception):
+    def __init__(self, station: int, row: int):
+        super().__init__(station, row)
+        self.station, self.row = station, row
+
+
 def _march(lib, stepper: str, S: np.ndarray, p, length: float, stations: int, step: float) -> np.ndarray:
     """RK4 from S through ``stations`` equal intervals of ``length``; returns states at every station (incl. 0)."""
     m, h = _substeps(length, step)
     out = [S]
-    for _ in range(stations):
-        S = lib.step(stepper, S, p, h, steps=m)
+    for station in range(1, stations + 1):
+        try:
+            S = lib.step(stepper, S, p, h, steps=m)
+        except NonFiniteError as exc:
+            raise _MarchError(station, exc.row) from None
         out.append(S)
     return np.stack(out)
 
@@ -139,9 +148,10 @@ def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
     side = 1.0 if cfg.side == "left" else -1.0
     try:
         t, H = head_states(lib, cfg)
-    except NonFiniteError:
-        raise SimulationError(f"the head (agent 0) went non-finite before t = {cfg.T + PAD * cfg.ts:g}; "
-                              "it left the domain where F is finite") from None
+    except (_MarchError, NonFiniteError) as exc:
+        when = f"at t = {exc.station * cfg.ts:g}" if isinstance(exc, _MarchError) else "in the reference solve"
+        raise SimulationError(f"the head (agent 0) went non-finite {when}: it left the domain where F is "
+                              "finite") from None
     X0, hd = H[:, :n], H[:, n:]
     nrm = rotate(lib, X0, hd, p, side)
     G = lib.call("christoffel", X0, p).reshape(-1, n, n, n)
@@ -152,10 +162,12 @@ def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
             traj = _ivp(lib, "jacobi_rhs", S0, p, np.arange(cfg.followers + 1) * cfg.d)
         else:
             traj = _march(lib, "jacobi_rk4", S0, p, cfg.d, cfg.followers, cfg.step)
+    except _MarchError as exc:
+        raise SimulationError(f"follower {exc.station} at t = {t[exc.row]:g} went non-finite: the orthogonal "
+                              "geodesic left the domain where F is finite") from None
     except NonFiniteError as exc:
-        k = exc.row
-        raise SimulationError(f"orthogonal geodesic at t = {t[k]:g} went non-finite before follower "
-                              f"{cfg.followers}: it left the domain where F is finite") from None
+        raise SimulationError(f"the orthogonal geodesic at t = {t[exc.row]:g} went non-finite in the reference "
+                              "solve: it left the domain where F is finite") from None
     traj = np.transpose(traj, (1, 0, 2))  # [k, agent, state]
     flat = traj.reshape(-1, 4 * n)
     x, vel, jac, jac_d = (flat[:, i * n:(i + 1) * n] for i in range(4))
@@ -192,3 +204,22 @@ def conjugate_points(lib, cfg: SwarmConfig, lat: Lattice) -> dict:
     firsts = [min(r) for r in roots.values()]
     return {"geodesics_with_zero": len(roots), "min_s": min(firsts) if firsts else None,
             "roots": {str(j): r for j, r in sorted(roots.items())}}
+
+
+def geodesic_distance(lib, a, b, p, steps: int = 200) -> float:
+    """Geodesic distance between nearby points by shooting: find v with exp_a(v) = b, return |v|_g.
+
+    ``scipy.optimize.root`` on the RK4 endpoint (``steps`` steps over unit time); the
+    chart difference is the first guess, good for points closer than the injectivity radius.
+    """
+    from scipy.optimize import root
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n = a.size
+
+    def miss(v):
+        return lib.step("geodesic_rk4", np.hstack([a, v])[None, :], p, 1.0 / steps, steps=steps)[0, :n] - b
+    sol = root(miss, b - a, method="hybr", tol=1e-14)
+    if not sol.success:
+        raise SimulationError(f"shooting from {a} to {b} did not converge: {sol.message}")
+    return float(np.sqrt(gdot(lib, a[None], sol.x[None], sol.x[None], p)[0]))

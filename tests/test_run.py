@@ -1,0 +1,105 @@
+"""`geoswarm simulate` as a user runs it: outputs of DESIGN §6.5, bad input, runs that fail midway."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from geoswarm.codegen import Potential
+from geoswarm.codegen.folder import write_generated
+from geoswarm.runtime.estimate import ESTIMATORS
+
+HEAD = "--head=0,0,cos(pi/18),sin(pi/18)"
+
+
+def sim(*args):
+    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args], capture_output=True,
+                          text=True)
+
+
+def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
+    d = golden_copy("sincos")
+    out = tmp_path / "run"
+    proc = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out),
+               "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary == json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok" and set(summary) >= {"status", "config", "estimators", "conjugate", "wall_s"}
+    assert set(summary["estimators"]) == set(ESTIMATORS)
+    for st in summary["estimators"].values():
+        assert set(st) == {"mean_pct", "median_pct", "p90_pct", "max_pct", "scaled_mean_pct", "n_kept",
+                           "n_lost_conjugate"}
+    assert summary["conjugate"] == {"geodesics_with_zero": 0, "min_s": None}
+    assert summary["config"]["params"] == [2.0]  # from the manifest's defaults
+    z = np.load(out / "agents.npz")
+    assert z["t"].shape == (11,) and np.allclose(z["t"], np.arange(11) * 0.1)
+    assert z["x"].shape == (11, 11, 2) and z["K"].shape == (11, 11) and z["J"].shape == (11, 11)
+    for name in ESTIMATORS:
+        k = z[f"kappa_{name}"]
+        assert k.shape == (11, 11) and np.all(np.isnan(k[:, [0, 10]]))
+    assert (out / "formation.png").stat().st_size > 10_000
+    human = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--followers", "2"], "at least 3"),
+    (["--d", "0"], "--d must be a positive"),
+    (["--ts", "-0.1"], "--ts must be a positive"),
+    (["--head=0,0,0,0"], "velocity is zero"),
+    (["--head=0,0,1"], "four finite numbers"),
+    (["--head=0,0,foo,1"], "unknown name 'foo'"),
+])
+def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
+    base = {"--followers": "10", "--d": "0.1", "--ts": "0.1"}
+    flags = dict(base)
+    head = HEAD
+    for a in args:
+        if a.startswith("--head"):
+            head = a
+    it = iter([a for a in args if not a.startswith("--head")])
+    for key in it:
+        flags[key] = next(it)
+    argv = [str(golden_copy("sincos")), head, "--T", "1", "--out", str(tmp_path / "r")]
+    for k, v in flags.items():
+        argv += [k, v]
+    proc = sim(*argv)
+    assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    if (tmp_path / "r").exists():
+        assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "failed"
+
+
+def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
+    # A hemisphere of radius 2: the followers (left of a head heading +y) reach its rim at s = π < N·d.
+    write_generated(Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap",
+                                    domain={"x": (-1, 1), "y": (-1, 1)}), tmp_path / "cap")
+    out = tmp_path / "r"
+    proc = sim(str(tmp_path / "cap"), "--head=0,0,0,1", "--followers", "40", "--d", "0.1", "--ts", "0.1",
+               "--T", "1", "--out", str(out))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "t = " in proc.stderr and "non-finite" in proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "non-finite" in summary["error"] and summary["config"]["followers"] == 40
+
+
+def test_missing_parameter_value(tmp_path):
+    write_generated(Potential.parse("(x**2+y**2)/a", ["x", "y"], {"a": None}, name="ell"), tmp_path / "e")
+    proc = sim(str(tmp_path / "e"), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
+               "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2 and "--param a=VALUE" in proc.stderr
+    proc = sim(str(tmp_path / "e"), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
+               "--param", "a=20", "--out", str(tmp_path / "r"), "--backend", "casadi")
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_refuses_to_replace_a_foreign_folder(golden_copy, tmp_path):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "notes.txt").write_text("keep")
+    proc = sim(str(golden_copy("sincos")), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
+               "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2 and (tmp_path / "r" / "notes.txt").read_text() == "keep"
