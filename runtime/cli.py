@@ -143,6 +143,11 @@ def cmd_simulate(args) -> dict:
     return summary
 
 
+def cmd_figures(args) -> dict:
+    from geoswarm.runtime.figures import make_figures
+    return make_figures(args.out, progress=not args.json)
+
+
 def cmd_bench(args) -> dict:
     from geoswarm.runtime.bench import run_bench
     return run_bench(args.section)
@@ -166,6 +171,9 @@ def _print_human(command: str, result: dict) -> None:
     elif command == "simulate":
         from geoswarm.runtime.run import format_summary
         print(format_summary(result))
+    elif command == "figures":
+        for fig in result["figures"]:
+            print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
     elif command == "bench":
         from geoswarm.runtime.bench import format_rows
         print(format_rows(result["rows"]))
@@ -215,16 +223,19 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
     s.add_argument("--out", required=True, help="run folder")
 
+    f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
+    f.add_argument("--out", required=True)
+
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
 
-    for p in (g, b, v, s, be):
+    for p in (g, b, v, s, f, be):
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     return ap
 
 
 COMMANDS = {"generate": cmd_generate, "build": cmd_build, "verify": cmd_verify, "simulate": cmd_simulate,
-            "bench": cmd_bench}
+            "figures": cmd_figures, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

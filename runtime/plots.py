@@ -34,11 +34,11 @@ def _formation_axes(ax, arrays: dict, every: int | None = None, cbar=True):
     return sc
 
 
-def formation_plot(arrays: dict, lat, path: Path, title: str = "") -> None:
+def formation_figure(arrays: dict, path: Path, title: str = "") -> None:
     """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K."""
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, ax = plt.subplots(figsize=(8, 6.5))
     _formation_axes(ax, arrays)
-    ax.set_title(title or "swarm formation")
+    ax.set_title(title or "swarm formation", fontsize=10)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -50,7 +50,8 @@ def error_bars(rows: list[dict], path: Path, group: str, title: str) -> None:
     potentials = sorted({r["potential"] for r in rows})
     estimators = ["metric", "metric4", "chart"]
     groups = sorted({(r["a"], r[group]) for r in rows})
-    fig, axes = plt.subplots(1, len(potentials), figsize=(5 * len(potentials), 4.5), squeeze=False)
+    panel = max(5.0, 0.55 * len(groups))
+    fig, axes = plt.subplots(1, len(potentials), figsize=(panel * len(potentials), 4.8), squeeze=False)
     width = 0.8 / len(estimators)
     for ax, pot in zip(axes[0], potentials):
         for k, est in enumerate(estimators):
@@ -69,7 +70,75 @@ def error_bars(rows: list[dict], path: Path, group: str, title: str) -> None:
         ax.set_ylabel("curvature error (%)")
         ax.set_title(pot)
         ax.grid(axis="y", alpha=0.3)
-    axes[0][0].legend(fontsize=7, title="bar: median, whisker: p90, ■: mean", title_fontsize=7)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(estimators), fontsize=9,
+               title="bar: median, whisker: p90, ■: mean (log scale)", title_fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _root_points(arrays: dict, roots: dict, d: float) -> np.ndarray:
+    """Chart positions of the zeros of J, interpolated between the bracketing agents."""
+    pts = []
+    for j, ss in roots.items():
+        for s in ss:
+            i, frac = int(s // d), (s % d) / d
+            x = arrays["x"][int(j)]
+            pts.append(x[i] + frac * (x[min(i + 1, x.shape[0] - 1)] - x[i]))
+    return np.array(pts).reshape(-1, 2)
+
+
+def conjugate_figure(result: dict, d: float, path: Path, title: str) -> None:
+    """Formation with the zeros of J marked, an enlargement around the first one, and J(s) per geodesic."""
+    arrays, roots = result["arrays"], result["roots"]
+    pts = _root_points(arrays, roots, d)
+    fig, (ax, ins, axj) = plt.subplots(1, 3, figsize=(18, 6), gridspec_kw={"width_ratios": [1.25, 1, 1]})
+    _formation_axes(ax, arrays)
+    _formation_axes(ins, arrays, every=1, cbar=False)
+    if len(pts):
+        for a_ in (ax, ins):
+            a_.plot(pts[:, 0], pts[:, 1], "x", color="magenta", ms=7, mew=2, label="conjugate point (J = 0)", zorder=5)
+        c, r = pts.mean(axis=0), max(0.5, float(np.ptp(pts, axis=0).max()) * 0.75)
+        ins.set_xlim(c[0] - r, c[0] + r)
+        ins.set_ylim(c[1] - r, c[1] + r)
+        ins.set_aspect("equal", adjustable="box")
+        ax.add_patch(plt.Rectangle((c[0] - r, c[1] - r), 2 * r, 2 * r, fill=False, ec="magenta", lw=1.5))
+    ins.set_title("enlargement of the magenta box (every communication time)", fontsize=10)
+    ax.legend(loc="lower right", fontsize=8)
+    s = np.arange(arrays["J"].shape[1]) * d
+    for j in roots:
+        axj.plot(s, arrays["J"][int(j)], lw=0.8)
+    if not roots:
+        axj.plot(s, arrays["J"][0], lw=0.8)
+    axj.axhline(0, color="k", lw=0.8)
+    axj.set_xlabel("arclength s along the orthogonal geodesic")
+    axj.set_ylabel("Jacobi field J(s) = g(J, e)")
+    axj.set_title("J along the geodesics that reach a zero", fontsize=10)
+    axj.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def striction_figure(arrays: dict, agent: int, names: list[str], path: Path, title: str) -> None:
+    """Left: the formation; right: estimates of follower ``agent`` over time against the exact K."""
+    fig, (ax, axk) = plt.subplots(1, 2, figsize=(13, 5.5))
+    _formation_axes(ax, arrays)
+    ax.plot(arrays["x"][:, agent, 0], arrays["x"][:, agent, 1], color="orange", lw=2, label=f"follower {agent}")
+    ax.legend(loc="best", fontsize=8)
+    t = arrays["t"]
+    axk.plot(t, arrays["K"][:, agent], "k-", lw=3, alpha=0.4, label="exact K (generated code)")
+    styles = {"jacobi": "--", "metric": ":", "ambient": "-.", "chart_vector": "-"}
+    for n in names:
+        axk.plot(t, arrays[f"kappa_{n}"][:, agent], styles.get(n, "-"), lw=1.4, label=f"κ {n}")
+    axk.set_xlabel("time t")
+    axk.set_ylabel(f"curvature at follower {agent}")
+    axk.set_title("chart_vector reads 0 on the striction curve; metric-based estimators track K", fontsize=10)
+    axk.legend(fontsize=8)
+    axk.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -81,13 +81,13 @@ def simulate(folder, cfg: SwarmConfig, out, backend: str = "c", plot: bool = Tru
         cfg.validate()
         result = run_swarm(folder, cfg, backend)
         arrays = result.pop("arrays")
-        lat = result.pop("lattice")
+        result.pop("lattice")
         result.pop("roots")
         summary.update(result, config=summary["config"])
         np.savez_compressed(tmp / "agents.npz", **arrays)
         if plot:
-            from .plots import formation_plot
-            formation_plot(arrays, lat, tmp / "formation.png", title=f"{manifest['name']}: {summary['config']['potential']}")
+            from .plots import formation_figure
+            formation_figure(arrays, tmp / "formation.png", title=f"{manifest['name']}: {summary['config']['potential']}")
     except (SimulationError, InputError, NonFiniteError) as exc:
         summary["status"], summary["error"] = "failed", str(exc)
     finally:
