@@ -15,13 +15,16 @@ $(VENV)/.installed: pyproject.toml
 
 venv: $(VENV)/.installed
 
-# The main job: generate the sincos potential, build it (host, and Cortex-M4 under qemu when installed), verify it.
+# The main job: generate the sincos potential, build it (host, and Cortex-M4 under qemu when installed),
+# verify it, simulate the swarm and write the paper's figures.
 demo: venv
 	mkdir -p $(DEMO)
 	$(GEOSWARM) generate 'sin(x/a) + cos(y/a)' --coords x,y --param a --default a=2 --name sincos --out $(DEMO)/sincos --force
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision double
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision float
 	$(GEOSWARM) verify $(DEMO)/sincos
+	$(GEOSWARM) simulate $(DEMO)/sincos --head=0,0,'cos(pi/18)','sin(pi/18)' --followers 100 --d 0.1 --ts 0.1 --T 10 --out $(DEMO)/run
+	$(GEOSWARM) figures --out $(DEMO)/figures
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
 	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi

@@ -211,8 +211,90 @@ def bench_verify(repeats: int = 3) -> list[dict]:
     return rows
 
 
-SECTIONS = {"codegen": bench_codegen, "c": bench_c, "verify": bench_verify}
-LATER = {"swarm": 5, "dmd": 6}
+def _numpy_rk4(f, S, d, N, step):
+    """Fixed-step RK4 over all rows at once with a lambdified RHS; returns (seconds, states at i·d)."""
+    vec = lambda S: np.stack([np.broadcast_to(np.asarray(c, float), S.shape[:1]) for c in f(S.T, [2.0])], 1)  # noqa
+    t0 = time.perf_counter()
+    m = max(1, int(round(d / step)))
+    h = d / m
+    out = [S]
+    for _ in range(N):
+        for _ in range(m):
+            k1 = vec(S)
+            k2 = vec(S + h / 2 * k1)
+            k3 = vec(S + h / 2 * k2)
+            k4 = vec(S + h * k3)
+            S = S + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(S)
+    return time.perf_counter() - t0, np.stack(out, 1)
+
+
+def _swarm_peers(geom, X0, N0, J0, d, N, step, rng, sample=500):
+    """The three peer implementations of the orthogonal family; returns (name, seconds, positions or None)."""
+    import sympy as sp
+    from scipy.integrate import solve_ivp
+
+    from geoswarm.codegen.geometry import state_symbols
+    syms = (*geom.coords, *state_symbols("v", 2))
+    f = sp.lambdify((syms, geom.params), list(geom.geodesic_rhs), "numpy")
+    rhs = lambda t, y: np.array(f(y, [2.0]), dtype=float)  # noqa: E731
+    tol = dict(method="RK45", rtol=1e-9, atol=1e-12)
+    pairs = [(j, i) for j in range(X0.shape[0]) for i in range(1, N + 1)]
+    pick = rng.choice(len(pairs), size=min(sample, len(pairs)), replace=False)
+    t0 = time.perf_counter()
+    for q in pick:
+        j, i = pairs[q]
+        solve_ivp(rhs, (0, i * d), np.hstack([X0[j], N0[j]]), **tol)
+    per_pair = (time.perf_counter() - t0) / len(pick) * len(pairs)
+    t0 = time.perf_counter()
+    ivp = np.array([solve_ivp(rhs, (0, N * d), np.hstack([X0[j], N0[j]]), t_eval=np.arange(N + 1) * d, **tol).y.T
+                    for j in range(X0.shape[0])])
+    per_geo = time.perf_counter() - t0
+    fj = sp.lambdify(((*syms, *state_symbols("J", 2), *state_symbols("Jd", 2)), geom.params), list(geom.jacobi_rhs),
+                     "numpy")
+    numpy_geo, pos = _numpy_rk4(f, np.hstack([X0, N0]), d, N, step)
+    numpy_jac, _ = _numpy_rk4(fj, np.hstack([X0, N0, J0]), d, N, step)
+    return [("solve_ivp per (geodesic, follower) pair, lambdify RHS", per_pair, None,
+             f"{len(pick)} of {len(pairs)} pairs timed, extrapolated"),
+            ("solve_ivp per orthogonal geodesic, lambdify RHS", per_geo, ivp, "101 solves, rtol 1e-9"),
+            ("vectorised NumPy RK4 over all geodesics, Jacobi system (same work as ours)", numpy_jac, None,
+             f"same step {step}, 8-state Jacobi system as geoswarm integrates"),
+            ("vectorised NumPy RK4 over all geodesics, positions only", numpy_geo, pos, f"same step {step}")]
+
+
+def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[dict]:
+    """The paper case (sincos a = 2, N = 100, T = 10, t_s = 0.1, d = 0.1) end to end vs three peers."""
+    import math
+    from importlib import resources
+
+    from geoswarm.codegen import derive
+    from geoswarm.codegen.folder import read_manifest, source_from_manifest
+    from geoswarm.runtime import load
+    from geoswarm.runtime.run import run_swarm
+    from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice
+
+    folder = Path(str(resources.files("geoswarm.generated"))) / "sincos"
+    lib = load(folder)
+    head = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
+    cfg = SwarmConfig(head=head, followers=100, d=0.1, ts=0.1, T=10.0, step=step, params=[2.0])
+    ref = build_lattice(lib, SwarmConfig(**{**cfg.__dict__, "reference": True}))
+    ours = _median_time(lambda: run_swarm(folder, cfg, lib=lib), repeats)
+    lat = build_lattice(lib, cfg)
+    acc = float(np.max(np.abs(lat.x - ref.x)))
+    geom = derive(source_from_manifest(read_manifest(folder)))
+    sl = slice(PAD, PAD + cfg.steps + 1)
+    X0, N0, J0 = lat.x[sl, 0], lat.vel[sl, 0], np.hstack([lat.jac[sl, 0], lat.jac_d[sl, 0]])
+    rows = [row("swarm", "sincos a=2 N=100 T=10 ts=0.1 d=0.1 end to end", ours, "s",
+                note=f"RK4 step {step}, max position error vs DOP853 reference {acc:.1e}")]
+    for name, secs, pos, note in _swarm_peers(geom, X0, N0, J0, 0.1, 100, step, np.random.default_rng(0)):
+        if pos is not None:
+            note += f", max position error {float(np.max(np.abs(pos[..., :2] - ref.x[sl]))):.1e}"
+        rows.append(row("swarm", "sincos paper case", ours, "s", name, secs, note))
+    return rows
+
+
+SECTIONS = {"codegen": bench_codegen, "c": bench_c, "verify": bench_verify, "swarm": bench_swarm}
+LATER = {"dmd": 6}
 
 
 def run_bench(section: str = "all") -> dict:

@@ -37,12 +37,11 @@ class CLibrary:
         self.lengths = self.manifest["functions"]
         self.dtype = np.float64 if precision == "double" else np.float32
         self._lib = ctypes.CDLL(str(host_library(folder, precision)))
-        self._ptr = ctypes.POINTER(ctypes.c_double if precision == "double" else ctypes.c_float)
         self._real = ctypes.c_double if precision == "double" else ctypes.c_float
+        self._fns: dict[str, object] = {}
 
     def _arr(self, a, width: int) -> np.ndarray:
-        a = np.ascontiguousarray(np.asarray(a, dtype=self.dtype).reshape(-1, width))
-        return a
+        return np.ascontiguousarray(np.asarray(a, dtype=self.dtype).reshape(-1, width))
 
     def _params(self, p) -> np.ndarray:
         p = np.ascontiguousarray(np.asarray([] if p is None else p, dtype=self.dtype).reshape(-1))
@@ -50,11 +49,19 @@ class CLibrary:
             raise InputError(f"{self.name} takes {self.nparam} runtime parameter(s), got {p.size}")
         return p if p.size else np.zeros(1, self.dtype)
 
-    def _fn(self, name: str):
-        try:
-            return getattr(self._lib, f"{self.name}_{name}_n")
-        except AttributeError:
-            raise InputError(f"{self.name} has no C function {name}") from None
+    def _fn(self, name: str, nptr: int, stepper: bool = False):
+        """The ``_n`` function with its argtypes set once (pointers passed as addresses: less ctypes overhead)."""
+        key = f"{self.name}_{name}_n"
+        fn = self._fns.get(key)
+        if fn is None:
+            try:
+                fn = getattr(self._lib, key)
+            except AttributeError:
+                raise InputError(f"{self.name} has no C function {name}") from None
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * nptr + ([self._real, ctypes.c_int] if stepper else [])
+            self._fns[key] = fn
+        return fn
 
     def call(self, name: str, x, p=None, *extra, check: bool = True) -> np.ndarray:
         """Evaluate ``NAME_<name>_n`` on rows ``x`` (and ``u``, ``v`` rows for sectional_curvature)."""
@@ -63,8 +70,8 @@ class CLibrary:
         rows = [self._arr(e, self.dim) for e in extra]
         out = np.empty((X.shape[0], self.lengths[name]), self.dtype)
         pv = self._params(p)
-        rc = self._fn(name)(ctypes.c_int(X.shape[0]), X.ctypes.data_as(self._ptr), pv.ctypes.data_as(self._ptr),
-                            *(r.ctypes.data_as(self._ptr) for r in rows), out.ctypes.data_as(self._ptr))
+        rc = self._fn(name, 3 + len(rows))(X.shape[0], X.ctypes.data, pv.ctypes.data, *(r.ctypes.data for r in rows),
+                                            out.ctypes.data)
         if check and rc:
             raise NonFiniteError(name, rc - 1)
         return out
@@ -72,10 +79,9 @@ class CLibrary:
     def step(self, name: str, states, p, h: float, steps: int = 1, check: bool = True) -> np.ndarray:
         """Advance rows of states by ``steps`` RK4 steps of size ``h`` (``geodesic_rk4`` or ``jacobi_rk4``)."""
         width = {"geodesic_rk4": 2 * self.dim, "jacobi_rk4": 4 * self.dim}[name]
-        S = np.array(self._arr(states, width), copy=True)
+        S = np.array(states, dtype=self.dtype, order="C", copy=True).reshape(-1, width)
         pv = self._params(p)
-        rc = self._fn(name)(ctypes.c_int(S.shape[0]), S.ctypes.data_as(self._ptr), pv.ctypes.data_as(self._ptr),
-                            self._real(h), ctypes.c_int(steps))
+        rc = self._fn(name, 2, stepper=True)(S.shape[0], S.ctypes.data, pv.ctypes.data, h, steps)
         if check and rc:
             raise NonFiniteError(name, rc - 1)
         return S

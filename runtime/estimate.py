@@ -46,12 +46,6 @@ def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
     return out
 
 
-def _stencil(i: int, N: int, width: int) -> tuple[int, int]:
-    if width == 1:
-        return i - 1, i + 1
-    return (0, 5) if i == 1 else (N - 5, N) if i == N - 1 else (i - 2, i + 2)
-
-
 def _signed_speeds(lib, lat: Lattice, ts: float, p, F) -> dict[str, np.ndarray]:
     """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
     n = lat.x.shape[-1]
@@ -98,12 +92,16 @@ def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
     N = J.shape[1] - 1
     sg = np.sign(J)
     ok = np.zeros(J.shape, bool)
-    for i in range(1, N):
-        lo, hi = _stencil(i, N, width)
-        if lo < 0 or hi > N:
-            continue
+    if width == 1:
+        ok[:, 1:-1] = (sg[:, :-2] == sg[:, 1:-1]) & (sg[:, 2:] == sg[:, 1:-1]) & (sg[:, 1:-1] != 0)
+        return ok
+    if N < 6:
+        return ok
+    win = np.lib.stride_tricks.sliding_window_view(sg, 5, axis=1)  # windows i-2..i+2 for i = 2..N-2
+    ok[:, 2:N - 1] = np.all(win == win[..., 2:3], axis=-1) & (win[..., 2] != 0)
+    for i, (lo, hi) in ((1, (0, 5)), (N - 1, (N - 5, N))):
         seg = sg[:, lo:hi + 1]
-        ok[:, i] = np.all(seg == seg[:, :1], axis=1) & (seg[:, 0] != 0)
+        ok[:, i] = np.all(seg == sg[:, i:i + 1], axis=1) & (sg[:, i] != 0)
     return ok
 
 
@@ -132,11 +130,11 @@ def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tu
     kmax = float(np.max(np.abs(K[base]))) if base.any() else 0.0
     candidates = rule_i & (np.abs(K) >= K_FRACTION * kmax) & (np.abs(K) > 0)
     stats, masks = {}, {}
+    same = {w: _same_sign(J, w) for w in (1, 2)}
+    beyond = {w: _past_zero(J, w) for w in (1, 2)}
     for name, kap in kappa.items():
         width = 2 if name == "metric4" else 1
-        usable = _same_sign(J, width)
-        if name != "metric_signed":
-            usable &= ~_past_zero(J, width)
+        usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
         keep = candidates & usable & np.isfinite(kap)
         masks[name] = keep
         err = 100 * np.abs(kap[keep] - K[keep]) / np.abs(K[keep])

@@ -27,6 +27,18 @@ from .swarm import PAD, SimulationError, SwarmConfig, build_lattice, conjugate_p
 from .verify import param_values
 
 
+_F_CACHE: dict = {}
+
+
+def _ambient_F(folder: Path, manifest: dict, params: tuple):
+    """F as a NumPy evaluator for the ambient estimator (None for a general metric), cached per folder and p."""
+    key = (str(folder.resolve()), json.dumps(manifest, sort_keys=True), params)
+    if key not in _F_CACHE:
+        source = source_from_manifest(manifest)
+        _F_CACHE[key] = numeric_F(source, list(params)) if isinstance(source, Potential) else None
+    return _F_CACHE[key]
+
+
 def run_swarm(folder, cfg: SwarmConfig, backend: str = "c", lib=None) -> dict:
     """Simulate and estimate; returns the summary (without writing) plus ``arrays`` for agents.npz.
 
@@ -45,8 +57,7 @@ def run_swarm(folder, cfg: SwarmConfig, backend: str = "c", lib=None) -> dict:
     except NonFiniteError as exc:
         j, i = divmod(exc.row, X.shape[1])
         raise SimulationError(f"K is not finite at agent {i}, t = {j * cfg.ts:g}") from None
-    source = source_from_manifest(manifest)
-    F = numeric_F(source, cfg.params) if isinstance(source, Potential) else None
+    F = _ambient_F(Path(folder), manifest, tuple(cfg.params))
     kappa = estimates(lib, lat, cfg.ts, cfg.d, cfg.params, F)
     Jt = lat.J[PAD:PAD + J + 1]
     stats, masks = statistics(kappa, K, Jt)

@@ -22,6 +22,6 @@ def test_verify_section_rows():
 
 
 def test_unimplemented_section_is_one_line():
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "bench", "swarm", "--json"],
+    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "bench", "dmd", "--json"],
                           capture_output=True, text=True)
-    assert proc.returncode == 2 and "issue 5" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "issue 6" in proc.stderr and "Traceback" not in proc.stderr
