@@ -156,7 +156,8 @@ def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict]:
 
 
 def render_c(geom: Geometry, header: dict) -> dict[str, str]:
-    """Render ``NAME.h``, ``NAME.c``, ``NAME_selftest.c``, ``CMakeLists.txt`` and ``Makefile`` as text.
+    """Render ``NAME.h``, ``NAME.c``, ``NAME_odmd.h``, ``NAME_odmd.c``, ``NAME_selftest.c``, ``CMakeLists.txt``
+    and ``Makefile`` as text.
 
     ``header`` carries the strings the generated-file comment names: the
     source expression, the command and the versions (no paths, no times).
@@ -178,6 +179,7 @@ def render_c(geom: Geometry, header: dict) -> dict[str, str]:
     env = _environment()
     out = {}
     for template, target in (("header.h.j2", f"{prefix}.h"), ("source.c.j2", f"{prefix}.c"),
+                             ("odmd.h.j2", f"{prefix}_odmd.h"), ("odmd.c.j2", f"{prefix}_odmd.c"),
                              ("selftest.c.j2", f"{prefix}_selftest.c"), ("CMakeLists.txt.j2", "CMakeLists.txt"),
                              ("Makefile.j2", "Makefile")):
         out[target] = env.get_template(template).render(**ctx)

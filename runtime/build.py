@@ -49,9 +49,24 @@ def _tool(name: str, package: str) -> str:
 
 def _stamp(folder: Path, name: str, flags: list[str]) -> str:
     h = hashlib.sha256(" ".join(flags).encode())
-    for f in (f"{name}.c", f"{name}.h", f"{name}_selftest.c"):
+    for f in (*_sources(folder, name), f"{name}.h", f"{name}_selftest.c"):
         h.update((folder / f).read_bytes())
     return h.hexdigest()
+
+
+def _sources(folder: Path, name: str) -> list[str]:
+    """The library's C sources: NAME.c and, in folders generated since the DMD issue, NAME_odmd.c."""
+    return [f for f in (f"{name}.c", f"{name}_odmd.c") if (folder / f).is_file()]
+
+
+def _compile_lib(cc: str, flags: list[str], folder: Path, name: str, tmp: Path, ar: str) -> list[Path]:
+    objs = []
+    for src in _sources(folder, name):
+        obj = tmp / (Path(src).stem + ".o")
+        _run([cc, *flags, "-c", str((folder / src).resolve()), "-o", str(obj)])
+        objs.append(obj)
+    _run([ar, "rcs", str(tmp / f"lib{name}.a"), *map(str, objs)])
+    return objs
 
 
 def _parse_selftest(text: str) -> dict:
@@ -88,10 +103,9 @@ def build_host(folder: str | Path, precision: str = "double", run_selftest: bool
         (folder / "build").mkdir(exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".host-", dir=folder / "build"))
         try:
-            src = str((folder / f"{name}.c").resolve())
-            _run([cc, *flags, "-c", src, "-o", str(tmp / f"{name}.o")])
-            _run(["ar", "rcs", str(tmp / f"lib{name}.a"), str(tmp / f"{name}.o")])
-            _run([cc, *flags, "-fPIC", "-shared", src, "-o", str(tmp / f"lib{name}.so"), "-lm"])
+            _compile_lib(cc, flags, folder, name, tmp, "ar")
+            srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
+            _run([cc, *flags, "-fPIC", "-shared", *srcs, "-o", str(tmp / f"lib{name}.so"), "-lm"])
             _run([cc, *flags, str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm",
                   "-o", str(tmp / f"{name}_selftest")])
             (tmp / "stamp").write_text(stamp)
@@ -134,9 +148,7 @@ def build_m4(folder: str | Path, precision: str = "float", run: bool = False) ->
     (folder / "build").mkdir(exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".m4-", dir=folder / "build"))
     try:
-        src = str((folder / f"{name}.c").resolve())
-        _run([gcc, *flags, "-c", src, "-o", str(tmp / f"{name}.o")])
-        _run([_tool("arm-none-eabi-ar", "gcc-arm-none-eabi"), "rcs", str(tmp / f"lib{name}.a"), str(tmp / f"{name}.o")])
+        _compile_lib(gcc, flags, folder, name, tmp, _tool("arm-none-eabi-ar", "gcc-arm-none-eabi"))
         # The start-up casts the stack address into the vector table, which ISO C
         # (and so -pedantic) forbids; it is tooling, compiled with the ABI flags only.
         (tmp / "m4_startup.c").write_text(_m4_startup())
@@ -153,6 +165,9 @@ def build_m4(folder: str | Path, precision: str = "float", run: bool = False) ->
     result = {"target": "cortex-m4", "precision": precision,
               "artifacts": [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")],
               "sizes": sizes(dest / f"{name}.o")}
+    if (dest / f"{name}_odmd.o").is_file():
+        result["artifacts"].insert(1, str(dest / f"{name}_odmd.o"))
+        result["odmd_sizes"] = sizes(dest / f"{name}_odmd.o")
     if run:
         result["selftest"] = run_qemu(dest / f"{name}_selftest.elf")
     return result

@@ -18,7 +18,7 @@ from conftest import GOLDEN, np_rk4, rel_err
 
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wdouble-promotion",
           "-Wshadow", "-Wmissing-prototypes", "-Wcast-qual"]
-DOUBLE_MATH = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow"}
+DOUBLE_MATH = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow", "fabs"}
 
 
 def cc(*args, cwd):
@@ -33,16 +33,19 @@ def test_strict_flags_and_sanitizers(name, precision, golden_copy):
     d = golden_copy(name)
     defs = [f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else []
     cc(*STRICT, *defs, "-c", f"{name}.c", "-o", "lib.o", cwd=d)
+    cc(*STRICT, *defs, "-c", f"{name}_odmd.c", "-o", "odmd.o", cwd=d)
     cc(*STRICT, *defs, "-c", f"{name}_selftest.c", "-o", "st.o", cwd=d)
     san = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1"]
-    cc(*STRICT[:6], *defs, *san, f"{name}.c", f"{name}_selftest.c", "-lm", "-o", "selftest_san", cwd=d)
+    cc(*STRICT[:6], *defs, *san, f"{name}.c", f"{name}_odmd.c", f"{name}_selftest.c", "-lm", "-o", "selftest_san",
+       cwd=d)
     proc = subprocess.run(["./selftest_san"], cwd=d, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stderr == "", proc.stderr
     assert re.search(r"^\d+ passed, 0 failed$", proc.stdout, re.M)
     if precision == "float":
-        undefined = subprocess.run(["nm", "-u", "lib.o"], cwd=d, capture_output=True, text=True).stdout.split()
-        assert not DOUBLE_MATH & set(undefined), undefined
+        for obj in ("lib.o", "odmd.o"):
+            undefined = subprocess.run(["nm", "-u", obj], cwd=d, capture_output=True, text=True).stdout.split()
+            assert not DOUBLE_MATH & set(undefined), (obj, undefined)
 
 
 def _plane(rng, n, count=40):

@@ -13,7 +13,7 @@ project(elliptic C)
 
 option(ELLIPTIC_REAL_FLOAT "Use float instead of double for elliptic_real" OFF)
 
-add_library(elliptic STATIC elliptic.c)
+add_library(elliptic STATIC elliptic.c elliptic_odmd.c)
 target_include_directories(elliptic PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(elliptic PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(ELLIPTIC_REAL_FLOAT)

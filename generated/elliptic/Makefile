@@ -22,14 +22,17 @@ $(OUT):
 $(OUT)/elliptic.o: elliptic.c elliptic.h | $(OUT)
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c elliptic.c -o $@
 
-$(OUT)/libelliptic.a: $(OUT)/elliptic.o
+$(OUT)/elliptic_odmd.o: elliptic_odmd.c elliptic_odmd.h elliptic.h | $(OUT)
+	$(CC) $(CPPFLAGS) $(CFLAGS) -c elliptic_odmd.c -o $@
+
+$(OUT)/libelliptic.a: $(OUT)/elliptic.o $(OUT)/elliptic_odmd.o
 	$(AR) rcs $@ $^
 
 $(OUT)/elliptic_selftest: elliptic_selftest.c $(OUT)/libelliptic.a
 	$(CC) $(CPPFLAGS) $(CFLAGS) elliptic_selftest.c $(OUT)/libelliptic.a -lm -o $@
 
 check: $(OUT)/elliptic_selftest
-	./$(OUT)/elliptic_selftest
+	$(abspath $(OUT))/elliptic_selftest
 
 clean:
 	rm -rf $(OUT)

@@ -13,7 +13,7 @@ project(hyperbolic C)
 
 option(HYPERBOLIC_REAL_FLOAT "Use float instead of double for hyperbolic_real" OFF)
 
-add_library(hyperbolic STATIC hyperbolic.c)
+add_library(hyperbolic STATIC hyperbolic.c hyperbolic_odmd.c)
 target_include_directories(hyperbolic PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(hyperbolic PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(HYPERBOLIC_REAL_FLOAT)

@@ -22,14 +22,17 @@ $(OUT):
 $(OUT)/hyperbolic.o: hyperbolic.c hyperbolic.h | $(OUT)
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c hyperbolic.c -o $@
 
-$(OUT)/libhyperbolic.a: $(OUT)/hyperbolic.o
+$(OUT)/hyperbolic_odmd.o: hyperbolic_odmd.c hyperbolic_odmd.h hyperbolic.h | $(OUT)
+	$(CC) $(CPPFLAGS) $(CFLAGS) -c hyperbolic_odmd.c -o $@
+
+$(OUT)/libhyperbolic.a: $(OUT)/hyperbolic.o $(OUT)/hyperbolic_odmd.o
 	$(AR) rcs $@ $^
 
 $(OUT)/hyperbolic_selftest: hyperbolic_selftest.c $(OUT)/libhyperbolic.a
 	$(CC) $(CPPFLAGS) $(CFLAGS) hyperbolic_selftest.c $(OUT)/libhyperbolic.a -lm -o $@
 
 check: $(OUT)/hyperbolic_selftest
-	./$(OUT)/hyperbolic_selftest
+	$(abspath $(OUT))/hyperbolic_selftest
 
 clean:
 	rm -rf $(OUT)

@@ -9,6 +9,7 @@
  * (30 digits, computed when the code was generated). Prints one line per
  * failure, the computed values, and "N passed, N failed"; exit code = failures. */
 #include "hyperbolic.h"
+#include "hyperbolic_odmd.h"
 
 #include <stdio.h>
 
@@ -20,6 +21,7 @@
 #define N HYPERBOLIC_DIM
 
 static int passed = 0, failed = 0;
+#define M HYPERBOLIC_ODMD_N
 
 static void check(const char *what, double got, double want)
 {
@@ -85,6 +87,43 @@ int main(void)
         hyperbolic_metric(state, p, g);
         for (i = 0; i < N; ++i) for (j = 0; j < N; ++j) v1 += state[N + i] * state[N + j] * g[i * N + j];
         check("geodesic speed conserved", (double)v1, (double)v0);
+    }
+    {   /* online DMD: converges to a true A from noise-free y = A x within 2n updates */
+        hyperbolic_odmd dmd;
+        hyperbolic_real X[M * (M + 1)], Y[M * (M + 1)], xs[M], ys[M], At[M * M];
+        unsigned long seed = 12345UL;
+        int t;
+        for (i = 0; i < M; ++i)
+            for (j = 0; j < M; ++j) At[i * M + j] = (hyperbolic_real)((i == j ? 0.9 : 0.0) + 0.05 * (i - j));
+        for (t = 0; t < M + 1; ++t) {
+            for (i = 0; i < M; ++i) {
+                seed = seed * 1103515245UL + 12345UL;
+                X[i * (M + 1) + t] = (hyperbolic_real)((double)((seed >> 8) % 2000UL) / 1000.0 - 1.0);
+            }
+            for (i = 0; i < M; ++i) {
+                hyperbolic_real s = 0;
+                for (j = 0; j < M; ++j) s += At[i * M + j] * X[j * (M + 1) + t];
+                Y[i * (M + 1) + t] = s + (hyperbolic_real)(t == 0 ? 0.5 : 0.0);  /* one bad pair to forget */
+            }
+        }
+        check("odmd_init rc", hyperbolic_odmd_init(&dmd, X, Y, M + 1, (hyperbolic_real)0.5), 0);
+        for (t = 0; t < 40 * M; ++t) {
+            for (i = 0; i < M; ++i) {
+                seed = seed * 1103515245UL + 12345UL;
+                xs[i] = (hyperbolic_real)((double)((seed >> 8) % 2000UL) / 1000.0 - 1.0);
+            }
+            for (i = 0; i < M; ++i) {
+                ys[i] = 0;
+                for (j = 0; j < M; ++j) ys[i] += At[i * M + j] * xs[j];
+            }
+            check("odmd_update rc", hyperbolic_odmd_update(&dmd, xs, ys), 0);
+        }
+        for (i = 0; i < M * M; ++i) check("odmd A converges", (double)dmd.A[i], (double)At[i]);
+        hyperbolic_odmd_predict(&dmd, xs, ys);
+        check("odmd predict", (double)ys[0], (double)(At[0] * xs[0] + At[1] * xs[1]));
+        check("odmd cond finite", (double)hyperbolic_odmd_cond(&dmd) >= 1 && (double)hyperbolic_odmd_cond(&dmd) < 1e30, 1);
+        for (i = 0; i < M * (M + 1); ++i) X[i] = 1;
+        check("odmd singular start refused", hyperbolic_odmd_init(&dmd, X, Y, M + 1, 1) == 1, 1);
     }
     printf("%d passed, %d failed\n", passed, failed);
     return failed != 0;

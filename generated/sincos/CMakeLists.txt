@@ -13,7 +13,7 @@ project(sincos C)
 
 option(SINCOS_REAL_FLOAT "Use float instead of double for sincos_real" OFF)
 
-add_library(sincos STATIC sincos.c)
+add_library(sincos STATIC sincos.c sincos_odmd.c)
 target_include_directories(sincos PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(sincos PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(SINCOS_REAL_FLOAT)

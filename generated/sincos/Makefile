@@ -22,14 +22,17 @@ $(OUT):
 $(OUT)/sincos.o: sincos.c sincos.h | $(OUT)
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c sincos.c -o $@
 
-$(OUT)/libsincos.a: $(OUT)/sincos.o
+$(OUT)/sincos_odmd.o: sincos_odmd.c sincos_odmd.h sincos.h | $(OUT)
+	$(CC) $(CPPFLAGS) $(CFLAGS) -c sincos_odmd.c -o $@
+
+$(OUT)/libsincos.a: $(OUT)/sincos.o $(OUT)/sincos_odmd.o
 	$(AR) rcs $@ $^
 
 $(OUT)/sincos_selftest: sincos_selftest.c $(OUT)/libsincos.a
 	$(CC) $(CPPFLAGS) $(CFLAGS) sincos_selftest.c $(OUT)/libsincos.a -lm -o $@
 
 check: $(OUT)/sincos_selftest
-	./$(OUT)/sincos_selftest
+	$(abspath $(OUT))/sincos_selftest
 
 clean:
 	rm -rf $(OUT)

@@ -13,7 +13,7 @@ project(wavy3 C)
 
 option(WAVY3_REAL_FLOAT "Use float instead of double for wavy3_real" OFF)
 
-add_library(wavy3 STATIC wavy3.c)
+add_library(wavy3 STATIC wavy3.c wavy3_odmd.c)
 target_include_directories(wavy3 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(wavy3 PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(WAVY3_REAL_FLOAT)

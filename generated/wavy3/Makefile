@@ -22,14 +22,17 @@ $(OUT):
 $(OUT)/wavy3.o: wavy3.c wavy3.h | $(OUT)
 	$(CC) $(CPPFLAGS) $(CFLAGS) -c wavy3.c -o $@
 
-$(OUT)/libwavy3.a: $(OUT)/wavy3.o
+$(OUT)/wavy3_odmd.o: wavy3_odmd.c wavy3_odmd.h wavy3.h | $(OUT)
+	$(CC) $(CPPFLAGS) $(CFLAGS) -c wavy3_odmd.c -o $@
+
+$(OUT)/libwavy3.a: $(OUT)/wavy3.o $(OUT)/wavy3_odmd.o
 	$(AR) rcs $@ $^
 
 $(OUT)/wavy3_selftest: wavy3_selftest.c $(OUT)/libwavy3.a
 	$(CC) $(CPPFLAGS) $(CFLAGS) wavy3_selftest.c $(OUT)/libwavy3.a -lm -o $@
 
 check: $(OUT)/wavy3_selftest
-	./$(OUT)/wavy3_selftest
+	$(abspath $(OUT))/wavy3_selftest
 
 clean:
 	rm -rf $(OUT)
