@@ -143,6 +143,20 @@ def cmd_simulate(args) -> dict:
     return summary
 
 
+def cmd_control(args) -> dict:
+    from geoswarm.codegen.folder import read_manifest
+    from geoswarm.runtime.control import ControlConfig, control
+    from geoswarm.runtime.run import config_from_args
+    manifest = read_manifest(args.dir)
+    cfg = config_from_args(args, manifest)
+    cc = ControlConfig(k=args.k, data=args.data, rho=float(parse_number(args.rho)),
+                       noise=float(parse_number(args.noise)), seed=args.seed, switch=not args.no_switch)
+    summary = control(args.dir, cfg, cc, args.out, backend=args.backend)
+    if summary["status"] != "ok":
+        raise UserError(f"{summary['error']} (partial results in {args.out}/summary.json)")
+    return summary
+
+
 def cmd_figures(args) -> dict:
     from geoswarm.runtime.figures import make_figures
     return make_figures(args.out, progress=not args.json)
@@ -171,6 +185,9 @@ def _print_human(command: str, result: dict) -> None:
     elif command == "simulate":
         from geoswarm.runtime.run import format_summary
         print(format_summary(result))
+    elif command == "control":
+        from geoswarm.runtime.control import format_control
+        print(format_control(result))
     elif command == "figures":
         for fig in result["figures"]:
             print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
@@ -223,19 +240,39 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
     s.add_argument("--out", required=True, help="run folder")
 
+    c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
+    c.add_argument("dir")
+    c.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
+    c.add_argument("--followers", type=int, required=True)
+    c.add_argument("--d", required=True)
+    c.add_argument("--ts", required=True)
+    c.add_argument("--T", required=True)
+    c.add_argument("--side", choices=["left", "right"], default="left")
+    c.add_argument("--k", type=int, default=3, help="snapshots in the first window (default 3)")
+    c.add_argument("--data", choices=["original", "approximate"], default="original")
+    c.add_argument("--rho", default="1", help="forgetting factor of the odmd predictor (default 1)")
+    c.add_argument("--noise", default="0", help="std of absolute Gaussian noise on measured velocities")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--no-switch", action="store_true", help="odmd predictor: no fallback on ill-conditioned P")
+    c.add_argument("--param", action="append", metavar="NAME=VALUE")
+    c.add_argument("--backend", choices=["c", "casadi"], default="c")
+    c.add_argument("--step", default="0.01")
+    c.add_argument("--reference", action="store_true")
+    c.add_argument("--out", required=True)
+
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)
 
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
 
-    for p in (g, b, v, s, f, be):
+    for p in (g, b, v, s, c, f, be):
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     return ap
 
 
 COMMANDS = {"generate": cmd_generate, "build": cmd_build, "verify": cmd_verify, "simulate": cmd_simulate,
-            "figures": cmd_figures, "bench": cmd_bench}
+            "control": cmd_control, "figures": cmd_figures, "bench": cmd_bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,7 +51,7 @@ class OnlineDMD:
         lam = self.weighting ** np.arange(k - 1, -1, -1)
         C = (X * lam) @ X.T + ridge * np.eye(self.n)
         rank = np.linalg.matrix_rank(X)
-        if ridge == 0 and (rank < self.n or np.linalg.cond(C) > 1e14):
+        if ridge == 0 and rank < self.n:
             raise ValueError(f"the initial window X Xᵀ is singular (rank {rank} < n = {self.n}): online DMD needs "
                              f"at least {self.n} linearly independent snapshots, got {k} spanning only {rank} "
                              "dimension(s)")

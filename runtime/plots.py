@@ -143,3 +143,26 @@ def striction_figure(arrays: dict, agent: int, names: list[str], path: Path, tit
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def velocity_panel(axes, t, ideal, series: dict, label_prefix: str = "") -> None:
+    """Two stacked axes (v₁, v₂) of a follower's chart velocity: ideal lattice vs predictions."""
+    styles = ["--", ":", "-.", (0, (3, 1, 1, 1))]
+    for c, ax in enumerate(axes):
+        ax.plot(t, ideal[:, c], "k-", lw=3, alpha=0.35, label="ideal lattice velocity")
+        for k, (name, y) in enumerate(series.items()):
+            ax.plot(t, y[:, c], linestyle=styles[k % len(styles)], lw=1.3, label=f"{label_prefix}{name}")
+        ax.set_ylabel(f"v{'₁₂'[c]} (chart)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time t")
+
+
+def velocity_figure(t, ideal, series: dict, path: Path, title: str) -> None:
+    """Velocity of the first follower: ideal vs each predictor (one-step predictions)."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    velocity_panel(axes, t, ideal, series)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

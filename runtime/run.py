@@ -77,29 +77,22 @@ def config_record(folder, cfg: SwarmConfig, backend: str, manifest: dict) -> dic
     return rec
 
 
-def simulate(folder, cfg: SwarmConfig, out, backend: str = "c", plot: bool = True) -> dict:
-    """Run and write ``out/summary.json``, ``out/agents.npz`` and ``out/formation.png``; returns the summary."""
+def atomic_run(out, summary: dict, body) -> dict:
+    """Build RUNDIR in a temporary sibling and rename it into place, also when ``body(tmp)`` fails midway.
+
+    ``body`` fills ``summary`` (and files in ``tmp``); a user-level error sets
+    ``"status": "failed"`` and ``"error"`` next to what was computed.
+    """
     out = Path(out)
-    manifest = read_manifest(folder)
     if out.exists() and not (out / "summary.json").is_file():
         raise InputError(f"{out} exists and is not a geoswarm run (no summary.json); not replacing it")
     if not out.parent.is_dir():
         raise InputError(f"cannot write {out}: folder {out.parent} does not exist")
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    summary = {"status": "failed", "config": None, "estimators": {}, "conjugate": None, "wall_s": None}
     try:
-        summary["config"] = config_record(folder, cfg, backend, manifest)
-        cfg.validate()
-        result = run_swarm(folder, cfg, backend)
-        arrays = result.pop("arrays")
-        result.pop("lattice")
-        result.pop("roots")
-        summary.update(result, config=summary["config"])
-        np.savez_compressed(tmp / "agents.npz", **arrays)
-        if plot:
-            from .plots import formation_figure
-            formation_figure(arrays, tmp / "formation.png", title=f"{manifest['name']}: {summary['config']['potential']}")
-    except (SimulationError, InputError, NonFiniteError) as exc:
+        body(tmp)
+        summary["status"] = "ok"
+    except (SimulationError, InputError, NonFiniteError, ValueError) as exc:
         summary["status"], summary["error"] = "failed", str(exc)
     finally:
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
@@ -107,6 +100,26 @@ def simulate(folder, cfg: SwarmConfig, out, backend: str = "c", plot: bool = Tru
             shutil.rmtree(out)
         tmp.rename(out)
     return summary
+
+
+def simulate(folder, cfg: SwarmConfig, out, backend: str = "c", plot: bool = True) -> dict:
+    """Run and write ``out/summary.json``, ``out/agents.npz`` and ``out/formation.png``; returns the summary."""
+    manifest = read_manifest(folder)
+    summary = {"status": "failed", "config": config_record(folder, cfg, backend, manifest), "estimators": {},
+               "conjugate": None, "wall_s": None}
+
+    def body(tmp: Path) -> None:
+        cfg.validate()
+        result = run_swarm(folder, cfg, backend)
+        arrays = result.pop("arrays")
+        for key in ("lattice", "roots", "status"):
+            result.pop(key)
+        summary.update(result)
+        np.savez_compressed(tmp / "agents.npz", **arrays)
+        if plot:
+            from .plots import formation_figure
+            formation_figure(arrays, tmp / "formation.png", title=f"{manifest['name']}: {summary['config']['potential']}")
+    return atomic_run(out, summary, body)
 
 
 def config_from_args(args, manifest: dict) -> SwarmConfig:

@@ -223,3 +223,24 @@ def geodesic_distance(lib, a, b, p, steps: int = 200) -> float:
     if not sol.success:
         raise SimulationError(f"shooting from {a} to {b} did not converge: {sol.message}")
     return float(np.sqrt(gdot(lib, a[None], sol.x[None], sol.x[None], p)[0]))
+
+
+def geodesic_distances(lib, A: np.ndarray, B: np.ndarray, p, steps: int = 20, iterations: int = 6) -> np.ndarray:
+    """Batched geodesic distance of nearby point pairs by Newton shooting on exp_a(v) = b.
+
+    The Jacobian ∂ exp_a(v)/∂v comes from the generated Jacobi stepper (the
+    variational equation, J(0) = 0, J'(0) = e_k), so all pairs converge together
+    in a few iterations from the chart difference.
+    """
+    A, B = np.atleast_2d(A).astype(float), np.atleast_2d(B).astype(float)
+    m, n = A.shape
+    v = B - A
+    for _ in range(iterations):
+        S = np.concatenate([np.hstack([A, v, np.zeros((m, n)), np.tile(e, (m, 1))]) for e in np.eye(n)])
+        S = lib.step("jacobi_rk4", S, p, 1.0 / steps, steps=steps).reshape(n, m, 4 * n)
+        miss = S[0, :, :n] - B
+        jac = np.stack([S[k, :, 2 * n:3 * n] for k in range(n)], axis=-1)  # [pair, coord, k]
+        v = v - np.linalg.solve(jac, miss[..., None])[..., 0]
+        if np.max(np.abs(miss)) < 1e-14:
+            break
+    return np.sqrt(np.maximum(gdot(lib, A, v, v, p), 0))
