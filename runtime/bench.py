@@ -293,8 +293,104 @@ def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[dict]:
     return rows
 
 
-SECTIONS = {"codegen": bench_codegen, "c": bench_c, "verify": bench_verify, "swarm": bench_swarm}
-LATER = {"dmd": 6}
+ODMD_TIMER = r"""
+#include <stdio.h>
+#include <time.h>
+#include "sincos_odmd.h"
+#define NN SINCOS_ODMD_N
+#define PAIRS 256
+static sincos_real X[NN * (NN + 1)], Y[NN * (NN + 1)], xs[PAIRS][NN], ys[PAIRS][NN];
+int main(void)
+{
+    static sincos_odmd m;
+    struct timespec t0, t1;
+    double best = 1e30;
+    unsigned long seed = 1UL;
+    int i, j, rep, r;
+    for (i = 0; i < NN * (NN + 1); ++i) {
+        seed = seed * 1103515245UL + 12345UL;
+        X[i] = (double)(seed >> 16 & 1023) / 512.0 - 1.0;
+        seed = seed * 1103515245UL + 12345UL;
+        Y[i] = (double)(seed >> 16 & 1023) / 512.0 - 1.0;
+    }
+    for (i = 0; i < PAIRS; ++i)
+        for (j = 0; j < NN; ++j) {
+            seed = seed * 1103515245UL + 12345UL;
+            xs[i][j] = (double)(seed >> 16 & 1023) / 512.0 - 1.0;
+            ys[i][j] = 0.9 * xs[i][j];
+        }
+    if (sincos_odmd_init(&m, X, Y, NN + 1, 1.0) != 0) return 1;
+    for (rep = 0; rep < 15; ++rep) {
+        int reps = NN > 10 ? 4 : 400;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (r = 0; r < reps; ++r)
+            for (i = 0; i < PAIRS; ++i) sincos_odmd_update(&m, xs[i], ys[i]);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        {
+            double ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (reps * PAIRS);
+            if (ns < best) best = ns;
+        }
+    }
+    fprintf(stderr, "%g\n", m.A[0]);
+    printf("%.3f\n", best);
+    return 0;
+}
+"""
+
+
+def _c_odmd_ns(folder: Path, n: int) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        src, exe = Path(tmp) / "t.c", Path(tmp) / "t"
+        src.write_text(ODMD_TIMER)
+        subprocess.run(["cc", "-std=gnu99", "-O2", f"-DSINCOS_ODMD_N={n}", f"-I{folder}", str(src),
+                        str(folder / "sincos_odmd.c"), "-lm", "-o", str(exe)], check=True, capture_output=True)
+        return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
+
+
+def bench_dmd(updates: int = 2000) -> list[dict]:
+    """Online-DMD update time per step for n = 2, 4, 100: Python and C, beside the odmd package."""
+    import shutil
+    from importlib import resources
+
+    from geoswarm.runtime.build import build_m4
+    from geoswarm.runtime.odmd import OnlineDMD
+
+    folder = Path(str(resources.files("geoswarm.generated"))) / "sincos"
+    try:
+        import odmd as peer
+    except ImportError:
+        peer = None
+    rows = []
+    rng = np.random.default_rng(0)
+    for n in (2, 4, 100):
+        X, Y = rng.standard_normal((n, updates + n + 1)), rng.standard_normal((n, updates + n + 1))
+        ours = OnlineDMD(n).initialize(X[:, :n + 1], Y[:, :n + 1])
+        cols = [(X[:, t].copy(), Y[:, t].copy()) for t in range(n + 1, X.shape[1])]
+        py_s = _median_time(lambda: [ours.update(x, y) for x, y in cols], 3) / len(cols)
+        if peer is not None:
+            theirs = peer.OnlineDMD(n, 1.0)
+            theirs.initialize(X[:, :n + 1], Y[:, :n + 1])
+            peer_s = _median_time(lambda: [theirs.update(x, y) for x, y in cols], 3) / len(cols)
+            rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", "odmd.OnlineDMD.update",
+                            peer_s * 1e9, "same data, weighting 1"))
+        else:
+            rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", note="odmd not installed"))
+        c_ns = _c_odmd_ns(folder, n)
+        rows.append(row("dmd", f"C sincos_odmd_update n={n}", c_ns, "ns/update", "geoswarm Python OnlineDMD",
+                        py_s * 1e9, "C timing loop, -O2, best of 15"))
+    if shutil.which("arm-none-eabi-gcc"):
+        for precision in ("float", "double"):
+            with tempfile.TemporaryDirectory() as tmp:
+                dest = Path(tmp) / "sincos"
+                shutil.copytree(folder, dest, ignore=shutil.ignore_patterns("build"))
+                sz = build_m4(dest, precision).get("odmd_sizes") or {}
+            rows.append(row("dmd", f"cortex-m4 {precision} sincos_odmd.o .text", sz.get("text"), "B",
+                            note=f"data {sz.get('data')} B, bss {sz.get('bss')} B"))
+    return rows
+
+
+SECTIONS = {"codegen": bench_codegen, "c": bench_c, "verify": bench_verify, "swarm": bench_swarm, "dmd": bench_dmd}
+LATER: dict[str, int] = {}
 
 
 def run_bench(section: str = "all") -> dict:

@@ -135,15 +135,41 @@ def fig6(libs, out: Path, bar: Progress) -> dict:
     return {"name": "fig6_striction", "png": str(out / "fig6_striction.png"), "csv": str(out / "fig6_striction.csv")}
 
 
+def fig7(libs, out: Path, bar: Progress) -> dict:
+    from .control import ControlConfig, run_control
+    from .plots import dmd_figure
+    folder, lib = libs["elliptic"]
+    panels, rows = [], []
+    heads = {"[0, 0, 1, 0]": (0.0, 0.0, 1.0, 0.0), "[−5, 0, cos(6/π), sin(6/π)]":
+             (-5.0, 0.0, math.cos(6 / math.pi), math.sin(6 / math.pi))}
+    for label, head in heads.items():
+        cfg = SwarmConfig(head=head, followers=3, d=0.1, ts=0.1, T=10.0, params=[20.0])
+        runs = {data: run_control(lib, cfg, ControlConfig(data=data)) for data in ("original", "approximate")}
+        bar.step(f"fig7 DMD {label}")
+        t, ideal = runs["original"]["t"], runs["original"]["ideal"]
+        series = {f"DMD, {data} data": runs[data]["series"]["odmd"] for data in runs}
+        panels.append((label, t, ideal, series))
+        for j in range(len(t)):
+            rows.append({"head": label, "t": float(t[j]), "ideal_v1": ideal[j, 0], "ideal_v2": ideal[j, 1],
+                         **{f"{d}_v{c + 1}": float(runs[d]["series"]["odmd"][j, c]) for d in runs for c in (0, 1)}})
+    fields = ["head", "t", "ideal_v1", "ideal_v2", "original_v1", "original_v2", "approximate_v1", "approximate_v2"]
+    _write_csv(out / "fig7_dmd_velocity.csv", fields, rows)
+    dmd_figure(panels, out / "fig7_dmd_velocity.png",
+               "Fig. 7: first follower's velocity under online-DMD control, elliptic paraboloid a = 20, k = 3, "
+               "t_s = d = 0.1")
+    return {"name": "fig7_dmd_velocity", "png": str(out / "fig7_dmd_velocity.png"),
+            "csv": str(out / "fig7_dmd_velocity.csv")}
+
+
 def make_figures(out, progress: bool = True) -> dict:
     """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2
+    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2
     bar = Progress(total, progress)
     with tempfile.TemporaryDirectory() as tmp:
         libs = _golden(Path(tmp))
         figs = [fig1(libs, out, bar), fig34(libs, out, bar, "ts"), fig34(libs, out, bar, "d"),
-                fig5(libs, out, bar), fig6(libs, out, bar)]
+                fig5(libs, out, bar), fig6(libs, out, bar), fig7(libs, out, bar)]
     bar.close()
     return {"figures": figs}

@@ -56,6 +56,7 @@ class OnlineDMD:
                              f"at least {self.n} linearly independent snapshots, got {k} spanning only {rank} "
                              "dimension(s)")
         Cinv = np.linalg.inv(C)
+        Cinv = (Cinv + Cinv.T) / 2  # exactly symmetric; the rank-1 updates then keep it so
         self.A = ((Y * lam) @ X.T) @ Cinv
         self._P = Cinv / self.weighting
         self.timestep = k
@@ -63,13 +64,19 @@ class OnlineDMD:
 
     def update(self, x, y) -> "OnlineDMD":
         """Rank-1 update: γ = 1/(1 + xᵀPx), A ← A + γ(y − Ax)xᵀP, P ← (P − γ P x xᵀ P)/ρ."""
-        x, y = np.asarray(x, float).reshape(self.n), np.asarray(y, float).reshape(self.n)
-        self._check(x, y)
+        x = x if type(x) is np.ndarray and x.dtype == float else np.asarray(x, float)
+        y = y if type(y) is np.ndarray and y.dtype == float else np.asarray(y, float)
+        if x.shape != (self.n,) or y.shape != (self.n,):
+            x, y = x.reshape(self.n), y.reshape(self.n)
+        total = x.sum() + y.sum()
+        if total != total or abs(total) == np.inf:  # cheap screen; the exact check only when it trips
+            self._check(x, y)
         Px = self._P @ x
         gamma = 1.0 / (1.0 + x @ Px)
-        self.A += gamma * np.outer(y - self.A @ x, Px)
-        self._P = (self._P - gamma * np.outer(Px, Px)) / self.weighting
-        self._P = (self._P + self._P.T) / 2  # keep P symmetric against rounding drift
+        self.A += np.outer(gamma * (y - self.A @ x), Px)
+        self._P -= np.outer(gamma * Px, Px)
+        if self.weighting != 1.0:
+            self._P /= self.weighting
         self.timestep += 1
         return self
 

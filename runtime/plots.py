@@ -166,3 +166,16 @@ def velocity_figure(t, ideal, series: dict, path: Path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def dmd_figure(panels: list, path: Path, title: str) -> None:
+    """Fig. 7: one column per head IC, rows v₁ and v₂: ideal vs DMD with original and approximate data."""
+    fig, axes = plt.subplots(2, len(panels), figsize=(6.5 * len(panels), 6), sharex=True, squeeze=False)
+    for col, (label, t, ideal, series) in enumerate(panels):
+        velocity_panel(axes[:, col], t, ideal, series)
+        axes[0, col].set_title(f"head {label}", fontsize=10)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

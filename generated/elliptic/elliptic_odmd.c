@@ -93,6 +93,9 @@ int elliptic_odmd_init(elliptic_odmd *m, const elliptic_real *X, const elliptic_
         w *= rho;
     }
     if (elliptic_odmd_invert(C, Ci) != 0) return 1;
+    for (i = 0; i < ELLIPTIC_ON; ++i)  /* exactly symmetric; the rank-1 updates then keep it so */
+        for (j = i + 1; j < ELLIPTIC_ON; ++j)
+            Ci[i * ELLIPTIC_ON + j] = Ci[j * ELLIPTIC_ON + i] = (Ci[i * ELLIPTIC_ON + j] + Ci[j * ELLIPTIC_ON + i]) / 2;
     for (i = 0; i < ELLIPTIC_ON; ++i)
         for (j = 0; j < ELLIPTIC_ON; ++j) {
             elliptic_real s = 0;

@@ -93,6 +93,9 @@ int hyperbolic_odmd_init(hyperbolic_odmd *m, const hyperbolic_real *X, const hyp
         w *= rho;
     }
     if (hyperbolic_odmd_invert(C, Ci) != 0) return 1;
+    for (i = 0; i < HYPERBOLIC_ON; ++i)  /* exactly symmetric; the rank-1 updates then keep it so */
+        for (j = i + 1; j < HYPERBOLIC_ON; ++j)
+            Ci[i * HYPERBOLIC_ON + j] = Ci[j * HYPERBOLIC_ON + i] = (Ci[i * HYPERBOLIC_ON + j] + Ci[j * HYPERBOLIC_ON + i]) / 2;
     for (i = 0; i < HYPERBOLIC_ON; ++i)
         for (j = 0; j < HYPERBOLIC_ON; ++j) {
             hyperbolic_real s = 0;

@@ -93,6 +93,9 @@ int sincos_odmd_init(sincos_odmd *m, const sincos_real *X, const sincos_real *Y,
         w *= rho;
     }
     if (sincos_odmd_invert(C, Ci) != 0) return 1;
+    for (i = 0; i < SINCOS_ON; ++i)  /* exactly symmetric; the rank-1 updates then keep it so */
+        for (j = i + 1; j < SINCOS_ON; ++j)
+            Ci[i * SINCOS_ON + j] = Ci[j * SINCOS_ON + i] = (Ci[i * SINCOS_ON + j] + Ci[j * SINCOS_ON + i]) / 2;
     for (i = 0; i < SINCOS_ON; ++i)
         for (j = 0; j < SINCOS_ON; ++j) {
             sincos_real s = 0;

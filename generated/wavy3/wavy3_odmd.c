@@ -93,6 +93,9 @@ int wavy3_odmd_init(wavy3_odmd *m, const wavy3_real *X, const wavy3_real *Y, int
         w *= rho;
     }
     if (wavy3_odmd_invert(C, Ci) != 0) return 1;
+    for (i = 0; i < WAVY3_ON; ++i)  /* exactly symmetric; the rank-1 updates then keep it so */
+        for (j = i + 1; j < WAVY3_ON; ++j)
+            Ci[i * WAVY3_ON + j] = Ci[j * WAVY3_ON + i] = (Ci[i * WAVY3_ON + j] + Ci[j * WAVY3_ON + i]) / 2;
     for (i = 0; i < WAVY3_ON; ++i)
         for (j = 0; j < WAVY3_ON; ++j) {
             wavy3_real s = 0;

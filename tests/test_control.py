@@ -1,0 +1,92 @@
+"""Online-DMD formation control on the paper's settings (elliptic paraboloid a = 20, k = 3, t_s = d = 0.1)."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from geoswarm.runtime import load
+from geoswarm.runtime.control import FOLLOWER_FIELDS, PREDICTORS, ControlConfig, run_control
+from geoswarm.runtime.swarm import SwarmConfig
+
+STRAIGHT = (0.0, 0.0, 1.0, 0.0)
+PRINTED = (-5.0, 0.0, math.cos(6 / math.pi), math.sin(6 / math.pi))
+
+
+def first(result):
+    return {r["predictor"]: r for r in result["rows"] if r["follower"] == 1}
+
+
+def control(folder, head, followers=3, **kw):
+    cfg = SwarmConfig(head=head, followers=followers, d=0.1, ts=0.1, T=10.0, params=[20.0])
+    return run_control(load(folder), cfg, ControlConfig(**kw))
+
+
+@pytest.mark.parametrize("head", [STRAIGHT, PRINTED])
+def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
+    res = control(golden_copy("elliptic"), head, followers=5)
+    for r in (r for r in res["rows"] if r["predictor"] == "odmd"):
+        assert r["nan_count"] == 0 and r["formation_max"] < 1e-3  # 1 % of d over T = 10
+    f = first(res)
+    assert f["odmd"]["one_step_mean_pct"] < f["constant_velocity"]["one_step_mean_pct"] / 5
+    assert len(res["rows"]) == 5 * len(PREDICTORS)
+
+
+def test_near_linear_noise_fallback_against_the_paper(golden_copy):
+    d = golden_copy("elliptic")
+    ours, paper = [], []
+    for seed in range(10):
+        f = first(control(d, STRAIGHT, noise=1e-4, seed=seed))
+        assert f["odmd"]["nan_count"] == 0 and f["odmd"]["one_step_max_pct"] < 1.0
+        assert f["odmd"]["fallback_fraction"] > 0.9  # cond(P) stays above 1e6: linear extrapolation
+        assert f["odmd"]["open_loop10_max_pct"] <= f["odmd_paper"]["open_loop10_max_pct"]
+        ours.append(f["odmd"]["open_loop10_max_pct"])
+        paper.append(f["odmd_paper"]["open_loop10_max_pct"])
+    # Worst case over the seeds: the paper's predictor can blow up through its ill-conditioned P, ours cannot.
+    assert max(paper) >= 10 * max(ours)
+
+
+def test_approximate_data_singular_window_is_handled(golden_copy):
+    res = control(golden_copy("elliptic"), STRAIGHT, data="approximate", noise=0.0)
+    f = first(res)
+    assert f["odmd"]["nan_count"] == 0 and f["odmd"]["one_step_max_pct"] is not None
+    assert "regularised start" in res["notes"]["odmd"]
+    assert f["odmd_paper"]["nan_count"] > 0 and "linearly independent snapshots" in res["notes"]["odmd_paper"]
+
+
+def test_no_switch_gives_the_papers_behaviour(golden_copy):
+    d = golden_copy("elliptic")
+    a = first(control(d, PRINTED, switch=False, noise=1e-4))
+    assert a["odmd"]["fallback_fraction"] == 0.0
+    assert a["odmd"]["one_step_mean_pct"] == pytest.approx(a["odmd_paper"]["one_step_mean_pct"], rel=1e-12)
+
+
+def test_control_cli_outputs(golden_copy, tmp_path):
+    out = tmp_path / "ctl"
+    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "control", str(golden_copy("elliptic")),
+                           "--head=-5,0,cos(6/pi),sin(6/pi)", "--followers", "4", "--d", "0.1", "--ts", "0.1",
+                           "--T", "5", "--param", "a=20", "--noise", "1e-4", "--seed", "3", "--out", str(out),
+                           "--json"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s == json.loads((out / "summary.json").read_text()) and s["status"] == "ok"
+    assert set(s["predictors"]) == set(PREDICTORS) == set(s["formation"])
+    for p in s["predictors"].values():
+        assert set(p) == {"one_step_mean_pct", "one_step_max_pct", "open_loop10_max_pct", "fallback_fraction",
+                          "nan_count"}
+    assert s["config"]["noise"] == 1e-4 and s["config"]["k"] == 3
+    with open(out / "followers.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == FOLLOWER_FIELDS and len(rows) == 4 * len(PREDICTORS)
+    assert (out / "velocity.png").stat().st_size > 10_000
+
+
+def test_control_bad_input(golden_copy, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "control", str(golden_copy("elliptic")),
+                           "--head=0,0,1,0", "--followers", "4", "--d", "0.1", "--ts", "0.1", "--T", "0.3",
+                           "--param", "a=20", "--out", str(tmp_path / "c")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "k = 3 needs at least" in proc.stderr and "Traceback" not in proc.stderr
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["status"] == "failed"

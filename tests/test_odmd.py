@@ -1,0 +1,110 @@
+"""Online DMD: exact (weighted) least squares after every update, convergence, errors, and the C twin."""
+
+import ctypes
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from geoswarm.runtime import OnlineDMD
+from geoswarm.runtime.clib import CLibrary
+
+from conftest import rel_err
+
+
+def weighted_ls(X, Y, rho):
+    w = rho ** np.arange(X.shape[1] - 1, -1, -1)
+    return (Y * w) @ X.T @ np.linalg.inv((X * w) @ X.T)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(2, 6), st.sampled_from([1.0, 0.9, 0.5]), st.integers(0, 10_000))
+def test_every_update_is_the_weighted_least_squares(n, rho, seed):
+    rng = np.random.default_rng(seed)
+    X, Y = rng.standard_normal((n, 3 * n + 6)), rng.standard_normal((n, 3 * n + 6))
+    k = n + 1
+    m = OnlineDMD(n, rho).initialize(X[:, :k], Y[:, :k])
+    assert rel_err(m.A, weighted_ls(X[:, :k], Y[:, :k], rho)) < 1e-10
+    for t in range(k, X.shape[1]):
+        m.update(X[:, t], Y[:, t])
+        Xs, Ys = X[:, :t + 1], Y[:, :t + 1]
+        assert rel_err(m.A, weighted_ls(Xs, Ys, rho)) < 1e-10
+        w = rho ** np.arange(t, -1, -1)
+        assert rel_err(m.P, np.linalg.inv(rho * (Xs * w) @ Xs.T)) < 1e-9
+        if rho == 1.0:
+            assert rel_err(m.A, Ys @ np.linalg.pinv(Xs)) < 1e-10
+
+
+@pytest.mark.parametrize("n", [2, 4, 10])
+def test_converges_to_a_true_A_within_2n_updates(n):
+    rng = np.random.default_rng(n)
+    A = rng.standard_normal((n, n))
+    m = OnlineDMD(n)  # no initialize: the vague prior P = 1e15 I, as odmd's own test
+    for _ in range(2 * n):
+        x = rng.standard_normal(n)
+        m.update(x, A @ x)
+    assert rel_err(m.A, A) < 1e-6
+    assert np.allclose(m.predict(np.ones(n)), A @ np.ones(n), rtol=1e-6, atol=1e-6)
+
+
+def test_cond_is_the_2_norm_condition_number():
+    rng = np.random.default_rng(1)
+    m = OnlineDMD(3).initialize(rng.standard_normal((3, 5)), rng.standard_normal((3, 5)))
+    assert m.cond() == pytest.approx(np.linalg.cond(m.P, 2), rel=1e-10)
+
+
+def test_clear_errors():
+    with pytest.raises(ValueError, match="at least 2 linearly independent snapshots, got 3 spanning only 1"):
+        OnlineDMD(2).initialize([[1, 2, 3], [2, 4, 6]], [[1, 1, 1], [1, 1, 1]])
+    with pytest.raises(ValueError, match="non-finite"):
+        OnlineDMD(2).update([np.nan, 1], [1, 1])
+    with pytest.raises(ValueError, match="weighting must be in"):
+        OnlineDMD(2, 1.5)
+    m = OnlineDMD(2).initialize([[1, 2, 3], [2, 4, 6]], [[1, 1, 1], [1, 1, 1]], ridge=1e-9)
+    assert np.all(np.isfinite(m.A)) and m.cond() > 1e6
+
+
+def test_matches_the_odmd_package():
+    odmd = pytest.importorskip("odmd")
+    rng = np.random.default_rng(7)
+    X, Y = rng.standard_normal((3, 30)), rng.standard_normal((3, 30))
+    theirs, ours = odmd.OnlineDMD(3, 0.9), OnlineDMD(3, 0.9)
+    theirs.initialize(X[:, :6], Y[:, :6])
+    ours.initialize(X[:, :6], Y[:, :6])
+    for t in range(6, 30):
+        theirs.update(X[:, t], Y[:, t])
+        ours.update(X[:, t], Y[:, t])
+    assert rel_err(ours.A, theirs.A) < 1e-10
+
+
+class COdmd(ctypes.Structure):
+    _fields_ = [("A", ctypes.c_double * 4), ("P", ctypes.c_double * 4), ("rho", ctypes.c_double)]
+
+
+@pytest.mark.parametrize("rho", [1.0, 0.9, 0.5])
+def test_c_matches_python(golden_copy, rho):
+    lib = CLibrary(golden_copy("sincos"))._lib
+    D = ctypes.POINTER(ctypes.c_double)
+    lib.sincos_odmd_cond.restype = ctypes.c_double
+    rng = np.random.default_rng(3)
+    X, Y = rng.standard_normal((2, 24)), rng.standard_normal((2, 24))
+    m = COdmd()
+    Xw, Yw = np.ascontiguousarray(X[:, :3]), np.ascontiguousarray(Y[:, :3])
+    assert lib.sincos_odmd_init(ctypes.byref(m), Xw.ctypes.data_as(D), Yw.ctypes.data_as(D), 3,
+                                ctypes.c_double(rho)) == 0
+    py = OnlineDMD(2, rho).initialize(Xw, Yw)
+    # RLS with forgetting amplifies rounding by ~1/ρ per step along unexcited directions, so two correct
+    # implementations drift apart like ρ^-t: compare over a horizon where that stays below 1e-12.
+    for t in range(3, 24 if rho >= 0.9 else 13):
+        x, y = np.ascontiguousarray(X[:, t]), np.ascontiguousarray(Y[:, t])
+        assert lib.sincos_odmd_update(ctypes.byref(m), x.ctypes.data_as(D), y.ctypes.data_as(D)) == 0
+        py.update(x, y)
+        assert rel_err(np.array(m.A).reshape(2, 2), py.A) < 1e-12
+        assert rel_err(np.array(m.P).reshape(2, 2), py.P) < 1e-12
+    out = np.zeros(2)
+    lib.sincos_odmd_predict(ctypes.byref(m), X[:, 0].copy().ctypes.data_as(D), out.ctypes.data_as(D))
+    assert rel_err(out, py.predict(X[:, 0])) < 1e-12
+    assert lib.sincos_odmd_cond(ctypes.byref(m)) == pytest.approx(py.cond(), rel=1e-10)
+    flat = np.ascontiguousarray([[1.0, 2, 3], [2, 4, 6]])
+    assert lib.sincos_odmd_init(ctypes.byref(m), flat.ctypes.data_as(D), Yw.ctypes.data_as(D), 3,
+                                ctypes.c_double(1.0)) == 1
