@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 # The main job: generate the sincos potential, build it (host, and Cortex-M4 under qemu when installed),
-# verify it, simulate the swarm and write the paper's figures.
+# verify it, simulate the swarm, run online-DMD control and write the paper's figures.
 demo: venv
 	mkdir -p $(DEMO)
 	$(GEOSWARM) generate 'sin(x/a) + cos(y/a)' --coords x,y --param a --default a=2 --name sincos --out $(DEMO)/sincos --force
@@ -24,6 +24,8 @@ demo: venv
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision float
 	$(GEOSWARM) verify $(DEMO)/sincos
 	$(GEOSWARM) simulate $(DEMO)/sincos --head=0,0,'cos(pi/18)','sin(pi/18)' --followers 100 --d 0.1 --ts 0.1 --T 10 --out $(DEMO)/run
+	$(GEOSWARM) generate '(x**2+y**2)/a' --coords x,y --param a --default a=20 --name elliptic --out $(DEMO)/elliptic --force
+	$(GEOSWARM) control $(DEMO)/elliptic --head=0,0,1,0 --followers 10 --d 0.1 --ts 0.1 --T 10 --noise 1e-4 --out $(DEMO)/control
 	$(GEOSWARM) figures --out $(DEMO)/figures
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \

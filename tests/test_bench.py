@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from geoswarm.runtime.bench import bench_verify, format_rows, row
+from geoswarm.runtime.bench import bench_dmd, bench_verify, format_rows, row
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 
@@ -21,7 +21,16 @@ def test_verify_section_rows():
     assert "verify --points 1000" in format_rows(rows)
 
 
-def test_unimplemented_section_is_one_line():
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "bench", "dmd", "--json"],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2 and "issue 6" in proc.stderr and "Traceback" not in proc.stderr
+def test_dmd_section_rows():
+    rows = bench_dmd(updates=200)
+    cases = [r["case"] for r in rows]
+    assert "C sincos_odmd_update n=2" in cases and "Python update n=100" in cases
+    assert all(set(r) == KEYS for r in rows)
+    c2 = next(r for r in rows if r["case"] == "C sincos_odmd_update n=2")
+    assert c2["value"] > 0 and c2["ratio"] > 1  # C beats Python per update
+
+
+def test_unknown_section_is_rejected():
+    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2 and "invalid choice" in proc.stderr

@@ -8,7 +8,7 @@ import pytest
 
 from geoswarm.codegen import load as load_casadi
 from geoswarm.runtime import load
-from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, gdot, geodesic_distance, rotate
+from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, gdot, geodesic_distance
 
 from conftest import rel_err
 
