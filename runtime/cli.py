@@ -198,6 +198,22 @@ def _print_human(command: str, result: dict) -> None:
         print(json.dumps(result, indent=2))
 
 
+def _run_flags(p: argparse.ArgumentParser) -> None:
+    """The lattice flags shared by ``simulate`` and ``control`` (DESIGN §6.1)."""
+    p.add_argument("dir")
+    p.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
+    p.add_argument("--followers", type=int, required=True, help="number of followers N")
+    p.add_argument("--d", required=True, help="inter-agent geodesic distance")
+    p.add_argument("--ts", required=True, help="communication period")
+    p.add_argument("--T", required=True, help="travel time of the head")
+    p.add_argument("--side", choices=["left", "right"], default="left")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE")
+    p.add_argument("--backend", choices=["c", "casadi"], default="c")
+    p.add_argument("--step", default="0.01", help="RK4 step in arclength (default 0.01)")
+    p.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
+    p.add_argument("--out", required=True, help="run folder")
+
+
 def make_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="geoswarm", description="Curvature-sensing swarms: symbolic geometry to code.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -227,38 +243,16 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
 
     s = sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder")
-    s.add_argument("dir")
-    s.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
-    s.add_argument("--followers", type=int, required=True, help="number of followers N")
-    s.add_argument("--d", required=True, help="inter-agent geodesic distance")
-    s.add_argument("--ts", required=True, help="communication period")
-    s.add_argument("--T", required=True, help="travel time of the head")
-    s.add_argument("--side", choices=["left", "right"], default="left")
-    s.add_argument("--param", action="append", metavar="NAME=VALUE")
-    s.add_argument("--backend", choices=["c", "casadi"], default="c")
-    s.add_argument("--step", default="0.01", help="RK4 step in arclength (default 0.01)")
-    s.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
-    s.add_argument("--out", required=True, help="run folder")
+    _run_flags(s)
 
     c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
-    c.add_argument("dir")
-    c.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
-    c.add_argument("--followers", type=int, required=True)
-    c.add_argument("--d", required=True)
-    c.add_argument("--ts", required=True)
-    c.add_argument("--T", required=True)
-    c.add_argument("--side", choices=["left", "right"], default="left")
+    _run_flags(c)
     c.add_argument("--k", type=int, default=3, help="snapshots in the first window (default 3)")
     c.add_argument("--data", choices=["original", "approximate"], default="original")
     c.add_argument("--rho", default="1", help="forgetting factor of the odmd predictor (default 1)")
     c.add_argument("--noise", default="0", help="std of absolute Gaussian noise on measured velocities")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--no-switch", action="store_true", help="odmd predictor: no fallback on ill-conditioned P")
-    c.add_argument("--param", action="append", metavar="NAME=VALUE")
-    c.add_argument("--backend", choices=["c", "casadi"], default="c")
-    c.add_argument("--step", default="0.01")
-    c.add_argument("--reference", action="store_true")
-    c.add_argument("--out", required=True)
 
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)

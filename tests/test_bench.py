@@ -3,7 +3,8 @@
 import subprocess
 import sys
 
-from geoswarm.runtime.bench import bench_dmd, bench_verify, format_rows, row
+from geoswarm.runtime.bench import bench_verify, format_rows, row
+from geoswarm.runtime.bench_runtime import bench_dmd
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 
