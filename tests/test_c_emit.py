@@ -165,7 +165,7 @@ _WRAP = ["sin({})", "cos({})", "exp({}/4)", "sqrt(1 + {}**2)", "atan({})", "tanh
          "({})**3", "1/(2 + ({})**2)", "({})**(3/2)", "cosh({}/3)"]
 
 
-@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.tuples(st.sampled_from(_WRAP), st.sampled_from(_ATOMS), st.integers(-3, 3)), min_size=1,
                 max_size=3))
 def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, terms):

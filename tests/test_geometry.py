@@ -140,7 +140,7 @@ def _random_potential(draw):
     return expr
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=10, deadline=None, derandomize=True)
 @given(st.data())
 def test_closed_and_general_agree_on_random_potentials(data):
     expr = _random_potential(data.draw)

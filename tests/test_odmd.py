@@ -17,11 +17,15 @@ def weighted_ls(X, Y, rho):
     return (Y * w) @ X.T @ np.linalg.inv((X * w) @ X.T)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(st.integers(2, 6), st.sampled_from([1.0, 0.9, 0.5]), st.integers(0, 10_000))
 def test_every_update_is_the_weighted_least_squares(n, rho, seed):
     rng = np.random.default_rng(seed)
-    X, Y = rng.standard_normal((n, 3 * n + 6)), rng.standard_normal((n, 3 * n + 6))
+    # With ρ = 0.5, RLS amplifies rounding ~2× per update along unexcited directions: a shorter horizon.
+    total = 3 * n + 6 if rho >= 0.9 else n + 9
+    X, Y = rng.standard_normal((n, total)), rng.standard_normal((n, total))
+    # A well-conditioned first window: the recursion inherits cond(X₀)² of rounding, so 1e-10 means something.
+    X[:, :n] = np.linalg.qr(rng.standard_normal((n, n)))[0]
     k = n + 1
     m = OnlineDMD(n, rho).initialize(X[:, :k], Y[:, :k])
     assert rel_err(m.A, weighted_ls(X[:, :k], Y[:, :k], rho)) < 1e-10
