@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import re
 import shutil
@@ -195,7 +194,3 @@ def host_library(folder: str | Path, precision: str = "double") -> Path:
     """Path of the host shared library, building it on demand (what the runtime loads)."""
     build_host(folder, precision, run_selftest=False)
     return Path(folder) / "build" / f"host-{precision}" / f"lib{read_manifest(folder)['name']}.so"
-
-
-def dump(result: dict) -> str:
-    return json.dumps(result, indent=2)
