@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .swarm import PAD, Lattice, gdot
+from .swarm import PAD, Lattice
 
 ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed")
 J_MIN, K_FRACTION = 0.1, 0.01
@@ -48,27 +48,23 @@ def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
 
 def _signed_speeds(lib, lat: Lattice, ts: float, p, F) -> dict[str, np.ndarray]:
     """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
-    n = lat.x.shape[-1]
-    K = slice(PAD, lat.x.shape[0] - PAD)
-    x = lat.x[K]
-    v2 = (lat.x[PAD + 1:lat.x.shape[0] - PAD + 1] - lat.x[PAD - 1:lat.x.shape[0] - PAD - 1]) / (2 * ts)
+    n, T = lat.x.shape[-1], lat.x.shape[0]
+    central = lambda a: (a[PAD + 1:T - PAD + 1] - a[PAD - 1:T - PAD - 1]) / (2 * ts)  # noqa: E731
     xs = lat.x
+    v2 = central(xs)
     v4 = (-xs[PAD + 2:] + 8 * xs[PAD + 1:-1] - 8 * xs[PAD - 1:-3] + xs[PAD - 2:-4]) / (12 * ts)
-    flat = lambda a: a.reshape(-1, n)  # noqa: E731
-    shape = x.shape[:2]
-    e = lat.e[K]
-    speed_g = lambda v: np.sqrt(np.maximum(gdot(lib, flat(x), flat(v), flat(v), p), 0)).reshape(shape)  # noqa: E731
-    sign = np.sign(gdot(lib, flat(x), flat(v2), flat(e), p)).reshape(shape)
-    sign4 = np.sign(gdot(lib, flat(x), flat(v4), flat(e), p)).reshape(shape)
-    sig = {"jacobi": lat.J[K], "metric": sign * speed_g(v2), "metric_signed": sign * speed_g(v2),
-           "metric4": sign4 * speed_g(v4), "chart": sign * np.linalg.norm(v2, axis=-1), "chart_vector": v2}
+    x, e = xs[PAD:T - PAD], lat.e[PAD:T - PAD]
+    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)  # one metric evaluation for all
+    dot = lambda a, b: np.einsum("...i,...ij,...j->...", a, g, b)  # noqa: E731
+    speed2, speed4 = np.sqrt(np.maximum(dot(v2, v2), 0)), np.sqrt(np.maximum(dot(v4, v4), 0))
+    sign, sign4 = np.sign(dot(v2, e)), np.sign(dot(v4, e))
+    sig = {"jacobi": lat.J[PAD:T - PAD], "metric": sign * speed2, "metric_signed": sign * speed2,
+           "metric4": sign4 * speed4, "chart": sign * np.linalg.norm(v2, axis=-1), "chart_vector": v2}
     if F is not None:
-        lift = lambda X: np.concatenate([X, F(X.reshape(-1, n)).reshape(*X.shape[:-1], 1)], axis=-1)  # noqa: E731
-        P = lift(lat.x)
-        chord = np.linalg.norm(P[PAD + 1:lat.x.shape[0] - PAD + 1] - P[PAD - 1:lat.x.shape[0] - PAD - 1], axis=-1)
-        sig["ambient"] = sign * chord / (2 * ts)
+        lifted = np.concatenate([xs, F(xs.reshape(-1, n)).reshape(*xs.shape[:-1], 1)], axis=-1)
+        sig["ambient"] = sign * np.linalg.norm(central(lifted), axis=-1)
     else:
-        sig["ambient"] = np.full(shape, np.nan)
+        sig["ambient"] = np.full(x.shape[:2], np.nan)
     return sig
 
 
@@ -106,11 +102,10 @@ def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
 
 
 def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
-    """True where a zero of J lies at or before the far end i+w of agent i's stencil (J_0 = 1 > 0)."""
+    """True where a zero of J lies at or before the far end of agent i's stencil, min(i+w, N) (J_0 = 1 > 0)."""
     nonpos = np.cumsum(J <= 0, axis=1) > 0
-    out = np.ones(J.shape, bool)
-    out[:, :J.shape[1] - width] = nonpos[:, width:]
-    return out
+    far = np.minimum(np.arange(J.shape[1]) + width, J.shape[1] - 1)  # the edge stencils end at agent N
+    return nonpos[:, far]
 
 
 def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tuple[dict, dict]:

@@ -97,3 +97,9 @@ def test_c_and_casadi_give_same_estimates(golden_copy):
     b = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]),
                   lib=load(d, "casadi"))
     assert np.allclose(a["arrays"]["x"], b["arrays"]["x"], atol=1e-10, rtol=0)
+
+
+def test_metric4_keeps_the_edge_stencils_without_conjugate_points(golden_copy):
+    est = run(golden_copy("sincos"), T=2.0)["estimators"]
+    assert est["metric4"]["n_lost_conjugate"] == 0
+    assert est["metric4"]["n_kept"] == est["metric"]["n_kept"]
