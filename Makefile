@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 GEOSWARM := $(VENV)/bin/geoswarm
 DEMO := out/demo
 
-.PHONY: demo test generated clean venv
+.PHONY: demo test lint typecheck generated clean venv
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -31,12 +31,28 @@ demo: venv
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
 	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi
 
-test: venv
+# Lint, types and layering first (fast, and a wrong-way import fails here), then the test suite.
+test: venv lint
 	$(PY) -m pytest
 
-# The one update switch for the checked-in generated/ folders (DESIGN §6.4).
+lint: venv
+	$(VENV)/bin/lint-imports
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(MAKE) --no-print-directory typecheck
+
+# mypy cannot follow setuptools' editable-install finder for the package-dir mapping (codegen/ is
+# geoswarm.codegen), so it reads the sources through a tree of links laid out as the installed package.
+typecheck: venv
+	mkdir -p $(VENV)/typecheck/geoswarm
+	ln -sfn $(CURDIR)/codegen $(VENV)/typecheck/geoswarm/codegen
+	ln -sfn $(CURDIR)/runtime $(VENV)/typecheck/geoswarm/runtime
+	cd $(VENV)/typecheck && $(CURDIR)/$(VENV)/bin/mypy --config-file $(CURDIR)/pyproject.toml \
+	  -p geoswarm.codegen -p geoswarm.runtime
+
+# The one update switch for the checked-in generated/ folders (docs/generated_folder.md).
 generated: venv
-	$(PY) -m geoswarm.runtime.regenerate generated
+	$(PY) -m geoswarm.codegen.golden generated
 
 clean:
 	rm -rf out build generated/*/build

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from importlib import resources
+from typing import Any
 
 import jinja2
 import sympy as sp
@@ -18,6 +19,9 @@ from sympy.printing.c import C99CodePrinter
 from .geometry import FunctionSpec, Geometry
 
 ABI_VERSION = 1
+# Version of the generated-folder format, named in every generated header instead of geoswarm's own
+# version, so that a release that changes nothing generated rewrites no golden file.
+FORMAT_VERSION = 1
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
 MAX_MUL_POWER = 16
 
@@ -26,65 +30,54 @@ class RealPrinter(C99CodePrinter):
     """C printer for ``NAME_real`` code that is valid in double and float builds alike.
 
     Literals go through ``NAME_LIT(c)`` (``c`` or ``c##f``), maths calls through
-    ``NAME_SIN`` etc. (``sin`` or ``sinf``), integer powers become products
-    and half-integer powers products with one ``sqrt`` — never ``pow(t, 2)``.
+    ``NAME_SIN`` etc. (``sin`` or ``sinf``; SymPy's ``user_functions`` setting),
+    integer powers become products and half-integer powers products with one
+    ``sqrt`` — never ``pow(t, 2)``.
     """
 
-    def __init__(self, prefix: str, names: dict[sp.Symbol, str]):
-        super().__init__()
+    def __init__(self, prefix: str, names: dict[sp.Symbol, str]) -> None:
         self.macro = prefix.upper()
+        self.math = {fn: f"{self.macro}_{fn.upper()}" for fn in MATH_FUNCS}
+        super().__init__(settings={"user_functions": dict(self.math)})
         self.names = names
 
     def lit(self, value: float) -> str:
+        """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly."""
         text = repr(float(value))
         if "e" not in text and "." not in text:
             text += ".0"
         return f"{self.macro}_LIT({text})"
-
-    def call(self, fn: str, *args: str) -> str:
-        return f"{self.macro}_{fn.upper()}({', '.join(args)})"
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self.names:
             return self.names[expr]
         raise KeyError(f"no C name for symbol {expr}")
 
-    def _print_Integer(self, expr) -> str:
+    def _print_Integer(self, expr: sp.Integer) -> str:
         return str(int(expr)) if abs(int(expr)) < 2**24 else self.lit(float(expr))
 
-    def _print_Rational(self, expr) -> str:
+    def _print_Rational(self, expr: sp.Rational) -> str:
         return self.lit(float(expr))
 
-    def _print_Float(self, expr) -> str:
+    def _print_Float(self, expr: sp.Float) -> str:
         return self.lit(float(expr))
 
-    def _print_Pi(self, expr) -> str:
+    def _print_Pi(self, expr: sp.Expr) -> str:
         return self.lit(math.pi)
 
-    def _print_Exp1(self, expr) -> str:
+    def _print_Exp1(self, expr: sp.Expr) -> str:
         return self.lit(math.e)
 
-    def _print_Function(self, expr) -> str:
-        name = expr.func.__name__
-        if name not in MATH_FUNCS:
-            raise TypeError(f"function {name} has no C translation")
-        return self.call(name, *(self._print(a) for a in expr.args))
-
-
-    def _print_Pow(self, expr) -> str:
+    def _print_Pow(self, expr: sp.Pow) -> str:
         base, expo = self.parenthesize(expr.base, 100), expr.exp
         if expo.is_Integer or (expo.is_Rational and expo.q == 2):
             k2 = int(expo * 2)
             whole, half = divmod(abs(k2), 2)
             if whole <= MAX_MUL_POWER:
-                parts = [base] * whole + ([self.call("sqrt", self._print(expr.base))] if half else [])
+                parts = [base] * whole + ([f"{self.math['sqrt']}({self._print(expr.base)})"] if half else [])
                 body = "*".join(parts) if parts else "1"
                 return f"({body})" if k2 > 0 else f"({self.lit(1.0)}/({body}))"
-        return self.call("pow", self._print(expr.base), self._print(expo))
-
-
-for _fn in MATH_FUNCS:
-    setattr(RealPrinter, f"_print_{_fn}", RealPrinter._print_Function)
+        return f"{self.math['pow']}({self._print(expr.base)}, {self._print(expo)})"
 
 
 @dataclass(frozen=True)
@@ -93,7 +86,7 @@ class CFunction:
 
     name: str
     doc: str
-    args: tuple[tuple[str, str], ...]   # (name, C length macro)
+    args: tuple[tuple[str, str], ...]  # (name, C length macro)
     unused: tuple[str, ...]
     temps: tuple[str, ...]
     assigns: tuple[str, ...]
@@ -117,7 +110,7 @@ def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction
     if spec.rhs is not None:
         return CFunction(spec.name, spec.doc, (), (), (), (), by_len[spec.length], rhs=spec.rhs)
     names = _input_names(spec, geom.params)
-    used = set().union(*(sp.sympify(o).free_symbols for o in spec.outputs))
+    used: set[sp.Basic] = set().union(*(sp.sympify(o).free_symbols for o in spec.outputs))
     temps_syms = sp.numbered_symbols("_t")
     replacements, reduced = sp.cse(list(spec.outputs), symbols=temps_syms, order="canonical")
     temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(replacements)}
@@ -134,19 +127,32 @@ def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction
 
 def _environment() -> jinja2.Environment:
     loader = jinja2.FunctionLoader(
-        lambda name: resources.files("geoswarm.templates").joinpath("c", name).read_text(encoding="utf-8"))
-    return jinja2.Environment(loader=loader, undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
-                              trim_blocks=True, lstrip_blocks=True, autoescape=False)
+        lambda name: resources.files("geoswarm.templates").joinpath("c", name).read_text(encoding="utf-8")
+    )
+    return jinja2.Environment(
+        loader=loader,
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
 
 
-def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict]:
+def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict[str, Any]]:
     """Reference values for the self-test, evaluated by SymPy at 30 digits (not by the C printer's path)."""
     box = [geom.source.domain[c.name] for c in geom.coords]
-    cases = []
+    cases: list[dict[str, Any]] = []
     for frac in (0.3, 0.71):
         pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
-        subs = {**dict(zip(geom.coords, map(sp.Float, pt))), **dict(zip(geom.params, map(sp.Float, param_values)))}
-        for name, expr in (("scalar_curvature", geom.scalar_curvature), ("gaussian_curvature", geom.gaussian_curvature)):
+        subs = {
+            **dict(zip(geom.coords, map(sp.Float, pt), strict=True)),
+            **dict(zip(geom.params, map(sp.Float, param_values), strict=True)),
+        }
+        for name, expr in (
+            ("scalar_curvature", geom.scalar_curvature),
+            ("gaussian_curvature", geom.gaussian_curvature),
+        ):
             if expr is None:
                 continue
             val = complex(sp.sympify(expr).evalf(30, subs=subs))
@@ -155,7 +161,7 @@ def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict]:
     return cases
 
 
-def render_c(geom: Geometry, header: dict) -> dict[str, str]:
+def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
     """Render ``NAME.h``, ``NAME.c``, ``NAME_odmd.h``, ``NAME_odmd.c``, ``NAME_selftest.c``, ``CMakeLists.txt``
     and ``Makefile`` as text.
 
@@ -169,18 +175,30 @@ def render_c(geom: Geometry, header: dict) -> dict[str, str]:
     defaults = header.get("defaults", {})
     param_values = [float(defaults.get(p.name, 1.0)) for p in geom.params]
     ctx = {
-        "prefix": prefix, "macro": prefix.upper(), "header": header, "abi": ABI_VERSION,
-        "dim": geom.dim, "params": [p.name for p in geom.params], "funcs": funcs,
-        "lengths": lengths, "math_funcs": MATH_FUNCS,
+        "prefix": prefix,
+        "macro": prefix.upper(),
+        "header": header,
+        "abi": ABI_VERSION,
+        "dim": geom.dim,
+        "params": [p.name for p in geom.params],
+        "funcs": funcs,
+        "lengths": lengths,
+        "math_funcs": MATH_FUNCS,
         "param_values": [repr(v) for v in param_values],
         "cases": _selftest_cases(geom, param_values),
-        "geodesic_len": 2 * geom.dim, "jacobi_len": 4 * geom.dim,
+        "geodesic_len": 2 * geom.dim,
+        "jacobi_len": 4 * geom.dim,
     }
     env = _environment()
     out = {}
-    for template, target in (("header.h.j2", f"{prefix}.h"), ("source.c.j2", f"{prefix}.c"),
-                             ("odmd.h.j2", f"{prefix}_odmd.h"), ("odmd.c.j2", f"{prefix}_odmd.c"),
-                             ("selftest.c.j2", f"{prefix}_selftest.c"), ("CMakeLists.txt.j2", "CMakeLists.txt"),
-                             ("Makefile.j2", "Makefile")):
+    for template, target in (
+        ("header.h.j2", f"{prefix}.h"),
+        ("source.c.j2", f"{prefix}.c"),
+        ("odmd.h.j2", f"{prefix}_odmd.h"),
+        ("odmd.c.j2", f"{prefix}_odmd.c"),
+        ("selftest.c.j2", f"{prefix}_selftest.c"),
+        ("CMakeLists.txt.j2", "CMakeLists.txt"),
+        ("Makefile.j2", "Makefile"),
+    ):
         out[target] = env.get_template(template).render(**ctx)
     return out

@@ -7,6 +7,7 @@ subexpression SymPy shares is evaluated once by CasADi's virtual machine).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -15,13 +16,21 @@ import sympy as sp
 from .geometry import FunctionSpec, Geometry
 
 _FUNCS = {
-    sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.exp: ca.exp, sp.log: ca.log,
-    sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.tanh: ca.tanh,
-    sp.asin: ca.asin, sp.acos: ca.acos, sp.atan: ca.atan,
+    sp.sin: ca.sin,
+    sp.cos: ca.cos,
+    sp.tan: ca.tan,
+    sp.exp: ca.exp,
+    sp.log: ca.log,
+    sp.sinh: ca.sinh,
+    sp.cosh: ca.cosh,
+    sp.tanh: ca.tanh,
+    sp.asin: ca.asin,
+    sp.acos: ca.acos,
+    sp.atan: ca.atan,
 }
 
 
-def _pow(base, expo: sp.Expr, conv):
+def _pow(base: ca.SX, expo: sp.Expr, conv: Callable[[sp.Expr], ca.SX]) -> ca.SX:
     if expo.is_Integer:
         k = int(expo)
         if k == 0:
@@ -35,7 +44,7 @@ def _pow(base, expo: sp.Expr, conv):
     return ca.power(base, conv(expo))
 
 
-def to_sx(exprs, mapping: dict[sp.Symbol, ca.SX]) -> list[ca.SX]:
+def to_sx(exprs: Sequence[sp.Basic], mapping: dict[sp.Symbol, ca.SX]) -> list[ca.SX]:
     """Translate SymPy expressions to SX given SX values for their free symbols.
 
     Post-order walk with an explicit stack (deep trees never hit Python's
@@ -119,7 +128,7 @@ def _rk4(spec: FunctionSpec, rhs: ca.Function, nparam: int) -> ca.Function:
 
 
 def build_functions(geom: Geometry) -> dict[str, ca.Function]:
-    """CasADi Functions of DESIGN §6.2, keyed by name in the API order: inputs ``(x, p)``,
+    """CasADi Functions of docs/generated_folder.md, keyed by name in the API order: inputs ``(x, p)``,
     ``sectional_curvature(x, p, u, v)``, steppers ``(state, p, h)``; dense column outputs."""
     funcs: dict[str, ca.Function] = {}
     for spec in geom.functions():

@@ -1,4 +1,4 @@
-"""Symbolic Riemannian geometry of a graph potential or a general metric (DESIGN §3).
+"""Symbolic Riemannian geometry of a graph potential or a general metric (docs/conventions.md).
 
 No ``simplify`` on the hot path. For a graph ``x ↦ (x, F(x))`` every quantity
 has an exact closed form in the derivatives of F (Sherman–Morrison inverse,
@@ -10,9 +10,10 @@ Symmetries (Γ^a_bc = Γ^a_cb, R^e_bcd = −R^e_bdc) halve the work.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
-from typing import Sequence
+from typing import Any
 
 import sympy as sp
 
@@ -29,7 +30,7 @@ class FunctionSpec:
     """One generated function: its name, its array inputs and its flattened outputs.
 
     ``inputs`` is a tuple of (argument name, symbols); ``outputs`` the list of
-    SymPy expressions in the flattened order of DESIGN §3. A stepper has
+    SymPy expressions in the flattened order of docs/conventions.md. A stepper has
     ``rhs`` set to the name of the right-hand side it integrates by RK4 and no
     outputs of its own.
     """
@@ -47,7 +48,7 @@ class FunctionSpec:
 
 @dataclass
 class Geometry:
-    """Every derived quantity of DESIGN §3 as SymPy objects, in the geoswarm layouts.
+    """Every derived quantity of docs/conventions.md as SymPy objects, in the geoswarm layouts.
 
     ``christoffel[a, b, c] = Γ^a_bc``, ``riemann[e, b, c, d] = R^e_bcd``,
     ``riemann_lower[a, b, c, d] = R_abcd``, ``dchristoffel[a, b, c, d] = ∂_d Γ^a_bc``.
@@ -94,7 +95,7 @@ class Geometry:
         return num / (guv(u, u) * guv(v, v) - guv(u, v) ** 2)
 
     def functions(self) -> list[FunctionSpec]:
-        """The generated API of DESIGN §6.2–6.3 in a fixed order, shared by every emitter."""
+        """The generated API of docs/generated_folder.md and docs/c_api.md in a fixed order, shared by every emitter."""
         n, x = self.dim, self.coords
         flat = lambda arr: tuple(sp.flatten(arr))  # noqa: E731
         v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
@@ -108,41 +109,71 @@ class Geometry:
             FunctionSpec("scalar_curvature", (("x", x),), (self.scalar_curvature,), doc="S = g^bd R_bd"),
         ]
         if self.gaussian_curvature is not None:
-            specs.append(FunctionSpec("gaussian_curvature", (("x", x),), (self.gaussian_curvature,),
-                                      doc="K = R_0101 / det g"))
+            specs.append(
+                FunctionSpec("gaussian_curvature", (("x", x),), (self.gaussian_curvature,), doc="K = R_0101 / det g")
+            )
         kappa = self.sectional_curvature(u, w)
         specs += [
-            FunctionSpec("sectional_curvature", (("x", x), ("u", u), ("v", w)), (kappa,),
-                         doc="κ(u,v) = R(u,v,u,v) / (g(u,u) g(v,v) − g(u,v)²)"),
-            FunctionSpec("geodesic_rhs", (("x", x + v),), self.geodesic_rhs,
-                         doc="state (x, v): (v, −Γ^a_bc v^b v^c)"),
-            FunctionSpec("jacobi_rhs", (("x", x + v + J + Jd),), self.jacobi_rhs,
-                         doc="state (x, v, J, J'): geodesic flow and its variational equation"),
-            FunctionSpec("geodesic_rk4", (("state", x + v),), rhs="geodesic_rhs",
-                         doc="one classical RK4 step of geodesic_rhs, in place"),
-            FunctionSpec("jacobi_rk4", (("state", x + v + J + Jd),), rhs="jacobi_rhs",
-                         doc="one classical RK4 step of jacobi_rhs, in place"),
+            FunctionSpec(
+                "sectional_curvature",
+                (("x", x), ("u", u), ("v", w)),
+                (kappa,),
+                doc="κ(u,v) = R(u,v,u,v) / (g(u,u) g(v,v) − g(u,v)²)",
+            ),
+            FunctionSpec("geodesic_rhs", (("x", x + v),), self.geodesic_rhs, doc="state (x, v): (v, −Γ^a_bc v^b v^c)"),
+            FunctionSpec(
+                "jacobi_rhs",
+                (("x", x + v + J + Jd),),
+                self.jacobi_rhs,
+                doc="state (x, v, J, J'): geodesic flow and its variational equation",
+            ),
+            FunctionSpec(
+                "geodesic_rk4",
+                (("state", x + v),),
+                rhs="geodesic_rhs",
+                doc="one classical RK4 step of geodesic_rhs, in place",
+            ),
+            FunctionSpec(
+                "jacobi_rk4",
+                (("state", x + v + J + Jd),),
+                rhs="jacobi_rhs",
+                doc="one classical RK4 step of jacobi_rhs, in place",
+            ),
         ]
         return specs
 
 
-def _sym_array(n: int, rank: int, fill) -> sp.Array:
+Parts = tuple[Any, ...]  # the derivation's intermediate tuples (matrices, arrays, expressions)
+
+
+def _sym_array(n: int, rank: int, fill: list[sp.Expr]) -> sp.Array:
     return sp.ImmutableDenseNDimArray(fill, (n,) * rank)
 
 
-def _gamma_contract(G, dG, x, v, J, Jd):
-    """Geodesic and Jacobi right-hand sides (DESIGN §3) by contraction of Γ and ∂Γ, using b↔c symmetry."""
+def _gamma_contract(
+    G: sp.Array,
+    dG: sp.Array,
+    x: Sequence[sp.Symbol],
+    v: Sequence[sp.Symbol],
+    J: Sequence[sp.Symbol],
+    Jd: Sequence[sp.Symbol],
+) -> tuple[tuple[sp.Expr, ...], tuple[sp.Expr, ...]]:
+    """Geodesic and Jacobi right-hand sides (docs/conventions.md) by contraction of Γ and ∂Γ, using b↔c symmetry."""
     n = len(x)
-    def quad(a, s, t):  # Σ_bc Γ^a_bc s^b t^c
+
+    def quad(a: int, s: Sequence[sp.Symbol], t: Sequence[sp.Symbol]) -> sp.Expr:  # Σ_bc Γ^a_bc s^b t^c
         return sum(G[a, b, c] * s[b] * t[c] for b in range(n) for c in range(n))
+
     acc = [-quad(a, v, v) for a in range(n)]
-    jacc = [-2 * quad(a, v, Jd) - sum(dG[a, b, c, d] * v[b] * v[c] * J[d]
-                                      for b in range(n) for c in range(n) for d in range(n))
-            for a in range(n)]
+    jacc = [
+        -2 * quad(a, v, Jd)
+        - sum(dG[a, b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n))
+        for a in range(n)
+    ]
     return tuple(v) + tuple(acc), tuple(v) + tuple(acc) + tuple(Jd) + tuple(jacc)
 
 
-def _graph_parts(pot: Potential):
+def _graph_parts(pot: Potential) -> Parts:
     """Closed forms for the graph of F: returns g, g⁻¹, Γ, ∂Γ, R_lower, K and the two ODE right-hand sides."""
     x, F, n = pot.coords, pot.F, pot.dim
     d1 = [sp.diff(F, xi) for xi in x]
@@ -163,10 +194,28 @@ def _graph_parts(pot: Potential):
     ginv = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) - d1[i] * d1[j] * iW2)
     G = _sym_array(n, 3, [d1[a] * d2[b, c] * iW2 for a in range(n) for b in range(n) for c in range(n)])
     dW2 = [2 * sum(d1[k] * d2[k, d] for k in range(n)) for d in range(n)]
-    dG = _sym_array(n, 4, [(d2[a, d] * d2[b, c] + d1[a] * d3[b, c, d]) * iW2 - d1[a] * d2[b, c] * dW2[d] * iW2**2
-                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
-    Rl = _sym_array(n, 4, [(d2[a, c] * d2[b, d] - d2[a, d] * d2[b, c]) * iW2
-                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    dG = _sym_array(
+        n,
+        4,
+        [
+            (d2[a, d] * d2[b, c] + d1[a] * d3[b, c, d]) * iW2 - d1[a] * d2[b, c] * dW2[d] * iW2**2
+            for a in range(n)
+            for b in range(n)
+            for c in range(n)
+            for d in range(n)
+        ],
+    )
+    Rl = _sym_array(
+        n,
+        4,
+        [
+            (d2[a, c] * d2[b, d] - d2[a, d] * d2[b, c]) * iW2
+            for a in range(n)
+            for b in range(n)
+            for c in range(n)
+            for d in range(n)
+        ],
+    )
     K = (d2[0, 0] * d2[1, 1] - d2[0, 1] ** 2) * iW2**2 if n == 2 else None
 
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
@@ -176,18 +225,19 @@ def _graph_parts(pot: Potential):
     dW2J = sum(dW2[d] * J[d] for d in range(n))
     HJ = [sum(d2[a, d] * J[d] for d in range(n)) for a in range(n)]
     acc = [-d1[a] * Q * iW2 for a in range(n)]
-    jacc = [-2 * d1[a] * hess(v, Jd) * iW2 - (HJ[a] * Q + d1[a] * dQ) * iW2 + d1[a] * Q * dW2J * iW2**2
-            for a in range(n)]
+    jacc = [
+        -2 * d1[a] * hess(v, Jd) * iW2 - (HJ[a] * Q + d1[a] * dQ) * iW2 + d1[a] * Q * dW2J * iW2**2 for a in range(n)
+    ]
     geo = tuple(v) + tuple(acc)
     return g, ginv, G, dG, Rl, K, geo, geo + tuple(Jd) + tuple(jacc)
 
 
 def _inverse(g: sp.Matrix) -> sp.Matrix:
-    """Adjugate inverse: SymPy's default ``Matrix.inv()`` is orders of magnitude slower on metrics (DESIGN §3)."""
+    """Adjugate inverse; SymPy's default ``Matrix.inv()`` is far slower on metrics (docs/conventions.md)."""
     return g.inv(method="ADJ")
 
 
-def _metric_parts(source: Potential | Metric):
+def _metric_parts(source: Potential | Metric) -> Parts:
     """General path from g alone: Γ^a_bc = ½ g^ad (∂_c g_db + ∂_b g_dc − ∂_d g_bc), R^e_bcd from Γ."""
     x, n = source.coords, source.dim
     if isinstance(source, Potential):
@@ -223,11 +273,23 @@ def _metric_parts(source: Potential | Metric):
                     if c == d:
                         Ru[e, b, c, d] = sp.S.Zero
                     elif c < d:
-                        val = dGd[e, d, b, c] - dGd[e, c, b, d] + sum(
-                            Gd[e, c, l] * Gd[l, d, b] - Gd[e, d, l] * Gd[l, c, b] for l in range(n))
+                        val = (
+                            dGd[e, d, b, c]
+                            - dGd[e, c, b, d]
+                            + sum(Gd[e, c, l] * Gd[l, d, b] - Gd[e, d, l] * Gd[l, c, b] for l in range(n))
+                        )
                         Ru[e, b, c, d], Ru[e, b, d, c] = val, -val
-    Rl = _sym_array(n, 4, [sum(g[a, e] * Ru[e, b, c, d] for e in range(n))
-                           for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
+    Rl = _sym_array(
+        n,
+        4,
+        [
+            sum(g[a, e] * Ru[e, b, c, d] for e in range(n))
+            for a in range(n)
+            for b in range(n)
+            for c in range(n)
+            for d in range(n)
+        ],
+    )
     K = Rl[0, 1, 0, 1] / g.det(method="berkowitz") if n == 2 else None
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
     geo, jac = _gamma_contract(G, dG, x, v, J, Jd)
@@ -235,7 +297,7 @@ def _metric_parts(source: Potential | Metric):
 
 
 def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
-    """Derive the geometry of DESIGN §3 for a potential's graph or a general metric.
+    """Derive the geometry of docs/conventions.md for a potential's graph or a general metric.
 
     ``method="auto"`` uses the exact graph closed forms for a :class:`Potential`
     and the general formulas for a :class:`Metric`; ``"general"`` forces the
@@ -246,15 +308,36 @@ def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
         raise ValueError(f"unknown method {method!r}")
     n = source.dim
     closed = isinstance(source, Potential) and method != "general"
-    if closed:
+    if isinstance(source, Potential) and closed:
         g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
-        R = _sym_array(n, 4, [sum(ginv[e, a] * Rl[a, b, c, d] for a in range(n))
-                              for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
+        R = _sym_array(
+            n,
+            4,
+            [
+                sum(ginv[e, a] * Rl[a, b, c, d] for a in range(n))
+                for e in range(n)
+                for b in range(n)
+                for c in range(n)
+                for d in range(n)
+            ],
+        )
     else:
         g, ginv, G, dG, Rl, K, geo, jac, Ru = _metric_parts(source)
         R = _sym_array(n, 4, [Ru[e, b, c, d] for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
     ricci = sp.Matrix(n, n, lambda b, d: sum(R[a, b, a, d] for a in range(n)))
     scalar = sum(ginv[b, d] * ricci[b, d] for b in range(n) for d in range(n))
-    return Geometry(source=source, metric=g, metric_inv=ginv, christoffel=G, dchristoffel=dG, riemann=R,
-                    riemann_lower=Rl, ricci=ricci, scalar_curvature=scalar, gaussian_curvature=K,
-                    geodesic_rhs=geo, jacobi_rhs=jac, method="closed" if closed else "general")
+    return Geometry(
+        source=source,
+        metric=g,
+        metric_inv=ginv,
+        christoffel=G,
+        dchristoffel=dG,
+        riemann=R,
+        riemann_lower=Rl,
+        ricci=ricci,
+        scalar_curvature=scalar,
+        gaussian_curvature=K,
+        geodesic_rhs=geo,
+        jacobi_rhs=jac,
+        method="closed" if closed else "general",
+    )

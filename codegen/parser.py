@@ -13,14 +13,24 @@ from collections.abc import Mapping
 
 import sympy as sp
 
+from .errors import ParseError
+
 MAX_LENGTH = 4096
 MAX_EXPONENT = 256
 
 FUNCTIONS: dict[str, type[sp.Function] | object] = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan,
-    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
-    "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
-    "asin": sp.asin, "acos": sp.acos, "atan": sp.atan,
+    "sin": sp.sin,
+    "cos": sp.cos,
+    "tan": sp.tan,
+    "exp": sp.exp,
+    "log": sp.log,
+    "sqrt": sp.sqrt,
+    "sinh": sp.sinh,
+    "cosh": sp.cosh,
+    "tanh": sp.tanh,
+    "asin": sp.asin,
+    "acos": sp.acos,
+    "atan": sp.atan,
 }
 CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
 
@@ -37,15 +47,11 @@ _HINTS = {
 }
 
 
-class ParseError(ValueError):
-    """An expression text that the whitelist rejects; the message names the token."""
-
-
 def _where(text: str, node: ast.AST) -> str:
     col = getattr(node, "col_offset", None)
     if col is None:
         return ""
-    seg = ast.get_source_segment(text, node) or text[col:col + 20]
+    seg = ast.get_source_segment(text, node) or text[col : col + 20]
     seg = seg if len(seg) <= 40 else seg[:37] + "..."
     return f" at column {col + 1}: '{seg}'"
 
@@ -108,7 +114,7 @@ class _Builder:
         if op is ast.Pow:
             if right.is_Number and abs(right) > MAX_EXPONENT:
                 raise self.fail(f"exponent larger than {MAX_EXPONENT} is not allowed", node)
-            return left ** right
+            return left**right
         if op in _BINOPS:
             return _BINOPS[op](left, right)
         raise self.fail(f"operator {op.__name__} is not allowed", node)
@@ -122,16 +128,28 @@ class _Builder:
             raise self.fail(f"unknown function '{name}' (allowed: {allowed})", node)
         if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
             raise self.fail(f"'{name}' takes exactly one argument", node)
-        return FUNCTIONS[name](self.build(node.args[0]))
+        fn = FUNCTIONS[name]
+        assert callable(fn)
+        return fn(self.build(node.args[0]))
 
 
 def _describe(node: ast.AST) -> str:
     names = {
-        "Attribute": "attribute access", "Lambda": "lambda", "Subscript": "subscripting",
-        "Compare": "a comparison", "BoolOp": "a boolean operator", "IfExp": "a conditional",
-        "List": "a list", "Tuple": "a tuple", "Dict": "a dict", "Set": "a set",
-        "JoinedStr": "a string", "ListComp": "a comprehension", "GeneratorExp": "a generator",
-        "NamedExpr": "an assignment", "Starred": "unpacking",
+        "Attribute": "attribute access",
+        "Lambda": "lambda",
+        "Subscript": "subscripting",
+        "Compare": "a comparison",
+        "BoolOp": "a boolean operator",
+        "IfExp": "a conditional",
+        "List": "a list",
+        "Tuple": "a tuple",
+        "Dict": "a dict",
+        "Set": "a set",
+        "JoinedStr": "a string",
+        "ListComp": "a comprehension",
+        "GeneratorExp": "a generator",
+        "NamedExpr": "an assignment",
+        "Starred": "unpacking",
     }
     return names.get(type(node).__name__, f"syntax '{type(node).__name__}'")
 
@@ -157,7 +175,7 @@ def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         col = exc.offset or 0
-        raise ParseError(f"syntax error at column {col}: '{text.strip()[max(col - 1, 0):col + 9]}'") from None
+        raise ParseError(f"syntax error at column {col}: '{text.strip()[max(col - 1, 0) : col + 9]}'") from None
     except (RecursionError, MemoryError, ValueError):
         raise ParseError("expression is nested too deeply") from None
     builder = _Builder(text.strip(), symbols or {})

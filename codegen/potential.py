@@ -9,29 +9,32 @@ from __future__ import annotations
 import keyword
 import re
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import sympy as sp
+from sympy.printing.c import C99CodePrinter
 
-from .parser import CONSTANTS, FUNCTIONS, ParseError, parse_expr
+from .errors import InputError, ParseError
+from .parser import CONSTANTS, FUNCTIONS, parse_expr
 
-C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto "
-    "if inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while _Bool _Complex _Imaginary main".split()
-)
+# SymPy's C99 reserved words, plus what a C identifier of ours must not be either.
+C_KEYWORDS = frozenset(C99CodePrinter.reserved_words) | {"main"}
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 DEFAULT_BOX = (-2.0, 2.0)
 _SMOOTH = tuple(f for f in FUNCTIONS.values() if isinstance(f, type))
 _NONSMOOTH = {
-    "Abs": "Abs is not smooth", "sign": "sign is not smooth", "Piecewise": "Piecewise is not smooth",
-    "floor": "floor is not smooth", "ceiling": "ceiling is not smooth",
-    "Heaviside": "Heaviside is not smooth", "Min": "Min is not smooth", "Max": "Max is not smooth",
-    "DiracDelta": "DiracDelta is not a function", "re": "re is not smooth", "im": "im is not smooth",
+    "Abs": "Abs is not smooth",
+    "sign": "sign is not smooth",
+    "Piecewise": "Piecewise is not smooth",
+    "floor": "floor is not smooth",
+    "ceiling": "ceiling is not smooth",
+    "Heaviside": "Heaviside is not smooth",
+    "Min": "Min is not smooth",
+    "Max": "Max is not smooth",
+    "DiracDelta": "DiracDelta is not a function",
+    "re": "re is not smooth",
+    "im": "im is not smooth",
 }
-
-
-class InputError(ValueError):
-    """A user input that geoswarm refuses; the message is one line, fit for the CLI."""
 
 
 def check_name(name: str) -> str:
@@ -60,7 +63,11 @@ def check_smooth(expr: sp.Expr, allowed: set[sp.Symbol], what: str = "expression
     numbers, infinities, and free symbols that are neither coordinates nor
     parameters.
     """
-    expr = sp.sympify(expr, strict=True) if not isinstance(expr, sp.Basic) else expr
+    if not isinstance(expr, sp.Basic):
+        raise InputError(
+            f"{what} must be a SymPy expression, got {type(expr).__name__} "
+            "(for text, use Potential.parse / Metric.parse)"
+        )
     for node in sp.preorder_traversal(expr):
         head = type(node).__name__
         if head in _NONSMOOTH:
@@ -81,7 +88,17 @@ def check_smooth(expr: sp.Expr, allowed: set[sp.Symbol], what: str = "expression
     return expr
 
 
-def _norm_params(params: Mapping | None, coords: Sequence[sp.Symbol]) -> dict[sp.Symbol, sp.Expr | None]:
+def _real_number(value: object, what: str) -> sp.Expr:
+    """A finite real SymPy number from a Python or SymPy number (text goes through the parser, not here)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, sp.Basic)):
+        raise InputError(f"{what} must be a number, got {type(value).__name__} {value!r}")
+    num = sp.nsimplify(value) if isinstance(value, float) else sp.sympify(value, strict=True)
+    if not (num.is_number and num.is_real and num.is_finite):
+        raise InputError(f"{what} = {value} is not a finite real number")
+    return num
+
+
+def _norm_params(params: Mapping[Any, Any] | None, coords: Sequence[sp.Symbol]) -> dict[sp.Symbol, sp.Expr | None]:
     out: dict[sp.Symbol, sp.Expr | None] = {}
     for sym, value in (params or {}).items():
         if isinstance(sym, str):
@@ -91,17 +108,13 @@ def _norm_params(params: Mapping | None, coords: Sequence[sp.Symbol]) -> dict[sp
         _check_symbol_name(sym, "parameter")
         if sym in coords:
             raise InputError(f"{sym.name!r} is both a coordinate and a parameter")
-        if value is not None:
-            value = sp.nsimplify(value) if isinstance(value, float) else sp.sympify(value, strict=True)
-            if not (value.is_number and value.is_real and value.is_finite):
-                raise InputError(f"parameter {sym.name} = {value} is not a finite real number")
-        out[sym] = value
+        out[sym] = None if value is None else _real_number(value, f"parameter {sym.name}")
     return out
 
 
-def _norm_domain(domain: Mapping | None, coords: Sequence[sp.Symbol]) -> dict[str, tuple[float, float]]:
+def _norm_domain(domain: Mapping[Any, Any] | None, coords: Sequence[sp.Symbol]) -> dict[str, tuple[float, float]]:
     domain = dict(domain or {})
-    out = {}
+    out: dict[str, tuple[float, float]] = {}
     for c in coords:
         lo, hi = domain.pop(c.name, domain.pop(c, DEFAULT_BOX))
         lo, hi = float(lo), float(hi)
@@ -113,21 +126,23 @@ def _norm_domain(domain: Mapping | None, coords: Sequence[sp.Symbol]) -> dict[st
     return out
 
 
-def _norm_defaults(defaults: Mapping | None, runtime: Sequence[sp.Symbol]) -> dict[str, int | float]:
+def _norm_defaults(defaults: Mapping[Any, Any] | None, runtime: Sequence[sp.Symbol]) -> dict[str, int | float]:
     names = {s.name for s in runtime}
-    out = {}
+    out: dict[str, int | float] = {}
     for key, value in (defaults or {}).items():
         key = key.name if isinstance(key, sp.Symbol) else str(key)
         if key not in names:
-            raise InputError(f"default for {key!r}, which is not a runtime parameter (runtime: {', '.join(sorted(names)) or 'none'})")
-        value = sp.sympify(value, strict=True) if not isinstance(value, sp.Basic) else value
-        if not (value.is_number and value.is_real and value.is_finite):
-            raise InputError(f"default {key} = {value} is not a finite real number")
+            raise InputError(
+                f"default for {key!r}, which is not a runtime parameter (runtime: {', '.join(sorted(names)) or 'none'})"
+            )
+        value = _real_number(value, f"default {key}")
         out[key] = int(value) if value.is_Integer else float(value)
     return out
 
 
-def _text_symbols(coords: Sequence[str], params: Mapping | None):
+def _text_symbols(
+    coords: Sequence[str], params: Mapping[Any, Any] | None
+) -> tuple[list[sp.Symbol], dict[sp.Symbol, Any], dict[str, sp.Symbol]]:
     """Real symbols for coordinate and parameter names given as text, and the parser's name lookup."""
     if isinstance(coords, str) or not all(isinstance(c, str) for c in coords):
         raise InputError("coordinates must be a list of names")
@@ -139,20 +154,31 @@ def _text_symbols(coords: Sequence[str], params: Mapping | None):
 class _Input:
     kind = ""
 
-    def __init__(self, coords, params, name, domain, defaults=None):
-        coords = tuple(sp.Symbol(c, real=True) if isinstance(c, str) else c for c in coords)
-        if len(coords) < 2:
-            raise InputError("at least two coordinates are needed")
+    def __init__(
+        self,
+        coords: Sequence[sp.Symbol | str],
+        params: Mapping[Any, Any] | None,
+        name: str,
+        domain: Mapping[Any, Any] | None,
+        defaults: Mapping[Any, Any] | None = None,
+    ) -> None:
+        if isinstance(coords, str) or not isinstance(coords, Sequence):
+            raise InputError("coordinates must be a sequence of SymPy symbols or names")
+        symbols: list[sp.Symbol] = []
         for c in coords:
-            if not isinstance(c, sp.Symbol):
+            sym = sp.Symbol(c, real=True) if isinstance(c, str) else c
+            if not isinstance(sym, sp.Symbol):
                 raise InputError(f"coordinate {c!r} is not a symbol")
-            _check_symbol_name(c, "coordinate")
-        if len(set(c.name for c in coords)) != len(coords):
+            _check_symbol_name(sym, "coordinate")
+            symbols.append(sym)
+        if len(symbols) < 2:
+            raise InputError("at least two coordinates are needed")
+        if len({c.name for c in symbols}) != len(symbols):
             raise InputError("coordinate names must be distinct")
-        self.coords = coords
+        self.coords: tuple[sp.Symbol, ...] = tuple(symbols)
         self.name = check_name(name)
-        self.params = _norm_params(params, coords)
-        self.domain = _norm_domain(domain, coords)
+        self.params = _norm_params(params, self.coords)
+        self.domain = _norm_domain(domain, self.coords)
         self.defaults = _norm_defaults(defaults, self.runtime_params)
 
     @property
@@ -166,6 +192,7 @@ class _Input:
 
     @property
     def baked(self) -> dict[sp.Symbol, sp.Expr]:
+        """Parameters given a value, which is substituted into the expressions before derivation."""
         return {s: v for s, v in self.params.items() if v is not None}
 
     def _symbols(self) -> dict[str, sp.Symbol]:
@@ -173,20 +200,39 @@ class _Input:
 
 
 class Potential(_Input):
-    """A potential ``F(x_0..x_{n-1}; p)``; the manifold is its graph in R^{n+1} (DESIGN §1)."""
+    """A potential ``F(x_0..x_{n-1}; p)``; the manifold is its graph ``x ↦ (x, F(x))`` in R^{n+1}.
+
+    The paper's agents live on this surface: its metric ``g_ij = δ_ij + F_i F_j``
+    (docs/conventions.md) is what they measure distances with.
+    """
 
     kind = "graph"
 
-    def __init__(self, expr: sp.Expr, coords: Sequence[sp.Symbol], params: Mapping | None = None,
-                 name: str = "potential", domain: Mapping | None = None, *, defaults: Mapping | None = None):
+    def __init__(
+        self,
+        expr: sp.Expr,
+        coords: Sequence[sp.Symbol | str],
+        params: Mapping[Any, Any] | None = None,
+        name: str = "potential",
+        domain: Mapping[Any, Any] | None = None,
+        *,
+        defaults: Mapping[Any, Any] | None = None,
+    ) -> None:
         super().__init__(coords, params, name, domain, defaults)
         self.expr = check_smooth(expr, set(self.coords) | set(self.params), "potential")
         self.F = self.expr.xreplace(self.baked)
 
     @classmethod
-    def parse(cls, text: str, coords: Sequence[str], params: Mapping | None = None,
-              name: str = "potential", domain: Mapping | None = None, *,
-              defaults: Mapping | None = None) -> "Potential":
+    def parse(
+        cls,
+        text: str,
+        coords: Sequence[str],
+        params: Mapping[Any, Any] | None = None,
+        name: str = "potential",
+        domain: Mapping[Any, Any] | None = None,
+        *,
+        defaults: Mapping[Any, Any] | None = None,
+    ) -> Potential:
         """Build a Potential from untrusted text with the whitelist parser."""
         csyms, psyms, lookup = _text_symbols(coords, params)
         try:
@@ -201,10 +247,21 @@ class Metric(_Input):
 
     kind = "metric"
 
-    def __init__(self, g, coords: Sequence[sp.Symbol], params: Mapping | None = None,
-                 name: str = "metric", domain: Mapping | None = None, *, defaults: Mapping | None = None):
+    def __init__(
+        self,
+        g: Any,
+        coords: Sequence[sp.Symbol | str],
+        params: Mapping[Any, Any] | None = None,
+        name: str = "metric",
+        domain: Mapping[Any, Any] | None = None,
+        *,
+        defaults: Mapping[Any, Any] | None = None,
+    ) -> None:
         super().__init__(coords, params, name, domain, defaults)
-        g = sp.Matrix(g)
+        try:
+            g = sp.Matrix(g)
+        except (TypeError, ValueError, sp.SympifyError) as exc:
+            raise InputError(f"metric must be an n x n SymPy matrix: {exc}") from None
         n = self.dim
         if g.shape != (n, n):
             raise InputError(f"metric must be {n}x{n} for {n} coordinates, got {g.shape[0]}x{g.shape[1]}")
@@ -218,14 +275,24 @@ class Metric(_Input):
         self.g = g.xreplace(self.baked)
 
     @classmethod
-    def parse(cls, rows: Sequence[Sequence[str]], coords: Sequence[str], params: Mapping | None = None,
-              name: str = "metric", domain: Mapping | None = None, *,
-              defaults: Mapping | None = None) -> "Metric":
+    def parse(
+        cls,
+        rows: Sequence[Sequence[str]],
+        coords: Sequence[str],
+        params: Mapping[Any, Any] | None = None,
+        name: str = "metric",
+        domain: Mapping[Any, Any] | None = None,
+        *,
+        defaults: Mapping[Any, Any] | None = None,
+    ) -> Metric:
         """Build a Metric from untrusted component texts (row-major n×n)."""
         csyms, psyms, lookup = _text_symbols(coords, params)
         n = len(csyms)
-        if not (isinstance(rows, (list, tuple)) and len(rows) == n
-                and all(isinstance(r, (list, tuple)) and len(r) == n for r in rows)):
+        if not (
+            isinstance(rows, (list, tuple))
+            and len(rows) == n
+            and all(isinstance(r, (list, tuple)) and len(r) == n for r in rows)
+        ):
             raise InputError(f"metric must be given as {n} rows of {n} component texts")
         try:
             g = [[parse_expr(t, lookup) for t in row] for row in rows]

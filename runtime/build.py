@@ -1,4 +1,4 @@
-"""Compile a generated folder for the host or a Cortex-M4 (DESIGN §6.2 build products)."""
+"""Compile a generated folder for the host or a Cortex-M4 into ``DIR/build/`` (docs/generated_folder.md)."""
 
 from __future__ import annotations
 
@@ -7,26 +7,48 @@ import os
 import re
 import shutil
 import subprocess
-import tempfile
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
-from geoswarm.codegen.folder import read_manifest
-from geoswarm.codegen.potential import InputError
+from geoswarm.codegen.atomic import atomic_output
+from geoswarm.codegen.errors import BuildError, InputError
+from geoswarm.codegen.manifest import Manifest
 
 HOST_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-M4_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os",
-            "-ffunction-sections", "-fdata-sections", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-monitor", "none",
-        "-serial", "none", "-semihosting-config", "enable=on,target=native", "-kernel"]
+M4_FLAGS = [
+    "-mcpu=cortex-m4",
+    "-mthumb",
+    "-mfloat-abi=hard",
+    "-mfpu=fpv4-sp-d16",
+    "-Os",
+    "-ffunction-sections",
+    "-fdata-sections",
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-pedantic",
+]
+QEMU = [
+    "qemu-system-arm",
+    "-M",
+    "mps2-an386",
+    "-cpu",
+    "cortex-m4",
+    "-nographic",
+    "-monitor",
+    "none",
+    "-serial",
+    "none",
+    "-semihosting-config",
+    "enable=on,target=native",
+    "-kernel",
+]
 SELFTEST_LINE = re.compile(r"^(\d+) passed, (\d+) failed$", re.M)
 
 
-class BuildError(RuntimeError):
-    """A compiler or tool failure; the message carries the tool's first error line."""
-
-
-def _run(cmd: list[str], timeout: float = 300, check: bool = True) -> subprocess.CompletedProcess:
+def _run(cmd: list[str], timeout: float = 300, check: bool = True) -> subprocess.CompletedProcess[str]:
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except FileNotFoundError:
@@ -68,7 +90,7 @@ def _compile_lib(cc: str, flags: list[str], folder: Path, name: str, tmp: Path, 
     return objs
 
 
-def _parse_selftest(text: str) -> dict:
+def _parse_selftest(text: str) -> dict[str, Any]:
     m = SELFTEST_LINE.findall(text)
     if not m:
         return {"passed": 0, "failed": 1, "output": text[-2000:]}
@@ -76,44 +98,49 @@ def _parse_selftest(text: str) -> dict:
     return {"passed": passed, "failed": failed, "output": text[-2000:]}
 
 
-def _finish(tmp: Path, dest: Path) -> None:
-    if dest.exists():
-        shutil.rmtree(dest)
-    tmp.rename(dest)
+def _build_dir(dest: Path) -> Any:
+    """The atomic output of one build: ``DIR/build/`` holds only build products, so geoswarm owns all of it."""
+    dest.parent.mkdir(exist_ok=True)
+    return atomic_output(dest, lambda _p: True, "a build folder")
 
 
-def build_host(folder: str | Path, precision: str = "double", run_selftest: bool = True,
-               force: bool = False) -> dict:
-    """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``: libNAME.a, libNAME.so, NAME_selftest."""
+def _host_record(precision: str, artifacts: list[Path], cached: bool) -> dict[str, Any]:
+    return {
+        "target": "host",
+        "precision": precision,
+        "artifacts": [str(a) for a in artifacts],
+        "sizes": None,
+        "cached": cached,
+    }
+
+
+def build_host(
+    folder: str | Path, precision: str = "double", run_selftest: bool = True, force: bool = False
+) -> dict[str, Any]:
+    """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``.
+
+    Builds libNAME.a, libNAME.so and NAME_selftest, cached by the content of
+    the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record.
+    """
     folder = Path(folder)
-    manifest = read_manifest(folder)
-    name = manifest["name"]
+    name = Manifest.read(folder).name
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
     cc = os.environ.get("CC") or _tool("cc", "gcc")
-    flags = HOST_FLAGS + (["-DNAME_REAL_FLOAT".replace("NAME", name.upper())] if precision == "float" else [])
+    flags = HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
     dest = folder / "build" / f"host-{precision}"
     stamp = _stamp(folder, name, flags)
     artifacts = [dest / f"lib{name}.a", dest / f"lib{name}.so", dest / f"{name}_selftest"]
-    if not force and (dest / "stamp").is_file() and (dest / "stamp").read_text() == stamp:
-        result = {"target": "host", "precision": precision, "artifacts": [str(a) for a in artifacts],
-                  "sizes": None, "cached": True}
-    else:
-        (folder / "build").mkdir(exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=".host-", dir=folder / "build"))
-        try:
+    cached = not force and (dest / "stamp").is_file() and (dest / "stamp").read_text() == stamp
+    if not cached:
+        with _build_dir(dest) as tmp:
             _compile_lib(cc, flags, folder, name, tmp, "ar")
             srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
             _run([cc, *flags, "-fPIC", "-shared", *srcs, "-o", str(tmp / f"lib{name}.so"), "-lm"])
-            _run([cc, *flags, str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm",
-                  "-o", str(tmp / f"{name}_selftest")])
+            selftest = [str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm"]
+            _run([cc, *flags, *selftest, "-o", str(tmp / f"{name}_selftest")])
             (tmp / "stamp").write_text(stamp)
-            _finish(tmp, dest)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        result = {"target": "host", "precision": precision, "artifacts": [str(a) for a in artifacts],
-                  "sizes": None, "cached": False}
+    result = _host_record(precision, artifacts, cached)
     if run_selftest:
         proc = _run([str(dest / f"{name}_selftest")], check=False)
         result["selftest"] = _parse_selftest(proc.stdout)
@@ -124,14 +151,14 @@ def _m4_startup() -> str:
     return resources.files("geoswarm.templates").joinpath("c", "m4_startup.c").read_text(encoding="utf-8")
 
 
-def sizes(obj: Path) -> dict:
+def sizes(obj: Path) -> dict[str, int]:
     """``.text``/``.data``/``.bss`` in bytes from ``arm-none-eabi-size`` (Berkeley format)."""
     out = _run([_tool("arm-none-eabi-size", "gcc-arm-none-eabi"), str(obj)]).stdout.splitlines()
     text, data, bss = (int(v) for v in out[1].split()[:3])
     return {"text": text, "data": data, "bss": bss}
 
 
-def build_m4(folder: str | Path, precision: str = "float", run: bool = False) -> dict:
+def build_m4(folder: str | Path, precision: str = "float", run: bool = False) -> dict[str, Any]:
     """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
 
     The self-test links newlib's ``rdimon.specs`` (semihosting) with a minimal
@@ -139,31 +166,32 @@ def build_m4(folder: str | Path, precision: str = "float", run: bool = False) ->
     under ``qemu-system-arm -M mps2-an386``.
     """
     folder = Path(folder)
-    manifest = read_manifest(folder)
-    name = manifest["name"]
+    name = Manifest.read(folder).name
     gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
     flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
     dest = folder / "build" / f"cortex-m4-{precision}"
-    (folder / "build").mkdir(exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".m4-", dir=folder / "build"))
-    try:
+    with _build_dir(dest) as tmp:
         _compile_lib(gcc, flags, folder, name, tmp, _tool("arm-none-eabi-ar", "gcc-arm-none-eabi"))
         # The start-up casts the stack address into the vector table, which ISO C
         # (and so -pedantic) forbids; it is tooling, compiled with the ABI flags only.
         (tmp / "m4_startup.c").write_text(_m4_startup())
         _run([gcc, *M4_FLAGS[:5], "-c", str(tmp / "m4_startup.c"), "-o", str(tmp / "m4_startup.o")])
-        _run([gcc, *flags, "--specs=rdimon.specs", "-Wl,--gc-sections", "-Wl,--undefined=geoswarm_vectors", "-Wl,--section-start=.vectors=0x0",
-              str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"),
-              "-lm", "-o", str(tmp / f"{name}_selftest.elf")])
+        link = [
+            "--specs=rdimon.specs",
+            "-Wl,--gc-sections",
+            "-Wl,--undefined=geoswarm_vectors",
+            "-Wl,--section-start=.vectors=0x0",
+        ]
+        objs = [str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm"]
+        _run([gcc, *flags, *link, *objs, "-o", str(tmp / f"{name}_selftest.elf")])
         for junk in ("m4_startup.c", "m4_startup.o"):
             (tmp / junk).unlink()
-        _finish(tmp, dest)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    result = {"target": "cortex-m4", "precision": precision,
-              "artifacts": [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")],
-              "sizes": sizes(dest / f"{name}.o")}
+    result: dict[str, Any] = {
+        "target": "cortex-m4",
+        "precision": precision,
+        "artifacts": [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")],
+        "sizes": sizes(dest / f"{name}.o"),
+    }
     if (dest / f"{name}_odmd.o").is_file():
         result["artifacts"].insert(1, str(dest / f"{name}_odmd.o"))
         result["odmd_sizes"] = sizes(dest / f"{name}_odmd.o")
@@ -172,7 +200,7 @@ def build_m4(folder: str | Path, precision: str = "float", run: bool = False) ->
     return result
 
 
-def run_qemu(elf: Path, timeout: float = 120) -> dict:
+def run_qemu(elf: Path, timeout: float = 120) -> dict[str, Any]:
     """Run a semihosting ELF on an emulated Cortex-M4F; returns the self-test counts, exit code and output."""
     qemu = _tool("qemu-system-arm", "qemu-system-arm")
     proc = _run([qemu, *QEMU[1:], str(elf)], timeout=timeout, check=False)
@@ -181,16 +209,16 @@ def run_qemu(elf: Path, timeout: float = 120) -> dict:
     return result
 
 
-def build(folder: str | Path, target: str = "host", precision: str = "double", run: bool = False) -> dict:
-    """Dispatch ``geoswarm build``: returns the ``build --json`` record of DESIGN §6.5."""
+def build(folder: str | Path, target: str = "host", precision: str = "double", run: bool = False) -> dict[str, Any]:
+    """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md."""
     if target == "host":
         return build_host(folder, precision, run_selftest=True, force=True)
     if target == "cortex-m4":
         return build_m4(folder, precision, run=run)
-    raise InputError(f"unknown target {target!r} (host or cortex-m4)")
+    raise InputError(f"target must be host or cortex-m4 (got {target!r})", param="target")
 
 
 def host_library(folder: str | Path, precision: str = "double") -> Path:
     """Path of the host shared library, building it on demand (what the runtime loads)."""
     build_host(folder, precision, run_selftest=False)
-    return Path(folder) / "build" / f"host-{precision}" / f"lib{read_manifest(folder)['name']}.so"
+    return Path(folder) / "build" / f"host-{precision}" / f"lib{Manifest.read(folder).name}.so"

@@ -5,13 +5,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from geoswarm.codegen.golden import GOLDEN as GOLDEN_SOURCES
+
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
-GOLDEN = ["elliptic", "hyperbolic", "sincos", "wavy3"]
+GOLDEN = list(GOLDEN_SOURCES)  # the golden set is defined once, in geoswarm.codegen.golden
 
 
 def rel_err(a, b) -> float:
-    """DESIGN §3: max|a − b| / max|b| over the whole sample and all components."""
+    """docs/conventions.md: max|a − b| / max|b| over the whole sample and all components."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
 
@@ -29,7 +31,9 @@ def need_tool(*tools: str) -> None:
     """Skip when a cross tool is missing, or fail when GEOSWARM_REQUIRE_CROSS=1 (as CI sets)."""
     missing = [t for t in tools if shutil.which(t) is None]
     if missing:
-        msg = f"missing {', '.join(missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
+        msg = (
+            f"missing {', '.join(missing)} (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
+        )
         if os.environ.get("GEOSWARM_REQUIRE_CROSS") == "1":
             pytest.fail(msg)
         pytest.skip(msg)
@@ -43,10 +47,12 @@ def rng():
 @pytest.fixture
 def golden_copy(tmp_path):
     """A private copy of a generated/ folder (tests build into it without touching the tree)."""
+
     def make(name: str) -> Path:
         dest = tmp_path / name
         if dest.exists():
             return dest
         shutil.copytree(GENERATED / name, dest, ignore=shutil.ignore_patterns("build"))
         return dest
+
     return make

@@ -1,10 +1,9 @@
-"""`geoswarm bench`: the row shape of DESIGN §6.5 and its ratio convention."""
+"""`geoswarm bench`: the row shape of docs/cli.md and its ratio convention."""
 
 import subprocess
 import sys
 
-from geoswarm.runtime.bench import bench_verify, format_rows, row
-from geoswarm.runtime.bench_runtime import bench_dmd
+from geoswarm.runtime.bench import bench_dmd, bench_verify, format_rows, row
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 
@@ -28,10 +27,14 @@ def test_dmd_section_rows():
     assert "C sincos_odmd_update n=2" in cases and "Python update n=100" in cases
     assert all(set(r) == KEYS for r in rows)
     c2 = next(r for r in rows if r["case"] == "C sincos_odmd_update n=2")
-    assert c2["value"] > 0 and c2["ratio"] > 1  # C beats Python per update
+    # Speed is reported, never asserted: only that the row measured something and named its peer.
+    assert (
+        c2["value"] > 0 and c2["peer"] == "geoswarm Python OnlineDMD" and c2["ratio"] == c2["peer_value"] / c2["value"]
+    )
 
 
 def test_unknown_section_is_rejected():
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True,
-                          text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True, text=True
+    )
     assert proc.returncode == 2 and "invalid choice" in proc.stderr

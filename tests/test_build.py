@@ -6,14 +6,20 @@ import subprocess
 import sys
 
 import pytest
-
-from geoswarm.codegen.folder import read_manifest
-from geoswarm.runtime.build import build, build_host
-
 from conftest import GOLDEN, need_tool
 
-M4 = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os", "-ffunction-sections",
-      "-fdata-sections"]
+from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.build import build, build_host
+
+M4 = [
+    "-mcpu=cortex-m4",
+    "-mthumb",
+    "-mfloat-abi=hard",
+    "-mfpu=fpv4-sp-d16",
+    "-Os",
+    "-ffunction-sections",
+    "-fdata-sections",
+]
 
 
 def cli(*args):
@@ -29,7 +35,7 @@ def test_host_build_json(golden_copy):
     assert r["selftest"]["failed"] == 0 and r["selftest"]["passed"] > 50
     for art in ("libsincos.a", "libsincos.so", "sincos_selftest"):
         assert (d / "build" / "host-double" / art).is_file()
-    assert "build/" not in "".join(read_manifest(d)["files"])
+    assert "build/" not in "".join(Manifest.read(d).files)
 
 
 def test_build_rejects_non_geoswarm_folder(tmp_path):
@@ -64,7 +70,7 @@ def test_cortex_m4_selftest_runs_under_qemu(name, golden_copy):
         m4 = [float(v) for v in re.findall(r"^value \d+ (\S+)$", st["output"], re.M)]
         assert len(m4) == len(host) > 0
         tol = 1e-5 if precision == "float" else 1e-4  # double on target vs float on host
-        for a, b in zip(m4, host):
+        for a, b in zip(m4, host, strict=False):
             assert abs(a - b) <= tol * max(1.0, abs(b))
 
 
@@ -80,20 +86,38 @@ def test_qemu_reports_a_failing_selftest(golden_copy):
 def test_float_image_links_no_double_helpers(golden_copy):
     need_tool("arm-none-eabi-gcc", "arm-none-eabi-nm")
     d = golden_copy("sincos")
-    m = read_manifest(d)
+    m = Manifest.read(d)
     calls = []
-    for fn in m["functions"]:
+    for fn in m.functions:
         if fn.endswith("_rk4"):
             calls.append(f"sincos_{fn}(s, p, 0.01f);")
         elif fn == "sectional_curvature":
             calls.append("sincos_sectional_curvature(s, p, s + 2, s + 4, out); sink = out[0];")
         else:
             calls.append(f"sincos_{fn}(s, p, out); sink = out[0];")
-    (d / "image.c").write_text('#include "sincos.h"\nvolatile sincos_real sink;\nint main(void)\n{\n'
-                               "    sincos_real s[8] = {0.1f, 0.2f, 1, 0, 1, 0, 0, 1}, p[1] = {2}, out[16];\n    "
-                               + "\n    ".join(calls) + "\n    return 0;\n}\n")
-    subprocess.run(["arm-none-eabi-gcc", *M4, "-DSINCOS_REAL_FLOAT", "--specs=nano.specs", "--specs=nosys.specs",
-                    "-Wl,--gc-sections", "image.c", "sincos.c", "-lm", "-o", "image.elf"], cwd=d, check=True)
+    (d / "image.c").write_text(
+        '#include "sincos.h"\nvolatile sincos_real sink;\nint main(void)\n{\n'
+        "    sincos_real s[8] = {0.1f, 0.2f, 1, 0, 1, 0, 0, 1}, p[1] = {2}, out[16];\n    "
+        + "\n    ".join(calls)
+        + "\n    return 0;\n}\n"
+    )
+    subprocess.run(
+        [
+            "arm-none-eabi-gcc",
+            *M4,
+            "-DSINCOS_REAL_FLOAT",
+            "--specs=nano.specs",
+            "--specs=nosys.specs",
+            "-Wl,--gc-sections",
+            "image.c",
+            "sincos.c",
+            "-lm",
+            "-o",
+            "image.elf",
+        ],
+        cwd=d,
+        check=True,
+    )
     syms = subprocess.run(["arm-none-eabi-nm", "image.elf"], cwd=d, capture_output=True, text=True).stdout
     names = {ln.split()[-1] for ln in syms.splitlines()}
     assert "sincos_christoffel" in names and "sinf" in names
@@ -107,6 +131,9 @@ def test_float_image_links_no_double_helpers(golden_copy):
 def test_missing_cross_toolchain_is_a_clear_error(golden_copy, monkeypatch):
     d = golden_copy("sincos")
     monkeypatch.setenv("PATH", "/nonexistent")
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "build", str(d), "--target", "cortex-m4"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "build", str(d), "--target", "cortex-m4"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "apt-get install gcc-arm-none-eabi" in proc.stderr

@@ -7,17 +7,29 @@ import subprocess
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from conftest import GOLDEN, np_rk4, rel_err
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from geoswarm.codegen import Potential, load
+from geoswarm.codegen.errors import NonFiniteError
 from geoswarm.codegen.folder import write_generated
-from geoswarm.codegen.folder import read_manifest
-from geoswarm.runtime.clib import CLibrary, NonFiniteError
+from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.backends import CLibrary
 
-from conftest import GOLDEN, np_rk4, rel_err
-
-STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Wdouble-promotion",
-          "-Wshadow", "-Wmissing-prototypes", "-Wcast-qual"]
+STRICT = [
+    "-std=c99",
+    "-O2",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-pedantic",
+    "-Wconversion",
+    "-Wdouble-promotion",
+    "-Wshadow",
+    "-Wmissing-prototypes",
+    "-Wcast-qual",
+]
 DOUBLE_MATH = {"sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow", "fabs"}
 
 
@@ -36,8 +48,18 @@ def test_strict_flags_and_sanitizers(name, precision, golden_copy):
     cc(*STRICT, *defs, "-c", f"{name}_odmd.c", "-o", "odmd.o", cwd=d)
     cc(*STRICT, *defs, "-c", f"{name}_selftest.c", "-o", "st.o", cwd=d)
     san = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1"]
-    cc(*STRICT[:6], *defs, *san, f"{name}.c", f"{name}_odmd.c", f"{name}_selftest.c", "-lm", "-o", "selftest_san",
-       cwd=d)
+    cc(
+        *STRICT[:6],
+        *defs,
+        *san,
+        f"{name}.c",
+        f"{name}_odmd.c",
+        f"{name}_selftest.c",
+        "-lm",
+        "-o",
+        "selftest_san",
+        cwd=d,
+    )
     proc = subprocess.run(["./selftest_san"], cwd=d, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stderr == "", proc.stderr
@@ -65,15 +87,19 @@ def test_c_matches_casadi_for_every_function(name, precision, tol, golden_copy, 
     n = lib.dim
     p = [2.0] * lib.nparam
     widths = {"geodesic_rhs": 2 * n, "jacobi_rhs": 4 * n}
-    for fn, length in read_manifest(d)["functions"].items():
+    for fn, length in Manifest.read(d).functions.items():
         if fn.endswith("_rk4"):
             continue
         X = rng.uniform(-1.5, 1.5, (40, widths.get(fn, n)))
         extra = _plane(rng, n) if fn == "sectional_curvature" else []
         got = lib.call(fn, X.astype(lib.dtype), p, *extra)
         X64 = X.astype(lib.dtype).astype(float)
-        want = np.array([np.array(funcs[fn](X64[i], p, *(e.astype(lib.dtype).astype(float)[i] for e in extra))).ravel()
-                         for i in range(40)])
+        want = np.array(
+            [
+                np.array(funcs[fn](X64[i], p, *(e.astype(lib.dtype).astype(float)[i] for e in extra))).ravel()
+                for i in range(40)
+            ]
+        )
         assert got.shape == (40, length)
         assert rel_err(got, want) < tol, fn
 
@@ -83,13 +109,16 @@ def test_c_steppers_match_numpy_rk4_over_casadi_rhs(name, golden_copy, rng):
     d = golden_copy(name)
     lib, funcs = CLibrary(d), load(d)
     p = [2.0] * lib.nparam
-    for stepper, rhs, width in (("geodesic_rk4", "geodesic_rhs", 2 * lib.dim), ("jacobi_rk4", "jacobi_rhs", 4 * lib.dim)):
+    for stepper, rhs, width in (
+        ("geodesic_rk4", "geodesic_rhs", 2 * lib.dim),
+        ("jacobi_rk4", "jacobi_rhs", 4 * lib.dim),
+    ):
         S0 = rng.uniform(-1, 1, (5, width))
         got = lib.step(stepper, S0, p, 0.02, steps=30)
         want = []
         for s in S0:
             for _ in range(30):
-                s = np_rk4(lambda q: np.array(funcs[rhs](q, p)).ravel(), s, 0.02)
+                s = np_rk4(lambda q, rhs=rhs: np.array(funcs[rhs](q, p)).ravel(), s, 0.02)
             want.append(s)
         assert rel_err(got, want) < 1e-12, stepper
 
@@ -120,11 +149,21 @@ def test_null_p_when_no_parameters(golden_copy):
 
 def test_header_contract(golden_copy):
     h = (golden_copy("sincos") / "sincos.h").read_text()
-    for macro in ("SINCOS_DIM 2", "SINCOS_NPARAM 1", 'SINCOS_PARAM_NAMES {"a"}', "SINCOS_ABI_VERSION 1",
-                  "SINCOS_CHRISTOFFEL_LEN 8", "SINCOS_GEODESIC_STATE_LEN 4", "SINCOS_JACOBI_STATE_LEN 8"):
+    for macro in (
+        "SINCOS_DIM 2",
+        "SINCOS_NPARAM 1",
+        'SINCOS_PARAM_NAMES {"a"}',
+        "SINCOS_ABI_VERSION 1",
+        "SINCOS_CHRISTOFFEL_LEN 8",
+        "SINCOS_GEODESIC_STATE_LEN 4",
+        "SINCOS_JACOBI_STATE_LEN 8",
+    ):
         assert f"#define {macro}" in h
     assert "typedef double sincos_real;" in h and "typedef float sincos_real;" in h
-    assert "int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps);" in h
+    assert (
+        "int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps);"
+        in h
+    )
     c = (golden_copy("sincos") / "sincos.c").read_text()
     assert "pow(" not in c.replace("SINCOS_POW", "") and "malloc" not in c
     assert re.search(r"^static [a-z_]+ [a-z_]+ *=", c, re.M) is None  # no mutable static state
@@ -135,8 +174,11 @@ def test_header_contract(golden_copy):
 def test_exported_symbols_carry_prefix(golden_copy):
     d = golden_copy("hyperbolic")
     CLibrary(d)
-    syms = subprocess.run(["nm", "-g", "--defined-only", str(d / "build" / "host-double" / "libhyperbolic.a")],
-                          capture_output=True, text=True).stdout
+    syms = subprocess.run(
+        ["nm", "-g", "--defined-only", str(d / "build" / "host-double" / "libhyperbolic.a")],
+        capture_output=True,
+        text=True,
+    ).stdout
     names = [ln.split()[-1] for ln in syms.splitlines() if re.match(r"^[0-9a-f]+ T ", ln)]
     assert names and all(s.startswith("hyperbolic_") for s in names)
 
@@ -149,8 +191,9 @@ def test_vendored_build_without_geoswarm(tool, golden_copy, tmp_path):
     env = {"PATH": "/usr/bin:/bin"}
     if tool == "make":
         for prec in ("double", "float"):
-            proc = subprocess.run(["make", "-s", f"PRECISION={prec}", "check"], cwd=d, capture_output=True, text=True,
-                                  env=env)
+            proc = subprocess.run(
+                ["make", "-s", f"PRECISION={prec}", "check"], cwd=d, capture_output=True, text=True, env=env
+            )
             assert proc.returncode == 0 and " 0 failed" in proc.stdout, proc.stdout + proc.stderr
     else:
         b = tmp_path / "cm"
@@ -161,13 +204,23 @@ def test_vendored_build_without_geoswarm(tool, golden_copy, tmp_path):
 
 
 _ATOMS = ["x", "y", "x*y", "(x - y/3)", "(1 + x**2)", "(2 + sin(y))"]
-_WRAP = ["sin({})", "cos({})", "exp({}/4)", "sqrt(1 + {}**2)", "atan({})", "tanh({})", "log(3 + cos({}))",
-         "({})**3", "1/(2 + ({})**2)", "({})**(3/2)", "cosh({}/3)"]
+_WRAP = [
+    "sin({})",
+    "cos({})",
+    "exp({}/4)",
+    "sqrt(1 + {}**2)",
+    "atan({})",
+    "tanh({})",
+    "log(3 + cos({}))",
+    "({})**3",
+    "1/(2 + ({})**2)",
+    "({})**(3/2)",
+    "cosh({}/3)",
+]
 
 
 @settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.tuples(st.sampled_from(_WRAP), st.sampled_from(_ATOMS), st.integers(-3, 3)), min_size=1,
-                max_size=3))
+@given(st.lists(st.tuples(st.sampled_from(_WRAP), st.sampled_from(_ATOMS), st.integers(-3, 3)), min_size=1, max_size=3))
 def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, terms):
     """Random trigonometric/polynomial potentials: the printed C compiles warning-free and equals CasADi."""
     text = " + ".join(f"({k}/2)*" + w.format(a) for w, a, k in terms if k) or "x*y"
@@ -183,3 +236,20 @@ def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, t
         want = np.array([np.array(funcs[fn](x, [1.0])).ravel() for x in X])
         # Developable draws (F of one linear combination) have K = 0: compare against max(1, max|want|).
         assert np.max(np.abs(got - want)) <= 1e-11 * max(1.0, np.max(np.abs(want))), (text, fn)
+
+
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_selftest_holds_for_any_odmd_size(golden_copy, n):
+    """NAME_odmd.h invites users to redefine NAME_ODMD_N; the self-test must hold for every size, not only 2."""
+    d = golden_copy("sincos")
+    exe = d / f"selftest_{n}"
+    flags = ["-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", "-pedantic", f"-DSINCOS_ODMD_N={n}"]
+    subprocess.run(
+        ["cc", *flags, "sincos_selftest.c", "sincos.c", "sincos_odmd.c", "-lm", "-o", str(exe)],
+        cwd=d,
+        check=True,
+        capture_output=True,
+    )
+    out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
+    passed, failed = map(int, re.search(r"^(\d+) passed, (\d+) failed$", out, re.M).groups())
+    assert failed == 0 and passed > 50, out[-2000:]

@@ -3,17 +3,16 @@
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import GENERATED, GOLDEN, np_rk4, rel_err
 
 from geoswarm.codegen import derive, load
-from geoswarm.codegen.folder import read_manifest, source_from_manifest
 from geoswarm.codegen.geometry import state_symbols
-
-from conftest import GENERATED, GOLDEN, np_rk4, rel_err
+from geoswarm.codegen.manifest import Manifest
 
 
 def _setup(name):
     folder = GENERATED / name
-    geo = derive(source_from_manifest(read_manifest(folder)))
+    geo = derive(Manifest.read(folder).source())
     return folder, geo, [2.0] * len(geo.params)
 
 
@@ -35,7 +34,7 @@ def test_casadi_matches_lambdify(name, rng):
             want.append(np.broadcast_to(np.array(f(*np.concatenate(vals), *pv), dtype=float), got[-1].shape))
         assert rel_err(got, want) < 1e-12, spec.name
         assert funcs[spec.name].sparsity_out(0).is_dense()
-    assert set(funcs) == set(read_manifest(folder)["functions"])
+    assert set(funcs) == set(Manifest.read(folder).functions)
     assert funcs["christoffel"].size1_out(0) == n**3
 
 
@@ -45,10 +44,12 @@ def test_steppers_match_numpy_rk4(name, rng):
     funcs = load(folder)
     n = geo.dim
     v, J, Jd = (state_symbols(p, n) for p in ("v", "J", "Jd"))
-    for stepper, rhs, syms in (("geodesic_rk4", geo.geodesic_rhs, (*geo.coords, *v)),
-                               ("jacobi_rk4", geo.jacobi_rhs, (*geo.coords, *v, *J, *Jd))):
+    for stepper, rhs, syms in (
+        ("geodesic_rk4", geo.geodesic_rhs, (*geo.coords, *v)),
+        ("jacobi_rk4", geo.jacobi_rhs, (*geo.coords, *v, *J, *Jd)),
+    ):
         f = sp.lambdify((syms, geo.params), list(rhs), "numpy")
-        rhs_np = lambda s: np.array(f(s, pv), dtype=float)  # noqa: E731
+        rhs_np = lambda s, f=f: np.array(f(s, pv), dtype=float)  # noqa: E731
         s0 = rng.uniform(-1, 1, len(syms))
         got, want = s0.copy(), s0.copy()
         for _ in range(20):
@@ -59,11 +60,18 @@ def test_steppers_match_numpy_rk4(name, rng):
 
 def test_plain_casadi_load_without_geoswarm(tmp_path):
     """A saved function loads in a CasADi program that never imports geoswarm."""
-    import subprocess, sys
-    code = ("import casadi, sys; f = casadi.Function.load(sys.argv[1]); "
-            "print(f.name_in(), float(f([0.3, -0.2], [2.0])[0]))")
-    out = subprocess.run([sys.executable, "-c", code, str(GENERATED / "sincos" / "casadi" / "gaussian_curvature.casadi")],
-                         capture_output=True, text=True, check=True).stdout
+    import subprocess
+    import sys
+
+    code = (
+        "import casadi, sys; f = casadi.Function.load(sys.argv[1]); print(f.name_in(), float(f([0.3, -0.2], [2.0])[0]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(GENERATED / "sincos" / "casadi" / "gaussian_curvature.casadi")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "['x', 'p']" in out
     x, y, a = 0.3, -0.2, 2.0
     hxx, hyy = -np.sin(x / a) / a**2, -np.cos(y / a) / a**2

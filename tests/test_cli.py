@@ -11,8 +11,9 @@ from geoswarm.runtime.cli import main
 
 
 def run(*args, cwd=None):
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True,
-                          cwd=cwd)
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
     return proc.returncode, proc.stdout, proc.stderr
 
 
@@ -25,8 +26,23 @@ def assert_one_line_error(rc, err, fragment):
 
 def test_generate_json_and_manifest(tmp_path):
     out = tmp_path / "sc"
-    rc, stdout, err = run("generate", "sin(x/a) + cos(y/a)", "--coords", "x,y", "--param", "a", "--default", "a=2",
-                          "--domain", "x=-3:3", "--name", "sincos", "--out", str(out), "--json")
+    rc, stdout, err = run(
+        "generate",
+        "sin(x/a) + cos(y/a)",
+        "--coords",
+        "x,y",
+        "--param",
+        "a",
+        "--default",
+        "a=2",
+        "--domain",
+        "x=-3:3",
+        "--name",
+        "sincos",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert rc == 0, err
     summary = json.loads(stdout)
     assert summary["name"] == "sincos" and summary["out"] == str(out)
@@ -63,16 +79,19 @@ def test_force_never_replaces_a_foreign_folder(tmp_path):
     assert (out / "thesis.tex").read_text() == "precious"
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["Abs(x)", "--coords", "x,y", "--name", "p"], "unknown function 'Abs'"),
-    (["x*b", "--coords", "x,y", "--name", "p"], "unknown name 'b'"),
-    (["x*y", "--coords", "x,y", "--name", "Bad-Name"], "not a C identifier"),
-    (["x*y", "--coords", "x,y", "--name", "double"], "C keyword"),
-    (["x*y", "--name", "p"], "needs --coords"),
-    (["x*y", "--coords", "x,y", "--param", "a=foo", "--name", "p"], "unknown name 'foo'"),
-    (["x*y", "--coords", "x,y", "--domain", "x=1", "--name", "p"], "expected NAME=LO:HI"),
-    (["__import__('os').system('true')", "--coords", "x,y", "--name", "p"], "'__' is not allowed"),
-])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["Abs(x)", "--coords", "x,y", "--name", "p"], "unknown function 'Abs'"),
+        (["x*b", "--coords", "x,y", "--name", "p"], "unknown name 'b'"),
+        (["x*y", "--coords", "x,y", "--name", "Bad-Name"], "not a C identifier"),
+        (["x*y", "--coords", "x,y", "--name", "double"], "C keyword"),
+        (["x*y", "--name", "p"], "needs --coords"),
+        (["x*y", "--coords", "x,y", "--param", "a=foo", "--name", "p"], "unknown name 'foo'"),
+        (["x*y", "--coords", "x,y", "--domain", "x=1", "--name", "p"], "expected NAME=LO:HI"),
+        (["__import__('os').system('true')", "--coords", "x,y", "--name", "p"], "'__' is not allowed"),
+    ],
+)
 def test_bad_input_is_one_line(tmp_path, args, fragment):
     rc, _, err = run("generate", *args, "--out", str(tmp_path / "o"))
     assert_one_line_error(rc, err, fragment)
@@ -86,11 +105,13 @@ def test_unwritable_out(tmp_path):
 
 def test_generate_from_file_metric(tmp_path):
     src = tmp_path / "sphere.py"
-    src.write_text("import sympy as sp\nfrom geoswarm.codegen import Metric\n"
-                   "th, ph = sp.symbols('theta phi', real=True)\n"
-                   "SPHERE = Metric(sp.Matrix([[1, 0], [0, sp.sin(th)**2]]), [th, ph], name='sphere',"
-                   " domain={'theta': (0.3, 2.8), 'phi': (-3, 3)})\n"
-                   "EXPR = sp.sin(th) * sp.cos(ph)\n")
+    src.write_text(
+        "import sympy as sp\nfrom geoswarm.codegen import Metric\n"
+        "th, ph = sp.symbols('theta phi', real=True)\n"
+        "SPHERE = Metric(sp.Matrix([[1, 0], [0, sp.sin(th)**2]]), [th, ph], name='sphere',"
+        " domain={'theta': (0.3, 2.8), 'phi': (-3, 3)})\n"
+        "EXPR = sp.sin(th) * sp.cos(ph)\n"
+    )
     rc, _, err = run("generate", "--from", f"{src}:SPHERE", "--name", "sph", "--out", str(tmp_path / "s"))
     assert rc == 0, err
     m = json.loads((tmp_path / "s" / "manifest.json").read_text())
@@ -98,8 +119,9 @@ def test_generate_from_file_metric(tmp_path):
     assert m["metric"] == [["1", "0"], ["0", "sin(theta)**2"]]
     f = load(tmp_path / "s")["gaussian_curvature"]
     assert float(f([1.0, 0.2], [])) == pytest.approx(1.0, rel=1e-13)
-    rc, _, err = run("generate", "--from", f"{src}:EXPR", "--coords", "theta,phi", "--name", "w",
-                     "--out", str(tmp_path / "w"))
+    rc, _, err = run(
+        "generate", "--from", f"{src}:EXPR", "--coords", "theta,phi", "--name", "w", "--out", str(tmp_path / "w")
+    )
     assert rc == 0, err
     rc, _, err = run("generate", "--from", f"{src}:NOPE", "--name", "w", "--out", str(tmp_path / "w2"))
     assert_one_line_error(rc, err, "no attribute 'NOPE'")
@@ -109,3 +131,99 @@ def test_main_in_process_returns_codes(tmp_path, capsys):
     assert main(["generate", "x**2 - y", "--coords", "x,y", "--name", "q", "--out", str(tmp_path / "q")]) == 0
     assert main(["build", str(tmp_path)]) == 2
     assert "not a geoswarm output" in capsys.readouterr().err
+
+
+def test_version():
+    rc, out, _ = run("--version")
+    from geoswarm.codegen import __version__
+
+    assert rc == 0 and out.strip() == f"geoswarm {__version__}"
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (
+            [
+                "simulate",
+                "d",
+                "--head=0,0,1,0",
+                "--followers",
+                "10",
+                "--d",
+                "nan",
+                "--ts",
+                "0.1",
+                "--T",
+                "1",
+                "--out",
+                "r",
+            ],
+            "argument --d: 'nan' is not a finite real number",
+        ),
+        (
+            [
+                "simulate",
+                "d",
+                "--head=0,0,1,0",
+                "--followers",
+                "ten",
+                "--d",
+                "0.1",
+                "--ts",
+                "0.1",
+                "--T",
+                "1",
+                "--out",
+                "r",
+            ],
+            "argument --followers: 'ten' is not an integer",
+        ),
+        (["verify", "d", "--seed", "-1"], "argument --seed: must be at least 0 (got -1)"),
+        (["verify", "d", "--points", "0"], "argument --points: must be at least 1 (got 0)"),
+        (["verify", "d", "--box", "1/0"], "argument --box"),
+        (["build"], "the following arguments are required: dir"),
+        (["nope"], "invalid choice: 'nope'"),
+    ],
+)
+def test_flag_errors_are_one_line_naming_the_flag(tmp_path, argv, fragment):
+    rc, _, err = run(*argv, cwd=tmp_path)
+    assert_one_line_error(rc, err, fragment)
+
+
+def test_a_repeated_parameter_is_refused(tmp_path):
+    rc, _, err = run(
+        "generate",
+        "x*y/a",
+        "--coords",
+        "x,y",
+        "--param",
+        "a",
+        "--param",
+        "a=3",
+        "--name",
+        "p",
+        "--out",
+        str(tmp_path / "o"),
+    )
+    assert_one_line_error(rc, err, "--param a is given twice")
+    assert not (tmp_path / "o").exists()
+
+
+def test_library_errors_name_the_flag(golden_copy, tmp_path):
+    rc, _, err = run(
+        "simulate",
+        str(golden_copy("sincos")),
+        "--head=0,0,1,0",
+        "--followers",
+        "10",
+        "--d",
+        "0",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(tmp_path / "r"),
+    )
+    assert_one_line_error(rc, err, "--d must be a positive finite number (got 0.0)")

@@ -9,7 +9,8 @@ import sys
 import pytest
 
 from geoswarm.runtime import load
-from geoswarm.runtime.control import FOLLOWER_FIELDS, PREDICTORS, ControlConfig, run_control
+from geoswarm.runtime.control import PREDICTORS, ControlConfig, run_control
+from geoswarm.runtime.control.loop import FOLLOWER_FIELDS
 from geoswarm.runtime.swarm import SwarmConfig
 
 STRAIGHT = (0.0, 0.0, 1.0, 0.0)
@@ -66,17 +67,47 @@ def test_no_switch_gives_the_papers_behaviour(golden_copy):
 
 def test_control_cli_outputs(golden_copy, tmp_path):
     out = tmp_path / "ctl"
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "control", str(golden_copy("elliptic")),
-                           "--head=-5,0,cos(6/pi),sin(6/pi)", "--followers", "4", "--d", "0.1", "--ts", "0.1",
-                           "--T", "5", "--param", "a=20", "--noise", "1e-4", "--seed", "3", "--out", str(out),
-                           "--json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "geoswarm.runtime.cli",
+            "control",
+            str(golden_copy("elliptic")),
+            "--head=-5,0,cos(6/pi),sin(6/pi)",
+            "--followers",
+            "4",
+            "--d",
+            "0.1",
+            "--ts",
+            "0.1",
+            "--T",
+            "5",
+            "--param",
+            "a=20",
+            "--noise",
+            "1e-4",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s == json.loads((out / "summary.json").read_text()) and s["status"] == "ok"
     assert set(s["predictors"]) == set(PREDICTORS) == set(s["formation"])
     for p in s["predictors"].values():
-        assert set(p) == {"one_step_mean_pct", "one_step_max_pct", "open_loop10_max_pct", "fallback_fraction",
-                          "nan_count"}
+        assert set(p) == {
+            "one_step_mean_pct",
+            "one_step_max_pct",
+            "open_loop10_max_pct",
+            "fallback_fraction",
+            "nan_count",
+        }
     assert s["config"]["noise"] == 1e-4 and s["config"]["k"] == 3
     with open(out / "followers.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -85,8 +116,30 @@ def test_control_cli_outputs(golden_copy, tmp_path):
 
 
 def test_control_bad_input(golden_copy, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "control", str(golden_copy("elliptic")),
-                           "--head=0,0,1,0", "--followers", "4", "--d", "0.1", "--ts", "0.1", "--T", "0.3",
-                           "--param", "a=20", "--out", str(tmp_path / "c")], capture_output=True, text=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "geoswarm.runtime.cli",
+            "control",
+            str(golden_copy("elliptic")),
+            "--head=0,0,1,0",
+            "--followers",
+            "4",
+            "--d",
+            "0.1",
+            "--ts",
+            "0.1",
+            "--T",
+            "0.3",
+            "--param",
+            "a=20",
+            "--out",
+            str(tmp_path / "c"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "k = 3 needs at least" in proc.stderr and "Traceback" not in proc.stderr
-    assert json.loads((tmp_path / "c" / "summary.json").read_text())["status"] == "failed"
+    assert "--T / ts gives 4 communication times" in proc.stderr, proc.stderr
+    assert not (tmp_path / "c").exists(), "flags are validated before anything is written"

@@ -1,4 +1,4 @@
-"""`geoswarm figures`: every figure of DESIGN §6.5 as PNG and CSV, the error CSVs long-form."""
+"""`geoswarm figures`: every figure of docs/cli.md as PNG and CSV, the error CSVs long-form."""
 
 import csv
 import json
@@ -11,11 +11,15 @@ NAMES = ["fig1_formation", "fig3_error_ts", "fig4_error_d", "fig5_conjugate", "f
 
 
 def test_figures_cli(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "figures", "--out", str(tmp_path), "--json"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "figures", "--out", str(tmp_path), "--json"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     figs = json.loads(proc.stdout)["figures"]
     assert [f["name"] for f in figs] == NAMES
+    assert json.loads((tmp_path / "figures.json").read_text())["figures"] == figs
     for f in figs:
         assert (tmp_path / f"{f['name']}.png").stat().st_size > 20_000
         assert (tmp_path / f"{f['name']}.csv").is_file()
@@ -32,4 +36,12 @@ def test_figures_cli(tmp_path):
     assert len({r["geodesic"] for r in roots}) == 14
     with open(tmp_path / "fig6_striction.csv") as fh:
         s = list(csv.DictReader(fh))
-    assert all(abs(float(r["chart_vector"])) < 1e-12 for r in s if r["chart_vector"] != "nan")
+    # On the striction curve chart_vector reads exactly 0 while K does not: check it on the points it kept,
+    # and that it kept most of them (an all-NaN column must not pass), and that metric tracks K there.
+    kept = [r for r in s if r["chart_vector"] != "nan"]
+    assert len(kept) >= 0.8 * len(s)
+    assert all(abs(float(r["chart_vector"])) < 1e-12 for r in kept)
+    assert max(abs(float(r["K"])) for r in kept) > 1e-4
+    tracked = [r for r in s if r["metric"] != "nan"]
+    assert len(tracked) >= 0.8 * len(s)
+    assert all(abs(float(r["metric"]) - float(r["K"])) <= 1e-2 * abs(float(r["K"])) for r in tracked)

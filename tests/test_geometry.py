@@ -4,12 +4,12 @@ import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, settings, strategies as st
+from conftest import rel_err
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from geoswarm.codegen import Metric, Potential, derive
 from geoswarm.codegen.casadi_emit import build_functions, to_sx
-
-from conftest import rel_err
 
 x, y, z, a = sp.symbols("x y z a", real=True)
 PAPER = ["(x**2+y**2)/a", "(x**2-y**2)/a", "sin(x/a)+cos(y/a)"]
@@ -17,8 +17,11 @@ PAPER = ["(x**2+y**2)/a", "(x**2-y**2)/a", "sin(x/a)+cos(y/a)"]
 
 def numeric(expr_or_array, args, pts):
     """Evaluate SymPy expressions at points through the tree-walking SX translation (fast on large trees)."""
-    exprs = [expr_or_array] if isinstance(expr_or_array, sp.Basic) and not isinstance(expr_or_array, sp.NDimArray) \
+    exprs = (
+        [expr_or_array]
+        if isinstance(expr_or_array, sp.Basic) and not isinstance(expr_or_array, sp.NDimArray)
         else list(sp.flatten(expr_or_array))
+    )
     sym = ca.SX.sym("a", len(args))
     f = ca.Function("f", [sym], [ca.vertcat(*to_sx(exprs, {s: sym[i] for i, s in enumerate(args)}))])
     out = np.array([np.array(f(list(map(float, p)))).ravel() for p in pts])
@@ -70,16 +73,17 @@ def test_gauss_equation_n3(rng):
     Fi = [sp.diff(pot.F, v) for v in c]
     W = sp.sqrt(1 + sum(f**2 for f in Fi))
     h = sp.hessian(pot.F, c) / W
-    gauss = [[[[h[i, k] * h[j, l] - h[i, l] * h[j, k] for l in range(3)] for k in range(3)] for j in range(3)]
-             for i in range(3)]
+    gauss = [
+        [[[h[i, k] * h[j, l] - h[i, l] * h[j, k] for l in range(3)] for k in range(3)] for j in range(3)]
+        for i in range(3)
+    ]
     pts = sample(rng, 3, count=10, params=())
     assert rel_err(numeric(geo.riemann_lower, c, pts), numeric(gauss, c, pts)) < 1e-11
     closed = derive(pot)
     assert rel_err(numeric(closed.riemann, c, pts), numeric(geo.riemann, c, pts)) < 1e-11
 
 
-@pytest.mark.parametrize("text, coords", [("sin(x/a)+cos(y/a)", "x,y"),
-                                          ("sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z")])
+@pytest.mark.parametrize("text, coords", [("sin(x/a)+cos(y/a)", "x,y"), ("sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z")])
 def test_riemann_symmetries_and_bianchi(text, coords, rng):
     pot = Potential.parse(text, coords.split(","), {"a": 2} if "a" in text else None, name="p")
     geo = derive(pot)
@@ -92,8 +96,10 @@ def test_riemann_symmetries_and_bianchi(text, coords, rng):
     assert np.max(np.abs(bianchi)) < 1e-13 * max(1.0, np.max(np.abs(R)))
 
 
-@pytest.mark.parametrize("text, coords", [("sin(x/a)+cos(y/a)", "x,y"), ("(x**2-y**2)/a", "x,y"),
-                                          ("sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z")])
+@pytest.mark.parametrize(
+    "text, coords",
+    [("sin(x/a)+cos(y/a)", "x,y"), ("(x**2-y**2)/a", "x,y"), ("sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z")],
+)
 def test_jacobi_rhs_is_variational_equation(text, coords, rng):
     pot = Potential.parse(text, coords.split(","), {"a": None} if "a" in text else None, name="p")
     funcs = build_functions(derive(pot))
@@ -106,9 +112,9 @@ def test_jacobi_rhs_is_variational_equation(text, coords, rng):
         st_ = rng.uniform(-1.5, 1.5, 4 * n)
         pv = [2.0] * len(pot.runtime_params)
         J = np.array(funcs["jacobi_rhs"](st_, pv)).ravel()
-        want = np.array(jt(st_[:2 * n], st_[2 * n:], pv)).ravel()
-        assert np.allclose(J[2 * n:], want, rtol=1e-12, atol=1e-12)
-        assert np.allclose(J[:2 * n], np.array(funcs["geodesic_rhs"](st_[:2 * n], pv)).ravel(), atol=0)
+        want = np.array(jt(st_[: 2 * n], st_[2 * n :], pv)).ravel()
+        assert np.allclose(J[2 * n :], want, rtol=1e-12, atol=1e-12)
+        assert np.allclose(J[: 2 * n], np.array(funcs["geodesic_rhs"](st_[: 2 * n], pv)).ravel(), atol=0)
 
 
 def test_sphere_metric_gives_inverse_radius_squared(rng):
@@ -131,8 +137,15 @@ def test_sectional_curvature_equals_gaussian_in_2d(rng):
 
 
 def _random_potential(draw):
-    terms = draw(st.lists(st.tuples(st.integers(-3, 3), st.integers(0, 3), st.integers(0, 3),
-                                    st.sampled_from(["poly", "sin", "cos"])), min_size=1, max_size=3))
+    terms = draw(
+        st.lists(
+            st.tuples(
+                st.integers(-3, 3), st.integers(0, 3), st.integers(0, 3), st.sampled_from(["poly", "sin", "cos"])
+            ),
+            min_size=1,
+            max_size=3,
+        )
+    )
     expr = sp.Integer(0)
     for coeff, i, j, kind in terms:
         mono = x**i * y**j

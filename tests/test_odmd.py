@@ -4,12 +4,12 @@ import ctypes
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from conftest import rel_err
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from geoswarm.runtime import OnlineDMD
-from geoswarm.runtime.clib import CLibrary
-
-from conftest import rel_err
+from geoswarm.runtime.backends import CLibrary
 
 
 def weighted_ls(X, Y, rho):
@@ -31,7 +31,7 @@ def test_every_update_is_the_weighted_least_squares(n, rho, seed):
     assert rel_err(m.A, weighted_ls(X[:, :k], Y[:, :k], rho)) < 1e-10
     for t in range(k, X.shape[1]):
         m.update(X[:, t], Y[:, t])
-        Xs, Ys = X[:, :t + 1], Y[:, :t + 1]
+        Xs, Ys = X[:, : t + 1], Y[:, : t + 1]
         assert rel_err(m.A, weighted_ls(Xs, Ys, rho)) < 1e-10
         w = rho ** np.arange(t, -1, -1)
         assert rel_err(m.P, np.linalg.inv(rho * (Xs * w) @ Xs.T)) < 1e-9
@@ -94,8 +94,9 @@ def test_c_matches_python(golden_copy, rho):
     X, Y = rng.standard_normal((2, 24)), rng.standard_normal((2, 24))
     m = COdmd()
     Xw, Yw = np.ascontiguousarray(X[:, :3]), np.ascontiguousarray(Y[:, :3])
-    assert lib.sincos_odmd_init(ctypes.byref(m), Xw.ctypes.data_as(D), Yw.ctypes.data_as(D), 3,
-                                ctypes.c_double(rho)) == 0
+    assert (
+        lib.sincos_odmd_init(ctypes.byref(m), Xw.ctypes.data_as(D), Yw.ctypes.data_as(D), 3, ctypes.c_double(rho)) == 0
+    )
     py = OnlineDMD(2, rho).initialize(Xw, Yw)
     # RLS with forgetting amplifies rounding by ~1/ρ per step along unexcited directions, so two correct
     # implementations drift apart like ρ^-t: compare over a horizon where that stays below 1e-12.
@@ -110,5 +111,7 @@ def test_c_matches_python(golden_copy, rho):
     assert rel_err(out, py.predict(X[:, 0])) < 1e-12
     assert lib.sincos_odmd_cond(ctypes.byref(m)) == pytest.approx(py.cond(), rel=1e-10)
     flat = np.ascontiguousarray([[1.0, 2, 3], [2, 4, 6]])
-    assert lib.sincos_odmd_init(ctypes.byref(m), flat.ctypes.data_as(D), Yw.ctypes.data_as(D), 3,
-                                ctypes.c_double(1.0)) == 1
+    assert (
+        lib.sincos_odmd_init(ctypes.byref(m), flat.ctypes.data_as(D), Yw.ctypes.data_as(D), 3, ctypes.c_double(1.0))
+        == 1
+    )

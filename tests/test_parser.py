@@ -11,8 +11,15 @@ SYMS = {"x": x, "y": y, "a": a}
 
 def test_accepts_the_whitelist():
     e = parse_expr("sin(x/a) + cos(y/a) - exp(x)*log(2+y**2) + sqrt(x**2+1) + atan(y) + pi*E - 0.1", SYMS)
-    want = sp.sin(x / a) + sp.cos(y / a) - sp.exp(x) * sp.log(2 + y**2) + sp.sqrt(x**2 + 1) + sp.atan(y) \
-        + sp.pi * sp.E - sp.Rational(1, 10)
+    want = (
+        sp.sin(x / a)
+        + sp.cos(y / a)
+        - sp.exp(x) * sp.log(2 + y**2)
+        + sp.sqrt(x**2 + 1)
+        + sp.atan(y)
+        + sp.pi * sp.E
+        - sp.Rational(1, 10)
+    )
     assert sp.expand(e - want) == 0
 
 
@@ -27,26 +34,29 @@ def test_numbers_for_cli_values():
     assert parse_float("-5") == -5.0
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ("foo(x)", "unknown function 'foo'"),
-    ("z + x", "unknown name 'z'"),
-    ("x.real", "attribute access"),
-    ("__import__('os')", "'__'"),
-    ("(lambda: 1)()", "only plain calls"),
-    ("lambda: 1", "lambda"),
-    ("'abc'", "str literal"),
-    ("x; y", "';'"),
-    ("x ^ 2", "write '**'"),
-    ("1j*x", "complex number"),
-    ("x if y else a", "conditional"),
-    ("x < y", "comparison"),
-    ("sin(x, y)", "exactly one argument"),
-    ("sin", "must be called"),
-    ("x[0]", "subscripting"),
-    ("2**10000", "exponent larger"),
-    ("sin(x", "syntax error"),
-    ("", "empty expression"),
-])
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("foo(x)", "unknown function 'foo'"),
+        ("z + x", "unknown name 'z'"),
+        ("x.real", "attribute access"),
+        ("__import__('os')", "'__'"),
+        ("(lambda: 1)()", "only plain calls"),
+        ("lambda: 1", "lambda"),
+        ("'abc'", "str literal"),
+        ("x; y", "';'"),
+        ("x ^ 2", "write '**'"),
+        ("1j*x", "complex number"),
+        ("x if y else a", "conditional"),
+        ("x < y", "comparison"),
+        ("sin(x, y)", "exactly one argument"),
+        ("sin", "must be called"),
+        ("x[0]", "subscripting"),
+        ("2**10000", "exponent larger"),
+        ("sin(x", "syntax error"),
+        ("", "empty expression"),
+    ],
+)
 def test_rejections_name_the_token(text, fragment):
     with pytest.raises(ParseError) as info:
         parse_expr(text, SYMS)

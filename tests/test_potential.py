@@ -8,27 +8,38 @@ from geoswarm.codegen import InputError, Metric, Potential
 x, y, a = sp.symbols("x y a", real=True)
 
 
-@pytest.mark.parametrize("expr, fragment", [
-    (sp.Abs(x) + y, "Abs is not smooth"),
-    (sp.sign(x) * y, "sign is not smooth"),
-    (sp.Piecewise((x, x > 0), (y, True)), "Piecewise is not smooth"),
-    (sp.floor(x) + y, "floor is not smooth"),
-    (sp.Heaviside(x) + y, "Heaviside is not smooth"),
-    (sp.Min(x, y), "Min is not smooth"),
-    (sp.Max(x, y), "Max is not smooth"),
-    (sp.I * x + y, "complex numbers"),
-    (x + sp.Symbol("b"), "symbol(s) b are neither coordinates nor parameters"),
-    (sp.gamma(x) + y, "gamma is not supported"),
-])
+@pytest.mark.parametrize(
+    "expr, fragment",
+    [
+        (sp.Abs(x) + y, "Abs is not smooth"),
+        (sp.sign(x) * y, "sign is not smooth"),
+        (sp.Piecewise((x, x > 0), (y, True)), "Piecewise is not smooth"),
+        (sp.floor(x) + y, "floor is not smooth"),
+        (sp.Heaviside(x) + y, "Heaviside is not smooth"),
+        (sp.Min(x, y), "Min is not smooth"),
+        (sp.Max(x, y), "Max is not smooth"),
+        (sp.I * x + y, "complex numbers"),
+        (x + sp.Symbol("b"), "symbol(s) b are neither coordinates nor parameters"),
+        (sp.gamma(x) + y, "gamma is not supported"),
+    ],
+)
 def test_rejects_non_smooth_and_unknown(expr, fragment):
     with pytest.raises(InputError, match=re.escape(fragment)):
         Potential(expr, [x, y], name="p")
 
 
-@pytest.mark.parametrize("name, fragment", [
-    ("Sincos", "not a C identifier"), ("1abc", "not a C identifier"), ("a-b", "not a C identifier"),
-    ("x" * 33, "not a C identifier"), ("double", "C keyword"), ("int", "C keyword"), ("", "not a C identifier"),
-])
+@pytest.mark.parametrize(
+    "name, fragment",
+    [
+        ("Sincos", "not a C identifier"),
+        ("1abc", "not a C identifier"),
+        ("a-b", "not a C identifier"),
+        ("x" * 33, "not a C identifier"),
+        ("double", "C keyword"),
+        ("int", "C keyword"),
+        ("", "not a C identifier"),
+    ],
+)
 def test_rejects_bad_names(name, fragment):
     with pytest.raises(InputError, match=fragment):
         Potential(x * y, [x, y], name=name)

@@ -7,21 +7,30 @@ import subprocess
 import sys
 
 import pytest
+from conftest import GOLDEN
 
 from geoswarm.codegen import Metric
 from geoswarm.codegen.folder import write_generated
-from geoswarm.runtime.verify import verify
-
-from conftest import GOLDEN
+from geoswarm.runtime.check import verify
 
 ROW_KEYS = {"name", "quantity", "max_abs", "max_rel", "tol", "pass"}
-NAMES = {"c_double_vs_casadi", "c_float_vs_casadi", "casadi_vs_sympy", "fd_vs_generated", "closed_form_gaussian",
-         "gauss_equation", "gauss_bonnet", "steppers_vs_solve_ivp", "speed_conservation"}
+NAMES = {
+    "c_double_vs_casadi",
+    "c_float_vs_casadi",
+    "casadi_vs_sympy",
+    "fd_vs_generated",
+    "closed_form_gaussian",
+    "gauss_equation",
+    "gauss_bonnet",
+    "steppers_vs_solve_ivp",
+    "speed_conservation",
+}
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "verify", *args], capture_output=True,
-                          text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "verify", *args], capture_output=True, text=True
+    )
 
 
 @pytest.mark.parametrize("name", GOLDEN)
@@ -30,16 +39,21 @@ def test_verify_passes_on_generated(name, golden_copy):
     assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
     assert {c["name"] for c in r["checks"]} == NAMES
     for c in r["checks"]:
-        assert ROW_KEYS <= set(c)
+        assert set(c) >= ROW_KEYS
     fd = [c for c in r["checks"] if c["name"] == "fd_vs_generated"]
     assert {c["quantity"] for c in fd} >= {"metric", "christoffel", "riemann", "scalar_curvature"}
 
 
 def test_verify_passes_on_sphere_metric_and_skips_closed_forms(tmp_path):
     import sympy as sp
+
     th, ph = sp.symbols("theta phi", real=True)
-    m = Metric(sp.Matrix([[4, 0], [0, 4 * sp.sin(th) ** 2]]), [th, ph], name="sphere",
-               domain={"theta": (0.4, 2.7), "phi": (-3, 3)})
+    m = Metric(
+        sp.Matrix([[4, 0], [0, 4 * sp.sin(th) ** 2]]),
+        [th, ph],
+        name="sphere",
+        domain={"theta": (0.4, 2.7), "phi": (-3, 3)},
+    )
     write_generated(m, tmp_path / "sphere")
     r = verify(tmp_path / "sphere", points=200)
     assert r["pass"]
@@ -66,7 +80,9 @@ def test_verify_fails_on_a_changed_coefficient(golden_copy):
     assert ("c_double_vs_casadi", "gaussian_curvature") in failed
     assert ("closed_form_gaussian", "gaussian_curvature") in failed
     human = cli(str(d), "--points", "100")
-    assert human.returncode == 1 and "FAILED: " in human.stdout and "c_double_vs_casadi/gaussian_curvature" in human.stdout
+    assert (
+        human.returncode == 1 and "FAILED: " in human.stdout and "c_double_vs_casadi/gaussian_curvature" in human.stdout
+    )
 
 
 def test_verify_fails_on_a_swapped_casadi_file(golden_copy):
@@ -81,8 +97,12 @@ def test_verify_fails_on_a_swapped_casadi_file(golden_copy):
 
 def test_verify_param_values_and_errors(tmp_path):
     out = tmp_path / "nodefault"
-    write_generated(__import__("geoswarm.codegen", fromlist=["Potential"]).Potential.parse(
-        "(x**2-y**2)/a", ["x", "y"], {"a": None}, name="hyp"), out)
+    write_generated(
+        __import__("geoswarm.codegen", fromlist=["Potential"]).Potential.parse(
+            "(x**2-y**2)/a", ["x", "y"], {"a": None}, name="hyp"
+        ),
+        out,
+    )
     proc = cli(str(out), "--points", "10")
     assert proc.returncode == 2 and "pass --param a=VALUE" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1

@@ -1,24 +1,18 @@
-"""The compiled C library of a generated folder, called through its batched ``_n`` functions (ctypes)."""
+"""The C backend: the compiled library of a generated folder, called through its batched ``_n`` functions (ctypes)."""
 
 from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.folder import read_manifest
-from geoswarm.codegen.potential import InputError
+from geoswarm.codegen.errors import InputError, NonFiniteError
+from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.build import host_library
 
-from .build import host_library
-
-
-class NonFiniteError(ArithmeticError):
-    """A generated function returned a non-finite value; ``row`` is the 0-based row that did."""
-
-    def __init__(self, fn: str, row: int):
-        super().__init__(f"{fn} returned a non-finite value at row {row}")
-        self.fn, self.row = fn, row
+from .base import state_width
 
 
 class CLibrary:
@@ -29,27 +23,29 @@ class CLibrary:
     place with ``NAME_geodesic_rk4_n``.
     """
 
-    def __init__(self, folder: str | Path, precision: str = "double"):
+    def __init__(self, folder: str | Path, precision: str = "double") -> None:
+        if precision not in ("double", "float"):
+            raise InputError(f"precision must be double or float (got {precision!r})", param="precision")
         self.folder = Path(folder)
-        self.manifest = read_manifest(folder)
-        self.name, self.dim = self.manifest["name"], self.manifest["dim"]
-        self.nparam = sum(v is None for v in self.manifest["params"].values())
-        self.lengths = self.manifest["functions"]
+        self.manifest = Manifest.read(folder)
+        self.name, self.dim = self.manifest.name, self.manifest.dim
+        self.nparam = len(self.manifest.runtime_params)
+        self.lengths = self.manifest.functions
         self.dtype = np.float64 if precision == "double" else np.float32
         self._lib = ctypes.CDLL(str(host_library(folder, precision)))
         self._real = ctypes.c_double if precision == "double" else ctypes.c_float
-        self._fns: dict[str, object] = {}
+        self._fns: dict[str, Any] = {}
 
-    def _arr(self, a, width: int) -> np.ndarray:
+    def _arr(self, a: Any, width: int) -> np.ndarray:
         return np.ascontiguousarray(np.asarray(a, dtype=self.dtype).reshape(-1, width))
 
-    def _params(self, p) -> np.ndarray:
+    def _params(self, p: Any) -> np.ndarray:
         p = np.ascontiguousarray(np.asarray([] if p is None else p, dtype=self.dtype).reshape(-1))
         if p.size != self.nparam:
             raise InputError(f"{self.name} takes {self.nparam} runtime parameter(s), got {p.size}")
         return p if p.size else np.zeros(1, self.dtype)
 
-    def _fn(self, name: str, nptr: int, stepper: bool = False):
+    def _fn(self, name: str, nptr: int, stepper: bool = False) -> Any:
         """The ``_n`` function with its argtypes set once (pointers passed as addresses: less ctypes overhead)."""
         key = f"{self.name}_{name}_n"
         fn = self._fns.get(key)
@@ -63,22 +59,23 @@ class CLibrary:
             self._fns[key] = fn
         return fn
 
-    def call(self, name: str, x, p=None, *extra, check: bool = True) -> np.ndarray:
+    def call(self, name: str, x: Any, p: Any = None, *extra: Any, check: bool = True) -> np.ndarray:
         """Evaluate ``NAME_<name>_n`` on rows ``x`` (and ``u``, ``v`` rows for sectional_curvature)."""
-        width = {"geodesic_rhs": 2 * self.dim, "jacobi_rhs": 4 * self.dim}.get(name, self.dim)
+        width = state_width(name, self.dim)
         X = self._arr(x, width)
         rows = [self._arr(e, self.dim) for e in extra]
         out = np.empty((X.shape[0], self.lengths[name]), self.dtype)
         pv = self._params(p)
-        rc = self._fn(name, 3 + len(rows))(X.shape[0], X.ctypes.data, pv.ctypes.data, *(r.ctypes.data for r in rows),
-                                            out.ctypes.data)
+        rc = self._fn(name, 3 + len(rows))(
+            X.shape[0], X.ctypes.data, pv.ctypes.data, *(r.ctypes.data for r in rows), out.ctypes.data
+        )
         if check and rc:
             raise NonFiniteError(name, rc - 1)
         return out
 
-    def step(self, name: str, states, p, h: float, steps: int = 1, check: bool = True) -> np.ndarray:
+    def step(self, name: str, states: Any, p: Any, h: float, steps: int = 1, check: bool = True) -> np.ndarray:
         """Advance rows of states by ``steps`` RK4 steps of size ``h`` (``geodesic_rk4`` or ``jacobi_rk4``)."""
-        width = {"geodesic_rk4": 2 * self.dim, "jacobi_rk4": 4 * self.dim}[name]
+        width = state_width(name, self.dim)
         S = np.array(states, dtype=self.dtype, order="C", copy=True).reshape(-1, width)
         pv = self._params(p)
         rc = self._fn(name, 2, stepper=True)(S.shape[0], S.ctypes.data, pv.ctypes.data, h, steps)

@@ -1,4 +1,4 @@
-"""The swarm lattice of DESIGN §4: head geodesic, orthogonal geodesic family, followers at i·d.
+"""The swarm lattice (docs/swarm.md): head geodesic, orthogonal geodesic family, followers at i·d.
 
 All integration is batched: the head is one state, the orthogonal geodesics
 are one batch of Jacobi states integrated together (C ``_n`` steppers or
@@ -8,55 +8,18 @@ CasADi ``map``); Python only loops over the output stations s = i·d.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from geoswarm.codegen.potential import InputError
+from geoswarm.codegen.errors import NonFiniteError, SimulationError
+from geoswarm.runtime.backends import Backend
 
-from .clib import NonFiniteError
+from .config import PAD, SwarmConfig
 
 EPS = np.array([[0.0, -1.0], [1.0, 0.0]])
-PAD = 2  # extra communication times on each side: central (±1) and fourth-order (±2) differences
-
-
-class SimulationError(RuntimeError):
-    """The run produced a non-finite value; the message names the agent and the time."""
-
-
-@dataclass
-class SwarmConfig:
-    """Parameters of one run (DESIGN §6.1 ``simulate``)."""
-
-    head: tuple[float, float, float, float]
-    followers: int
-    d: float
-    ts: float
-    T: float
-    side: str = "left"
-    step: float = 0.01
-    reference: bool = False
-    params: list[float] = field(default_factory=list)
-
-    def validate(self) -> None:
-        if self.followers < 3:
-            raise InputError(f"--followers must be at least 3 (got {self.followers})")
-        for name in ("d", "ts", "T", "step"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise InputError(f"--{name} must be a positive number (got {value})")
-        if self.side not in ("left", "right"):
-            raise InputError(f"--side must be left or right (got {self.side})")
-        if len(self.head) != 4 or not all(math.isfinite(v) for v in self.head):
-            raise InputError("--head must be four finite numbers x0,y0,vx,vy")
-        if self.head[2] == 0 and self.head[3] == 0:
-            raise InputError("--head velocity is zero: the head needs a direction")
-
-    @property
-    def steps(self) -> int:
-        """Index J of the last communication time t_J = J·t_s."""
-        return int(round(self.T / self.ts))
 
 
 @dataclass
@@ -77,7 +40,7 @@ class Lattice:
     J: np.ndarray
 
 
-def rotate(lib, X: np.ndarray, V: np.ndarray, p, sign: float = 1.0) -> np.ndarray:
+def rotate(lib: Backend, X: np.ndarray, V: np.ndarray, p: Any, sign: float = 1.0) -> np.ndarray:
     """R₊ v = √det g · g⁻¹ ε v (a +90° turn in the metric); ``sign = −1`` gives R₋."""
     g = lib.call("metric", X, p).reshape(-1, 2, 2)
     ginv = lib.call("metric_inv", X, p).reshape(-1, 2, 2)
@@ -85,13 +48,14 @@ def rotate(lib, X: np.ndarray, V: np.ndarray, p, sign: float = 1.0) -> np.ndarra
     return sign * np.sqrt(np.linalg.det(g))[:, None] * np.einsum("xij,xj->xi", ginv, ev)
 
 
-def gdot(lib, X, A, B, p) -> np.ndarray:
+def gdot(lib: Backend, X: np.ndarray, A: np.ndarray, B: np.ndarray, p: Any) -> np.ndarray:
+    """g(A, B) row by row, with g evaluated at the rows of X."""
     g = lib.call("metric", X, p).reshape(-1, 2, 2)
     return np.einsum("xi,xij,xj->x", A, g, B)
 
 
 def _substeps(length: float, step: float) -> tuple[int, float]:
-    m = max(1, int(math.ceil(abs(length) / step - 1e-9)))
+    m = max(1, math.ceil(abs(length) / step - 1e-9))
     return m, length / m
 
 
@@ -124,7 +88,7 @@ def _march(lib, stepper: str, S: np.ndarray, p, length: float, stations: int, st
     return np.stack(out)
 
 
-def head_states(lib, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+def head_states(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
     """Head geodesic at t_{−PAD}..t_{J+PAD}: times and (x, ḣ) states, ḣ(0) rescaled to unit metric speed."""
     p = cfg.params
     x0, v0 = np.array(cfg.head[:2]), np.array(cfg.head[2:])
@@ -141,8 +105,8 @@ def head_states(lib, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.arange(-PAD, J + PAD + 1) * cfg.ts, states
 
 
-def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
-    """Head, orthogonal geodesics γ_j from h(t_j) with n_j = R± ḣ(t_j), followers at γ_j(i·d) (DESIGN §4)."""
+def build_lattice(lib: Backend, cfg: SwarmConfig) -> Lattice:
+    """Head, orthogonal geodesics γ_j from h(t_j) with n_j = R± ḣ(t_j), followers at γ_j(i·d) (docs/swarm.md)."""
     cfg.validate()
     p, n = cfg.params, 2
     side = 1.0 if cfg.side == "left" else -1.0
@@ -150,8 +114,9 @@ def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
         t, H = head_states(lib, cfg)
     except (_MarchError, NonFiniteError) as exc:
         when = f"at t = {exc.station * cfg.ts:g}" if isinstance(exc, _MarchError) else "in the reference solve"
-        raise SimulationError(f"the head (agent 0) went non-finite {when}: it left the domain where F is "
-                              "finite") from None
+        raise SimulationError(
+            f"the head (agent 0) went non-finite {when}: it left the domain where F is finite"
+        ) from None
     X0, hd = H[:, :n], H[:, n:]
     nrm = rotate(lib, X0, hd, p, side)
     G = lib.call("christoffel", X0, p).reshape(-1, n, n, n)
@@ -163,14 +128,18 @@ def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
         else:
             traj = _march(lib, "jacobi_rk4", S0, p, cfg.d, cfg.followers, cfg.step)
     except _MarchError as exc:
-        raise SimulationError(f"follower {exc.station} at t = {t[exc.row]:g} went non-finite: the orthogonal "
-                              "geodesic left the domain where F is finite") from None
+        raise SimulationError(
+            f"follower {exc.station} at t = {t[exc.row]:g} went non-finite: the orthogonal "
+            "geodesic left the domain where F is finite"
+        ) from None
     except NonFiniteError as exc:
-        raise SimulationError(f"the orthogonal geodesic at t = {t[exc.row]:g} went non-finite in the reference "
-                              "solve: it left the domain where F is finite") from None
+        raise SimulationError(
+            f"the orthogonal geodesic at t = {t[exc.row]:g} went non-finite in the reference "
+            "solve: it left the domain where F is finite"
+        ) from None
     traj = np.transpose(traj, (1, 0, 2))  # [k, agent, state]
     flat = traj.reshape(-1, 4 * n)
-    x, vel, jac, jac_d = (flat[:, i * n:(i + 1) * n] for i in range(4))
+    x, vel, jac, jac_d = (flat[:, i * n : (i + 1) * n] for i in range(4))
     e = rotate(lib, x, vel, p, -side)
     Jsc = gdot(lib, x, jac, e, p)
     shape = traj.shape[:2]
@@ -178,11 +147,18 @@ def build_lattice(lib, cfg: SwarmConfig) -> Lattice:
     if bad.any():
         k, i = np.argwhere(bad)[0]
         raise SimulationError(f"agent {i} at t = {t[k]:g} is not finite")
-    return Lattice(t=t, x=x.reshape(*shape, n), vel=vel.reshape(*shape, n), jac=jac.reshape(*shape, n),
-                   jac_d=jac_d.reshape(*shape, n), e=e.reshape(*shape, n), J=Jsc.reshape(shape))
+    return Lattice(
+        t=t,
+        x=x.reshape(*shape, n),
+        vel=vel.reshape(*shape, n),
+        jac=jac.reshape(*shape, n),
+        jac_d=jac_d.reshape(*shape, n),
+        e=e.reshape(*shape, n),
+        J=Jsc.reshape(shape),
+    )
 
 
-def conjugate_points(lib, cfg: SwarmConfig, lat: Lattice) -> dict:
+def conjugate_points(lib: Backend, cfg: SwarmConfig, lat: Lattice) -> dict[str, Any]:
     """Zeros of J along each γ_j (j = 0..J) within s ≤ N·d: bracketed between agents, refined by bisection
     on re-integrated Jacobi states; returns ``{"geodesics_with_zero", "min_s", "roots"}``."""
     from scipy.optimize import brentq
@@ -200,13 +176,17 @@ def conjugate_points(lib, cfg: SwarmConfig, lat: Lattice) -> dict:
                 S = lib.step("jacobi_rk4", state, p, h, steps=m) if s > 0 else state
                 e = rotate(lib, S[:, :2], S[:, 2:4], p, -side)
                 return float(gdot(lib, S[:, :2], S[:, 4:6], e, p)[0])
+
             roots.setdefault(k - PAD, []).append(i * d + brentq(J_at, 0.0, d, xtol=1e-12))
     firsts = [min(r) for r in roots.values()]
-    return {"geodesics_with_zero": len(roots), "min_s": min(firsts) if firsts else None,
-            "roots": {str(j): r for j, r in sorted(roots.items())}}
+    return {
+        "geodesics_with_zero": len(roots),
+        "min_s": min(firsts) if firsts else None,
+        "roots": {str(j): r for j, r in sorted(roots.items())},
+    }
 
 
-def geodesic_distance(lib, a, b, p, steps: int = 200) -> float:
+def geodesic_distance(lib: Backend, a: Any, b: Any, p: Any, steps: int = 200) -> float:
     """Geodesic distance between nearby points by shooting: find v with exp_a(v) = b, return |v|_g.
 
     ``scipy.optimize.root`` on the RK4 endpoint (``steps`` steps over unit time); the
@@ -219,13 +199,16 @@ def geodesic_distance(lib, a, b, p, steps: int = 200) -> float:
 
     def miss(v):
         return lib.step("geodesic_rk4", np.hstack([a, v])[None, :], p, 1.0 / steps, steps=steps)[0, :n] - b
+
     sol = root(miss, b - a, method="hybr", tol=1e-14)
     if not sol.success:
         raise SimulationError(f"shooting from {a} to {b} did not converge: {sol.message}")
     return float(np.sqrt(gdot(lib, a[None], sol.x[None], sol.x[None], p)[0]))
 
 
-def geodesic_distances(lib, A: np.ndarray, B: np.ndarray, p, steps: int = 20, iterations: int = 6) -> np.ndarray:
+def geodesic_distances(
+    lib: Backend, A: np.ndarray, B: np.ndarray, p: Any, steps: int = 20, iterations: int = 6
+) -> np.ndarray:
     """Batched geodesic distance of nearby point pairs by Newton shooting on exp_a(v) = b.
 
     The Jacobian ∂ exp_a(v)/∂v comes from the generated Jacobi stepper (the
@@ -239,7 +222,7 @@ def geodesic_distances(lib, A: np.ndarray, B: np.ndarray, p, steps: int = 20, it
         S = np.concatenate([np.hstack([A, v, np.zeros((m, n)), np.tile(e, (m, 1))]) for e in np.eye(n)])
         S = lib.step("jacobi_rk4", S, p, 1.0 / steps, steps=steps).reshape(n, m, 4 * n)
         miss = S[0, :, :n] - B
-        jac = np.stack([S[k, :, 2 * n:3 * n] for k in range(n)], axis=-1)  # [pair, coord, k]
+        jac = np.stack([S[k, :, 2 * n : 3 * n] for k in range(n)], axis=-1)  # [pair, coord, k]
         v = v - np.linalg.solve(jac, miss[..., None])[..., 0]
         if np.max(np.abs(miss)) < 1e-14:
             break

@@ -1,23 +1,23 @@
-"""The lattice of DESIGN §4: geometry of the formation, backends, reference integrator, Jacobi identity."""
+"""The lattice of docs/swarm.md: geometry of the formation, backends, reference integrator, Jacobi identity."""
 
 import math
 
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import rel_err
 
 from geoswarm.codegen import load as load_casadi
 from geoswarm.runtime import load
-from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, gdot, geodesic_distance
-
-from conftest import rel_err
+from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distance
+from geoswarm.runtime.swarm.lattice import gdot
 
 HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 PAPER = ["elliptic", "hyperbolic", "sincos"]
 
 
 def cfg(**kw):
-    base = dict(head=HEAD, followers=20, d=0.1, ts=0.1, T=2.0, params=[2.0])
+    base = {"head": HEAD, "followers": 20, "d": 0.1, "ts": 0.1, "T": 2.0, "params": [2.0]}
     base.update(kw)
     return SwarmConfig(**base)
 
@@ -39,8 +39,12 @@ def test_minus_J_second_over_J_is_K_from_the_state(name, golden_copy):
             G = lib.call("christoffel", x[None], [2.0]).reshape(2, 2, 2)
             dGv = np.einsum("abcd,d->abc", np.array(dG(x)).reshape(2, 2, 2, 2, order="C"), v)
             DJ = Jd + np.einsum("abc,b,c->a", G, v, J)
-            dDJ = rhs[6:8] + np.einsum("abc,b,c->a", dGv, v, J) + np.einsum("abc,b,c->a", G, rhs[2:4], J) \
+            dDJ = (
+                rhs[6:8]
+                + np.einsum("abc,b,c->a", dGv, v, J)
+                + np.einsum("abc,b,c->a", G, rhs[2:4], J)
                 + np.einsum("abc,b,c->a", G, v, Jd)
+            )
             D2J = dDJ + np.einsum("abc,b,c->a", G, v, DJ)
             j = lat.J[k, i]
             if abs(j) < 0.1:

@@ -1,22 +1,47 @@
-"""``geoswarm bench swarm`` and ``bench dmd``: the runtime against a typical user's SciPy/NumPy and ``odmd``."""
+"""``geoswarm bench verify``, ``bench swarm`` and ``bench dmd``: the runtime against SciPy/NumPy and ``odmd``."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import tempfile
 import time
+from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .bench import _median_time, row
+from .core import Row, golden_copy, median_time, row
+
+
+def bench_verify(repeats: int = 3) -> list[Row]:
+    """Wall time of a full ``verify`` (N = 1000) for each paper potential (target: under 10 s)."""
+    from geoswarm.runtime.check import verify
+
+    rows = []
+    for name in ("elliptic", "hyperbolic", "sincos"):
+        with golden_copy(name) as folder:
+            verify(folder, points=10)  # builds the host libraries once, outside the timing
+            ok = []
+            t = median_time(lambda: ok.append(verify(folder, points=1000)["pass"]), repeats)
+        rows.append(
+            row(
+                "verify",
+                f"{name} verify --points 1000",
+                t,
+                "s",
+                note=f"median of {repeats}, all checks {'pass' if all(ok) else 'FAIL'}",
+            )
+        )
+    return rows
 
 
 def _numpy_rk4(f, S, d, N, step):
     """Fixed-step RK4 over all rows at once with a lambdified RHS; returns (seconds, states at i·d)."""
     vec = lambda S: np.stack([np.broadcast_to(np.asarray(c, float), S.shape[:1]) for c in f(S.T, [2.0])], 1)  # noqa
     t0 = time.perf_counter()
-    m = max(1, int(round(d / step)))
+    m = max(1, round(d / step))
     h = d / m
     out = [S]
     for _ in range(N):
@@ -36,10 +61,11 @@ def _swarm_peers(geom, X0, N0, J0, d, N, step, rng, sample=500):
     from scipy.integrate import solve_ivp
 
     from geoswarm.codegen.geometry import state_symbols
+
     syms = (*geom.coords, *state_symbols("v", 2))
     f = sp.lambdify((syms, geom.params), list(geom.geodesic_rhs), "numpy")
     rhs = lambda t, y: np.array(f(y, [2.0]), dtype=float)  # noqa: E731
-    tol = dict(method="RK45", rtol=1e-9, atol=1e-12)
+    tol = {"method": "RK45", "rtol": 1e-9, "atol": 1e-12}
     pairs = [(j, i) for j in range(X0.shape[0]) for i in range(1, N + 1)]
     pick = rng.choice(len(pairs), size=min(sample, len(pairs)), replace=False)
     t0 = time.perf_counter()
@@ -48,45 +74,69 @@ def _swarm_peers(geom, X0, N0, J0, d, N, step, rng, sample=500):
         solve_ivp(rhs, (0, i * d), np.hstack([X0[j], N0[j]]), **tol)
     per_pair = (time.perf_counter() - t0) / len(pick) * len(pairs)
     t0 = time.perf_counter()
-    ivp = np.array([solve_ivp(rhs, (0, N * d), np.hstack([X0[j], N0[j]]), t_eval=np.arange(N + 1) * d, **tol).y.T
-                    for j in range(X0.shape[0])])
+    ivp = np.array(
+        [
+            solve_ivp(rhs, (0, N * d), np.hstack([X0[j], N0[j]]), t_eval=np.arange(N + 1) * d, **tol).y.T
+            for j in range(X0.shape[0])
+        ]
+    )
     per_geo = time.perf_counter() - t0
-    fj = sp.lambdify(((*syms, *state_symbols("J", 2), *state_symbols("Jd", 2)), geom.params), list(geom.jacobi_rhs),
-                     "numpy")
+    fj = sp.lambdify(
+        ((*syms, *state_symbols("J", 2), *state_symbols("Jd", 2)), geom.params), list(geom.jacobi_rhs), "numpy"
+    )
     numpy_geo, pos = _numpy_rk4(f, np.hstack([X0, N0]), d, N, step)
     numpy_jac, _ = _numpy_rk4(fj, np.hstack([X0, N0, J0]), d, N, step)
-    return [("solve_ivp per (geodesic, follower) pair, lambdify RHS", per_pair, None,
-             f"{len(pick)} of {len(pairs)} pairs timed, extrapolated"),
-            ("solve_ivp per orthogonal geodesic, lambdify RHS", per_geo, ivp, "101 solves, rtol 1e-9"),
-            ("vectorised NumPy RK4 over all geodesics, Jacobi system (same work as ours)", numpy_jac, None,
-             f"same step {step}, 8-state Jacobi system as geoswarm integrates"),
-            ("vectorised NumPy RK4 over all geodesics, positions only", numpy_geo, pos, f"same step {step}")]
+    return [
+        (
+            "solve_ivp per (geodesic, follower) pair, lambdify RHS",
+            per_pair,
+            None,
+            f"{len(pick)} of {len(pairs)} pairs timed, extrapolated",
+        ),
+        ("solve_ivp per orthogonal geodesic, lambdify RHS", per_geo, ivp, "101 solves, rtol 1e-9"),
+        (
+            "vectorised NumPy RK4 over all geodesics, Jacobi system (same work as ours)",
+            numpy_jac,
+            None,
+            f"same step {step}, 8-state Jacobi system as geoswarm integrates",
+        ),
+        ("vectorised NumPy RK4 over all geodesics, positions only", numpy_geo, pos, f"same step {step}"),
+    ]
 
 
-def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[dict]:
+def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[Row]:
     """The paper case (sincos a = 2, N = 100, T = 10, t_s = 0.1, d = 0.1) end to end vs three peers."""
+
+    from geoswarm.runtime.backends import load
+
+    with golden_copy("sincos") as folder:
+        return _bench_swarm(folder, load(folder), repeats, step)
+
+
+def _bench_swarm(folder: Path, lib: Any, repeats: int, step: float) -> list[Row]:
     import math
-    from importlib import resources
 
     from geoswarm.codegen import derive
-    from geoswarm.codegen.folder import read_manifest, source_from_manifest
-    from geoswarm.runtime import load
-    from geoswarm.runtime.run import run_swarm
-    from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice
+    from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, run_swarm
 
-    folder = Path(str(resources.files("geoswarm.generated"))) / "sincos"
-    lib = load(folder)
     head = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
     cfg = SwarmConfig(head=head, followers=100, d=0.1, ts=0.1, T=10.0, step=step, params=[2.0])
     ref = build_lattice(lib, SwarmConfig(**{**cfg.__dict__, "reference": True}))
-    ours = _median_time(lambda: run_swarm(folder, cfg, lib=lib), repeats)
+    ours = median_time(lambda: run_swarm(folder, cfg, lib=lib), repeats)
     lat = build_lattice(lib, cfg)
     acc = float(np.max(np.abs(lat.x - ref.x)))
-    geom = derive(source_from_manifest(read_manifest(folder)))
+    geom = derive(lib.manifest.source())
     sl = slice(PAD, PAD + cfg.steps + 1)
     X0, N0, J0 = lat.x[sl, 0], lat.vel[sl, 0], np.hstack([lat.jac[sl, 0], lat.jac_d[sl, 0]])
-    rows = [row("swarm", "sincos a=2 N=100 T=10 ts=0.1 d=0.1 end to end", ours, "s",
-                note=f"RK4 step {step}, max position error vs DOP853 reference {acc:.1e}")]
+    rows = [
+        row(
+            "swarm",
+            "sincos a=2 N=100 T=10 ts=0.1 d=0.1 end to end",
+            ours,
+            "s",
+            note=f"RK4 step {step}, max position error vs DOP853 reference {acc:.1e}",
+        )
+    ]
     for name, secs, pos, note in _swarm_peers(geom, X0, N0, J0, 0.1, 100, step, np.random.default_rng(0)):
         if pos is not None:
             note += f", max position error {float(np.max(np.abs(pos[..., :2] - ref.x[sl]))):.1e}"
@@ -143,18 +193,29 @@ def _c_odmd_ns(folder: Path, n: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         src, exe = Path(tmp) / "t.c", Path(tmp) / "t"
         src.write_text(ODMD_TIMER)
-        subprocess.run(["cc", "-std=gnu99", "-O2", f"-DSINCOS_ODMD_N={n}", f"-I{folder}", str(src),
-                        str(folder / "sincos_odmd.c"), "-lm", "-o", str(exe)], check=True, capture_output=True)
+        subprocess.run(
+            [
+                "cc",
+                "-std=gnu99",
+                "-O2",
+                f"-DSINCOS_ODMD_N={n}",
+                f"-I{folder}",
+                str(src),
+                str(folder / "sincos_odmd.c"),
+                "-lm",
+                "-o",
+                str(exe),
+            ],
+            check=True,
+            capture_output=True,
+        )
         return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
 
 
-def bench_dmd(updates: int = 2000) -> list[dict]:
+def bench_dmd(updates: int = 2000) -> list[Row]:
     """Online-DMD update time per step for n = 2, 4, 100: Python and C, beside the odmd package."""
-    import shutil
-    from importlib import resources
-
     from geoswarm.runtime.build import build_m4
-    from geoswarm.runtime.odmd import OnlineDMD
+    from geoswarm.runtime.control import OnlineDMD
 
     folder = Path(str(resources.files("geoswarm.generated"))) / "sincos"
     try:
@@ -165,26 +226,49 @@ def bench_dmd(updates: int = 2000) -> list[dict]:
     rng = np.random.default_rng(0)
     for n in (2, 4, 100):
         X, Y = rng.standard_normal((n, updates + n + 1)), rng.standard_normal((n, updates + n + 1))
-        ours = OnlineDMD(n).initialize(X[:, :n + 1], Y[:, :n + 1])
+        ours = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
         cols = [(X[:, t].copy(), Y[:, t].copy()) for t in range(n + 1, X.shape[1])]
-        py_s = _median_time(lambda: [ours.update(x, y) for x, y in cols], 3) / len(cols)
+        py_s = median_time(lambda: [ours.update(x, y) for x, y in cols], 3) / len(cols)
         if peer is not None:
             theirs = peer.OnlineDMD(n, 1.0)
-            theirs.initialize(X[:, :n + 1], Y[:, :n + 1])
-            peer_s = _median_time(lambda: [theirs.update(x, y) for x, y in cols], 3) / len(cols)
-            rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", "odmd.OnlineDMD.update",
-                            peer_s * 1e9, "same data, weighting 1"))
+            theirs.initialize(X[:, : n + 1], Y[:, : n + 1])
+            peer_s = median_time(lambda: [theirs.update(x, y) for x, y in cols], 3) / len(cols)
+            rows.append(
+                row(
+                    "dmd",
+                    f"Python update n={n}",
+                    py_s * 1e9,
+                    "ns/update",
+                    "odmd.OnlineDMD.update",
+                    peer_s * 1e9,
+                    "same data, weighting 1",
+                )
+            )
         else:
             rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", note="odmd not installed"))
         c_ns = _c_odmd_ns(folder, n)
-        rows.append(row("dmd", f"C sincos_odmd_update n={n}", c_ns, "ns/update", "geoswarm Python OnlineDMD",
-                        py_s * 1e9, "C timing loop, -O2, best of 15"))
+        rows.append(
+            row(
+                "dmd",
+                f"C sincos_odmd_update n={n}",
+                c_ns,
+                "ns/update",
+                "geoswarm Python OnlineDMD",
+                py_s * 1e9,
+                "C timing loop, -O2, best of 15",
+            )
+        )
     if shutil.which("arm-none-eabi-gcc"):
         for precision in ("float", "double"):
-            with tempfile.TemporaryDirectory() as tmp:
-                dest = Path(tmp) / "sincos"
-                shutil.copytree(folder, dest, ignore=shutil.ignore_patterns("build"))
+            with golden_copy("sincos") as dest:
                 sz = build_m4(dest, precision).get("odmd_sizes") or {}
-            rows.append(row("dmd", f"cortex-m4 {precision} sincos_odmd.o .text", sz.get("text"), "B",
-                            note=f"data {sz.get('data')} B, bss {sz.get('bss')} B"))
+            rows.append(
+                row(
+                    "dmd",
+                    f"cortex-m4 {precision} sincos_odmd.o .text",
+                    sz.get("text"),
+                    "B",
+                    note=f"data {sz.get('data')} B, bss {sz.get('bss')} B",
+                )
+            )
     return rows

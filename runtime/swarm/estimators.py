@@ -1,4 +1,4 @@
-"""Curvature from the formation (paper eq. Wfinalfinal, W = −κ S), its exclusion rule and statistics (DESIGN §4).
+"""Curvature from the formation (paper eq. Wfinalfinal, W = −κ S), its exclusion rule and statistics (docs/swarm.md).
 
 Every estimator is ``κ_i = −σ''_i / σ_i`` on the follower index, with σ the
 signed speed of follower i measured at t_j from positions at t_{j±1}:
@@ -17,9 +17,15 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from .swarm import PAD, Lattice
+from geoswarm.runtime.backends import Backend
+from geoswarm.runtime.backends.source import RowFunction
+
+from .config import PAD
+from .lattice import Lattice
 
 ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed")
 J_MIN, K_FRACTION = 0.1, 0.01
@@ -40,26 +46,33 @@ def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
         return out
     if N < 6:
         return out
-    out[..., 2:N - 1] = sum(c * sig[..., 2 + off:N - 1 + off] for off, c in zip(range(-2, 3), CENTRE4))
+    centre = zip(range(-2, 3), CENTRE4, strict=True)
+    out[..., 2 : N - 1] = sum(c * sig[..., 2 + off : N - 1 + off] for off, c in centre)
     out[..., 1] = sig[..., 0:6] @ EDGE4
-    out[..., N - 1] = sig[..., N - 5:N + 1][..., ::-1] @ EDGE4
+    out[..., N - 1] = sig[..., N - 5 : N + 1][..., ::-1] @ EDGE4
     return out
 
 
-def _signed_speeds(lib, lat: Lattice, ts: float, p, F) -> dict[str, np.ndarray]:
+def _signed_speeds(lib: Backend, lat: Lattice, ts: float, p: Any, F: RowFunction | None) -> dict[str, np.ndarray]:
     """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
     n, T = lat.x.shape[-1], lat.x.shape[0]
-    central = lambda a: (a[PAD + 1:T - PAD + 1] - a[PAD - 1:T - PAD - 1]) / (2 * ts)  # noqa: E731
+    central = lambda a: (a[PAD + 1 : T - PAD + 1] - a[PAD - 1 : T - PAD - 1]) / (2 * ts)  # noqa: E731
     xs = lat.x
     v2 = central(xs)
-    v4 = (-xs[PAD + 2:] + 8 * xs[PAD + 1:-1] - 8 * xs[PAD - 1:-3] + xs[PAD - 2:-4]) / (12 * ts)
-    x, e = xs[PAD:T - PAD], lat.e[PAD:T - PAD]
+    v4 = (-xs[PAD + 2 :] + 8 * xs[PAD + 1 : -1] - 8 * xs[PAD - 1 : -3] + xs[PAD - 2 : -4]) / (12 * ts)
+    x, e = xs[PAD : T - PAD], lat.e[PAD : T - PAD]
     g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)  # one metric evaluation for all
     dot = lambda a, b: np.einsum("...i,...ij,...j->...", a, g, b)  # noqa: E731
     speed2, speed4 = np.sqrt(np.maximum(dot(v2, v2), 0)), np.sqrt(np.maximum(dot(v4, v4), 0))
     sign, sign4 = np.sign(dot(v2, e)), np.sign(dot(v4, e))
-    sig = {"jacobi": lat.J[PAD:T - PAD], "metric": sign * speed2, "metric_signed": sign * speed2,
-           "metric4": sign4 * speed4, "chart": sign * np.linalg.norm(v2, axis=-1), "chart_vector": v2}
+    sig = {
+        "jacobi": lat.J[PAD : T - PAD],
+        "metric": sign * speed2,
+        "metric_signed": sign * speed2,
+        "metric4": sign4 * speed4,
+        "chart": sign * np.linalg.norm(v2, axis=-1),
+        "chart_vector": v2,
+    }
     if F is not None:
         lifted = np.concatenate([xs, F(xs.reshape(-1, n)).reshape(*xs.shape[:-1], 1)], axis=-1)
         sig["ambient"] = sign * np.linalg.norm(central(lifted), axis=-1)
@@ -68,7 +81,9 @@ def _signed_speeds(lib, lat: Lattice, ts: float, p, F) -> dict[str, np.ndarray]:
     return sig
 
 
-def estimates(lib, lat: Lattice, ts: float, d: float, p, F=None) -> dict[str, np.ndarray]:
+def estimates(
+    lib: Backend, lat: Lattice, ts: float, d: float, p: Any, F: RowFunction | None = None
+) -> dict[str, np.ndarray]:
     """κ_est per estimator at t_0..t_J, shape [j, agent], NaN at agents 0 and N."""
     sig = _signed_speeds(lib, lat, ts, p, F)
     out = {}
@@ -94,10 +109,10 @@ def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
     if N < 6:
         return ok
     win = np.lib.stride_tricks.sliding_window_view(sg, 5, axis=1)  # windows i-2..i+2 for i = 2..N-2
-    ok[:, 2:N - 1] = np.all(win == win[..., 2:3], axis=-1) & (win[..., 2] != 0)
+    ok[:, 2 : N - 1] = np.all(win == win[..., 2:3], axis=-1) & (win[..., 2] != 0)
     for i, (lo, hi) in ((1, (0, 5)), (N - 1, (N - 5, N))):
-        seg = sg[:, lo:hi + 1]
-        ok[:, i] = np.all(seg == sg[:, i:i + 1], axis=1) & (sg[:, i] != 0)
+        seg = sg[:, lo : hi + 1]
+        ok[:, i] = np.all(seg == sg[:, i : i + 1], axis=1) & (sg[:, i] != 0)
     return ok
 
 
@@ -108,10 +123,12 @@ def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
     return nonpos[:, far]
 
 
-def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tuple[dict, dict]:
-    """Exclusion rule (i)–(iii) of DESIGN §4 and the statistics; returns (stats, kept masks).
+def statistics(
+    kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray
+) -> tuple[dict[str, dict[str, Any]], dict[str, np.ndarray]]:
+    """Exclusion rule (i)–(iii) of docs/swarm.md and the statistics; returns (stats, kept masks).
 
-    ``metric_signed`` applies rule (ii) as DESIGN states it: only stencils that
+    ``metric_signed`` applies rule (ii) as docs/swarm.md states it: only stencils that
     contain the zero are lost. The paper's estimators stop at the first
     conjugate point of each orthogonal geodesic (the paper: the algorithm
     fails there), so they also lose every point beyond it.
@@ -135,8 +152,13 @@ def statistics(kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray) -> tu
         err = 100 * np.abs(kap[keep] - K[keep]) / np.abs(K[keep])
         scaled = 100 * np.abs(kap[keep] - K[keep]) / kmax if kmax > 0 else np.array([])
         stat = lambda f, a: float(f(a)) if a.size else None  # noqa: E731
-        stats[name] = {"mean_pct": stat(np.mean, err), "median_pct": stat(np.median, err),
-                       "p90_pct": stat(lambda a: np.percentile(a, 90), err), "max_pct": stat(np.max, err),
-                       "scaled_mean_pct": stat(np.mean, scaled), "n_kept": int(keep.sum()),
-                       "n_lost_conjugate": int((candidates & ~usable).sum())}
+        stats[name] = {
+            "mean_pct": stat(np.mean, err),
+            "median_pct": stat(np.median, err),
+            "p90_pct": stat(lambda a: np.percentile(a, 90), err),
+            "max_pct": stat(np.max, err),
+            "scaled_mean_pct": stat(np.mean, scaled),
+            "n_kept": int(keep.sum()),
+            "n_lost_conjugate": int((candidates & ~usable).sum()),
+        }
     return stats, masks

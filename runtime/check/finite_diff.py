@@ -2,13 +2,13 @@
 
 Each level differentiates the previous one numerically with a Richardson-
 extrapolated central difference, ``D = (4 D(h/2) − D(h)) / 3`` (error O(h⁴)):
-F → ∇F → g → ∂g → Γ → ∂Γ → R^e_bcd (DESIGN §3 formulas, evaluated in NumPy).
+F → ∇F → g → ∂g → Γ → ∂Γ → R^e_bcd (the formulas of docs/conventions.md, evaluated in NumPy).
 Nothing here reads the symbolic derivation.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 
@@ -39,19 +39,23 @@ def richardson_hessian(F: Callable[[Array], Array], X: Array, h: float = STEP) -
 
 def graph_metric(F: Callable[[Array], Array], h: float = STEP) -> Callable[[Array], Array]:
     """g_ij = δ_ij + F_i F_j with ∇F by finite differences of F."""
+
     def g(X: Array) -> Array:
         dF = richardson_grad(F, X, h)
         return np.eye(X.shape[1]) + dF[:, :, None] * dF[:, None, :]
+
     return g
 
 
 def christoffel_from_metric(g: Callable[[Array], Array], h: float = STEP) -> Callable[[Array], Array]:
     """Γ^a_bc = ½ g^ad (∂_c g_db + ∂_b g_dc − ∂_d g_bc) with ∂g by finite differences: (count, n, n, n)."""
+
     def gamma(X: Array) -> Array:
         G = g(X)
         dG = richardson_grad(g, X, h)  # dG[:, i, j, k] = ∂_k g_ij
         low = 0.5 * (np.einsum("xdbc->xdbc", dG) + np.einsum("xdcb->xdbc", dG) - np.einsum("xbcd->xdbc", dG))
         return np.einsum("xad,xdbc->xabc", np.linalg.inv(G), low)
+
     return gamma
 
 
@@ -59,8 +63,8 @@ def riemann_from_christoffel(gamma: Callable[[Array], Array], X: Array, h: float
     """R^e_bcd = ∂_c Γ^e_db − ∂_d Γ^e_cb + Γ^e_cλ Γ^λ_db − Γ^e_dλ Γ^λ_cb: (count, n, n, n, n)."""
     G = gamma(X)
     dG = richardson_grad(gamma, X, h)  # dG[:, e, b, c, k] = ∂_k Γ^e_bc
-    term = np.einsum("xedbc->xebcd", dG)          # ∂_c Γ^e_db  at [e, b, c, d]
-    term = term - np.einsum("xecbd->xebcd", dG)   # ∂_d Γ^e_cb
+    term = np.einsum("xedbc->xebcd", dG)  # ∂_c Γ^e_db  at [e, b, c, d]
+    term = term - np.einsum("xecbd->xebcd", dG)  # ∂_d Γ^e_cb
     term = term + np.einsum("xecl,xldb->xebcd", G, G) - np.einsum("xedl,xlcb->xebcd", G, G)
     return term
 
@@ -73,28 +77,14 @@ def numeric_geometry(g: Callable[[Array], Array], X: Array, h: float = STEP) -> 
     R = riemann_from_christoffel(gamma, X, h)
     ricci = np.einsum("xabad->xbd", R)
     scalar = np.einsum("xbd,xbd->x", np.linalg.inv(G), ricci)
-    out = {"metric": G.reshape(count, -1), "christoffel": gamma(X).reshape(count, -1),
-           "riemann": R.reshape(count, -1), "ricci": ricci.reshape(count, -1), "scalar_curvature": scalar[:, None]}
+    out = {
+        "metric": G.reshape(count, -1),
+        "christoffel": gamma(X).reshape(count, -1),
+        "riemann": R.reshape(count, -1),
+        "ricci": ricci.reshape(count, -1),
+        "scalar_curvature": scalar[:, None],
+    }
     if n == 2:
         Rl = np.einsum("xae,xebcd->xabcd", G, R)
         out["gaussian_curvature"] = (Rl[:, 0, 1, 0, 1] / np.linalg.det(G))[:, None]
     return out
-
-
-def numeric_F(source, p: Sequence[float]) -> Callable[[Array], Array]:
-    """F (graph) or g (metric) as a NumPy evaluator of rows, from the manifest's expression alone.
-
-    ``lambdify`` of F only — none of the derived geometry — with runtime
-    parameters substituted by the values ``p``.
-    """
-    import sympy as sp
-
-    from geoswarm.codegen.potential import Potential
-
-    subs = dict(zip(source.runtime_params, p))
-    if isinstance(source, Potential):
-        f = sp.lambdify(source.coords, source.F.xreplace(subs), "numpy")
-        return lambda X: np.broadcast_to(np.asarray(f(*X.T), float), (X.shape[0],)).copy()
-    g = sp.lambdify(source.coords, source.g.xreplace(subs), "numpy")
-    n = source.dim
-    return lambda X: np.stack([np.broadcast_to(np.asarray(g(*row), float), (n, n)) for row in X])

@@ -9,17 +9,22 @@ Gauss–Legendre, and Simpson's rule along the sides.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from scipy.integrate import simpson
 from scipy.optimize import root
 
-from .clib import CLibrary
+from geoswarm.runtime.backends import Backend
+
+from .rows import Row, row
 
 STEPS = 800
 LEGENDRE = np.polynomial.legendre.leggauss(24)
 
 
-def _path(lib: CLibrary, x0, v0, p, T: float) -> np.ndarray:
+def _path(lib: Backend, x0, v0, p, T: float) -> np.ndarray:
     """States (STEPS+1, 4) of the geodesic from x0 with chart velocity v0 over time T."""
     s = np.hstack([x0, v0])[None, :]
     out = [s[0]]
@@ -62,7 +67,7 @@ def _green(lib, sides, x_ref: float, p) -> float:
     return total if signed_area > 0 else -total
 
 
-def triangle(lib: CLibrary, A, theta: float, psi: float, L: float, p) -> tuple[float, float]:
+def triangle(lib: Backend, A, theta: float, psi: float, L: float, p) -> tuple[float, float]:
     """Angle excess and ∫∫K dA of the geodesic triangle with vertex A and sides of length L at angles θ, θ+ψ."""
     u = _unit(lib, A, np.array([np.cos(theta), np.sin(theta)]), p)
     w = _unit(lib, A, np.array([np.cos(theta + psi), np.sin(theta + psi)]), p)
@@ -71,6 +76,7 @@ def triangle(lib: CLibrary, A, theta: float, psi: float, L: float, p) -> tuple[f
 
     def miss(q):
         return lib.step("geodesic_rk4", np.hstack([B, q])[None, :], p, 1.0 / STEPS, steps=STEPS)[0, :2] - C
+
     sol = root(miss, C - B, method="hybr", tol=1e-14)
     BC = _path(lib, B, sol.x, p, 1.0)
     alpha = _angle(lib, A, u, w, p)
@@ -81,7 +87,7 @@ def triangle(lib: CLibrary, A, theta: float, psi: float, L: float, p) -> tuple[f
     return excess, integral
 
 
-def gauss_bonnet_rows(lib: CLibrary, sample, p, seed: int, count: int = 3) -> list[dict]:
+def gauss_bonnet_rows(lib: Backend, sample: Any, p: Sequence[float], seed: int, count: int = 3) -> list[Row]:
     """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box."""
     rng = np.random.default_rng(seed + 1)
     width = float(np.min(sample.hi - sample.lo))
@@ -92,10 +98,17 @@ def gauss_bonnet_rows(lib: CLibrary, sample, p, seed: int, count: int = 3) -> li
         e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width, p)
         got.append(e)
         want.append(i)
-    got, want = np.array(got), np.array(want)
-    max_abs = float(np.max(np.abs(got - want)))
-    scale = float(np.max(np.abs(want)))
+    diff = np.abs(np.array(got) - np.array(want))
+    max_abs = float(np.max(diff))
+    scale = float(np.max(np.abs(np.array(want))))
     tol = 1e-9 + 1e-6 * scale
-    return [{"name": "gauss_bonnet", "quantity": "angle_excess", "max_abs": max_abs,
-             "max_rel": max_abs / scale if scale > 0 else max_abs, "tol": tol,
-             "pass": bool(np.isfinite(max_abs) and max_abs <= tol)}]
+    return [
+        row(
+            "gauss_bonnet",
+            "angle_excess",
+            max_abs,
+            max_abs / scale if scale > 0 else max_abs,
+            tol,
+            bool(np.isfinite(max_abs) and max_abs <= tol),
+        )
+    ]

@@ -1,4 +1,4 @@
-"""`geoswarm simulate` as a user runs it: outputs of DESIGN §6.5, bad input, runs that fail midway."""
+"""`geoswarm simulate` as a user runs it: outputs of docs/cli.md, bad input, runs that fail midway."""
 
 import json
 import subprocess
@@ -9,29 +9,36 @@ import pytest
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
-from geoswarm.runtime.estimate import ESTIMATORS
+from geoswarm.runtime.swarm import ESTIMATORS
 
 HEAD = "--head=0,0,cos(pi/18),sin(pi/18)"
 
 
 def sim(*args):
-    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args], capture_output=True,
-                          text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args], capture_output=True, text=True
+    )
 
 
 def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
     d = golden_copy("sincos")
     out = tmp_path / "run"
-    proc = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out),
-               "--json")
+    proc = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary == json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and set(summary) >= {"status", "config", "estimators", "conjugate", "wall_s"}
     assert set(summary["estimators"]) == set(ESTIMATORS)
     for st in summary["estimators"].values():
-        assert set(st) == {"mean_pct", "median_pct", "p90_pct", "max_pct", "scaled_mean_pct", "n_kept",
-                           "n_lost_conjugate"}
+        assert set(st) == {
+            "mean_pct",
+            "median_pct",
+            "p90_pct",
+            "max_pct",
+            "scaled_mean_pct",
+            "n_kept",
+            "n_lost_conjugate",
+        }
     assert summary["conjugate"] == {"geodesics_with_zero": 0, "min_s": None}
     assert summary["config"]["params"] == [2.0]  # from the manifest's defaults
     z = np.load(out / "agents.npz")
@@ -45,14 +52,17 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
     assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["--followers", "2"], "at least 3"),
-    (["--d", "0"], "--d must be a positive"),
-    (["--ts", "-0.1"], "--ts must be a positive"),
-    (["--head=0,0,0,0"], "velocity is zero"),
-    (["--head=0,0,1"], "four finite numbers"),
-    (["--head=0,0,foo,1"], "unknown name 'foo'"),
-])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--followers", "2"], "at least 3"),
+        (["--d", "0"], "--d must be a positive"),
+        (["--ts", "-0.1"], "--ts must be a positive"),
+        (["--head=0,0,0,0"], "velocity is zero"),
+        (["--head=0,0,1"], "four finite numbers"),
+        (["--head=0,0,foo,1"], "unknown name 'foo'"),
+    ],
+)
 def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
     base = {"--followers": "10", "--d": "0.1", "--ts": "0.1"}
     flags = dict(base)
@@ -69,17 +79,41 @@ def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
     proc = sim(*argv)
     assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    if (tmp_path / "r").exists():
-        assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "failed"
+    assert not (tmp_path / "r").exists(), "bad flags are refused before anything is written"
+    assert not list(tmp_path.glob(".r.*")), "no temporary sibling is left behind"
+
+
+def test_bad_flags_leave_an_existing_run_intact(golden_copy, tmp_path):
+    folder, out = str(golden_copy("sincos")), tmp_path / "r"
+    good = sim(folder, HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    assert good.returncode == 0, good.stderr
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    bad = sim(folder, HEAD, "--followers", "0", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    assert bad.returncode == 2 and "--followers" in bad.stderr and "got 0" in bad.stderr, bad.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
     # A hemisphere of radius 2: the followers (left of a head heading +y) reach its rim at s = π < N·d.
-    write_generated(Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap",
-                                    domain={"x": (-1, 1), "y": (-1, 1)}), tmp_path / "cap")
+    write_generated(
+        Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap", domain={"x": (-1, 1), "y": (-1, 1)}),
+        tmp_path / "cap",
+    )
     out = tmp_path / "r"
-    proc = sim(str(tmp_path / "cap"), "--head=0,0,0,1", "--followers", "40", "--d", "0.1", "--ts", "0.1",
-               "--T", "1", "--out", str(out))
+    proc = sim(
+        str(tmp_path / "cap"),
+        "--head=0,0,0,1",
+        "--followers",
+        "40",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "t = " in proc.stderr and "non-finite" in proc.stderr
@@ -89,17 +123,57 @@ def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
 
 def test_missing_parameter_value(tmp_path):
     write_generated(Potential.parse("(x**2+y**2)/a", ["x", "y"], {"a": None}, name="ell"), tmp_path / "e")
-    proc = sim(str(tmp_path / "e"), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
-               "--out", str(tmp_path / "r"))
+    proc = sim(
+        str(tmp_path / "e"),
+        HEAD,
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert proc.returncode == 2 and "--param a=VALUE" in proc.stderr
-    proc = sim(str(tmp_path / "e"), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
-               "--param", "a=20", "--out", str(tmp_path / "r"), "--backend", "casadi")
+    proc = sim(
+        str(tmp_path / "e"),
+        HEAD,
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--param",
+        "a=20",
+        "--out",
+        str(tmp_path / "r"),
+        "--backend",
+        "casadi",
+    )
     assert proc.returncode == 0, proc.stderr
 
 
 def test_refuses_to_replace_a_foreign_folder(golden_copy, tmp_path):
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "notes.txt").write_text("keep")
-    proc = sim(str(golden_copy("sincos")), HEAD, "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1",
-               "--out", str(tmp_path / "r"))
+    proc = sim(
+        str(golden_copy("sincos")),
+        HEAD,
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(tmp_path / "r"),
+    )
     assert proc.returncode == 2 and (tmp_path / "r" / "notes.txt").read_text() == "keep"

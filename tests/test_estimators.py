@@ -6,16 +6,15 @@ import numpy as np
 import pytest
 
 from geoswarm.runtime import load
-from geoswarm.runtime.estimate import second_difference
-from geoswarm.runtime.run import run_swarm
-from geoswarm.runtime.swarm import SwarmConfig
+from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+from geoswarm.runtime.swarm.estimators import second_difference
 
 HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))
 
 
 def run(folder, **kw):
-    base = dict(head=HEAD, followers=100, d=0.1, ts=0.1, T=10.0, params=[2.0])
+    base = {"head": HEAD, "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, "params": [2.0]}
     base.update(kw)
     return run_swarm(folder, SwarmConfig(**base))
 
@@ -27,6 +26,7 @@ def test_stencils_have_their_order():
         f = np.sin(1.3 * s)[None, :]
         exact = -1.69 * np.sin(1.3 * s)
         return [np.nanmax(np.abs(second_difference(f, k) / h**2 - exact)) for k in (2, 4)]
+
     (a2, a4), (b2, b4) = errors(41), errors(81)
     assert 3.5 < a2 / b2 < 4.5 and 14 < a4 / b4 < 18
 
@@ -94,8 +94,7 @@ def test_naive_chart_estimator_is_worse(golden_copy):
 def test_c_and_casadi_give_same_estimates(golden_copy):
     d = golden_copy("elliptic")
     a = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]))
-    b = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]),
-                  lib=load(d, "casadi"))
+    b = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]), lib=load(d, "casadi"))
     assert np.allclose(a["arrays"]["x"], b["arrays"]["x"], atol=1e-10, rtol=0)
 
 

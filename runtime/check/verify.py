@@ -1,7 +1,7 @@
 """``geoswarm verify``: the generated code of a folder against paths that share nothing with its derivation.
 
-Rows of DESIGN §6.5; relative error as DESIGN §3 (max|a − b| / max|b| over
-the whole sample). Tolerances and why:
+Rows of ``verify --json`` (docs/cli.md); relative error as docs/conventions.md
+(max|a − b| / max|b| over the whole sample). Tolerances and why:
 
 - C double vs CasADi, CasADi vs SymPy: 1e-10 (two evaluations of one formula;
   they agree to ~1e-14, the margin absorbs ill-conditioned sample points);
@@ -13,76 +13,60 @@ the whole sample). Tolerances and why:
 - Gauss–Bonnet: the triangles' sides are RK4 geodesics (h = 1/800 of the
   side) and the area integral is Gauss–Legendre × Simpson; 1e-7 absolute.
 - steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3 has error
-  O(h⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10 (DESIGN).
+  O(h⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from geoswarm.codegen.folder import load_casadi, read_manifest, source_from_manifest
-from geoswarm.codegen.geometry import derive
-from geoswarm.codegen.potential import InputError, Potential
+from geoswarm.codegen.errors import InputError
+from geoswarm.codegen.folder import load_casadi
+from geoswarm.codegen.geometry import Geometry, derive
+from geoswarm.codegen.manifest import Manifest
+from geoswarm.codegen.potential import Metric, Potential
+from geoswarm.runtime.backends import CLibrary
+from geoswarm.runtime.backends.source import source_function
+from geoswarm.runtime.progress import bar as progress_bar
 
-from .clib import CLibrary
+from .finite_diff import graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
-from .numeric_geometry import graph_metric, numeric_F, numeric_geometry, richardson_grad, richardson_hessian
+from .rows import Row, check, skipped
 
-SAMPLE_FNS = ("metric", "metric_inv", "christoffel", "riemann", "ricci", "scalar_curvature", "gaussian_curvature",
-              "sectional_curvature", "geodesic_rhs", "jacobi_rhs", "geodesic_rk4", "jacobi_rk4")
+SAMPLE_FNS = (
+    "metric",
+    "metric_inv",
+    "christoffel",
+    "riemann",
+    "ricci",
+    "scalar_curvature",
+    "gaussian_curvature",
+    "sectional_curvature",
+    "geodesic_rhs",
+    "jacobi_rhs",
+    "geodesic_rk4",
+    "jacobi_rk4",
+)
 STEP_H = 0.01
-
-
-def rel(a, b) -> tuple[float, float]:
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    err = float(np.max(np.abs(a - b))) if a.size else 0.0
-    scale = float(np.max(np.abs(b))) if b.size else 0.0
-    return err, (err / scale if scale > 0 else err)
-
-
-def check(name: str, quantity: str, got, want, tol: float) -> dict:
-    max_abs, max_rel = rel(got, want)
-    ok = bool(np.all(np.isfinite(np.asarray(got, float)))) and max_rel <= tol
-    return {"name": name, "quantity": quantity, "max_abs": max_abs, "max_rel": max_rel, "tol": tol, "pass": ok}
-
-
-def skipped(name: str, quantity: str, why: str) -> dict:
-    return {"name": name, "quantity": quantity, "max_abs": None, "max_rel": None, "tol": None, "pass": None,
-            "skipped": why}
-
-
-def param_values(manifest: dict, given: dict[str, float]) -> list[float]:
-    """Values of the runtime parameters: ``--param`` first, then the manifest's defaults."""
-    runtime = [k for k, v in manifest["params"].items() if v is None]
-    unknown = set(given) - set(runtime)
-    if unknown:
-        raise InputError(f"--param {', '.join(sorted(unknown))}: not a runtime parameter of {manifest['name']}"
-                         f" (runtime: {', '.join(runtime) or 'none'})")
-    out = []
-    for k in runtime:
-        if k in given:
-            out.append(float(given[k]))
-        elif k in (manifest.get("defaults") or {}):
-            out.append(float(manifest["defaults"][k]))
-        else:
-            raise InputError(f"no value for runtime parameter {k}: pass --param {k}=VALUE "
-                             f"(or generate with --default {k}=VALUE)")
-    return out
 
 
 class Sample:
     """Seeded random inputs for every function of the C API, inside the manifest's domain or ``[-L, L]^n``."""
 
-    def __init__(self, manifest: dict, points: int, seed: int, box: float | None):
-        n = manifest["dim"]
+    def __init__(self, manifest: Manifest, points: int, seed: int, box: float | None) -> None:
+        n = manifest.dim
         rng = np.random.default_rng(seed)
         if box is not None:
             lo, hi = np.full(n, -box), np.full(n, box)
         else:
-            lo = np.array([manifest["domain"][c][0] for c in manifest["coords"]])
-            hi = np.array([manifest["domain"][c][1] for c in manifest["coords"]])
+            lo = np.array([manifest.domain[c][0] for c in manifest.coords])
+            hi = np.array([manifest.domain[c][1] for c in manifest.coords])
         self.lo, self.hi, self.n = lo, hi, n
         self.x = rng.uniform(lo, hi, (points, n))
         self.vel = rng.uniform(-1, 1, (points, 3 * n))
@@ -92,6 +76,7 @@ class Sample:
         self.u, self.v = u, v + 0.1 * np.eye(n)[1]
 
     def inputs(self, fn: str) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The input rows of ``fn`` (points, geodesic or Jacobi states) and its extra vector rows."""
         n = self.n
         if fn in ("geodesic_rhs", "geodesic_rk4"):
             return np.hstack([self.x, self.vel[:, :n]]), []
@@ -102,22 +87,25 @@ class Sample:
         return self.x, []
 
 
-def _c_eval(lib: CLibrary, fn: str, X, extra, p):
+def _c_eval(lib: CLibrary, fn: str, X: np.ndarray, extra: Sequence[np.ndarray], p: list[float]) -> np.ndarray:
     if fn.endswith("_rk4"):
         return lib.step(fn, X, p, STEP_H, check=False)
     return lib.call(fn, X, p, *extra, check=False)
 
 
-def _casadi_eval(funcs, fn: str, X, extra, p):
+def _casadi_eval(
+    funcs: dict[str, Any], fn: str, X: np.ndarray, extra: Sequence[np.ndarray], p: list[float]
+) -> np.ndarray:
     f = funcs[fn].map(X.shape[0])
     pm = np.tile(np.asarray(p, float).reshape(-1, 1), (1, X.shape[0]))
     args = [X.T, pm] + ([np.full((1, X.shape[0]), STEP_H)] if fn.endswith("_rk4") else [e.T for e in extra])
     return np.array(f(*args)).T
 
 
-def code_rows(folder, manifest, sample: Sample, p, funcs) -> list[dict]:
+def code_rows(folder: Path, manifest: Manifest, sample: Sample, p: list[float], funcs: dict[str, Any]) -> list[Row]:
+    """Every C function, double and float builds, against its CasADi function on the same sample."""
     rows = []
-    names = [fn for fn in SAMPLE_FNS if fn in manifest["functions"]]
+    names = [fn for fn in SAMPLE_FNS if fn in manifest.functions]
     for precision, tol in (("double", 1e-10), ("float", 1e-4)):
         lib = CLibrary(folder, precision)
         for fn in names:
@@ -129,7 +117,8 @@ def code_rows(folder, manifest, sample: Sample, p, funcs) -> list[dict]:
     return rows
 
 
-def sympy_rows(geom, sample: Sample, p, funcs) -> list[dict]:
+def sympy_rows(geom: Geometry, sample: Sample, p: list[float], funcs: dict[str, Any]) -> list[Row]:
+    """Every CasADi function against ``sympy.lambdify`` of the Geometry's expressions."""
     rows = []
     for spec in geom.functions():
         if spec.rhs:
@@ -143,20 +132,28 @@ def sympy_rows(geom, sample: Sample, p, funcs) -> list[dict]:
     return rows
 
 
-def fd_rows(source, lib: CLibrary, X, p) -> list[dict]:
-    ev = numeric_F(source, p)
+def fd_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float]) -> list[Row]:
+    """Metric to curvature from nested Richardson differences of F (or g) alone, against the C library."""
+    ev = source_function(source, p)
     gfun = graph_metric(ev) if isinstance(source, Potential) else ev
     num = numeric_geometry(gfun, X)
-    tols = {"metric": 1e-8, "christoffel": 1e-7, "riemann": 1e-6, "ricci": 1e-6, "scalar_curvature": 1e-6,
-            "gaussian_curvature": 1e-6}
+    tols = {
+        "metric": 1e-8,
+        "christoffel": 1e-7,
+        "riemann": 1e-6,
+        "ricci": 1e-6,
+        "scalar_curvature": 1e-6,
+        "gaussian_curvature": 1e-6,
+    }
     return [check("fd_vs_generated", q, lib.call(q, X, p, check=False), num[q], tols[q]) for q in num]
 
 
-def closed_rows(source, lib: CLibrary, X, p) -> list[dict]:
+def closed_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float]) -> list[Row]:
+    """K = det(Hess F)/W⁴ and the Gauss equation R_abcd = h_ac h_bd − h_ad h_bc, Hess F by differences."""
     if not isinstance(source, Potential):
         why = "closed forms hold for graphs of a potential; this folder is a general metric"
         return [skipped("closed_form_gaussian", "gaussian_curvature", why), skipped("gauss_equation", "riemann", why)]
-    F = numeric_F(source, p)
+    F = source_function(source, p)
     n = source.dim
     dF = richardson_grad(F, X)
     H = richardson_hessian(F, X)
@@ -164,8 +161,9 @@ def closed_rows(source, lib: CLibrary, X, p) -> list[dict]:
     rows = []
     if n == 2:
         K = np.linalg.det(H) / W2**2
-        rows.append(check("closed_form_gaussian", "gaussian_curvature", lib.call("gaussian_curvature", X, p)[:, 0], K,
-                          1e-7))
+        rows.append(
+            check("closed_form_gaussian", "gaussian_curvature", lib.call("gaussian_curvature", X, p)[:, 0], K, 1e-7)
+        )
     else:
         rows.append(skipped("closed_form_gaussian", "gaussian_curvature", "Gaussian curvature needs n = 2"))
     h = H / np.sqrt(W2)[:, None, None]
@@ -176,7 +174,7 @@ def closed_rows(source, lib: CLibrary, X, p) -> list[dict]:
     return rows
 
 
-def stepper_rows(lib: CLibrary, funcs, sample: Sample, p, count: int = 12) -> list[dict]:
+def stepper_rows(lib: CLibrary, funcs: dict[str, Any], sample: Sample, p: list[float], count: int = 12) -> list[Row]:
     """C steppers over one unit of arclength against DOP853 on the CasADi RHS, and speed conservation."""
     rows = []
     n = sample.n
@@ -187,11 +185,17 @@ def stepper_rows(lib: CLibrary, funcs, sample: Sample, p, count: int = 12) -> li
     v = v / np.sqrt(np.einsum("xi,xij,xj->x", v, g, v))[:, None]  # unit metric speed: one unit of arclength
     jac0 = np.hstack([X, v, sample.vel[:count, n:]])
     steps = 1000
-    for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, :2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
+    for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, : 2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
         got = lib.step(fn, S0, p, 1.0 / steps, steps=steps, check=False)
         f = funcs[rhs]
-        want = np.array([solve_ivp(lambda t, s: np.array(f(s, p)).ravel(), (0, 1), s0, method="DOP853",
-                                   rtol=1e-12, atol=1e-12).y[:, -1] for s0 in S0])
+        want = np.array(
+            [
+                solve_ivp(
+                    lambda t, s, f=f: np.array(f(s, p)).ravel(), (0, 1), s0, method="DOP853", rtol=1e-12, atol=1e-12
+                ).y[:, -1]
+                for s0 in S0
+            ]
+        )
         rows.append(check("steppers_vs_solve_ivp", fn, got, want, 1e-9))
         if fn == "geodesic_rk4":
             g1 = lib.call("metric", got[:, :n], p).reshape(-1, n, n)
@@ -200,45 +204,64 @@ def stepper_rows(lib: CLibrary, funcs, sample: Sample, p, count: int = 12) -> li
     return rows
 
 
-def verify(folder, points: int = 1000, seed: int = 0, box: float | None = None,
-           params: dict[str, float] | None = None, progress=None) -> dict:
-    """Run every check of DESIGN §6.5 on ``folder``; returns ``{"pass", "checks"}``."""
-    say = progress or (lambda msg: None)
+def verify(
+    folder: str | Path,
+    points: int = 1000,
+    seed: int = 0,
+    box: float | None = None,
+    params: dict[str, float] | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run every check of docs/cli.md (``verify``) on ``folder``; returns ``{"pass", "checks"}``.
+
+    ``progress`` shows a bar over the five groups of checks on stderr.
+    """
+    folder = Path(folder)
     if points < 1:
-        raise InputError("--points must be at least 1")
+        raise InputError(f"points must be at least 1 (got {points})", param="points")
     if box is not None and not box > 0:
-        raise InputError("--box must be positive")
-    manifest = read_manifest(folder)
-    p = param_values(manifest, params or {})
-    source = source_from_manifest(manifest)
+        raise InputError(f"box must be positive (got {box})", param="box")
+    manifest = Manifest.read(folder)
+    p = manifest.param_values(params)
+    source = manifest.source()
     sample = Sample(manifest, points, seed, box)
     funcs = load_casadi(folder)
-    say("C vs CasADi")
-    rows = code_rows(folder, manifest, sample, p, funcs)
-    say("CasADi vs SymPy")
-    rows += sympy_rows(derive(source), sample, p, funcs)
     lib = CLibrary(folder, "double")
     fd_x = sample.x[: min(points, 200)]
-    say("finite differences")
-    rows += fd_rows(source, lib, fd_x, p)
-    rows += closed_rows(source, lib, fd_x, p)
-    say("Gauss-Bonnet")
-    rows += gauss_bonnet_rows(lib, sample, p, seed) if manifest["dim"] == 2 else \
-        [skipped("gauss_bonnet", "angle_excess", "Gauss-Bonnet for geodesic triangles needs n = 2")]
-    say("steppers")
-    rows += stepper_rows(lib, funcs, sample, p)
+    groups: list[tuple[str, Callable[[], list[Row]]]] = [
+        ("C vs CasADi", lambda: code_rows(folder, manifest, sample, p, funcs)),
+        ("CasADi vs SymPy", lambda: sympy_rows(derive(source), sample, p, funcs)),
+        ("finite differences", lambda: fd_rows(source, lib, fd_x, p) + closed_rows(source, lib, fd_x, p)),
+        (
+            "Gauss-Bonnet",
+            lambda: (
+                gauss_bonnet_rows(lib, sample, p, seed)
+                if manifest.dim == 2
+                else [skipped("gauss_bonnet", "angle_excess", "Gauss-Bonnet for geodesic triangles needs n = 2")]
+            ),
+        ),
+        ("steppers", lambda: stepper_rows(lib, funcs, sample, p)),
+    ]
+    rows: list[Row] = []
+    with progress_bar(len(groups), "verify", progress, unit="group") as bar:
+        for name, run in groups:
+            bar.set_postfix_str(name)
+            rows += run()
+            bar.update()
     return {"pass": all(r["pass"] for r in rows if r["pass"] is not None), "checks": rows}
 
 
-def format_table(result: dict) -> str:
+def format_table(result: dict[str, Any]) -> str:
     """The verify rows as a table for people, with a closing verdict line."""
     lines = [f"{'check':24} {'quantity':22} {'max_abs':>10} {'max_rel':>10} {'tol':>8}  result"]
     for r in result["checks"]:
         if r["pass"] is None:
             lines.append(f"{r['name']:24} {r['quantity']:22} {'':>10} {'':>10} {'':>8}  skipped: {r['skipped']}")
             continue
-        lines.append(f"{r['name']:24} {r['quantity']:22} {r['max_abs']:10.2e} {r['max_rel']:10.2e} {r['tol']:8.0e}  "
-                     + ("pass" if r["pass"] else "FAIL"))
+        lines.append(
+            f"{r['name']:24} {r['quantity']:22} {r['max_abs']:10.2e} {r['max_rel']:10.2e} {r['tol']:8.0e}  "
+            + ("pass" if r["pass"] else "FAIL")
+        )
     failed = [f"{r['name']}/{r['quantity']}" for r in result["checks"] if r["pass"] is False]
     lines.append("all checks pass" if not failed else f"FAILED: {', '.join(failed)}")
     return "\n".join(lines)

@@ -1,0 +1,26 @@
+"""Backends: load a generated folder as a batched evaluator, the compiled C (default) or CasADi's VM."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from geoswarm.codegen.errors import InputError, NonFiniteError
+
+from .base import Backend
+from .c import CLibrary
+from .casadi_vm import CasadiLibrary
+
+__all__ = ["Backend", "CLibrary", "CasadiLibrary", "NonFiniteError", "load"]
+
+
+def load(folder: str | Path, backend: str = "c", precision: str = "double") -> CLibrary | CasadiLibrary:
+    """``geoswarm.runtime.load(DIR, backend="c" | "casadi")``: a batched evaluator of the folder's functions.
+
+    The C backend builds the host library on demand (``precision`` double or
+    float); the CasADi backend loads the saved ``casadi/<fn>.casadi`` files.
+    """
+    if backend == "c":
+        return CLibrary(folder, precision)
+    if backend == "casadi":
+        return CasadiLibrary(folder)
+    raise InputError(f"backend must be c or casadi (got {backend!r})", param="backend")

@@ -1,0 +1,44 @@
+"""``geoswarm bench``: medians measured side by side with the baselines an expert would use."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from .codegen import bench_c, bench_codegen
+from .core import Row, format_rows, row
+from .runtime import bench_dmd, bench_swarm, bench_verify
+
+SECTIONS: dict[str, Callable[[], list[Row]]] = {
+    "codegen": bench_codegen,
+    "c": bench_c,
+    "verify": bench_verify,
+    "swarm": bench_swarm,
+    "dmd": bench_dmd,
+}
+
+__all__ = [
+    "SECTIONS",
+    "bench_c",
+    "bench_codegen",
+    "bench_dmd",
+    "bench_swarm",
+    "bench_verify",
+    "format_rows",
+    "row",
+    "run_bench",
+]
+
+
+def run_bench(section: str = "all", progress: bool = True) -> dict[str, Any]:
+    """Run one section (or all of them, in order) and return ``{"rows": [...]}``."""
+    from geoswarm.runtime.progress import bar
+
+    names = list(SECTIONS) if section == "all" else [section]
+    rows: list[Row] = []
+    with bar(len(names), "bench", progress, unit="section") as pb:
+        for name in names:
+            pb.set_postfix_str(name)
+            rows += SECTIONS[name]()
+            pb.update()
+    return {"rows": rows}

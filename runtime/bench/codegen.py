@@ -1,0 +1,192 @@
+"""``geoswarm bench codegen`` and ``bench c``: derivation against sympy.diffgeom, C against CasADi and lambdify."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .core import Row, golden_copy, median_time, row, run_peer
+
+CODEGEN_CASES = [
+    ("elliptic", "(x**2+y**2)/a", "x,y", "a"),
+    ("hyperbolic", "(x**2-y**2)/a", "x,y", "a"),
+    ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a"),
+    ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", ""),
+]
+
+# The peer: Γ, Riemann and scalar curvature through sympy.diffgeom, timed inside its own process.
+DIFFGEOM_PEER = r"""
+import sys, time
+import sympy as sp
+from sympy.diffgeom import (CoordSystem, Manifold, Patch, TensorProduct, metric_to_Christoffel_2nd,
+                            metric_to_Ricci_components, metric_to_Riemann_components)
+expr, coords, params = sys.argv[1], sys.argv[2].split(","), [p for p in sys.argv[3].split(",") if p]
+syms = sp.symbols(coords, real=True)
+ns = {c: s for c, s in zip(coords, syms)}
+ns.update({p: sp.Symbol(p, real=True) for p in params})
+t0 = time.perf_counter()
+F = sp.parse_expr(expr, local_dict=ns)  # trusted: the benchmark's own fixed cases
+n = len(syms)
+M = Manifold("M", n); P = Patch("P", M); C = CoordSystem("C", P, syms)
+dx = C.base_oneforms()
+d1 = [sp.diff(F, s) for s in syms]
+g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
+metric = sum(g[i, j] * TensorProduct(dx[i], dx[j]) for i in range(n) for j in range(n))
+Gam = metric_to_Christoffel_2nd(metric)
+Rie = metric_to_Riemann_components(metric)
+Ric = metric_to_Ricci_components(metric)
+ginv = g.inv()
+S = sum(ginv[i, j] * Ric[i, j] for i in range(n) for j in range(n))
+print(time.perf_counter() - t0)
+"""
+
+
+def bench_codegen(repeats: int = 5) -> list[Row]:
+    """Median time of derive + CasADi emit per case, beside sympy.diffgeom for Γ, Riemann and scalar curvature."""
+    from sympy.core.cache import clear_cache
+
+    from geoswarm.codegen import Potential, derive
+    from geoswarm.codegen.casadi_emit import build_functions
+
+    rows = []
+    for name, expr, coords, params in CODEGEN_CASES:
+        pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
+
+        def job():
+            clear_cache()  # cold SymPy cache each time, as in a fresh process
+            build_functions(derive(pot))
+
+        ours = median_time(job, repeats)
+        peer = run_peer(DIFFGEOM_PEER, [expr, coords, params])
+        rows.append(
+            row(
+                "codegen",
+                f"{name}: {expr}",
+                ours,
+                "s",
+                "sympy.diffgeom",
+                peer,
+                "timeout" if peer is None else "derive + CasADi emit vs diffgeom Γ, Riemann, scalar",
+            )
+        )
+    return rows
+
+
+C_TIMER = r"""
+#include <stdio.h>
+#include <time.h>
+#include "@p@.h"
+#define NPTS 1024
+int main(void)
+{
+    static @p@_real x[NPTS * @P@_DIM], G[@P@_CHRISTOFFEL_LEN], K[1];
+    @p@_real p[@P@_NPARAM + 1] = {2};
+    struct timespec t0, t1;
+    double best = 1e30, sink = 0;
+    int rep, i, k;
+    for (i = 0; i < NPTS * @P@_DIM; ++i) x[i] = (@p@_real)(-2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0);
+    for (rep = 0; rep < 15; ++rep) {
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (k = 0; k < 20; ++k)
+            for (i = 0; i < NPTS; ++i) {
+                @p@_christoffel(x + i * @P@_DIM, p, G);
+                @p@_gaussian_curvature(x + i * @P@_DIM, p, K);
+                sink += (double)G[0] + (double)K[0];
+            }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        {
+            double ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (20.0 * NPTS);
+            if (ns < best) best = ns;
+        }
+    }
+    fprintf(stderr, "%g\n", sink);
+    printf("%.3f\n", best);
+    return 0;
+}
+"""
+
+
+def _c_ns_per_point(folder: Path, name: str) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "timer.c"
+        src.write_text(C_TIMER.replace("@p@", name).replace("@P@", name.upper()))
+        exe = Path(tmp) / "timer"
+        subprocess.run(
+            ["cc", "-std=gnu99", "-O2", f"-I{folder}", str(src), str(folder / f"{name}.c"), "-lm", "-o", str(exe)],
+            check=True,
+            capture_output=True,
+        )
+        return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
+
+
+def bench_c(points: int = 100_000) -> list[Row]:
+    """ns per point of christoffel + gaussian_curvature: C loop vs CasADi VM (map) vs sympy.lambdify (NumPy)."""
+    import sympy as sp
+
+    from geoswarm.codegen import derive
+    from geoswarm.codegen.folder import load_casadi
+    from geoswarm.codegen.manifest import Manifest
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for name in ("elliptic", "hyperbolic", "sincos"):
+        with golden_copy(name) as folder:
+            c_ns = _c_ns_per_point(folder, name)
+        funcs = load_casadi(folder)
+        X = rng.uniform(-2, 2, (2, points))
+        P = np.full((1, points), 2.0)
+        fG, fK = funcs["christoffel"].map(points), funcs["gaussian_curvature"].map(points)
+        ca_s = median_time(lambda: (fG(X, P), fK(X, P)), 5)
+        geom = derive(Manifest.read(folder).source())
+        args = (*geom.coords, *geom.params)
+        lam = sp.lambdify(args, [*sp.flatten(geom.christoffel), geom.gaussian_curvature], "numpy")
+        lam_s = median_time(lambda: lam(X[0], X[1], P[0]), 5)
+        rows.append(
+            row(
+                "c",
+                f"{name} christoffel+gaussian_curvature",
+                c_ns,
+                "ns/point",
+                "casadi VM (map)",
+                ca_s / points * 1e9,
+                "C timing loop, best of 15 x 20480 calls",
+            )
+        )
+        rows.append(
+            row(
+                "c",
+                f"{name} christoffel+gaussian_curvature",
+                c_ns,
+                "ns/point",
+                "sympy.lambdify numpy",
+                lam_s / points * 1e9,
+                "vectorised over 1e5 points",
+            )
+        )
+    return rows + _m4_size_rows()
+
+
+def _m4_size_rows() -> list[Row]:
+    from geoswarm.runtime.build import build_m4
+
+    rows = []
+    if shutil.which("arm-none-eabi-gcc") is None:
+        return [row("c", "cortex-m4 .text", None, "B", note="arm-none-eabi-gcc not installed")]
+    for name in ("elliptic", "hyperbolic", "sincos", "wavy3"):
+        for precision in ("float", "double"):
+            with golden_copy(name) as folder:
+                sizes = build_m4(folder, precision)["sizes"]
+            rows.append(
+                row(
+                    "c",
+                    f"{name} cortex-m4 {precision} {name}.o .text",
+                    sizes["text"],
+                    "B",
+                    note=f"data {sizes['data']} B, bss {sizes['bss']} B",
+                )
+            )
+    return rows

@@ -1,0 +1,95 @@
+"""Shared parts of ``geoswarm bench``: the row of docs/cli.md, medians, peers run with a time cap, the table.
+
+Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm).
+Peers that may hang run in a subprocess with a 60 s cap and get
+``peer_value: null, note: "timeout"``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+PEER_CAP_S = 60.0
+Row = dict[str, Any]
+
+
+def row(
+    section: str,
+    case: str,
+    value: float | None,
+    unit: str,
+    peer: str | None = None,
+    peer_value: float | None = None,
+    note: str = "",
+) -> Row:
+    """One bench row; ``ratio = peer_value / value`` when both are known."""
+    ratio = (peer_value / value) if (peer_value is not None and value) else None
+    return {
+        "section": section,
+        "case": case,
+        "value": value,
+        "unit": unit,
+        "peer": peer,
+        "peer_value": peer_value,
+        "ratio": ratio,
+        "note": note,
+    }
+
+
+def median_time(fn: Callable[[], Any], repeats: int) -> float:
+    """Median wall time of ``repeats`` calls of ``fn`` (noisy 2-core machines: medians, never means)."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def run_peer(code: str, args: list[str], cap: float = PEER_CAP_S) -> float | None:
+    """Run a peer script in a subprocess; its last stdout line is its time in seconds, None on timeout."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=cap)
+    except subprocess.TimeoutExpired:
+        return None
+    if proc.returncode != 0:
+        raise RuntimeError(f"peer failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+@contextmanager
+def golden_copy(name: str) -> Iterator[Path]:
+    """A private copy of the checked-in generated folder ``name`` (benchmarks build into it, not the package)."""
+    root = Path(str(resources.files("geoswarm.generated")))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / name
+        shutil.copytree(root / name, folder, ignore=shutil.ignore_patterns("build"))
+        yield folder
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def format_rows(rows: list[Row]) -> str:
+    """A plain table of the rows for people."""
+    head = ["section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"]
+    table = [head] + [
+        [_fmt(r[k]) if k in ("value", "peer_value", "ratio") else str(r[k] or "-") for k in head] for r in rows
+    ]
+    widths = [max(len(line[i]) for line in table) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in table)

@@ -1,0 +1,7 @@
+"""Online-DMD formation control (paper section IV): the OnlineDMD model, the predictors and the loop."""
+
+from .loop import control, format_control, run_control
+from .odmd import OnlineDMD
+from .predictors import PREDICTORS, ControlConfig, make_predictor
+
+__all__ = ["PREDICTORS", "ControlConfig", "OnlineDMD", "control", "format_control", "make_predictor", "run_control"]

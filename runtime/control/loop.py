@@ -1,0 +1,181 @@
+"""Online-DMD formation control (paper section IV, docs/online_dmd.md) against the exact lattice of the swarm.
+
+Each follower i keeps a model of its own chart velocity. At step t it
+predicts ŷ_{t+1}, moves on it, then receives the measured lattice velocity
+from its right-hand neighbour (the one closer to the head), *replaces* its
+prediction with that measurement (the correction law), and updates its model
+with the pair (y_t, measured y_{t+1}).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.backends import Backend, load
+from geoswarm.runtime.rundir import write_run
+from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distances, run_record
+
+from .predictors import PREDICTORS, ControlConfig, make_predictor
+
+HORIZON = 10
+
+
+def measurements(V: np.ndarray, cc: ControlConfig) -> np.ndarray:
+    """Measured velocities: the ideal lattice velocity plus i.i.d. Gaussian noise (absolute, chart units)."""
+    rng = np.random.default_rng(cc.seed)
+    return V + (cc.noise * rng.standard_normal(V.shape) if cc.noise > 0 else 0.0)
+
+
+def run_follower(name: str, i: int, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> dict[str, Any]:
+    """One predictor on follower i: one-step and 10-step predictions and the fallback record, per step."""
+    J = V.shape[0] - 1
+    window = M[: cc.k + 1, 0] if cc.data == "approximate" else M[: cc.k + 1, i]
+    pred = make_predictor(name, cc)
+    pred.start(np.array(window, float))
+    one, ten, fb = np.full((J + 1, 2), np.nan), np.full((J + 1, 2), np.nan), np.zeros(J + 1, bool)
+    for t in range(cc.k, J):
+        fb[t + 1] = pred.fallback
+        one[t + 1] = pred.predict(1)
+        if t + HORIZON <= J:
+            ten[t + HORIZON] = pred.predict(HORIZON)
+        pred.update(M[t + 1, i])
+    return {"one": one, "ten": ten, "fallback": fb, "note": pred.note}
+
+
+def _pct(pred: np.ndarray, ideal: np.ndarray) -> np.ndarray:
+    return 100 * np.linalg.norm(pred - ideal, axis=-1) / np.linalg.norm(ideal, axis=-1)
+
+
+def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> dict[str, Any]:
+    """Run every predictor on every follower; returns per-follower metrics and the first follower's series."""
+    cfg.validate()
+    cc.validate(cfg)
+    lat = build_lattice(lib, cfg)
+    J, N = cfg.steps, cfg.followers
+    sl = slice(PAD, PAD + J + 1)
+    V, X = lat.jac[sl], lat.x[sl]  # ideal chart velocity of every agent is its Jacobi vector S = dx/dt
+    M = measurements(V, cc)
+    rows: list[dict[str, Any]] = []
+    series: dict[str, np.ndarray] = {}
+    notes: dict[str, str] = {}
+    for name in PREDICTORS:
+        results = [run_follower(name, i, V, M, cc) for i in range(1, N + 1)]
+        one = np.stack([r["one"] for r in results], axis=1)  # [t, follower-1, 2]
+        ten = np.stack([r["ten"] for r in results], axis=1)
+        # Moving on the prediction over [t, t+1] displaces the agent by t_s·(ŷ − v) from its lattice site.
+        moved = X[:, 1:] + cfg.ts * (one - V[:, 1:])
+        steps = np.arange(cc.k + 1, J + 1)
+        prev = np.concatenate([X[:, :1], moved[:, :-1]], axis=1)  # the head (agent 0) moves exactly
+        a, b = prev[steps].reshape(-1, 2), moved[steps].reshape(-1, 2)
+        ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+        dist = np.full(a.shape[0], np.nan)
+        if ok.any():
+            dist[ok] = geodesic_distances(lib, a[ok], b[ok], cfg.params)
+        form = np.abs(dist - cfg.d).reshape(len(steps), N)
+        e1 = _pct(one[steps], V[steps][:, 1:])
+        e10 = _pct(ten[cc.k + HORIZON :], V[cc.k + HORIZON :, 1:])
+        for f in range(N):
+            fb = results[f]["fallback"][steps]
+            rows.append(
+                {
+                    "follower": f + 1,
+                    "predictor": name,
+                    "one_step_mean_pct": _nanstat(np.mean, e1[:, f]),
+                    "one_step_max_pct": _nanstat(np.max, e1[:, f]),
+                    "open_loop10_max_pct": _nanstat(np.max, e10[:, f]),
+                    "fallback_fraction": float(fb.mean()),
+                    "nan_count": int((~np.isfinite(one[steps, f]).all(axis=1)).sum()),
+                    "formation_max": _nanstat(np.max, form[:, f]),
+                    "formation_rms": _nanstat(lambda v: np.sqrt(np.mean(v**2)), form[:, f]),
+                }
+            )
+        series[name] = one[:, 0]
+        if results[0]["note"]:
+            notes[name] = results[0]["note"]
+    return {"rows": rows, "ideal": V[:, 1], "t": lat.t[sl], "series": series, "notes": notes}
+
+
+def _nanstat(f: Callable[[np.ndarray], Any], v: np.ndarray) -> float | None:
+    v = v[np.isfinite(v)]
+    return float(f(v)) if v.size else None
+
+
+FOLLOWER_FIELDS = [
+    "follower",
+    "predictor",
+    "one_step_mean_pct",
+    "one_step_max_pct",
+    "open_loop10_max_pct",
+    "fallback_fraction",
+    "nan_count",
+    "formation_max",
+    "formation_rms",
+]
+
+
+def control(
+    folder: str | Path, cfg: SwarmConfig, cc: ControlConfig, out: str | Path, backend: str = "c"
+) -> dict[str, Any]:
+    """``geoswarm control``: write summary.json (first follower), followers.csv (all) and velocity.png."""
+    manifest = Manifest.read(folder)
+    cfg.validate()
+    cc.validate(cfg)
+    summary: dict[str, Any] = {
+        "status": "failed",
+        "config": {**run_record(folder, cfg, backend, manifest), **asdict(cc)},
+        "predictors": {},
+        "formation": {},
+    }
+
+    def body(tmp: Path) -> None:
+        result = run_control(load(folder, backend), cfg, cc)
+        first = [r for r in result["rows"] if r["follower"] == 1]
+        for r in first:
+            summary["predictors"][r["predictor"]] = {k: r[k] for k in FOLLOWER_FIELDS[2:7]}
+            summary["formation"][r["predictor"]] = {"max": r["formation_max"], "rms": r["formation_rms"]}
+        if result["notes"]:
+            summary["notes"] = result["notes"]
+        with (tmp / "followers.csv").open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=FOLLOWER_FIELDS)
+            w.writeheader()
+            w.writerows(result["rows"])
+        from geoswarm.runtime.plots import velocity_figure
+
+        velocity_figure(
+            result["t"],
+            result["ideal"],
+            {k: result["series"][k] for k in ("odmd", "odmd_paper", "constant_velocity")},
+            tmp / "velocity.png",
+            f"first follower, {manifest.name}, data = {cc.data}, noise = {cc.noise:g}",
+        )
+
+    return write_run(out, summary, body)
+
+
+def format_control(summary: dict[str, Any]) -> str:
+    """The first follower's numbers per predictor, as a table."""
+
+    def fmt(v: float | None) -> str:
+        return f"{v:10.3g}" if v is not None else f"{'-':>10}"
+
+    lines = [
+        f"{'predictor':22} {'1-step mean%':>12} {'1-step max%':>11} {'10-step max%':>12} {'fallback':>8} "
+        f"{'NaN':>4} {'form. max':>10} {'form. rms':>10}"
+    ]
+    for name, p in summary["predictors"].items():
+        f = summary["formation"][name]
+        lines.append(
+            f"{name:22} {fmt(p['one_step_mean_pct']):>12} {fmt(p['one_step_max_pct']):>11} "
+            f"{fmt(p['open_loop10_max_pct']):>12} {p['fallback_fraction']:8.2f} {p['nan_count']:4d} "
+            f"{fmt(f['max'])} {fmt(f['rms'])}"
+        )
+    for name, note in summary.get("notes", {}).items():
+        lines.append(f"note: {name}: {note}")
+    return "\n".join(lines)

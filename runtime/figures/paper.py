@@ -1,0 +1,240 @@
+"""``geoswarm figures --out DIR``: the paper's Figs. 1 and 3–7 (docs/cli.md) as PNG with their data as CSV.
+
+DIR is written atomically (a temporary sibling renamed into place) with an
+index ``figures.json``; an existing DIR is replaced only when it is empty or
+holds such an index, that is, when geoswarm wrote it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import tempfile
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from geoswarm.codegen.atomic import atomic_output
+from geoswarm.runtime.backends import Backend, load
+from geoswarm.runtime.control import ControlConfig, run_control
+from geoswarm.runtime.plots import conjugate_figure, dmd_figure, error_bars, formation_figure, striction_figure
+from geoswarm.runtime.progress import bar as progress_bar
+from geoswarm.runtime.rundir import dumps
+from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+PAPER_HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
+CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))  # as printed; π/4 was likely meant
+STRICTION_HEAD = (0.0, 0.0, math.cos(math.pi / 4), math.sin(math.pi / 4))
+POTENTIALS = {"elliptic": "(x²+y²)/a", "hyperbolic": "(x²−y²)/a", "sincos": "sin(x/a)+cos(y/a)"}
+A_VALUES = (2, 4, 10, 20)
+ERROR_FIELDS = [
+    "potential",
+    "a",
+    "d",
+    "ts",
+    "side",
+    "estimator",
+    "mean_pct",
+    "median_pct",
+    "p90_pct",
+    "max_pct",
+    "n_kept",
+]
+
+
+Libs = dict[str, tuple[Path, Backend]]
+INDEX = "figures.json"
+
+
+def _golden(work: Path) -> Libs:
+    root = Path(str(resources.files("geoswarm.generated")))
+    libs: Libs = {}
+    for name in POTENTIALS:
+        dest = work / name
+        shutil.copytree(root / name, dest, ignore=shutil.ignore_patterns("build"))
+        libs[name] = (dest, load(dest))
+    return libs
+
+
+def _run(libs: Libs, name: str, **kw: Any) -> dict[str, Any]:
+    folder, lib = libs[name]
+    base: dict[str, Any] = {"head": PAPER_HEAD, "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, **kw}
+    return run_swarm(folder, SwarmConfig(**base), lib=lib)
+
+
+def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _error_rows(name: str, a: float, d: float, ts: float, side: str, stats: dict[str, Any]) -> list[dict[str, Any]]:
+    return [
+        {
+            "potential": name,
+            "a": a,
+            "d": d,
+            "ts": ts,
+            "side": side,
+            "estimator": est,
+            **{k: st[k] for k in ("mean_pct", "median_pct", "p90_pct", "max_pct", "n_kept")},
+        }
+        for est, st in stats.items()
+    ]
+
+
+def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    r = _run(libs, "sincos", T=20.0, params=[2.0])
+    bar.update()
+    arr = r["arrays"]
+    rows = [
+        {
+            "t": float(arr["t"][j]),
+            "agent": i,
+            "x": float(arr["x"][j, i, 0]),
+            "y": float(arr["x"][j, i, 1]),
+            "K": float(arr["K"][j, i]),
+        }
+        for j in range(0, len(arr["t"]), 10)
+        for i in range(arr["x"].shape[1])
+    ]
+    _write_csv(out / "fig1_formation.csv", ["t", "agent", "x", "y", "K"], rows)
+    formation_figure(
+        arr,
+        out / "fig1_formation.png",
+        "Fig. 1: swarm lattice on sin(x/a)+cos(y/a), a = 2\n"
+        "T = 20, N = 100 followers, d = 0.1, t_s = 0.1, head [0, 0, cos(π/18), sin(π/18)]",
+    )
+    return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
+
+
+def fig34(libs: Libs, out: Path, bar: Any, which: str) -> dict[str, str]:
+    rows = []
+    for name in POTENTIALS:
+        for a in A_VALUES:
+            grid = [(0.1, ts) for ts in (0.1, 0.5)] if which == "ts" else [(d, 0.1) for d in (0.05, 0.1, 0.2)]
+            for d, ts in grid:
+                r = _run(libs, name, d=d, ts=ts, params=[float(a)])
+                rows += _error_rows(name, a, d, ts, "left", r["estimators"])
+                bar.set_postfix_str(f"fig{3 if which == 'ts' else 4} {name} a={a} d={d} ts={ts}")
+                bar.update()
+    stem = "fig3_error_ts" if which == "ts" else "fig4_error_d"
+    _write_csv(out / f"{stem}.csv", ERROR_FIELDS, rows)
+    group = "ts" if which == "ts" else "d"
+    title = (
+        "Fig. 3: curvature error vs communication period t_s (d = 0.1)"
+        if which == "ts"
+        else "Fig. 4: curvature error vs inter-agent distance d (t_s = 0.1)"
+    )
+    error_bars(rows, out / f"{stem}.png", group, title)
+    return {"name": stem, "png": str(out / f"{stem}.png"), "csv": str(out / f"{stem}.csv")}
+
+
+def fig5(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    r = _run(libs, "sincos", head=CONJ_HEAD, side="right", params=[2.0])
+    bar.update()
+    rows = [{"geodesic": int(j), "t": int(j) * 0.1, "s_root": s} for j, roots in r["roots"].items() for s in roots]
+    _write_csv(out / "fig5_conjugate.csv", ["geodesic", "t", "s_root"], rows)
+    conjugate_figure(
+        r,
+        0.1,
+        out / "fig5_conjugate.png",
+        "Fig. 5: conjugate points on sin(x/a)+cos(y/a), a = 2, head [−5, −2, cos(4/π), sin(4/π)] as "
+        f"printed,\nfollowers on the RIGHT (--side right; on the left no geodesic reaches one at d = 0.1): "
+        f"{r['conjugate']['geodesics_with_zero']} of 101 orthogonal geodesics have a zero of J, "
+        f"first at s = {r['conjugate']['min_s']:.2f}",
+    )
+    return {"name": "fig5_conjugate", "png": str(out / "fig5_conjugate.png"), "csv": str(out / "fig5_conjugate.csv")}
+
+
+def fig6(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    r = _run(libs, "hyperbolic", head=STRICTION_HEAD, params=[20.0])
+    bar.update()
+    arr = r["arrays"]
+    i = 50
+    names = ["jacobi", "metric", "ambient", "chart_vector"]
+    rows = [
+        {"t": float(arr["t"][j]), "K": float(arr["K"][j, i]), **{n: float(arr[f"kappa_{n}"][j, i]) for n in names}}
+        for j in range(len(arr["t"]))
+    ]
+    _write_csv(out / "fig6_striction.csv", ["t", "K", *names], rows)
+    striction_figure(
+        arr,
+        i,
+        names,
+        out / "fig6_striction.png",
+        "Fig. 6: striction curve, hyperbolic paraboloid a = 20, head along x₁ = x₂",
+    )
+    return {"name": "fig6_striction", "png": str(out / "fig6_striction.png"), "csv": str(out / "fig6_striction.csv")}
+
+
+def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    _folder, lib = libs["elliptic"]
+    panels, rows = [], []
+    heads = {
+        "[0, 0, 1, 0]": (0.0, 0.0, 1.0, 0.0),
+        "[−5, 0, cos(6/π), sin(6/π)]": (-5.0, 0.0, math.cos(6 / math.pi), math.sin(6 / math.pi)),
+    }
+    for label, head in heads.items():
+        cfg = SwarmConfig(head=head, followers=3, d=0.1, ts=0.1, T=10.0, params=[20.0])
+        runs = {data: run_control(lib, cfg, ControlConfig(data=data)) for data in ("original", "approximate")}
+        bar.update()
+        t, ideal = runs["original"]["t"], runs["original"]["ideal"]
+        series = {f"DMD, {data} data": runs[data]["series"]["odmd"] for data in runs}
+        panels.append((label, t, ideal, series))
+        for j in range(len(t)):
+            rows.append(
+                {
+                    "head": label,
+                    "t": float(t[j]),
+                    "ideal_v1": ideal[j, 0],
+                    "ideal_v2": ideal[j, 1],
+                    **{f"{d}_v{c + 1}": float(runs[d]["series"]["odmd"][j, c]) for d in runs for c in (0, 1)},
+                }
+            )
+    fields = ["head", "t", "ideal_v1", "ideal_v2", "original_v1", "original_v2", "approximate_v1", "approximate_v2"]
+    _write_csv(out / "fig7_dmd_velocity.csv", fields, rows)
+    dmd_figure(
+        panels,
+        out / "fig7_dmd_velocity.png",
+        "Fig. 7: first follower's velocity under online-DMD control, elliptic paraboloid a = 20, k = 3, t_s = d = 0.1",
+    )
+    return {
+        "name": "fig7_dmd_velocity",
+        "png": str(out / "fig7_dmd_velocity.png"),
+        "csv": str(out / "fig7_dmd_velocity.csv"),
+    }
+
+
+def is_figures_folder(path: Path) -> bool:
+    """True when ``path`` holds the ``figures.json`` index that ``geoswarm figures`` writes."""
+    try:
+        return "figures" in json.loads((path / INDEX).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, TypeError):
+        return False
+
+
+def make_figures(out: str | Path, progress: bool = True) -> dict[str, Any]:
+    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``."""
+    out = Path(out)
+    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2
+    with (
+        atomic_output(out, is_figures_folder, "a geoswarm figures folder") as tmp,
+        progress_bar(total, "figures", progress) as bar,
+        tempfile.TemporaryDirectory() as work,
+    ):
+        libs = _golden(Path(work))
+        figs = [
+            fig1(libs, tmp, bar),
+            fig34(libs, tmp, bar, "ts"),
+            fig34(libs, tmp, bar, "d"),
+            fig5(libs, tmp, bar),
+            fig6(libs, tmp, bar),
+            fig7(libs, tmp, bar),
+        ]
+        figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
+        (tmp / INDEX).write_text(dumps({"figures": figs}), encoding="utf-8")
+    return {"figures": figs}

@@ -1,0 +1,60 @@
+"""The parameters of one swarm run (docs/swarm.md) and their validation, before anything is computed."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from geoswarm.codegen.errors import InputError, check_positive
+from geoswarm.codegen.manifest import Manifest
+
+PAD = 2  # extra communication times on each side: central (±1) and fourth-order (±2) differences
+
+
+@dataclass
+class SwarmConfig:
+    """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step."""
+
+    head: tuple[float, ...]
+    followers: int
+    d: float
+    ts: float
+    T: float
+    side: str = "left"
+    step: float = 0.01
+    reference: bool = False
+    params: list[float] = field(default_factory=list)
+
+    def validate(self) -> None:
+        """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""
+        if not isinstance(self.followers, int) or self.followers < 3:
+            raise InputError(f"followers must be at least 3 (got {self.followers})", param="followers")
+        for name in ("d", "ts", "T", "step"):
+            check_positive(name, getattr(self, name))
+        if self.side not in ("left", "right"):
+            raise InputError(f"side must be left or right (got {self.side!r})", param="side")
+        if len(self.head) != 4 or not all(math.isfinite(v) for v in self.head):
+            raise InputError("head must be four finite numbers x0,y0,vx,vy", param="head")
+        if self.head[2] == 0 and self.head[3] == 0:
+            raise InputError("head velocity is zero: the head needs a direction", param="head")
+
+    @property
+    def steps(self) -> int:
+        """Index J of the last communication time t_J = J·t_s."""
+        return round(self.T / self.ts)
+
+
+def run_record(folder: str | Path, cfg: SwarmConfig, backend: str, manifest: Manifest) -> dict[str, Any]:
+    """The ``config`` block of a run's summary: every parameter, the folder, its potential and the backend."""
+    rec = asdict(cfg)
+    rec.update(
+        {
+            "folder": Path(folder).name,
+            "potential": manifest.expression or manifest.metric,
+            "backend": backend,
+            "param_names": manifest.runtime_params,
+        }
+    )
+    return rec
