@@ -9,17 +9,9 @@ import pytest
 from conftest import GOLDEN, need_tool
 
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.runtime.build import build, build_host
+from geoswarm.runtime.build import M4_FLAGS, build, build_host
 
-M4 = [
-    "-mcpu=cortex-m4",
-    "-mthumb",
-    "-mfloat-abi=hard",
-    "-mfpu=fpv4-sp-d16",
-    "-Os",
-    "-ffunction-sections",
-    "-fdata-sections",
-]
+M4 = M4_FLAGS[:7]  # the ABI and size flags of the library build, without its warning flags
 
 
 def cli(*args):

@@ -87,6 +87,7 @@ def _error_rows(name: str, a: float, d: float, ts: float, side: str, stats: dict
 
 
 def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    bar.set_postfix_str("fig1 formation")
     r = _run(libs, "sincos", T=20.0, params=[2.0])
     bar.update()
     arr = r["arrays"]
@@ -134,6 +135,7 @@ def fig34(libs: Libs, out: Path, bar: Any, which: str) -> dict[str, str]:
 
 
 def fig5(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    bar.set_postfix_str("fig5 conjugate points")
     r = _run(libs, "sincos", head=CONJ_HEAD, side="right", params=[2.0])
     bar.update()
     rows = [{"geodesic": int(j), "t": int(j) * 0.1, "s_root": s} for j, roots in r["roots"].items() for s in roots]
@@ -151,6 +153,7 @@ def fig5(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
 
 
 def fig6(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
+    bar.set_postfix_str("fig6 striction curve")
     r = _run(libs, "hyperbolic", head=STRICTION_HEAD, params=[20.0])
     bar.update()
     arr = r["arrays"]
@@ -180,6 +183,7 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     }
     for label, head in heads.items():
         cfg = SwarmConfig(head=head, followers=3, d=0.1, ts=0.1, T=10.0, params=[20.0])
+        bar.set_postfix_str(f"fig7 DMD {label}")
         runs = {data: run_control(lib, cfg, ControlConfig(data=data)) for data in ("original", "approximate")}
         bar.update()
         t, ideal = runs["original"]["t"], runs["original"]["ideal"]
