@@ -16,7 +16,9 @@ import jinja2
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from .errors import InputError
 from .geometry import FunctionSpec, Geometry
+from .potential import FLOAT_MAX, Potential
 
 ABI_VERSION = 1
 # Version of the generated-folder format, named in every generated header instead of geoswarm's own
@@ -24,6 +26,7 @@ ABI_VERSION = 1
 FORMAT_VERSION = 1
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
 MAX_MUL_POWER = 16
+FLOAT_TINY = 1.1754943508222875e-38  # smallest normal float: a smaller literal is truncated (-Werror=overflow)
 
 
 class RealPrinter(C99CodePrinter):
@@ -42,8 +45,12 @@ class RealPrinter(C99CodePrinter):
         self.names = names
 
     def lit(self, value: float) -> str:
-        """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly."""
-        text = repr(float(value))
+        """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""
+        value = float(value)
+        if not math.isfinite(value) or abs(value) > FLOAT_MAX or 0 < abs(value) < FLOAT_TINY:
+            raise InputError(f"the derivation produces the constant {value:g}, which a float build cannot hold "
+                             f"(|c| must be 0 or in [{FLOAT_TINY:g}, {FLOAT_MAX:g}])")
+        text = repr(value)
         if "e" not in text and "." not in text:
             text += ".0"
         return f"{self.macro}_LIT({text})"
@@ -92,6 +99,38 @@ class CFunction:
     assigns: tuple[str, ...]
     length_macro: str
     rhs: str | None = None
+    guards: tuple[str, ...] = ()  # C conditions that must hold, else the function returns NAME_OUTSIDE
+    metric: tuple[str, ...] = ()  # for a Metric: statements filling gm[], whose signature is then checked
+
+
+def domain_conditions(expr: sp.Basic) -> list[sp.Expr]:
+    """Where ``expr`` is real, as expressions that must be ≥ 0: the base of a fractional power (sqrt), the
+    argument of log, 1 − u² for asin/acos(u). Outside, SymPy's simplified derivatives can stay finite (the
+    metric of sqrt(1 − x² − y²) at (0.9, 0.9) reads g00 = −0.31), so the C checks these first."""
+    conds: list[sp.Expr] = []
+    for node in sp.preorder_traversal(expr):
+        if node.is_number:
+            continue
+        if node.is_Pow and node.exp.is_Rational and not node.exp.is_Integer and not node.base.is_number:
+            conds.append(node.base)
+        elif isinstance(node, sp.log) and not node.args[0].is_number:
+            conds.append(node.args[0])
+        elif isinstance(node, (sp.asin, sp.acos)) and not node.args[0].is_number:
+            conds.append(1 - node.args[0] ** 2)
+    return list(dict.fromkeys(conds))
+
+
+def _source_checks(geom: Geometry, printer: RealPrinter) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The guards of every function of ``geom`` (printed with ``printer``): domain conditions of F or g, and
+    for a Metric the statements that fill ``gm`` for the signature check."""
+    src = geom.source
+    exprs = [src.F] if isinstance(src, Potential) else list(src.g)
+    conds = [c for e in exprs for c in domain_conditions(e)]
+    guards = tuple(f"{printer.doprint(c)} >= 0" for c in dict.fromkeys(conds))
+    if isinstance(src, Potential):
+        return guards, ()
+    n = geom.dim
+    return guards, tuple(f"gm[{i * n + j}] = {printer.doprint(src.g[i, j])};" for i in range(n) for j in range(n))
 
 
 def _input_names(spec: FunctionSpec, params: tuple[sp.Symbol, ...]) -> dict[sp.Symbol, str]:
@@ -112,7 +151,7 @@ def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction
     names = _input_names(spec, geom.params)
     used: set[sp.Basic] = set().union(*(sp.sympify(o).free_symbols for o in spec.outputs))
     temps_syms = sp.numbered_symbols("_t")
-    replacements, reduced = sp.cse(list(spec.outputs), symbols=temps_syms, order="canonical")
+    replacements, reduced = _pruned(*sp.cse(list(spec.outputs), symbols=temps_syms, order="canonical"))
     temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(replacements)}
     printer = RealPrinter(prefix, {**names, **temp_names})
     real = f"{prefix}_real"
@@ -122,7 +161,20 @@ def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction
     unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
     if not used & set(geom.params):
         unused.append("p")
-    return CFunction(spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro)
+    guards, metric = _source_checks(geom, RealPrinter(prefix, names))
+    return CFunction(spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro, guards=guards,
+                     metric=metric)
+
+
+def _pruned(replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
+            ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """Drop the CSE temporaries no output needs: SymPy's CSE can leave one behind (an expression holding both
+    1 − a/r and a/r − 1), and ``-Werror=unused-variable`` would refuse it."""
+    needed: set[sp.Basic] = set().union(*(sp.sympify(e).free_symbols for e in reduced))
+    for sym, expr in reversed(replacements):
+        if sym in needed:
+            needed |= expr.free_symbols
+    return [(s, e) for s, e in replacements if s in needed], reduced
 
 
 def _environment() -> jinja2.Environment:
@@ -172,6 +224,8 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
     specs = geom.functions()
     funcs = [print_function(s, geom, prefix) for s in specs]
     lengths = [(f"{prefix.upper()}_{s.name.upper()}_LEN", s.length) for s in specs if s.rhs is None]
+    # What the compiled library declares about itself (ctypes callers size buffers from these, not a manifest).
+    queries = [(s.name, f.length_macro) for s, f in zip(specs, funcs, strict=True)]
     defaults = header.get("defaults", {})
     param_values = [float(defaults.get(p.name, 1.0)) for p in geom.params]
     ctx = {
@@ -183,6 +237,10 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         "params": [p.name for p in geom.params],
         "funcs": funcs,
         "lengths": lengths,
+        "queries": queries,
+        "signature_neg": geom.source.signature[1],
+        "is_metric": not isinstance(geom.source, Potential),
+        "has_guards": any(f.guards or f.metric for f in funcs),
         "math_funcs": MATH_FUNCS,
         "param_values": [repr(v) for v in param_values],
         "cases": _selftest_cases(geom, param_values),

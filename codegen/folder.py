@@ -12,7 +12,7 @@ import casadi as ca
 from .atomic import atomic_output
 from .c_emit import FORMAT_VERSION, render_c
 from .casadi_emit import build_functions, save_functions
-from .errors import InputError, ManifestError
+from .errors import ManifestError
 from .geometry import derive
 from .manifest import Manifest
 from .potential import DEFAULT_BOX, Metric, Potential
@@ -83,11 +83,10 @@ def write_generated(
     failure it is left as it was.
     """
     out = Path(out)
-    if not force and out.exists() and not (out.is_dir() and not any(out.iterdir())):
-        raise InputError(f"{out} already exists; pass --force to replace it (only a generated folder is replaced)")
     say = progress or (lambda msg: None)
     command = command or canonical_command(source, out.name)
-    with atomic_output(out, is_generated_folder, "a geoswarm output (no valid manifest.json)") as tmp:
+    what = "a folder geoswarm generated (with a valid manifest.json)"
+    with atomic_output(out, is_generated_folder, what, force=force) as tmp:
         say("deriving geometry")
         geom = derive(source)
         say("building CasADi functions")
@@ -109,9 +108,13 @@ def write_generated(
     return {"name": source.name, "out": str(out), "files": ["manifest.json", *sorted(rel)]}
 
 
-def load_casadi(folder: str | Path) -> dict[str, ca.Function]:
-    """Load every ``casadi/<fn>.casadi`` named in the manifest with plain ``casadi.Function.load``."""
+def load_casadi(folder: str | Path, allow_modified: bool = False) -> dict[str, ca.Function]:
+    """Load every ``casadi/<fn>.casadi`` named in the manifest with plain ``casadi.Function.load``.
+
+    The folder's files are checked against the manifest's sha256 first, unless ``allow_modified``.
+    """
     manifest = Manifest.read(folder)
+    manifest.check_files(folder, allow_modified)
     out = {}
     for name in manifest.functions:
         path = Path(folder) / "casadi" / f"{name}.casadi"

@@ -57,6 +57,7 @@ class Manifest:
     sympy_version: str
     casadi_version: str
     files: dict[str, str]
+    signature: list[int] = dataclasses.field(default_factory=list)  # (p, q); older folders: Riemannian
 
     @classmethod
     def for_source(
@@ -81,6 +82,7 @@ class Manifest:
             defaults=dict(source.defaults),
             dim=n,
             domain={k: list(v) for k, v in source.domain.items()},
+            signature=list(source.signature),
             functions=dict(functions),
             command=command,
             files=dict(files),
@@ -107,6 +109,8 @@ class Manifest:
         """Validate the decoded JSON field by field (types, names, consistency) and build the manifest."""
         _need(isinstance(data, dict), path, "not a JSON object")
         fields = [f.name for f in dataclasses.fields(cls)]
+        if isinstance(data, dict) and "signature" not in data and isinstance(data.get("dim"), int):
+            data = {**data, "signature": [data["dim"], 0]}  # written before signatures were recorded
         missing = [f for f in fields if f not in data]
         _need(not missing, path, f"missing {', '.join(missing)}")
         d = {f: data[f] for f in fields}
@@ -137,6 +141,39 @@ class Manifest:
         path = Path(folder) / FILENAME
         path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
         return path
+
+    def required_files(self) -> set[str]:
+        """The files every later command reads: they must be listed (and so hashed) in ``files``."""
+        c = {f"{self.name}{s}" for s in (".h", ".c", "_odmd.h", "_odmd.c", "_selftest.c")}
+        return c | {f"casadi/{fn}.casadi" for fn in self.functions}
+
+    def check_files(self, folder: str | Path, allow_modified: bool = False) -> None:
+        """Refuse a folder whose files differ from the sha256 the manifest lists (a folder is untrusted input).
+
+        A generated source edited afterwards (say, one that runs a command when
+        it is compiled or loaded) is refused before anything compiles or loads
+        it. ``allow_modified`` accepts such a folder on purpose.
+        """
+        folder = Path(folder)
+        unlisted = sorted(self.required_files() - set(self.files))
+        if unlisted:
+            raise ManifestError(f"{folder}: the manifest does not list {', '.join(unlisted)}; regenerate the folder")
+        if allow_modified:
+            return
+        bad = []
+        root = folder.resolve()
+        for rel, digest in sorted(self.files.items()):
+            path = (folder / rel).resolve()
+            if not path.is_relative_to(root) or not path.is_file():
+                bad.append(f"{rel} (missing)")
+            elif hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+                bad.append(rel)
+        if bad:
+            shown = ", ".join(bad[:4]) + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+            raise ManifestError(
+                f"{folder} was modified after it was generated ({shown} differ from the manifest); "
+                "regenerate it, or pass --allow-modified to use it as it is"
+            )
 
     @property
     def runtime_params(self) -> list[str]:
@@ -180,7 +217,13 @@ class Manifest:
                 self.expression, self.coords, params, name=self.name, domain=domain, defaults=self.defaults
             )
         assert self.metric is not None
-        return Metric.parse(self.metric, self.coords, params, name=self.name, domain=domain, defaults=self.defaults)
+        return Metric.parse(self.metric, self.coords, params, name=self.name, domain=domain, defaults=self.defaults,
+                            signature=tuple(self.signature))
+
+    @property
+    def riemannian(self) -> bool:
+        """True when g is positive definite (the swarm and the graph closed forms need it)."""
+        return self.signature == [self.dim, 0]
 
 
 def _is_int(value: object) -> bool:
@@ -238,6 +281,9 @@ def _field_checks(d: dict[str, Any]) -> list[tuple[bool, str]]:
             "files must map relative paths to sha256 digests",
         ),
     ]
+    checks.append((dim_ok and isinstance(d["signature"], list) and len(d["signature"]) == 2
+                   and all(_is_int(k) and k >= 0 for k in d["signature"]) and sum(d["signature"]) == d["dim"],
+                   "signature must be [p, q] with p + q = dim"))
     checks += [
         (isinstance(d[k], str), f"{k} is not a string")
         for k in ("command", "geoswarm_version", "sympy_version", "casadi_version")

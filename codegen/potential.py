@@ -7,6 +7,7 @@ functions only, no stray symbols, C-identifier names, a sampling domain.
 from __future__ import annotations
 
 import keyword
+import math
 import re
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -15,10 +16,17 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .errors import InputError, ParseError
-from .parser import CONSTANTS, FUNCTIONS, parse_expr
+from .parser import CONSTANTS, FUNCTIONS, MAX_EXPONENT, parse_expr
+from .signature import check_metric, declared
 
 # SymPy's C99 reserved words, plus what a C identifier of ours must not be either.
 C_KEYWORDS = frozenset(C99CodePrinter.reserved_words) | {"main"}
+# A generated NAME.h must not shadow a C99 standard header when the folder is on the include path.
+C_HEADERS = frozenset(
+    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal stdarg stdbool "
+    "stddef stdint stdio stdlib string tgmath time wchar wctype".split()
+)
+FLOAT_MAX = 3.4028234663852886e38
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 DEFAULT_BOX = (-2.0, 2.0)
 _SMOOTH = tuple(f for f in FUNCTIONS.values() if isinstance(f, type))
@@ -43,6 +51,8 @@ def check_name(name: str) -> str:
         raise InputError(f"name {name!r} is not a C identifier of the form [a-z][a-z0-9_]{{0,31}}")
     if name in C_KEYWORDS:
         raise InputError(f"name {name!r} is a C keyword")
+    if name in C_HEADERS:
+        raise InputError(f"name {name!r} would make {name}.h shadow the C standard header <{name}.h>")
     return name
 
 
@@ -85,7 +95,33 @@ def check_smooth(expr: sp.Expr, allowed: set[sp.Symbol], what: str = "expression
     if stray:
         names = ", ".join(sorted(s.name for s in stray))
         raise InputError(f"{what} rejected: symbol(s) {names} are neither coordinates nor parameters")
+    _check_values(expr, what)
     return expr
+
+
+def _check_values(expr: sp.Basic, what: str) -> None:
+    """Refuse what the later stages cannot hold: an exponent over MAX_EXPONENT after SymPy combined powers
+    (``(x**200)**200`` is ``x**40000``), and a constant part that is not real (``acos(2)``,
+    ``(-8)**(1/3)``) or does not fit a float (``exp(1000)``; both precisions are built)."""
+    stack = [expr]
+    while stack:
+        node = stack.pop()
+        if node.is_Pow and node.exp.is_Number and abs(node.exp) > MAX_EXPONENT:
+            raise InputError(f"{what} rejected: the exponent {node.exp} in {node} is larger than {MAX_EXPONENT}")
+        if node.is_number and not isinstance(node, (sp.Symbol, sp.NumberSymbol)):
+            _check_constant(node, what)
+            continue  # its parts are checked with it
+        stack.extend(node.args)
+
+
+def _check_constant(node: sp.Basic, what: str) -> None:
+    value = complex(sp.N(node, 30))
+    if not (math.isfinite(value.real) and math.isfinite(value.imag)):
+        raise InputError(f"{what} rejected: {node} is not a finite number")
+    if abs(value.imag) > 1e-25 * max(1.0, abs(value.real)):
+        raise InputError(f"{what} rejected: {node} is not real (it is {value:.6g})")
+    if abs(value.real) > FLOAT_MAX:
+        raise InputError(f"{what} rejected: {node} = {value.real:.3g} is beyond the float range (±{FLOAT_MAX:.3g})")
 
 
 def _real_number(value: object, what: str) -> sp.Expr:
@@ -222,6 +258,13 @@ class Potential(_Input):
         self.expr = check_smooth(expr, set(self.coords) | set(self.params), "potential")
         self.F = self.expr.xreplace(self.baked)
 
+    @property
+    def signature(self) -> tuple[int, int]:
+        """A graph's metric ``δ + ∇F ∇Fᵀ`` is positive definite wherever F is real: ``(n, 0)``."""
+        return (self.dim, 0)
+
+    riemannian = True
+
     @classmethod
     def parse(
         cls,
@@ -243,7 +286,12 @@ class Potential(_Input):
 
 
 class Metric(_Input):
-    """A general Riemannian metric ``g_ij(x; p)`` given as a symmetric n×n SymPy matrix."""
+    """A general metric ``g_ij(x; p)`` given as a symmetric n×n SymPy matrix, with its declared signature.
+
+    ``signature`` is ``"riemannian"`` (the default: positive definite),
+    ``"lorentzian"`` or ``(p, q)``; g is sampled on the domain and refused when
+    it is singular there or has another signature (docs/conventions.md).
+    """
 
     kind = "metric"
 
@@ -256,8 +304,10 @@ class Metric(_Input):
         domain: Mapping[Any, Any] | None = None,
         *,
         defaults: Mapping[Any, Any] | None = None,
+        signature: Any = None,
     ) -> None:
         super().__init__(coords, params, name, domain, defaults)
+        wanted = declared(signature, self.dim)
         try:
             g = sp.Matrix(g)
         except (TypeError, ValueError, sp.SympifyError) as exc:
@@ -273,6 +323,13 @@ class Metric(_Input):
                     raise InputError(f"metric is not symmetric: g[{i},{j}] != g[{j},{i}]")
         self.expr_matrix = g
         self.g = g.xreplace(self.baked)
+        sample = {s: self.defaults.get(s.name, 1) for s in self.runtime_params}
+        self.signature = check_metric(self.g.xreplace(sample), self.coords, self.domain, wanted)
+
+    @property
+    def riemannian(self) -> bool:
+        """True for a positive-definite metric (what the swarm and the graph closed forms need)."""
+        return self.signature == (self.dim, 0)
 
     @classmethod
     def parse(
@@ -284,6 +341,7 @@ class Metric(_Input):
         domain: Mapping[Any, Any] | None = None,
         *,
         defaults: Mapping[Any, Any] | None = None,
+        signature: Any = None,
     ) -> Metric:
         """Build a Metric from untrusted component texts (row-major n×n)."""
         csyms, psyms, lookup = _text_symbols(coords, params)
@@ -298,4 +356,4 @@ class Metric(_Input):
             g = [[parse_expr(t, lookup) for t in row] for row in rows]
         except ParseError as exc:
             raise InputError(f"metric rejected: {exc}") from None
-        return cls(sp.Matrix(g), csyms, psyms, name=name, domain=domain, defaults=defaults)
+        return cls(sp.Matrix(g), csyms, psyms, name=name, domain=domain, defaults=defaults, signature=signature)

@@ -114,8 +114,19 @@ def _host_record(precision: str, artifacts: list[Path], cached: bool) -> dict[st
     }
 
 
+def _checked_name(folder: Path, allow_modified: bool) -> str:
+    """The folder's name, after refusing a folder whose files differ from its manifest (before any compile)."""
+    manifest = Manifest.read(folder)
+    manifest.check_files(folder, allow_modified)
+    return manifest.name
+
+
 def build_host(
-    folder: str | Path, precision: str = "double", run_selftest: bool = True, force: bool = False
+    folder: str | Path,
+    precision: str = "double",
+    run_selftest: bool = True,
+    force: bool = False,
+    allow_modified: bool = False,
 ) -> dict[str, Any]:
     """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``.
 
@@ -123,7 +134,7 @@ def build_host(
     the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record.
     """
     folder = Path(folder)
-    name = Manifest.read(folder).name
+    name = _checked_name(folder, allow_modified)
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
     cc = os.environ.get("CC") or _tool("cc", "gcc")
@@ -158,7 +169,9 @@ def sizes(obj: Path) -> dict[str, int]:
     return {"text": text, "data": data, "bss": bss}
 
 
-def build_m4(folder: str | Path, precision: str = "float", run: bool = False) -> dict[str, Any]:
+def build_m4(
+    folder: str | Path, precision: str = "float", run: bool = False, allow_modified: bool = False
+) -> dict[str, Any]:
     """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
 
     The self-test links newlib's ``rdimon.specs`` (semihosting) with a minimal
@@ -166,7 +179,7 @@ def build_m4(folder: str | Path, precision: str = "float", run: bool = False) ->
     under ``qemu-system-arm -M mps2-an386``.
     """
     folder = Path(folder)
-    name = Manifest.read(folder).name
+    name = _checked_name(folder, allow_modified)
     gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
     flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
     dest = folder / "build" / f"cortex-m4-{precision}"
@@ -209,16 +222,22 @@ def run_qemu(elf: Path, timeout: float = 120) -> dict[str, Any]:
     return result
 
 
-def build(folder: str | Path, target: str = "host", precision: str = "double", run: bool = False) -> dict[str, Any]:
+def build(
+    folder: str | Path,
+    target: str = "host",
+    precision: str = "double",
+    run: bool = False,
+    allow_modified: bool = False,
+) -> dict[str, Any]:
     """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md."""
     if target == "host":
-        return build_host(folder, precision, run_selftest=True, force=True)
+        return build_host(folder, precision, run_selftest=True, force=True, allow_modified=allow_modified)
     if target == "cortex-m4":
-        return build_m4(folder, precision, run=run)
+        return build_m4(folder, precision, run=run, allow_modified=allow_modified)
     raise InputError(f"target must be host or cortex-m4 (got {target!r})", param="target")
 
 
-def host_library(folder: str | Path, precision: str = "double") -> Path:
+def host_library(folder: str | Path, precision: str = "double", allow_modified: bool = False) -> Path:
     """Path of the host shared library, building it on demand (what the runtime loads)."""
-    build_host(folder, precision, run_selftest=False)
+    build_host(folder, precision, run_selftest=False, allow_modified=allow_modified)
     return Path(folder) / "build" / f"host-{precision}" / f"lib{Manifest.read(folder).name}.so"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -139,6 +140,7 @@ def source_from_args(args: argparse.Namespace) -> Potential | Metric:
             name=args.name,
             domain=domain or obj.domain,
             defaults={**obj.defaults, **defaults},
+            **({"signature": obj.signature} if isinstance(obj, Metric) else {}),
         )
     if isinstance(obj, sp.Basic):
         if not args.coords:
@@ -184,7 +186,7 @@ def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_build(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.build import build
 
-    result = build(args.dir, args.target, args.precision, run=args.run)
+    result = build(args.dir, args.target, args.precision, run=args.run, allow_modified=args.allow_modified)
     st = result.get("selftest") or {}
     if st.get("failed") or st.get("exit_code"):
         result["error"] = f"self-test failed: {st.get('failed')} failed"
@@ -201,6 +203,7 @@ def cmd_verify(args: argparse.Namespace) -> dict[str, Any]:
         box=args.box,
         params=param_floats(args.param),
         progress=not args.json,
+        allow_modified=args.allow_modified,
     )
 
 
@@ -213,7 +216,15 @@ def _finished(summary: dict[str, Any], out: str) -> dict[str, Any]:
 def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.swarm import simulate
 
-    return _finished(simulate(args.dir, swarm_config(args), args.out, backend=args.backend), args.out)
+    summary = simulate(
+        args.dir,
+        swarm_config(args),
+        args.out,
+        backend=args.backend,
+        force=args.force,
+        allow_modified=args.allow_modified,
+    )
+    return _finished(summary, args.out)
 
 
 def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
@@ -222,13 +233,22 @@ def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
     cc = ControlConfig(
         k=args.k, data=args.data, rho=args.rho, noise=args.noise, seed=args.seed, switch=not args.no_switch
     )
-    return _finished(control(args.dir, swarm_config(args), cc, args.out, backend=args.backend), args.out)
+    summary = control(
+        args.dir,
+        swarm_config(args),
+        cc,
+        args.out,
+        backend=args.backend,
+        force=args.force,
+        allow_modified=args.allow_modified,
+    )
+    return _finished(summary, args.out)
 
 
 def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.figures import make_figures
 
-    return make_figures(args.out, progress=not args.json)
+    return make_figures(args.out, progress=not args.json, force=args.force)
 
 
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
@@ -289,6 +309,8 @@ def _run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=number, default=0.01, help="RK4 step in arclength (default 0.01)")
     p.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
     p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
+    p.add_argument("--allow-modified", action="store_true", help="use a folder whose files differ from its manifest")
 
 
 def _generate_flags(g: argparse.ArgumentParser) -> None:
@@ -314,12 +336,14 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--target", choices=["host", "cortex-m4"], default="host")
     b.add_argument("--precision", choices=["double", "float"], default="double")
     b.add_argument("--run", action="store_true", help="cortex-m4: run the self-test under qemu-system-arm")
+    b.add_argument("--allow-modified", action="store_true", help="build a folder whose files differ from its manifest")
     v = sub.add_parser("verify", help="check generated code against independent numeric paths (exit 1 on failure)")
     v.add_argument("dir")
     v.add_argument("--points", type=count(1), default=1000, help="random sample size (default 1000)")
     v.add_argument("--seed", type=count(0), default=0)
     v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
+    v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
     _run_flags(sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder"))
     c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
     _run_flags(c)
@@ -331,6 +355,7 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-switch", action="store_true", help="odmd predictor: no fallback on ill-conditioned P")
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)
+    f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
     for p in sub.choices.values():
@@ -349,9 +374,44 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 }
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``with`` block cleans up as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def expression_arguments(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """Let ``generate '-x**2-y**2'`` through: a token that starts with '-' but is no flag and no number is
+    an expression, so it is marked as a positional with a leading space (the parser strips it)."""
+    parsers = [parser]
+    for action in parser._actions:  # argparse has no public walk over sub-parsers
+        if isinstance(action, argparse._SubParsersAction):
+            parsers += list(action.choices.values())
+    flags = {opt for p in parsers for action in p._actions for opt in action.option_strings}
+    out = []
+    for tok in argv:
+        name = tok.split("=", 1)[0]
+        is_expr = tok.startswith("-") and name not in flags and not tok.startswith("--") and len(tok) > 1
+        out.append(" " + tok if is_expr and not _is_number(tok) else tok)
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``geoswarm`` console script: exit 0 ok, 1 a check or self-test failed, 2 a user error."""
-    args = make_parser().parse_args(argv)
+    """Entry point of the ``geoswarm`` console script: exit 0 ok, 1 a check or self-test failed, 2 a user error,
+    130 interrupted (SIGINT), 143 terminated (SIGTERM)."""
+    parser = make_parser()
+    args = parser.parse_args(expression_arguments(parser, sys.argv[1:] if argv is None else list(argv)))
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = COMMANDS[args.command](args)
     except GeoswarmError as exc:
@@ -360,6 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"geoswarm {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"geoswarm {args.command}: terminated", file=sys.stderr)
+        return 143
     if args.json:
         from geoswarm.runtime.rundir import dumps
 

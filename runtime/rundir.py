@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from geoswarm.codegen.atomic import atomic_output
+from geoswarm.codegen.atomic import atomic_output, check_target
 from geoswarm.codegen.errors import GeoswarmError
 
 SUMMARY = "summary.json"
@@ -47,12 +47,20 @@ def is_run_folder(path: Path) -> bool:
     return isinstance(data, dict) and {"status", "config"} <= set(data)
 
 
-def write_run(out: str | Path, summary: dict[str, Any], body: Callable[[Path], None]) -> dict[str, Any]:
+def check_run_target(out: str | Path, force: bool = False) -> None:
+    """Refuse ``out`` before a run starts: an existing output needs ``force`` and must be a run folder."""
+    check_target(Path(out), is_run_folder, "a geoswarm run folder", force)
+
+
+def write_run(
+    out: str | Path, summary: dict[str, Any], body: Callable[[Path], None], force: bool = False
+) -> dict[str, Any]:
     """Run ``body(tmp)`` in a temporary sibling of ``out``, record the status in ``summary.json``, rename it in place.
 
     ``body`` fills ``summary`` and writes its files into ``tmp``. Returns ``summary``.
+    An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
     """
-    with atomic_output(out, is_run_folder, "a geoswarm run folder") as tmp:
+    with atomic_output(out, is_run_folder, "a geoswarm run folder", force=force) as tmp:
         try:
             body(tmp)
             summary["status"] = "ok"

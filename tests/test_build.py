@@ -71,7 +71,7 @@ def test_qemu_reports_a_failing_selftest(golden_copy):
     d = golden_copy("hyperbolic")
     src = d / "hyperbolic_selftest.c"
     src.write_text(src.read_text().replace("static const double refs[] = {", "static const double refs[] = {1 + "))
-    st = build(d, "cortex-m4", "float", run=True)["selftest"]
+    st = build(d, "cortex-m4", "float", run=True, allow_modified=True)["selftest"]
     assert st["failed"] >= 1 and st["exit_code"] != 0
 
 

@@ -75,7 +75,7 @@ def test_force_never_replaces_a_foreign_folder(tmp_path):
     out.mkdir()
     (out / "thesis.tex").write_text("precious")
     rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(out), "--force")
-    assert_one_line_error(rc, err, "is not a geoswarm output")
+    assert_one_line_error(rc, err, "is not a folder geoswarm generated")
     assert (out / "thesis.tex").read_text() == "precious"
 
 
@@ -227,3 +227,90 @@ def test_library_errors_name_the_flag(golden_copy, tmp_path):
         str(tmp_path / "r"),
     )
     assert_one_line_error(rc, err, "--d must be a positive finite number (got 0.0)")
+
+
+GEN = ["generate", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "--coords", "x,y,z", "--name", "w3"]
+
+
+def _start(*args):
+    return subprocess.Popen(
+        [sys.executable, "-m", "geoswarm.runtime.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def _wait_for_sibling(parent, name, proc, timeout=60.0):
+    import time
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout and proc.poll() is None:
+        if list(parent.glob(f".{name}.geoswarm-*")):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143), ("SIGKILL", -9)])
+def test_a_signal_mid_generate_keeps_the_previous_output(tmp_path, sig, code):
+    import signal
+
+    out = tmp_path / "w3"
+    assert run(*GEN, "--out", str(out))[0] == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    proc = _start(*GEN, "--out", str(out), "--force")
+    assert _wait_for_sibling(tmp_path, "w3", proc), "the command never started writing"
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code and "Traceback" not in err, err
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    if sig != "SIGKILL":
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["w3"], "no temporary sibling is left"
+    else:  # nothing could clean up; the next command that writes w3 does
+        assert run(*GEN, "--out", str(out), "--force")[0] == 0
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["w3"]
+
+
+def test_two_generates_to_one_folder_exactly_one_wins(tmp_path):
+    out = tmp_path / "same"
+    procs = [_start(*GEN, "--out", str(out)) for _ in range(2)]
+    results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
+    codes = sorted(rc for rc, _ in results)
+    assert codes == [0, 2], results
+    loser = next(err for rc, err in results if rc == 2)
+    assert len(loser.strip().splitlines()) == 1 and ("another command" in loser or "already exists" in loser)
+    assert json.loads((out / "manifest.json").read_text())["name"] == "w3"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["same"]
+
+
+def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, golden_copy):
+    folder = str(golden_copy("sincos"))
+    base = ["simulate", folder, "--head=0,0,1,0", "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1"]
+    out = tmp_path / "r"
+    assert run(*base, "--out", str(out))[0] == 0
+    rc, _, err = run(*base, "--out", str(out))
+    assert_one_line_error(rc, err, "already exists; pass --force")
+    assert run(*base, "--out", str(out), "--force")[0] == 0
+    mine = tmp_path / "report"
+    mine.mkdir()
+    (mine / "summary.json").write_text('{"title": "my summary"}')
+    rc, _, err = run(*base, "--out", str(mine), "--force")
+    assert_one_line_error(rc, err, "is not a geoswarm run folder")
+    assert (mine / "summary.json").read_text() == '{"title": "my summary"}'
+    ext = tmp_path / "extension"
+    ext.mkdir()
+    (ext / "manifest.json").write_text('{"manifest_version": 3, "name": "my browser extension"}')
+    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(ext), "--force")
+    assert_one_line_error(rc, err, "is not a folder geoswarm generated")
+    assert "browser extension" in (ext / "manifest.json").read_text()
+
+
+@pytest.mark.parametrize("command", ["simulate", "control", "figures"])
+def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
+    folder = str(golden_copy("elliptic"))
+    lattice = [folder, "--head=0,0,1,0", "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1"]
+    args = {"simulate": lattice, "control": [*lattice, "--param", "a=20"], "figures": []}[command]
+    (tmp_path / "file").write_text("x")
+    rc, _, err = run(command, *args, "--out", str(tmp_path / "file"))
+    assert_one_line_error(rc, err, "already exists")
+    rc, _, err = run(command, *args, "--out", str(tmp_path / "file" / "below"))
+    assert_one_line_error(rc, err, "is not a folder")
+    assert (tmp_path / "file").read_text() == "x"

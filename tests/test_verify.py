@@ -10,6 +10,7 @@ import pytest
 from conftest import GOLDEN
 
 from geoswarm.codegen import Metric
+from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.folder import write_generated
 from geoswarm.runtime.check import verify
 
@@ -73,13 +74,15 @@ def test_verify_fails_on_a_changed_coefficient(golden_copy):
     new_body = re.sub(r"= 4/", "= 4.0001/", body, count=1)
     assert new_body != body
     src.write_text(text[:start] + new_body)
-    proc = cli(str(d), "--points", "100", "--json")
+    refused = cli(str(d), "--points", "100")
+    assert refused.returncode == 2 and "was modified after it was generated (elliptic.c" in refused.stderr
+    proc = cli(str(d), "--points", "100", "--json", "--allow-modified")
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
     failed = {(c["name"], c["quantity"]) for c in r["checks"] if c["pass"] is False}
     assert ("c_double_vs_casadi", "gaussian_curvature") in failed
     assert ("closed_form_gaussian", "gaussian_curvature") in failed
-    human = cli(str(d), "--points", "100")
+    human = cli(str(d), "--points", "100", "--allow-modified")
     assert (
         human.returncode == 1 and "FAILED: " in human.stdout and "c_double_vs_casadi/gaussian_curvature" in human.stdout
     )
@@ -89,7 +92,9 @@ def test_verify_fails_on_a_swapped_casadi_file(golden_copy):
     d = golden_copy("sincos")
     other = golden_copy("hyperbolic")
     shutil.copy(other / "casadi" / "christoffel.casadi", d / "casadi" / "christoffel.casadi")
-    r = verify(d, points=100)
+    with pytest.raises(ManifestError, match=r"casadi/christoffel\.casadi"):
+        verify(d, points=100)
+    r = verify(d, points=100, allow_modified=True)  # looked at on purpose: the checks themselves catch it
     assert r["pass"] is False
     failed = {(c["name"], c["quantity"]) for c in r["checks"] if c["pass"] is False}
     assert ("c_double_vs_casadi", "christoffel") in failed and ("casadi_vs_sympy", "christoffel") in failed

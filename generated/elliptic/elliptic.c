@@ -53,6 +53,23 @@ static int elliptic_nonfinite(const elliptic_real *v, int len)
     return 0;
 }
 
+int elliptic_abi_version(void) { return ELLIPTIC_ABI_VERSION; }
+int elliptic_real_size(void) { return (int)sizeof(elliptic_real); }
+int elliptic_dim(void) { return ELLIPTIC_DIM; }
+int elliptic_nparam(void) { return ELLIPTIC_NPARAM; }
+int elliptic_metric_len(void) { return ELLIPTIC_METRIC_LEN; }
+int elliptic_metric_inv_len(void) { return ELLIPTIC_METRIC_INV_LEN; }
+int elliptic_christoffel_len(void) { return ELLIPTIC_CHRISTOFFEL_LEN; }
+int elliptic_riemann_len(void) { return ELLIPTIC_RIEMANN_LEN; }
+int elliptic_ricci_len(void) { return ELLIPTIC_RICCI_LEN; }
+int elliptic_scalar_curvature_len(void) { return ELLIPTIC_SCALAR_CURVATURE_LEN; }
+int elliptic_gaussian_curvature_len(void) { return ELLIPTIC_GAUSSIAN_CURVATURE_LEN; }
+int elliptic_sectional_curvature_len(void) { return ELLIPTIC_SECTIONAL_CURVATURE_LEN; }
+int elliptic_geodesic_rhs_len(void) { return ELLIPTIC_GEODESIC_RHS_LEN; }
+int elliptic_jacobi_rhs_len(void) { return ELLIPTIC_JACOBI_RHS_LEN; }
+int elliptic_geodesic_rk4_len(void) { return ELLIPTIC_GEODESIC_STATE_LEN; }
+int elliptic_jacobi_rk4_len(void) { return ELLIPTIC_JACOBI_STATE_LEN; }
+
 int elliptic_metric(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     const elliptic_real t0 = 4/(p[0]*p[0]);

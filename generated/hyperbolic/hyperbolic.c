@@ -53,6 +53,23 @@ static int hyperbolic_nonfinite(const hyperbolic_real *v, int len)
     return 0;
 }
 
+int hyperbolic_abi_version(void) { return HYPERBOLIC_ABI_VERSION; }
+int hyperbolic_real_size(void) { return (int)sizeof(hyperbolic_real); }
+int hyperbolic_dim(void) { return HYPERBOLIC_DIM; }
+int hyperbolic_nparam(void) { return HYPERBOLIC_NPARAM; }
+int hyperbolic_metric_len(void) { return HYPERBOLIC_METRIC_LEN; }
+int hyperbolic_metric_inv_len(void) { return HYPERBOLIC_METRIC_INV_LEN; }
+int hyperbolic_christoffel_len(void) { return HYPERBOLIC_CHRISTOFFEL_LEN; }
+int hyperbolic_riemann_len(void) { return HYPERBOLIC_RIEMANN_LEN; }
+int hyperbolic_ricci_len(void) { return HYPERBOLIC_RICCI_LEN; }
+int hyperbolic_scalar_curvature_len(void) { return HYPERBOLIC_SCALAR_CURVATURE_LEN; }
+int hyperbolic_gaussian_curvature_len(void) { return HYPERBOLIC_GAUSSIAN_CURVATURE_LEN; }
+int hyperbolic_sectional_curvature_len(void) { return HYPERBOLIC_SECTIONAL_CURVATURE_LEN; }
+int hyperbolic_geodesic_rhs_len(void) { return HYPERBOLIC_GEODESIC_RHS_LEN; }
+int hyperbolic_jacobi_rhs_len(void) { return HYPERBOLIC_JACOBI_RHS_LEN; }
+int hyperbolic_geodesic_rk4_len(void) { return HYPERBOLIC_GEODESIC_STATE_LEN; }
+int hyperbolic_jacobi_rk4_len(void) { return HYPERBOLIC_JACOBI_STATE_LEN; }
+
 int hyperbolic_metric(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     const hyperbolic_real t0 = 4/(p[0]*p[0]);

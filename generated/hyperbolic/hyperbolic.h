@@ -35,7 +35,31 @@ typedef double hyperbolic_real;
 #define HYPERBOLIC_GEODESIC_RHS_LEN 4
 #define HYPERBOLIC_JACOBI_RHS_LEN 8
 
-/* Every function returns 0, or non-zero when a result is not finite.
+/* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
+ * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
+ * for every function, the length of its output (of its state for a stepper). */
+int hyperbolic_abi_version(void);
+int hyperbolic_real_size(void);
+int hyperbolic_dim(void);
+int hyperbolic_nparam(void);
+int hyperbolic_metric_len(void);
+int hyperbolic_metric_inv_len(void);
+int hyperbolic_christoffel_len(void);
+int hyperbolic_riemann_len(void);
+int hyperbolic_ricci_len(void);
+int hyperbolic_scalar_curvature_len(void);
+int hyperbolic_gaussian_curvature_len(void);
+int hyperbolic_sectional_curvature_len(void);
+int hyperbolic_geodesic_rhs_len(void);
+int hyperbolic_jacobi_rhs_len(void);
+int hyperbolic_geodesic_rk4_len(void);
+int hyperbolic_jacobi_rk4_len(void);
+
+/* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
+ * of it would leave the reals) or where g has its declared signature. */
+#define HYPERBOLIC_OUTSIDE 2
+
+/* Every function returns 0, 1 when a result is not finite, or HYPERBOLIC_OUTSIDE.
  * p holds the HYPERBOLIC_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */

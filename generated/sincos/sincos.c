@@ -53,6 +53,23 @@ static int sincos_nonfinite(const sincos_real *v, int len)
     return 0;
 }
 
+int sincos_abi_version(void) { return SINCOS_ABI_VERSION; }
+int sincos_real_size(void) { return (int)sizeof(sincos_real); }
+int sincos_dim(void) { return SINCOS_DIM; }
+int sincos_nparam(void) { return SINCOS_NPARAM; }
+int sincos_metric_len(void) { return SINCOS_METRIC_LEN; }
+int sincos_metric_inv_len(void) { return SINCOS_METRIC_INV_LEN; }
+int sincos_christoffel_len(void) { return SINCOS_CHRISTOFFEL_LEN; }
+int sincos_riemann_len(void) { return SINCOS_RIEMANN_LEN; }
+int sincos_ricci_len(void) { return SINCOS_RICCI_LEN; }
+int sincos_scalar_curvature_len(void) { return SINCOS_SCALAR_CURVATURE_LEN; }
+int sincos_gaussian_curvature_len(void) { return SINCOS_GAUSSIAN_CURVATURE_LEN; }
+int sincos_sectional_curvature_len(void) { return SINCOS_SECTIONAL_CURVATURE_LEN; }
+int sincos_geodesic_rhs_len(void) { return SINCOS_GEODESIC_RHS_LEN; }
+int sincos_jacobi_rhs_len(void) { return SINCOS_JACOBI_RHS_LEN; }
+int sincos_geodesic_rk4_len(void) { return SINCOS_GEODESIC_STATE_LEN; }
+int sincos_jacobi_rk4_len(void) { return SINCOS_JACOBI_STATE_LEN; }
+
 int sincos_metric(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));

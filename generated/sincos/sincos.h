@@ -35,7 +35,31 @@ typedef double sincos_real;
 #define SINCOS_GEODESIC_RHS_LEN 4
 #define SINCOS_JACOBI_RHS_LEN 8
 
-/* Every function returns 0, or non-zero when a result is not finite.
+/* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
+ * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
+ * for every function, the length of its output (of its state for a stepper). */
+int sincos_abi_version(void);
+int sincos_real_size(void);
+int sincos_dim(void);
+int sincos_nparam(void);
+int sincos_metric_len(void);
+int sincos_metric_inv_len(void);
+int sincos_christoffel_len(void);
+int sincos_riemann_len(void);
+int sincos_ricci_len(void);
+int sincos_scalar_curvature_len(void);
+int sincos_gaussian_curvature_len(void);
+int sincos_sectional_curvature_len(void);
+int sincos_geodesic_rhs_len(void);
+int sincos_jacobi_rhs_len(void);
+int sincos_geodesic_rk4_len(void);
+int sincos_jacobi_rk4_len(void);
+
+/* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
+ * of it would leave the reals) or where g has its declared signature. */
+#define SINCOS_OUTSIDE 2
+
+/* Every function returns 0, 1 when a result is not finite, or SINCOS_OUTSIDE.
  * p holds the SINCOS_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */

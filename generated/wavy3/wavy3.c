@@ -53,6 +53,22 @@ static int wavy3_nonfinite(const wavy3_real *v, int len)
     return 0;
 }
 
+int wavy3_abi_version(void) { return WAVY3_ABI_VERSION; }
+int wavy3_real_size(void) { return (int)sizeof(wavy3_real); }
+int wavy3_dim(void) { return WAVY3_DIM; }
+int wavy3_nparam(void) { return WAVY3_NPARAM; }
+int wavy3_metric_len(void) { return WAVY3_METRIC_LEN; }
+int wavy3_metric_inv_len(void) { return WAVY3_METRIC_INV_LEN; }
+int wavy3_christoffel_len(void) { return WAVY3_CHRISTOFFEL_LEN; }
+int wavy3_riemann_len(void) { return WAVY3_RIEMANN_LEN; }
+int wavy3_ricci_len(void) { return WAVY3_RICCI_LEN; }
+int wavy3_scalar_curvature_len(void) { return WAVY3_SCALAR_CURVATURE_LEN; }
+int wavy3_sectional_curvature_len(void) { return WAVY3_SECTIONAL_CURVATURE_LEN; }
+int wavy3_geodesic_rhs_len(void) { return WAVY3_GEODESIC_RHS_LEN; }
+int wavy3_jacobi_rhs_len(void) { return WAVY3_JACOBI_RHS_LEN; }
+int wavy3_geodesic_rk4_len(void) { return WAVY3_GEODESIC_STATE_LEN; }
+int wavy3_jacobi_rk4_len(void) { return WAVY3_JACOBI_STATE_LEN; }
+
 int wavy3_metric(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     (void)p;

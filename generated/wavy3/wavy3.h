@@ -33,7 +33,30 @@ typedef double wavy3_real;
 #define WAVY3_GEODESIC_RHS_LEN 6
 #define WAVY3_JACOBI_RHS_LEN 12
 
-/* Every function returns 0, or non-zero when a result is not finite.
+/* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
+ * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
+ * for every function, the length of its output (of its state for a stepper). */
+int wavy3_abi_version(void);
+int wavy3_real_size(void);
+int wavy3_dim(void);
+int wavy3_nparam(void);
+int wavy3_metric_len(void);
+int wavy3_metric_inv_len(void);
+int wavy3_christoffel_len(void);
+int wavy3_riemann_len(void);
+int wavy3_ricci_len(void);
+int wavy3_scalar_curvature_len(void);
+int wavy3_sectional_curvature_len(void);
+int wavy3_geodesic_rhs_len(void);
+int wavy3_jacobi_rhs_len(void);
+int wavy3_geodesic_rk4_len(void);
+int wavy3_jacobi_rk4_len(void);
+
+/* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
+ * of it would leave the reals) or where g has its declared signature. */
+#define WAVY3_OUTSIDE 2
+
+/* Every function returns 0, 1 when a result is not finite, or WAVY3_OUTSIDE.
  * p holds the WAVY3_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */

@@ -77,13 +77,24 @@ int main(void)
         for (i = 0; i < N; ++i) { xs[i] = x[i]; xs[N + i] = x[i]; }
         check("scalar_curvature_n rc", wavy3_scalar_curvature_n(2, xs, p, val_n), 0);
         check("scalar_curvature_n row 1", (double)val_n[1], (double)val_n[0]);
-        for (i = 0; i < N; ++i) { state[i] = x[i]; state[N + i] = (wavy3_real)(i == 0); }
-        for (i = 0; i < N; ++i) v0 += state[N + i] * state[N + i] * g[i * N + i];
-        for (i = 0; i < N; ++i) for (j = 0; j < N; ++j) if (i != j) v0 += state[N + i] * state[N + j] * g[i * N + j];
-        check("geodesic_rk4_n rc", wavy3_geodesic_rk4_n(1, state, p, (wavy3_real)0.01, 50), 0);
-        wavy3_metric(state, p, g);
-        for (i = 0; i < N; ++i) for (j = 0; j < N; ++j) v1 += state[N + i] * state[N + j] * g[i * N + j];
-        check("geodesic speed conserved", (double)v1, (double)v0);
+        /* Speed g(v, v) is conserved by the flow; RK4 drifts by O(h^4). Scale-free check: halving h must
+         * cut the drift at least 8-fold (16 in theory), unless it is already at rounding level. */
+        v0 = g[0];  /* g(v, v) for v = e_0 */
+        {
+            double drift[2];
+            int r;
+            for (r = 0; r < 2; ++r) {
+                wavy3_real h = (wavy3_real)(r == 0 ? 0.02 : 0.01);
+                for (i = 0; i < N; ++i) { state[i] = x[i]; state[N + i] = (wavy3_real)(i == 0); }
+                check("geodesic_rk4_n rc", wavy3_geodesic_rk4_n(1, state, p, h, r == 0 ? 25 : 50), 0);
+                wavy3_metric(state, p, g);
+                v1 = 0;
+                for (i = 0; i < N; ++i) for (j = 0; j < N; ++j) v1 += state[N + i] * state[N + j] * g[i * N + j];
+                drift[r] = (double)v1 - (double)v0;
+                if (drift[r] < 0) drift[r] = -drift[r];
+            }
+            check("geodesic speed drift falls as h^4", drift[1] <= drift[0] / 8 || drift[1] <= TOL * (1 + (double)v0), 1);
+        }
     }
     {   /* online DMD: converges to a true A from noise-free y = A x within 2n updates */
         wavy3_odmd dmd;

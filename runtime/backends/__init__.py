@@ -13,14 +13,18 @@ from .casadi_vm import CasadiLibrary
 __all__ = ["Backend", "CLibrary", "CasadiLibrary", "NonFiniteError", "load"]
 
 
-def load(folder: str | Path, backend: str = "c", precision: str = "double") -> CLibrary | CasadiLibrary:
+def load(
+    folder: str | Path, backend: str = "c", precision: str = "double", allow_modified: bool = False
+) -> CLibrary | CasadiLibrary:
     """``geoswarm.runtime.load(DIR, backend="c" | "casadi")``: a batched evaluator of the folder's functions.
 
     The C backend builds the host library on demand (``precision`` double or
     float); the CasADi backend loads the saved ``casadi/<fn>.casadi`` files.
+    A folder whose files differ from its manifest is refused unless
+    ``allow_modified``.
     """
     if backend == "c":
-        return CLibrary(folder, precision)
+        return CLibrary(folder, precision, allow_modified)
     if backend == "casadi":
-        return CasadiLibrary(folder)
+        return CasadiLibrary(folder, allow_modified)
     raise InputError(f"backend must be c or casadi (got {backend!r})", param="backend")

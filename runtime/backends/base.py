@@ -6,6 +6,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.manifest import Manifest
 
 
@@ -34,3 +35,21 @@ def state_width(fn: str, dim: int) -> int:
     if fn.startswith("jacobi_"):
         return 4 * dim
     return dim
+
+
+def extra_inputs(fn: str) -> tuple[str, ...]:
+    """The vector inputs a function takes after ``(x, p)``: ``u, v`` for sectional_curvature, none otherwise."""
+    return ("u", "v") if fn == "sectional_curvature" else ()
+
+
+def check_rows(a: Any, width: int, what: str, dtype: Any = float) -> np.ndarray:
+    """``a`` as a 2-D array of rows of ``width`` (one 1-D row is accepted); any other shape is an error.
+
+    Never reshapes a (2, 3) array into rows of 2: a wrong width is refused, not reread.
+    """
+    arr = np.asarray(a, dtype=dtype)
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise InputError(f"{what} must have shape (rows, {width}), got {arr.shape}")
+    return arr

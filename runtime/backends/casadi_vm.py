@@ -11,18 +11,20 @@ from geoswarm.codegen.errors import InputError, NonFiniteError
 from geoswarm.codegen.folder import load_casadi
 from geoswarm.codegen.manifest import Manifest
 
+from .base import check_rows, extra_inputs, state_width
+
 
 class CasadiLibrary:
     """The CasADi functions of a folder, evaluated over rows with ``Function.map`` (cached per row count)."""
 
-    def __init__(self, folder: str | Path) -> None:
+    def __init__(self, folder: str | Path, allow_modified: bool = False) -> None:
         self.folder = Path(folder)
         self.manifest = Manifest.read(folder)
         self.name, self.dim = self.manifest.name, self.manifest.dim
         self.nparam = len(self.manifest.runtime_params)
-        self.lengths = self.manifest.functions
         self.dtype = np.float64
-        self._funcs = load_casadi(folder)
+        self._funcs = load_casadi(folder, allow_modified=allow_modified)
+        self.lengths = {fn: int(f.size1_out(0)) for fn, f in self._funcs.items()}  # what the functions say
         self._maps: dict[tuple[str, int], Any] = {}
 
     def _mapped(self, fn: str, count: int) -> Any:
@@ -47,9 +49,18 @@ class CasadiLibrary:
 
     def call(self, name: str, x: Any, p: Any = None, *extra: Any, check: bool = True) -> np.ndarray:
         """Evaluate the mapped function ``name`` on rows ``x`` (and ``u``, ``v`` rows for sectional_curvature)."""
-        X = np.atleast_2d(np.asarray(x, float))
+        if name.endswith("_rk4"):
+            raise InputError(f"{name} is a stepper: use step({name!r}, states, p, h, steps)")
+        f = self._mapped(name, 1)  # an unknown name fails here, before any shape is looked at
+        X = check_rows(x, state_width(name, self.dim), "x")
+        want = extra_inputs(name)
+        if len(extra) != len(want):
+            raise InputError(f"{name} takes ({', '.join(('x', 'p', *want))}); got {2 + len(extra)} arrays")
+        rows = [check_rows(e, self.dim, arg) for arg, e in zip(want, extra, strict=True)]
+        if any(r.shape[0] != X.shape[0] for r in rows):
+            raise InputError(f"{name}: x, u and v must have the same number of rows")
         f = self._mapped(name, X.shape[0])
-        out = np.array(f(X.T, self._params(p, X.shape[0]), *(np.atleast_2d(e).T for e in extra))).T
+        out = np.array(f(X.T, self._params(p, X.shape[0]), *(r.T for r in rows))).T
         out = out.reshape(X.shape[0], -1)
         if check:
             self._check(name, out)
@@ -57,7 +68,10 @@ class CasadiLibrary:
 
     def step(self, name: str, states: Any, p: Any, h: float, steps: int = 1, check: bool = True) -> np.ndarray:
         """Advance rows of states by ``steps`` RK4 steps of size ``h`` with the mapped stepper."""
-        S = np.atleast_2d(np.asarray(states, float))
+        if not name.endswith("_rk4"):
+            raise InputError(f"{name} is not a stepper (geodesic_rk4 or jacobi_rk4)")
+        self._mapped(name, 1)
+        S = check_rows(states, state_width(name, self.dim), "states")
         f = self._mapped(name, S.shape[0])
         P, H = self._params(p, S.shape[0]), np.full((1, S.shape[0]), h)
         out = S.T

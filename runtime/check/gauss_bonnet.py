@@ -87,15 +87,21 @@ def triangle(lib: Backend, A, theta: float, psi: float, L: float, p) -> tuple[fl
     return excess, integral
 
 
-def gauss_bonnet_rows(lib: Backend, sample: Any, p: Sequence[float], seed: int, count: int = 3) -> list[Row]:
-    """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box."""
+def gauss_bonnet_rows(
+    lib: Backend, sample: Any, p: Sequence[float], seed: int, ell: float = 1.0, count: int = 3
+) -> list[Row]:
+    """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box.
+
+    Sides are ``0.2·box·ell`` (ell the source's own length scale), so a triangle stays small against the
+    wavelength of the surface and its third side is the short geodesic the shooting finds.
+    """
     rng = np.random.default_rng(seed + 1)
     width = float(np.min(sample.hi - sample.lo))
     centre = (sample.lo + sample.hi) / 2
     got, want = [], []
     for _ in range(count):
         A = centre + rng.uniform(-0.25, 0.25, 2) * (sample.hi - sample.lo)
-        e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width, p)
+        e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * ell, p)
         got.append(e)
         want.append(i)
     diff = np.abs(np.array(got) - np.array(want))

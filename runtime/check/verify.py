@@ -35,9 +35,9 @@ from geoswarm.runtime.backends import CLibrary
 from geoswarm.runtime.backends.source import source_function
 from geoswarm.runtime.progress import bar as progress_bar
 
-from .finite_diff import graph_metric, numeric_geometry, richardson_grad, richardson_hessian
+from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
-from .rows import Row, check, skipped
+from .rows import Row, check, rel, skipped
 
 SAMPLE_FNS = (
     "metric",
@@ -102,22 +102,65 @@ def _casadi_eval(
     return np.array(f(*args)).T
 
 
-def code_rows(folder: Path, manifest: Manifest, sample: Sample, p: list[float], funcs: dict[str, Any]) -> list[Row]:
+def floors(lib: CLibrary, X: np.ndarray, p: list[float]) -> dict[str, float]:
+    """The size of the terms each curvature is a difference or sum of, at the sample: ``max|Γ|²`` for
+    Riemann (∂Γ − ∂Γ + ΓΓ − ΓΓ), and ``max(max|R|, max|Γ|²)`` for its contractions (Ricci, scalar, K,
+    sectional). Used as the floor of the relative error's denominator (rows.rel)."""
+    gam2 = float(np.max(np.abs(lib.call("christoffel", X, p, check=False)))) ** 2
+    riem = max(float(np.max(np.abs(lib.call("riemann", X, p, check=False)))), gam2)
+    out = {"riemann": gam2, "riemann_lower": gam2}
+    out.update(dict.fromkeys(("ricci", "scalar_curvature", "gaussian_curvature", "sectional_curvature"), riem))
+    return out
+
+
+FLOAT_TOL, FLOAT_GROWTH = 1e-4, 10.0
+
+
+def _float_tol(flib: CLibrary, fn: str, X: np.ndarray, extra: list[np.ndarray], p: list[float], floor: float) -> float:
+    """1e-4, or 10× the float build's own rounding noise, whichever is larger.
+
+    The noise is the relative change of the float result when every input moves by one float ulp: where an
+    expression cancels internally (the sectional curvature's g(u,u) g(v,v) − g(u,v)²), float cannot do better,
+    and a real defect (a wrong term) is far above it.
+    """
+    rng = np.random.default_rng(7)
+
+    def ulp(a: np.ndarray) -> np.ndarray:
+        f = a.astype(np.float32)
+        return np.where(
+            rng.random(a.shape) < 0.5, np.nextafter(f, np.float32(np.inf)), np.nextafter(f, np.float32(-np.inf))
+        ).astype(float)
+
+    base = _c_eval(flib, fn, X, extra, p)
+    moved = _c_eval(flib, fn, ulp(X), [ulp(e) for e in extra], p)
+    ok = np.all(np.isfinite(base), axis=1) & np.all(np.isfinite(moved), axis=1)
+    return max(FLOAT_TOL, FLOAT_GROWTH * rel(moved[ok], base[ok], floor)[1]) if ok.any() else FLOAT_TOL
+
+
+def code_rows(
+    folder: Path, manifest: Manifest, sample: Sample, p: list[float], funcs: dict[str, Any], floor: dict[str, float]
+) -> list[Row]:
     """Every C function, double and float builds, against its CasADi function on the same sample."""
     rows = []
     names = [fn for fn in SAMPLE_FNS if fn in manifest.functions]
-    for precision, tol in (("double", 1e-10), ("float", 1e-4)):
-        lib = CLibrary(folder, precision)
+    dlib = CLibrary(folder, "double", allow_modified=True)  # verify() checked the files
+    for precision in ("double", "float"):
+        lib = dlib if precision == "double" else CLibrary(folder, "float", allow_modified=True)
         for fn in names:
             X, extra = sample.inputs(fn)
+            tol = 1e-10
             if precision == "float":
                 X, extra = X.astype(np.float32).astype(float), [e.astype(np.float32).astype(float) for e in extra]
+                tol = _float_tol(lib, fn, X, extra, p, floor.get(fn, 0.0))
             want = _casadi_eval(funcs, fn, X, extra, p)
-            rows.append(check(f"c_{precision}_vs_casadi", fn, _c_eval(lib, fn, X, extra, p), want, tol))
+            got = _c_eval(lib, fn, X, extra, p)
+            rows.append(check(f"c_{precision}_vs_casadi", fn, got, want, tol, floor.get(fn, 0.0)))
     return rows
 
 
-def sympy_rows(geom: Geometry, sample: Sample, p: list[float], funcs: dict[str, Any]) -> list[Row]:
+def sympy_rows(
+    geom: Geometry, sample: Sample, p: list[float], funcs: dict[str, Any], floor: dict[str, float]
+) -> list[Row]:
     """Every CasADi function against ``sympy.lambdify`` of the Geometry's expressions."""
     rows = []
     for spec in geom.functions():
@@ -128,70 +171,144 @@ def sympy_rows(geom: Geometry, sample: Sample, p: list[float], funcs: dict[str, 
         X, extra = sample.inputs(spec.name)
         cols = [*X.T, *(c for e in extra for c in e.T), *p]
         want = np.stack([np.broadcast_to(np.asarray(v, float), (X.shape[0],)) for v in f(*cols)], axis=1)
-        rows.append(check("casadi_vs_sympy", spec.name, _casadi_eval(funcs, spec.name, X, extra, p), want, 1e-10))
+        got = _casadi_eval(funcs, spec.name, X, extra, p)
+        rows.append(check("casadi_vs_sympy", spec.name, got, want, 1e-10, floor.get(spec.name, 0.0)))
     return rows
 
 
-def fd_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float]) -> list[Row]:
-    """Metric to curvature from nested Richardson differences of F (or g) alone, against the C library."""
+FD_TOLS = {
+    "metric": 1e-8,
+    "christoffel": 1e-7,
+    "riemann": 1e-6,
+    "ricci": 1e-6,
+    "scalar_curvature": 1e-6,
+    "gaussian_curvature": 1e-6,
+}
+SPREAD_FACTOR = 10.0  # how many times its own two-step spread a finite-difference reference may be off
+
+
+def length_scale(source: Potential | Metric, p: list[float], X: np.ndarray) -> float:
+    """The source's own length: rms|∇F| / rms|Hess F| (rms|g| / rms|∂g| for a metric), clipped to [0.02, 1].
+
+    Finite-difference steps, stepper steps and triangle sides are taken in this unit, so that
+    sin(5x)cos(5y) is differenced as finely, relative to its wavelength, as sin(x/2) + cos(y/2).
+    """
     ev = source_function(source, p)
-    gfun = graph_metric(ev) if isinstance(source, Potential) else ev
-    num = numeric_geometry(gfun, X)
-    tols = {
-        "metric": 1e-8,
-        "christoffel": 1e-7,
-        "riemann": 1e-6,
-        "ricci": 1e-6,
-        "scalar_curvature": 1e-6,
-        "gaussian_curvature": 1e-6,
-    }
-    return [check("fd_vs_generated", q, lib.call(q, X, p, check=False), num[q], tols[q]) for q in num]
+    if isinstance(source, Potential):
+        first, second = richardson_grad(ev, X, 1e-3), richardson_hessian(ev, X, 1e-3)
+    else:
+        first, second = ev(X), richardson_grad(ev, X, 1e-3)
+    num, den = float(np.sqrt(np.mean(first**2))), float(np.sqrt(np.mean(second**2)))
+    return float(np.clip(num / den, 0.02, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
 
 
-def closed_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float]) -> list[Row]:
+def _spread_floor(a: dict[str, np.ndarray], b: dict[str, np.ndarray], tols: dict[str, float]) -> dict[str, float]:
+    """Per quantity, the floor that lets a reference be off by SPREAD_FACTOR × |ref(h) − ref(1.25h)|: a
+    reference is only as good as its own uncertainty (the curvature of a plane is FD noise around 0)."""
+    return {q: SPREAD_FACTOR * float(np.max(np.abs(a[q] - b[q]))) / tols[q] for q in a}
+
+
+def fd_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float], ell: float) -> list[Row]:
+    """Metric to curvature from nested Richardson differences of F (or g) alone, against the C library.
+
+    Step ``4e-3·ell``; the reference's uncertainty is its spread against the step ``1.25·4e-3·ell``.
+    """
+    ev = source_function(source, p)
+    num = {}
+    for h in (STEP * ell, 1.25 * STEP * ell):
+        gfun = graph_metric(ev, h) if isinstance(source, Potential) else ev
+        num[h] = numeric_geometry(gfun, X, h)
+    ref, other = num[STEP * ell], num[1.25 * STEP * ell]
+    spread = _spread_floor(ref, other, FD_TOLS)
+    floor = floors(lib, X, p)
+    return [
+        check(
+            "fd_vs_generated", q, lib.call(q, X, p, check=False), ref[q], FD_TOLS[q], max(floor.get(q, 0.0), spread[q])
+        )
+        for q in ref
+    ]
+
+
+def closed_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float], ell: float) -> list[Row]:
     """K = det(Hess F)/W⁴ and the Gauss equation R_abcd = h_ac h_bd − h_ad h_bc, Hess F by differences."""
     if not isinstance(source, Potential):
         why = "closed forms hold for graphs of a potential; this folder is a general metric"
         return [skipped("closed_form_gaussian", "gaussian_curvature", why), skipped("gauss_equation", "riemann", why)]
     F = source_function(source, p)
     n = source.dim
-    dF = richardson_grad(F, X)
-    H = richardson_hessian(F, X)
-    W2 = 1 + np.sum(dF**2, axis=1)
+    forms = {}
+    for h in (STEP * ell, 1.25 * STEP * ell):
+        dF, H = richardson_grad(F, X, h), richardson_hessian(F, X, h)
+        W2 = 1 + np.sum(dF**2, axis=1)
+        hh = H / np.sqrt(W2)[:, None, None]
+        forms[h] = {
+            "gaussian_curvature": np.linalg.det(H) / W2**2 if n == 2 else np.zeros(len(X)),
+            "riemann_lower": np.einsum("xac,xbd->xabcd", hh, hh) - np.einsum("xad,xbc->xabcd", hh, hh),
+        }
+    ref = forms[STEP * ell]
+    spread = _spread_floor(ref, forms[1.25 * STEP * ell], dict.fromkeys(ref, 1e-7))
+    floor = floors(lib, X, p)
     rows = []
     if n == 2:
-        K = np.linalg.det(H) / W2**2
+        got = lib.call("gaussian_curvature", X, p)[:, 0]
         rows.append(
-            check("closed_form_gaussian", "gaussian_curvature", lib.call("gaussian_curvature", X, p)[:, 0], K, 1e-7)
+            check(
+                "closed_form_gaussian",
+                "gaussian_curvature",
+                got,
+                ref["gaussian_curvature"],
+                1e-7,
+                max(floor["gaussian_curvature"], spread["gaussian_curvature"]),
+            )
         )
     else:
         rows.append(skipped("closed_form_gaussian", "gaussian_curvature", "Gaussian curvature needs n = 2"))
-    h = H / np.sqrt(W2)[:, None, None]
-    gauss = np.einsum("xac,xbd->xabcd", h, h) - np.einsum("xad,xbc->xabcd", h, h)
     g = lib.call("metric", X, p).reshape(-1, n, n)
     R = lib.call("riemann", X, p).reshape(-1, n, n, n, n)
-    rows.append(check("gauss_equation", "riemann_lower", np.einsum("xae,xebcd->xabcd", g, R), gauss, 1e-7))
+    rows.append(
+        check(
+            "gauss_equation",
+            "riemann_lower",
+            np.einsum("xae,xebcd->xabcd", g, R),
+            ref["riemann_lower"],
+            1e-7,
+            max(floor["riemann_lower"], spread["riemann_lower"]),
+        )
+    )
     return rows
 
 
-def stepper_rows(lib: CLibrary, funcs: dict[str, Any], sample: Sample, p: list[float], count: int = 12) -> list[Row]:
-    """C steppers over one unit of arclength against DOP853 on the CasADi RHS, and speed conservation."""
+def stepper_rows(
+    lib: CLibrary, funcs: dict[str, Any], sample: Sample, p: list[float], ell: float = 1.0, count: int = 12
+) -> list[Row]:
+    """C steppers against DOP853 on the CasADi RHS, and speed conservation.
+
+    Paths start in the central half of the box and run ``L = min(1, box/5)`` of
+    arclength, so a graph's path (chart speed ≤ metric speed) stays inside it.
+    """
     rows = []
     n = sample.n
     count = min(count, sample.x.shape[0])
-    X = sample.x[:count]
+    centre = (sample.lo + sample.hi) / 2
+    X = centre + (sample.x[:count] - centre) / 2
+    length = min(1.0, 0.2 * float(np.min(sample.hi - sample.lo)))
     g = lib.call("metric", X, p).reshape(-1, n, n)
     v = sample.vel[:count, :n]
-    v = v / np.sqrt(np.einsum("xi,xij,xj->x", v, g, v))[:, None]  # unit metric speed: one unit of arclength
+    v = v / np.sqrt(np.abs(np.einsum("xi,xij,xj->x", v, g, v)))[:, None]  # unit |g(v, v)|
     jac0 = np.hstack([X, v, sample.vel[:count, n:]])
-    steps = 1000
+    steps = int(np.ceil(1000 / ell))  # RK4 step 1e-3 of arclength in the source's own unit of length
     for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, : 2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
-        got = lib.step(fn, S0, p, 1.0 / steps, steps=steps, check=False)
+        got = lib.step(fn, S0, p, length / steps, steps=steps, check=False)
         f = funcs[rhs]
         want = np.array(
             [
                 solve_ivp(
-                    lambda t, s, f=f: np.array(f(s, p)).ravel(), (0, 1), s0, method="DOP853", rtol=1e-12, atol=1e-12
+                    lambda t, s, f=f: np.array(f(s, p)).ravel(),
+                    (0, length),
+                    s0,
+                    method="DOP853",
+                    rtol=1e-12,
+                    atol=1e-12,
                 ).y[:, -1]
                 for s0 in S0
             ]
@@ -199,9 +316,25 @@ def stepper_rows(lib: CLibrary, funcs: dict[str, Any], sample: Sample, p: list[f
         rows.append(check("steppers_vs_solve_ivp", fn, got, want, 1e-9))
         if fn == "geodesic_rk4":
             g1 = lib.call("metric", got[:, :n], p).reshape(-1, n, n)
-            speed = np.sqrt(np.einsum("xi,xij,xj->x", got[:, n:], g1, got[:, n:]))
+            speed = np.sqrt(np.abs(np.einsum("xi,xij,xj->x", got[:, n:], g1, got[:, n:])))
             rows.append(check("speed_conservation", "geodesic_rk4", speed, np.ones(count), 1e-10))
     return rows
+
+
+def _check_sample(lib: CLibrary, sample: Sample, p: list[float], box: float | None) -> None:
+    """Refuse a sample where the generated code itself says the source is not defined (F not real, g singular or
+    not of its signature, a parameter value that divides by zero): that is a bad box, domain or --param, not a
+    failed check."""
+    got = lib.call("metric", sample.x, p, check=False)
+    bad = ~np.all(np.isfinite(got), axis=1)
+    if bad.any():
+        first = ", ".join(f"{v:.4g}" for v in sample.x[int(np.argmax(bad))])
+        where = f"--box {box:g}" if box is not None else "the manifest's domain"
+        raise InputError(
+            f"the metric is not defined at {int(bad.sum())} of {len(bad)} sample points of {where} "
+            f"(first at x = ({first}), p = {p}): choose a box, domain or --param where F is real "
+            "and g a metric"
+        )
 
 
 def verify(
@@ -211,6 +344,7 @@ def verify(
     box: float | None = None,
     params: dict[str, float] | None = None,
     progress: bool = False,
+    allow_modified: bool = False,
 ) -> dict[str, Any]:
     """Run every check of docs/cli.md (``verify``) on ``folder``; returns ``{"pass", "checks"}``.
 
@@ -222,25 +356,35 @@ def verify(
     if box is not None and not box > 0:
         raise InputError(f"box must be positive (got {box})", param="box")
     manifest = Manifest.read(folder)
+    manifest.check_files(folder, allow_modified)  # once; the loads below then take the folder as checked
     p = manifest.param_values(params)
     source = manifest.source()
     sample = Sample(manifest, points, seed, box)
-    funcs = load_casadi(folder)
-    lib = CLibrary(folder, "double")
+    funcs = load_casadi(folder, allow_modified=True)
+    lib = CLibrary(folder, "double", allow_modified=True)
+    _check_sample(lib, sample, p, box)
+    floor = floors(lib, sample.x, p)
+    ell = length_scale(source, p, sample.x[: min(points, 200)])
     fd_x = sample.x[: min(points, 200)]
     groups: list[tuple[str, Callable[[], list[Row]]]] = [
-        ("C vs CasADi", lambda: code_rows(folder, manifest, sample, p, funcs)),
-        ("CasADi vs SymPy", lambda: sympy_rows(derive(source), sample, p, funcs)),
-        ("finite differences", lambda: fd_rows(source, lib, fd_x, p) + closed_rows(source, lib, fd_x, p)),
+        ("C vs CasADi", lambda: code_rows(folder, manifest, sample, p, funcs, floor)),
+        ("CasADi vs SymPy", lambda: sympy_rows(derive(source), sample, p, funcs, floor)),
+        ("finite differences", lambda: fd_rows(source, lib, fd_x, p, ell) + closed_rows(source, lib, fd_x, p, ell)),
         (
             "Gauss-Bonnet",
             lambda: (
-                gauss_bonnet_rows(lib, sample, p, seed)
-                if manifest.dim == 2
-                else [skipped("gauss_bonnet", "angle_excess", "Gauss-Bonnet for geodesic triangles needs n = 2")]
+                gauss_bonnet_rows(lib, sample, p, seed, ell)
+                if manifest.dim == 2 and manifest.riemannian
+                else [
+                    skipped(
+                        "gauss_bonnet",
+                        "angle_excess",
+                        "Gauss-Bonnet for geodesic triangles needs a Riemannian surface (n = 2)",
+                    )
+                ]
             ),
         ),
-        ("steppers", lambda: stepper_rows(lib, funcs, sample, p)),
+        ("steppers", lambda: stepper_rows(lib, funcs, sample, p, ell)),
     ]
     rows: list[Row] = []
     with progress_bar(len(groups), "verify", progress, unit="group") as bar:

@@ -19,7 +19,7 @@ import numpy as np
 
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend, load
-from geoswarm.runtime.rundir import write_run
+from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distances, run_record
 
 from .predictors import PREDICTORS, ControlConfig, make_predictor
@@ -121,12 +121,22 @@ FOLLOWER_FIELDS = [
 
 
 def control(
-    folder: str | Path, cfg: SwarmConfig, cc: ControlConfig, out: str | Path, backend: str = "c"
+    folder: str | Path,
+    cfg: SwarmConfig,
+    cc: ControlConfig,
+    out: str | Path,
+    backend: str = "c",
+    force: bool = False,
+    allow_modified: bool = False,
 ) -> dict[str, Any]:
-    """``geoswarm control``: write summary.json (first follower), followers.csv (all) and velocity.png."""
+    """``geoswarm control``: write summary.json (first follower), followers.csv (all) and velocity.png.
+
+    An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
+    """
     manifest = Manifest.read(folder)
     cfg.validate()
     cc.validate(cfg)
+    check_run_target(out, force)
     summary: dict[str, Any] = {
         "status": "failed",
         "config": {**run_record(folder, cfg, backend, manifest), **asdict(cc)},
@@ -135,7 +145,7 @@ def control(
     }
 
     def body(tmp: Path) -> None:
-        result = run_control(load(folder, backend), cfg, cc)
+        result = run_control(load(folder, backend, allow_modified=allow_modified), cfg, cc)
         first = [r for r in result["rows"] if r["follower"] == 1]
         for r in first:
             summary["predictors"][r["predictor"]] = {k: r[k] for k in FOLLOWER_FIELDS[2:7]}
@@ -156,7 +166,7 @@ def control(
             f"first follower, {manifest.name}, data = {cc.data}, noise = {cc.noise:g}",
         )
 
-    return write_run(out, summary, body)
+    return write_run(out, summary, body, force)
 
 
 def format_control(summary: dict[str, Any]) -> str:

@@ -11,7 +11,6 @@ import csv
 import json
 import math
 import shutil
-import tempfile
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -221,16 +220,21 @@ def is_figures_folder(path: Path) -> bool:
         return False
 
 
-def make_figures(out: str | Path, progress: bool = True) -> dict[str, Any]:
-    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``."""
+def make_figures(out: str | Path, progress: bool = True, force: bool = False) -> dict[str, Any]:
+    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``.
+
+    The working copies of the generated folders live inside the temporary
+    output folder, so a killed run leaves nothing elsewhere.
+    """
     out = Path(out)
     total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2
     with (
-        atomic_output(out, is_figures_folder, "a geoswarm figures folder") as tmp,
+        atomic_output(out, is_figures_folder, "a geoswarm figures folder", force=force) as tmp,
         progress_bar(total, "figures", progress) as bar,
-        tempfile.TemporaryDirectory() as work,
     ):
-        libs = _golden(Path(work))
+        work = tmp / ".work"
+        work.mkdir()
+        libs = _golden(work)
         figs = [
             fig1(libs, tmp, bar),
             fig34(libs, tmp, bar, "ts"),
@@ -240,5 +244,6 @@ def make_figures(out: str | Path, progress: bool = True) -> dict[str, Any]:
             fig7(libs, tmp, bar),
         ]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
+        shutil.rmtree(work)
         (tmp / INDEX).write_text(dumps({"figures": figs}), encoding="utf-8")
     return {"figures": figs}

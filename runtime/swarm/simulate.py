@@ -17,14 +17,16 @@ from geoswarm.codegen.errors import InputError, NonFiniteError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.backends.source import potential_function
-from geoswarm.runtime.rundir import write_run
+from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
 from .estimators import ESTIMATORS, estimates, statistics
 from .lattice import build_lattice, conjugate_points
 
 
-def run_swarm(folder: str | Path, cfg: SwarmConfig, backend: str = "c", lib: Backend | None = None) -> dict[str, Any]:
+def run_swarm(
+    folder: str | Path, cfg: SwarmConfig, backend: str = "c", lib: Backend | None = None, allow_modified: bool = False
+) -> dict[str, Any]:
     """Simulate and estimate; returns the summary (without writing) plus ``arrays`` for agents.npz.
 
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
@@ -33,7 +35,7 @@ def run_swarm(folder: str | Path, cfg: SwarmConfig, backend: str = "c", lib: Bac
     if manifest.dim != 2:
         raise InputError(f"the swarm runs on surfaces (n = 2); {manifest.name} has n = {manifest.dim}")
     cfg.validate()
-    lib = lib or load(folder, backend)
+    lib = lib or load(folder, backend, allow_modified=allow_modified)
     t0 = time.perf_counter()
     lat = build_lattice(lib, cfg)
     J = cfg.steps
@@ -63,14 +65,22 @@ def run_swarm(folder: str | Path, cfg: SwarmConfig, backend: str = "c", lib: Bac
 
 
 def simulate(
-    folder: str | Path, cfg: SwarmConfig, out: str | Path, backend: str = "c", plot: bool = True
+    folder: str | Path,
+    cfg: SwarmConfig,
+    out: str | Path,
+    backend: str = "c",
+    plot: bool = True,
+    force: bool = False,
+    allow_modified: bool = False,
 ) -> dict[str, Any]:
     """Run and write ``out/summary.json``, ``out/agents.npz`` and ``out/formation.png``; returns the summary.
 
-    Every parameter is validated before the filesystem is touched.
+    Every parameter and the output folder are checked before the filesystem is
+    touched; an existing ``out`` is replaced only with ``force``.
     """
     manifest = Manifest.read(folder)
     cfg.validate()
+    check_run_target(out, force)
     summary: dict[str, Any] = {
         "status": "failed",
         "config": run_record(folder, cfg, backend, manifest),
@@ -80,7 +90,7 @@ def simulate(
     }
 
     def body(tmp: Path) -> None:
-        result = run_swarm(folder, cfg, backend)
+        result = run_swarm(folder, cfg, backend, allow_modified=allow_modified)
         arrays = result.pop("arrays")
         for key in ("lattice", "roots", "status"):
             result.pop(key)
@@ -91,7 +101,7 @@ def simulate(
 
             formation_figure(arrays, tmp / "formation.png", title=f"{manifest.name}: {summary['config']['potential']}")
 
-    return write_run(out, summary, body)
+    return write_run(out, summary, body, force)
 
 
 def format_summary(summary: dict[str, Any]) -> str:
