@@ -23,10 +23,10 @@ demo: venv
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision double
 	$(GEOSWARM) build $(DEMO)/sincos --target host --precision float
 	$(GEOSWARM) verify $(DEMO)/sincos
-	$(GEOSWARM) simulate $(DEMO)/sincos --head=0,0,'cos(pi/18)','sin(pi/18)' --followers 100 --d 0.1 --ts 0.1 --T 10 --out $(DEMO)/run
+	$(GEOSWARM) simulate $(DEMO)/sincos --head=0,0,'cos(pi/18)','sin(pi/18)' --followers 100 --d 0.1 --ts 0.1 --T 10 --out $(DEMO)/run --force
 	$(GEOSWARM) generate '(x**2+y**2)/a' --coords x,y --param a --default a=20 --name elliptic --out $(DEMO)/elliptic --force
-	$(GEOSWARM) control $(DEMO)/elliptic --head=0,0,1,0 --followers 10 --d 0.1 --ts 0.1 --T 10 --noise 1e-4 --out $(DEMO)/control
-	$(GEOSWARM) figures --out $(DEMO)/figures
+	$(GEOSWARM) control $(DEMO)/elliptic --head=0,0,1,0 --followers 10 --d 0.1 --ts 0.1 --T 10 --noise 1e-4 --out $(DEMO)/control --force
+	$(GEOSWARM) figures --out $(DEMO)/figures --force
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
 	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi

@@ -48,8 +48,10 @@ class RealPrinter(C99CodePrinter):
         """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""
         value = float(value)
         if not math.isfinite(value) or abs(value) > FLOAT_MAX or 0 < abs(value) < FLOAT_TINY:
-            raise InputError(f"the derivation produces the constant {value:g}, which a float build cannot hold "
-                             f"(|c| must be 0 or in [{FLOAT_TINY:g}, {FLOAT_MAX:g}])")
+            raise InputError(
+                f"the derivation produces the constant {value:g}, which a float build cannot hold "
+                f"(|c| must be 0 or in [{FLOAT_TINY:g}, {FLOAT_MAX:g}])"
+            )
         text = repr(value)
         if "e" not in text and "." not in text:
             text += ".0"
@@ -162,12 +164,14 @@ def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction
     if not used & set(geom.params):
         unused.append("p")
     guards, metric = _source_checks(geom, RealPrinter(prefix, names))
-    return CFunction(spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro, guards=guards,
-                     metric=metric)
+    return CFunction(
+        spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro, guards=guards, metric=metric
+    )
 
 
-def _pruned(replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
-            ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+def _pruned(
+    replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
+) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
     """Drop the CSE temporaries no output needs: SymPy's CSE can leave one behind (an expression holding both
     1 − a/r and a/r − 1), and ``-Werror=unused-variable`` would refuse it."""
     needed: set[sp.Basic] = set().union(*(sp.sympify(e).free_symbols for e in reduced))

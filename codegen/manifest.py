@@ -217,8 +217,15 @@ class Manifest:
                 self.expression, self.coords, params, name=self.name, domain=domain, defaults=self.defaults
             )
         assert self.metric is not None
-        return Metric.parse(self.metric, self.coords, params, name=self.name, domain=domain, defaults=self.defaults,
-                            signature=tuple(self.signature))
+        return Metric.parse(
+            self.metric,
+            self.coords,
+            params,
+            name=self.name,
+            domain=domain,
+            defaults=self.defaults,
+            signature=tuple(self.signature),
+        )
 
     @property
     def riemannian(self) -> bool:
@@ -281,9 +288,16 @@ def _field_checks(d: dict[str, Any]) -> list[tuple[bool, str]]:
             "files must map relative paths to sha256 digests",
         ),
     ]
-    checks.append((dim_ok and isinstance(d["signature"], list) and len(d["signature"]) == 2
-                   and all(_is_int(k) and k >= 0 for k in d["signature"]) and sum(d["signature"]) == d["dim"],
-                   "signature must be [p, q] with p + q = dim"))
+    checks.append(
+        (
+            dim_ok
+            and isinstance(d["signature"], list)
+            and len(d["signature"]) == 2
+            and all(_is_int(k) and k >= 0 for k in d["signature"])
+            and sum(d["signature"]) == d["dim"],
+            "signature must be [p, q] with p + q = dim",
+        )
+    )
     checks += [
         (isinstance(d[k], str), f"{k} is not a string")
         for k in ("command", "geoswarm_version", "sympy_version", "casadi_version")

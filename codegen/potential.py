@@ -23,8 +23,32 @@ from .signature import check_metric, declared
 C_KEYWORDS = frozenset(C99CodePrinter.reserved_words) | {"main"}
 # A generated NAME.h must not shadow a C99 standard header when the folder is on the include path.
 C_HEADERS = frozenset(
-    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal stdarg stdbool "
-    "stddef stdint stdio stdlib string tgmath time wchar wctype".split()
+    [
+        "assert",
+        "complex",
+        "ctype",
+        "errno",
+        "fenv",
+        "float",
+        "inttypes",
+        "iso646",
+        "limits",
+        "locale",
+        "math",
+        "setjmp",
+        "signal",
+        "stdarg",
+        "stdbool",
+        "stddef",
+        "stdint",
+        "stdio",
+        "stdlib",
+        "string",
+        "tgmath",
+        "time",
+        "wchar",
+        "wctype",
+    ]
 )
 FLOAT_MAX = 3.4028234663852886e38
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
@@ -154,6 +178,8 @@ def _norm_domain(domain: Mapping[Any, Any] | None, coords: Sequence[sp.Symbol]) 
     for c in coords:
         lo, hi = domain.pop(c.name, domain.pop(c, DEFAULT_BOX))
         lo, hi = float(lo), float(hi)
+        if not (abs(lo) <= 1e6 and abs(hi) <= 1e6):
+            raise InputError(f"domain of {c.name} must lie within ±1e6 (got {lo:g}:{hi:g})")
         if not lo < hi:
             raise InputError(f"domain of {c.name} is empty: {lo} >= {hi}")
         out[c.name] = (lo, hi)

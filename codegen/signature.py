@@ -26,9 +26,12 @@ def declared(signature: Any, n: int) -> Signature | str:
         return (n, 0)
     if signature == "lorentzian":
         return "lorentzian"
-    if (isinstance(signature, (tuple, list)) and len(signature) == 2
-            and all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in signature)
-            and sum(signature) == n):
+    if (
+        isinstance(signature, (tuple, list))
+        and len(signature) == 2
+        and all(isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in signature)
+        and sum(signature) == n
+    ):
         return (int(signature[0]), int(signature[1]))
     raise InputError(f"signature must be 'riemannian', 'lorentzian' or (p, q) with p + q = {n} (got {signature!r})")
 
@@ -48,8 +51,9 @@ def inertia(g: np.ndarray) -> tuple[int, int, int]:
     return int(np.sum(ev > tol)), int(np.sum(ev < -tol)), int(np.sum(np.abs(ev) <= tol))
 
 
-def check_metric(g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]],
-                 signature: Signature | str) -> Signature:
+def check_metric(
+    g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]], signature: Signature | str
+) -> Signature:
     """Sample g (parameters already substituted) on a grid of the domain; return the signature it has there.
 
     Refuses a metric that is singular, not finite anywhere, or whose signature
@@ -73,8 +77,10 @@ def check_metric(g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str,
         want = found if signature == "lorentzian" else signature
         if (pos, neg) != want or (signature == "lorentzian" and min(pos, neg) != 1):
             declared_text = "Lorentzian" if signature == "lorentzian" else f"{want}"
-            raise InputError(f"metric has signature ({pos}, {neg}) at {where}, but it is declared {declared_text}"
-                             " (pass signature=(p, q) to declare another one)")
+            raise InputError(
+                f"metric has signature ({pos}, {neg}) at {where}, but it is declared {declared_text}"
+                " (pass signature=(p, q) to declare another one)"
+            )
     if found is None:
         raise InputError("metric is not finite and real anywhere on its domain; give a --domain where it is")
     return found

@@ -9,12 +9,16 @@ from tqdm import tqdm
 
 
 def bar(total: int, desc: str, enabled: bool = True, unit: str = "run") -> Any:
-    """A tqdm bar on stderr with runs done, rate and ETA; silent when ``enabled`` is false (``--json``, tests)."""
+    """A tqdm bar on stderr with runs done, rate and ETA.
+
+    Silent when ``enabled`` is false (``--json``) and whenever stderr is not a terminal (pipes, CI logs,
+    tests; tqdm's ``disable=None``): there, stderr carries only the one-line errors.
+    """
     return tqdm(
         total=total,
         desc=desc,
         unit=unit,
-        disable=not enabled,
+        disable=None if enabled else True,
         file=sys.stderr,
         leave=True,
         dynamic_ncols=True,

@@ -253,3 +253,82 @@ def test_selftest_holds_for_any_odmd_size(golden_copy, n):
     out = subprocess.run([str(exe)], capture_output=True, text=True).stdout
     passed, failed = map(int, re.search(r"^(\d+) passed, (\d+) failed$", out, re.M).groups())
     assert failed == 0 and passed > 50, out[-2000:]
+
+
+def _metric_folder(tmp_path, g, coords, name, **kw):
+    from geoswarm.codegen import Metric
+
+    d = tmp_path / name
+    write_generated(Metric(g, coords, name=name, **kw), d)
+    return d
+
+
+def test_cse_leftovers_are_pruned_so_schwarzschild_compiles_strictly(tmp_path):
+    """SymPy's CSE leaves a temporary nothing uses when an expression holds both 1 − a/r and a/r − 1."""
+    import sympy as sp
+
+    t, r, th, ph, m = sp.symbols("t r theta phi m", real=True)
+    f = 1 - 2 * m / r
+    d = _metric_folder(
+        tmp_path,
+        sp.diag(-f, 1 / f, r**2, r**2 * sp.sin(th) ** 2),
+        [t, r, th, ph],
+        "schw",
+        params={m: None},
+        defaults={"m": 1},
+        signature="lorentzian",
+        domain={"t": (0, 1), "r": (3, 10), "theta": (0.5, 2.5), "phi": (0, 6)},
+    )
+    for defs in ([], ["-DSCHW_REAL_FLOAT"]):
+        cc(*STRICT, *defs, "-c", "schw.c", "-o", "schw.o", cwd=d)
+    assert "unused" not in (d / "schw.c").read_text()
+
+
+def test_outside_the_real_domain_the_c_refuses_and_writes_nan(tmp_path):
+    """sqrt(1 − x² − y²) at (0.9, 0.9): SymPy's simplified g00 = 1 + x²/(1 − x² − y²) = −0.31 would be finite."""
+    d = tmp_path / "hemi"
+    write_generated(
+        Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="hemi", domain={"x": (-0.6, 0.6), "y": (-0.6, 0.6)}),
+        d,
+    )
+    lib = CLibrary(d)
+    out = lib.call("metric", [[0.9, 0.9], [0.1, 0.2]], [], check=False)
+    assert np.all(np.isnan(out[0])) and np.all(np.isfinite(out[1])) and out[1][0] > 1
+    with pytest.raises(NonFiniteError) as info:
+        lib.call("christoffel", [[0.1, 0.2], [0.9, 0.9]], [])
+    assert info.value.row == 1
+    assert "#define HEMI_OUTSIDE 2" in (d / "hemi.h").read_text()
+
+
+def test_a_metric_outside_its_declared_signature_is_refused_in_c(tmp_path):
+    import sympy as sp
+
+    x, y = sp.symbols("x y", real=True)
+    # Positive definite on the domain x in [0.5, 2], indefinite for x < 0: the C must say so there.
+    d = _metric_folder(tmp_path, sp.Matrix([[x, 0], [0, 1]]), [x, y], "half", domain={"x": (0.5, 2), "y": (0, 1)})
+    out = CLibrary(d).call("christoffel", [[1.0, 0.5], [-1.0, 0.5]], [], check=False)
+    assert np.all(np.isfinite(out[0])) and np.all(np.isnan(out[1]))
+    # An off-diagonal Lorentzian metric (null coordinates) is accepted at every point of its domain.
+    d2 = _metric_folder(tmp_path, sp.Matrix([[0, 1], [1, 0]]) * sp.exp(x * y / 10), [x, y], "null", signature=(1, 1))
+    assert np.all(np.isfinite(CLibrary(d2).call("riemann", np.random.default_rng(0).uniform(-2, 2, (20, 2)), [])))
+
+
+_METRIC_ENTRIES = ["1 + x**2", "exp(y/3)", "2 + sin(x)*cos(y)", "1/(1 + y**2)", "cosh(x/4)", "(3 + x)**(1/2)"]
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(_METRIC_ENTRIES), st.sampled_from(_METRIC_ENTRIES), st.sampled_from(["0", "x*y/20", "sin(x)/5"]))
+def test_every_metric_geoswarm_accepts_builds(tmp_path_factory, a, b, c):
+    """Random metrics that pass the signature check compile with every warning and run their self-test."""
+    from geoswarm.codegen import InputError, Metric
+    from geoswarm.runtime.build import build_host
+
+    try:
+        m = Metric.parse([[a, c], [c, b]], ["x", "y"], name="rm", domain={"x": (-1, 1), "y": (-1, 1)})
+    except InputError:
+        return  # refused at generate time: then nothing is promised to build
+    d = tmp_path_factory.mktemp("rm") / "rm"
+    write_generated(m, d)
+    for defs in ([], ["-DRM_REAL_FLOAT"]):
+        cc(*STRICT, *defs, "-c", "rm.c", "-o", "rm.o", cwd=d)
+    assert build_host(d)["selftest"]["failed"] == 0

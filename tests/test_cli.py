@@ -314,3 +314,34 @@ def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
     rc, _, err = run(command, *args, "--out", str(tmp_path / "file" / "below"))
     assert_one_line_error(rc, err, "is not a folder")
     assert (tmp_path / "file").read_text() == "x"
+
+
+def test_an_expression_may_start_with_a_minus(tmp_path):
+    rc, _out, err = run(
+        "generate", "-x**2-y**2", "--coords", "x,y", "--name", "neg", "--out", str(tmp_path / "n"), "--json"
+    )
+    assert rc == 0, err
+    assert json.loads((tmp_path / "n" / "manifest.json").read_text())["expression"] == "-x**2 - y**2"
+    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "q"), "--nope")
+    assert_one_line_error(rc, err, "unrecognized arguments: --nope")
+
+
+def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
+    rc, out, _ = run(
+        "simulate",
+        str(golden_copy("sincos")),
+        "--head=0,0,1,0",
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(tmp_path / "r"),
+        "--json",
+    )
+    assert rc == 0 and "NaN" not in out and "Infinity" not in out
+    json.loads(out, parse_constant=lambda c: pytest.fail(f"bare {c} in --json output"))

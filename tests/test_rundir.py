@@ -37,7 +37,7 @@ def test_a_bug_is_not_a_failed_run(tmp_path):
         raise ZeroDivisionError("a bug")
 
     with pytest.raises(ZeroDivisionError):
-        write_run(tmp_path / "r", {"config": {}, "status": "failed"}, body)
+        write_run(tmp_path / "r", {"config": {}, "status": "failed"}, body, force=True)
     assert (tmp_path / "r" / "summary.json").read_bytes() == before
 
 
@@ -45,5 +45,7 @@ def test_a_foreign_summary_json_is_not_a_run(tmp_path):
     (tmp_path / "x").mkdir()
     (tmp_path / "x" / "summary.json").write_text('{"title": "my report"}')
     assert not is_run_folder(tmp_path / "x")
-    with pytest.raises(InputError, match="not a geoswarm run folder"):
+    with pytest.raises(InputError, match="already exists; pass --force"):
         write_run(tmp_path / "x", {"config": {}}, lambda tmp: None)
+    with pytest.raises(InputError, match="not a geoswarm run folder"):
+        write_run(tmp_path / "x", {"config": {}}, lambda tmp: None, force=True)

@@ -48,7 +48,9 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
         k = z[f"kappa_{name}"]
         assert k.shape == (11, 11) and np.all(np.isnan(k[:, [0, 10]]))
     assert (out / "formation.png").stat().st_size > 10_000
-    human = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    human = sim(
+        str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out), "--force"
+    )
     assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
 
 
@@ -177,3 +179,48 @@ def test_refuses_to_replace_a_foreign_folder(golden_copy, tmp_path):
         str(tmp_path / "r"),
     )
     assert proc.returncode == 2 and (tmp_path / "r" / "notes.txt").read_text() == "keep"
+
+
+@pytest.mark.parametrize(
+    "flags, fragment",
+    [
+        (["--step", "1e-300"], "--step 1e-300 gives 1e+299 RK4 steps"),
+        (["--ts", "1e-9", "--T", "1e3"], "agent-steps: about"),
+        (["--T", "0.05"], "--T must be at least ts"),
+    ],
+)
+def test_absurd_runs_are_refused_with_an_estimate(golden_copy, tmp_path, flags, fragment):
+    base = {"--followers": "10", "--d": "0.1", "--ts": "0.1", "--T": "1"}
+    it = iter(flags)
+    for key in it:
+        base[key] = next(it)
+    argv = [str(golden_copy("sincos")), HEAD, "--out", str(tmp_path / "r")]
+    for k, v in base.items():
+        argv += [k, v]
+    proc = sim(*argv)
+    assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
+    import sympy as sp
+
+    from geoswarm.codegen import Metric
+
+    x, y = sp.symbols("x y", real=True)
+    write_generated(Metric(sp.Matrix([[-1, 0], [0, 1 + x**2]]), [x, y], name="lor", signature=(1, 1)), tmp_path / "l")
+    proc = sim(
+        str(tmp_path / "l"),
+        HEAD,
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--T",
+        "1",
+        "--out",
+        str(tmp_path / "r"),
+    )
+    assert proc.returncode == 2 and "needs a Riemannian surface" in proc.stderr, proc.stderr

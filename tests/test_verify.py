@@ -8,6 +8,8 @@ import sys
 
 import pytest
 from conftest import GOLDEN
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from geoswarm.codegen import Metric
 from geoswarm.codegen.errors import ManifestError
@@ -133,3 +135,114 @@ def test_tiny_sample(golden_copy):
 def test_box_option(golden_copy):
     proc = cli(str(golden_copy("hyperbolic")), "--points", "50", "--box", "1", "--json")
     assert proc.returncode == 0 and json.loads(proc.stdout)["pass"]
+
+
+def _gen(tmp_path, text, name, **kw):
+    from geoswarm.codegen import Potential
+
+    d = tmp_path / name
+    write_generated(Potential.parse(text, ["x", "y"], name=name, **kw), d)
+    return d
+
+
+@pytest.mark.parametrize(
+    "text, domain",
+    [
+        ("x + 2*y", None),  # a plane: every curvature is exactly 0, the references are noise around 0
+        ("sin(5*x)*cos(5*y)", None),  # a short wavelength: steps follow the potential's own scale
+        ("sqrt(4 - x**2 - y**2)", {"x": (-1.2, 1.2), "y": (-1.2, 1.2)}),  # steppers stay inside the domain
+    ],
+)
+def test_no_false_failures_on_correct_code(tmp_path, text, domain):
+    d = _gen(tmp_path, text, "ok", **({"domain": domain} if domain else {}))
+    for seed in (1, 2):
+        r = verify(d, points=300, seed=seed)
+        assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
+
+
+def test_float_rows_follow_the_builds_own_noise_on_many_seeds(golden_copy):
+    d = golden_copy("sincos")
+    fails = [s for s in range(1, 6) if not verify(d, points=300, seed=s)["pass"]]
+    assert not fails
+
+
+def test_a_ricci_flat_metric_passes(tmp_path):
+    import sympy as sp
+
+    t, r, th, ph, m = sp.symbols("t r theta phi m", real=True)
+    f = 1 - 2 * m / r
+    d = tmp_path / "schw"
+    write_generated(
+        Metric(
+            sp.diag(-f, 1 / f, r**2, r**2 * sp.sin(th) ** 2),
+            [t, r, th, ph],
+            {m: None},
+            name="schw",
+            domain={"t": (0, 1), "r": (3, 10), "theta": (0.5, 2.5), "phi": (0, 6)},
+            defaults={"m": 1},
+            signature="lorentzian",
+        ),
+        d,
+    )
+    r = verify(d, points=100)
+    assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
+    assert any(c["name"] == "gauss_bonnet" and c["pass"] is None for c in r["checks"])
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["--box", "1e300"], "--box must be in (0, 1e+06]"),
+        (["--param", "a=0"], "the metric is not defined at"),
+    ],
+)
+def test_a_sample_where_the_source_is_undefined_is_one_line(golden_copy, args, fragment):
+    proc = cli(str(golden_copy("sincos")), "--points", "50", *args)
+    assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_a_domain_where_f_is_not_real_is_one_line(tmp_path):
+    d = _gen(tmp_path, "sqrt(1 - x**2 - y**2)", "hemi")  # default box [-2, 2]²: mostly outside the unit disc
+    proc = cli(str(d), "--points", "50")
+    assert proc.returncode == 2 and "choose a box, domain or --param" in proc.stderr, proc.stderr
+
+
+_SMOOTH = [
+    "sin(x/a)",
+    "cos(y/a)",
+    "x*y/a",
+    "(x**2 - y**2)/(4*a)",
+    "exp(-(x**2 + y**2)/(4*a))",
+    "atan(x + y/a)",
+    "log(2 + cos(x*y/a))",
+    "(x/a)**3/6",
+]
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    st.lists(st.tuples(st.sampled_from(_SMOOTH), st.integers(1, 3)), min_size=1, max_size=3, unique_by=lambda t: t[0]),
+    st.floats(0.5, 3.0),
+    st.floats(-2.0, 1.0),
+    st.floats(0.5, 3.0),
+)
+def test_random_smooth_potentials_build_and_verify(tmp_path_factory, terms, a, lo, width):
+    """Random smooth potentials, parameter values and domains: the self-test and every verify check pass."""
+    from geoswarm.codegen import Potential
+    from geoswarm.runtime.build import build_host
+
+    text = " + ".join(f"{k}*{t}/2" for t, k in terms)
+    pot = Potential.parse(
+        text,
+        ["x", "y"],
+        {"a": None},
+        name="rs",
+        defaults={"a": round(a, 3)},
+        domain={"x": (lo, lo + width), "y": (-width / 2, width / 2)},
+    )
+    d = tmp_path_factory.mktemp("rs") / "rs"
+    write_generated(pot, d)
+    assert build_host(d)["selftest"]["failed"] == 0, text
+    r = verify(d, points=150, seed=3)
+    assert r["pass"], (text, a, lo, width, [c for c in r["checks"] if c["pass"] is False])

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.integrate import simpson
 from scipy.optimize import root
 
+from geoswarm.codegen.errors import NonFiniteError
 from geoswarm.runtime.backends import Backend
 
 from .rows import Row, row
@@ -101,7 +102,10 @@ def gauss_bonnet_rows(
     got, want = [], []
     for _ in range(count):
         A = centre + rng.uniform(-0.25, 0.25, 2) * (sample.hi - sample.lo)
-        e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * ell, p)
+        try:
+            e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * ell, p)
+        except NonFiniteError:  # a side left the region where the code is defined: a failed check, not a crash
+            e, i = float("nan"), 0.0
         got.append(e)
         want.append(i)
     diff = np.abs(np.array(got) - np.array(want))

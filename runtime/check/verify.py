@@ -1,19 +1,21 @@
 """``geoswarm verify``: the generated code of a folder against paths that share nothing with its derivation.
 
-Rows of ``verify --json`` (docs/cli.md); relative error as docs/conventions.md
-(max|a − b| / max|b| over the whole sample). Tolerances and why:
+Rows of ``verify --json`` (docs/cli.md); relative error as docs/conventions.md,
+``max|a − b| / max(max|b|, floor)`` with the floors of :mod:`.tolerances`.
+Tolerances and why:
 
 - C double vs CasADi, CasADi vs SymPy: 1e-10 (two evaluations of one formula;
-  they agree to ~1e-14, the margin absorbs ill-conditioned sample points);
-  C float vs CasADi: 1e-4 (float epsilon 6e-8 times the condition of Riemann).
-- fd_vs_generated: three nested Richardson central differences with h = 4e-3
-  (numeric_geometry.STEP); truncation O(h⁴) and roundoff O(eps/h³) are both
-  near 1e-9, so metric 1e-8, Christoffel 1e-7, curvature 1e-6.
+  they agree to ~1e-14, the margin absorbs ill-conditioned sample points).
+  C float vs CasADi: 1e-4, or 10× the float build's own rounding noise.
+- fd_vs_generated: three nested Richardson central differences with
+  h = 4e-3·ell (ell the source's length scale); truncation O((h/ell)⁴) and
+  roundoff O(eps·(ell/h)³) are both near 1e-9, so metric 1e-8, Christoffel
+  1e-7, curvature 1e-6; the reference may be off by 10× its own spread.
 - closed forms (Hess F by two nested differences): 1e-7.
 - Gauss–Bonnet: the triangles' sides are RK4 geodesics (h = 1/800 of the
-  side) and the area integral is Gauss–Legendre × Simpson; 1e-7 absolute.
-- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3 has error
-  O(h⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
+  side) and the area integral is Gauss–Legendre × Simpson; 1e-9 + 1e-6·scale absolute.
+- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3·ell has error
+  O((h/ell)⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
 """
 
 from __future__ import annotations
@@ -114,6 +116,7 @@ def floors(lib: CLibrary, X: np.ndarray, p: list[float]) -> dict[str, float]:
 
 
 FLOAT_TOL, FLOAT_GROWTH = 1e-4, 10.0
+MAX_COORD = 1e6
 
 
 def _float_tol(flib: CLibrary, fn: str, X: np.ndarray, extra: list[np.ndarray], p: list[float], floor: float) -> float:
@@ -353,8 +356,12 @@ def verify(
     folder = Path(folder)
     if points < 1:
         raise InputError(f"points must be at least 1 (got {points})", param="points")
-    if box is not None and not box > 0:
-        raise InputError(f"box must be positive (got {box})", param="box")
+    if box is not None and not 0 < box <= MAX_COORD:
+        raise InputError(
+            f"box must be in (0, {MAX_COORD:g}] (got {box:g}): beyond it a double has no precision "
+            "left for the steps the checks take",
+            param="box",
+        )
     manifest = Manifest.read(folder)
     manifest.check_files(folder, allow_modified)  # once; the loads below then take the folder as checked
     p = manifest.param_values(params)

@@ -11,6 +11,11 @@ from geoswarm.codegen.errors import InputError, check_positive
 from geoswarm.codegen.manifest import Manifest
 
 PAD = 2  # extra communication times on each side: central (±1) and fourth-order (±2) differences
+# Limits of one run, so that a mistyped flag is refused with an estimate instead of exhausting the machine.
+BYTES_PER_AGENT_STEP = 400  # measured: states, Jacobi vectors and estimates kept per (time, agent)
+MAX_BYTES = 16e9
+MAX_RK4_STEPS = 2e10
+MAX_SUBSTEPS = 10**6
 
 
 @dataclass
@@ -39,6 +44,31 @@ class SwarmConfig:
             raise InputError("head must be four finite numbers x0,y0,vx,vy", param="head")
         if self.head[2] == 0 and self.head[3] == 0:
             raise InputError("head velocity is zero: the head needs a direction", param="head")
+        if self.ts > self.T:
+            raise InputError(
+                f"T must be at least ts (got T = {self.T:g}, ts = {self.ts:g}): a run needs one period", param="T"
+            )
+        self._check_cost()
+
+    def _check_cost(self) -> None:
+        """Refuse a run whose work or memory would be absurd, with the estimate, before anything runs."""
+        sub = max(math.ceil(self.ts / self.step), math.ceil(self.d / self.step))
+        if sub > MAX_SUBSTEPS:
+            raise InputError(
+                f"step {self.step:g} gives {sub:.3g} RK4 steps per interval of ts or d (at most "
+                f"{MAX_SUBSTEPS:.0e}); use a larger --step",
+                param="step",
+            )
+        agent_steps = (self.T / self.ts + 1 + 2 * PAD) * (self.followers + 1)
+        memory, work = agent_steps * BYTES_PER_AGENT_STEP, agent_steps * math.ceil(self.d / self.step)
+        if memory > MAX_BYTES or work > MAX_RK4_STEPS:
+            raise InputError(
+                f"T {self.T:g} with ts {self.ts:g} and {self.followers} followers is {agent_steps:.3g} "
+                f"agent-steps: about {memory / 1e9:.3g} GB and {work:.3g} RK4 steps (limits "
+                f"{MAX_BYTES / 1e9:.0f} GB, {MAX_RK4_STEPS:.0e}); lower T or followers, or raise ts, d "
+                "or step",
+                param="T",
+            )
 
     @property
     def steps(self) -> int:

@@ -34,6 +34,9 @@ def run_swarm(
     manifest = lib.manifest if lib is not None else Manifest.read(folder)
     if manifest.dim != 2:
         raise InputError(f"the swarm runs on surfaces (n = 2); {manifest.name} has n = {manifest.dim}")
+    if not manifest.riemannian:
+        raise InputError(f"the swarm needs a Riemannian surface; {manifest.name} has signature "
+                         f"{tuple(manifest.signature)}")
     cfg.validate()
     lib = lib or load(folder, backend, allow_modified=allow_modified)
     t0 = time.perf_counter()
