@@ -129,3 +129,29 @@ def test_missing_cross_toolchain_is_a_clear_error(golden_copy, monkeypatch):
         text=True,
     )
     assert proc.returncode == 2 and "apt-get install gcc-arm-none-eabi" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "text, params", [("x**2+y**2", None), ("sin(2*x)*cos(2*y)", None), ("sin(x/a)+cos(y/a)", {"a": 0.5})]
+)
+def test_selftest_passes_on_correct_potentials(tmp_path, text, params):
+    """These failed the fixed 1e-10 speed-conservation check; the check is now scale-free (RK4's h⁴ law)."""
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    d = tmp_path / "p"
+    write_generated(Potential.parse(text, ["x", "y"], params, name="p"), d)
+    for precision in ("double", "float"):
+        st = build(d, "host", precision)["selftest"]
+        assert st["failed"] == 0 and st["passed"] > 200, st["output"]
+
+
+def test_cortex_m4_double_selftest_passes_on_a_short_wavelength(tmp_path):
+    need_tool("arm-none-eabi-gcc", "qemu-system-arm")
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    d = tmp_path / "p"
+    write_generated(Potential.parse("sin(x/a)+cos(y/a)", ["x", "y"], {"a": 0.5}, name="p"), d)
+    st = build(d, "cortex-m4", "double", run=True)["selftest"]
+    assert st["failed"] == 0 and st["exit_code"] == 0, st["output"]

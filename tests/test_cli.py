@@ -345,3 +345,20 @@ def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
     )
     assert rc == 0 and "NaN" not in out and "Infinity" not in out
     json.loads(out, parse_constant=lambda c: pytest.fail(f"bare {c} in --json output"))
+
+
+def test_a_derived_constant_beyond_float_is_refused_before_writing(tmp_path):
+    # 1e38 fits a float, but F_x = 256e38 x^255 does not: the float build would fail -Werror=overflow.
+    rc, _, err = run("generate", "1e38*x**256 + y", "--coords", "x,y", "--name", "big", "--out", str(tmp_path / "b"))
+    assert_one_line_error(rc, err, "which a float build cannot hold")
+    assert not (tmp_path / "b").exists() and not list(tmp_path.iterdir())
+
+
+def test_figures_refuse_a_folder_of_the_users(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "fig1_formation.png").write_bytes(b"my own figure")
+    for extra in ([], ["--force"]):
+        rc, _, err = run("figures", "--out", str(mine), *extra)
+        assert rc == 2 and "Traceback" not in err
+    assert (mine / "fig1_formation.png").read_bytes() == b"my own figure"

@@ -167,3 +167,40 @@ def test_closed_and_general_agree_on_random_potentials(data):
     H = sp.hessian(pot.F, (x, y))
     Kc = numeric(H.det() / (1 + Fi[0] ** 2 + Fi[1] ** 2) ** 2, (x, y), pts)
     assert np.allclose(numeric(closed.gaussian_curvature, (x, y), pts), Kc, rtol=1e-12, atol=1e-13)
+
+
+def _spacetime(g, coords, params, domain, defaults):
+    from geoswarm.codegen import Metric
+
+    return derive(Metric(g, coords, params, name="st", domain=domain, defaults=defaults, signature="lorentzian"))
+
+
+def _at(expr, values):
+    return float(expr.xreplace(values).evalf(30))
+
+
+def test_pseudo_riemannian_metrics_match_their_closed_forms():
+    """de Sitter and anti-de Sitter (static patches) have R = ±12/L²; Reissner–Nordström has R = 0 but Ricci ≠ 0."""
+    t, r, th, ph, L, M, Q = sp.symbols("t r theta phi L M Q", real=True)
+    ang = {"theta": (0.5, 2.5), "phi": (0, 6), "t": (0, 1)}
+    pt = {t: sp.Rational(1, 3), th: sp.Rational(6, 5), ph: sp.Rational(1, 2)}
+    for sign, rdom in ((1, (0.2, 0.8)), (-1, (0.2, 3.0))):
+        f = 1 - sign * r**2 / L**2
+        geo = _spacetime(
+            sp.diag(-f, 1 / f, r**2, r**2 * sp.sin(th) ** 2), [t, r, th, ph], {L: None}, {"r": rdom, **ang}, {"L": 1}
+        )
+        for rv, Lv in ((0.5, 1.0), (0.3, 2.0)):
+            S = _at(geo.scalar_curvature, {**pt, r: rv, L: Lv})
+            assert abs(S - sign * 12 / Lv**2) < 1e-12 * 12 / Lv**2
+    f = 1 - 2 * M / r + Q**2 / r**2
+    geo = _spacetime(
+        sp.diag(-f, 1 / f, r**2, r**2 * sp.sin(th) ** 2),
+        [t, r, th, ph],
+        {M: None, Q: None},
+        {"r": (3, 10), **ang},
+        {"M": 1, "Q": sp.Rational(1, 2)},
+    )
+    vals = {**pt, r: 4, M: 1, Q: sp.Rational(1, 2)}
+    assert abs(_at(geo.scalar_curvature, vals)) < 1e-14
+    # R_tt of Reissner–Nordström is Q² f / r⁴ (from the electromagnetic stress), not 0
+    assert abs(_at(geo.ricci[0, 0], vals) - _at(Q**2 * f / r**4, vals)) < 1e-14

@@ -39,7 +39,8 @@ from geoswarm.runtime.progress import bar as progress_bar
 
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
-from .rows import Row, check, rel, skipped
+from .rows import Row, check, skipped
+from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
 
 SAMPLE_FNS = (
     "metric",
@@ -55,7 +56,6 @@ SAMPLE_FNS = (
     "geodesic_rk4",
     "jacobi_rk4",
 )
-STEP_H = 0.01
 
 
 class Sample:
@@ -89,12 +89,6 @@ class Sample:
         return self.x, []
 
 
-def _c_eval(lib: CLibrary, fn: str, X: np.ndarray, extra: Sequence[np.ndarray], p: list[float]) -> np.ndarray:
-    if fn.endswith("_rk4"):
-        return lib.step(fn, X, p, STEP_H, check=False)
-    return lib.call(fn, X, p, *extra, check=False)
-
-
 def _casadi_eval(
     funcs: dict[str, Any], fn: str, X: np.ndarray, extra: Sequence[np.ndarray], p: list[float]
 ) -> np.ndarray:
@@ -102,42 +96,6 @@ def _casadi_eval(
     pm = np.tile(np.asarray(p, float).reshape(-1, 1), (1, X.shape[0]))
     args = [X.T, pm] + ([np.full((1, X.shape[0]), STEP_H)] if fn.endswith("_rk4") else [e.T for e in extra])
     return np.array(f(*args)).T
-
-
-def floors(lib: CLibrary, X: np.ndarray, p: list[float]) -> dict[str, float]:
-    """The size of the terms each curvature is a difference or sum of, at the sample: ``max|Γ|²`` for
-    Riemann (∂Γ − ∂Γ + ΓΓ − ΓΓ), and ``max(max|R|, max|Γ|²)`` for its contractions (Ricci, scalar, K,
-    sectional). Used as the floor of the relative error's denominator (rows.rel)."""
-    gam2 = float(np.max(np.abs(lib.call("christoffel", X, p, check=False)))) ** 2
-    riem = max(float(np.max(np.abs(lib.call("riemann", X, p, check=False)))), gam2)
-    out = {"riemann": gam2, "riemann_lower": gam2}
-    out.update(dict.fromkeys(("ricci", "scalar_curvature", "gaussian_curvature", "sectional_curvature"), riem))
-    return out
-
-
-FLOAT_TOL, FLOAT_GROWTH = 1e-4, 10.0
-MAX_COORD = 1e6
-
-
-def _float_tol(flib: CLibrary, fn: str, X: np.ndarray, extra: list[np.ndarray], p: list[float], floor: float) -> float:
-    """1e-4, or 10× the float build's own rounding noise, whichever is larger.
-
-    The noise is the relative change of the float result when every input moves by one float ulp: where an
-    expression cancels internally (the sectional curvature's g(u,u) g(v,v) − g(u,v)²), float cannot do better,
-    and a real defect (a wrong term) is far above it.
-    """
-    rng = np.random.default_rng(7)
-
-    def ulp(a: np.ndarray) -> np.ndarray:
-        f = a.astype(np.float32)
-        return np.where(
-            rng.random(a.shape) < 0.5, np.nextafter(f, np.float32(np.inf)), np.nextafter(f, np.float32(-np.inf))
-        ).astype(float)
-
-    base = _c_eval(flib, fn, X, extra, p)
-    moved = _c_eval(flib, fn, ulp(X), [ulp(e) for e in extra], p)
-    ok = np.all(np.isfinite(base), axis=1) & np.all(np.isfinite(moved), axis=1)
-    return max(FLOAT_TOL, FLOAT_GROWTH * rel(moved[ok], base[ok], floor)[1]) if ok.any() else FLOAT_TOL
 
 
 def code_rows(
@@ -154,9 +112,9 @@ def code_rows(
             tol = 1e-10
             if precision == "float":
                 X, extra = X.astype(np.float32).astype(float), [e.astype(np.float32).astype(float) for e in extra]
-                tol = _float_tol(lib, fn, X, extra, p, floor.get(fn, 0.0))
+                tol = float_tol(lib, fn, X, extra, p, floor.get(fn, 0.0))
             want = _casadi_eval(funcs, fn, X, extra, p)
-            got = _c_eval(lib, fn, X, extra, p)
+            got = c_eval(lib, fn, X, extra, p)
             rows.append(check(f"c_{precision}_vs_casadi", fn, got, want, tol, floor.get(fn, 0.0)))
     return rows
 
@@ -179,38 +137,6 @@ def sympy_rows(
     return rows
 
 
-FD_TOLS = {
-    "metric": 1e-8,
-    "christoffel": 1e-7,
-    "riemann": 1e-6,
-    "ricci": 1e-6,
-    "scalar_curvature": 1e-6,
-    "gaussian_curvature": 1e-6,
-}
-SPREAD_FACTOR = 10.0  # how many times its own two-step spread a finite-difference reference may be off
-
-
-def length_scale(source: Potential | Metric, p: list[float], X: np.ndarray) -> float:
-    """The source's own length: rms|∇F| / rms|Hess F| (rms|g| / rms|∂g| for a metric), clipped to [0.02, 1].
-
-    Finite-difference steps, stepper steps and triangle sides are taken in this unit, so that
-    sin(5x)cos(5y) is differenced as finely, relative to its wavelength, as sin(x/2) + cos(y/2).
-    """
-    ev = source_function(source, p)
-    if isinstance(source, Potential):
-        first, second = richardson_grad(ev, X, 1e-3), richardson_hessian(ev, X, 1e-3)
-    else:
-        first, second = ev(X), richardson_grad(ev, X, 1e-3)
-    num, den = float(np.sqrt(np.mean(first**2))), float(np.sqrt(np.mean(second**2)))
-    return float(np.clip(num / den, 0.02, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
-
-
-def _spread_floor(a: dict[str, np.ndarray], b: dict[str, np.ndarray], tols: dict[str, float]) -> dict[str, float]:
-    """Per quantity, the floor that lets a reference be off by SPREAD_FACTOR × |ref(h) − ref(1.25h)|: a
-    reference is only as good as its own uncertainty (the curvature of a plane is FD noise around 0)."""
-    return {q: SPREAD_FACTOR * float(np.max(np.abs(a[q] - b[q]))) / tols[q] for q in a}
-
-
 def fd_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[float], ell: float) -> list[Row]:
     """Metric to curvature from nested Richardson differences of F (or g) alone, against the C library.
 
@@ -222,7 +148,7 @@ def fd_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: list[fl
         gfun = graph_metric(ev, h) if isinstance(source, Potential) else ev
         num[h] = numeric_geometry(gfun, X, h)
     ref, other = num[STEP * ell], num[1.25 * STEP * ell]
-    spread = _spread_floor(ref, other, FD_TOLS)
+    spread = spread_floor(ref, other, FD_TOLS)
     floor = floors(lib, X, p)
     return [
         check(
@@ -249,7 +175,7 @@ def closed_rows(source: Potential | Metric, lib: CLibrary, X: np.ndarray, p: lis
             "riemann_lower": np.einsum("xac,xbd->xabcd", hh, hh) - np.einsum("xad,xbc->xabcd", hh, hh),
         }
     ref = forms[STEP * ell]
-    spread = _spread_floor(ref, forms[1.25 * STEP * ell], dict.fromkeys(ref, 1e-7))
+    spread = spread_floor(ref, forms[1.25 * STEP * ell], dict.fromkeys(ref, 1e-7))
     floor = floors(lib, X, p)
     rows = []
     if n == 2:

@@ -35,8 +35,9 @@ def run_swarm(
     if manifest.dim != 2:
         raise InputError(f"the swarm runs on surfaces (n = 2); {manifest.name} has n = {manifest.dim}")
     if not manifest.riemannian:
-        raise InputError(f"the swarm needs a Riemannian surface; {manifest.name} has signature "
-                         f"{tuple(manifest.signature)}")
+        raise InputError(
+            f"the swarm needs a Riemannian surface; {manifest.name} has signature {tuple(manifest.signature)}"
+        )
     cfg.validate()
     lib = lib or load(folder, backend, allow_modified=allow_modified)
     t0 = time.perf_counter()

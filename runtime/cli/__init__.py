@@ -1,0 +1,186 @@
+"""The ``geoswarm`` command line (docs/cli.md).
+
+This module only parses flags and prints: every command calls one library
+function. A :class:`GeoswarmError` becomes one line on stderr and exit 2; a
+failed check is exit 1; anything else is a bug and shows as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from geoswarm.codegen.errors import GeoswarmError, InputError
+
+from .inputs import param_floats, source_from_args, swarm_config
+from .parser import expression_arguments, make_parser
+
+
+def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.codegen.folder import write_generated
+
+    return write_generated(source_from_args(args), args.out, force=args.force)
+
+
+def cmd_build(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.build import build
+
+    result = build(args.dir, args.target, args.precision, run=args.run, allow_modified=args.allow_modified)
+    st = result.get("selftest") or {}
+    if st.get("failed") or st.get("exit_code"):
+        result["error"] = f"self-test failed: {st.get('failed')} failed"
+    return result
+
+
+def cmd_verify(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.check import verify
+
+    return verify(
+        args.dir,
+        points=args.points,
+        seed=args.seed,
+        box=args.box,
+        params=param_floats(args.param),
+        progress=not args.json,
+        allow_modified=args.allow_modified,
+    )
+
+
+def _finished(summary: dict[str, Any], out: str) -> dict[str, Any]:
+    if summary["status"] != "ok":
+        raise InputError(f"{summary['error']} (partial results in {out}/summary.json)")
+    return summary
+
+
+def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.swarm import simulate
+
+    summary = simulate(
+        args.dir,
+        swarm_config(args),
+        args.out,
+        backend=args.backend,
+        force=args.force,
+        allow_modified=args.allow_modified,
+    )
+    return _finished(summary, args.out)
+
+
+def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.control import ControlConfig, control
+
+    cc = ControlConfig(
+        k=args.k, data=args.data, rho=args.rho, noise=args.noise, seed=args.seed, switch=not args.no_switch
+    )
+    summary = control(
+        args.dir,
+        swarm_config(args),
+        cc,
+        args.out,
+        backend=args.backend,
+        force=args.force,
+        allow_modified=args.allow_modified,
+    )
+    return _finished(summary, args.out)
+
+
+def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.figures import make_figures
+
+    return make_figures(args.out, progress=not args.json, force=args.force)
+
+
+def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.bench import run_bench
+
+    return run_bench(args.section, progress=not args.json)
+
+
+def _print_build(result: dict[str, Any]) -> None:
+    print(f"built {result['target']} {result['precision']}:")
+    for a in result["artifacts"]:
+        print(f"  {a}")
+    if result.get("sizes"):
+        s = result["sizes"]
+        print(f"  size of the library object: text {s['text']} B, data {s['data']} B, bss {s['bss']} B")
+    if result.get("selftest"):
+        print(f"  self-test: {result['selftest']['passed']} passed, {result['selftest']['failed']} failed")
+
+
+def print_human(command: str, result: dict[str, Any]) -> None:
+    """What a person reads after each command (``--json`` prints the record instead)."""
+    if command == "generate":
+        print(f"wrote {result['out']} ({len(result['files'])} files)")
+    elif command == "build":
+        _print_build(result)
+    elif command == "verify":
+        from geoswarm.runtime.check import format_table
+
+        print(format_table(result))
+    elif command == "simulate":
+        from geoswarm.runtime.swarm import format_summary
+
+        print(format_summary(result))
+    elif command == "control":
+        from geoswarm.runtime.control import format_control
+
+        print(format_control(result))
+    elif command == "figures":
+        for fig in result["figures"]:
+            print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
+    elif command == "bench":
+        from geoswarm.runtime.bench import format_rows
+
+        print(format_rows(result["rows"]))
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
+    "generate": cmd_generate,
+    "build": cmd_build,
+    "verify": cmd_verify,
+    "simulate": cmd_simulate,
+    "control": cmd_control,
+    "figures": cmd_figures,
+    "bench": cmd_bench,
+}
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``with`` block cleans up as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``geoswarm`` console script: exit 0 ok, 1 a check or self-test failed, 2 a user error,
+    130 interrupted (SIGINT), 143 terminated (SIGTERM)."""
+    parser = make_parser()
+    args = parser.parse_args(expression_arguments(parser, sys.argv[1:] if argv is None else list(argv)))
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        result = COMMANDS[args.command](args)
+    except GeoswarmError as exc:
+        print(f"geoswarm {args.command}: error: {exc.for_cli()}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"geoswarm {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"geoswarm {args.command}: terminated", file=sys.stderr)
+        return 143
+    if args.json:
+        from geoswarm.runtime.rundir import dumps
+
+        sys.stdout.write(dumps(result))
+    else:
+        print_human(args.command, result)
+    if result.get("error"):
+        print(f"geoswarm {args.command}: error: {result['error']}", file=sys.stderr)
+        return 1
+    return 1 if result.get("pass") is False else 0
