@@ -22,7 +22,7 @@ def test_verify_section_rows():
 
 
 def test_dmd_section_rows():
-    rows = bench_dmd(updates=200)
+    rows = bench_dmd(updates=200, sizes=(2, 100))
     cases = [r["case"] for r in rows]
     assert "C sincos_odmd_update n=2" in cases and "Python update n=100" in cases
     assert all(set(r) == KEYS for r in rows)

@@ -106,6 +106,7 @@ def test_c_matches_python(golden_copy, rho):
         py.update(x, y)
         assert rel_err(np.array(m.A).reshape(2, 2), py.A) < 1e-12
         assert rel_err(np.array(m.P).reshape(2, 2), py.P) < 1e-12
+        assert m.P[1] == m.P[2], "the C keeps P exactly symmetric"
     out = np.zeros(2)
     lib.sincos_odmd_predict(ctypes.byref(m), X[:, 0].copy().ctypes.data_as(D), out.ctypes.data_as(D))
     assert rel_err(out, py.predict(X[:, 0])) < 1e-12
@@ -115,3 +116,55 @@ def test_c_matches_python(golden_copy, rho):
         lib.sincos_odmd_init(ctypes.byref(m), flat.ctypes.data_as(D), Yw.ctypes.data_as(D), 3, ctypes.c_double(1.0))
         == 1
     )
+
+
+def _wls(X, Y, rho):
+    lam = rho ** np.arange(X.shape[1] - 1, -1, -1)
+    return (Y * lam) @ X.T @ np.linalg.inv((X * lam) @ X.T)
+
+
+@pytest.mark.parametrize("n, rho", [(2, 0.5), (10, 0.9), (40, 0.9)])
+def test_forgetting_stays_on_the_weighted_least_squares_for_ten_thousand_updates(n, rho):
+    """Before P was kept symmetric, A drifted to relative errors of 18 (n = 10, ρ = 0.9) and 480 (n = 2, ρ = 0.5)."""
+    import odmd
+
+    rng = np.random.default_rng(11)
+    T = 10_000 if n <= 10 else 3_000
+    A = rng.standard_normal((n, n)) / np.sqrt(n)
+    X = rng.standard_normal((n, T))
+    Y = A @ X + 1e-3 * rng.standard_normal((n, T))
+    ours, peer = OnlineDMD(n, rho).initialize(X[:, : 2 * n], Y[:, : 2 * n]), odmd.OnlineDMD(n, rho)
+    peer.initialize(X[:, : 2 * n], Y[:, : 2 * n])
+    for t in range(2 * n, T):
+        ours.update(X[:, t], Y[:, t])
+        peer.update(X[:, t], Y[:, t])
+    assert rel_err(ours.A, _wls(X, Y, rho)) < 1e-12
+    assert rel_err(ours.A, peer.A) < 1e-12
+    assert np.array_equal(ours.P, ours.P.T)
+
+
+@pytest.mark.parametrize("n", [2, 5, 9])
+def test_learns_from_the_first_pair_without_initialize_as_odmd_does(n):
+    """odmd's own property: no initialize, an update per pair from t = 0, A exact once 2n pairs were seen."""
+    rng = np.random.default_rng(n)
+    A = rng.standard_normal((n, n))
+    X = rng.standard_normal((n, 100 * n))
+    model = OnlineDMD(n)
+    for t in range(X.shape[1]):
+        model.update(X[:, t], A @ X[:, t])
+        assert model.ready == (t + 1 >= 2 * n)
+        if t >= 2 * n:
+            assert np.linalg.norm(model.A - A) < 1e-6
+
+
+def test_the_rest_of_the_odmd_interface():
+    rng = np.random.default_rng(4)
+    A = np.array([[0.9, 0.2], [-0.2, 0.9]])
+    X = rng.standard_normal((2, 4))
+    m = OnlineDMD(2, weighting=0.9).initialize(Xp=X, Yp=A @ X)
+    assert m.ready and m.timestep == 4
+    evals, modes = m.computemodes()
+    assert np.allclose(np.sort_complex(evals), np.sort_complex(np.linalg.eigvals(A)))
+    assert np.allclose(m.A @ modes, modes * evals)
+    with pytest.raises(ValueError, match="not ready: it has seen 0 snapshot pairs, needs 4"):
+        OnlineDMD(2).computemodes()

@@ -135,11 +135,16 @@ int elliptic_odmd_update(elliptic_odmd *m, const elliptic_real *x, const ellipti
         g += x[i] * s;
     }
     g = 1 / g;
-    for (i = 0; i < ELLIPTIC_ON; ++i)
-        for (j = 0; j < ELLIPTIC_ON; ++j) {
-            m->A[i * ELLIPTIC_ON + j] += g * e[i] * Px[j];
-            m->P[i * ELLIPTIC_ON + j] = (m->P[i * ELLIPTIC_ON + j] - g * Px[i] * Px[j]) / m->rho;
+    for (i = 0; i < ELLIPTIC_ON; ++i) {
+        for (j = 0; j < ELLIPTIC_ON; ++j) m->A[i * ELLIPTIC_ON + j] += g * e[i] * Px[j];
+        /* P stays exactly symmetric: each pair (i, j), (j, i) gets one value. Two separately rounded
+         * products would differ in the last bit, and the division by rho < 1 would grow the difference. */
+        for (j = i; j < ELLIPTIC_ON; ++j) {
+            const elliptic_real v = (m->P[i * ELLIPTIC_ON + j] - g * Px[i] * Px[j]) / m->rho;
+            m->P[i * ELLIPTIC_ON + j] = v;
+            m->P[j * ELLIPTIC_ON + i] = v;
         }
+    }
     return elliptic_odmd_bad(m->A, ELLIPTIC_ON * ELLIPTIC_ON) || elliptic_odmd_bad(m->P, ELLIPTIC_ON * ELLIPTIC_ON);
 }
 

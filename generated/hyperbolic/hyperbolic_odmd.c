@@ -135,11 +135,16 @@ int hyperbolic_odmd_update(hyperbolic_odmd *m, const hyperbolic_real *x, const h
         g += x[i] * s;
     }
     g = 1 / g;
-    for (i = 0; i < HYPERBOLIC_ON; ++i)
-        for (j = 0; j < HYPERBOLIC_ON; ++j) {
-            m->A[i * HYPERBOLIC_ON + j] += g * e[i] * Px[j];
-            m->P[i * HYPERBOLIC_ON + j] = (m->P[i * HYPERBOLIC_ON + j] - g * Px[i] * Px[j]) / m->rho;
+    for (i = 0; i < HYPERBOLIC_ON; ++i) {
+        for (j = 0; j < HYPERBOLIC_ON; ++j) m->A[i * HYPERBOLIC_ON + j] += g * e[i] * Px[j];
+        /* P stays exactly symmetric: each pair (i, j), (j, i) gets one value. Two separately rounded
+         * products would differ in the last bit, and the division by rho < 1 would grow the difference. */
+        for (j = i; j < HYPERBOLIC_ON; ++j) {
+            const hyperbolic_real v = (m->P[i * HYPERBOLIC_ON + j] - g * Px[i] * Px[j]) / m->rho;
+            m->P[i * HYPERBOLIC_ON + j] = v;
+            m->P[j * HYPERBOLIC_ON + i] = v;
         }
+    }
     return hyperbolic_odmd_bad(m->A, HYPERBOLIC_ON * HYPERBOLIC_ON) || hyperbolic_odmd_bad(m->P, HYPERBOLIC_ON * HYPERBOLIC_ON);
 }
 

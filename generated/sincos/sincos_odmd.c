@@ -135,11 +135,16 @@ int sincos_odmd_update(sincos_odmd *m, const sincos_real *x, const sincos_real *
         g += x[i] * s;
     }
     g = 1 / g;
-    for (i = 0; i < SINCOS_ON; ++i)
-        for (j = 0; j < SINCOS_ON; ++j) {
-            m->A[i * SINCOS_ON + j] += g * e[i] * Px[j];
-            m->P[i * SINCOS_ON + j] = (m->P[i * SINCOS_ON + j] - g * Px[i] * Px[j]) / m->rho;
+    for (i = 0; i < SINCOS_ON; ++i) {
+        for (j = 0; j < SINCOS_ON; ++j) m->A[i * SINCOS_ON + j] += g * e[i] * Px[j];
+        /* P stays exactly symmetric: each pair (i, j), (j, i) gets one value. Two separately rounded
+         * products would differ in the last bit, and the division by rho < 1 would grow the difference. */
+        for (j = i; j < SINCOS_ON; ++j) {
+            const sincos_real v = (m->P[i * SINCOS_ON + j] - g * Px[i] * Px[j]) / m->rho;
+            m->P[i * SINCOS_ON + j] = v;
+            m->P[j * SINCOS_ON + i] = v;
         }
+    }
     return sincos_odmd_bad(m->A, SINCOS_ON * SINCOS_ON) || sincos_odmd_bad(m->P, SINCOS_ON * SINCOS_ON);
 }
 

@@ -135,11 +135,16 @@ int wavy3_odmd_update(wavy3_odmd *m, const wavy3_real *x, const wavy3_real *y)
         g += x[i] * s;
     }
     g = 1 / g;
-    for (i = 0; i < WAVY3_ON; ++i)
-        for (j = 0; j < WAVY3_ON; ++j) {
-            m->A[i * WAVY3_ON + j] += g * e[i] * Px[j];
-            m->P[i * WAVY3_ON + j] = (m->P[i * WAVY3_ON + j] - g * Px[i] * Px[j]) / m->rho;
+    for (i = 0; i < WAVY3_ON; ++i) {
+        for (j = 0; j < WAVY3_ON; ++j) m->A[i * WAVY3_ON + j] += g * e[i] * Px[j];
+        /* P stays exactly symmetric: each pair (i, j), (j, i) gets one value. Two separately rounded
+         * products would differ in the last bit, and the division by rho < 1 would grow the difference. */
+        for (j = i; j < WAVY3_ON; ++j) {
+            const wavy3_real v = (m->P[i * WAVY3_ON + j] - g * Px[i] * Px[j]) / m->rho;
+            m->P[i * WAVY3_ON + j] = v;
+            m->P[j * WAVY3_ON + i] = v;
         }
+    }
     return wavy3_odmd_bad(m->A, WAVY3_ON * WAVY3_ON) || wavy3_odmd_bad(m->P, WAVY3_ON * WAVY3_ON);
 }
 

@@ -172,7 +172,7 @@ int main(void)
         }
     if (sincos_odmd_init(&m, X, Y, NN + 1, 1.0) != 0) return 1;
     for (rep = 0; rep < 15; ++rep) {
-        int reps = NN > 10 ? 4 : 400;
+        int reps = NN > 100 ? 1 : NN > 10 ? 4 : 400;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         for (r = 0; r < reps; ++r)
             for (i = 0; i < PAIRS; ++i) sincos_odmd_update(&m, xs[i], ys[i]);
@@ -212,7 +212,10 @@ def _c_odmd_ns(folder: Path, n: int) -> float:
         return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
 
 
-def bench_dmd(updates: int = 2000) -> list[Row]:
+C_ODMD_MAX_N = 100  # 3·n² doubles of stack in NAME_odmd_init: 240 kB at 100, 24 MB at 1000
+
+
+def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 100, 1000)) -> list[Row]:
     """Online-DMD update time per step for n = 2, 4, 100: Python and C, beside the odmd package."""
     from geoswarm.runtime.build import build_m4
     from geoswarm.runtime.control import OnlineDMD
@@ -224,8 +227,9 @@ def bench_dmd(updates: int = 2000) -> list[Row]:
         peer = None
     rows = []
     rng = np.random.default_rng(0)
-    for n in (2, 4, 100):
-        X, Y = rng.standard_normal((n, updates + n + 1)), rng.standard_normal((n, updates + n + 1))
+    for n in sizes:
+        count = updates if n <= 100 else max(20, updates // 10)  # the peer takes ~20 ms an update at n = 1000
+        X, Y = rng.standard_normal((n, count + n + 1)), rng.standard_normal((n, count + n + 1))
         ours = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
         cols = [(X[:, t].copy(), Y[:, t].copy()) for t in range(n + 1, X.shape[1])]
         py_s = median_time(lambda: [ours.update(x, y) for x, y in cols], 3) / len(cols)
@@ -246,6 +250,17 @@ def bench_dmd(updates: int = 2000) -> list[Row]:
             )
         else:
             rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", note="odmd not installed"))
+        if n > C_ODMD_MAX_N:
+            rows.append(
+                row(
+                    "dmd",
+                    f"C sincos_odmd_update n={n}",
+                    None,
+                    "ns/update",
+                    note=f"not run: odmd_init keeps 3·n² reals on the stack (no malloc), {24 * n * n / 1e6:.0f} MB",
+                )
+            )
+            continue
         c_ns = _c_odmd_ns(folder, n)
         rows.append(
             row(

@@ -1,8 +1,16 @@
-"""Online dynamic mode decomposition (Zhang et al. 2019), a superset of the ``odmd`` package's interface.
+"""Online dynamic mode decomposition (Zhang et al. 2019), a superset of the ``odmd`` package's ``OnlineDMD``.
 
 With weighting ρ = 1 each update is exact recursive least squares: A = Y X⁺
 over all snapshot pairs so far. With ρ ∈ (0, 1) it minimises
 Σ ρ^{k−i} |y_i − A x_i|² and stores P = (ρ Σ ρ^{k−i} x_i x_iᵀ)⁻¹ (docs/online_dmd.md).
+
+P is kept exactly symmetric. Without that, the two products P x xᵀ P of an
+update round differently in (i, j) and (j, i), the division by ρ < 1 amplifies
+the difference every step, and A drifts away from the weighted least-squares
+solution. The update runs in place through BLAS: ``dsymv`` for P x and
+``dsyr`` for the rank-1 change, both on the upper triangle only (so P is
+symmetric by construction), and ``dger`` for A; at every n this is faster
+than NumPy's outer products.
 ``InputError`` is a ``ValueError``, as ``odmd`` raises.
 """
 
@@ -11,15 +19,18 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.linalg import blas
 
 from geoswarm.codegen.errors import InputError
 
 
 class OnlineDMD:
-    """``OnlineDMD(n, weighting=1.0)``: ``.initialize(X, Y)``, ``.update(x, y)``, ``.predict(x)``, ``.A``, ``.P``,
-    ``.cond()``.
+    """``OnlineDMD(n, weighting=1.0)``: ``.initialize(Xp, Yp)``, ``.update(x, y)``, ``.predict(x)``, ``.A``,
+    ``.P``, ``.cond()``, ``.ready``, ``.computemodes()``, ``.timestep``.
 
     Unlike ``odmd`` (default weighting 0.9) the default is exact least squares.
+    Without ``initialize`` the model starts from ghost snapshots of size 1e-15
+    (P = 1e15·I), as ``odmd`` does, and is ``ready`` after 2n pairs.
     """
 
     def __init__(self, n: int, weighting: float = 1.0) -> None:
@@ -29,27 +40,34 @@ class OnlineDMD:
         if not 0 < weighting <= 1:
             raise InputError(f"weighting must be in (0, 1], got {weighting}")
         self.n, self.weighting = int(n), weighting
-        self.A = np.zeros((self.n, self.n))
-        self._P = np.eye(self.n) * 1e15  # a vague prior, as odmd's ghost snapshots
+        self.A = np.zeros((self.n, self.n), order="F")
+        self._P = np.asfortranarray(np.eye(self.n) * 1e15)  # upper triangle is the truth; see ``P``
+        self._upper = np.triu(np.ones((self.n, self.n), dtype=bool))
         self.timestep = 0
 
     @property
+    def ready(self) -> bool:
+        """True once the model has seen 2n snapshot pairs (as ``odmd`` defines it)."""
+        return self.timestep >= 2 * self.n
+
+    @property
     def P(self) -> np.ndarray:
-        """The stored inverse (weighted) covariance (ρ Σ ρ^{k−i} x_i x_iᵀ)⁻¹."""
-        return self._P
+        """The stored inverse (weighted) covariance (ρ Σ ρ^{k−i} x_i x_iᵀ)⁻¹, exactly symmetric."""
+        upper = np.triu(self._P)  # the updates maintain the upper triangle only
+        return upper + np.triu(upper, 1).T
 
     def _check(self, *arrays: np.ndarray) -> None:
         for a in arrays:
             if not np.all(np.isfinite(a)):
                 raise InputError("online DMD got non-finite data (NaN or Inf)")
 
-    def initialize(self, X: Any, Y: Any, ridge: float = 0.0) -> OnlineDMD:
+    def initialize(self, Xp: Any, Yp: Any, ridge: float = 0.0) -> OnlineDMD:
         """Batch start from snapshot columns: P₀ = (X Λ Xᵀ + ridge·I)⁻¹ / ρ, A₀ = Y Λ Xᵀ (X Λ Xᵀ + ridge·I)⁻¹.
 
-        Λ = diag(ρ^{k−1}, …, 1). A singular X Λ Xᵀ raises ``ValueError`` saying how
+        Λ = diag(ρ^{k−1}, …, 1). A singular X Λ Xᵀ raises ``InputError`` saying how
         many informative snapshots are needed, unless ``ridge > 0`` regularises it.
         """
-        X, Y = np.atleast_2d(np.asarray(X, float)), np.atleast_2d(np.asarray(Y, float))
+        X, Y = np.atleast_2d(np.asarray(Xp, float)), np.atleast_2d(np.asarray(Yp, float))
         if X.shape != Y.shape or X.shape[0] != self.n:
             raise InputError(f"X and Y must both be {self.n} x k snapshot matrices, got {X.shape} and {Y.shape}")
         self._check(X, Y)
@@ -64,9 +82,9 @@ class OnlineDMD:
                 "dimension(s)"
             )
         Cinv = np.linalg.inv(C)
-        Cinv = (Cinv + Cinv.T) / 2  # exactly symmetric; the rank-1 updates then keep it so
-        self.A = ((Y * lam) @ X.T) @ Cinv
-        self._P = Cinv / self.weighting
+        Cinv = (Cinv + Cinv.T) / 2
+        self.A = np.asfortranarray(((Y * lam) @ X.T) @ Cinv)
+        self._P = np.asfortranarray(Cinv / self.weighting)
         self.timestep = k
         return self
 
@@ -79,20 +97,30 @@ class OnlineDMD:
         total = x.sum() + y.sum()
         if total != total or abs(total) == np.inf:  # cheap screen; the exact check only when it trips
             self._check(x, y)
-        Px = self._P @ x
-        gamma = 1.0 / (1.0 + x @ Px)
-        self.A += np.outer(gamma * (y - self.A @ x), Px)
-        self._P -= np.outer(gamma * Px, Px)
-        if self.weighting != 1.0:
-            self._P /= self.weighting
+        self._update_blas(x, y)
         self.timestep += 1
         return self
+
+    def _update_blas(self, x: np.ndarray, y: np.ndarray) -> None:
+        Px = blas.dsymv(1.0, self._P, x, lower=0)
+        gamma = 1.0 / (1.0 + x @ Px)
+        resid = y - blas.dgemv(1.0, self.A, x)
+        self.A = blas.dger(gamma, resid, Px, a=self.A, overwrite_a=1)
+        self._P = blas.dsyr(-gamma, Px, a=self._P, lower=0, overwrite_a=1)
+        if self.weighting != 1.0:  # only the maintained triangle: the other one is never read
+            np.multiply(self._P, 1.0 / self.weighting, out=self._P, where=self._upper)
 
     def predict(self, x: Any) -> np.ndarray:
         """ŷ = A x."""
         return self.A @ np.asarray(x, float)
 
+    def computemodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """DMD eigenvalues and modes of the current A (``np.linalg.eig``); the model must be ``ready``."""
+        if not self.ready:
+            raise InputError(f"online DMD is not ready: it has seen {self.timestep} snapshot pairs, needs {2 * self.n}")
+        return np.linalg.eig(self.A)
+
     def cond(self) -> float:
         """2-norm condition number of the symmetric P (ratio of extreme |eigenvalues|)."""
-        ev = np.abs(np.linalg.eigvalsh(self._P))
+        ev = np.abs(np.linalg.eigvalsh(self._P, UPLO="U"))
         return float(ev.max() / ev.min()) if ev.min() > 0 else float("inf")
