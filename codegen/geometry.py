@@ -150,6 +150,21 @@ def _sym_array(n: int, rank: int, fill: list[sp.Expr]) -> sp.Array:
     return sp.ImmutableDenseNDimArray(fill, (n,) * rank)
 
 
+def _first_index(M: Any, T: Any, n: int) -> sp.Array:
+    """``M_xa T^a_bcd``: moves the first index of a rank-4 tensor with g (lower) or g⁻¹ (raise)."""
+    return _sym_array(
+        n,
+        4,
+        [
+            sum(M[x, a] * T[a, b, c, d] for a in range(n))
+            for x in range(n)
+            for b in range(n)
+            for c in range(n)
+            for d in range(n)
+        ],
+    )
+
+
 def _gamma_contract(
     G: sp.Array,
     dG: sp.Array,
@@ -279,17 +294,7 @@ def _metric_parts(source: Potential | Metric) -> Parts:
                             + sum(Gd[e, c, l] * Gd[l, d, b] - Gd[e, d, l] * Gd[l, c, b] for l in range(n))
                         )
                         Ru[e, b, c, d], Ru[e, b, d, c] = val, -val
-    Rl = _sym_array(
-        n,
-        4,
-        [
-            sum(g[a, e] * Ru[e, b, c, d] for e in range(n))
-            for a in range(n)
-            for b in range(n)
-            for c in range(n)
-            for d in range(n)
-        ],
-    )
+    Rl = _first_index(g, Ru, n)
     K = Rl[0, 1, 0, 1] / g.det(method="berkowitz") if n == 2 else None
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
     geo, jac = _gamma_contract(G, dG, x, v, J, Jd)
@@ -310,17 +315,7 @@ def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
     closed = isinstance(source, Potential) and method != "general"
     if isinstance(source, Potential) and closed:
         g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
-        R = _sym_array(
-            n,
-            4,
-            [
-                sum(ginv[e, a] * Rl[a, b, c, d] for a in range(n))
-                for e in range(n)
-                for b in range(n)
-                for c in range(n)
-                for d in range(n)
-            ],
-        )
+        R = _first_index(ginv, Rl, n)
     else:
         g, ginv, G, dG, Rl, K, geo, jac, Ru = _metric_parts(source)
         R = _sym_array(n, 4, [Ru[e, b, c, d] for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
