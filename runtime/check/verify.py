@@ -58,6 +58,22 @@ SAMPLE_FNS = (
 )
 
 
+def _planes(rng: np.random.Generator, points: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit u and v at right angles (Euclidean), so the planes of the sectional-curvature check are not
+    nearly degenerate: there κ(u, v) is ill-conditioned and would measure the sample, not the code."""
+    u = rng.standard_normal((points, n))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    v = rng.standard_normal((points, n))
+    v -= np.sum(u * v, 1)[:, None] * u
+    norm = np.linalg.norm(v, axis=1)
+    thin = norm < 0.1  # v drawn nearly along u: take the axis u is farthest from instead
+    if thin.any():
+        axis = np.eye(n)[np.argmin(np.abs(u[thin]), axis=1)]
+        v[thin] = axis - np.sum(u[thin] * axis, 1)[:, None] * u[thin]
+        norm[thin] = np.linalg.norm(v[thin], axis=1)
+    return u, v / norm[:, None]
+
+
 class Sample:
     """Seeded random inputs for every function of the C API, inside the manifest's domain or ``[-L, L]^n``."""
 
@@ -72,10 +88,7 @@ class Sample:
         self.lo, self.hi, self.n = lo, hi, n
         self.x = rng.uniform(lo, hi, (points, n))
         self.vel = rng.uniform(-1, 1, (points, 3 * n))
-        u = rng.uniform(-1, 1, (points, n)) + np.eye(n)[0]
-        v = rng.uniform(-1, 1, (points, n))
-        v -= (np.sum(u * v, 1) / np.sum(u * u, 1))[:, None] * u
-        self.u, self.v = u, v + 0.1 * np.eye(n)[1]
+        self.u, self.v = _planes(rng, points, n)
 
     def inputs(self, fn: str) -> tuple[np.ndarray, list[np.ndarray]]:
         """The input rows of ``fn`` (points, geodesic or Jacobi states) and its extra vector rows."""
