@@ -27,6 +27,11 @@ def np_rk4(f, s, h):
     return s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def lattice(followers: str = "5", d: str = "0.1", ts: str = "0.1", T: str = "1") -> list[str]:
+    """The lattice flags of ``simulate`` and ``control`` as a user types them (a small, fast run by default)."""
+    return ["--followers", followers, "--d", d, "--ts", ts, "--T", T]
+
+
 def need_tool(*tools: str) -> None:
     """Skip when a cross tool is missing, or fail when GEOSWARM_REQUIRE_CROSS=1 (as CI sets)."""
     missing = [t for t in tools if shutil.which(t) is None]

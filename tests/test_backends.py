@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import lattice
 
 from geoswarm.codegen.errors import InputError, ManifestError
 from geoswarm.runtime.backends import CasadiLibrary, CLibrary, load
@@ -47,14 +48,7 @@ def test_a_lie_does_not_crash_the_process(golden_copy, tmp_path):
             "simulate",
             str(d),
             "--head=0,0,1,0",
-            "--followers",
-            "5",
-            "--d",
-            "0.1",
-            "--ts",
-            "0.1",
-            "--T",
-            "1",
+            *lattice(),
             "--out",
             str(tmp_path / "r"),
         ],

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import lattice
 
 from geoswarm.codegen import load
 from geoswarm.runtime.cli import main
@@ -215,14 +216,7 @@ def test_library_errors_name_the_flag(golden_copy, tmp_path):
         "simulate",
         str(golden_copy("sincos")),
         "--head=0,0,1,0",
-        "--followers",
-        "10",
-        "--d",
-        "0",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice("10", "0"),
         "--out",
         str(tmp_path / "r"),
     )
@@ -283,7 +277,7 @@ def test_two_generates_to_one_folder_exactly_one_wins(tmp_path):
 
 def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, golden_copy):
     folder = str(golden_copy("sincos"))
-    base = ["simulate", folder, "--head=0,0,1,0", "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1"]
+    base = ["simulate", folder, "--head=0,0,1,0", *lattice()]
     out = tmp_path / "r"
     assert run(*base, "--out", str(out))[0] == 0
     rc, _, err = run(*base, "--out", str(out))
@@ -306,8 +300,8 @@ def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, go
 @pytest.mark.parametrize("command", ["simulate", "control", "figures"])
 def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
     folder = str(golden_copy("elliptic"))
-    lattice = [folder, "--head=0,0,1,0", "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1"]
-    args = {"simulate": lattice, "control": [*lattice, "--param", "a=20"], "figures": []}[command]
+    run_args = [folder, "--head=0,0,1,0", *lattice()]
+    args = {"simulate": run_args, "control": [*run_args, "--param", "a=20"], "figures": []}[command]
     (tmp_path / "file").write_text("x")
     rc, _, err = run(command, *args, "--out", str(tmp_path / "file"))
     assert_one_line_error(rc, err, "already exists")
@@ -331,14 +325,7 @@ def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
         "simulate",
         str(golden_copy("sincos")),
         "--head=0,0,1,0",
-        "--followers",
-        "5",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice(),
         "--out",
         str(tmp_path / "r"),
         "--json",

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import lattice
 
 from geoswarm.runtime import load
 from geoswarm.runtime.control import PREDICTORS, ControlConfig, run_control
@@ -75,14 +76,7 @@ def test_control_cli_outputs(golden_copy, tmp_path):
             "control",
             str(golden_copy("elliptic")),
             "--head=-5,0,cos(6/pi),sin(6/pi)",
-            "--followers",
-            "4",
-            "--d",
-            "0.1",
-            "--ts",
-            "0.1",
-            "--T",
-            "5",
+            *lattice("4", "0.1", "0.1", "5"),
             "--param",
             "a=20",
             "--noise",
@@ -124,14 +118,7 @@ def test_control_bad_input(golden_copy, tmp_path):
             "control",
             str(golden_copy("elliptic")),
             "--head=0,0,1,0",
-            "--followers",
-            "4",
-            "--d",
-            "0.1",
-            "--ts",
-            "0.1",
-            "--T",
-            "0.3",
+            *lattice("4", "0.1", "0.1", "0.3"),
             "--param",
             "a=20",
             "--out",

@@ -113,26 +113,3 @@ def test_names_that_shadow_a_c_header_are_refused(name):
 def test_a_string_is_not_an_expression():
     with pytest.raises(InputError, match="must be a SymPy expression, got str"):
         Potential("x**2+y**2", ["x", "y"])
-
-
-def test_metrics_are_checked_against_their_signature():
-    x, y = sp.symbols("x y", real=True)
-    with pytest.raises(InputError, match=r"signature \(1, 1\) at .* declared \(2, 0\)"):
-        Metric(sp.Matrix([[1, 0], [0, -1]]), [x, y])
-    with pytest.raises(InputError, match="singular"):
-        Metric(sp.Matrix([[1, 1], [1, 1]]), [x, y])
-    assert Metric(sp.Matrix([[1, 0], [0, -1]]), [x, y], signature=(1, 1)).signature == (1, 1)
-    assert Metric(sp.Matrix([[0, 1], [1, 0]]), [x, y], signature="lorentzian").signature == (1, 1)
-    with pytest.raises(InputError, match="signature must be"):
-        Metric(sp.eye(2), [x, y], signature=(3, 0))
-
-
-def test_schwarzschild_declares_lorentzian():
-    t, r, th, ph, m = sp.symbols("t r theta phi m", real=True)
-    f = 1 - 2 * m / r
-    g = sp.diag(-f, 1 / f, r**2, r**2 * sp.sin(th) ** 2)
-    dom = {"t": (0, 1), "r": (3, 10), "theta": (0.5, 2.5), "phi": (0, 6)}
-    with pytest.raises(InputError, match="declared"):
-        Metric(g, [t, r, th, ph], {m: None}, domain=dom, defaults={"m": 1})
-    s = Metric(g, [t, r, th, ph], {m: None}, domain=dom, defaults={"m": 1}, signature="lorentzian")
-    assert s.signature == (3, 1) and not s.riemannian

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import lattice
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -23,7 +24,7 @@ def sim(*args):
 def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
     d = golden_copy("sincos")
     out = tmp_path / "run"
-    proc = sim(str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out), "--json")
+    proc = sim(str(d), HEAD, *lattice("10"), "--out", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary == json.loads((out / "summary.json").read_text())
@@ -48,9 +49,7 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
         k = z[f"kappa_{name}"]
         assert k.shape == (11, 11) and np.all(np.isnan(k[:, [0, 10]]))
     assert (out / "formation.png").stat().st_size > 10_000
-    human = sim(
-        str(d), HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out), "--force"
-    )
+    human = sim(str(d), HEAD, *lattice("10"), "--out", str(out), "--force")
     assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
 
 
@@ -87,10 +86,10 @@ def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
 
 def test_bad_flags_leave_an_existing_run_intact(golden_copy, tmp_path):
     folder, out = str(golden_copy("sincos")), tmp_path / "r"
-    good = sim(folder, HEAD, "--followers", "10", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    good = sim(folder, HEAD, *lattice("10"), "--out", str(out))
     assert good.returncode == 0, good.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    bad = sim(folder, HEAD, "--followers", "0", "--d", "0.1", "--ts", "0.1", "--T", "1", "--out", str(out))
+    bad = sim(folder, HEAD, *lattice("0"), "--out", str(out))
     assert bad.returncode == 2 and "--followers" in bad.stderr and "got 0" in bad.stderr, bad.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
@@ -105,14 +104,7 @@ def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
     proc = sim(
         str(tmp_path / "cap"),
         "--head=0,0,0,1",
-        "--followers",
-        "40",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice("40"),
         "--out",
         str(out),
     )
@@ -128,14 +120,7 @@ def test_missing_parameter_value(tmp_path):
     proc = sim(
         str(tmp_path / "e"),
         HEAD,
-        "--followers",
-        "5",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice(),
         "--out",
         str(tmp_path / "r"),
     )
@@ -143,14 +128,7 @@ def test_missing_parameter_value(tmp_path):
     proc = sim(
         str(tmp_path / "e"),
         HEAD,
-        "--followers",
-        "5",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice(),
         "--param",
         "a=20",
         "--out",
@@ -167,14 +145,7 @@ def test_refuses_to_replace_a_foreign_folder(golden_copy, tmp_path):
     proc = sim(
         str(golden_copy("sincos")),
         HEAD,
-        "--followers",
-        "5",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice(),
         "--out",
         str(tmp_path / "r"),
     )
@@ -212,14 +183,7 @@ def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
     proc = sim(
         str(tmp_path / "l"),
         HEAD,
-        "--followers",
-        "5",
-        "--d",
-        "0.1",
-        "--ts",
-        "0.1",
-        "--T",
-        "1",
+        *lattice(),
         "--out",
         str(tmp_path / "r"),
     )
