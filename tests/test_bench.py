@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from geoswarm.runtime.bench import bench_dmd, bench_verify, format_rows, row
+from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, format_rows, row
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 
@@ -38,3 +38,10 @@ def test_unknown_section_is_rejected():
         [sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True, text=True
     )
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
+
+
+def test_c_section_rows():
+    """Each paper potential gets a row per peer (CasADi VM, lambdify), with ratio = peer / ours."""
+    rows = bench_c(points=2000, m4=False)
+    assert [r["peer"] for r in rows] == ["casadi VM (map)", "sympy.lambdify numpy"] * 3
+    assert all(set(r) == KEYS and r["value"] > 0 and r["ratio"] == r["peer_value"] / r["value"] for r in rows)

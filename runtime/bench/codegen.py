@@ -123,8 +123,17 @@ def _c_ns_per_point(folder: Path, name: str) -> float:
         return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
 
 
-def bench_c(points: int = 100_000) -> list[Row]:
-    """ns per point of christoffel + gaussian_curvature: C loop vs CasADi VM (map) vs sympy.lambdify (NumPy)."""
+def bench_c(points: int = 100_000, m4: bool = True) -> list[Row]:
+    """ns per point of christoffel + gaussian_curvature: C loop vs CasADi VM (map) vs sympy.lambdify (NumPy);
+    with ``m4``, also the Cortex-M4 ``.text`` sizes."""
+    rows = []
+    for name in ("elliptic", "hyperbolic", "sincos"):
+        with golden_copy(name) as folder:  # everything that reads the folder stays inside the copy's lifetime
+            rows += _c_rows(folder, name, points)
+    return rows + (_m4_size_rows() if m4 else [])
+
+
+def _c_rows(folder: Path, name: str, points: int) -> list[Row]:
     import sympy as sp
 
     from geoswarm.codegen import derive
@@ -132,42 +141,23 @@ def bench_c(points: int = 100_000) -> list[Row]:
     from geoswarm.codegen.manifest import Manifest
 
     rng = np.random.default_rng(0)
-    rows = []
-    for name in ("elliptic", "hyperbolic", "sincos"):
-        with golden_copy(name) as folder:
-            c_ns = _c_ns_per_point(folder, name)
-        funcs = load_casadi(folder)
-        X = rng.uniform(-2, 2, (2, points))
-        P = np.full((1, points), 2.0)
-        fG, fK = funcs["christoffel"].map(points), funcs["gaussian_curvature"].map(points)
-        ca_s = median_time(lambda: (fG(X, P), fK(X, P)), 5)
-        geom = derive(Manifest.read(folder).source())
-        args = (*geom.coords, *geom.params)
-        lam = sp.lambdify(args, [*sp.flatten(geom.christoffel), geom.gaussian_curvature], "numpy")
-        lam_s = median_time(lambda: lam(X[0], X[1], P[0]), 5)
-        rows.append(
-            row(
-                "c",
-                f"{name} christoffel+gaussian_curvature",
-                c_ns,
-                "ns/point",
-                "casadi VM (map)",
-                ca_s / points * 1e9,
-                "C timing loop, best of 15 x 20480 calls",
-            )
-        )
-        rows.append(
-            row(
-                "c",
-                f"{name} christoffel+gaussian_curvature",
-                c_ns,
-                "ns/point",
-                "sympy.lambdify numpy",
-                lam_s / points * 1e9,
-                "vectorised over 1e5 points",
-            )
-        )
-    return rows + _m4_size_rows()
+    c_ns = _c_ns_per_point(folder, name)
+    funcs = load_casadi(folder)
+    X = rng.uniform(-2, 2, (2, points))
+    P = np.full((1, points), 2.0)
+    fG, fK = funcs["christoffel"].map(points), funcs["gaussian_curvature"].map(points)
+    ca_s = median_time(lambda: (fG(X, P), fK(X, P)), 5)
+    geom = derive(Manifest.read(folder).source())
+    lam = sp.lambdify((*geom.coords, *geom.params), [*sp.flatten(geom.christoffel), geom.gaussian_curvature], "numpy")
+    lam_s = median_time(lambda: lam(X[0], X[1], P[0]), 5)
+    peers = [
+        ("casadi VM (map)", ca_s, "C timing loop, best of 15 x 20480 calls"),
+        ("sympy.lambdify numpy", lam_s, f"vectorised over {points:g} points"),
+    ]
+    return [
+        row("c", f"{name} christoffel+gaussian_curvature", c_ns, "ns/point", peer, secs / points * 1e9, note)
+        for peer, secs, note in peers
+    ]
 
 
 def _m4_size_rows() -> list[Row]:

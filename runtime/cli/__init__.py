@@ -56,18 +56,15 @@ def _finished(summary: dict[str, Any], out: str) -> dict[str, Any]:
     return summary
 
 
+def _run_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The options every run command passes on: backend, --force and --allow-modified."""
+    return {"backend": args.backend, "force": args.force, "allow_modified": args.allow_modified}
+
+
 def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.swarm import simulate
 
-    summary = simulate(
-        args.dir,
-        swarm_config(args),
-        args.out,
-        backend=args.backend,
-        force=args.force,
-        allow_modified=args.allow_modified,
-    )
-    return _finished(summary, args.out)
+    return _finished(simulate(args.dir, swarm_config(args), args.out, **_run_options(args)), args.out)
 
 
 def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
@@ -76,16 +73,7 @@ def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
     cc = ControlConfig(
         k=args.k, data=args.data, rho=args.rho, noise=args.noise, seed=args.seed, switch=not args.no_switch
     )
-    summary = control(
-        args.dir,
-        swarm_config(args),
-        cc,
-        args.out,
-        backend=args.backend,
-        force=args.force,
-        allow_modified=args.allow_modified,
-    )
-    return _finished(summary, args.out)
+    return _finished(control(args.dir, swarm_config(args), cc, args.out, **_run_options(args)), args.out)
 
 
 def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
