@@ -1,92 +1,30 @@
-"""C99 emitter: SymPy's C printer + common-subexpression elimination, laid out by Jinja2 templates.
+"""C99 emitter: one common-subexpression elimination over the whole API, laid out by Jinja2 templates.
 
 Independent of CasADi's code generator on purpose, so that ``verify``
 comparing C against CasADi compares two derivations of the same maths.
-All maths and naming is decided here; the templates only lay out text.
+Every output of every function goes through one CSE; each function then
+prints only the temporaries its outputs need (so ``christoffel`` alone stays
+lean) and the fused ``kernel`` shares them all. An output equal to an earlier
+one, or to its negative, is printed as a copy (Γ^a_bc = Γ^a_cb, R^e_bcd =
+−R^e_bdc), and only the distinct non-constant outputs enter the finiteness
+check. All maths and naming is decided here; the templates only lay out text.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
 import jinja2
 import sympy as sp
-from sympy.printing.c import C99CodePrinter
 
-from .errors import InputError
-from .geometry import FunctionSpec, Geometry
-from .potential import FLOAT_MAX, Potential
+from .c_printer import ABI_VERSION, FORMAT_VERSION, MATH_FUNCS, RealPrinter, domain_conditions
+from .geometry import FunctionSpec, Geometry, state_symbols
+from .potential import Potential
+from .references import selftest_cases
 
-ABI_VERSION = 1
-# Version of the generated-folder format, named in every generated header instead of geoswarm's own
-# version, so that a release that changes nothing generated rewrites no golden file.
-FORMAT_VERSION = 1
-MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
-MAX_MUL_POWER = 16
-FLOAT_TINY = 1.1754943508222875e-38  # smallest normal float: a smaller literal is truncated (-Werror=overflow)
-
-
-class RealPrinter(C99CodePrinter):
-    """C printer for ``NAME_real`` code that is valid in double and float builds alike.
-
-    Literals go through ``NAME_LIT(c)`` (``c`` or ``c##f``), maths calls through
-    ``NAME_SIN`` etc. (``sin`` or ``sinf``; SymPy's ``user_functions`` setting),
-    integer powers become products and half-integer powers products with one
-    ``sqrt`` — never ``pow(t, 2)``.
-    """
-
-    def __init__(self, prefix: str, names: dict[sp.Symbol, str]) -> None:
-        self.macro = prefix.upper()
-        self.math = {fn: f"{self.macro}_{fn.upper()}" for fn in MATH_FUNCS}
-        super().__init__(settings={"user_functions": dict(self.math)})
-        self.names = names
-
-    def lit(self, value: float) -> str:
-        """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""
-        value = float(value)
-        if not math.isfinite(value) or abs(value) > FLOAT_MAX or 0 < abs(value) < FLOAT_TINY:
-            raise InputError(
-                f"the derivation produces the constant {value:g}, which a float build cannot hold "
-                f"(|c| must be 0 or in [{FLOAT_TINY:g}, {FLOAT_MAX:g}])"
-            )
-        text = repr(value)
-        if "e" not in text and "." not in text:
-            text += ".0"
-        return f"{self.macro}_LIT({text})"
-
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        if expr in self.names:
-            return self.names[expr]
-        raise KeyError(f"no C name for symbol {expr}")
-
-    def _print_Integer(self, expr: sp.Integer) -> str:
-        return str(int(expr)) if abs(int(expr)) < 2**24 else self.lit(float(expr))
-
-    def _print_Rational(self, expr: sp.Rational) -> str:
-        return self.lit(float(expr))
-
-    def _print_Float(self, expr: sp.Float) -> str:
-        return self.lit(float(expr))
-
-    def _print_Pi(self, expr: sp.Expr) -> str:
-        return self.lit(math.pi)
-
-    def _print_Exp1(self, expr: sp.Expr) -> str:
-        return self.lit(math.e)
-
-    def _print_Pow(self, expr: sp.Pow) -> str:
-        base, expo = self.parenthesize(expr.base, 100), expr.exp
-        if expo.is_Integer or (expo.is_Rational and expo.q == 2):
-            k2 = int(expo * 2)
-            whole, half = divmod(abs(k2), 2)
-            if whole <= MAX_MUL_POWER:
-                parts = [base] * whole + ([f"{self.math['sqrt']}({self._print(expr.base)})"] if half else [])
-                body = "*".join(parts) if parts else "1"
-                return f"({body})" if k2 > 0 else f"({self.lit(1.0)}/({body}))"
-        return f"{self.math['pow']}({self._print(expr.base)}, {self._print(expo)})"
+__all__ = ["ABI_VERSION", "FORMAT_VERSION", "CFunction", "print_functions", "render_c"]
 
 
 @dataclass(frozen=True)
@@ -103,28 +41,26 @@ class CFunction:
     rhs: str | None = None
     guards: tuple[str, ...] = ()  # C conditions that must hold, else the function returns NAME_OUTSIDE
     metric: tuple[str, ...] = ()  # for a Metric: statements filling gm[], whose signature is then checked
+    sums: tuple[str, ...] = ()  # the partial sums of the distinct outputs: finite when all the outputs are
+    offsets: tuple[tuple[str, int], ...] = ()  # the kernel: (macro, offset) of each part
 
 
-def domain_conditions(expr: sp.Basic) -> list[sp.Expr]:
-    """Where ``expr`` is real, as expressions that must be ≥ 0: the base of a fractional power (sqrt), the
-    argument of log, 1 − u² for asin/acos(u). Outside, SymPy's simplified derivatives can stay finite (the
-    metric of sqrt(1 − x² − y²) at (0.9, 0.9) reads g00 = −0.31), so the C checks these first."""
-    conds: list[sp.Expr] = []
-    for node in sp.preorder_traversal(expr):
-        if node.is_number:
-            continue
-        if node.is_Pow and node.exp.is_Rational and not node.exp.is_Integer and not node.base.is_number:
-            conds.append(node.base)
-        elif isinstance(node, sp.log) and not node.args[0].is_number:
-            conds.append(node.args[0])
-        elif isinstance(node, (sp.asin, sp.acos)) and not node.args[0].is_number:
-            conds.append(1 - node.args[0] ** 2)
-    return list(dict.fromkeys(conds))
+def _names(geom: Geometry) -> dict[sp.Symbol, str]:
+    """C names of every input symbol, the same in every function: coordinates x[i]; the state slots v, J, J'
+    at x[n+i], x[2n+i], x[3n+i]; the sectional directions u[i], v[i]; parameters p[k]."""
+    n = geom.dim
+    names = {s: f"p[{k}]" for k, s in enumerate(geom.params)}
+    names.update({s: f"x[{i}]" for i, s in enumerate(geom.coords)})
+    for slot, prefix in enumerate(("v", "J", "Jd"), start=1):
+        names.update({s: f"x[{slot * n + i}]" for i, s in enumerate(state_symbols(prefix, n))})
+    names.update({s: f"u[{i}]" for i, s in enumerate(state_symbols("u", n))})
+    names.update({s: f"v[{i}]" for i, s in enumerate(state_symbols("w", n))})
+    return names
 
 
 def _source_checks(geom: Geometry, printer: RealPrinter) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The guards of every function of ``geom`` (printed with ``printer``): domain conditions of F or g, and
-    for a Metric the statements that fill ``gm`` for the signature check."""
+    """The guards of every function of ``geom``: domain conditions of F or g, and for a Metric the statements
+    that fill ``gm`` for the signature check."""
     src = geom.source
     exprs = [src.F] if isinstance(src, Potential) else list(src.g)
     conds = [c for e in exprs for c in domain_conditions(e)]
@@ -135,50 +71,99 @@ def _source_checks(geom: Geometry, printer: RealPrinter) -> tuple[tuple[str, ...
     return guards, tuple(f"gm[{i * n + j}] = {printer.doprint(src.g[i, j])};" for i in range(n) for j in range(n))
 
 
-def _input_names(spec: FunctionSpec, params: tuple[sp.Symbol, ...]) -> dict[sp.Symbol, str]:
-    names = {s: f"p[{k}]" for k, s in enumerate(params)}
-    for arg, syms in spec.inputs:
-        names.update({s: f"{arg}[{k}]" for k, s in enumerate(syms)})
-    return names
+SUMS = 4  # independent partial sums of the finiteness check: short dependency chains
 
 
-def print_function(spec: FunctionSpec, geom: Geometry, prefix: str) -> CFunction:
-    """CSE the outputs of one spec and print them as C statements over ``x``, ``p`` (and ``u``, ``v``)."""
-    macro = prefix.upper()
-    n = geom.dim
+@dataclass
+class _SharedCSE:
+    """The one CSE of every output: temporaries printed once, each output's reduced expression."""
+
+    printer: RealPrinter
+    temps: list[tuple[sp.Symbol, sp.Expr]]
+    printed: dict[sp.Symbol, str]
+    reduced: dict[sp.Basic, sp.Expr]
+
+    @classmethod
+    def of(cls, specs: list[FunctionSpec], names: dict[sp.Symbol, str], prefix: str) -> _SharedCSE:
+        exprs = list(dict.fromkeys(sp.sympify(o) for s in specs for o in s.outputs))
+        temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_t"), order="canonical")
+        temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(temps)}
+        printer = RealPrinter(prefix, {**names, **temp_names})
+        real = f"{prefix}_real"
+        printed = {sym: f"const {real} {temp_names[sym]} = {printer.doprint(e)};" for sym, e in temps}
+        return cls(printer, temps, printed, dict(zip(exprs, reduced, strict=True)))
+
+    def needed(self, exprs: list[sp.Expr]) -> tuple[list[str], set[sp.Basic]]:
+        """The printed temporaries ``exprs`` depend on, in dependency order (SymPy's CSE can leave one no
+        output needs, and ``-Werror=unused-variable`` would refuse it), and every symbol they reach."""
+        need: set[sp.Basic] = set().union(*(e.free_symbols for e in exprs))
+        for sym, expr in reversed(self.temps):
+            if sym in need:
+                need |= expr.free_symbols
+        return [self.printed[s] for s, _ in self.temps if s in need], need
+
+    def assigns(self, outputs: tuple[sp.Expr, ...]) -> tuple[list[str], list[sp.Expr], int]:
+        """``out[k] = …`` statements (repeats and negated repeats as copies), the reduced expressions printed, and
+        the number of partial sums the statements add the distinct non-constant outputs to (for the check)."""
+        first: dict[sp.Expr, int] = {}
+        lines, printed, summed = [], [], 0
+        for k, out in enumerate(outputs):
+            e = self.reduced[sp.sympify(out)]
+            if e.is_number:
+                lines.append(f"out[{k}] = {self.printer.doprint(e)};")
+            elif e in first:
+                lines.append(f"out[{k}] = out[{first[e]}];")
+            elif -e in first:
+                lines.append(f"out[{k}] = -out[{first[-e]}];")
+            else:
+                first[e] = k
+                printed.append(e)
+                # added while the value is still in a register: a sum after the stores would reload them all
+                lines += [f"out[{k}] = {self.printer.doprint(e)};", f"s{summed % SUMS} += out[{k}];"]
+                summed += 1
+        return lines, printed, min(summed, SUMS)
+
+
+def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
+    """Print every function of ``geom`` from one shared CSE (steppers refer to their right-hand side)."""
+    macro, n = prefix.upper(), geom.dim
     by_len = {n: f"{macro}_DIM", 2 * n: f"{macro}_GEODESIC_STATE_LEN", 4 * n: f"{macro}_JACOBI_STATE_LEN"}
-    length_macro = f"{macro}_{spec.name.upper()}_LEN"
-    if spec.rhs is not None:
-        return CFunction(spec.name, spec.doc, (), (), (), (), by_len[spec.length], rhs=spec.rhs)
-    names = _input_names(spec, geom.params)
-    used: set[sp.Basic] = set().union(*(sp.sympify(o).free_symbols for o in spec.outputs))
-    temps_syms = sp.numbered_symbols("_t")
-    replacements, reduced = _pruned(*sp.cse(list(spec.outputs), symbols=temps_syms, order="canonical"))
-    temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(replacements)}
-    printer = RealPrinter(prefix, {**names, **temp_names})
-    real = f"{prefix}_real"
-    temps = tuple(f"const {real} {temp_names[s]} = {printer.doprint(e)};" for s, e in replacements)
-    assigns = tuple(f"out[{k}] = {printer.doprint(e)};" for k, e in enumerate(reduced))
-    args = tuple((arg, by_len[len(syms)]) for arg, syms in spec.inputs)
-    unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
-    if not used & set(geom.params):
-        unused.append("p")
+    specs = geom.functions()
+    names = _names(geom)
+    cse = _SharedCSE.of([s for s in specs if s.rhs is None], names, prefix)
     guards, metric = _source_checks(geom, RealPrinter(prefix, names))
-    return CFunction(
-        spec.name, spec.doc, args, tuple(unused), temps, assigns, length_macro, guards=guards, metric=metric
-    )
-
-
-def _pruned(
-    replacements: list[tuple[sp.Symbol, sp.Expr]], reduced: list[sp.Expr]
-) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
-    """Drop the CSE temporaries no output needs: SymPy's CSE can leave one behind (an expression holding both
-    1 − a/r and a/r − 1), and ``-Werror=unused-variable`` would refuse it."""
-    needed: set[sp.Basic] = set().union(*(sp.sympify(e).free_symbols for e in reduced))
-    for sym, expr in reversed(replacements):
-        if sym in needed:
-            needed |= expr.free_symbols
-    return [(s, e) for s, e in replacements if s in needed], reduced
+    lengths = {s.name: s.length for s in specs}
+    funcs = []
+    for spec in specs:
+        length_macro = f"{macro}_{spec.name.upper()}_LEN"
+        if spec.rhs is not None:
+            funcs.append(CFunction(spec.name, spec.doc, (), (), (), (), by_len[spec.length], rhs=spec.rhs))
+            continue
+        assigns, printed, nsums = cse.assigns(spec.outputs)
+        temps, used = cse.needed(printed)
+        unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
+        if not used & set(geom.params):
+            unused.append("p")
+        offsets, at = [], 0
+        for part in spec.parts:
+            offsets.append((f"{macro}_KERNEL_{part.upper()}", at))
+            at += lengths[part]
+        funcs.append(
+            CFunction(
+                spec.name,
+                spec.doc,
+                tuple((arg, by_len[len(syms)]) for arg, syms in spec.inputs),
+                tuple(unused),
+                tuple(temps),
+                tuple(assigns),
+                length_macro,
+                guards=guards,
+                metric=metric,
+                sums=tuple(f"s{j}" for j in range(nsums)),
+                offsets=tuple(offsets),
+            )
+        )
+    return funcs
 
 
 def _environment() -> jinja2.Environment:
@@ -195,28 +180,6 @@ def _environment() -> jinja2.Environment:
     )
 
 
-def _selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict[str, Any]]:
-    """Reference values for the self-test, evaluated by SymPy at 30 digits (not by the C printer's path)."""
-    box = [geom.source.domain[c.name] for c in geom.coords]
-    cases: list[dict[str, Any]] = []
-    for frac in (0.3, 0.71):
-        pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
-        subs = {
-            **dict(zip(geom.coords, map(sp.Float, pt), strict=True)),
-            **dict(zip(geom.params, map(sp.Float, param_values), strict=True)),
-        }
-        for name, expr in (
-            ("scalar_curvature", geom.scalar_curvature),
-            ("gaussian_curvature", geom.gaussian_curvature),
-        ):
-            if expr is None:
-                continue
-            val = complex(sp.sympify(expr).evalf(30, subs=subs))
-            if math.isfinite(val.real) and abs(val.imag) < 1e-30:
-                cases.append({"fn": name, "x": [repr(v) for v in pt], "ref": repr(val.real)})
-    return cases
-
-
 def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
     """Render ``NAME.h``, ``NAME.c``, ``NAME_odmd.h``, ``NAME_odmd.c``, ``NAME_selftest.c``, ``CMakeLists.txt``
     and ``Makefile`` as text.
@@ -226,7 +189,7 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
     """
     prefix = geom.source.name
     specs = geom.functions()
-    funcs = [print_function(s, geom, prefix) for s in specs]
+    funcs = print_functions(geom, prefix)
     lengths = [(f"{prefix.upper()}_{s.name.upper()}_LEN", s.length) for s in specs if s.rhs is None]
     # What the compiled library declares about itself (ctypes callers size buffers from these, not a manifest).
     queries = [(s.name, f.length_macro) for s, f in zip(specs, funcs, strict=True)]
@@ -247,7 +210,7 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         "has_guards": any(f.guards or f.metric for f in funcs),
         "math_funcs": MATH_FUNCS,
         "param_values": [repr(v) for v in param_values],
-        "cases": _selftest_cases(geom, param_values),
+        "cases": selftest_cases(geom, param_values),
         "geodesic_len": 2 * geom.dim,
         "jacobi_len": 4 * geom.dim,
     }

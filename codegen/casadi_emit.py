@@ -44,14 +44,15 @@ def _pow(base: ca.SX, expo: sp.Expr, conv: Callable[[sp.Expr], ca.SX]) -> ca.SX:
     return ca.power(base, conv(expo))
 
 
-def to_sx(exprs: Sequence[sp.Basic], mapping: dict[sp.Symbol, ca.SX]) -> list[ca.SX]:
-    """Translate SymPy expressions to SX given SX values for their free symbols.
+def to_sx(exprs: Sequence[sp.Basic], mapping: dict[sp.Basic, ca.SX]) -> list[ca.SX]:
+    """Translate SymPy expressions to SX given SX values for their free symbols (``mapping``, which
+    this extends with every node it translates).
 
     Post-order walk with an explicit stack (deep trees never hit Python's
     recursion limit); numbers become IEEE doubles (``float(Rational)`` rounds
     correctly), ``pi`` and ``E`` their double values.
     """
-    memo: dict[sp.Basic, ca.SX] = dict(mapping)
+    memo = mapping  # shared with the caller: a later call reuses every node translated before
 
     def leaf(node: sp.Basic) -> ca.SX:
         if node.is_Number:
@@ -98,20 +99,35 @@ def to_sx(exprs: Sequence[sp.Basic], mapping: dict[sp.Symbol, ca.SX]) -> list[ca
     return [memo[sp.sympify(e)] for e in exprs]
 
 
-def _plain(spec: FunctionSpec, params: tuple[sp.Symbol, ...]) -> ca.Function:
-    args, names, mapping = [], [], {}
-    p = ca.SX.sym("p", len(params))
-    for i, (arg, syms) in enumerate(spec.inputs):
-        sx = ca.SX.sym(arg, len(syms))
-        mapping.update({s: sx[k] for k, s in enumerate(syms)})
-        args.append(sx)
-        names.append(arg)
-        if i == 0:
-            args.append(p)
-            names.append("p")
-    mapping.update({s: p[k] for k, s in enumerate(params)})
-    out = ca.densify(ca.vertcat(*to_sx(spec.outputs, mapping)))
-    return ca.Function(spec.name, args, [out], names, [spec.name])
+class _Translator:
+    """SymPy → SX with one memo for the whole API: a subtree several functions share is translated once.
+
+    Every input symbol is one scalar SX symbol, the same in every function; a function's input vector is
+    the ``vertcat`` of its symbols (a valid symbolic input for ``casadi.Function``).
+    """
+
+    def __init__(self, params: tuple[sp.Symbol, ...]) -> None:
+        self.params = params
+        self.sx: dict[sp.Symbol, ca.SX] = {}
+        self.memo: dict[sp.Basic, ca.SX] = {}
+
+    def vector(self, name: str, syms: Sequence[sp.Symbol]) -> ca.SX:
+        for k, s in enumerate(syms):
+            if s not in self.sx:
+                self.sx[s] = self.memo[s] = ca.SX.sym(f"{name}_{k}")
+        return ca.vertcat(*[self.sx[s] for s in syms]) if syms else ca.SX(0, 1)
+
+    def function(self, spec: FunctionSpec) -> ca.Function:
+        args, names = [], []
+        p = self.vector("p", self.params)
+        for i, (arg, syms) in enumerate(spec.inputs):
+            args.append(self.vector(arg, syms))
+            names.append(arg)
+            if i == 0:
+                args.append(p)
+                names.append("p")
+        out = ca.densify(ca.vertcat(*to_sx(spec.outputs, self.memo)))
+        return ca.Function(spec.name, args, [out], names, [spec.name])
 
 
 def _rk4(spec: FunctionSpec, rhs: ca.Function, nparam: int) -> ca.Function:
@@ -131,9 +147,10 @@ def build_functions(geom: Geometry) -> dict[str, ca.Function]:
     """CasADi Functions of docs/generated_folder.md, keyed by name in the API order: inputs ``(x, p)``,
     ``sectional_curvature(x, p, u, v)``, steppers ``(state, p, h)``; dense column outputs."""
     funcs: dict[str, ca.Function] = {}
+    tr = _Translator(geom.params)
     for spec in geom.functions():
         if spec.rhs is None:
-            funcs[spec.name] = _plain(spec, geom.params)
+            funcs[spec.name] = tr.function(spec)
         else:
             funcs[spec.name] = _rk4(spec, funcs[spec.rhs], len(geom.params))
     return funcs

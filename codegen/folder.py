@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 
@@ -13,16 +13,17 @@ from .atomic import atomic_output
 from .c_emit import FORMAT_VERSION, render_c
 from .casadi_emit import build_functions, save_functions
 from .errors import ManifestError
-from .geometry import derive
+from .geometry import derive, kernel_parts
 from .manifest import Manifest
 from .potential import DEFAULT_BOX, Metric, Potential
 from .version import __version__
 
 
-def canonical_command(source: Potential | Metric, out_name: str) -> str:
+def canonical_command(source: Potential | Metric, out_name: str, kernel: Sequence[str] | None = None) -> str:
     """The CLI command that regenerates ``source`` (``--out`` as the folder's base name only)."""
+    chosen = f" --kernel {','.join(kernel)}" if kernel is not None else ""
     if isinstance(source, Metric):
-        return f"geoswarm generate --from <file>.py:<attr> --name {source.name} --out {out_name}"
+        return f"geoswarm generate --from <file>.py:<attr>{chosen} --name {source.name} --out {out_name}"
     parts = ["geoswarm generate", f"'{source.expr}'", "--coords " + ",".join(c.name for c in source.coords)]
     for sym, val in source.params.items():
         parts.append(f"--param {sym.name}" if val is None else f"--param {sym.name}={val}")
@@ -32,6 +33,8 @@ def canonical_command(source: Potential | Metric, out_name: str) -> str:
         lo, hi = source.domain[c.name]
         if (lo, hi) != DEFAULT_BOX:
             parts.append(f"--domain {c.name}={lo:g}:{hi:g}")
+    if chosen:
+        parts.append(chosen.strip())
     parts += [f"--name {source.name}", f"--out {out_name}"]
     return " ".join(parts)
 
@@ -75,20 +78,23 @@ def write_generated(
     force: bool = False,
     command: str | None = None,
     progress: Callable[[str], None] | None = None,
+    kernel: Sequence[str] | None = None,
 ) -> dict[str, object]:
     """Derive, emit and write ``out`` in a temporary sibling, then rename it into place.
 
     Returns ``{"name", "out", "files"}``. An existing ``out`` is replaced only
     with ``force`` and only when it is itself a generated folder; on any
-    failure it is left as it was.
+    failure it is left as it was. ``kernel`` chooses the point quantities of the fused ``kernel`` function
+    (default: all of them).
     """
     out = Path(out)
     say = progress or (lambda msg: None)
-    command = command or canonical_command(source, out.name)
+    parts = kernel_parts(kernel, source.dim)  # checked before anything is written
+    command = command or canonical_command(source, out.name, None if kernel is None else parts)
     what = "a folder geoswarm generated (with a valid manifest.json)"
     with atomic_output(out, is_generated_folder, what, force=force) as tmp:
         say("deriving geometry")
-        geom = derive(source)
+        geom = derive(source, kernel=parts)
         say("building CasADi functions")
         rel = save_functions(build_functions(geom), tmp)
         say("printing C")
@@ -104,7 +110,7 @@ def write_generated(
             rel.append(name)
         files = {r: _sha256(tmp / r) for r in sorted(rel)}
         lengths = {spec.name: spec.length for spec in geom.functions()}
-        Manifest.for_source(source, lengths, files, command, versions()).write(tmp)
+        Manifest.for_source(source, lengths, files, command, versions(), kernel=parts).write(tmp)
     return {"name": source.name, "out": str(out), "files": ["manifest.json", *sorted(rel)]}
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import sympy as sp
 
+from .errors import InputError
 from .potential import Metric, Potential
 
 
@@ -40,10 +41,39 @@ class FunctionSpec:
     outputs: tuple[sp.Expr, ...] = ()
     rhs: str | None = None
     doc: str = ""
+    parts: tuple[str, ...] = ()  # the fused kernel: the point quantities it concatenates, in order
 
     @property
     def length(self) -> int:
         return len(self.outputs) if self.rhs is None else len(self.inputs[0][1])
+
+
+# The point quantities (input x only) in API order: what the fused kernel can concatenate.
+POINT_QUANTITIES = (
+    "metric",
+    "metric_inv",
+    "christoffel",
+    "riemann",
+    "ricci",
+    "scalar_curvature",
+    "gaussian_curvature",
+)
+
+
+def kernel_parts(kernel: Sequence[str] | None, n: int) -> tuple[str, ...]:
+    """The fused kernel's parts in API order: ``kernel``'s names checked against the point quantities of an
+    n-dimensional source (K exists only for n = 2), or all of them when ``kernel`` is None."""
+    have = [q for q in POINT_QUANTITIES if q != "gaussian_curvature" or n == 2]
+    if kernel is None:
+        return tuple(have)
+    unknown = [q for q in kernel if q not in have]
+    if unknown or not kernel:
+        raise InputError(
+            f"kernel: {', '.join(unknown) or 'nothing'} is not a point quantity of this source "
+            f"(choose from {','.join(have)})",
+            param="kernel",
+        )
+    return tuple(q for q in have if q in kernel)
 
 
 @dataclass
@@ -67,7 +97,8 @@ class Geometry:
     geodesic_rhs: tuple[sp.Expr, ...]
     jacobi_rhs: tuple[sp.Expr, ...]
     method: str = "closed"
-    _sectional: sp.Expr | None = field(default=None, repr=False)
+    kernel: tuple[str, ...] | None = None  # the fused kernel's parts; None: every point quantity
+    _specs: list[FunctionSpec] | None = field(default=None, repr=False)
 
     @property
     def coords(self) -> tuple[sp.Symbol, ...]:
@@ -94,8 +125,18 @@ class Geometry:
         guv = lambda s, t: sum(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n))  # noqa: E731
         return num / (guv(u, u) * guv(v, v) - guv(u, v) ** 2)
 
+    def kernel_parts(self) -> tuple[str, ...]:
+        """The point quantities the fused kernel concatenates, in API order (all of them by default)."""
+        return kernel_parts(self.kernel, self.dim)
+
     def functions(self) -> list[FunctionSpec]:
-        """The generated API of docs/generated_folder.md and docs/c_api.md in a fixed order, shared by every emitter."""
+        """The generated API of docs/generated_folder.md and docs/c_api.md in a fixed order, shared by every
+        emitter; computed once per Geometry."""
+        if self._specs is None:
+            self._specs = self._functions()
+        return self._specs
+
+    def _functions(self) -> list[FunctionSpec]:
         n, x = self.dim, self.coords
         flat = lambda arr: tuple(sp.flatten(arr))  # noqa: E731
         v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
@@ -140,6 +181,11 @@ class Geometry:
                 doc="one classical RK4 step of jacobi_rhs, in place",
             ),
         ]
+        parts = self.kernel_parts()
+        by_name = {s.name: s for s in specs}
+        fused = tuple(o for q in parts for o in by_name[q].outputs)
+        doc = "fused kernel, one CSE: " + ", ".join(parts) + " concatenated"
+        specs.append(FunctionSpec("kernel", (("x", x),), fused, doc=doc, parts=parts))
         return specs
 
 
@@ -151,18 +197,26 @@ def _sym_array(n: int, rank: int, fill: list[sp.Expr]) -> sp.Array:
 
 
 def _first_index(M: Any, T: Any, n: int) -> sp.Array:
-    """``M_xa T^a_bcd``: moves the first index of a rank-4 tensor with g (lower) or g⁻¹ (raise)."""
-    return _sym_array(
-        n,
-        4,
-        [
-            sum(M[x, a] * T[a, b, c, d] for a in range(n))
-            for x in range(n)
-            for b in range(n)
-            for c in range(n)
-            for d in range(n)
-        ],
-    )
+    """``M_xa T^a_bcd``: moves the first index of a Riemann tensor with g (lower) or g⁻¹ (raise).
+
+    Uses the antisymmetry in (c, d) of both sides: half the contractions, on plain lists (indexing a SymPy
+    Array costs more than the products).
+    """
+    m = [[M[i, j] for j in range(n)] for i in range(n)]
+    t = list(sp.flatten(T)) if isinstance(T, sp.NDimArray) else [T[k] for k in _indices(n)]
+    out: list[sp.Expr] = [sp.S.Zero] * n**4
+    for x in range(n):
+        for b in range(n):
+            for c in range(n):
+                for d in range(c + 1, n):
+                    val = sum(m[x][a] * t[((a * n + b) * n + c) * n + d] for a in range(n))
+                    out[((x * n + b) * n + c) * n + d] = val
+                    out[((x * n + b) * n + d) * n + c] = -val
+    return _sym_array(n, 4, out)
+
+
+def _indices(n: int) -> list[tuple[int, int, int, int]]:
+    return [(a, b, c, d) for a in range(n) for b in range(n) for c in range(n) for d in range(n)]
 
 
 def _gamma_contract(
@@ -301,17 +355,19 @@ def _metric_parts(source: Potential | Metric) -> Parts:
     return g, ginv, G, dG, Rl, K, geo, jac, Ru
 
 
-def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
+def derive(source: Potential | Metric, method: str = "auto", kernel: Sequence[str] | None = None) -> Geometry:
     """Derive the geometry of docs/conventions.md for a potential's graph or a general metric.
 
     ``method="auto"`` uses the exact graph closed forms for a :class:`Potential`
     and the general formulas for a :class:`Metric`; ``"general"`` forces the
-    general formulas (an independent path for tests). Raised Riemann
+    general formulas (an independent path for tests). ``kernel`` names the point quantities the fused
+    ``kernel`` function concatenates (default: all). Raised Riemann
     ``R^e_bcd = g^ea R_abcd``, Ricci ``R_bd = R^a_bad``, scalar ``S = g^bd R_bd``.
     """
     if method not in ("auto", "closed", "general"):
         raise ValueError(f"unknown method {method!r}")
     n = source.dim
+    kernel_parts(kernel, n)  # a bad name fails before the derivation's work
     closed = isinstance(source, Potential) and method != "general"
     if isinstance(source, Potential) and closed:
         g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
@@ -335,4 +391,5 @@ def derive(source: Potential | Metric, method: str = "auto") -> Geometry:
         geodesic_rhs=geo,
         jacobi_rhs=jac,
         method="closed" if closed else "general",
+        kernel=None if kernel is None else tuple(kernel),
     )

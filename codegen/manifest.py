@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import json
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from typing import Any
 import sympy as sp
 
 from .errors import InputError, ManifestError
+from .geometry import POINT_QUANTITIES
 from .potential import Metric, Potential, check_name
 
 FILENAME = "manifest.json"
@@ -58,6 +60,7 @@ class Manifest:
     casadi_version: str
     files: dict[str, str]
     signature: list[int] = dataclasses.field(default_factory=list)  # (p, q); older folders: Riemannian
+    kernel: list[str] = dataclasses.field(default_factory=list)  # the fused kernel's parts; older folders: none
 
     @classmethod
     def for_source(
@@ -67,6 +70,7 @@ class Manifest:
         files: dict[str, str],
         command: str,
         versions: dict[str, str],
+        kernel: Sequence[str] = (),
     ) -> Manifest:
         """The manifest of a folder generated from ``source``; expressions are stored as parser-readable text."""
         n = source.dim
@@ -84,6 +88,7 @@ class Manifest:
             domain={k: list(v) for k, v in source.domain.items()},
             signature=list(source.signature),
             functions=dict(functions),
+            kernel=list(kernel),
             command=command,
             files=dict(files),
             **versions,
@@ -111,6 +116,8 @@ class Manifest:
         fields = [f.name for f in dataclasses.fields(cls)]
         if isinstance(data, dict) and "signature" not in data and isinstance(data.get("dim"), int):
             data = {**data, "signature": [data["dim"], 0]}  # written before signatures were recorded
+        if isinstance(data, dict) and "kernel" not in data:
+            data = {**data, "kernel": []}  # written before the fused kernel
         missing = [f for f in fields if f not in data]
         _need(not missing, path, f"missing {', '.join(missing)}")
         d = {f: data[f] for f in fields}
@@ -298,11 +305,28 @@ def _field_checks(d: dict[str, Any]) -> list[tuple[bool, str]]:
             "signature must be [p, q] with p + q = dim",
         )
     )
+    checks.append((_kernel_ok(d), "kernel must list the point quantities the kernel function concatenates"))
     checks += [
         (isinstance(d[k], str), f"{k} is not a string")
         for k in ("command", "geoswarm_version", "sympy_version", "casadi_version")
     ]
     return checks
+
+
+def _kernel_ok(d: dict[str, Any]) -> bool:
+    """The kernel's parts are distinct point quantities in API order whose lengths add up to the kernel's."""
+    parts, funcs = d["kernel"], d["functions"]
+    if not _str_list(parts) or not isinstance(funcs, dict):
+        return False
+    if "kernel" not in funcs:
+        return parts == []
+    order = [q for q in POINT_QUANTITIES if q in parts]
+    return (
+        bool(parts)
+        and parts == order
+        and all(q in funcs and _is_int(funcs[q]) for q in parts)
+        and funcs["kernel"] == sum(funcs[q] for q in parts)
+    )
 
 
 def _is_number(value: object) -> bool:

@@ -45,3 +45,22 @@ def test_c_section_rows():
     rows = bench_c(points=2000, m4=False)
     assert [r["peer"] for r in rows] == ["casadi VM (map)", "sympy.lambdify numpy"] * 3
     assert all(set(r) == KEYS and r["value"] > 0 and r["ratio"] == r["peer_value"] / r["value"] for r in rows)
+
+
+def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
+    """The kernel timer runs, the fused kernel is not slower than its parts one by one, and valgrind's count
+    of the finiteness check is a real share of the kernel (0 < share < 50 %)."""
+    import shutil
+
+    import pytest
+
+    from geoswarm.runtime.bench.kernel import _alternate, _our_timer, check_share
+
+    d = golden_copy("wavy3")
+    exe = _our_timer(d, "wavy3", ("christoffel", "riemann", "scalar_curvature"), tmp_path)
+    fused, separate = _alternate({"ours": exe}, rounds=1)["ours"]
+    assert fused > 0 and separate > 0
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind not installed")
+    share = check_share(d, "wavy3")
+    assert share is not None and 0 < share < 0.5

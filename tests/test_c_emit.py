@@ -332,3 +332,60 @@ def test_every_metric_geoswarm_accepts_builds(tmp_path_factory, a, b, c):
     for defs in ([], ["-DRM_REAL_FLOAT"]):
         cc(*STRICT, *defs, "-c", "rm.c", "-o", "rm.o", cwd=d)
     assert build_host(d)["selftest"]["failed"] == 0
+
+
+def test_kernel_equals_its_parts_and_the_header_gives_its_offsets(golden_copy, rng):
+    """The fused kernel shares one CSE with every function: its slices equal each part's own C output."""
+    for name in ("sincos", "wavy3"):
+        d = golden_copy(name)
+        man = Manifest.read(d)
+        lib = CLibrary(d)
+        X = rng.uniform(-1.5, 1.5, (40, man.dim))
+        p = man.param_values()
+        got = lib.call("kernel", X, p)
+        header = (d / f"{name}.h").read_text()
+        at = 0
+        for q in man.kernel:
+            assert f"#define {name.upper()}_KERNEL_{q.upper()} {at}\n" in header
+            part = lib.call(q, X, p)
+            assert np.array_equal(got[:, at : at + part.shape[1]], part), q
+            at += part.shape[1]
+        assert at == got.shape[1] == man.functions["kernel"]
+
+
+def test_a_chosen_kernel_is_compiled_strictly_and_checks_finiteness_by_its_sum(tmp_path):
+    """--kernel christoffel,gaussian_curvature: only those parts; a non-finite output still gives rc 1, and
+    finite outputs whose sum overflows (1e308 + 1e308) are re-tested one by one and give 0."""
+    pot = Potential.parse("c*x*y", ["x", "y"], {"c": None}, name="kq")
+    d = tmp_path / "kq"
+    write_generated(pot, d, kernel=["gaussian_curvature", "christoffel"])
+    man = Manifest.read(d)
+    assert man.kernel == ["christoffel", "gaussian_curvature"]
+    assert man.functions["kernel"] == 8 + 1
+    for defs in ([], ["-DKQ_REAL_FLOAT"]):
+        cc(*STRICT, *defs, "-c", "kq.c", "-o", "kq.o", cwd=d)
+    lib = CLibrary(d)
+    # metric at (x, y) = (1e154, 1e154), c = 1: g00 = 1 + y² = 1e308 and g11 = 1 + x² = 1e308 are finite,
+    # but their sum overflows; the exact re-test must not report them.
+    big = np.array([[1e154, 1e154]])
+    g = lib.call("metric", big, [1.0])
+    with np.errstate(over="ignore"):
+        assert np.all(np.isfinite(g)) and not np.isfinite(g.sum())
+    with pytest.raises(NonFiniteError):
+        lib.call("metric", np.array([[1e200, 1.0]]), [1.0])  # g11 = 1 + x² overflows
+    with pytest.raises(NonFiniteError):
+        lib.call("kernel", np.array([[np.nan, 0.0]]), [1.0])
+
+
+def test_repeated_outputs_are_copies_and_only_distinct_ones_are_summed(golden_copy):
+    """Γ^a_bc = Γ^a_cb and R^e_bcd = −R^e_bdc are printed as copies of the first occurrence."""
+    src = (golden_copy("wavy3") / "wavy3.c").read_text()
+    body = src[src.index("static int wavy3_christoffel_eval") :]
+    body = body[: body.index("\n}\n")]
+    copies = re.findall(r"out\[(\d+)\] = -?out\[(\d+)\];", body)
+    assert copies and all(int(k) > int(j) for k, j in copies)
+    summed = set(re.findall(r"s\d \+= out\[(\d+)\];", body))
+    constants = re.findall(r"out\[(\d+)\] = -?[\d.]+;", body)
+    assert summed.isdisjoint(k for k, _ in copies)
+    assert len(summed) + len(copies) + len(constants) == 27
+    assert len(summed) <= 18  # at most n²(n+1)/2 distinct Γ for n = 3, by the symmetry in b, c

@@ -184,6 +184,14 @@ def test_version():
         (["verify", "d", "--points", "0"], "argument --points: must be at least 1 (got 0)"),
         (["verify", "d", "--box", "1/0"], "argument --box"),
         (["build"], "the following arguments are required: dir"),
+        (
+            ["generate", "x*y*z", "--coords", "x,y,z", "--kernel", "gaussian_curvature", "--name", "q", "--out", "q"],
+            "--kernel: gaussian_curvature is not a point quantity of this source",
+        ),
+        (
+            ["generate", "x*y", "--coords", "x,y", "--kernel", "christoffel,geodesic_rhs", "--name", "q", "--out", "q"],
+            "--kernel: geodesic_rhs is not a point quantity",
+        ),
         (["nope"], "invalid choice: 'nope'"),
     ],
 )

@@ -63,6 +63,10 @@ def test_digest_names_the_content(tmp_path):
         ({"domain": {"x": [0, 1]}}, "every coordinate"),
         ({"params": {"a": "2"}}, "numbers or null"),
         ({"expression": None}, "needs its expression"),
+        ({"kernel": ["christoffel"]}, "kernel must list"),  # lengths no longer add up to functions["kernel"]
+        ({"kernel": ["ricci", "metric"]}, "kernel must list"),  # not in API order
+        ({"kernel": []}, "kernel must list"),  # a kernel function with no parts
+        ({"kernel": "metric"}, "kernel must list"),
     ],
 )
 def test_a_lying_manifest_is_refused(tmp_path, changes, fragment):
@@ -86,3 +90,15 @@ def test_missing_fields_and_bad_json(tmp_path):
         Manifest.read(tmp_path)
     with pytest.raises(ManifestError, match="is not a folder"):
         Manifest.read(tmp_path / "nowhere")
+
+
+def test_a_folder_from_before_the_kernel_still_reads(tmp_path):
+    """No ``kernel`` field and no kernel function: an older folder, read as having no fused kernel."""
+    folder = _copy(tmp_path)
+    path = folder / "manifest.json"
+    data = json.loads(path.read_text())
+    del data["kernel"]
+    del data["functions"]["kernel"]
+    path.write_text(json.dumps(data))
+    m = Manifest.read(folder)
+    assert m.kernel == [] and "kernel" not in m.functions

@@ -69,16 +69,42 @@ int elliptic_geodesic_rhs_len(void) { return ELLIPTIC_GEODESIC_RHS_LEN; }
 int elliptic_jacobi_rhs_len(void) { return ELLIPTIC_JACOBI_RHS_LEN; }
 int elliptic_geodesic_rk4_len(void) { return ELLIPTIC_GEODESIC_STATE_LEN; }
 int elliptic_jacobi_rk4_len(void) { return ELLIPTIC_JACOBI_STATE_LEN; }
+int elliptic_kernel_len(void) { return ELLIPTIC_KERNEL_LEN; }
+
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_metric_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t5 = t2*x[0];
+    const elliptic_real t6 = t5*x[1];
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t9 = t8 + 1;
+    out[0] = t4;
+    s0 += out[0];
+    out[1] = t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t9;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
 
 int elliptic_metric(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = t0*x[0]*x[1];
-    out[0] = t0*(x[0]*x[0]) + 1;
-    out[1] = t1;
-    out[2] = t1;
-    out[3] = t0*(x[1]*x[1]) + 1;
-    return elliptic_nonfinite(out, ELLIPTIC_METRIC_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_metric_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_METRIC_LEN);
 }
 
 int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -92,18 +118,43 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
     return first;
 }
 
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_metric_inv_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t5 = t2*x[0];
+    const elliptic_real t6 = t5*x[1];
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t12 = -t11*t3 + 1;
+    const elliptic_real t13 = -t11*t8 + 1;
+    out[0] = t12;
+    s0 += out[0];
+    out[1] = -t11*t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t13;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
 int elliptic_metric_inv(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = t0*(x[0]*x[0]);
-    const elliptic_real t2 = t0*(x[1]*x[1]);
-    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/((t1 + t2 + 1)));
-    const elliptic_real t4 = -t0*t3*x[0]*x[1];
-    out[0] = -t1*t3 + 1;
-    out[1] = t4;
-    out[2] = t4;
-    out[3] = -t2*t3 + 1;
-    return elliptic_nonfinite(out, ELLIPTIC_METRIC_INV_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_metric_inv_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_METRIC_INV_LEN);
 }
 
 int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -117,21 +168,44 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
     return first;
 }
 
-int elliptic_christoffel(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_christoffel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = t0/(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1);
-    const elliptic_real t2 = t1*x[0];
-    const elliptic_real t3 = t1*x[1];
-    out[0] = t2;
+    elliptic_real s0 = 0, s1 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t5 = t2*x[0];
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t14 = t11*t2;
+    out[0] = t11*t5;
+    s0 += out[0];
     out[1] = 0;
     out[2] = 0;
-    out[3] = t2;
-    out[4] = t3;
+    out[3] = out[0];
+    out[4] = t14*x[1];
+    s1 += out[4];
     out[5] = 0;
     out[6] = 0;
-    out[7] = t3;
-    return elliptic_nonfinite(out, ELLIPTIC_CHRISTOFFEL_LEN);
+    out[7] = out[4];
+    *sum = s0 + s1;
+    return 0;
+}
+
+int elliptic_christoffel(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    elliptic_real sum;
+    const int rc = elliptic_christoffel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_CHRISTOFFEL_LEN);
 }
 
 int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -145,35 +219,58 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
     return first;
 }
 
-int elliptic_riemann(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_riemann_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = t0*(x[0]*x[0]);
-    const elliptic_real t2 = t0*(x[1]*x[1]);
-    const elliptic_real t3 = t1 + t2 + 1;
-    const elliptic_real t4 = 16*x[0]*x[1]/((t3*t3)*(p[0]*p[0]*p[0]*p[0]));
-    const elliptic_real t5 = -t4;
-    const elliptic_real t6 = (ELLIPTIC_LIT(1.0)/(t3));
-    const elliptic_real t7 = t0*t6;
-    const elliptic_real t8 = t7*(-t1*t6 + 1);
-    const elliptic_real t9 = t7*(-t2*t6 + 1);
+    elliptic_real s0 = 0, s1 = 0, s2 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t12 = -t11*t3 + 1;
+    const elliptic_real t13 = -t11*t8 + 1;
+    const elliptic_real t14 = t11*t2;
+    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
+    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t17 = t12*t14;
+    const elliptic_real t18 = t13*t14;
     out[0] = 0;
-    out[1] = t4;
-    out[2] = t5;
+    out[1] = t16;
+    s0 += out[1];
+    out[2] = -out[1];
     out[3] = 0;
     out[4] = 0;
-    out[5] = t8;
-    out[6] = -t8;
+    out[5] = t17;
+    s1 += out[5];
+    out[6] = -out[5];
     out[7] = 0;
     out[8] = 0;
-    out[9] = -t9;
-    out[10] = t9;
+    out[9] = -t18;
+    s2 += out[9];
+    out[10] = -out[9];
     out[11] = 0;
     out[12] = 0;
-    out[13] = t5;
-    out[14] = t4;
+    out[13] = -out[1];
+    out[14] = out[1];
     out[15] = 0;
-    return elliptic_nonfinite(out, ELLIPTIC_RIEMANN_LEN);
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
+int elliptic_riemann(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    elliptic_real sum;
+    const int rc = elliptic_riemann_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_RIEMANN_LEN);
 }
 
 int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -187,20 +284,46 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
     return first;
 }
 
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_ricci_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t12 = -t11*t3 + 1;
+    const elliptic_real t13 = -t11*t8 + 1;
+    const elliptic_real t14 = t11*t2;
+    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
+    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t17 = t12*t14;
+    const elliptic_real t18 = t13*t14;
+    out[0] = t18;
+    s0 += out[0];
+    out[1] = t16;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t17;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
 int elliptic_ricci(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = t0*(x[0]*x[0]);
-    const elliptic_real t2 = t0*(x[1]*x[1]);
-    const elliptic_real t3 = t1 + t2 + 1;
-    const elliptic_real t4 = (ELLIPTIC_LIT(1.0)/(t3));
-    const elliptic_real t5 = t0*t4;
-    const elliptic_real t6 = 16*x[0]*x[1]/((t3*t3)*(p[0]*p[0]*p[0]*p[0]));
-    out[0] = t5*(-t2*t4 + 1);
-    out[1] = t6;
-    out[2] = t6;
-    out[3] = t5*(-t1*t4 + 1);
-    return elliptic_nonfinite(out, ELLIPTIC_RICCI_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_ricci_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_RICCI_LEN);
 }
 
 int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -214,18 +337,37 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
     return first;
 }
 
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_scalar_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t12 = -t11*t3 + 1;
+    const elliptic_real t13 = -t11*t8 + 1;
+    const elliptic_real t19 = 8*t1;
+    out[0] = -128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t11*t12*t13*t19;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int elliptic_scalar_curvature(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (x[1]*x[1]);
-    const elliptic_real t2 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t3 = 4*t2;
-    const elliptic_real t4 = t0*t3;
-    const elliptic_real t5 = t1*t3;
-    const elliptic_real t6 = t4 + t5 + 1;
-    const elliptic_real t7 = (ELLIPTIC_LIT(1.0)/(t6));
-    out[0] = -128*t0*t1/((t6*t6*t6)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 8*t2*t7*(-t4*t7 + 1)*(-t5*t7 + 1);
-    return elliptic_nonfinite(out, ELLIPTIC_SCALAR_CURVATURE_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_scalar_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_SCALAR_CURVATURE_LEN);
 }
 
 int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -239,11 +381,34 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
     return first;
 }
 
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_gaussian_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
+    out[0] = t15*t2;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int elliptic_gaussian_curvature(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    out[0] = t0/((t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1)*(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1));
-    return elliptic_nonfinite(out, ELLIPTIC_GAUSSIAN_CURVATURE_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_gaussian_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_GAUSSIAN_CURVATURE_LEN);
 }
 
 int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -257,20 +422,43 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
     return first;
 }
 
-int elliptic_sectional_curvature(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out)
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_sectional_curvature_eval(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out, elliptic_real *sum)
 {
-    const elliptic_real t0 = u[0]*v[1];
+    elliptic_real s0 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
     const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
     const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = x[0]*x[1];
-    const elliptic_real t4 = t2*t3;
-    const elliptic_real t5 = u[1]*v[0];
-    const elliptic_real t6 = t2*(x[0]*x[0]) + 1;
-    const elliptic_real t7 = t2*(x[1]*x[1]);
-    const elliptic_real t8 = t7 + 1;
-    const elliptic_real t9 = 8*t1*t3;
-    out[0] = t2*((t0 - t5)*(t0 - t5))/((t6 + t7)*((t6*(u[0]*u[0]) + t8*(u[1]*u[1]) + t9*u[0]*u[1])*(t6*(v[0]*v[0]) + t8*(v[1]*v[1]) + t9*v[0]*v[1]) - ((t0*t4 + t4*t5 + t6*u[0]*v[0] + t8*u[1]*v[1])*(t0*t4 + t4*t5 + t6*u[0]*v[0] + t8*u[1]*v[1]))));
-    return elliptic_nonfinite(out, ELLIPTIC_SECTIONAL_CURVATURE_LEN);
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t5 = t2*x[0];
+    const elliptic_real t6 = t5*x[1];
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t9 = t8 + 1;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t14 = t11*t2;
+    const elliptic_real t19 = 8*t1;
+    const elliptic_real t20 = u[0]*v[1];
+    const elliptic_real t21 = u[1]*v[0];
+    const elliptic_real t22 = t19*x[0];
+    const elliptic_real t23 = t22*x[1];
+    out[0] = t14*((t20 - t21)*(t20 - t21))/((t23*u[0]*u[1] + t4*(u[0]*u[0]) + t9*(u[1]*u[1]))*(t23*v[0]*v[1] + t4*(v[0]*v[0]) + t9*(v[1]*v[1])) - ((t20*t6 + t21*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])*(t20*t6 + t21*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])));
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
+int elliptic_sectional_curvature(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out)
+{
+    elliptic_real sum;
+    const int rc = elliptic_sectional_curvature_eval(x, p, u, v, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_SECTIONAL_CURVATURE_LEN);
 }
 
 int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out)
@@ -284,16 +472,46 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
     return first;
 }
 
+/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t24 = t11*x[0];
+    const elliptic_real t25 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t26 = 2*t25;
+    const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+    const elliptic_real t28 = t26*t27;
+    const elliptic_real t29 = t11*t28;
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t24*t28;
+    s2 += out[2];
+    out[3] = -t29*x[1];
+    s3 += out[3];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int elliptic_geodesic_rhs(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = 4/(p[0]*p[0]);
-    const elliptic_real t1 = 2/p[0];
-    const elliptic_real t2 = t1*(t1*(x[2]*x[2]) + t1*(x[3]*x[3]))/(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1);
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t2*x[0];
-    out[3] = -t2*x[1];
-    return elliptic_nonfinite(out, ELLIPTIC_GEODESIC_RHS_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_geodesic_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_GEODESIC_RHS_LEN);
 }
 
 int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -307,31 +525,59 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
     return first;
 }
 
+/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
+    const elliptic_real t19 = 8*t1;
+    const elliptic_real t22 = t19*x[0];
+    const elliptic_real t24 = t11*x[0];
+    const elliptic_real t25 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t26 = 2*t25;
+    const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+    const elliptic_real t28 = t26*t27;
+    const elliptic_real t29 = t11*t28;
+    const elliptic_real t30 = 4*t25*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+    const elliptic_real t31 = x[4]*t22 + x[5]*t19*x[1];
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t24*t28;
+    s2 += out[2];
+    out[3] = -t29*x[1];
+    s3 += out[3];
+    out[4] = x[6];
+    s0 += out[4];
+    out[5] = x[7];
+    s1 += out[5];
+    out[6] = -x[4]*t29 + 2*t15*t25*t27*t31*x[0] - t24*t30;
+    s2 += out[6];
+    out[7] = -x[5]*t29 - t11*t30*x[1] + 2*t15*t25*t27*t31*x[1];
+    s3 += out[7];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int elliptic_jacobi_rhs(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t1 = 4*t0;
-    const elliptic_real t2 = t1*(x[0]*x[0]) + t1*(x[1]*x[1]) + 1;
-    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(t2));
-    const elliptic_real t4 = t3*x[0];
-    const elliptic_real t5 = (ELLIPTIC_LIT(1.0)/(p[0]));
-    const elliptic_real t6 = 2*t5;
-    const elliptic_real t7 = t6*(x[2]*x[2]) + t6*(x[3]*x[3]);
-    const elliptic_real t8 = t6*t7;
-    const elliptic_real t9 = t3*t8;
-    const elliptic_real t10 = 4*t5*(x[6]*t6*x[2] + x[7]*t6*x[3]);
-    const elliptic_real t11 = 8*t0;
-    const elliptic_real t12 = x[4]*t11*x[0] + x[5]*t11*x[1];
-    const elliptic_real t13 = (ELLIPTIC_LIT(1.0)/(t2*t2));
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t4*t8;
-    out[3] = -t9*x[1];
-    out[4] = x[6];
-    out[5] = x[7];
-    out[6] = -x[4]*t9 - t10*t4 + 2*t12*t13*t5*t7*x[0];
-    out[7] = -x[5]*t9 - t10*t3*x[1] + 2*t12*t13*t5*t7*x[1];
-    return elliptic_nonfinite(out, ELLIPTIC_JACOBI_RHS_LEN);
+    elliptic_real sum;
+    const int rc = elliptic_jacobi_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_JACOBI_RHS_LEN);
 }
 
 int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -350,14 +596,15 @@ int elliptic_geodesic_rk4(elliptic_real *state, const elliptic_real *p, elliptic
     elliptic_real k1[ELLIPTIC_GEODESIC_STATE_LEN], k2[ELLIPTIC_GEODESIC_STATE_LEN], k3[ELLIPTIC_GEODESIC_STATE_LEN], k4[ELLIPTIC_GEODESIC_STATE_LEN], s[ELLIPTIC_GEODESIC_STATE_LEN];
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
+    elliptic_real stage_sum;
     int i, rc = 0;
-    rc |= elliptic_geodesic_rhs(state, p, k1);
+    rc |= elliptic_geodesic_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= elliptic_geodesic_rhs(s, p, k2);
+    rc |= elliptic_geodesic_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= elliptic_geodesic_rhs(s, p, k3);
+    rc |= elliptic_geodesic_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= elliptic_geodesic_rhs(s, p, k4);
+    rc |= elliptic_geodesic_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | elliptic_nonfinite(state, ELLIPTIC_GEODESIC_STATE_LEN);
 }
@@ -382,14 +629,15 @@ int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_r
     elliptic_real k1[ELLIPTIC_JACOBI_STATE_LEN], k2[ELLIPTIC_JACOBI_STATE_LEN], k3[ELLIPTIC_JACOBI_STATE_LEN], k4[ELLIPTIC_JACOBI_STATE_LEN], s[ELLIPTIC_JACOBI_STATE_LEN];
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
+    elliptic_real stage_sum;
     int i, rc = 0;
-    rc |= elliptic_jacobi_rhs(state, p, k1);
+    rc |= elliptic_jacobi_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= elliptic_jacobi_rhs(s, p, k2);
+    rc |= elliptic_jacobi_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= elliptic_jacobi_rhs(s, p, k3);
+    rc |= elliptic_jacobi_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= elliptic_jacobi_rhs(s, p, k4);
+    rc |= elliptic_jacobi_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | elliptic_nonfinite(state, ELLIPTIC_JACOBI_STATE_LEN);
 }
@@ -404,6 +652,107 @@ int elliptic_jacobi_rk4_n(int count, elliptic_real *states, const elliptic_real 
                 if (first == 0) first = i + 1;
                 break;
             }
+        }
+    }
+    return first;
+}
+
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int elliptic_kernel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const elliptic_real t0 = (x[0]*x[0]);
+    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t2 = 4*t1;
+    const elliptic_real t3 = t0*t2;
+    const elliptic_real t4 = t3 + 1;
+    const elliptic_real t5 = t2*x[0];
+    const elliptic_real t6 = t5*x[1];
+    const elliptic_real t7 = (x[1]*x[1]);
+    const elliptic_real t8 = t2*t7;
+    const elliptic_real t9 = t8 + 1;
+    const elliptic_real t10 = t4 + t8;
+    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
+    const elliptic_real t12 = -t11*t3 + 1;
+    const elliptic_real t13 = -t11*t8 + 1;
+    const elliptic_real t14 = t11*t2;
+    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
+    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t17 = t12*t14;
+    const elliptic_real t18 = t13*t14;
+    const elliptic_real t19 = 8*t1;
+    out[0] = t4;
+    s0 += out[0];
+    out[1] = t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t9;
+    s2 += out[3];
+    out[4] = t12;
+    s3 += out[4];
+    out[5] = -t11*t6;
+    s0 += out[5];
+    out[6] = out[5];
+    out[7] = t13;
+    s1 += out[7];
+    out[8] = t11*t5;
+    s2 += out[8];
+    out[9] = 0;
+    out[10] = 0;
+    out[11] = out[8];
+    out[12] = t14*x[1];
+    s3 += out[12];
+    out[13] = 0;
+    out[14] = 0;
+    out[15] = out[12];
+    out[16] = 0;
+    out[17] = t16;
+    s0 += out[17];
+    out[18] = -out[17];
+    out[19] = 0;
+    out[20] = 0;
+    out[21] = t17;
+    s1 += out[21];
+    out[22] = -out[21];
+    out[23] = 0;
+    out[24] = 0;
+    out[25] = -t18;
+    s2 += out[25];
+    out[26] = -out[25];
+    out[27] = 0;
+    out[28] = 0;
+    out[29] = -out[17];
+    out[30] = out[17];
+    out[31] = 0;
+    out[32] = -out[25];
+    out[33] = out[17];
+    out[34] = out[17];
+    out[35] = out[21];
+    out[36] = -128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t11*t12*t13*t19;
+    s3 += out[36];
+    out[37] = t15*t2;
+    s0 += out[37];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int elliptic_kernel(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    elliptic_real sum;
+    const int rc = elliptic_kernel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_KERNEL_LEN);
+}
+
+int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (elliptic_kernel(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_KERNEL_LEN) != 0 && first == 0) {
+            first = i + 1;
         }
     }
     return first;

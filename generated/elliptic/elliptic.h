@@ -34,6 +34,15 @@ typedef double elliptic_real;
 #define ELLIPTIC_SECTIONAL_CURVATURE_LEN 1
 #define ELLIPTIC_GEODESIC_RHS_LEN 4
 #define ELLIPTIC_JACOBI_RHS_LEN 8
+#define ELLIPTIC_KERNEL_LEN 38
+/* Where each part of elliptic_kernel's output starts. */
+#define ELLIPTIC_KERNEL_METRIC 0
+#define ELLIPTIC_KERNEL_METRIC_INV 4
+#define ELLIPTIC_KERNEL_CHRISTOFFEL 8
+#define ELLIPTIC_KERNEL_RIEMANN 16
+#define ELLIPTIC_KERNEL_RICCI 32
+#define ELLIPTIC_KERNEL_SCALAR_CURVATURE 36
+#define ELLIPTIC_KERNEL_GAUSSIAN_CURVATURE 37
 
 /* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
  * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
@@ -54,6 +63,7 @@ int elliptic_geodesic_rhs_len(void);
 int elliptic_jacobi_rhs_len(void);
 int elliptic_geodesic_rk4_len(void);
 int elliptic_jacobi_rk4_len(void);
+int elliptic_kernel_len(void);
 
 /* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
  * of it would leave the reals) or where g has its declared signature. */
@@ -111,6 +121,10 @@ int elliptic_geodesic_rk4_n(int count, elliptic_real *states, const elliptic_rea
 /* one classical RK4 step of jacobi_rhs, in place */
 int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_real h);
 int elliptic_jacobi_rk4_n(int count, elliptic_real *states, const elliptic_real *p, elliptic_real h, int steps);
+
+/* fused kernel, one CSE: metric, metric_inv, christoffel, riemann, ricci, scalar_curvature, gaussian_curvature concatenated */
+int elliptic_kernel(const elliptic_real *x, const elliptic_real *p, elliptic_real *out);
+int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out);
 
 #ifdef __cplusplus
 }

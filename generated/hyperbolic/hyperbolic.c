@@ -69,16 +69,42 @@ int hyperbolic_geodesic_rhs_len(void) { return HYPERBOLIC_GEODESIC_RHS_LEN; }
 int hyperbolic_jacobi_rhs_len(void) { return HYPERBOLIC_JACOBI_RHS_LEN; }
 int hyperbolic_geodesic_rk4_len(void) { return HYPERBOLIC_GEODESIC_STATE_LEN; }
 int hyperbolic_jacobi_rk4_len(void) { return HYPERBOLIC_JACOBI_STATE_LEN; }
+int hyperbolic_kernel_len(void) { return HYPERBOLIC_KERNEL_LEN; }
+
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_metric_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t5 = t2*x[0];
+    const hyperbolic_real t6 = t5*x[1];
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t9 = t8 + 1;
+    out[0] = t4;
+    s0 += out[0];
+    out[1] = -t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t9;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
 
 int hyperbolic_metric(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = -t0*x[0]*x[1];
-    out[0] = t0*(x[0]*x[0]) + 1;
-    out[1] = t1;
-    out[2] = t1;
-    out[3] = t0*(x[1]*x[1]) + 1;
-    return hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_metric_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_LEN);
 }
 
 int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -92,18 +118,43 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
     return first;
 }
 
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_metric_inv_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t5 = t2*x[0];
+    const hyperbolic_real t6 = t5*x[1];
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t12 = -t11*t3 + 1;
+    const hyperbolic_real t13 = -t11*t8 + 1;
+    out[0] = t12;
+    s0 += out[0];
+    out[1] = t11*t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t13;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
 int hyperbolic_metric_inv(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = t0*(x[0]*x[0]);
-    const hyperbolic_real t2 = t0*(x[1]*x[1]);
-    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/((t1 + t2 + 1)));
-    const hyperbolic_real t4 = t0*t3*x[0]*x[1];
-    out[0] = -t1*t3 + 1;
-    out[1] = t4;
-    out[2] = t4;
-    out[3] = -t2*t3 + 1;
-    return hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_INV_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_metric_inv_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_INV_LEN);
 }
 
 int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -117,21 +168,46 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
     return first;
 }
 
-int hyperbolic_christoffel(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_christoffel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = t0/(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1);
-    const hyperbolic_real t2 = t1*x[0];
-    const hyperbolic_real t3 = t1*x[1];
-    out[0] = t2;
+    hyperbolic_real s0 = 0, s1 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t5 = t2*x[0];
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t14 = t11*t5;
+    const hyperbolic_real t15 = t11*t2;
+    const hyperbolic_real t16 = t15*x[1];
+    out[0] = t14;
+    s0 += out[0];
     out[1] = 0;
     out[2] = 0;
-    out[3] = -t2;
-    out[4] = -t3;
+    out[3] = -out[0];
+    out[4] = -t16;
+    s1 += out[4];
     out[5] = 0;
     out[6] = 0;
-    out[7] = t3;
-    return hyperbolic_nonfinite(out, HYPERBOLIC_CHRISTOFFEL_LEN);
+    out[7] = -out[4];
+    *sum = s0 + s1;
+    return 0;
+}
+
+int hyperbolic_christoffel(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    hyperbolic_real sum;
+    const int rc = hyperbolic_christoffel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_CHRISTOFFEL_LEN);
 }
 
 int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -145,35 +221,58 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
     return first;
 }
 
-int hyperbolic_riemann(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_riemann_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = t0*(x[0]*x[0]);
-    const hyperbolic_real t2 = t0*(x[1]*x[1]);
-    const hyperbolic_real t3 = t1 + t2 + 1;
-    const hyperbolic_real t4 = 16*x[0]*x[1]/((t3*t3)*(p[0]*p[0]*p[0]*p[0]));
-    const hyperbolic_real t5 = -t4;
-    const hyperbolic_real t6 = (HYPERBOLIC_LIT(1.0)/(t3));
-    const hyperbolic_real t7 = t0*t6;
-    const hyperbolic_real t8 = t7*(-t1*t6 + 1);
-    const hyperbolic_real t9 = t7*(-t2*t6 + 1);
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t12 = -t11*t3 + 1;
+    const hyperbolic_real t13 = -t11*t8 + 1;
+    const hyperbolic_real t15 = t11*t2;
+    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
+    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t19 = t12*t15;
+    const hyperbolic_real t20 = t13*t15;
     out[0] = 0;
-    out[1] = t4;
-    out[2] = t5;
+    out[1] = t18;
+    s0 += out[1];
+    out[2] = -out[1];
     out[3] = 0;
     out[4] = 0;
-    out[5] = -t8;
-    out[6] = t8;
+    out[5] = -t19;
+    s1 += out[5];
+    out[6] = -out[5];
     out[7] = 0;
     out[8] = 0;
-    out[9] = t9;
-    out[10] = -t9;
+    out[9] = t20;
+    s2 += out[9];
+    out[10] = -out[9];
     out[11] = 0;
     out[12] = 0;
-    out[13] = t5;
-    out[14] = t4;
+    out[13] = -out[1];
+    out[14] = out[1];
     out[15] = 0;
-    return hyperbolic_nonfinite(out, HYPERBOLIC_RIEMANN_LEN);
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
+int hyperbolic_riemann(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    hyperbolic_real sum;
+    const int rc = hyperbolic_riemann_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_RIEMANN_LEN);
 }
 
 int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -187,20 +286,46 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
     return first;
 }
 
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_ricci_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t12 = -t11*t3 + 1;
+    const hyperbolic_real t13 = -t11*t8 + 1;
+    const hyperbolic_real t15 = t11*t2;
+    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
+    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t19 = t12*t15;
+    const hyperbolic_real t20 = t13*t15;
+    out[0] = -t20;
+    s0 += out[0];
+    out[1] = t18;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = -t19;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
 int hyperbolic_ricci(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = t0*(x[0]*x[0]);
-    const hyperbolic_real t2 = t0*(x[1]*x[1]);
-    const hyperbolic_real t3 = t1 + t2 + 1;
-    const hyperbolic_real t4 = (HYPERBOLIC_LIT(1.0)/(t3));
-    const hyperbolic_real t5 = t0*t4;
-    const hyperbolic_real t6 = 16*x[0]*x[1]/((t3*t3)*(p[0]*p[0]*p[0]*p[0]));
-    out[0] = -t5*(-t2*t4 + 1);
-    out[1] = t6;
-    out[2] = t6;
-    out[3] = -t5*(-t1*t4 + 1);
-    return hyperbolic_nonfinite(out, HYPERBOLIC_RICCI_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_ricci_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_RICCI_LEN);
 }
 
 int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -214,18 +339,37 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
     return first;
 }
 
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_scalar_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t12 = -t11*t3 + 1;
+    const hyperbolic_real t13 = -t11*t8 + 1;
+    const hyperbolic_real t21 = 8*t1;
+    out[0] = 128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t11*t12*t13*t21;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int hyperbolic_scalar_curvature(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (x[1]*x[1]);
-    const hyperbolic_real t2 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t3 = 4*t2;
-    const hyperbolic_real t4 = t0*t3;
-    const hyperbolic_real t5 = t1*t3;
-    const hyperbolic_real t6 = t4 + t5 + 1;
-    const hyperbolic_real t7 = (HYPERBOLIC_LIT(1.0)/(t6));
-    out[0] = 128*t0*t1/((t6*t6*t6)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - 8*t2*t7*(-t4*t7 + 1)*(-t5*t7 + 1);
-    return hyperbolic_nonfinite(out, HYPERBOLIC_SCALAR_CURVATURE_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_scalar_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_SCALAR_CURVATURE_LEN);
 }
 
 int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -239,11 +383,34 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
     return first;
 }
 
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_gaussian_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
+    out[0] = -t17*t2;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int hyperbolic_gaussian_curvature(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    out[0] = -t0/((t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1)*(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1));
-    return hyperbolic_nonfinite(out, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_gaussian_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN);
 }
 
 int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -257,20 +424,43 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
     return first;
 }
 
-int hyperbolic_sectional_curvature(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out)
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_sectional_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out, hyperbolic_real *sum)
 {
-    const hyperbolic_real t0 = u[0]*v[1];
+    hyperbolic_real s0 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
     const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
     const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = x[0]*x[1];
-    const hyperbolic_real t4 = t2*t3;
-    const hyperbolic_real t5 = u[1]*v[0];
-    const hyperbolic_real t6 = t2*(x[0]*x[0]) + 1;
-    const hyperbolic_real t7 = t2*(x[1]*x[1]);
-    const hyperbolic_real t8 = t7 + 1;
-    const hyperbolic_real t9 = 8*t1*t3;
-    out[0] = -t2*((t0 - t5)*(t0 - t5))/((t6 + t7)*((t6*(u[0]*u[0]) + t8*(u[1]*u[1]) - t9*u[0]*u[1])*(t6*(v[0]*v[0]) + t8*(v[1]*v[1]) - t9*v[0]*v[1]) - ((-t0*t4 - t4*t5 + t6*u[0]*v[0] + t8*u[1]*v[1])*(-t0*t4 - t4*t5 + t6*u[0]*v[0] + t8*u[1]*v[1]))));
-    return hyperbolic_nonfinite(out, HYPERBOLIC_SECTIONAL_CURVATURE_LEN);
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t5 = t2*x[0];
+    const hyperbolic_real t6 = t5*x[1];
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t9 = t8 + 1;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t15 = t11*t2;
+    const hyperbolic_real t21 = 8*t1;
+    const hyperbolic_real t22 = u[0]*v[1];
+    const hyperbolic_real t23 = u[1]*v[0];
+    const hyperbolic_real t24 = t21*x[0];
+    const hyperbolic_real t25 = t24*x[1];
+    out[0] = -t15*((t22 - t23)*(t22 - t23))/((-t25*u[0]*u[1] + t4*(u[0]*u[0]) + t9*(u[1]*u[1]))*(-t25*v[0]*v[1] + t4*(v[0]*v[0]) + t9*(v[1]*v[1])) - ((-t22*t6 - t23*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])*(-t22*t6 - t23*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])));
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
+int hyperbolic_sectional_curvature(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out)
+{
+    hyperbolic_real sum;
+    const int rc = hyperbolic_sectional_curvature_eval(x, p, u, v, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_SECTIONAL_CURVATURE_LEN);
 }
 
 int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out)
@@ -284,16 +474,46 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
     return first;
 }
 
+/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t26 = t11*x[0];
+    const hyperbolic_real t27 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t28 = 2*t27;
+    const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+    const hyperbolic_real t30 = t28*t29;
+    const hyperbolic_real t31 = t11*t30;
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t26*t30;
+    s2 += out[2];
+    out[3] = t31*x[1];
+    s3 += out[3];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int hyperbolic_geodesic_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = 4/(p[0]*p[0]);
-    const hyperbolic_real t1 = 2/p[0];
-    const hyperbolic_real t2 = t1*(t1*(x[2]*x[2]) - t1*(x[3]*x[3]))/(t0*(x[0]*x[0]) + t0*(x[1]*x[1]) + 1);
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t2*x[0];
-    out[3] = t2*x[1];
-    return hyperbolic_nonfinite(out, HYPERBOLIC_GEODESIC_RHS_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_geodesic_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_GEODESIC_RHS_LEN);
 }
 
 int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -307,31 +527,59 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
     return first;
 }
 
+/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
+    const hyperbolic_real t21 = 8*t1;
+    const hyperbolic_real t24 = t21*x[0];
+    const hyperbolic_real t26 = t11*x[0];
+    const hyperbolic_real t27 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t28 = 2*t27;
+    const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+    const hyperbolic_real t30 = t28*t29;
+    const hyperbolic_real t31 = t11*t30;
+    const hyperbolic_real t32 = 4*t27*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+    const hyperbolic_real t33 = x[4]*t24 + x[5]*t21*x[1];
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t26*t30;
+    s2 += out[2];
+    out[3] = t31*x[1];
+    s3 += out[3];
+    out[4] = x[6];
+    s0 += out[4];
+    out[5] = x[7];
+    s1 += out[5];
+    out[6] = -x[4]*t31 + 2*t17*t27*t29*t33*x[0] - t26*t32;
+    s2 += out[6];
+    out[7] = x[5]*t31 + t11*t32*x[1] - t17*t30*t33*x[1];
+    s3 += out[7];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int hyperbolic_jacobi_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t1 = 4*t0;
-    const hyperbolic_real t2 = t1*(x[0]*x[0]) + t1*(x[1]*x[1]) + 1;
-    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(t2));
-    const hyperbolic_real t4 = t3*x[0];
-    const hyperbolic_real t5 = (HYPERBOLIC_LIT(1.0)/(p[0]));
-    const hyperbolic_real t6 = 2*t5;
-    const hyperbolic_real t7 = t6*(x[2]*x[2]) - t6*(x[3]*x[3]);
-    const hyperbolic_real t8 = t6*t7;
-    const hyperbolic_real t9 = t3*t8;
-    const hyperbolic_real t10 = 4*t5*(x[6]*t6*x[2] - x[7]*t6*x[3]);
-    const hyperbolic_real t11 = 8*t0;
-    const hyperbolic_real t12 = x[4]*t11*x[0] + x[5]*t11*x[1];
-    const hyperbolic_real t13 = (HYPERBOLIC_LIT(1.0)/(t2*t2));
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t4*t8;
-    out[3] = t9*x[1];
-    out[4] = x[6];
-    out[5] = x[7];
-    out[6] = -x[4]*t9 - t10*t4 + 2*t12*t13*t5*t7*x[0];
-    out[7] = x[5]*t9 + t10*t3*x[1] - t12*t13*t8*x[1];
-    return hyperbolic_nonfinite(out, HYPERBOLIC_JACOBI_RHS_LEN);
+    hyperbolic_real sum;
+    const int rc = hyperbolic_jacobi_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_JACOBI_RHS_LEN);
 }
 
 int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -350,14 +598,15 @@ int hyperbolic_geodesic_rk4(hyperbolic_real *state, const hyperbolic_real *p, hy
     hyperbolic_real k1[HYPERBOLIC_GEODESIC_STATE_LEN], k2[HYPERBOLIC_GEODESIC_STATE_LEN], k3[HYPERBOLIC_GEODESIC_STATE_LEN], k4[HYPERBOLIC_GEODESIC_STATE_LEN], s[HYPERBOLIC_GEODESIC_STATE_LEN];
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
+    hyperbolic_real stage_sum;
     int i, rc = 0;
-    rc |= hyperbolic_geodesic_rhs(state, p, k1);
+    rc |= hyperbolic_geodesic_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= hyperbolic_geodesic_rhs(s, p, k2);
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= hyperbolic_geodesic_rhs(s, p, k3);
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= hyperbolic_geodesic_rhs(s, p, k4);
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | hyperbolic_nonfinite(state, HYPERBOLIC_GEODESIC_STATE_LEN);
 }
@@ -382,14 +631,15 @@ int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hype
     hyperbolic_real k1[HYPERBOLIC_JACOBI_STATE_LEN], k2[HYPERBOLIC_JACOBI_STATE_LEN], k3[HYPERBOLIC_JACOBI_STATE_LEN], k4[HYPERBOLIC_JACOBI_STATE_LEN], s[HYPERBOLIC_JACOBI_STATE_LEN];
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
+    hyperbolic_real stage_sum;
     int i, rc = 0;
-    rc |= hyperbolic_jacobi_rhs(state, p, k1);
+    rc |= hyperbolic_jacobi_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= hyperbolic_jacobi_rhs(s, p, k2);
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= hyperbolic_jacobi_rhs(s, p, k3);
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= hyperbolic_jacobi_rhs(s, p, k4);
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | hyperbolic_nonfinite(state, HYPERBOLIC_JACOBI_STATE_LEN);
 }
@@ -404,6 +654,109 @@ int hyperbolic_jacobi_rk4_n(int count, hyperbolic_real *states, const hyperbolic
                 if (first == 0) first = i + 1;
                 break;
             }
+        }
+    }
+    return first;
+}
+
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int hyperbolic_kernel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const hyperbolic_real t0 = (x[0]*x[0]);
+    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t2 = 4*t1;
+    const hyperbolic_real t3 = t0*t2;
+    const hyperbolic_real t4 = t3 + 1;
+    const hyperbolic_real t5 = t2*x[0];
+    const hyperbolic_real t6 = t5*x[1];
+    const hyperbolic_real t7 = (x[1]*x[1]);
+    const hyperbolic_real t8 = t2*t7;
+    const hyperbolic_real t9 = t8 + 1;
+    const hyperbolic_real t10 = t4 + t8;
+    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
+    const hyperbolic_real t12 = -t11*t3 + 1;
+    const hyperbolic_real t13 = -t11*t8 + 1;
+    const hyperbolic_real t14 = t11*t5;
+    const hyperbolic_real t15 = t11*t2;
+    const hyperbolic_real t16 = t15*x[1];
+    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
+    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t19 = t12*t15;
+    const hyperbolic_real t20 = t13*t15;
+    const hyperbolic_real t21 = 8*t1;
+    out[0] = t4;
+    s0 += out[0];
+    out[1] = -t6;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t9;
+    s2 += out[3];
+    out[4] = t12;
+    s3 += out[4];
+    out[5] = t11*t6;
+    s0 += out[5];
+    out[6] = out[5];
+    out[7] = t13;
+    s1 += out[7];
+    out[8] = t14;
+    s2 += out[8];
+    out[9] = 0;
+    out[10] = 0;
+    out[11] = -out[8];
+    out[12] = -t16;
+    s3 += out[12];
+    out[13] = 0;
+    out[14] = 0;
+    out[15] = -out[12];
+    out[16] = 0;
+    out[17] = t18;
+    s0 += out[17];
+    out[18] = -out[17];
+    out[19] = 0;
+    out[20] = 0;
+    out[21] = -t19;
+    s1 += out[21];
+    out[22] = -out[21];
+    out[23] = 0;
+    out[24] = 0;
+    out[25] = t20;
+    s2 += out[25];
+    out[26] = -out[25];
+    out[27] = 0;
+    out[28] = 0;
+    out[29] = -out[17];
+    out[30] = out[17];
+    out[31] = 0;
+    out[32] = -out[25];
+    out[33] = out[17];
+    out[34] = out[17];
+    out[35] = out[21];
+    out[36] = 128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t11*t12*t13*t21;
+    s3 += out[36];
+    out[37] = -t17*t2;
+    s0 += out[37];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int hyperbolic_kernel(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    hyperbolic_real sum;
+    const int rc = hyperbolic_kernel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_KERNEL_LEN);
+}
+
+int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (hyperbolic_kernel(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_KERNEL_LEN) != 0 && first == 0) {
+            first = i + 1;
         }
     }
     return first;

@@ -34,6 +34,15 @@ typedef double hyperbolic_real;
 #define HYPERBOLIC_SECTIONAL_CURVATURE_LEN 1
 #define HYPERBOLIC_GEODESIC_RHS_LEN 4
 #define HYPERBOLIC_JACOBI_RHS_LEN 8
+#define HYPERBOLIC_KERNEL_LEN 38
+/* Where each part of hyperbolic_kernel's output starts. */
+#define HYPERBOLIC_KERNEL_METRIC 0
+#define HYPERBOLIC_KERNEL_METRIC_INV 4
+#define HYPERBOLIC_KERNEL_CHRISTOFFEL 8
+#define HYPERBOLIC_KERNEL_RIEMANN 16
+#define HYPERBOLIC_KERNEL_RICCI 32
+#define HYPERBOLIC_KERNEL_SCALAR_CURVATURE 36
+#define HYPERBOLIC_KERNEL_GAUSSIAN_CURVATURE 37
 
 /* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
  * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
@@ -54,6 +63,7 @@ int hyperbolic_geodesic_rhs_len(void);
 int hyperbolic_jacobi_rhs_len(void);
 int hyperbolic_geodesic_rk4_len(void);
 int hyperbolic_jacobi_rk4_len(void);
+int hyperbolic_kernel_len(void);
 
 /* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
  * of it would leave the reals) or where g has its declared signature. */
@@ -111,6 +121,10 @@ int hyperbolic_geodesic_rk4_n(int count, hyperbolic_real *states, const hyperbol
 /* one classical RK4 step of jacobi_rhs, in place */
 int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hyperbolic_real h);
 int hyperbolic_jacobi_rk4_n(int count, hyperbolic_real *states, const hyperbolic_real *p, hyperbolic_real h, int steps);
+
+/* fused kernel, one CSE: metric, metric_inv, christoffel, riemann, ricci, scalar_curvature, gaussian_curvature concatenated */
+int hyperbolic_kernel(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out);
+int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out);
 
 #ifdef __cplusplus
 }

@@ -69,19 +69,46 @@ int sincos_geodesic_rhs_len(void) { return SINCOS_GEODESIC_RHS_LEN; }
 int sincos_jacobi_rhs_len(void) { return SINCOS_JACOBI_RHS_LEN; }
 int sincos_geodesic_rk4_len(void) { return SINCOS_GEODESIC_STATE_LEN; }
 int sincos_jacobi_rk4_len(void) { return SINCOS_JACOBI_STATE_LEN; }
+int sincos_kernel_len(void) { return SINCOS_KERNEL_LEN; }
+
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_metric_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0, s1 = 0, s2 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t10 = t0*t9;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t13 = t12 + 1;
+    out[0] = t6;
+    s0 += out[0];
+    out[1] = -t10;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t13;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
 
 int sincos_metric(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = SINCOS_COS(t1*x[0]);
-    const sincos_real t3 = SINCOS_SIN(t1*x[1]);
-    const sincos_real t4 = -t0*t2*t3;
-    out[0] = t0*(t2*t2) + 1;
-    out[1] = t4;
-    out[2] = t4;
-    out[3] = t0*(t3*t3) + 1;
-    return sincos_nonfinite(out, SINCOS_METRIC_LEN);
+    sincos_real sum;
+    const int rc = sincos_metric_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_METRIC_LEN);
 }
 
 int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -95,21 +122,47 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
     return first;
 }
 
-int sincos_metric_inv(const sincos_real *x, const sincos_real *p, sincos_real *out)
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_metric_inv_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
+    sincos_real s0 = 0, s1 = 0, s2 = 0;
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
     const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = SINCOS_SIN(t1*x[1]);
-    const sincos_real t3 = t0*(t2*t2);
-    const sincos_real t4 = SINCOS_COS(t1*x[0]);
-    const sincos_real t5 = t0*(t4*t4);
-    const sincos_real t6 = (SINCOS_LIT(1.0)/((t3 + t5 + 1)));
-    const sincos_real t7 = t0*t2*t4*t6;
-    out[0] = -t5*t6 + 1;
-    out[1] = t7;
-    out[2] = t7;
-    out[3] = -t3*t6 + 1;
-    return sincos_nonfinite(out, SINCOS_METRIC_INV_LEN);
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t10 = t0*t9;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t16 = -t15*t5 + 1;
+    const sincos_real t17 = -t12*t15 + 1;
+    out[0] = t16;
+    s0 += out[0];
+    out[1] = t10*t15;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t17;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
+int sincos_metric_inv(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_metric_inv_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_METRIC_INV_LEN);
 }
 
 int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -123,28 +176,54 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
     return first;
 }
 
-int sincos_christoffel(const sincos_real *x, const sincos_real *p, sincos_real *out)
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_christoffel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = SINCOS_SIN(t1);
-    const sincos_real t3 = SINCOS_COS(t1);
-    const sincos_real t4 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t5 = t0*x[1];
-    const sincos_real t6 = SINCOS_SIN(t5);
-    const sincos_real t7 = 1/((p[0]*p[0]*p[0])*((t3*t3)*t4 + t4*(t6*t6) + 1));
-    const sincos_real t8 = t3*t7;
-    const sincos_real t9 = SINCOS_COS(t5);
-    const sincos_real t10 = t6*t7;
-    out[0] = -t2*t8;
+    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t20 = t15*t19;
+    const sincos_real t21 = t20*t3;
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t23 = t20*t8;
+    out[0] = -t18*t21;
+    s0 += out[0];
     out[1] = 0;
     out[2] = 0;
-    out[3] = -t8*t9;
-    out[4] = t10*t2;
+    out[3] = -t21*t22;
+    s1 += out[3];
+    out[4] = t18*t23;
+    s2 += out[4];
     out[5] = 0;
     out[6] = 0;
-    out[7] = t10*t9;
-    return sincos_nonfinite(out, SINCOS_CHRISTOFFEL_LEN);
+    out[7] = t22*t23;
+    s3 += out[7];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int sincos_christoffel(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_christoffel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_CHRISTOFFEL_LEN);
 }
 
 int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -158,41 +237,67 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
     return first;
 }
 
-int sincos_riemann(const sincos_real *x, const sincos_real *p, sincos_real *out)
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_riemann_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
+    sincos_real s0 = 0, s1 = 0, s2 = 0;
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
     const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[1];
-    const sincos_real t3 = SINCOS_SIN(t2);
-    const sincos_real t4 = t0*(t3*t3);
-    const sincos_real t5 = t1*x[0];
-    const sincos_real t6 = SINCOS_COS(t5);
-    const sincos_real t7 = t0*(t6*t6);
-    const sincos_real t8 = t4 + t7 + 1;
-    const sincos_real t9 = SINCOS_SIN(t5)*SINCOS_COS(t2);
-    const sincos_real t10 = t3*t6*t9/((t8*t8)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]));
-    const sincos_real t11 = -t10;
-    const sincos_real t12 = (SINCOS_LIT(1.0)/(t8));
-    const sincos_real t13 = t12*t9/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t14 = t13*(-t12*t7 + 1);
-    const sincos_real t15 = t13*(-t12*t4 + 1);
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t16 = -t15*t5 + 1;
+    const sincos_real t17 = -t12*t15 + 1;
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t25 = t18*t22;
+    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t28 = t15*t27;
+    const sincos_real t29 = t16*t28;
+    const sincos_real t30 = t17*t28;
     out[0] = 0;
-    out[1] = t11;
-    out[2] = t10;
+    out[1] = -t26;
+    s0 += out[1];
+    out[2] = -out[1];
     out[3] = 0;
     out[4] = 0;
-    out[5] = t14;
-    out[6] = -t14;
+    out[5] = t29;
+    s1 += out[5];
+    out[6] = -out[5];
     out[7] = 0;
     out[8] = 0;
-    out[9] = -t15;
-    out[10] = t15;
+    out[9] = -t30;
+    s2 += out[9];
+    out[10] = -out[9];
     out[11] = 0;
     out[12] = 0;
-    out[13] = t10;
-    out[14] = t11;
+    out[13] = -out[1];
+    out[14] = out[1];
     out[15] = 0;
-    return sincos_nonfinite(out, SINCOS_RIEMANN_LEN);
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
+int sincos_riemann(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_riemann_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_RIEMANN_LEN);
 }
 
 int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -206,26 +311,55 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
     return first;
 }
 
-int sincos_ricci(const sincos_real *x, const sincos_real *p, sincos_real *out)
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_ricci_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
+    sincos_real s0 = 0, s1 = 0, s2 = 0;
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
     const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[1];
-    const sincos_real t3 = SINCOS_SIN(t2);
-    const sincos_real t4 = t0*(t3*t3);
-    const sincos_real t5 = t1*x[0];
-    const sincos_real t6 = SINCOS_COS(t5);
-    const sincos_real t7 = t0*(t6*t6);
-    const sincos_real t8 = t4 + t7 + 1;
-    const sincos_real t9 = (SINCOS_LIT(1.0)/(t8));
-    const sincos_real t10 = SINCOS_SIN(t5)*SINCOS_COS(t2);
-    const sincos_real t11 = t10*t9/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t12 = -t10*t3*t6/((t8*t8)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]));
-    out[0] = t11*(-t4*t9 + 1);
-    out[1] = t12;
-    out[2] = t12;
-    out[3] = t11*(-t7*t9 + 1);
-    return sincos_nonfinite(out, SINCOS_RICCI_LEN);
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t16 = -t15*t5 + 1;
+    const sincos_real t17 = -t12*t15 + 1;
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t25 = t18*t22;
+    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t28 = t15*t27;
+    const sincos_real t29 = t16*t28;
+    const sincos_real t30 = t17*t28;
+    out[0] = t30;
+    s0 += out[0];
+    out[1] = -t26;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t29;
+    s2 += out[3];
+    *sum = s0 + s1 + s2;
+    return 0;
+}
+
+int sincos_ricci(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_ricci_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_RICCI_LEN);
 }
 
 int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -239,21 +373,46 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
     return first;
 }
 
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_scalar_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t16 = -t15*t5 + 1;
+    const sincos_real t17 = -t12*t15 + 1;
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t25 = t18*t22;
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t28 = t15*t27;
+    const sincos_real t29 = t16*t28;
+    out[0] = -2*t11*t25*t4/((t14*t14*t14)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t17*t29;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int sincos_scalar_curvature(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = ((SINCOS_COS(t1))*(SINCOS_COS(t1)));
-    const sincos_real t3 = t0*x[1];
-    const sincos_real t4 = ((SINCOS_SIN(t3))*(SINCOS_SIN(t3)));
-    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t6 = t4*t5;
-    const sincos_real t7 = t2*t5;
-    const sincos_real t8 = t6 + t7 + 1;
-    const sincos_real t9 = 2*SINCOS_SIN(t1)*SINCOS_COS(t3);
-    const sincos_real t10 = (SINCOS_LIT(1.0)/(t8));
-    out[0] = t10*t9*(-t10*t6 + 1)*(-t10*t7 + 1)/(p[0]*p[0]*p[0]*p[0]) - t2*t4*t9/((t8*t8*t8)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]));
-    return sincos_nonfinite(out, SINCOS_SCALAR_CURVATURE_LEN);
+    sincos_real sum;
+    const int rc = sincos_scalar_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_SCALAR_CURVATURE_LEN);
 }
 
 int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -267,14 +426,42 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
     return first;
 }
 
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_gaussian_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t25 = t18*t22;
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    out[0] = t24*t27;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int sincos_gaussian_curvature(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = t0*x[1];
-    const sincos_real t3 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    out[0] = SINCOS_SIN(t1)*SINCOS_COS(t2)/((p[0]*p[0]*p[0]*p[0])*((t3*((SINCOS_SIN(t2))*(SINCOS_SIN(t2))) + t3*((SINCOS_COS(t1))*(SINCOS_COS(t1))) + 1)*(t3*((SINCOS_SIN(t2))*(SINCOS_SIN(t2))) + t3*((SINCOS_COS(t1))*(SINCOS_COS(t1))) + 1)));
-    return sincos_nonfinite(out, SINCOS_GAUSSIAN_CURVATURE_LEN);
+    sincos_real sum;
+    const int rc = sincos_gaussian_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_GAUSSIAN_CURVATURE_LEN);
 }
 
 int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -288,23 +475,49 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
     return first;
 }
 
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_sectional_curvature_eval(const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t10 = t0*t9;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t13 = t12 + 1;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t25 = t18*t22;
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t28 = t15*t27;
+    const sincos_real t31 = u[0]*v[1];
+    const sincos_real t32 = u[1]*v[0];
+    const sincos_real t33 = 2*t10;
+    out[0] = t28*((t31 - t32)*(t31 - t32))/((t13*(u[1]*u[1]) - t33*u[0]*u[1] + t6*(u[0]*u[0]))*(t13*(v[1]*v[1]) - t33*v[0]*v[1] + t6*(v[0]*v[0])) - ((-t10*t31 - t10*t32 + t13*u[1]*v[1] + t6*u[0]*v[0])*(-t10*t31 - t10*t32 + t13*u[1]*v[1] + t6*u[0]*v[0])));
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int sincos_sectional_curvature(const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = t0*x[1];
-    const sincos_real t3 = u[0]*v[1];
-    const sincos_real t4 = u[1]*v[0];
-    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t6 = SINCOS_SIN(t2);
-    const sincos_real t7 = t5*(t6*t6);
-    const sincos_real t8 = SINCOS_COS(t1);
-    const sincos_real t9 = t5*(t8*t8) + 1;
-    const sincos_real t10 = t7 + 1;
-    const sincos_real t11 = t5*t6*t8;
-    const sincos_real t12 = 2*t11;
-    out[0] = ((t3 - t4)*(t3 - t4))*SINCOS_SIN(t1)*SINCOS_COS(t2)/((p[0]*p[0]*p[0]*p[0])*(t7 + t9)*((t10*(u[1]*u[1]) - t12*u[0]*u[1] + t9*(u[0]*u[0]))*(t10*(v[1]*v[1]) - t12*v[0]*v[1] + t9*(v[0]*v[0])) - ((t10*u[1]*v[1] - t11*t3 - t11*t4 + t9*u[0]*v[0])*(t10*u[1]*v[1] - t11*t3 - t11*t4 + t9*u[0]*v[0]))));
-    return sincos_nonfinite(out, SINCOS_SECTIONAL_CURVATURE_LEN);
+    sincos_real sum;
+    const int rc = sincos_sectional_curvature_eval(x, p, u, v, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_SECTIONAL_CURVATURE_LEN);
 }
 
 int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out)
@@ -318,20 +531,53 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
     return first;
 }
 
+/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t34 = (x[2]*x[2]);
+    const sincos_real t35 = t0*t18;
+    const sincos_real t36 = (x[3]*x[3]);
+    const sincos_real t37 = t0*t22;
+    const sincos_real t38 = -t34*t35 - t36*t37;
+    const sincos_real t39 = t1*t15;
+    const sincos_real t40 = t38*t39;
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t3*t40;
+    s2 += out[2];
+    out[3] = t40*t8;
+    s3 += out[3];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int sincos_geodesic_rhs(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = SINCOS_COS(t1);
-    const sincos_real t3 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t4 = t0*x[1];
-    const sincos_real t5 = SINCOS_SIN(t4);
-    const sincos_real t6 = t0*(-t3*(x[2]*x[2])*SINCOS_SIN(t1) - t3*(x[3]*x[3])*SINCOS_COS(t4))/((t2*t2)*t3 + t3*(t5*t5) + 1);
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t2*t6;
-    out[3] = t5*t6;
-    return sincos_nonfinite(out, SINCOS_GEODESIC_RHS_LEN);
+    sincos_real sum;
+    const int rc = sincos_geodesic_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_GEODESIC_RHS_LEN);
 }
 
 int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -345,40 +591,67 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
     return first;
 }
 
+/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t34 = (x[2]*x[2]);
+    const sincos_real t35 = t0*t18;
+    const sincos_real t36 = (x[3]*x[3]);
+    const sincos_real t37 = t0*t22;
+    const sincos_real t38 = -t34*t35 - t36*t37;
+    const sincos_real t39 = t1*t15;
+    const sincos_real t40 = t38*t39;
+    const sincos_real t41 = -x[6]*t35*x[2] - x[7]*t37*x[3];
+    const sincos_real t42 = x[4]*t19*t3;
+    const sincos_real t43 = 2*x[5]*t19*t22*t8 - 2*t18*t42;
+    const sincos_real t44 = x[5]*t19*t36*t8 - t34*t42;
+    out[0] = x[2];
+    s0 += out[0];
+    out[1] = x[3];
+    s1 += out[1];
+    out[2] = -t3*t40;
+    s2 += out[2];
+    out[3] = t40*t8;
+    s3 += out[3];
+    out[4] = x[6];
+    s0 += out[4];
+    out[5] = x[7];
+    s1 += out[5];
+    out[6] = t1*t24*t3*t38*t43 - t15*(-x[4]*t35*t38 + t1*t3*t44) - 2*t3*t39*t41;
+    s2 += out[6];
+    out[7] = 2*t1*t15*t41*t8 - t1*t24*t38*t43*t8 - t15*(-x[5]*t37*t38 - t1*t44*t8);
+    s3 += out[7];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int sincos_jacobi_rhs(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t1 = t0*x[0];
-    const sincos_real t2 = SINCOS_COS(t1);
-    const sincos_real t3 = (x[2]*x[2]);
-    const sincos_real t4 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t5 = SINCOS_SIN(t1);
-    const sincos_real t6 = t4*t5;
-    const sincos_real t7 = (x[3]*x[3]);
-    const sincos_real t8 = t0*x[1];
-    const sincos_real t9 = SINCOS_COS(t8);
-    const sincos_real t10 = t4*t9;
-    const sincos_real t11 = -t10*t7 - t3*t6;
-    const sincos_real t12 = SINCOS_SIN(t8);
-    const sincos_real t13 = (t12*t12)*t4 + (t2*t2)*t4 + 1;
-    const sincos_real t14 = (SINCOS_LIT(1.0)/(t13));
-    const sincos_real t15 = t0*t14;
-    const sincos_real t16 = t11*t15;
-    const sincos_real t17 = -x[6]*t6*x[2] - x[7]*t10*x[3];
-    const sincos_real t18 = (SINCOS_LIT(1.0)/(t13*t13));
-    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-    const sincos_real t20 = x[4]*t19*t2;
-    const sincos_real t21 = 2*x[5]*t12*t19*t9 - 2*t20*t5;
-    const sincos_real t22 = x[5]*t12*t19*t7 - t20*t3;
-    out[0] = x[2];
-    out[1] = x[3];
-    out[2] = -t16*t2;
-    out[3] = t12*t16;
-    out[4] = x[6];
-    out[5] = x[7];
-    out[6] = t0*t11*t18*t2*t21 - t14*(-x[4]*t11*t6 + t0*t2*t22) - 2*t15*t17*t2;
-    out[7] = -t0*t11*t12*t18*t21 + 2*t0*t12*t14*t17 - t14*(-x[5]*t10*t11 - t0*t12*t22);
-    return sincos_nonfinite(out, SINCOS_JACOBI_RHS_LEN);
+    sincos_real sum;
+    const int rc = sincos_jacobi_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_JACOBI_RHS_LEN);
 }
 
 int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -397,14 +670,15 @@ int sincos_geodesic_rk4(sincos_real *state, const sincos_real *p, sincos_real h)
     sincos_real k1[SINCOS_GEODESIC_STATE_LEN], k2[SINCOS_GEODESIC_STATE_LEN], k3[SINCOS_GEODESIC_STATE_LEN], k4[SINCOS_GEODESIC_STATE_LEN], s[SINCOS_GEODESIC_STATE_LEN];
     const sincos_real h2 = h * SINCOS_LIT(0.5);
     const sincos_real h6 = h / 6;
+    sincos_real stage_sum;
     int i, rc = 0;
-    rc |= sincos_geodesic_rhs(state, p, k1);
+    rc |= sincos_geodesic_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= sincos_geodesic_rhs(s, p, k2);
+    rc |= sincos_geodesic_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= sincos_geodesic_rhs(s, p, k3);
+    rc |= sincos_geodesic_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= sincos_geodesic_rhs(s, p, k4);
+    rc |= sincos_geodesic_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | sincos_nonfinite(state, SINCOS_GEODESIC_STATE_LEN);
 }
@@ -429,14 +703,15 @@ int sincos_jacobi_rk4(sincos_real *state, const sincos_real *p, sincos_real h)
     sincos_real k1[SINCOS_JACOBI_STATE_LEN], k2[SINCOS_JACOBI_STATE_LEN], k3[SINCOS_JACOBI_STATE_LEN], k4[SINCOS_JACOBI_STATE_LEN], s[SINCOS_JACOBI_STATE_LEN];
     const sincos_real h2 = h * SINCOS_LIT(0.5);
     const sincos_real h6 = h / 6;
+    sincos_real stage_sum;
     int i, rc = 0;
-    rc |= sincos_jacobi_rhs(state, p, k1);
+    rc |= sincos_jacobi_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= sincos_jacobi_rhs(s, p, k2);
+    rc |= sincos_jacobi_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= sincos_jacobi_rhs(s, p, k3);
+    rc |= sincos_jacobi_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= sincos_jacobi_rhs(s, p, k4);
+    rc |= sincos_jacobi_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | sincos_nonfinite(state, SINCOS_JACOBI_STATE_LEN);
 }
@@ -451,6 +726,120 @@ int sincos_jacobi_rk4_n(int count, sincos_real *states, const sincos_real *p, si
                 if (first == 0) first = i + 1;
                 break;
             }
+        }
+    }
+    return first;
+}
+
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int sincos_kernel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t2 = t1*x[0];
+    const sincos_real t3 = SINCOS_COS(t2);
+    const sincos_real t4 = (t3*t3);
+    const sincos_real t5 = t0*t4;
+    const sincos_real t6 = t5 + 1;
+    const sincos_real t7 = t1*x[1];
+    const sincos_real t8 = SINCOS_SIN(t7);
+    const sincos_real t9 = t3*t8;
+    const sincos_real t10 = t0*t9;
+    const sincos_real t11 = (t8*t8);
+    const sincos_real t12 = t0*t11;
+    const sincos_real t13 = t12 + 1;
+    const sincos_real t14 = t12 + t6;
+    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
+    const sincos_real t16 = -t15*t5 + 1;
+    const sincos_real t17 = -t12*t15 + 1;
+    const sincos_real t18 = SINCOS_SIN(t2);
+    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t20 = t15*t19;
+    const sincos_real t21 = t20*t3;
+    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t23 = t20*t8;
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t25 = t18*t22;
+    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t28 = t15*t27;
+    const sincos_real t29 = t16*t28;
+    const sincos_real t30 = t17*t28;
+    out[0] = t6;
+    s0 += out[0];
+    out[1] = -t10;
+    s1 += out[1];
+    out[2] = out[1];
+    out[3] = t13;
+    s2 += out[3];
+    out[4] = t16;
+    s3 += out[4];
+    out[5] = t10*t15;
+    s0 += out[5];
+    out[6] = out[5];
+    out[7] = t17;
+    s1 += out[7];
+    out[8] = -t18*t21;
+    s2 += out[8];
+    out[9] = 0;
+    out[10] = 0;
+    out[11] = -t21*t22;
+    s3 += out[11];
+    out[12] = t18*t23;
+    s0 += out[12];
+    out[13] = 0;
+    out[14] = 0;
+    out[15] = t22*t23;
+    s1 += out[15];
+    out[16] = 0;
+    out[17] = -t26;
+    s2 += out[17];
+    out[18] = -out[17];
+    out[19] = 0;
+    out[20] = 0;
+    out[21] = t29;
+    s3 += out[21];
+    out[22] = -out[21];
+    out[23] = 0;
+    out[24] = 0;
+    out[25] = -t30;
+    s0 += out[25];
+    out[26] = -out[25];
+    out[27] = 0;
+    out[28] = 0;
+    out[29] = -out[17];
+    out[30] = out[17];
+    out[31] = 0;
+    out[32] = -out[25];
+    out[33] = out[17];
+    out[34] = out[17];
+    out[35] = out[21];
+    out[36] = -2*t11*t25*t4/((t14*t14*t14)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t17*t29;
+    s1 += out[36];
+    out[37] = t24*t27;
+    s2 += out[37];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int sincos_kernel(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_kernel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_KERNEL_LEN);
+}
+
+int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (sincos_kernel(x + i * SINCOS_DIM, p, out + i * SINCOS_KERNEL_LEN) != 0 && first == 0) {
+            first = i + 1;
         }
     }
     return first;

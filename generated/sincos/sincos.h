@@ -34,6 +34,15 @@ typedef double sincos_real;
 #define SINCOS_SECTIONAL_CURVATURE_LEN 1
 #define SINCOS_GEODESIC_RHS_LEN 4
 #define SINCOS_JACOBI_RHS_LEN 8
+#define SINCOS_KERNEL_LEN 38
+/* Where each part of sincos_kernel's output starts. */
+#define SINCOS_KERNEL_METRIC 0
+#define SINCOS_KERNEL_METRIC_INV 4
+#define SINCOS_KERNEL_CHRISTOFFEL 8
+#define SINCOS_KERNEL_RIEMANN 16
+#define SINCOS_KERNEL_RICCI 32
+#define SINCOS_KERNEL_SCALAR_CURVATURE 36
+#define SINCOS_KERNEL_GAUSSIAN_CURVATURE 37
 
 /* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
  * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
@@ -54,6 +63,7 @@ int sincos_geodesic_rhs_len(void);
 int sincos_jacobi_rhs_len(void);
 int sincos_geodesic_rk4_len(void);
 int sincos_jacobi_rk4_len(void);
+int sincos_kernel_len(void);
 
 /* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
  * of it would leave the reals) or where g has its declared signature. */
@@ -111,6 +121,10 @@ int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, 
 /* one classical RK4 step of jacobi_rhs, in place */
 int sincos_jacobi_rk4(sincos_real *state, const sincos_real *p, sincos_real h);
 int sincos_jacobi_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps);
+
+/* fused kernel, one CSE: metric, metric_inv, christoffel, riemann, ricci, scalar_curvature, gaussian_curvature concatenated */
+int sincos_kernel(const sincos_real *x, const sincos_real *p, sincos_real *out);
+int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out);
 
 #ifdef __cplusplus
 }

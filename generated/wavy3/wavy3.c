@@ -68,27 +68,61 @@ int wavy3_geodesic_rhs_len(void) { return WAVY3_GEODESIC_RHS_LEN; }
 int wavy3_jacobi_rhs_len(void) { return WAVY3_JACOBI_RHS_LEN; }
 int wavy3_geodesic_rk4_len(void) { return WAVY3_GEODESIC_STATE_LEN; }
 int wavy3_jacobi_rk4_len(void) { return WAVY3_JACOBI_STATE_LEN; }
+int wavy3_kernel_len(void) { return WAVY3_KERNEL_LEN; }
+
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_metric_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t16 = t15 + 1;
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t19 = t18 + 1;
+    out[0] = t6;
+    s0 += out[0];
+    out[1] = t11;
+    s1 += out[1];
+    out[2] = t14;
+    s2 += out[2];
+    out[3] = out[1];
+    out[4] = t16;
+    s3 += out[4];
+    out[5] = t17;
+    s0 += out[5];
+    out[6] = out[2];
+    out[7] = out[5];
+    out[8] = t19;
+    s1 += out[8];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
 
 int wavy3_metric(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    (void)p;
-    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t1 = t0*x[1] + WAVY3_COS(x[0])*WAVY3_COS(x[1]);
-    const wavy3_real t2 = t0*x[0] - WAVY3_SIN(x[0])*WAVY3_SIN(x[1]);
-    const wavy3_real t3 = t1*t2;
-    const wavy3_real t4 = (WAVY3_LIT(0.2))*x[0]*x[1] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t5 = t1*t4;
-    const wavy3_real t6 = t2*t4;
-    out[0] = (t1*t1) + 1;
-    out[1] = t3;
-    out[2] = t5;
-    out[3] = t3;
-    out[4] = (t2*t2) + 1;
-    out[5] = t6;
-    out[6] = t5;
-    out[7] = t6;
-    out[8] = (t4*t4) + 1;
-    return wavy3_nonfinite(out, WAVY3_METRIC_LEN);
+    wavy3_real sum;
+    const int rc = wavy3_metric_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_METRIC_LEN);
 }
 
 int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -102,31 +136,65 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     return first;
 }
 
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_metric_inv_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t22 = -t21*t5 + 1;
+    const wavy3_real t23 = t11*t21;
+    const wavy3_real t24 = t14*t21;
+    const wavy3_real t25 = -t15*t21 + 1;
+    const wavy3_real t26 = t17*t21;
+    const wavy3_real t27 = -t18*t21 + 1;
+    out[0] = t22;
+    s0 += out[0];
+    out[1] = -t23;
+    s1 += out[1];
+    out[2] = -t24;
+    s2 += out[2];
+    out[3] = out[1];
+    out[4] = t25;
+    s3 += out[4];
+    out[5] = -t26;
+    s0 += out[5];
+    out[6] = out[2];
+    out[7] = out[5];
+    out[8] = t27;
+    s1 += out[8];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int wavy3_metric_inv(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    (void)p;
-    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[1];
-    const wavy3_real t1 = t0*x[2] + WAVY3_COS(x[0])*WAVY3_COS(x[1]);
-    const wavy3_real t2 = (t1*t1);
-    const wavy3_real t3 = t0*x[0] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t4 = (t3*t3);
-    const wavy3_real t5 = (WAVY3_LIT(0.2))*x[0]*x[2] - WAVY3_SIN(x[0])*WAVY3_SIN(x[1]);
-    const wavy3_real t6 = (t5*t5);
-    const wavy3_real t7 = (WAVY3_LIT(1.0)/((t2 + t4 + t6 + 1)));
-    const wavy3_real t8 = t1*t7;
-    const wavy3_real t9 = -t5*t8;
-    const wavy3_real t10 = -t3*t8;
-    const wavy3_real t11 = -t3*t5*t7;
-    out[0] = -t2*t7 + 1;
-    out[1] = t9;
-    out[2] = t10;
-    out[3] = t9;
-    out[4] = -t6*t7 + 1;
-    out[5] = t11;
-    out[6] = t10;
-    out[7] = t11;
-    out[8] = -t4*t7 + 1;
-    return wavy3_nonfinite(out, WAVY3_METRIC_INV_LEN);
+    wavy3_real sum;
+    const int rc = wavy3_metric_inv_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_METRIC_INV_LEN);
 }
 
 int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -140,70 +208,93 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     return first;
 }
 
-int wavy3_christoffel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_christoffel_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
-    const wavy3_real t0 = x[0]*x[1];
-    const wavy3_real t1 = (WAVY3_LIT(0.2))*t0 + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t2 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t3 = WAVY3_COS(x[0]);
-    const wavy3_real t4 = WAVY3_COS(x[1]);
-    const wavy3_real t5 = t3*t4;
-    const wavy3_real t6 = t2*x[1] + t5;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
     const wavy3_real t7 = WAVY3_SIN(x[0]);
     const wavy3_real t8 = WAVY3_SIN(x[1]);
     const wavy3_real t9 = t7*t8;
-    const wavy3_real t10 = t2*x[0] - t9;
-    const wavy3_real t11 = (WAVY3_LIT(1.0)/(((t1*t1) + (t10*t10) + (t6*t6) + 1)));
-    const wavy3_real t12 = t11*t6;
-    const wavy3_real t13 = t4*t7;
-    const wavy3_real t14 = -t12*t13;
-    const wavy3_real t15 = t11*(t2 - t3*t8);
-    const wavy3_real t16 = t15*t6;
-    const wavy3_real t17 = (WAVY3_LIT(0.2))*t12;
-    const wavy3_real t18 = t17*x[1];
-    const wavy3_real t19 = t17*x[0];
-    const wavy3_real t20 = (WAVY3_LIT(0.1))*x[2];
-    const wavy3_real t21 = t10*t11;
-    const wavy3_real t22 = -t13*t21;
-    const wavy3_real t23 = t10*t15;
-    const wavy3_real t24 = (WAVY3_LIT(0.2))*t21;
-    const wavy3_real t25 = t24*x[1];
-    const wavy3_real t26 = t24*x[0];
-    const wavy3_real t27 = t1*t11;
-    const wavy3_real t28 = -t13*t27;
-    const wavy3_real t29 = t1*t15;
-    const wavy3_real t30 = (WAVY3_LIT(0.2))*t27;
-    const wavy3_real t31 = t30*x[1];
-    const wavy3_real t32 = t30*x[0];
-    out[0] = t14;
-    out[1] = t16;
-    out[2] = t18;
-    out[3] = t16;
-    out[4] = t14;
-    out[5] = t19;
-    out[6] = t18;
-    out[7] = t19;
-    out[8] = t11*(t20*x[1] + (WAVY3_LIT(0.5))*t5);
-    out[9] = t22;
-    out[10] = t23;
-    out[11] = t25;
-    out[12] = t23;
-    out[13] = t22;
-    out[14] = t26;
-    out[15] = t25;
-    out[16] = t26;
-    out[17] = t11*(t20*x[0] - WAVY3_LIT(0.5)*t9);
-    out[18] = t28;
-    out[19] = t29;
-    out[20] = t31;
-    out[21] = t29;
-    out[22] = t28;
-    out[23] = t32;
-    out[24] = t31;
-    out[25] = t32;
-    out[26] = t11*((WAVY3_LIT(0.1))*t0 + (WAVY3_LIT(0.25))*x[2]);
-    return wavy3_nonfinite(out, WAVY3_CHRISTOFFEL_LEN);
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t29 = t21*t4;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t32 = t21*t31;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t36 = t10*t21;
+    const wavy3_real t37 = t13*t21;
+    out[0] = -t28*t29;
+    s0 += out[0];
+    out[1] = t32*t4;
+    s1 += out[1];
+    out[2] = t29*t33;
+    s2 += out[2];
+    out[3] = out[1];
+    out[4] = out[0];
+    out[5] = t29*t34;
+    s3 += out[5];
+    out[6] = out[2];
+    out[7] = out[5];
+    out[8] = t21*((WAVY3_LIT(0.5))*t3 + t35*x[1]);
+    s0 += out[8];
+    out[9] = -t28*t36;
+    s1 += out[9];
+    out[10] = t10*t32;
+    s2 += out[10];
+    out[11] = t33*t36;
+    s3 += out[11];
+    out[12] = out[10];
+    out[13] = out[9];
+    out[14] = t34*t36;
+    s0 += out[14];
+    out[15] = out[11];
+    out[16] = out[14];
+    out[17] = t21*(t35*x[0] - WAVY3_LIT(0.5)*t9);
+    s1 += out[17];
+    out[18] = -t28*t37;
+    s2 += out[18];
+    out[19] = t13*t32;
+    s3 += out[19];
+    out[20] = t33*t37;
+    s0 += out[20];
+    out[21] = out[19];
+    out[22] = out[18];
+    out[23] = t34*t37;
+    s1 += out[23];
+    out[24] = out[20];
+    out[25] = out[23];
+    out[26] = t21*((WAVY3_LIT(0.1))*t12 + (WAVY3_LIT(0.25))*x[2]);
+    s2 += out[26];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int wavy3_christoffel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    wavy3_real sum;
+    const int rc = wavy3_christoffel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_CHRISTOFFEL_LEN);
 }
 
 int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -217,163 +308,225 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
     return first;
 }
 
-int wavy3_riemann(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_riemann_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
-    const wavy3_real t0 = WAVY3_COS(x[1]);
-    const wavy3_real t1 = WAVY3_SIN(x[0]);
-    const wavy3_real t2 = t0*t1;
-    const wavy3_real t3 = (WAVY3_LIT(0.2))*x[0];
-    const wavy3_real t4 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t5 = WAVY3_SIN(x[1]);
-    const wavy3_real t6 = WAVY3_COS(x[0]);
-    const wavy3_real t7 = t5*t6;
-    const wavy3_real t8 = t4 - t7;
-    const wavy3_real t9 = (WAVY3_LIT(0.2))*x[1];
-    const wavy3_real t10 = t2*t3 + t8*t9;
-    const wavy3_real t11 = t9*x[0] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t12 = (t11*t11);
-    const wavy3_real t13 = t0*t6 + t4*x[1];
-    const wavy3_real t14 = (t13*t13);
-    const wavy3_real t15 = -t1*t5 + t4*x[0];
-    const wavy3_real t16 = (t15*t15);
-    const wavy3_real t17 = t12 + t14 + t16 + 1;
-    const wavy3_real t18 = (WAVY3_LIT(1.0)/(t17*t17));
-    const wavy3_real t19 = t13*t18;
-    const wavy3_real t20 = t11*t19;
-    const wavy3_real t21 = t10*t20;
-    const wavy3_real t22 = -(t0*t0)*(t1*t1) + (t8*t8);
-    const wavy3_real t23 = t15*t19;
-    const wavy3_real t24 = t22*t23;
-    const wavy3_real t25 = (WAVY3_LIT(0.5))*t2;
-    const wavy3_real t26 = t25 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
-    const wavy3_real t27 = t20*t26;
-    const wavy3_real t28 = t10*t23;
-    const wavy3_real t29 = -t10;
-    const wavy3_real t30 = t20*t29;
-    const wavy3_real t31 = -t22;
-    const wavy3_real t32 = t23*t31;
-    const wavy3_real t33 = (WAVY3_LIT(0.5))*t7 + (WAVY3_LIT(0.04))*x[0]*x[1] - WAVY3_LIT(0.1)*x[2];
-    const wavy3_real t34 = t20*t33;
-    const wavy3_real t35 = t2*t9 + t3*t8;
-    const wavy3_real t36 = -t35;
-    const wavy3_real t37 = t23*t36;
-    const wavy3_real t38 = -t26;
-    const wavy3_real t39 = t20*t38;
-    const wavy3_real t40 = t23*t29;
-    const wavy3_real t41 = -t33;
-    const wavy3_real t42 = t20*t41;
-    const wavy3_real t43 = t23*t35;
-    const wavy3_real t44 = t20*t36;
-    const wavy3_real t45 = (WAVY3_LIT(1.0)/(t17));
-    const wavy3_real t46 = -t14*t45 + 1;
-    const wavy3_real t47 = -t29*t45*t46;
-    const wavy3_real t48 = t20*t35;
-    const wavy3_real t49 = t25 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
-    const wavy3_real t50 = -t10*t45*t46;
-    const wavy3_real t51 = -t49;
-    const wavy3_real t52 = -t23*t41;
-    const wavy3_real t53 = t45*t46;
-    const wavy3_real t54 = -t23*t33;
-    const wavy3_real t55 = t11*t15*t18;
-    const wavy3_real t56 = t10*t55;
-    const wavy3_real t57 = -t16*t45 + 1;
-    const wavy3_real t58 = t29*t55;
-    const wavy3_real t59 = t33*t55;
-    const wavy3_real t60 = -t36*t45*t57;
-    const wavy3_real t61 = t41*t55;
-    const wavy3_real t62 = -t35*t45*t57;
-    const wavy3_real t63 = t36*t55;
-    const wavy3_real t64 = t35*t55;
-    const wavy3_real t65 = t49*t55;
-    const wavy3_real t66 = t51*t55;
-    const wavy3_real t67 = t45*t57;
-    const wavy3_real t68 = -t12*t45 + 1;
-    const wavy3_real t69 = t45*t68;
-    const wavy3_real t70 = -t33*t45*t68;
-    const wavy3_real t71 = -t41*t45*t68;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t22 = -t21*t5 + 1;
+    const wavy3_real t25 = -t15*t21 + 1;
+    const wavy3_real t27 = -t18*t21 + 1;
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t38 = (WAVY3_LIT(0.2))*t31;
+    const wavy3_real t39 = t28*t34 + t38*x[1];
+    const wavy3_real t40 = (WAVY3_LIT(1.0)/(t20*t20));
+    const wavy3_real t41 = t14*t40;
+    const wavy3_real t42 = -(t2*t2)*(t7*t7) + (t31*t31);
+    const wavy3_real t43 = t11*t40;
+    const wavy3_real t44 = t39*t41 + t42*t43;
+    const wavy3_real t45 = (WAVY3_LIT(0.5))*t28;
+    const wavy3_real t46 = t45 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
+    const wavy3_real t47 = t39*t43 + t41*t46;
+    const wavy3_real t48 = (WAVY3_LIT(0.04))*t12 + (WAVY3_LIT(0.5))*t30 - t35;
+    const wavy3_real t49 = t41*t48;
+    const wavy3_real t50 = t28*t33 + t38*x[0];
+    const wavy3_real t51 = -t50;
+    const wavy3_real t52 = t43*t51 + t49;
+    const wavy3_real t53 = -t42;
+    const wavy3_real t54 = -t21*t22*t53 + t41*t51;
+    const wavy3_real t55 = -t39;
+    const wavy3_real t56 = -t21*t22*t55;
+    const wavy3_real t57 = t49 + t56;
+    const wavy3_real t58 = t45 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
+    const wavy3_real t59 = -t21*t22*t50 + t41*t58;
+    const wavy3_real t60 = t43*t50;
+    const wavy3_real t61 = t56 + t60;
+    const wavy3_real t62 = -t48;
+    const wavy3_real t63 = t43*t62;
+    const wavy3_real t64 = -t63;
+    const wavy3_real t65 = -t46;
+    const wavy3_real t66 = t21*t22;
+    const wavy3_real t67 = t65*t66;
+    const wavy3_real t68 = t64 + t67;
+    const wavy3_real t69 = -t58;
+    const wavy3_real t70 = -t21*t22*t62 + t43*t69;
+    const wavy3_real t71 = t17*t40;
+    const wavy3_real t72 = t39*t71;
+    const wavy3_real t73 = t21*t25;
+    const wavy3_real t74 = t42*t73;
+    const wavy3_real t75 = t72 - t74;
+    const wavy3_real t76 = -t21*t25*t39 + t46*t71;
+    const wavy3_real t77 = t48*t71;
+    const wavy3_real t78 = -t21*t25*t51 + t77;
+    const wavy3_real t79 = t51*t71;
+    const wavy3_real t80 = t43*t53 + t79;
+    const wavy3_real t81 = t43*t55;
+    const wavy3_real t82 = t77 + t81;
+    const wavy3_real t83 = t58*t71 + t60;
+    const wavy3_real t84 = -t50*t73 + t81;
+    const wavy3_real t85 = -t21*t25*t62 + t43*t65;
+    const wavy3_real t86 = t69*t73;
+    const wavy3_real t87 = t64 + t86;
+    const wavy3_real t88 = -t21*t27*t39 + t42*t71;
+    const wavy3_real t89 = t21*t27;
+    const wavy3_real t90 = t46*t89;
+    const wavy3_real t91 = -t72 + t90;
+    const wavy3_real t92 = t48*t89;
+    const wavy3_real t93 = -t92;
+    const wavy3_real t94 = t79 + t93;
+    const wavy3_real t95 = -t21*t27*t51 + t41*t53;
+    const wavy3_real t96 = t41*t55;
+    const wavy3_real t97 = t93 + t96;
+    const wavy3_real t98 = -t41*t50 + t58*t89;
+    const wavy3_real t99 = t50*t71 + t96;
+    const wavy3_real t100 = t41*t65 + t62*t71;
+    const wavy3_real t101 = t41*t62 + t69*t71;
     out[0] = 0;
-    out[1] = -t21 - t24;
-    out[2] = -t27 - t28;
-    out[3] = -t30 - t32;
+    out[1] = -t44;
+    s0 += out[1];
+    out[2] = -t47;
+    s1 += out[2];
+    out[3] = -out[1];
     out[4] = 0;
-    out[5] = -t34 - t37;
-    out[6] = -t39 - t40;
-    out[7] = -t42 - t43;
+    out[5] = -t52;
+    s2 += out[5];
+    out[6] = -out[2];
+    out[7] = -out[5];
     out[8] = 0;
     out[9] = 0;
-    out[10] = t31*t45*t46 - t44;
-    out[11] = -t34 - t47;
-    out[12] = t22*t45*t46 - t48;
+    out[10] = -t54;
+    s3 += out[10];
+    out[11] = -t57;
+    s0 += out[11];
+    out[12] = -out[10];
     out[13] = 0;
-    out[14] = -t20*t49 + t35*t45*t46;
-    out[15] = -t42 - t50;
-    out[16] = -t20*t51 + t36*t45*t46;
+    out[14] = -t59;
+    s1 += out[14];
+    out[15] = -out[11];
+    out[16] = -out[14];
     out[17] = 0;
     out[18] = 0;
-    out[19] = -t43 - t47;
-    out[20] = t38*t53 + t52;
-    out[21] = -t37 - t50;
+    out[19] = -t61;
+    s2 += out[19];
+    out[20] = t68;
+    s3 += out[20];
+    out[21] = -out[19];
     out[22] = 0;
-    out[23] = -t23*t51 + t41*t45*t46;
-    out[24] = t26*t53 + t54;
-    out[25] = -t23*t49 + t33*t45*t46;
+    out[23] = -t70;
+    s0 += out[23];
+    out[24] = -out[20];
+    out[25] = -out[23];
     out[26] = 0;
     out[27] = 0;
-    out[28] = t22*t45*t57 - t56;
-    out[29] = t10*t45*t57 - t26*t55;
-    out[30] = t31*t45*t57 - t58;
+    out[28] = -t75;
+    s1 += out[28];
+    out[29] = -t76;
+    s2 += out[29];
+    out[30] = -out[28];
     out[31] = 0;
-    out[32] = -t59 - t60;
-    out[33] = t29*t45*t57 - t38*t55;
-    out[34] = -t61 - t62;
+    out[32] = -t78;
+    s3 += out[32];
+    out[33] = -out[29];
+    out[34] = -out[32];
     out[35] = 0;
     out[36] = 0;
-    out[37] = -t32 - t63;
-    out[38] = -t40 - t59;
-    out[39] = -t24 - t64;
+    out[37] = -t80;
+    s0 += out[37];
+    out[38] = -t82;
+    s1 += out[38];
+    out[39] = -out[37];
     out[40] = 0;
-    out[41] = -t43 - t65;
-    out[42] = -t28 - t61;
-    out[43] = -t37 - t66;
+    out[41] = -t83;
+    s2 += out[41];
+    out[42] = -out[38];
+    out[43] = -out[41];
     out[44] = 0;
     out[45] = 0;
-    out[46] = -t40 - t62;
-    out[47] = -t23*t38 + t41*t45*t57;
-    out[48] = -t28 - t60;
+    out[46] = -t84;
+    s3 += out[46];
+    out[47] = -t85;
+    s0 += out[47];
+    out[48] = -out[46];
     out[49] = 0;
-    out[50] = t51*t67 + t52;
-    out[51] = -t23*t26 + t33*t45*t57;
-    out[52] = t49*t67 + t54;
+    out[50] = t87;
+    s1 += out[50];
+    out[51] = -out[47];
+    out[52] = -out[50];
     out[53] = 0;
     out[54] = 0;
-    out[55] = t10*t45*t68 - t22*t55;
-    out[56] = t26*t69 - t56;
-    out[57] = t29*t45*t68 - t31*t55;
+    out[55] = -t88;
+    s2 += out[55];
+    out[56] = t91;
+    s3 += out[56];
+    out[57] = -out[55];
     out[58] = 0;
-    out[59] = -t63 - t70;
-    out[60] = t38*t69 - t58;
-    out[61] = -t64 - t71;
+    out[59] = -t94;
+    s0 += out[59];
+    out[60] = -out[56];
+    out[61] = -out[59];
     out[62] = 0;
     out[63] = 0;
-    out[64] = -t20*t31 + t36*t45*t68;
-    out[65] = -t30 - t70;
-    out[66] = -t20*t22 + t35*t45*t68;
+    out[64] = -t95;
+    s1 += out[64];
+    out[65] = -t97;
+    s2 += out[65];
+    out[66] = -out[64];
     out[67] = 0;
-    out[68] = -t48 + t49*t69;
-    out[69] = -t21 - t71;
-    out[70] = -t44 + t51*t69;
+    out[68] = t98;
+    s3 += out[68];
+    out[69] = -out[65];
+    out[70] = -out[68];
     out[71] = 0;
     out[72] = 0;
-    out[73] = -t30 - t64;
-    out[74] = -t39 - t61;
-    out[75] = -t21 - t63;
+    out[73] = -t99;
+    s0 += out[73];
+    out[74] = -t100;
+    s1 += out[74];
+    out[75] = -out[73];
     out[76] = 0;
-    out[77] = -t42 - t66;
-    out[78] = -t27 - t59;
-    out[79] = -t34 - t65;
+    out[77] = -t101;
+    s2 += out[77];
+    out[78] = -out[74];
+    out[79] = -out[77];
     out[80] = 0;
-    return wavy3_nonfinite(out, WAVY3_RIEMANN_LEN);
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int wavy3_riemann(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    wavy3_real sum;
+    const int rc = wavy3_riemann_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_RIEMANN_LEN);
 }
 
 int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -387,64 +540,127 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
     return first;
 }
 
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_ricci_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t22 = -t21*t5 + 1;
+    const wavy3_real t25 = -t15*t21 + 1;
+    const wavy3_real t27 = -t18*t21 + 1;
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t38 = (WAVY3_LIT(0.2))*t31;
+    const wavy3_real t39 = t28*t34 + t38*x[1];
+    const wavy3_real t40 = (WAVY3_LIT(1.0)/(t20*t20));
+    const wavy3_real t41 = t14*t40;
+    const wavy3_real t42 = -(t2*t2)*(t7*t7) + (t31*t31);
+    const wavy3_real t43 = t11*t40;
+    const wavy3_real t44 = t39*t41 + t42*t43;
+    const wavy3_real t45 = (WAVY3_LIT(0.5))*t28;
+    const wavy3_real t46 = t45 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
+    const wavy3_real t47 = t39*t43 + t41*t46;
+    const wavy3_real t48 = (WAVY3_LIT(0.04))*t12 + (WAVY3_LIT(0.5))*t30 - t35;
+    const wavy3_real t49 = t41*t48;
+    const wavy3_real t50 = t28*t33 + t38*x[0];
+    const wavy3_real t51 = -t50;
+    const wavy3_real t53 = -t42;
+    const wavy3_real t54 = -t21*t22*t53 + t41*t51;
+    const wavy3_real t55 = -t39;
+    const wavy3_real t56 = -t21*t22*t55;
+    const wavy3_real t57 = t49 + t56;
+    const wavy3_real t58 = t45 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
+    const wavy3_real t60 = t43*t50;
+    const wavy3_real t62 = -t48;
+    const wavy3_real t63 = t43*t62;
+    const wavy3_real t65 = -t46;
+    const wavy3_real t66 = t21*t22;
+    const wavy3_real t67 = t65*t66;
+    const wavy3_real t69 = -t58;
+    const wavy3_real t71 = t17*t40;
+    const wavy3_real t73 = t21*t25;
+    const wavy3_real t74 = t42*t73;
+    const wavy3_real t77 = t48*t71;
+    const wavy3_real t78 = -t21*t25*t51 + t77;
+    const wavy3_real t79 = t51*t71;
+    const wavy3_real t80 = t43*t53 + t79;
+    const wavy3_real t81 = t43*t55;
+    const wavy3_real t83 = t58*t71 + t60;
+    const wavy3_real t84 = -t50*t73 + t81;
+    const wavy3_real t86 = t69*t73;
+    const wavy3_real t89 = t21*t27;
+    const wavy3_real t90 = t46*t89;
+    const wavy3_real t92 = t48*t89;
+    const wavy3_real t93 = -t92;
+    const wavy3_real t96 = t41*t55;
+    const wavy3_real t97 = t93 + t96;
+    const wavy3_real t98 = -t41*t50 + t58*t89;
+    const wavy3_real t100 = t41*t65 + t62*t71;
+    const wavy3_real t101 = t41*t62 + t69*t71;
+    const wavy3_real t102 = 2*t10*t13*t39*t40 - t74 - t90;
+    const wavy3_real t103 = -t44 + t79 - t92;
+    const wavy3_real t104 = -t47 - t78;
+    const wavy3_real t105 = t80 + t97;
+    const wavy3_real t106 = -t54 - t98;
+    const wavy3_real t107 = -t57 - t83;
+    const wavy3_real t108 = t100 + t84;
+    const wavy3_real t109 = t101 + t55*t66 - t60;
+    const wavy3_real t110 = -2*t63 + t67 + t86;
+    out[0] = t102;
+    s0 += out[0];
+    out[1] = t103;
+    s1 += out[1];
+    out[2] = t104;
+    s2 += out[2];
+    out[3] = t105;
+    s3 += out[3];
+    out[4] = t106;
+    s0 += out[4];
+    out[5] = t107;
+    s1 += out[5];
+    out[6] = t108;
+    s2 += out[6];
+    out[7] = t109;
+    s3 += out[7];
+    out[8] = t110;
+    s0 += out[8];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
 int wavy3_ricci(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    (void)p;
-    const wavy3_real t0 = WAVY3_COS(x[1]);
-    const wavy3_real t1 = WAVY3_SIN(x[0]);
-    const wavy3_real t2 = t0*t1;
-    const wavy3_real t3 = (WAVY3_LIT(0.2))*x[0];
-    const wavy3_real t4 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t5 = WAVY3_SIN(x[1]);
-    const wavy3_real t6 = WAVY3_COS(x[0]);
-    const wavy3_real t7 = t5*t6;
-    const wavy3_real t8 = t4 - t7;
-    const wavy3_real t9 = (WAVY3_LIT(0.2))*x[1];
-    const wavy3_real t10 = t2*t3 + t8*t9;
-    const wavy3_real t11 = -t10;
-    const wavy3_real t12 = t9*x[0] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t13 = (t12*t12);
-    const wavy3_real t14 = t0*t6 + t4*x[1];
-    const wavy3_real t15 = (t14*t14);
-    const wavy3_real t16 = -t1*t5 + t4*x[0];
-    const wavy3_real t17 = (t16*t16);
-    const wavy3_real t18 = t13 + t15 + t17 + 1;
-    const wavy3_real t19 = (WAVY3_LIT(1.0)/(t18*t18));
-    const wavy3_real t20 = t12*t16*t19;
-    const wavy3_real t21 = (WAVY3_LIT(0.5))*t2;
-    const wavy3_real t22 = t21 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
-    const wavy3_real t23 = -t22;
-    const wavy3_real t24 = (WAVY3_LIT(1.0)/(t18));
-    const wavy3_real t25 = -t13*t24 + 1;
-    const wavy3_real t26 = t24*t25;
-    const wavy3_real t27 = -(t0*t0)*(t1*t1) + (t8*t8);
-    const wavy3_real t28 = -t27;
-    const wavy3_real t29 = -t17*t24 + 1;
-    const wavy3_real t30 = t24*t29;
-    const wavy3_real t31 = t14*t19;
-    const wavy3_real t32 = t12*t31;
-    const wavy3_real t33 = t2*t9 + t3*t8;
-    const wavy3_real t34 = t16*t31;
-    const wavy3_real t35 = (WAVY3_LIT(0.5))*t7 + (WAVY3_LIT(0.04))*x[0]*x[1] - WAVY3_LIT(0.1)*x[2];
-    const wavy3_real t36 = -t35;
-    const wavy3_real t37 = -t10*t32 - t20*t33 + t24*t25*t36 - t27*t34;
-    const wavy3_real t38 = -t33;
-    const wavy3_real t39 = -t10*t34 - t20*t35 - t22*t32 + t24*t29*t38;
-    const wavy3_real t40 = t21 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
-    const wavy3_real t41 = -t40;
-    const wavy3_real t42 = -t15*t24 + 1;
-    const wavy3_real t43 = t24*t42;
-    const wavy3_real t44 = t11*t24*t42 - t20*t40 - t32*t35 - t33*t34;
-    out[0] = -2*t11*t20 + t23*t26 + t28*t30;
-    out[1] = t37;
-    out[2] = t39;
-    out[3] = t37;
-    out[4] = t26*t41 + t28*t43 - 2*t32*t38;
-    out[5] = t44;
-    out[6] = t39;
-    out[7] = t44;
-    out[8] = t23*t43 + t30*t41 - 2*t34*t36;
-    return wavy3_nonfinite(out, WAVY3_RICCI_LEN);
+    wavy3_real sum;
+    const int rc = wavy3_ricci_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_RICCI_LEN);
 }
 
 int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -458,55 +674,114 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
     return first;
 }
 
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_scalar_curvature_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t22 = -t21*t5 + 1;
+    const wavy3_real t23 = t11*t21;
+    const wavy3_real t24 = t14*t21;
+    const wavy3_real t25 = -t15*t21 + 1;
+    const wavy3_real t26 = t17*t21;
+    const wavy3_real t27 = -t18*t21 + 1;
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t38 = (WAVY3_LIT(0.2))*t31;
+    const wavy3_real t39 = t28*t34 + t38*x[1];
+    const wavy3_real t40 = (WAVY3_LIT(1.0)/(t20*t20));
+    const wavy3_real t41 = t14*t40;
+    const wavy3_real t42 = -(t2*t2)*(t7*t7) + (t31*t31);
+    const wavy3_real t43 = t11*t40;
+    const wavy3_real t44 = t39*t41 + t42*t43;
+    const wavy3_real t45 = (WAVY3_LIT(0.5))*t28;
+    const wavy3_real t46 = t45 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
+    const wavy3_real t47 = t39*t43 + t41*t46;
+    const wavy3_real t48 = (WAVY3_LIT(0.04))*t12 + (WAVY3_LIT(0.5))*t30 - t35;
+    const wavy3_real t49 = t41*t48;
+    const wavy3_real t50 = t28*t33 + t38*x[0];
+    const wavy3_real t51 = -t50;
+    const wavy3_real t53 = -t42;
+    const wavy3_real t54 = -t21*t22*t53 + t41*t51;
+    const wavy3_real t55 = -t39;
+    const wavy3_real t56 = -t21*t22*t55;
+    const wavy3_real t57 = t49 + t56;
+    const wavy3_real t58 = t45 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
+    const wavy3_real t60 = t43*t50;
+    const wavy3_real t62 = -t48;
+    const wavy3_real t63 = t43*t62;
+    const wavy3_real t65 = -t46;
+    const wavy3_real t66 = t21*t22;
+    const wavy3_real t67 = t65*t66;
+    const wavy3_real t69 = -t58;
+    const wavy3_real t71 = t17*t40;
+    const wavy3_real t73 = t21*t25;
+    const wavy3_real t74 = t42*t73;
+    const wavy3_real t77 = t48*t71;
+    const wavy3_real t78 = -t21*t25*t51 + t77;
+    const wavy3_real t79 = t51*t71;
+    const wavy3_real t80 = t43*t53 + t79;
+    const wavy3_real t81 = t43*t55;
+    const wavy3_real t83 = t58*t71 + t60;
+    const wavy3_real t84 = -t50*t73 + t81;
+    const wavy3_real t86 = t69*t73;
+    const wavy3_real t89 = t21*t27;
+    const wavy3_real t90 = t46*t89;
+    const wavy3_real t92 = t48*t89;
+    const wavy3_real t93 = -t92;
+    const wavy3_real t96 = t41*t55;
+    const wavy3_real t97 = t93 + t96;
+    const wavy3_real t98 = -t41*t50 + t58*t89;
+    const wavy3_real t100 = t41*t65 + t62*t71;
+    const wavy3_real t101 = t41*t62 + t69*t71;
+    const wavy3_real t102 = 2*t10*t13*t39*t40 - t74 - t90;
+    const wavy3_real t103 = -t44 + t79 - t92;
+    const wavy3_real t104 = -t47 - t78;
+    const wavy3_real t105 = t80 + t97;
+    const wavy3_real t106 = -t54 - t98;
+    const wavy3_real t107 = -t57 - t83;
+    const wavy3_real t108 = t100 + t84;
+    const wavy3_real t109 = t101 + t55*t66 - t60;
+    const wavy3_real t110 = -2*t63 + t67 + t86;
+    out[0] = t102*t22 - t103*t23 - t104*t24 - t105*t23 + t106*t25 - t107*t26 - t108*t24 - t109*t26 + t110*t27;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int wavy3_scalar_curvature(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    (void)p;
-    const wavy3_real t0 = x[0]*x[1];
-    const wavy3_real t1 = (WAVY3_LIT(0.2))*t0 + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t2 = (t1*t1);
-    const wavy3_real t3 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t4 = WAVY3_COS(x[0]);
-    const wavy3_real t5 = WAVY3_COS(x[1]);
-    const wavy3_real t6 = t3*x[1] + t4*t5;
-    const wavy3_real t7 = (t6*t6);
-    const wavy3_real t8 = WAVY3_SIN(x[0]);
-    const wavy3_real t9 = WAVY3_SIN(x[1]);
-    const wavy3_real t10 = t3*x[0] - t8*t9;
-    const wavy3_real t11 = (t10*t10);
-    const wavy3_real t12 = t11 + t2 + t7 + 1;
-    const wavy3_real t13 = (WAVY3_LIT(1.0)/(t12));
-    const wavy3_real t14 = -t13*t2 + 1;
-    const wavy3_real t15 = t4*t9;
-    const wavy3_real t16 = (WAVY3_LIT(0.04))*t0 + (WAVY3_LIT(0.5))*t15 - WAVY3_LIT(0.1)*x[2];
-    const wavy3_real t17 = -t16;
-    const wavy3_real t18 = (WAVY3_LIT(1.0)/(t12*t12));
-    const wavy3_real t19 = t10*t6;
-    const wavy3_real t20 = t18*t19;
-    const wavy3_real t21 = -t13*t7 + 1;
-    const wavy3_real t22 = t5*t8;
-    const wavy3_real t23 = (WAVY3_LIT(0.5))*t22;
-    const wavy3_real t24 = t23 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
-    const wavy3_real t25 = -t13*t24;
-    const wavy3_real t26 = t23 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
-    const wavy3_real t27 = -t26;
-    const wavy3_real t28 = -t11*t13 + 1;
-    const wavy3_real t29 = t13*t28;
-    const wavy3_real t30 = (WAVY3_LIT(0.2))*t22;
-    const wavy3_real t31 = -t15 + t3;
-    const wavy3_real t32 = (WAVY3_LIT(0.2))*t31;
-    const wavy3_real t33 = t30*x[1] + t32*x[0];
-    const wavy3_real t34 = -t33;
-    const wavy3_real t35 = t1*t18;
-    const wavy3_real t36 = t35*t6;
-    const wavy3_real t37 = (t31*t31) - (t5*t5)*(t8*t8);
-    const wavy3_real t38 = -t37;
-    const wavy3_real t39 = t30*x[0] + t32*x[1];
-    const wavy3_real t40 = -t39;
-    const wavy3_real t41 = t10*t35;
-    const wavy3_real t42 = 2*t13;
-    const wavy3_real t43 = t1*t42;
-    out[0] = -t10*t43*(t13*t21*t40 - t16*t36 - t20*t33 - t26*t41) + t14*(-2*t17*t20 + t21*t25 + t27*t29) - t19*t42*(t13*t14*t17 - t20*t37 - t33*t41 - t36*t39) + t21*(t14*t25 + t29*t38 - 2*t40*t41) + t28*(t13*t14*t27 + t13*t21*t38 - 2*t34*t36) - t43*t6*(t13*t28*t34 - t16*t41 - t20*t39 - t24*t36);
-    return wavy3_nonfinite(out, WAVY3_SCALAR_CURVATURE_LEN);
+    wavy3_real sum;
+    const int rc = wavy3_scalar_curvature_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_SCALAR_CURVATURE_LEN);
 }
 
 int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -520,47 +795,80 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
     return first;
 }
 
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_sectional_curvature_eval(const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t16 = t15 + 1;
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t19 = t18 + 1;
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t38 = (WAVY3_LIT(0.2))*t31;
+    const wavy3_real t39 = t28*t34 + t38*x[1];
+    const wavy3_real t42 = -(t2*t2)*(t7*t7) + (t31*t31);
+    const wavy3_real t45 = (WAVY3_LIT(0.5))*t28;
+    const wavy3_real t46 = t45 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
+    const wavy3_real t48 = (WAVY3_LIT(0.04))*t12 + (WAVY3_LIT(0.5))*t30 - t35;
+    const wavy3_real t50 = t28*t33 + t38*x[0];
+    const wavy3_real t53 = -t42;
+    const wavy3_real t55 = -t39;
+    const wavy3_real t58 = t45 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
+    const wavy3_real t62 = -t48;
+    const wavy3_real t65 = -t46;
+    const wavy3_real t69 = -t58;
+    const wavy3_real t111 = u[1]*v[2];
+    const wavy3_real t112 = u[2]*v[1];
+    const wavy3_real t113 = t111 - t112;
+    const wavy3_real t114 = u[0]*v[2];
+    const wavy3_real t115 = u[2]*v[0];
+    const wavy3_real t116 = t114 - t115;
+    const wavy3_real t117 = u[0]*v[1];
+    const wavy3_real t118 = u[1]*v[0];
+    const wavy3_real t119 = t117 - t118;
+    const wavy3_real t120 = 2*t119*t21;
+    const wavy3_real t121 = 2*u[0];
+    const wavy3_real t122 = 2*t17;
+    const wavy3_real t123 = 2*v[0];
+    out[0] = ((t113*t113)*t21*t69 + 2*t113*t116*t21*t62 + t113*t120*t50 + (t116*t116)*t21*t65 + t116*t120*t55 + (t119*t119)*t21*t53)/((t11*t121*u[1] + t121*t14*u[2] + t122*u[1]*u[2] + t16*(u[1]*u[1]) + t19*(u[2]*u[2]) + t6*(u[0]*u[0]))*(t11*t123*v[1] + t122*v[1]*v[2] + t123*t14*v[2] + t16*(v[1]*v[1]) + t19*(v[2]*v[2]) + t6*(v[0]*v[0])) - ((t11*t117 + t11*t118 + t111*t17 + t112*t17 + t114*t14 + t115*t14 + t16*u[1]*v[1] + t19*u[2]*v[2] + t6*u[0]*v[0])*(t11*t117 + t11*t118 + t111*t17 + t112*t17 + t114*t14 + t115*t14 + t16*u[1]*v[1] + t19*u[2]*v[2] + t6*u[0]*v[0])));
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
 int wavy3_sectional_curvature(const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out)
 {
-    (void)p;
-    const wavy3_real t0 = u[1]*v[2];
-    const wavy3_real t1 = u[2]*v[1];
-    const wavy3_real t2 = t0 - t1;
-    const wavy3_real t3 = WAVY3_COS(x[1]);
-    const wavy3_real t4 = WAVY3_SIN(x[0]);
-    const wavy3_real t5 = t3*t4;
-    const wavy3_real t6 = (WAVY3_LIT(0.5))*t5;
-    const wavy3_real t7 = (WAVY3_LIT(0.2))*x[2];
-    const wavy3_real t8 = WAVY3_SIN(x[1]);
-    const wavy3_real t9 = -t4*t8 + t7*x[0];
-    const wavy3_real t10 = (t9*t9);
-    const wavy3_real t11 = (WAVY3_LIT(0.2))*x[1];
-    const wavy3_real t12 = t11*x[0] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t13 = (t12*t12);
-    const wavy3_real t14 = WAVY3_COS(x[0]);
-    const wavy3_real t15 = t14*t3 + t7*x[1];
-    const wavy3_real t16 = (t15*t15) + 1;
-    const wavy3_real t17 = (WAVY3_LIT(1.0)/((t10 + t13 + t16)));
-    const wavy3_real t18 = u[0]*v[2];
-    const wavy3_real t19 = u[2]*v[0];
-    const wavy3_real t20 = t18 - t19;
-    const wavy3_real t21 = t14*t8;
-    const wavy3_real t22 = u[0]*v[1];
-    const wavy3_real t23 = u[1]*v[0];
-    const wavy3_real t24 = t22 - t23;
-    const wavy3_real t25 = -t21 + t7;
-    const wavy3_real t26 = (WAVY3_LIT(0.2))*x[0];
-    const wavy3_real t27 = 2*t17*t24;
-    const wavy3_real t28 = t13 + 1;
-    const wavy3_real t29 = t10 + 1;
-    const wavy3_real t30 = t12*t15;
-    const wavy3_real t31 = t12*t9;
-    const wavy3_real t32 = t15*t9;
-    const wavy3_real t33 = 2*u[0];
-    const wavy3_real t34 = 2*t31;
-    const wavy3_real t35 = 2*v[0];
-    out[0] = (t17*(t2*t2)*(-t6 - WAVY3_LIT(0.04)*(x[0]*x[0])) + 2*t17*t2*t20*(-WAVY3_LIT(0.5)*t21 - WAVY3_LIT(0.04)*x[0]*x[1] + (WAVY3_LIT(0.1))*x[2]) + t17*(t20*t20)*(-t6 - WAVY3_LIT(0.04)*(x[1]*x[1])) + t17*(t24*t24)*(-(t25*t25) + (t3*t3)*(t4*t4)) + t2*t27*(t11*t5 + t25*t26) + t20*t27*(-t11*t25 - t26*t5))/((t16*(u[0]*u[0]) + t28*(u[2]*u[2]) + t29*(u[1]*u[1]) + t30*t33*u[2] + t32*t33*u[1] + t34*u[1]*u[2])*(t16*(v[0]*v[0]) + t28*(v[2]*v[2]) + t29*(v[1]*v[1]) + t30*t35*v[2] + t32*t35*v[1] + t34*v[1]*v[2]) - ((t0*t31 + t1*t31 + t16*u[0]*v[0] + t18*t30 + t19*t30 + t22*t32 + t23*t32 + t28*u[2]*v[2] + t29*u[1]*v[1])*(t0*t31 + t1*t31 + t16*u[0]*v[0] + t18*t30 + t19*t30 + t22*t32 + t23*t32 + t28*u[2]*v[2] + t29*u[1]*v[1])));
-    return wavy3_nonfinite(out, WAVY3_SECTIONAL_CURVATURE_LEN);
+    wavy3_real sum;
+    const int rc = wavy3_sectional_curvature_eval(x, p, u, v, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_SECTIONAL_CURVATURE_LEN);
 }
 
 int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out)
@@ -574,27 +882,65 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
     return first;
 }
 
-int wavy3_geodesic_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_geodesic_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
     const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
     const wavy3_real t1 = WAVY3_COS(x[0]);
     const wavy3_real t2 = WAVY3_COS(x[1]);
-    const wavy3_real t3 = t0*x[1] + t1*t2;
-    const wavy3_real t4 = (WAVY3_LIT(0.2))*x[0]*x[1] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t5 = WAVY3_SIN(x[0]);
-    const wavy3_real t6 = WAVY3_SIN(x[1]);
-    const wavy3_real t7 = t0*x[0] - t5*t6;
-    const wavy3_real t8 = (WAVY3_LIT(0.4))*x[5];
-    const wavy3_real t9 = t2*t5;
-    const wavy3_real t10 = (t8*x[3]*x[1] + t8*x[4]*x[0] - t9*(x[3]*x[3]) - t9*(x[4]*x[4]) + 2*x[3]*x[4]*(t0 - t1*t6) + (WAVY3_LIT(0.5))*(x[5]*x[5]))/((t3*t3) + (t4*t4) + (t7*t7) + 1);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t124 = (WAVY3_LIT(0.4))*x[1];
+    const wavy3_real t125 = x[3]*x[5];
+    const wavy3_real t126 = (WAVY3_LIT(0.4))*x[0];
+    const wavy3_real t127 = x[4]*x[5];
+    const wavy3_real t128 = (x[3]*x[3]);
+    const wavy3_real t129 = (x[4]*x[4]);
+    const wavy3_real t130 = t31*x[4];
+    const wavy3_real t131 = t124*t125 + t126*t127 - t128*t28 - t129*t28 + 2*t130*x[3] + (WAVY3_LIT(0.5))*(x[5]*x[5]);
+    const wavy3_real t132 = t131*t21;
     out[0] = x[3];
+    s0 += out[0];
     out[1] = x[4];
+    s1 += out[1];
     out[2] = x[5];
-    out[3] = -t10*t3;
-    out[4] = -t10*t7;
-    out[5] = -t10*t4;
-    return wavy3_nonfinite(out, WAVY3_GEODESIC_RHS_LEN);
+    s2 += out[2];
+    out[3] = -t132*t4;
+    s3 += out[3];
+    out[4] = -t10*t132;
+    s0 += out[4];
+    out[5] = -t13*t132;
+    s1 += out[5];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int wavy3_geodesic_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    wavy3_real sum;
+    const int rc = wavy3_geodesic_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_GEODESIC_RHS_LEN);
 }
 
 int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -608,56 +954,90 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
     return first;
 }
 
-int wavy3_jacobi_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_jacobi_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
     const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
     const wavy3_real t1 = WAVY3_COS(x[0]);
     const wavy3_real t2 = WAVY3_COS(x[1]);
     const wavy3_real t3 = t1*t2;
     const wavy3_real t4 = t0*x[1] + t3;
-    const wavy3_real t5 = (WAVY3_LIT(0.4))*x[1];
-    const wavy3_real t6 = x[3]*x[5];
-    const wavy3_real t7 = (WAVY3_LIT(0.4))*x[0];
-    const wavy3_real t8 = x[4]*x[5];
-    const wavy3_real t9 = (x[3]*x[3]);
-    const wavy3_real t10 = WAVY3_SIN(x[0]);
-    const wavy3_real t11 = t10*t2;
-    const wavy3_real t12 = (x[4]*x[4]);
-    const wavy3_real t13 = WAVY3_SIN(x[1]);
-    const wavy3_real t14 = t0 - t1*t13;
-    const wavy3_real t15 = t14*x[4];
-    const wavy3_real t16 = -t11*t12 - t11*t9 + 2*t15*x[3] + t5*t6 + t7*t8 + (WAVY3_LIT(0.5))*(x[5]*x[5]);
-    const wavy3_real t17 = (WAVY3_LIT(0.2))*x[1];
-    const wavy3_real t18 = t17*x[0] + (WAVY3_LIT(0.5))*x[2];
-    const wavy3_real t19 = t10*t13;
-    const wavy3_real t20 = t0*x[0] - t19;
-    const wavy3_real t21 = (t18*t18) + (t20*t20) + (t4*t4) + 1;
-    const wavy3_real t22 = (WAVY3_LIT(1.0)/(t21));
-    const wavy3_real t23 = t16*t22;
-    const wavy3_real t24 = 2*t3;
-    const wavy3_real t25 = (WAVY3_LIT(0.2))*x[0];
-    const wavy3_real t26 = t22*(-x[9]*t11*x[3] + x[9]*t15 + x[9]*t17*x[5] - x[10]*t11*x[4] + x[10]*t14*x[3] + x[10]*t25*x[5] + x[11]*t17*x[3] + x[11]*t25*x[4] + (WAVY3_LIT(0.5))*x[11]*x[5]);
-    const wavy3_real t27 = x[3]*x[4];
-    const wavy3_real t28 = x[7]*t19;
-    const wavy3_real t29 = x[6]*t3;
-    const wavy3_real t30 = 2*x[6]*t19*t27 + (WAVY3_LIT(0.4))*x[6]*t8 - x[7]*t24*t27 + (WAVY3_LIT(0.4))*x[7]*t6 + (WAVY3_LIT(0.4))*x[8]*t27 + t12*t28 - t12*t29 + t28*t9 - t29*t9;
-    const wavy3_real t31 = 2*t11;
-    const wavy3_real t32 = 2*t14;
-    const wavy3_real t33 = t16*(x[6]*(t18*t5 + t20*t32 - t31*t4) + x[7]*(t18*t7 - t20*t31 + t32*t4) + x[8]*(t18 + t20*t7 + t4*t5))/(t21*t21);
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t40 = (WAVY3_LIT(1.0)/(t20*t20));
+    const wavy3_real t124 = (WAVY3_LIT(0.4))*x[1];
+    const wavy3_real t125 = x[3]*x[5];
+    const wavy3_real t126 = (WAVY3_LIT(0.4))*x[0];
+    const wavy3_real t127 = x[4]*x[5];
+    const wavy3_real t128 = (x[3]*x[3]);
+    const wavy3_real t129 = (x[4]*x[4]);
+    const wavy3_real t130 = t31*x[4];
+    const wavy3_real t131 = t124*t125 + t126*t127 - t128*t28 - t129*t28 + 2*t130*x[3] + (WAVY3_LIT(0.5))*(x[5]*x[5]);
+    const wavy3_real t132 = t131*t21;
+    const wavy3_real t133 = 2*t3;
+    const wavy3_real t134 = t21*(x[9]*t130 - x[9]*t28*x[3] + x[9]*t33*x[5] - x[10]*t28*x[4] + x[10]*t31*x[3] + x[10]*t34*x[5] + x[11]*t33*x[3] + x[11]*t34*x[4] + (WAVY3_LIT(0.5))*x[11]*x[5]);
+    const wavy3_real t135 = (WAVY3_LIT(0.2))*x[8];
+    const wavy3_real t136 = x[3]*x[4];
+    const wavy3_real t137 = x[7]*t9;
+    const wavy3_real t138 = x[6]*t3;
+    const wavy3_real t139 = (WAVY3_LIT(0.4))*x[6]*t127 + 2*x[6]*t136*t9 + (WAVY3_LIT(0.4))*x[7]*t125 - x[7]*t133*t136 + (WAVY3_LIT(0.4))*x[8]*t136 + t128*t137 - t128*t138 + t129*t137 - t129*t138;
+    const wavy3_real t140 = 2*t28;
+    const wavy3_real t141 = 2*t31;
+    const wavy3_real t142 = t131*t40*(x[6]*(t10*t141 + t124*t13 - t140*t4) + x[7]*(-t10*t140 + t126*t13 + t141*t4) + x[8]*(t10*t126 + t124*t4 + t13));
     out[0] = x[3];
+    s0 += out[0];
     out[1] = x[4];
+    s1 += out[1];
     out[2] = x[5];
-    out[3] = -t23*t4;
-    out[4] = -t20*t23;
-    out[5] = -t18*t23;
+    s2 += out[2];
+    out[3] = -t132*t4;
+    s3 += out[3];
+    out[4] = -t10*t132;
+    s0 += out[4];
+    out[5] = -t13*t132;
+    s1 += out[5];
     out[6] = x[9];
+    s2 += out[6];
     out[7] = x[10];
+    s3 += out[7];
     out[8] = x[11];
-    out[9] = -t22*(t16*(-x[6]*t11 + x[7]*t14 + x[8]*t17) + t30*t4) + t26*(-t24 - t5*x[2]) + t33*t4;
-    out[10] = t20*t33 - t22*(t16*(x[6]*t14 - x[7]*t11 + x[8]*t25) + t20*t30) + t26*(2*t10*t13 - t7*x[2]);
-    out[11] = t18*t33 - t22*(t16*(x[6]*t17 + x[7]*t25 + (WAVY3_LIT(0.5))*x[8]) + t18*t30) + t26*(-t5*x[0] - x[2]);
-    return wavy3_nonfinite(out, WAVY3_JACOBI_RHS_LEN);
+    s0 += out[8];
+    out[9] = t134*(-t124*x[2] - t133) + t142*t4 - t21*(t131*(-x[6]*t28 + x[7]*t31 + t135*x[1]) + t139*t4);
+    s1 += out[9];
+    out[10] = t10*t142 + t134*(-t126*x[2] + 2*t7*t8) - t21*(t10*t139 + t131*(x[6]*t31 - x[7]*t28 + t135*x[0]));
+    s2 += out[10];
+    out[11] = t13*t142 + t134*(-WAVY3_LIT(0.4)*t12 - x[2]) - t21*(t13*t139 + t131*(x[6]*t33 + x[7]*t34 + (WAVY3_LIT(0.5))*x[8]));
+    s3 += out[11];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int wavy3_jacobi_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    wavy3_real sum;
+    const int rc = wavy3_jacobi_rhs_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_JACOBI_RHS_LEN);
 }
 
 int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -676,14 +1056,15 @@ int wavy3_geodesic_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h)
     wavy3_real k1[WAVY3_GEODESIC_STATE_LEN], k2[WAVY3_GEODESIC_STATE_LEN], k3[WAVY3_GEODESIC_STATE_LEN], k4[WAVY3_GEODESIC_STATE_LEN], s[WAVY3_GEODESIC_STATE_LEN];
     const wavy3_real h2 = h * WAVY3_LIT(0.5);
     const wavy3_real h6 = h / 6;
+    wavy3_real stage_sum;
     int i, rc = 0;
-    rc |= wavy3_geodesic_rhs(state, p, k1);
+    rc |= wavy3_geodesic_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= wavy3_geodesic_rhs(s, p, k2);
+    rc |= wavy3_geodesic_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= wavy3_geodesic_rhs(s, p, k3);
+    rc |= wavy3_geodesic_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= wavy3_geodesic_rhs(s, p, k4);
+    rc |= wavy3_geodesic_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | wavy3_nonfinite(state, WAVY3_GEODESIC_STATE_LEN);
 }
@@ -708,14 +1089,15 @@ int wavy3_jacobi_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h)
     wavy3_real k1[WAVY3_JACOBI_STATE_LEN], k2[WAVY3_JACOBI_STATE_LEN], k3[WAVY3_JACOBI_STATE_LEN], k4[WAVY3_JACOBI_STATE_LEN], s[WAVY3_JACOBI_STATE_LEN];
     const wavy3_real h2 = h * WAVY3_LIT(0.5);
     const wavy3_real h6 = h / 6;
+    wavy3_real stage_sum;
     int i, rc = 0;
-    rc |= wavy3_jacobi_rhs(state, p, k1);
+    rc |= wavy3_jacobi_rhs_eval(state, p, k1, &stage_sum);
     for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= wavy3_jacobi_rhs(s, p, k2);
+    rc |= wavy3_jacobi_rhs_eval(s, p, k2, &stage_sum);
     for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= wavy3_jacobi_rhs(s, p, k3);
+    rc |= wavy3_jacobi_rhs_eval(s, p, k3, &stage_sum);
     for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= wavy3_jacobi_rhs(s, p, k4);
+    rc |= wavy3_jacobi_rhs_eval(s, p, k4, &stage_sum);
     for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
     return rc | wavy3_nonfinite(state, WAVY3_JACOBI_STATE_LEN);
 }
@@ -730,6 +1112,348 @@ int wavy3_jacobi_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wavy3
                 if (first == 0) first = i + 1;
                 break;
             }
+        }
+    }
+    return first;
+}
+
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
+ * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+static int wavy3_kernel_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+{
+    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    (void)p;
+    const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
+    const wavy3_real t1 = WAVY3_COS(x[0]);
+    const wavy3_real t2 = WAVY3_COS(x[1]);
+    const wavy3_real t3 = t1*t2;
+    const wavy3_real t4 = t0*x[1] + t3;
+    const wavy3_real t5 = (t4*t4);
+    const wavy3_real t6 = t5 + 1;
+    const wavy3_real t7 = WAVY3_SIN(x[0]);
+    const wavy3_real t8 = WAVY3_SIN(x[1]);
+    const wavy3_real t9 = t7*t8;
+    const wavy3_real t10 = t0*x[0] - t9;
+    const wavy3_real t11 = t10*t4;
+    const wavy3_real t12 = x[0]*x[1];
+    const wavy3_real t13 = (WAVY3_LIT(0.2))*t12 + (WAVY3_LIT(0.5))*x[2];
+    const wavy3_real t14 = t13*t4;
+    const wavy3_real t15 = (t10*t10);
+    const wavy3_real t16 = t15 + 1;
+    const wavy3_real t17 = t10*t13;
+    const wavy3_real t18 = (t13*t13);
+    const wavy3_real t19 = t18 + 1;
+    const wavy3_real t20 = t15 + t18 + t6;
+    const wavy3_real t21 = (WAVY3_LIT(1.0)/(t20));
+    const wavy3_real t22 = -t21*t5 + 1;
+    const wavy3_real t23 = t11*t21;
+    const wavy3_real t24 = t14*t21;
+    const wavy3_real t25 = -t15*t21 + 1;
+    const wavy3_real t26 = t17*t21;
+    const wavy3_real t27 = -t18*t21 + 1;
+    const wavy3_real t28 = t2*t7;
+    const wavy3_real t29 = t21*t4;
+    const wavy3_real t30 = t1*t8;
+    const wavy3_real t31 = t0 - t30;
+    const wavy3_real t32 = t21*t31;
+    const wavy3_real t33 = (WAVY3_LIT(0.2))*x[1];
+    const wavy3_real t34 = (WAVY3_LIT(0.2))*x[0];
+    const wavy3_real t35 = (WAVY3_LIT(0.1))*x[2];
+    const wavy3_real t36 = t10*t21;
+    const wavy3_real t37 = t13*t21;
+    const wavy3_real t38 = (WAVY3_LIT(0.2))*t31;
+    const wavy3_real t39 = t28*t34 + t38*x[1];
+    const wavy3_real t40 = (WAVY3_LIT(1.0)/(t20*t20));
+    const wavy3_real t41 = t14*t40;
+    const wavy3_real t42 = -(t2*t2)*(t7*t7) + (t31*t31);
+    const wavy3_real t43 = t11*t40;
+    const wavy3_real t44 = t39*t41 + t42*t43;
+    const wavy3_real t45 = (WAVY3_LIT(0.5))*t28;
+    const wavy3_real t46 = t45 + (WAVY3_LIT(0.04))*(x[1]*x[1]);
+    const wavy3_real t47 = t39*t43 + t41*t46;
+    const wavy3_real t48 = (WAVY3_LIT(0.04))*t12 + (WAVY3_LIT(0.5))*t30 - t35;
+    const wavy3_real t49 = t41*t48;
+    const wavy3_real t50 = t28*t33 + t38*x[0];
+    const wavy3_real t51 = -t50;
+    const wavy3_real t52 = t43*t51 + t49;
+    const wavy3_real t53 = -t42;
+    const wavy3_real t54 = -t21*t22*t53 + t41*t51;
+    const wavy3_real t55 = -t39;
+    const wavy3_real t56 = -t21*t22*t55;
+    const wavy3_real t57 = t49 + t56;
+    const wavy3_real t58 = t45 + (WAVY3_LIT(0.04))*(x[0]*x[0]);
+    const wavy3_real t59 = -t21*t22*t50 + t41*t58;
+    const wavy3_real t60 = t43*t50;
+    const wavy3_real t61 = t56 + t60;
+    const wavy3_real t62 = -t48;
+    const wavy3_real t63 = t43*t62;
+    const wavy3_real t64 = -t63;
+    const wavy3_real t65 = -t46;
+    const wavy3_real t66 = t21*t22;
+    const wavy3_real t67 = t65*t66;
+    const wavy3_real t68 = t64 + t67;
+    const wavy3_real t69 = -t58;
+    const wavy3_real t70 = -t21*t22*t62 + t43*t69;
+    const wavy3_real t71 = t17*t40;
+    const wavy3_real t72 = t39*t71;
+    const wavy3_real t73 = t21*t25;
+    const wavy3_real t74 = t42*t73;
+    const wavy3_real t75 = t72 - t74;
+    const wavy3_real t76 = -t21*t25*t39 + t46*t71;
+    const wavy3_real t77 = t48*t71;
+    const wavy3_real t78 = -t21*t25*t51 + t77;
+    const wavy3_real t79 = t51*t71;
+    const wavy3_real t80 = t43*t53 + t79;
+    const wavy3_real t81 = t43*t55;
+    const wavy3_real t82 = t77 + t81;
+    const wavy3_real t83 = t58*t71 + t60;
+    const wavy3_real t84 = -t50*t73 + t81;
+    const wavy3_real t85 = -t21*t25*t62 + t43*t65;
+    const wavy3_real t86 = t69*t73;
+    const wavy3_real t87 = t64 + t86;
+    const wavy3_real t88 = -t21*t27*t39 + t42*t71;
+    const wavy3_real t89 = t21*t27;
+    const wavy3_real t90 = t46*t89;
+    const wavy3_real t91 = -t72 + t90;
+    const wavy3_real t92 = t48*t89;
+    const wavy3_real t93 = -t92;
+    const wavy3_real t94 = t79 + t93;
+    const wavy3_real t95 = -t21*t27*t51 + t41*t53;
+    const wavy3_real t96 = t41*t55;
+    const wavy3_real t97 = t93 + t96;
+    const wavy3_real t98 = -t41*t50 + t58*t89;
+    const wavy3_real t99 = t50*t71 + t96;
+    const wavy3_real t100 = t41*t65 + t62*t71;
+    const wavy3_real t101 = t41*t62 + t69*t71;
+    const wavy3_real t102 = 2*t10*t13*t39*t40 - t74 - t90;
+    const wavy3_real t103 = -t44 + t79 - t92;
+    const wavy3_real t104 = -t47 - t78;
+    const wavy3_real t105 = t80 + t97;
+    const wavy3_real t106 = -t54 - t98;
+    const wavy3_real t107 = -t57 - t83;
+    const wavy3_real t108 = t100 + t84;
+    const wavy3_real t109 = t101 + t55*t66 - t60;
+    const wavy3_real t110 = -2*t63 + t67 + t86;
+    out[0] = t6;
+    s0 += out[0];
+    out[1] = t11;
+    s1 += out[1];
+    out[2] = t14;
+    s2 += out[2];
+    out[3] = out[1];
+    out[4] = t16;
+    s3 += out[4];
+    out[5] = t17;
+    s0 += out[5];
+    out[6] = out[2];
+    out[7] = out[5];
+    out[8] = t19;
+    s1 += out[8];
+    out[9] = t22;
+    s2 += out[9];
+    out[10] = -t23;
+    s3 += out[10];
+    out[11] = -t24;
+    s0 += out[11];
+    out[12] = out[10];
+    out[13] = t25;
+    s1 += out[13];
+    out[14] = -t26;
+    s2 += out[14];
+    out[15] = out[11];
+    out[16] = out[14];
+    out[17] = t27;
+    s3 += out[17];
+    out[18] = -t28*t29;
+    s0 += out[18];
+    out[19] = t32*t4;
+    s1 += out[19];
+    out[20] = t29*t33;
+    s2 += out[20];
+    out[21] = out[19];
+    out[22] = out[18];
+    out[23] = t29*t34;
+    s3 += out[23];
+    out[24] = out[20];
+    out[25] = out[23];
+    out[26] = t21*((WAVY3_LIT(0.5))*t3 + t35*x[1]);
+    s0 += out[26];
+    out[27] = -t28*t36;
+    s1 += out[27];
+    out[28] = t10*t32;
+    s2 += out[28];
+    out[29] = t33*t36;
+    s3 += out[29];
+    out[30] = out[28];
+    out[31] = out[27];
+    out[32] = t34*t36;
+    s0 += out[32];
+    out[33] = out[29];
+    out[34] = out[32];
+    out[35] = t21*(t35*x[0] - WAVY3_LIT(0.5)*t9);
+    s1 += out[35];
+    out[36] = -t28*t37;
+    s2 += out[36];
+    out[37] = t13*t32;
+    s3 += out[37];
+    out[38] = t33*t37;
+    s0 += out[38];
+    out[39] = out[37];
+    out[40] = out[36];
+    out[41] = t34*t37;
+    s1 += out[41];
+    out[42] = out[38];
+    out[43] = out[41];
+    out[44] = t21*((WAVY3_LIT(0.1))*t12 + (WAVY3_LIT(0.25))*x[2]);
+    s2 += out[44];
+    out[45] = 0;
+    out[46] = -t44;
+    s3 += out[46];
+    out[47] = -t47;
+    s0 += out[47];
+    out[48] = -out[46];
+    out[49] = 0;
+    out[50] = -t52;
+    s1 += out[50];
+    out[51] = -out[47];
+    out[52] = -out[50];
+    out[53] = 0;
+    out[54] = 0;
+    out[55] = -t54;
+    s2 += out[55];
+    out[56] = -t57;
+    s3 += out[56];
+    out[57] = -out[55];
+    out[58] = 0;
+    out[59] = -t59;
+    s0 += out[59];
+    out[60] = -out[56];
+    out[61] = -out[59];
+    out[62] = 0;
+    out[63] = 0;
+    out[64] = -t61;
+    s1 += out[64];
+    out[65] = t68;
+    s2 += out[65];
+    out[66] = -out[64];
+    out[67] = 0;
+    out[68] = -t70;
+    s3 += out[68];
+    out[69] = -out[65];
+    out[70] = -out[68];
+    out[71] = 0;
+    out[72] = 0;
+    out[73] = -t75;
+    s0 += out[73];
+    out[74] = -t76;
+    s1 += out[74];
+    out[75] = -out[73];
+    out[76] = 0;
+    out[77] = -t78;
+    s2 += out[77];
+    out[78] = -out[74];
+    out[79] = -out[77];
+    out[80] = 0;
+    out[81] = 0;
+    out[82] = -t80;
+    s3 += out[82];
+    out[83] = -t82;
+    s0 += out[83];
+    out[84] = -out[82];
+    out[85] = 0;
+    out[86] = -t83;
+    s1 += out[86];
+    out[87] = -out[83];
+    out[88] = -out[86];
+    out[89] = 0;
+    out[90] = 0;
+    out[91] = -t84;
+    s2 += out[91];
+    out[92] = -t85;
+    s3 += out[92];
+    out[93] = -out[91];
+    out[94] = 0;
+    out[95] = t87;
+    s0 += out[95];
+    out[96] = -out[92];
+    out[97] = -out[95];
+    out[98] = 0;
+    out[99] = 0;
+    out[100] = -t88;
+    s1 += out[100];
+    out[101] = t91;
+    s2 += out[101];
+    out[102] = -out[100];
+    out[103] = 0;
+    out[104] = -t94;
+    s3 += out[104];
+    out[105] = -out[101];
+    out[106] = -out[104];
+    out[107] = 0;
+    out[108] = 0;
+    out[109] = -t95;
+    s0 += out[109];
+    out[110] = -t97;
+    s1 += out[110];
+    out[111] = -out[109];
+    out[112] = 0;
+    out[113] = t98;
+    s2 += out[113];
+    out[114] = -out[110];
+    out[115] = -out[113];
+    out[116] = 0;
+    out[117] = 0;
+    out[118] = -t99;
+    s3 += out[118];
+    out[119] = -t100;
+    s0 += out[119];
+    out[120] = -out[118];
+    out[121] = 0;
+    out[122] = -t101;
+    s1 += out[122];
+    out[123] = -out[119];
+    out[124] = -out[122];
+    out[125] = 0;
+    out[126] = t102;
+    s2 += out[126];
+    out[127] = t103;
+    s3 += out[127];
+    out[128] = t104;
+    s0 += out[128];
+    out[129] = t105;
+    s1 += out[129];
+    out[130] = t106;
+    s2 += out[130];
+    out[131] = t107;
+    s3 += out[131];
+    out[132] = t108;
+    s0 += out[132];
+    out[133] = t109;
+    s1 += out[133];
+    out[134] = t110;
+    s2 += out[134];
+    out[135] = t102*t22 - t103*t23 - t104*t24 - t105*t23 + t106*t25 - t107*t26 - t108*t24 - t109*t26 + t110*t27;
+    s3 += out[135];
+    *sum = s0 + s1 + s2 + s3;
+    return 0;
+}
+
+int wavy3_kernel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    wavy3_real sum;
+    const int rc = wavy3_kernel_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_KERNEL_LEN);
+}
+
+int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (wavy3_kernel(x + i * WAVY3_DIM, p, out + i * WAVY3_KERNEL_LEN) != 0 && first == 0) {
+            first = i + 1;
         }
     }
     return first;

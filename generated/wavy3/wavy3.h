@@ -32,6 +32,14 @@ typedef double wavy3_real;
 #define WAVY3_SECTIONAL_CURVATURE_LEN 1
 #define WAVY3_GEODESIC_RHS_LEN 6
 #define WAVY3_JACOBI_RHS_LEN 12
+#define WAVY3_KERNEL_LEN 136
+/* Where each part of wavy3_kernel's output starts. */
+#define WAVY3_KERNEL_METRIC 0
+#define WAVY3_KERNEL_METRIC_INV 9
+#define WAVY3_KERNEL_CHRISTOFFEL 18
+#define WAVY3_KERNEL_RIEMANN 45
+#define WAVY3_KERNEL_RICCI 126
+#define WAVY3_KERNEL_SCALAR_CURVATURE 135
 
 /* What this build declares about itself, for callers that load it at run time (ctypes, cffi):
  * the ABI version, sizeof(NAME_real), the dimension, the number of runtime parameters and,
@@ -51,6 +59,7 @@ int wavy3_geodesic_rhs_len(void);
 int wavy3_jacobi_rhs_len(void);
 int wavy3_geodesic_rk4_len(void);
 int wavy3_jacobi_rk4_len(void);
+int wavy3_kernel_len(void);
 
 /* Returned when x is outside the domain where the source is real (a square root, log, asin or acos
  * of it would leave the reals) or where g has its declared signature. */
@@ -104,6 +113,10 @@ int wavy3_geodesic_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wav
 /* one classical RK4 step of jacobi_rhs, in place */
 int wavy3_jacobi_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h);
 int wavy3_jacobi_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wavy3_real h, int steps);
+
+/* fused kernel, one CSE: metric, metric_inv, christoffel, riemann, ricci, scalar_curvature concatenated */
+int wavy3_kernel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out);
+int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out);
 
 #ifdef __cplusplus
 }

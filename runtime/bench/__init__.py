@@ -7,11 +7,14 @@ from typing import Any
 
 from .codegen import bench_c, bench_codegen
 from .core import Row, format_rows, row
+from .kernel import bench_generate, bench_kernel
 from .runtime import bench_dmd, bench_swarm, bench_verify
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "codegen": bench_codegen,
     "c": bench_c,
+    "kernel": bench_kernel,
+    "generate": bench_generate,
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
@@ -22,6 +25,8 @@ __all__ = [
     "bench_c",
     "bench_codegen",
     "bench_dmd",
+    "bench_generate",
+    "bench_kernel",
     "bench_swarm",
     "bench_verify",
     "format_rows",

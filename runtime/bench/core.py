@@ -58,13 +58,21 @@ def median_time(fn: Callable[[], Any], repeats: int) -> float:
 
 def run_peer(code: str, args: list[str], cap: float = PEER_CAP_S) -> float | None:
     """Run a peer script in a subprocess; its last stdout line is its time in seconds, None on timeout."""
+    values = run_peer_values(code, args, cap)
+    return None if values is None else values[-1]
+
+
+def run_peer_values(code: str, args: list[str], cap: float = PEER_CAP_S) -> list[float] | None:
+    """Run a peer script in a subprocess; the numbers on its last stdout line, None on timeout. A peer that
+    fails raises ``RuntimeError`` with its last stderr line (a missing package names itself there)."""
     try:
         proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=cap)
     except subprocess.TimeoutExpired:
         return None
     if proc.returncode != 0:
-        raise RuntimeError(f"peer failed: {proc.stderr.strip().splitlines()[-1:]}")
-    return float(proc.stdout.strip().splitlines()[-1])
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"peer failed: {last}")
+    return [float(v) for v in proc.stdout.strip().splitlines()[-1].split()]
 
 
 @contextmanager

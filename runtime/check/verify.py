@@ -55,6 +55,7 @@ SAMPLE_FNS = (
     "jacobi_rhs",
     "geodesic_rk4",
     "jacobi_rk4",
+    "kernel",
 )
 
 
@@ -129,7 +130,17 @@ def code_rows(
             want = _casadi_eval(funcs, fn, X, extra, p)
             got = c_eval(lib, fn, X, extra, p)
             rows.append(check(f"c_{precision}_vs_casadi", fn, got, want, tol, floor.get(fn, 0.0)))
-    return rows
+    return rows + kernel_rows(dlib, manifest, sample, p)
+
+
+def kernel_rows(lib: CLibrary, manifest: Manifest, sample: Sample, p: list[float]) -> list[Row]:
+    """The fused kernel against its parts, each computed by its own C function on the same points: one CSE
+    shared by all must not change a value (the same expressions, so equal to rounding)."""
+    if not manifest.kernel:
+        return [skipped("kernel_vs_parts", "kernel", "this folder predates the fused kernel")]
+    got = lib.call("kernel", sample.x, p, check=False)
+    want = np.hstack([lib.call(q, sample.x, p, check=False) for q in manifest.kernel])
+    return [check("kernel_vs_parts", "kernel", got, want, 1e-13)]
 
 
 def sympy_rows(
@@ -138,7 +149,7 @@ def sympy_rows(
     """Every CasADi function against ``sympy.lambdify`` of the Geometry's expressions."""
     rows = []
     for spec in geom.functions():
-        if spec.rhs:
+        if spec.rhs or spec.name not in funcs:
             continue
         syms = [s for _, group in spec.inputs for s in group]
         f = sp.lambdify((*syms, *geom.params), list(spec.outputs), "numpy")
@@ -314,7 +325,10 @@ def verify(
     fd_x = sample.x[: min(points, 200)]
     groups: list[tuple[str, Callable[[], list[Row]]]] = [
         ("C vs CasADi", lambda: code_rows(folder, manifest, sample, p, funcs, floor)),
-        ("CasADi vs SymPy", lambda: sympy_rows(derive(source), sample, p, funcs, floor)),
+        (
+            "CasADi vs SymPy",
+            lambda: sympy_rows(derive(source, kernel=manifest.kernel or None), sample, p, funcs, floor),
+        ),
         ("finite differences", lambda: fd_rows(source, lib, fd_x, p, ell) + closed_rows(source, lib, fd_x, p, ell)),
         (
             "Gauss-Bonnet",

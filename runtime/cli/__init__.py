@@ -23,7 +23,7 @@ from .parser import expression_arguments, make_parser
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.codegen.folder import write_generated
 
-    return write_generated(source_from_args(args), args.out, force=args.force)
+    return write_generated(source_from_args(args), args.out, force=args.force, kernel=args.kernel)
 
 
 def cmd_build(args: argparse.Namespace) -> dict[str, Any]:

@@ -68,6 +68,12 @@ def _generate_flags(g: argparse.ArgumentParser) -> None:
     g.add_argument("--param", action="append", metavar="NAME[=VALUE]", help="runtime parameter, or baked value")
     g.add_argument("--default", action="append", metavar="NAME=VALUE", help="default of a runtime parameter")
     g.add_argument("--domain", action="append", metavar="NAME=LO:HI", help="sampling box of a coordinate")
+    g.add_argument(
+        "--kernel",
+        type=lambda text: [q.strip() for q in text.split(",")],
+        metavar="Q1,Q2,...",
+        help="point quantities the fused NAME_kernel computes in one pass (default: all of them)",
+    )
     g.add_argument("--name", required=True, help="C identifier used as the prefix of every symbol")
     g.add_argument("--out", required=True, help="output folder")
     g.add_argument("--force", action="store_true", help="replace an existing generated folder")
@@ -105,7 +111,12 @@ def make_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True)
     f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
-    be.add_argument("section", nargs="?", default="all", choices=["all", "codegen", "c", "verify", "swarm", "dmd"])
+    be.add_argument(
+        "section",
+        nargs="?",
+        default="all",
+        choices=["all", "codegen", "c", "kernel", "generate", "verify", "swarm", "dmd"],
+    )
     for p in sub.choices.values():
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     return ap

@@ -1,0 +1,100 @@
+"""The C99 printer of generated code: SymPy's C printer made valid for float and double builds alike.
+
+All maths formatting of the C emitter lives here (literals, powers, maths calls,
+the domain conditions a function must check); ``c_emit`` only decides what to print.
+"""
+
+from __future__ import annotations
+
+import math
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from .errors import InputError
+from .potential import FLOAT_MAX
+
+# Version of the generated-folder format, named in every generated header instead of geoswarm's own
+# version, so that a release that changes nothing generated rewrites no golden file.
+FORMAT_VERSION = 1
+ABI_VERSION = 1
+MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
+MAX_MUL_POWER = 16
+FLOAT_TINY = 1.1754943508222875e-38  # smallest normal float: a smaller literal is truncated (-Werror=overflow)
+
+
+class RealPrinter(C99CodePrinter):
+    """C printer for ``NAME_real`` code that is valid in double and float builds alike.
+
+    Literals go through ``NAME_LIT(c)`` (``c`` or ``c##f``), maths calls through
+    ``NAME_SIN`` etc. (``sin`` or ``sinf``; SymPy's ``user_functions`` setting),
+    integer powers become products and half-integer powers products with one
+    ``sqrt`` — never ``pow(t, 2)``.
+    """
+
+    def __init__(self, prefix: str, names: dict[sp.Symbol, str]) -> None:
+        self.macro = prefix.upper()
+        self.math = {fn: f"{self.macro}_{fn.upper()}" for fn in MATH_FUNCS}
+        super().__init__(settings={"user_functions": dict(self.math)})
+        self.names = names
+
+    def lit(self, value: float) -> str:
+        """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""
+        value = float(value)
+        if not math.isfinite(value) or abs(value) > FLOAT_MAX or 0 < abs(value) < FLOAT_TINY:
+            raise InputError(
+                f"the derivation produces the constant {value:g}, which a float build cannot hold "
+                f"(|c| must be 0 or in [{FLOAT_TINY:g}, {FLOAT_MAX:g}])"
+            )
+        text = repr(value)
+        if "e" not in text and "." not in text:
+            text += ".0"
+        return f"{self.macro}_LIT({text})"
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:
+        if expr in self.names:
+            return self.names[expr]
+        raise KeyError(f"no C name for symbol {expr}")
+
+    def _print_Integer(self, expr: sp.Integer) -> str:
+        return str(int(expr)) if abs(int(expr)) < 2**24 else self.lit(float(expr))
+
+    def _print_Rational(self, expr: sp.Rational) -> str:
+        return self.lit(float(expr))
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return self.lit(float(expr))
+
+    def _print_Pi(self, expr: sp.Expr) -> str:
+        return self.lit(math.pi)
+
+    def _print_Exp1(self, expr: sp.Expr) -> str:
+        return self.lit(math.e)
+
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        base, expo = self.parenthesize(expr.base, 100), expr.exp
+        if expo.is_Integer or (expo.is_Rational and expo.q == 2):
+            k2 = int(expo * 2)
+            whole, half = divmod(abs(k2), 2)
+            if whole <= MAX_MUL_POWER:
+                parts = [base] * whole + ([f"{self.math['sqrt']}({self._print(expr.base)})"] if half else [])
+                body = "*".join(parts) if parts else "1"
+                return f"({body})" if k2 > 0 else f"({self.lit(1.0)}/({body}))"
+        return f"{self.math['pow']}({self._print(expr.base)}, {self._print(expo)})"
+
+
+def domain_conditions(expr: sp.Basic) -> list[sp.Expr]:
+    """Where ``expr`` is real, as expressions that must be ≥ 0: the base of a fractional power (sqrt), the
+    argument of log, 1 − u² for asin/acos(u). Outside, SymPy's simplified derivatives can stay finite (the
+    metric of sqrt(1 − x² − y²) at (0.9, 0.9) reads g00 = −0.31), so the C checks these first."""
+    conds: list[sp.Expr] = []
+    for node in sp.preorder_traversal(expr):
+        if node.is_number:
+            continue
+        if node.is_Pow and node.exp.is_Rational and not node.exp.is_Integer and not node.base.is_number:
+            conds.append(node.base)
+        elif isinstance(node, sp.log) and not node.args[0].is_number:
+            conds.append(node.args[0])
+        elif isinstance(node, (sp.asin, sp.acos)) and not node.args[0].is_number:
+            conds.append(1 - node.args[0] ** 2)
+    return list(dict.fromkeys(conds))

@@ -1,0 +1,216 @@
+"""``geoswarm bench kernel`` and ``bench generate``: the fused kernel against SymForce and CasADi's own C,
+and generation time against SymForce's, measured side by side in one run."""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from .core import Row, row, run_peer_values
+from .peers import CASADI_C_KERNEL, SYMFORCE_KERNEL
+
+KERNEL_CASES = [
+    ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", "", ("christoffel", "riemann", "scalar_curvature")),
+    ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
+]
+
+TIMER = r"""
+#include <stdio.h>
+#include <time.h>
+#include "@p@.h"
+#define NPTS 1024
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
+int main(void)
+{
+    static @p@_real x[NPTS * @P@_DIM], out[@P@_KERNEL_LEN];
+    @p@_real p[@P@_NPARAM + 1] = {2};
+    double best[2] = {1e30, 1e30}, sink = 0;
+    int rep, i, k;
+    for (i = 0; i < NPTS * @P@_DIM; ++i) x[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
+    for (rep = 0; rep < 15; ++rep) {
+        double t0 = now(), t1, t2;
+        for (k = 0; k < 20; ++k)
+            for (i = 0; i < NPTS; ++i) { @p@_kernel(x + i * @P@_DIM, p, out); sink += out[0]; }
+        t1 = now();
+        for (k = 0; k < 20; ++k)
+            for (i = 0; i < NPTS; ++i) { @separate@ sink += out[0]; }
+        t2 = now();
+        if ((t1 - t0) < best[0]) best[0] = t1 - t0;
+        if ((t2 - t1) < best[1]) best[1] = t2 - t1;
+    }
+    fprintf(stderr, "%g\n", sink);
+    printf("%.3f %.3f\n", best[0] / (20.0 * NPTS), best[1] / (20.0 * NPTS));
+    return 0;
+}
+"""
+
+# Counts instructions (valgrind), so the check's share is exact on a noisy machine: the kernel with and
+# without its finiteness test (the file's static _eval exposed by -Dstatic=).
+COUNTER = r"""
+#include "@p@.h"
+int @p@_kernel_eval(const @p@_real *x, const @p@_real *p, @p@_real *out, @p@_real *sum);
+int main(void)
+{
+    static @p@_real x[1000 * @P@_DIM], out[@P@_KERNEL_LEN], sum;
+    @p@_real p[@P@_NPARAM + 1] = {2};
+    int i, rc = 0;
+    for (i = 0; i < 1000 * @P@_DIM; ++i) x[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
+    for (i = 0; i < 1000; ++i) rc += @WHICH@;
+    return rc + (int)(out[0] > 1e300);
+}
+"""
+
+
+def _fill(text: str, name: str, **extra: str) -> str:
+    text = text.replace("@p@", name).replace("@P@", name.upper())
+    for key, val in extra.items():
+        text = text.replace(f"@{key}@", val)
+    return text
+
+
+def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> Path:
+    """Build the timing program of NAME_kernel and of its parts called one by one (into the same buffer)."""
+    calls = " ".join(
+        f"{name}_{q}(x + i * {name.upper()}_DIM, p, out + {name.upper()}_KERNEL_{q.upper()});" for q in parts
+    )
+    src, exe = dest / "timer.c", dest / "geoswarm_timer"
+    src.write_text(_fill(TIMER, name, separate=calls))
+    # one translation unit, as SymForce's header-only C++ is: the call can inline into the loop
+    cmd = ["cc", "-std=gnu99", "-O2", f"-I{folder}", "-include", str(folder / f"{name}.c"), str(src), "-lm"]
+    subprocess.run([*cmd, "-o", str(exe)], check=True, capture_output=True)
+    return exe
+
+
+def _alternate(programs: dict[str, Path], rounds: int = 5) -> dict[str, list[float]]:
+    """Run the timing programs in turn, ``rounds`` times, keeping each one's best: interleaved, so a noisy
+    stretch of the machine slows all of them instead of one."""
+    best: dict[str, list[float]] = {}
+    for _ in range(rounds):
+        for key, exe in programs.items():
+            vals = [
+                float(v) for v in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
+            ]
+            best[key] = [min(a, b) for a, b in zip(best.get(key, vals), vals, strict=True)]
+    return best
+
+
+def check_share(folder: Path, name: str) -> float | None:
+    """Instructions of the finiteness check as a fraction of NAME_kernel's, by valgrind; None without it."""
+    if shutil.which("valgrind") is None:
+        return None
+    counts = []
+    code = (folder / f"{name}.c").read_text()
+    # the baseline: a copy of the code without the partial sums (what the kernel would be with no check)
+    bare = re.sub(r"^\s+s\d+ \+= out\[\d+\];\n", "", code, flags=re.M)
+    bare = re.sub(r"^(\s+)\*sum = [^;]*;", r"\1*sum = 0;", bare, flags=re.M)
+    bare = re.sub(r"^(\s+)" + name + r"_real s0 = [^;]*;\n", "", bare, flags=re.M)
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / f"{name}_bare.c").write_text(bare)
+        kernel = f"{name}_kernel(x + i * {name.upper()}_DIM, p, out)"
+        baseline = f"{name}_kernel_eval(x + i * {name.upper()}_DIM, p, out, &sum)"
+        for which, source in ((kernel, folder / f"{name}.c"), (baseline, Path(tmp) / f"{name}_bare.c")):
+            src, exe, log = Path(tmp) / "count.c", Path(tmp) / "count", Path(tmp) / "cg.out"
+            src.write_text(_fill(COUNTER, name, WHICH=which))
+            cmd = ["cc", "-std=gnu99", "-O2", "-Dstatic=", f"-I{folder}", str(src), str(source)]
+            subprocess.run([*cmd, "-lm", "-o", str(exe)], check=True, capture_output=True)
+            subprocess.run(
+                ["valgrind", "--tool=callgrind", f"--callgrind-out-file={log}", str(exe)],
+                check=False,
+                capture_output=True,
+            )
+            text = subprocess.run(
+                ["callgrind_annotate", "--inclusive=yes", str(log)], check=True, capture_output=True, text=True
+            ).stdout
+            fn = which.split("(")[0]
+            hit = re.search(r"^\s*([\d,]+) .*\b" + re.escape(fn) + r"\b", text, re.M)
+            if hit is None:
+                return None
+            counts.append(int(hit.group(1).replace(",", "")))
+    return (counts[0] - counts[1]) / counts[0]
+
+
+def _peer(code: str, args: list[str]) -> tuple[list[float] | None, str]:
+    try:
+        values = run_peer_values(code, args, cap=300)
+    except RuntimeError as exc:
+        return None, str(exc)
+    return values, "" if values is not None else "timeout"
+
+
+def bench_kernel() -> list[Row]:
+    """ns/point of the fused kernel beside SymForce's fused C++ and CasADi's C, and generation time."""
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    rows: list[Row] = []
+    for name, expr, coords, params, parts in KERNEL_CASES:
+        pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
+        with tempfile.TemporaryDirectory() as tmp:
+            folder, dest = Path(tmp) / name, Path(tmp)
+            t0 = time.perf_counter()
+            write_generated(pot, folder, kernel=parts)
+            gen_s = time.perf_counter() - t0
+            programs = {"ours": _our_timer(folder, name, parts, dest)}
+            share = check_share(folder, name)
+            sf, sf_note = _peer(SYMFORCE_KERNEL, [expr, coords, params, ",".join(parts), tmp])
+            kernel_casadi = str(folder / "casadi" / "kernel.casadi")
+            ca_c, ca_note = _peer(CASADI_C_KERNEL, [kernel_casadi, str(pot.dim), "1", tmp])
+            programs.update({k: dest / f"{k}_timer" for k, v in (("symforce", sf), ("casadi", ca_c)) if v})
+            best = _alternate(programs)
+        fused, separate = best["ours"]
+        peer = lambda key: best[key][0] if key in best else None  # noqa: E731
+        case = f"{name} kernel {'+'.join(parts)}"
+        note = "best of 5 alternating runs x 15 x 20480 calls"
+        rows += [
+            row("kernel", case, fused, "ns/point", "symforce fused C++", peer("symforce"), sf_note or note),
+            row("kernel", case, fused, "ns/point", "casadi C (kernel.casadi)", peer("casadi"), ca_note or note),
+            row("kernel", case, fused, "ns/point", "geoswarm, the parts one by one", separate, note),
+            row(
+                "kernel",
+                f"{name} finiteness check share",
+                None if share is None else 100 * share,
+                "% instr",
+                note="valgrind not installed" if share is None else "the summing and the test, by valgrind",
+            ),
+            row("kernel", f"{name} generate (every file)", gen_s, "s", "symforce codegen", sf[0] if sf else None, sf_note),
+        ]
+    return rows
+
+
+def cyclic(n: int) -> str:
+    """F = Σ sin(xᵢ/a)·cos(xᵢ₊₁/a) + xᵢ²/10 over a cycle of n coordinates: the generation-scaling case."""
+    return " + ".join(f"sin(x{i}/a)*cos(x{(i + 1) % n}/a) + x{i}**2/10" for i in range(n))
+
+
+def bench_generate(sizes: tuple[int, ...] = (2, 3, 4, 5, 6)) -> list[Row]:
+    """Seconds to generate every file of the cyclic potential for n = 2…6, beside SymForce generating its
+    fused Γ + Riemann + scalar kernel of the same F; then the growth exponent from n = 3 to 6."""
+    from sympy.core.cache import clear_cache
+
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    rows, ours = [], {}
+    for n in sizes:
+        coords = [f"x{i}" for i in range(n)]
+        pot = Potential.parse(cyclic(n), coords, {"a": None}, name=f"cyc{n}")
+        with tempfile.TemporaryDirectory() as tmp:
+            clear_cache()
+            t0 = time.perf_counter()
+            write_generated(pot, Path(tmp) / pot.name)
+            ours[n] = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as tmp:
+            args = [cyclic(n), ",".join(coords), "a", "christoffel,riemann,scalar_curvature", tmp]
+            sf, note = _peer(SYMFORCE_KERNEL, args)
+        rows.append(
+            row("generate", f"cyclic n={n}", ours[n], "s", "symforce codegen (Γ+R+S kernel)", sf[0] if sf else None, note)
+        )
+    if 3 in ours and 6 in ours:
+        k = math.log(ours[6] / ours[3]) / math.log(2)
+        rows.append(row("generate", "growth exponent n=3..6", k, "", note="time ~ n^k; the goal is k <= 2"))
+    return rows
