@@ -102,11 +102,12 @@ class _SharedCSE:
                 need |= expr.free_symbols
         return [self.printed[s] for s, _ in self.temps if s in need], need
 
-    def assigns(self, outputs: tuple[sp.Expr, ...]) -> tuple[list[str], list[sp.Expr], int]:
+    def assigns(self, outputs: tuple[sp.Expr, ...], summed: bool = True) -> tuple[list[str], list[sp.Expr], int]:
         """``out[k] = …`` statements (repeats and negated repeats as copies), the reduced expressions printed, and
-        the number of partial sums the statements add the distinct non-constant outputs to (for the check)."""
+        the number of partial sums the statements add the distinct non-constant outputs to (for the check; none
+        when not ``summed``)."""
         first: dict[sp.Expr, int] = {}
-        lines, printed, summed = [], [], 0
+        lines, printed, count = [], [], 0
         for k, out in enumerate(outputs):
             e = self.reduced[sp.sympify(out)]
             if e.is_number:
@@ -118,10 +119,11 @@ class _SharedCSE:
             else:
                 first[e] = k
                 printed.append(e)
-                # added while the value is still in a register: a sum after the stores would reload them all
-                lines += [f"out[{k}] = {self.printer.doprint(e)};", f"s{summed % SUMS} += out[{k}];"]
-                summed += 1
-        return lines, printed, min(summed, SUMS)
+                lines.append(f"out[{k}] = {self.printer.doprint(e)};")
+                if summed:  # added while the value is still in a register: a sum after the stores reloads them
+                    lines.append(f"s{count % SUMS} += out[{k}];")
+                    count += 1
+        return lines, printed, min(count, SUMS)
 
 
 def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
@@ -133,13 +135,16 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     cse = _SharedCSE.of([s for s in specs if s.rhs is None], names, prefix)
     guards, metric = _source_checks(geom, RealPrinter(prefix, names))
     lengths = {s.name: s.length for s in specs}
+    rhs = {s.rhs for s in specs if s.rhs}
     funcs = []
     for spec in specs:
         length_macro = f"{macro}_{spec.name.upper()}_LEN"
         if spec.rhs is not None:
-            funcs.append(CFunction(spec.name, spec.doc, (), (), (), (), by_len[spec.length], rhs=spec.rhs))
+            body = _rk4_body(prefix, spec.rhs, spec.length)
+            funcs.append(CFunction(spec.name, spec.doc, (), (), (), body, by_len[spec.length], rhs=spec.rhs))
             continue
-        assigns, printed, nsums = cse.assigns(spec.outputs)
+        # A right-hand side is tested on its few outputs by a loop; the steppers call it without a test.
+        assigns, printed, nsums = cse.assigns(spec.outputs, summed=spec.name not in rhs)
         temps, used = cse.needed(printed)
         unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
         if not used & set(geom.params):
@@ -164,6 +169,20 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
             )
         )
     return funcs
+
+
+def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
+    """One classical RK4 step ``s + h/6 (k1 + 2k2 + 2k3 + k4)`` unrolled over the state (no loop counters on
+    a microcontroller), the stages calling the untested right-hand side; the new state is tested once by its
+    sum (a non-finite stage reaches it)."""
+    idx = range(length)
+    lines = [f"rc |= {prefix}_{rhs}_eval(state, p, k1);"]
+    for stage, (k, step) in enumerate((("k1", "h2"), ("k2", "h2"), ("k3", "h")), start=2):
+        lines += [f"s[{i}] = state[{i}] + {step} * {k}[{i}];" for i in idx]
+        lines.append(f"rc |= {prefix}_{rhs}_eval(s, p, k{stage});")
+    lines += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
+    lines.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
+    return tuple(lines)
 
 
 def _environment() -> jinja2.Environment:

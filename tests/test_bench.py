@@ -64,3 +64,19 @@ def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
         pytest.skip("valgrind not installed")
     share = check_share(d, "wavy3")
     assert share is not None and 0 < share < 0.5
+
+
+def test_m4_counts_are_instructions():
+    """Under -icount one SysTick tick is 40 instructions (25 MHz, 1 ns each): the nop block says so within
+    1 % (the call around it), and every counted call ran and returned 0 on the emulated Cortex-M4."""
+    from conftest import need_tool
+
+    from geoswarm.runtime.bench.m4 import NS_PER_TICK, count
+
+    need_tool("arm-none-eabi-gcc", "qemu-system-arm")
+
+    got = count("elliptic")
+    assert abs(got["per_tick"] - NS_PER_TICK) < 0.01 * NS_PER_TICK
+    for fn in ("geodesic_rk4", "jacobi_rk4", "odmd_update", "casadi_geodesic_rk4"):
+        assert 20 < got[fn] < 1e5, fn
+    assert got["jacobi_rk4"] > got["geodesic_rk4"]  # twice the state, the variational terms on top

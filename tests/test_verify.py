@@ -21,6 +21,7 @@ NAMES = {
     "c_double_vs_casadi",
     "c_float_vs_casadi",
     "casadi_vs_sympy",
+    "kernel_vs_parts",
     "fd_vs_generated",
     "closed_form_gaussian",
     "gauss_equation",
@@ -71,9 +72,9 @@ def test_verify_fails_on_a_changed_coefficient(golden_copy):
     d = golden_copy("elliptic")
     src = d / "elliptic.c"
     text = src.read_text()
-    start = text.index("int elliptic_gaussian_curvature(")
+    start = text.index("static int elliptic_gaussian_curvature_eval(")
     body = text[start:]
-    new_body = re.sub(r"= 4/", "= 4.0001/", body, count=1)
+    new_body = re.sub(r"= 4\*t1;", "= 4.0001*t1;", body, count=1)
     assert new_body != body
     src.write_text(text[:start] + new_body)
     refused = cli(str(d), "--points", "100")

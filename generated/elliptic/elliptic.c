@@ -71,8 +71,7 @@ int elliptic_geodesic_rk4_len(void) { return ELLIPTIC_GEODESIC_STATE_LEN; }
 int elliptic_jacobi_rk4_len(void) { return ELLIPTIC_JACOBI_STATE_LEN; }
 int elliptic_kernel_len(void) { return ELLIPTIC_KERNEL_LEN; }
 
-/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_metric_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
@@ -118,8 +117,7 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
     return first;
 }
 
-/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_metric_inv_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
@@ -168,8 +166,7 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
     return first;
 }
 
-/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_christoffel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0;
@@ -219,8 +216,7 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
     return first;
 }
 
-/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_riemann_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
@@ -284,8 +280,7 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
     return first;
 }
 
-/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_ricci_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
@@ -337,8 +332,7 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
     return first;
 }
 
-/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_scalar_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
@@ -381,8 +375,7 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
     return first;
 }
 
-/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_gaussian_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
@@ -422,8 +415,7 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
     return first;
 }
 
-/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_sectional_curvature_eval(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
@@ -472,11 +464,9 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
     return first;
 }
 
-/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+/* geodesic_rhs without the finiteness test. */
+static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const elliptic_real t0 = (x[0]*x[0]);
     const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
     const elliptic_real t2 = 4*t1;
@@ -493,25 +483,16 @@ static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_rea
     const elliptic_real t28 = t26*t27;
     const elliptic_real t29 = t11*t28;
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t24*t28;
-    s2 += out[2];
     out[3] = -t29*x[1];
-    s3 += out[3];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int elliptic_geodesic_rhs(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    elliptic_real sum;
-    const int rc = elliptic_geodesic_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_GEODESIC_RHS_LEN);
+    const int rc = elliptic_geodesic_rhs_eval(x, p, out);
+    return rc ? rc : elliptic_nonfinite(out, ELLIPTIC_GEODESIC_RHS_LEN);
 }
 
 int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -525,11 +506,9 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
     return first;
 }
 
-/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+/* jacobi_rhs without the finiteness test. */
+static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const elliptic_real t0 = (x[0]*x[0]);
     const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
     const elliptic_real t2 = 4*t1;
@@ -551,33 +530,20 @@ static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real 
     const elliptic_real t30 = 4*t25*(x[6]*t26*x[2] + x[7]*t26*x[3]);
     const elliptic_real t31 = x[4]*t22 + x[5]*t19*x[1];
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t24*t28;
-    s2 += out[2];
     out[3] = -t29*x[1];
-    s3 += out[3];
     out[4] = x[6];
-    s0 += out[4];
     out[5] = x[7];
-    s1 += out[5];
     out[6] = -x[4]*t29 + 2*t15*t25*t27*t31*x[0] - t24*t30;
-    s2 += out[6];
     out[7] = -x[5]*t29 - t11*t30*x[1] + 2*t15*t25*t27*t31*x[1];
-    s3 += out[7];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int elliptic_jacobi_rhs(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    elliptic_real sum;
-    const int rc = elliptic_jacobi_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_JACOBI_RHS_LEN);
+    const int rc = elliptic_jacobi_rhs_eval(x, p, out);
+    return rc ? rc : elliptic_nonfinite(out, ELLIPTIC_JACOBI_RHS_LEN);
 }
 
 int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -593,20 +559,33 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
 
 int elliptic_geodesic_rk4(elliptic_real *state, const elliptic_real *p, elliptic_real h)
 {
-    elliptic_real k1[ELLIPTIC_GEODESIC_STATE_LEN], k2[ELLIPTIC_GEODESIC_STATE_LEN], k3[ELLIPTIC_GEODESIC_STATE_LEN], k4[ELLIPTIC_GEODESIC_STATE_LEN], s[ELLIPTIC_GEODESIC_STATE_LEN];
+    elliptic_real k1[ELLIPTIC_GEODESIC_STATE_LEN], k2[ELLIPTIC_GEODESIC_STATE_LEN], k3[ELLIPTIC_GEODESIC_STATE_LEN], k4[ELLIPTIC_GEODESIC_STATE_LEN], s[ELLIPTIC_GEODESIC_STATE_LEN], sum;
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
-    elliptic_real stage_sum;
-    int i, rc = 0;
-    rc |= elliptic_geodesic_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < ELLIPTIC_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | elliptic_nonfinite(state, ELLIPTIC_GEODESIC_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= elliptic_geodesic_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    rc |= elliptic_geodesic_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    rc |= elliptic_geodesic_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    rc |= elliptic_geodesic_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    sum = state[0] + state[1] + state[2] + state[3];
+    return sum - sum == 0 ? rc : rc | elliptic_nonfinite(state, ELLIPTIC_GEODESIC_STATE_LEN);
 }
 
 int elliptic_geodesic_rk4_n(int count, elliptic_real *states, const elliptic_real *p, elliptic_real h, int steps)
@@ -626,20 +605,49 @@ int elliptic_geodesic_rk4_n(int count, elliptic_real *states, const elliptic_rea
 
 int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_real h)
 {
-    elliptic_real k1[ELLIPTIC_JACOBI_STATE_LEN], k2[ELLIPTIC_JACOBI_STATE_LEN], k3[ELLIPTIC_JACOBI_STATE_LEN], k4[ELLIPTIC_JACOBI_STATE_LEN], s[ELLIPTIC_JACOBI_STATE_LEN];
+    elliptic_real k1[ELLIPTIC_JACOBI_STATE_LEN], k2[ELLIPTIC_JACOBI_STATE_LEN], k3[ELLIPTIC_JACOBI_STATE_LEN], k4[ELLIPTIC_JACOBI_STATE_LEN], s[ELLIPTIC_JACOBI_STATE_LEN], sum;
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
-    elliptic_real stage_sum;
-    int i, rc = 0;
-    rc |= elliptic_jacobi_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < ELLIPTIC_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | elliptic_nonfinite(state, ELLIPTIC_JACOBI_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= elliptic_jacobi_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    s[4] = state[4] + h2 * k1[4];
+    s[5] = state[5] + h2 * k1[5];
+    s[6] = state[6] + h2 * k1[6];
+    s[7] = state[7] + h2 * k1[7];
+    rc |= elliptic_jacobi_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    s[4] = state[4] + h2 * k2[4];
+    s[5] = state[5] + h2 * k2[5];
+    s[6] = state[6] + h2 * k2[6];
+    s[7] = state[7] + h2 * k2[7];
+    rc |= elliptic_jacobi_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    s[4] = state[4] + h * k3[4];
+    s[5] = state[5] + h * k3[5];
+    s[6] = state[6] + h * k3[6];
+    s[7] = state[7] + h * k3[7];
+    rc |= elliptic_jacobi_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    state[4] += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
+    state[5] += h6 * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5]);
+    state[6] += h6 * (k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6]);
+    state[7] += h6 * (k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7]);
+    sum = state[0] + state[1] + state[2] + state[3] + state[4] + state[5] + state[6] + state[7];
+    return sum - sum == 0 ? rc : rc | elliptic_nonfinite(state, ELLIPTIC_JACOBI_STATE_LEN);
 }
 
 int elliptic_jacobi_rk4_n(int count, elliptic_real *states, const elliptic_real *p, elliptic_real h, int steps)
@@ -657,8 +665,7 @@ int elliptic_jacobi_rk4_n(int count, elliptic_real *states, const elliptic_real 
     return first;
 }
 
-/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_kernel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;

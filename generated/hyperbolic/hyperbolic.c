@@ -71,8 +71,7 @@ int hyperbolic_geodesic_rk4_len(void) { return HYPERBOLIC_GEODESIC_STATE_LEN; }
 int hyperbolic_jacobi_rk4_len(void) { return HYPERBOLIC_JACOBI_STATE_LEN; }
 int hyperbolic_kernel_len(void) { return HYPERBOLIC_KERNEL_LEN; }
 
-/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_metric_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
@@ -118,8 +117,7 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
     return first;
 }
 
-/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_metric_inv_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
@@ -168,8 +166,7 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
     return first;
 }
 
-/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_christoffel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0;
@@ -221,8 +218,7 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
     return first;
 }
 
-/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_riemann_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
@@ -286,8 +282,7 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
     return first;
 }
 
-/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_ricci_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
@@ -339,8 +334,7 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
     return first;
 }
 
-/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_scalar_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
@@ -383,8 +377,7 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
     return first;
 }
 
-/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_gaussian_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
@@ -424,8 +417,7 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
     return first;
 }
 
-/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_sectional_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
@@ -474,11 +466,9 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
     return first;
 }
 
-/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+/* geodesic_rhs without the finiteness test. */
+static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const hyperbolic_real t0 = (x[0]*x[0]);
     const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
     const hyperbolic_real t2 = 4*t1;
@@ -495,25 +485,16 @@ static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbol
     const hyperbolic_real t30 = t28*t29;
     const hyperbolic_real t31 = t11*t30;
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t26*t30;
-    s2 += out[2];
     out[3] = t31*x[1];
-    s3 += out[3];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int hyperbolic_geodesic_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    hyperbolic_real sum;
-    const int rc = hyperbolic_geodesic_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_GEODESIC_RHS_LEN);
+    const int rc = hyperbolic_geodesic_rhs_eval(x, p, out);
+    return rc ? rc : hyperbolic_nonfinite(out, HYPERBOLIC_GEODESIC_RHS_LEN);
 }
 
 int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -527,11 +508,9 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
     return first;
 }
 
-/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+/* jacobi_rhs without the finiteness test. */
+static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const hyperbolic_real t0 = (x[0]*x[0]);
     const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
     const hyperbolic_real t2 = 4*t1;
@@ -553,33 +532,20 @@ static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic
     const hyperbolic_real t32 = 4*t27*(x[6]*t28*x[2] - x[7]*t28*x[3]);
     const hyperbolic_real t33 = x[4]*t24 + x[5]*t21*x[1];
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t26*t30;
-    s2 += out[2];
     out[3] = t31*x[1];
-    s3 += out[3];
     out[4] = x[6];
-    s0 += out[4];
     out[5] = x[7];
-    s1 += out[5];
     out[6] = -x[4]*t31 + 2*t17*t27*t29*t33*x[0] - t26*t32;
-    s2 += out[6];
     out[7] = x[5]*t31 + t11*t32*x[1] - t17*t30*t33*x[1];
-    s3 += out[7];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int hyperbolic_jacobi_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    hyperbolic_real sum;
-    const int rc = hyperbolic_jacobi_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_JACOBI_RHS_LEN);
+    const int rc = hyperbolic_jacobi_rhs_eval(x, p, out);
+    return rc ? rc : hyperbolic_nonfinite(out, HYPERBOLIC_JACOBI_RHS_LEN);
 }
 
 int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -595,20 +561,33 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
 
 int hyperbolic_geodesic_rk4(hyperbolic_real *state, const hyperbolic_real *p, hyperbolic_real h)
 {
-    hyperbolic_real k1[HYPERBOLIC_GEODESIC_STATE_LEN], k2[HYPERBOLIC_GEODESIC_STATE_LEN], k3[HYPERBOLIC_GEODESIC_STATE_LEN], k4[HYPERBOLIC_GEODESIC_STATE_LEN], s[HYPERBOLIC_GEODESIC_STATE_LEN];
+    hyperbolic_real k1[HYPERBOLIC_GEODESIC_STATE_LEN], k2[HYPERBOLIC_GEODESIC_STATE_LEN], k3[HYPERBOLIC_GEODESIC_STATE_LEN], k4[HYPERBOLIC_GEODESIC_STATE_LEN], s[HYPERBOLIC_GEODESIC_STATE_LEN], sum;
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
-    hyperbolic_real stage_sum;
-    int i, rc = 0;
-    rc |= hyperbolic_geodesic_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | hyperbolic_nonfinite(state, HYPERBOLIC_GEODESIC_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= hyperbolic_geodesic_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    rc |= hyperbolic_geodesic_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    sum = state[0] + state[1] + state[2] + state[3];
+    return sum - sum == 0 ? rc : rc | hyperbolic_nonfinite(state, HYPERBOLIC_GEODESIC_STATE_LEN);
 }
 
 int hyperbolic_geodesic_rk4_n(int count, hyperbolic_real *states, const hyperbolic_real *p, hyperbolic_real h, int steps)
@@ -628,20 +607,49 @@ int hyperbolic_geodesic_rk4_n(int count, hyperbolic_real *states, const hyperbol
 
 int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hyperbolic_real h)
 {
-    hyperbolic_real k1[HYPERBOLIC_JACOBI_STATE_LEN], k2[HYPERBOLIC_JACOBI_STATE_LEN], k3[HYPERBOLIC_JACOBI_STATE_LEN], k4[HYPERBOLIC_JACOBI_STATE_LEN], s[HYPERBOLIC_JACOBI_STATE_LEN];
+    hyperbolic_real k1[HYPERBOLIC_JACOBI_STATE_LEN], k2[HYPERBOLIC_JACOBI_STATE_LEN], k3[HYPERBOLIC_JACOBI_STATE_LEN], k4[HYPERBOLIC_JACOBI_STATE_LEN], s[HYPERBOLIC_JACOBI_STATE_LEN], sum;
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
-    hyperbolic_real stage_sum;
-    int i, rc = 0;
-    rc |= hyperbolic_jacobi_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < HYPERBOLIC_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | hyperbolic_nonfinite(state, HYPERBOLIC_JACOBI_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= hyperbolic_jacobi_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    s[4] = state[4] + h2 * k1[4];
+    s[5] = state[5] + h2 * k1[5];
+    s[6] = state[6] + h2 * k1[6];
+    s[7] = state[7] + h2 * k1[7];
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    s[4] = state[4] + h2 * k2[4];
+    s[5] = state[5] + h2 * k2[5];
+    s[6] = state[6] + h2 * k2[6];
+    s[7] = state[7] + h2 * k2[7];
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    s[4] = state[4] + h * k3[4];
+    s[5] = state[5] + h * k3[5];
+    s[6] = state[6] + h * k3[6];
+    s[7] = state[7] + h * k3[7];
+    rc |= hyperbolic_jacobi_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    state[4] += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
+    state[5] += h6 * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5]);
+    state[6] += h6 * (k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6]);
+    state[7] += h6 * (k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7]);
+    sum = state[0] + state[1] + state[2] + state[3] + state[4] + state[5] + state[6] + state[7];
+    return sum - sum == 0 ? rc : rc | hyperbolic_nonfinite(state, HYPERBOLIC_JACOBI_STATE_LEN);
 }
 
 int hyperbolic_jacobi_rk4_n(int count, hyperbolic_real *states, const hyperbolic_real *p, hyperbolic_real h, int steps)
@@ -659,8 +667,7 @@ int hyperbolic_jacobi_rk4_n(int count, hyperbolic_real *states, const hyperbolic
     return first;
 }
 
-/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_kernel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;

@@ -71,8 +71,7 @@ int sincos_geodesic_rk4_len(void) { return SINCOS_GEODESIC_STATE_LEN; }
 int sincos_jacobi_rk4_len(void) { return SINCOS_JACOBI_STATE_LEN; }
 int sincos_kernel_len(void) { return SINCOS_KERNEL_LEN; }
 
-/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_metric_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
@@ -122,8 +121,7 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
     return first;
 }
 
-/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_metric_inv_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
@@ -176,8 +174,7 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
     return first;
 }
 
-/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_christoffel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -237,8 +234,7 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
     return first;
 }
 
-/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_riemann_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
@@ -311,8 +307,7 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
     return first;
 }
 
-/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_ricci_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
@@ -373,8 +368,7 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
     return first;
 }
 
-/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_scalar_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
@@ -426,8 +420,7 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
     return first;
 }
 
-/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_gaussian_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
@@ -475,8 +468,7 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
     return first;
 }
 
-/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_sectional_curvature_eval(const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
@@ -531,11 +523,9 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
     return first;
 }
 
-/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+/* geodesic_rhs without the finiteness test. */
+static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
     const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
     const sincos_real t2 = t1*x[0];
@@ -559,25 +549,16 @@ static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, 
     const sincos_real t39 = t1*t15;
     const sincos_real t40 = t38*t39;
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t3*t40;
-    s2 += out[2];
     out[3] = t40*t8;
-    s3 += out[3];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int sincos_geodesic_rhs(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    sincos_real sum;
-    const int rc = sincos_geodesic_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_GEODESIC_RHS_LEN);
+    const int rc = sincos_geodesic_rhs_eval(x, p, out);
+    return rc ? rc : sincos_nonfinite(out, SINCOS_GEODESIC_RHS_LEN);
 }
 
 int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -591,11 +572,9 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
     return first;
 }
 
-/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+/* jacobi_rhs without the finiteness test. */
+static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
     const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
     const sincos_real t2 = t1*x[0];
@@ -625,33 +604,20 @@ static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, si
     const sincos_real t43 = 2*x[5]*t19*t22*t8 - 2*t18*t42;
     const sincos_real t44 = x[5]*t19*t36*t8 - t34*t42;
     out[0] = x[2];
-    s0 += out[0];
     out[1] = x[3];
-    s1 += out[1];
     out[2] = -t3*t40;
-    s2 += out[2];
     out[3] = t40*t8;
-    s3 += out[3];
     out[4] = x[6];
-    s0 += out[4];
     out[5] = x[7];
-    s1 += out[5];
     out[6] = t1*t24*t3*t38*t43 - t15*(-x[4]*t35*t38 + t1*t3*t44) - 2*t3*t39*t41;
-    s2 += out[6];
     out[7] = 2*t1*t15*t41*t8 - t1*t24*t38*t43*t8 - t15*(-x[5]*t37*t38 - t1*t44*t8);
-    s3 += out[7];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int sincos_jacobi_rhs(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    sincos_real sum;
-    const int rc = sincos_jacobi_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_JACOBI_RHS_LEN);
+    const int rc = sincos_jacobi_rhs_eval(x, p, out);
+    return rc ? rc : sincos_nonfinite(out, SINCOS_JACOBI_RHS_LEN);
 }
 
 int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -667,20 +633,33 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
 
 int sincos_geodesic_rk4(sincos_real *state, const sincos_real *p, sincos_real h)
 {
-    sincos_real k1[SINCOS_GEODESIC_STATE_LEN], k2[SINCOS_GEODESIC_STATE_LEN], k3[SINCOS_GEODESIC_STATE_LEN], k4[SINCOS_GEODESIC_STATE_LEN], s[SINCOS_GEODESIC_STATE_LEN];
+    sincos_real k1[SINCOS_GEODESIC_STATE_LEN], k2[SINCOS_GEODESIC_STATE_LEN], k3[SINCOS_GEODESIC_STATE_LEN], k4[SINCOS_GEODESIC_STATE_LEN], s[SINCOS_GEODESIC_STATE_LEN], sum;
     const sincos_real h2 = h * SINCOS_LIT(0.5);
     const sincos_real h6 = h / 6;
-    sincos_real stage_sum;
-    int i, rc = 0;
-    rc |= sincos_geodesic_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= sincos_geodesic_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= sincos_geodesic_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= sincos_geodesic_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < SINCOS_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | sincos_nonfinite(state, SINCOS_GEODESIC_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= sincos_geodesic_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    rc |= sincos_geodesic_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    rc |= sincos_geodesic_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    rc |= sincos_geodesic_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    sum = state[0] + state[1] + state[2] + state[3];
+    return sum - sum == 0 ? rc : rc | sincos_nonfinite(state, SINCOS_GEODESIC_STATE_LEN);
 }
 
 int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps)
@@ -700,20 +679,49 @@ int sincos_geodesic_rk4_n(int count, sincos_real *states, const sincos_real *p, 
 
 int sincos_jacobi_rk4(sincos_real *state, const sincos_real *p, sincos_real h)
 {
-    sincos_real k1[SINCOS_JACOBI_STATE_LEN], k2[SINCOS_JACOBI_STATE_LEN], k3[SINCOS_JACOBI_STATE_LEN], k4[SINCOS_JACOBI_STATE_LEN], s[SINCOS_JACOBI_STATE_LEN];
+    sincos_real k1[SINCOS_JACOBI_STATE_LEN], k2[SINCOS_JACOBI_STATE_LEN], k3[SINCOS_JACOBI_STATE_LEN], k4[SINCOS_JACOBI_STATE_LEN], s[SINCOS_JACOBI_STATE_LEN], sum;
     const sincos_real h2 = h * SINCOS_LIT(0.5);
     const sincos_real h6 = h / 6;
-    sincos_real stage_sum;
-    int i, rc = 0;
-    rc |= sincos_jacobi_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= sincos_jacobi_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= sincos_jacobi_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= sincos_jacobi_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < SINCOS_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | sincos_nonfinite(state, SINCOS_JACOBI_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= sincos_jacobi_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    s[4] = state[4] + h2 * k1[4];
+    s[5] = state[5] + h2 * k1[5];
+    s[6] = state[6] + h2 * k1[6];
+    s[7] = state[7] + h2 * k1[7];
+    rc |= sincos_jacobi_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    s[4] = state[4] + h2 * k2[4];
+    s[5] = state[5] + h2 * k2[5];
+    s[6] = state[6] + h2 * k2[6];
+    s[7] = state[7] + h2 * k2[7];
+    rc |= sincos_jacobi_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    s[4] = state[4] + h * k3[4];
+    s[5] = state[5] + h * k3[5];
+    s[6] = state[6] + h * k3[6];
+    s[7] = state[7] + h * k3[7];
+    rc |= sincos_jacobi_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    state[4] += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
+    state[5] += h6 * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5]);
+    state[6] += h6 * (k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6]);
+    state[7] += h6 * (k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7]);
+    sum = state[0] + state[1] + state[2] + state[3] + state[4] + state[5] + state[6] + state[7];
+    return sum - sum == 0 ? rc : rc | sincos_nonfinite(state, SINCOS_JACOBI_STATE_LEN);
 }
 
 int sincos_jacobi_rk4_n(int count, sincos_real *states, const sincos_real *p, sincos_real h, int steps)
@@ -731,8 +739,7 @@ int sincos_jacobi_rk4_n(int count, sincos_real *states, const sincos_real *p, si
     return first;
 }
 
-/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_kernel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;

@@ -70,8 +70,7 @@ int wavy3_geodesic_rk4_len(void) { return WAVY3_GEODESIC_STATE_LEN; }
 int wavy3_jacobi_rk4_len(void) { return WAVY3_JACOBI_STATE_LEN; }
 int wavy3_kernel_len(void) { return WAVY3_KERNEL_LEN; }
 
-/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_metric_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -136,8 +135,7 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     return first;
 }
 
-/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_metric_inv_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -208,8 +206,7 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     return first;
 }
 
-/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_christoffel_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -308,8 +305,7 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
     return first;
 }
 
-/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_riemann_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -540,8 +536,7 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
     return first;
 }
 
-/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_ricci_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
@@ -674,8 +669,7 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
     return first;
 }
 
-/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_scalar_curvature_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0;
@@ -795,8 +789,7 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
     return first;
 }
 
-/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_sectional_curvature_eval(const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0;
@@ -882,11 +875,9 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
     return first;
 }
 
-/* geodesic_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int wavy3_geodesic_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+/* geodesic_rhs without the finiteness test. */
+static int wavy3_geodesic_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
     const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
     const wavy3_real t1 = WAVY3_COS(x[0]);
@@ -918,29 +909,18 @@ static int wavy3_geodesic_rhs_eval(const wavy3_real *x, const wavy3_real *p, wav
     const wavy3_real t131 = t124*t125 + t126*t127 - t128*t28 - t129*t28 + 2*t130*x[3] + (WAVY3_LIT(0.5))*(x[5]*x[5]);
     const wavy3_real t132 = t131*t21;
     out[0] = x[3];
-    s0 += out[0];
     out[1] = x[4];
-    s1 += out[1];
     out[2] = x[5];
-    s2 += out[2];
     out[3] = -t132*t4;
-    s3 += out[3];
     out[4] = -t10*t132;
-    s0 += out[4];
     out[5] = -t13*t132;
-    s1 += out[5];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int wavy3_geodesic_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    wavy3_real sum;
-    const int rc = wavy3_geodesic_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_GEODESIC_RHS_LEN);
+    const int rc = wavy3_geodesic_rhs_eval(x, p, out);
+    return rc ? rc : wavy3_nonfinite(out, WAVY3_GEODESIC_RHS_LEN);
 }
 
 int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -954,11 +934,9 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
     return first;
 }
 
-/* jacobi_rhs without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
-static int wavy3_jacobi_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
+/* jacobi_rhs without the finiteness test. */
+static int wavy3_jacobi_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
     (void)p;
     const wavy3_real t0 = (WAVY3_LIT(0.2))*x[2];
     const wavy3_real t1 = WAVY3_COS(x[0]);
@@ -1003,41 +981,24 @@ static int wavy3_jacobi_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3
     const wavy3_real t141 = 2*t31;
     const wavy3_real t142 = t131*t40*(x[6]*(t10*t141 + t124*t13 - t140*t4) + x[7]*(-t10*t140 + t126*t13 + t141*t4) + x[8]*(t10*t126 + t124*t4 + t13));
     out[0] = x[3];
-    s0 += out[0];
     out[1] = x[4];
-    s1 += out[1];
     out[2] = x[5];
-    s2 += out[2];
     out[3] = -t132*t4;
-    s3 += out[3];
     out[4] = -t10*t132;
-    s0 += out[4];
     out[5] = -t13*t132;
-    s1 += out[5];
     out[6] = x[9];
-    s2 += out[6];
     out[7] = x[10];
-    s3 += out[7];
     out[8] = x[11];
-    s0 += out[8];
     out[9] = t134*(-t124*x[2] - t133) + t142*t4 - t21*(t131*(-x[6]*t28 + x[7]*t31 + t135*x[1]) + t139*t4);
-    s1 += out[9];
     out[10] = t10*t142 + t134*(-t126*x[2] + 2*t7*t8) - t21*(t10*t139 + t131*(x[6]*t31 - x[7]*t28 + t135*x[0]));
-    s2 += out[10];
     out[11] = t13*t142 + t134*(-WAVY3_LIT(0.4)*t12 - x[2]) - t21*(t13*t139 + t131*(x[6]*t33 + x[7]*t34 + (WAVY3_LIT(0.5))*x[8]));
-    s3 += out[11];
-    *sum = s0 + s1 + s2 + s3;
     return 0;
 }
 
 int wavy3_jacobi_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
-    wavy3_real sum;
-    const int rc = wavy3_jacobi_rhs_eval(x, p, out, &sum);
-    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
-     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
-    if (rc) return rc;
-    return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_JACOBI_RHS_LEN);
+    const int rc = wavy3_jacobi_rhs_eval(x, p, out);
+    return rc ? rc : wavy3_nonfinite(out, WAVY3_JACOBI_RHS_LEN);
 }
 
 int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -1053,20 +1014,41 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
 
 int wavy3_geodesic_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h)
 {
-    wavy3_real k1[WAVY3_GEODESIC_STATE_LEN], k2[WAVY3_GEODESIC_STATE_LEN], k3[WAVY3_GEODESIC_STATE_LEN], k4[WAVY3_GEODESIC_STATE_LEN], s[WAVY3_GEODESIC_STATE_LEN];
+    wavy3_real k1[WAVY3_GEODESIC_STATE_LEN], k2[WAVY3_GEODESIC_STATE_LEN], k3[WAVY3_GEODESIC_STATE_LEN], k4[WAVY3_GEODESIC_STATE_LEN], s[WAVY3_GEODESIC_STATE_LEN], sum;
     const wavy3_real h2 = h * WAVY3_LIT(0.5);
     const wavy3_real h6 = h / 6;
-    wavy3_real stage_sum;
-    int i, rc = 0;
-    rc |= wavy3_geodesic_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= wavy3_geodesic_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= wavy3_geodesic_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= wavy3_geodesic_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < WAVY3_GEODESIC_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | wavy3_nonfinite(state, WAVY3_GEODESIC_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= wavy3_geodesic_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    s[4] = state[4] + h2 * k1[4];
+    s[5] = state[5] + h2 * k1[5];
+    rc |= wavy3_geodesic_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    s[4] = state[4] + h2 * k2[4];
+    s[5] = state[5] + h2 * k2[5];
+    rc |= wavy3_geodesic_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    s[4] = state[4] + h * k3[4];
+    s[5] = state[5] + h * k3[5];
+    rc |= wavy3_geodesic_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    state[4] += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
+    state[5] += h6 * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5]);
+    sum = state[0] + state[1] + state[2] + state[3] + state[4] + state[5];
+    return sum - sum == 0 ? rc : rc | wavy3_nonfinite(state, WAVY3_GEODESIC_STATE_LEN);
 }
 
 int wavy3_geodesic_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wavy3_real h, int steps)
@@ -1086,20 +1068,65 @@ int wavy3_geodesic_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wav
 
 int wavy3_jacobi_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h)
 {
-    wavy3_real k1[WAVY3_JACOBI_STATE_LEN], k2[WAVY3_JACOBI_STATE_LEN], k3[WAVY3_JACOBI_STATE_LEN], k4[WAVY3_JACOBI_STATE_LEN], s[WAVY3_JACOBI_STATE_LEN];
+    wavy3_real k1[WAVY3_JACOBI_STATE_LEN], k2[WAVY3_JACOBI_STATE_LEN], k3[WAVY3_JACOBI_STATE_LEN], k4[WAVY3_JACOBI_STATE_LEN], s[WAVY3_JACOBI_STATE_LEN], sum;
     const wavy3_real h2 = h * WAVY3_LIT(0.5);
     const wavy3_real h6 = h / 6;
-    wavy3_real stage_sum;
-    int i, rc = 0;
-    rc |= wavy3_jacobi_rhs_eval(state, p, k1, &stage_sum);
-    for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k1[i];
-    rc |= wavy3_jacobi_rhs_eval(s, p, k2, &stage_sum);
-    for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h2 * k2[i];
-    rc |= wavy3_jacobi_rhs_eval(s, p, k3, &stage_sum);
-    for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) s[i] = state[i] + h * k3[i];
-    rc |= wavy3_jacobi_rhs_eval(s, p, k4, &stage_sum);
-    for (i = 0; i < WAVY3_JACOBI_STATE_LEN; ++i) state[i] += h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    return rc | wavy3_nonfinite(state, WAVY3_JACOBI_STATE_LEN);
+    int rc = 0;
+    /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
+    rc |= wavy3_jacobi_rhs_eval(state, p, k1);
+    s[0] = state[0] + h2 * k1[0];
+    s[1] = state[1] + h2 * k1[1];
+    s[2] = state[2] + h2 * k1[2];
+    s[3] = state[3] + h2 * k1[3];
+    s[4] = state[4] + h2 * k1[4];
+    s[5] = state[5] + h2 * k1[5];
+    s[6] = state[6] + h2 * k1[6];
+    s[7] = state[7] + h2 * k1[7];
+    s[8] = state[8] + h2 * k1[8];
+    s[9] = state[9] + h2 * k1[9];
+    s[10] = state[10] + h2 * k1[10];
+    s[11] = state[11] + h2 * k1[11];
+    rc |= wavy3_jacobi_rhs_eval(s, p, k2);
+    s[0] = state[0] + h2 * k2[0];
+    s[1] = state[1] + h2 * k2[1];
+    s[2] = state[2] + h2 * k2[2];
+    s[3] = state[3] + h2 * k2[3];
+    s[4] = state[4] + h2 * k2[4];
+    s[5] = state[5] + h2 * k2[5];
+    s[6] = state[6] + h2 * k2[6];
+    s[7] = state[7] + h2 * k2[7];
+    s[8] = state[8] + h2 * k2[8];
+    s[9] = state[9] + h2 * k2[9];
+    s[10] = state[10] + h2 * k2[10];
+    s[11] = state[11] + h2 * k2[11];
+    rc |= wavy3_jacobi_rhs_eval(s, p, k3);
+    s[0] = state[0] + h * k3[0];
+    s[1] = state[1] + h * k3[1];
+    s[2] = state[2] + h * k3[2];
+    s[3] = state[3] + h * k3[3];
+    s[4] = state[4] + h * k3[4];
+    s[5] = state[5] + h * k3[5];
+    s[6] = state[6] + h * k3[6];
+    s[7] = state[7] + h * k3[7];
+    s[8] = state[8] + h * k3[8];
+    s[9] = state[9] + h * k3[9];
+    s[10] = state[10] + h * k3[10];
+    s[11] = state[11] + h * k3[11];
+    rc |= wavy3_jacobi_rhs_eval(s, p, k4);
+    state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
+    state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
+    state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
+    state[3] += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3]);
+    state[4] += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4]);
+    state[5] += h6 * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5]);
+    state[6] += h6 * (k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6]);
+    state[7] += h6 * (k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7]);
+    state[8] += h6 * (k1[8] + 2 * k2[8] + 2 * k3[8] + k4[8]);
+    state[9] += h6 * (k1[9] + 2 * k2[9] + 2 * k3[9] + k4[9]);
+    state[10] += h6 * (k1[10] + 2 * k2[10] + 2 * k3[10] + k4[10]);
+    state[11] += h6 * (k1[11] + 2 * k2[11] + 2 * k3[11] + k4[11]);
+    sum = state[0] + state[1] + state[2] + state[3] + state[4] + state[5] + state[6] + state[7] + state[8] + state[9] + state[10] + state[11];
+    return sum - sum == 0 ? rc : rc | wavy3_nonfinite(state, WAVY3_JACOBI_STATE_LEN);
 }
 
 int wavy3_jacobi_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wavy3_real h, int steps)
@@ -1117,8 +1144,7 @@ int wavy3_jacobi_rk4_n(int count, wavy3_real *states, const wavy3_real *p, wavy3
     return first;
 }
 
-/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are).
- * The RK4 steppers call it directly: a non-finite stage reaches the state, which they test once. */
+/* kernel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_kernel_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
 {
     wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;

@@ -120,31 +120,77 @@ void wavy3_odmd_predict(const wavy3_odmd *m, const wavy3_real *x, wavy3_real *y)
     }
 }
 
+/* Two layouts of the same update, chosen by the size: up to 8 the loops are short and a single sum of the
+ * new values is cheapest (a microcontroller); above, every loop runs along contiguous rows in independent
+ * lanes, which the compiler vectorises (one long chain of dependent additions would not). Either way P stays
+ * exactly symmetric, and the new A and P are tested through a sum of their values, finite exactly when they
+ * all are (unless finite values overflow it: then each value is tested). */
 int wavy3_odmd_update(wavy3_odmd *m, const wavy3_real *x, const wavy3_real *y)
 {
-    wavy3_real Px[WAVY3_ON], e[WAVY3_ON], g = 1;
+    wavy3_real Px[WAVY3_ON], e[WAVY3_ON], g = 1, sum = 0;
+    const wavy3_real irho = 1 / m->rho;  /* a product per entry, as the Python update does, not a division */
     int i, j;
     for (i = 0; i < WAVY3_ON; ++i) {
-        wavy3_real s = 0, r = y[i];
-        for (j = 0; j < WAVY3_ON; ++j) {
-            s += m->P[i * WAVY3_ON + j] * x[j];
-            r -= m->A[i * WAVY3_ON + j] * x[j];
-        }
-        Px[i] = s;
-        e[i] = r;
-        g += x[i] * s;
+        Px[i] = 0;
+        e[i] = y[i];
     }
-    g = 1 / g;
+    /* Px as a sum of the columns of P (its rows, P being symmetric); A x by columns too when small, else by
+     * rows in four partial sums (a column of A is strided). */
+    for (j = 0; j < WAVY3_ON; ++j) {
+        const wavy3_real xj = x[j];
+        for (i = 0; i < WAVY3_ON; ++i) {
+            Px[i] += m->P[j * WAVY3_ON + i] * xj;
+#if WAVY3_ON <= 8
+            e[i] -= m->A[i * WAVY3_ON + j] * xj;
+#endif
+        }
+    }
+#if WAVY3_ON > 8
     for (i = 0; i < WAVY3_ON; ++i) {
-        for (j = 0; j < WAVY3_ON; ++j) m->A[i * WAVY3_ON + j] += g * e[i] * Px[j];
-        /* P stays exactly symmetric: each pair (i, j), (j, i) gets one value. Two separately rounded
-         * products would differ in the last bit, and the division by rho < 1 would grow the difference. */
+        const wavy3_real *a = m->A + i * WAVY3_ON;
+        wavy3_real r[4] = {0, 0, 0, 0};
+        for (j = 0; j + 4 <= WAVY3_ON; j += 4) {
+            r[0] += a[j] * x[j];
+            r[1] += a[j + 1] * x[j + 1];
+            r[2] += a[j + 2] * x[j + 2];
+            r[3] += a[j + 3] * x[j + 3];
+        }
+        for (; j < WAVY3_ON; ++j) r[0] += a[j] * x[j];
+        e[i] -= (r[0] + r[1]) + (r[2] + r[3]);
+    }
+#endif
+    for (i = 0; i < WAVY3_ON; ++i) g += x[i] * Px[i];
+    g = 1 / g;
+#if WAVY3_ON <= 8
+    for (i = 0; i < WAVY3_ON; ++i) {
+        const wavy3_real ge = g * e[i], gp = g * Px[i];
+        for (j = 0; j < WAVY3_ON; ++j) m->A[i * WAVY3_ON + j] += ge * Px[j];
+        /* one value for each pair (i, j), (j, i) */
         for (j = i; j < WAVY3_ON; ++j) {
-            const wavy3_real v = (m->P[i * WAVY3_ON + j] - g * Px[i] * Px[j]) / m->rho;
+            const wavy3_real v = (m->P[i * WAVY3_ON + j] - gp * Px[j]) * irho;
             m->P[i * WAVY3_ON + j] = v;
             m->P[j * WAVY3_ON + i] = v;
         }
     }
+    for (i = 0; i < WAVY3_ON * WAVY3_ON; ++i) sum += m->A[i] + m->P[i];
+#else
+    {
+        wavy3_real col[WAVY3_ON];
+        for (j = 0; j < WAVY3_ON; ++j) col[j] = 0;
+        for (i = 0; i < WAVY3_ON; ++i) {
+            const wavy3_real ge = g * e[i], pi = Px[i];
+            wavy3_real *a = m->A + i * WAVY3_ON, *q = m->P + i * WAVY3_ON;
+            /* whole rows: Px_i Px_j = Px_j Px_i is one product, rounded once, so row j gets the same values */
+            for (j = 0; j < WAVY3_ON; ++j) {
+                a[j] += ge * Px[j];
+                q[j] = (q[j] - g * (pi * Px[j])) * irho;
+                col[j] += a[j] + q[j];
+            }
+        }
+        for (j = 0; j < WAVY3_ON; ++j) sum += col[j];
+    }
+#endif
+    if (sum - sum == 0) return 0;
     return wavy3_odmd_bad(m->A, WAVY3_ON * WAVY3_ON) || wavy3_odmd_bad(m->P, WAVY3_ON * WAVY3_ON);
 }
 

@@ -8,6 +8,7 @@ from typing import Any
 from .codegen import bench_c, bench_codegen
 from .core import Row, format_rows, row
 from .kernel import bench_generate, bench_kernel
+from .m4 import bench_m4
 from .runtime import bench_dmd, bench_swarm, bench_verify
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
@@ -15,6 +16,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "c": bench_c,
     "kernel": bench_kernel,
     "generate": bench_generate,
+    "m4": bench_m4,
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
@@ -27,6 +29,7 @@ __all__ = [
     "bench_dmd",
     "bench_generate",
     "bench_kernel",
+    "bench_m4",
     "bench_swarm",
     "bench_verify",
     "format_rows",

@@ -177,7 +177,15 @@ def bench_kernel() -> list[Row]:
                 "% instr",
                 note="valgrind not installed" if share is None else "the summing and the test, by valgrind",
             ),
-            row("kernel", f"{name} generate (every file)", gen_s, "s", "symforce codegen", sf[0] if sf else None, sf_note),
+            row(
+                "kernel",
+                f"{name} generate (every file)",
+                gen_s,
+                "s",
+                "symforce codegen",
+                sf[0] if sf else None,
+                sf_note,
+            ),
         ]
     return rows
 
@@ -208,7 +216,15 @@ def bench_generate(sizes: tuple[int, ...] = (2, 3, 4, 5, 6)) -> list[Row]:
             args = [cyclic(n), ",".join(coords), "a", "christoffel,riemann,scalar_curvature", tmp]
             sf, note = _peer(SYMFORCE_KERNEL, args)
         rows.append(
-            row("generate", f"cyclic n={n}", ours[n], "s", "symforce codegen (Γ+R+S kernel)", sf[0] if sf else None, note)
+            row(
+                "generate",
+                f"cyclic n={n}",
+                ours[n],
+                "s",
+                "symforce codegen (Γ+R+S kernel)",
+                sf[0] if sf else None,
+                note,
+            )
         )
     if 3 in ours and 6 in ours:
         k = math.log(ours[6] / ours[3]) / math.log(2)
