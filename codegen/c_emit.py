@@ -19,8 +19,9 @@ from typing import Any
 import jinja2
 import sympy as sp
 
-from .c_printer import ABI_VERSION, FORMAT_VERSION, MATH_FUNCS, RealPrinter, domain_conditions
+from .c_printer import MATH_FUNCS, RealPrinter, domain_conditions
 from .geometry import FunctionSpec, Geometry, state_symbols
+from .names import ABI_VERSION, FORMAT_VERSION
 from .potential import Potential
 from .references import selftest_cases
 

@@ -14,10 +14,6 @@ from sympy.printing.c import C99CodePrinter
 from .errors import InputError
 from .potential import FLOAT_MAX
 
-# Version of the generated-folder format, named in every generated header instead of geoswarm's own
-# version, so that a release that changes nothing generated rewrites no golden file.
-FORMAT_VERSION = 1
-ABI_VERSION = 1
 MATH_FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "sinh", "cosh", "tanh", "asin", "acos", "atan", "pow")
 MAX_MUL_POWER = 16
 FLOAT_TINY = 1.1754943508222875e-38  # smallest normal float: a smaller literal is truncated (-Werror=overflow)

@@ -18,6 +18,7 @@ from typing import Any
 import sympy as sp
 
 from .errors import InputError
+from .names import POINT_QUANTITIES
 from .potential import Metric, Potential
 
 
@@ -46,18 +47,6 @@ class FunctionSpec:
     @property
     def length(self) -> int:
         return len(self.outputs) if self.rhs is None else len(self.inputs[0][1])
-
-
-# The point quantities (input x only) in API order: what the fused kernel can concatenate.
-POINT_QUANTITIES = (
-    "metric",
-    "metric_inv",
-    "christoffel",
-    "riemann",
-    "ricci",
-    "scalar_curvature",
-    "gaussian_curvature",
-)
 
 
 def kernel_parts(kernel: Sequence[str] | None, n: int) -> tuple[str, ...]:
@@ -141,7 +130,10 @@ class Geometry:
         flat = lambda arr: tuple(sp.flatten(arr))  # noqa: E731
         v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
         u, w = state_symbols("u", n), state_symbols("w", n)
-        specs = [
+        specs = []
+        if isinstance(self.source, Potential):  # the ambient estimator lifts agents to (x, F(x))
+            specs.append(FunctionSpec("potential", (("x", x),), (self.source.F,), doc="F(x), the graph's height"))
+        specs += [
             FunctionSpec("metric", (("x", x),), flat(self.metric), doc="g_ij = δ_ij + F_i F_j, g[i*n+j]"),
             FunctionSpec("metric_inv", (("x", x),), flat(self.metric_inv), doc="g^ij, g_inv[i*n+j]"),
             FunctionSpec("christoffel", (("x", x),), flat(self.christoffel), doc="Γ^a_bc at [(a*n+b)*n+c]"),

@@ -15,13 +15,15 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import sympy as sp
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError, ManifestError
-from .geometry import POINT_QUANTITIES
-from .potential import Metric, Potential, check_name
+from .names import POINT_QUANTITIES, check_name
+
+if TYPE_CHECKING:  # SymPy loads only when a source is built or rebuilt, not to read a folder
+    import sympy as sp
+
+    from .potential import Metric, Potential
 
 FILENAME = "manifest.json"
 KINDS = ("graph", "metric")
@@ -73,6 +75,8 @@ class Manifest:
         kernel: Sequence[str] = (),
     ) -> Manifest:
         """The manifest of a folder generated from ``source``; expressions are stored as parser-readable text."""
+        from .potential import Potential
+
         n = source.dim
         return cls(
             name=source.name,
@@ -213,6 +217,10 @@ class Manifest:
 
     def source(self) -> Potential | Metric:
         """Rebuild the Potential or Metric with the whitelist parser (the expression text is untrusted)."""
+        import sympy as sp
+
+        from .potential import Metric, Potential
+
         params = {
             k: (None if v is None else sp.nsimplify(v, rational=True) if isinstance(v, float) else v)
             for k, v in self.params.items()

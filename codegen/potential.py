@@ -8,50 +8,17 @@ from __future__ import annotations
 
 import keyword
 import math
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import sympy as sp
-from sympy.printing.c import C99CodePrinter
 
 from .errors import InputError, ParseError
+from .names import check_name
 from .parser import CONSTANTS, FUNCTIONS, MAX_EXPONENT, parse_expr
 from .signature import check_metric, declared
 
-# SymPy's C99 reserved words, plus what a C identifier of ours must not be either.
-C_KEYWORDS = frozenset(C99CodePrinter.reserved_words) | {"main"}
-# A generated NAME.h must not shadow a C99 standard header when the folder is on the include path.
-C_HEADERS = frozenset(
-    [
-        "assert",
-        "complex",
-        "ctype",
-        "errno",
-        "fenv",
-        "float",
-        "inttypes",
-        "iso646",
-        "limits",
-        "locale",
-        "math",
-        "setjmp",
-        "signal",
-        "stdarg",
-        "stdbool",
-        "stddef",
-        "stdint",
-        "stdio",
-        "stdlib",
-        "string",
-        "tgmath",
-        "time",
-        "wchar",
-        "wctype",
-    ]
-)
 FLOAT_MAX = 3.4028234663852886e38
-NAME_RE = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 DEFAULT_BOX = (-2.0, 2.0)
 _SMOOTH = tuple(f for f in FUNCTIONS.values() if isinstance(f, type))
 _NONSMOOTH = {
@@ -67,17 +34,6 @@ _NONSMOOTH = {
     "re": "re is not smooth",
     "im": "im is not smooth",
 }
-
-
-def check_name(name: str) -> str:
-    """Return ``name`` if it is a lower-case C identifier ``[a-z][a-z0-9_]{0,31}`` and no C keyword."""
-    if not isinstance(name, str) or not NAME_RE.match(name):
-        raise InputError(f"name {name!r} is not a C identifier of the form [a-z][a-z0-9_]{{0,31}}")
-    if name in C_KEYWORDS:
-        raise InputError(f"name {name!r} is a C keyword")
-    if name in C_HEADERS:
-        raise InputError(f"name {name!r} would make {name}.h shadow the C standard header <{name}.h>")
-    return name
 
 
 def _check_symbol_name(sym: sp.Symbol, role: str) -> None:

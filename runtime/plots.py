@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
@@ -20,8 +21,7 @@ def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = 
     T = x.shape[0]
     every = every or max(1, T // 10)
     lim = max(np.nanmax(np.abs(K)), 1e-12)
-    for j in range(0, T, every):
-        ax.plot(x[j, :, 0], x[j, :, 1], color="0.75", lw=0.6, zorder=1)
+    ax.add_collection(LineCollection(list(x[::every]), colors="0.75", linewidths=0.6, zorder=1))
     tracks = np.unique(np.linspace(1, x.shape[1] - 1, 5).astype(int))
     for k, i in enumerate(tracks):
         ax.plot(
@@ -55,14 +55,18 @@ def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = 
 
 
 def formation_figure(arrays: dict[str, np.ndarray], path: Path, title: str = "") -> None:
-    """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K."""
+    """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K.
+
+    Drawn on every ``simulate``, so it is kept cheap: fixed margins and legend place (``tight_layout`` and
+    ``loc="best"`` measure every artist, which cost more than the run itself).
+    """
     fig = Figure(figsize=(8, 6.5))
+    fig.subplots_adjust(left=0.09, right=0.97, bottom=0.08, top=0.94)
     ax = fig.subplots()
     _formation_axes(ax, arrays)
     ax.set_title(title or "swarm formation", fontsize=10)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.8)
+    fig.savefig(path, dpi=100)
 
 
 def error_bars(rows: list[dict[str, Any]], path: Path, group: str, title: str) -> None:

@@ -28,7 +28,8 @@ def test_library_sizes_its_buffers_from_its_own_declaration(golden_copy):
 @pytest.mark.parametrize("fn, lie", [("christoffel", 800), ("riemann", 2), ("metric", 1)])
 def test_a_manifest_lying_about_output_sizes_is_refused(golden_copy, fn, lie):
     d = golden_copy("sincos")
-    _rewrite_manifest(d, functions=lambda f: {**f, fn: lie})
+    # the kernel's length follows, so that the manifest is consistent in itself and only the library disagrees
+    _rewrite_manifest(d, functions=lambda f: {**f, fn: lie, "kernel": f["kernel"] - f[fn] + lie})
     with pytest.raises(ManifestError, match=f"the manifest says {fn}_len = {lie} but the compiled library says"):
         CLibrary(d)
 
@@ -36,7 +37,7 @@ def test_a_manifest_lying_about_output_sizes_is_refused(golden_copy, fn, lie):
 def test_a_lie_does_not_crash_the_process(golden_copy, tmp_path):
     """What segfaulted before: a call through a folder whose manifest lies about sizes, and simulate on it."""
     d = golden_copy("sincos")
-    _rewrite_manifest(d, functions=lambda f: {**f, "christoffel": 1, "jacobi_rk4": 2})
+    _rewrite_manifest(d, functions=lambda f: {**f, "christoffel": 1, "jacobi_rk4": 2, "kernel": f["kernel"] - 7})
     code = f"from geoswarm.runtime import load\nload({str(d)!r}).call('christoffel', [[0.1, 0.2]], [2.0])"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 1 and "ManifestError" in proc.stderr

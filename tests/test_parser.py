@@ -79,3 +79,26 @@ def test_non_number_for_numeric_values():
         parse_float("x")
     with pytest.raises(ParseError, match="not a finite real"):
         parse_float("log(0)")
+
+
+def test_plain_decimals_skip_sympy_and_agree_with_the_parser():
+    """real_value reads plain decimals with float and everything else with the whitelist parser: both agree."""
+    import math
+
+    from geoswarm.codegen.literal import real_value
+    from geoswarm.codegen.parser import parse_float
+
+    for text in ("2", "-0.25", "1e-3", "+7.5E2", ".5", "3.", "0.1"):
+        assert real_value(text) == parse_float(text), text
+    assert real_value("cos(pi/18)") == math.cos(math.pi / 18)
+    for bad in ("1e400", "nan", "inf", "2^3", "x"):
+        with pytest.raises(ParseError):
+            real_value(bad)
+
+
+def test_the_c_keywords_are_sympys_c99_reserved_words():
+    from sympy.printing.c import C99CodePrinter
+
+    from geoswarm.codegen.names import C_KEYWORDS
+
+    assert frozenset(C99CodePrinter.reserved_words) | {"main"} == C_KEYWORDS

@@ -188,3 +188,38 @@ def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
         str(tmp_path / "r"),
     )
     assert proc.returncode == 2 and "needs a Riemannian surface" in proc.stderr, proc.stderr
+
+
+def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_path):
+    """simulate with plain numbers imports neither SymPy nor SciPy (their imports cost more than a run), and
+    --no-plot --npz plain writes no figure and an uncompressed agents.npz with the same arrays."""
+    import json
+    import subprocess
+    import sys
+    import zipfile
+
+    import numpy as np
+
+    d = golden_copy("sincos")
+    code = (
+        "import sys, runpy; sys.argv = ['geoswarm', *sys.argv[1:]]\n"
+        "try:\n    runpy.run_module('geoswarm.runtime.cli', run_name='__main__')\n"
+        "except SystemExit:\n    pass\n"
+        "print('LOADED', 'sympy' in sys.modules, 'scipy' in sys.modules)"
+    )
+    args = [str(d), "--head=0,0,1,0", "--followers", "20", "--d", "0.1", "--ts", "0.1", "--T", "1"]
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "simulate", *args, "--out", str(tmp_path / "r"), "--no-plot", "--npz", "plain"],
+        capture_output=True,
+        text=True,
+    )
+    assert "LOADED False False" in proc.stdout, proc.stderr
+    assert not (tmp_path / "r" / "formation.png").exists()
+    with zipfile.ZipFile(tmp_path / "r" / "agents.npz") as z:
+        assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
+    subprocess.run(
+        [sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args, "--out", str(tmp_path / "c")], check=True
+    )
+    a, b = np.load(tmp_path / "r" / "agents.npz"), np.load(tmp_path / "c" / "agents.npz")
+    assert sorted(a) == sorted(b) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+    assert json.loads((tmp_path / "c" / "summary.json").read_text())["status"] == "ok"

@@ -57,6 +57,7 @@ int elliptic_abi_version(void) { return ELLIPTIC_ABI_VERSION; }
 int elliptic_real_size(void) { return (int)sizeof(elliptic_real); }
 int elliptic_dim(void) { return ELLIPTIC_DIM; }
 int elliptic_nparam(void) { return ELLIPTIC_NPARAM; }
+int elliptic_potential_len(void) { return ELLIPTIC_POTENTIAL_LEN; }
 int elliptic_metric_len(void) { return ELLIPTIC_METRIC_LEN; }
 int elliptic_metric_inv_len(void) { return ELLIPTIC_METRIC_INV_LEN; }
 int elliptic_christoffel_len(void) { return ELLIPTIC_CHRISTOFFEL_LEN; }
@@ -71,26 +72,60 @@ int elliptic_geodesic_rk4_len(void) { return ELLIPTIC_GEODESIC_STATE_LEN; }
 int elliptic_jacobi_rk4_len(void) { return ELLIPTIC_JACOBI_STATE_LEN; }
 int elliptic_kernel_len(void) { return ELLIPTIC_KERNEL_LEN; }
 
+/* potential without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
+static int elliptic_potential_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
+{
+    elliptic_real s0 = 0;
+    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    out[0] = t0*(t1 + t2);
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
+int elliptic_potential(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    elliptic_real sum;
+    const int rc = elliptic_potential_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_POTENTIAL_LEN);
+}
+
+int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (elliptic_potential(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_POTENTIAL_LEN) != 0 && first == 0) {
+            first = i + 1;
+        }
+    }
+    return first;
+}
+
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_metric_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t5 = t2*x[0];
-    const elliptic_real t6 = t5*x[1];
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t9 = t8 + 1;
-    out[0] = t4;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t7 = t4*x[0];
+    const elliptic_real t8 = t7*x[1];
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t10 = t9 + 1;
+    out[0] = t6;
     s0 += out[0];
-    out[1] = t6;
+    out[1] = t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t9;
+    out[3] = t10;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -121,25 +156,25 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
 static int elliptic_metric_inv_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t5 = t2*x[0];
-    const elliptic_real t6 = t5*x[1];
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t12 = -t11*t3 + 1;
-    const elliptic_real t13 = -t11*t8 + 1;
-    out[0] = t12;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t7 = t4*x[0];
+    const elliptic_real t8 = t7*x[1];
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t13 = -t12*t5 + 1;
+    const elliptic_real t14 = -t12*t9 + 1;
+    out[0] = t13;
     s0 += out[0];
-    out[1] = -t11*t6;
+    out[1] = -t12*t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t13;
+    out[3] = t14;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -170,23 +205,23 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
 static int elliptic_christoffel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t5 = t2*x[0];
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t14 = t11*t2;
-    out[0] = t11*t5;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t7 = t4*x[0];
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t15 = t12*t4;
+    out[0] = t12*t7;
     s0 += out[0];
     out[1] = 0;
     out[2] = 0;
     out[3] = out[0];
-    out[4] = t14*x[1];
+    out[4] = t15*x[1];
     s1 += out[4];
     out[5] = 0;
     out[6] = 0;
@@ -220,34 +255,34 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
 static int elliptic_riemann_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t12 = -t11*t3 + 1;
-    const elliptic_real t13 = -t11*t8 + 1;
-    const elliptic_real t14 = t11*t2;
-    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
-    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const elliptic_real t17 = t12*t14;
-    const elliptic_real t18 = t13*t14;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t13 = -t12*t5 + 1;
+    const elliptic_real t14 = -t12*t9 + 1;
+    const elliptic_real t15 = t12*t4;
+    const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+    const elliptic_real t17 = 16*t16*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t18 = t13*t15;
+    const elliptic_real t19 = t14*t15;
     out[0] = 0;
-    out[1] = t16;
+    out[1] = t17;
     s0 += out[1];
     out[2] = -out[1];
     out[3] = 0;
     out[4] = 0;
-    out[5] = t17;
+    out[5] = t18;
     s1 += out[5];
     out[6] = -out[5];
     out[7] = 0;
     out[8] = 0;
-    out[9] = -t18;
+    out[9] = -t19;
     s2 += out[9];
     out[10] = -out[9];
     out[11] = 0;
@@ -284,28 +319,28 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
 static int elliptic_ricci_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t12 = -t11*t3 + 1;
-    const elliptic_real t13 = -t11*t8 + 1;
-    const elliptic_real t14 = t11*t2;
-    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
-    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const elliptic_real t17 = t12*t14;
-    const elliptic_real t18 = t13*t14;
-    out[0] = t18;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t13 = -t12*t5 + 1;
+    const elliptic_real t14 = -t12*t9 + 1;
+    const elliptic_real t15 = t12*t4;
+    const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+    const elliptic_real t17 = 16*t16*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t18 = t13*t15;
+    const elliptic_real t19 = t14*t15;
+    out[0] = t19;
     s0 += out[0];
-    out[1] = t16;
+    out[1] = t17;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t17;
+    out[3] = t18;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -336,19 +371,19 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
 static int elliptic_scalar_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t12 = -t11*t3 + 1;
-    const elliptic_real t13 = -t11*t8 + 1;
-    const elliptic_real t19 = 8*t1;
-    out[0] = -128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t11*t12*t13*t19;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t13 = -t12*t5 + 1;
+    const elliptic_real t14 = -t12*t9 + 1;
+    const elliptic_real t20 = 8*t3;
+    out[0] = -128*t1*t2/((t11*t11*t11)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t12*t13*t14*t20;
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -379,16 +414,16 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
 static int elliptic_gaussian_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
-    out[0] = t15*t2;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+    out[0] = t16*t4;
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -419,25 +454,25 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
 static int elliptic_sectional_curvature_eval(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t5 = t2*x[0];
-    const elliptic_real t6 = t5*x[1];
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t9 = t8 + 1;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t14 = t11*t2;
-    const elliptic_real t19 = 8*t1;
-    const elliptic_real t20 = u[0]*v[1];
-    const elliptic_real t21 = u[1]*v[0];
-    const elliptic_real t22 = t19*x[0];
-    const elliptic_real t23 = t22*x[1];
-    out[0] = t14*((t20 - t21)*(t20 - t21))/((t23*u[0]*u[1] + t4*(u[0]*u[0]) + t9*(u[1]*u[1]))*(t23*v[0]*v[1] + t4*(v[0]*v[0]) + t9*(v[1]*v[1])) - ((t20*t6 + t21*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])*(t20*t6 + t21*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])));
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t7 = t4*x[0];
+    const elliptic_real t8 = t7*x[1];
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t10 = t9 + 1;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t15 = t12*t4;
+    const elliptic_real t20 = 8*t3;
+    const elliptic_real t21 = u[0]*v[1];
+    const elliptic_real t22 = u[1]*v[0];
+    const elliptic_real t23 = t20*x[0];
+    const elliptic_real t24 = t23*x[1];
+    out[0] = t15*((t21 - t22)*(t21 - t22))/((t10*(u[1]*u[1]) + t24*u[0]*u[1] + t6*(u[0]*u[0]))*(t10*(v[1]*v[1]) + t24*v[0]*v[1] + t6*(v[0]*v[0])) - ((t10*u[1]*v[1] + t21*t8 + t22*t8 + t6*u[0]*v[0])*(t10*u[1]*v[1] + t21*t8 + t22*t8 + t6*u[0]*v[0])));
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -467,24 +502,24 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
 /* geodesic_rhs without the finiteness test. */
 static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t24 = t11*x[0];
-    const elliptic_real t25 = (ELLIPTIC_LIT(1.0)/(p[0]));
-    const elliptic_real t26 = 2*t25;
+    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t25 = t12*x[0];
+    const elliptic_real t26 = 2*t0;
     const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
     const elliptic_real t28 = t26*t27;
-    const elliptic_real t29 = t11*t28;
+    const elliptic_real t29 = t12*t28;
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t24*t28;
+    out[2] = -t25*t28;
     out[3] = -t29*x[1];
     return 0;
 }
@@ -509,34 +544,34 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
 /* jacobi_rhs without the finiteness test. */
 static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
-    const elliptic_real t19 = 8*t1;
-    const elliptic_real t22 = t19*x[0];
-    const elliptic_real t24 = t11*x[0];
-    const elliptic_real t25 = (ELLIPTIC_LIT(1.0)/(p[0]));
-    const elliptic_real t26 = 2*t25;
+    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+    const elliptic_real t20 = 8*t3;
+    const elliptic_real t23 = t20*x[0];
+    const elliptic_real t25 = t12*x[0];
+    const elliptic_real t26 = 2*t0;
     const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
     const elliptic_real t28 = t26*t27;
-    const elliptic_real t29 = t11*t28;
-    const elliptic_real t30 = 4*t25*(x[6]*t26*x[2] + x[7]*t26*x[3]);
-    const elliptic_real t31 = x[4]*t22 + x[5]*t19*x[1];
+    const elliptic_real t29 = t12*t28;
+    const elliptic_real t30 = 4*t0*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+    const elliptic_real t31 = x[4]*t23 + x[5]*t20*x[1];
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t24*t28;
+    out[2] = -t25*t28;
     out[3] = -t29*x[1];
     out[4] = x[6];
     out[5] = x[7];
-    out[6] = -x[4]*t29 + 2*t15*t25*t27*t31*x[0] - t24*t30;
-    out[7] = -x[5]*t29 - t11*t30*x[1] + 2*t15*t25*t27*t31*x[1];
+    out[6] = -x[4]*t29 + 2*t0*t16*t27*t31*x[0] - t25*t30;
+    out[7] = -x[5]*t29 + 2*t0*t16*t27*t31*x[1] - t12*t30*x[1];
     return 0;
 }
 
@@ -669,62 +704,62 @@ int elliptic_jacobi_rk4_n(int count, elliptic_real *states, const elliptic_real 
 static int elliptic_kernel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
 {
     elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    const elliptic_real t0 = (x[0]*x[0]);
-    const elliptic_real t1 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
-    const elliptic_real t2 = 4*t1;
-    const elliptic_real t3 = t0*t2;
-    const elliptic_real t4 = t3 + 1;
-    const elliptic_real t5 = t2*x[0];
-    const elliptic_real t6 = t5*x[1];
-    const elliptic_real t7 = (x[1]*x[1]);
-    const elliptic_real t8 = t2*t7;
-    const elliptic_real t9 = t8 + 1;
-    const elliptic_real t10 = t4 + t8;
-    const elliptic_real t11 = (ELLIPTIC_LIT(1.0)/(t10));
-    const elliptic_real t12 = -t11*t3 + 1;
-    const elliptic_real t13 = -t11*t8 + 1;
-    const elliptic_real t14 = t11*t2;
-    const elliptic_real t15 = (ELLIPTIC_LIT(1.0)/(t10*t10));
-    const elliptic_real t16 = 16*t15*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const elliptic_real t17 = t12*t14;
-    const elliptic_real t18 = t13*t14;
-    const elliptic_real t19 = 8*t1;
-    out[0] = t4;
+    const elliptic_real t1 = (x[0]*x[0]);
+    const elliptic_real t2 = (x[1]*x[1]);
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t5 = t1*t4;
+    const elliptic_real t6 = t5 + 1;
+    const elliptic_real t7 = t4*x[0];
+    const elliptic_real t8 = t7*x[1];
+    const elliptic_real t9 = t2*t4;
+    const elliptic_real t10 = t9 + 1;
+    const elliptic_real t11 = t6 + t9;
+    const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+    const elliptic_real t13 = -t12*t5 + 1;
+    const elliptic_real t14 = -t12*t9 + 1;
+    const elliptic_real t15 = t12*t4;
+    const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+    const elliptic_real t17 = 16*t16*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const elliptic_real t18 = t13*t15;
+    const elliptic_real t19 = t14*t15;
+    const elliptic_real t20 = 8*t3;
+    out[0] = t6;
     s0 += out[0];
-    out[1] = t6;
+    out[1] = t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t9;
+    out[3] = t10;
     s2 += out[3];
-    out[4] = t12;
+    out[4] = t13;
     s3 += out[4];
-    out[5] = -t11*t6;
+    out[5] = -t12*t8;
     s0 += out[5];
     out[6] = out[5];
-    out[7] = t13;
+    out[7] = t14;
     s1 += out[7];
-    out[8] = t11*t5;
+    out[8] = t12*t7;
     s2 += out[8];
     out[9] = 0;
     out[10] = 0;
     out[11] = out[8];
-    out[12] = t14*x[1];
+    out[12] = t15*x[1];
     s3 += out[12];
     out[13] = 0;
     out[14] = 0;
     out[15] = out[12];
     out[16] = 0;
-    out[17] = t16;
+    out[17] = t17;
     s0 += out[17];
     out[18] = -out[17];
     out[19] = 0;
     out[20] = 0;
-    out[21] = t17;
+    out[21] = t18;
     s1 += out[21];
     out[22] = -out[21];
     out[23] = 0;
     out[24] = 0;
-    out[25] = -t18;
+    out[25] = -t19;
     s2 += out[25];
     out[26] = -out[25];
     out[27] = 0;
@@ -736,9 +771,9 @@ static int elliptic_kernel_eval(const elliptic_real *x, const elliptic_real *p, 
     out[33] = out[17];
     out[34] = out[17];
     out[35] = out[21];
-    out[36] = -128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t11*t12*t13*t19;
+    out[36] = -128*t1*t2/((t11*t11*t11)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + t12*t13*t14*t20;
     s3 += out[36];
-    out[37] = t15*t2;
+    out[37] = t16*t4;
     s0 += out[37];
     *sum = s0 + s1 + s2 + s3;
     return 0;

@@ -24,6 +24,7 @@ typedef double elliptic_real;
 #define ELLIPTIC_PARAM_NAMES {"a"}
 #define ELLIPTIC_GEODESIC_STATE_LEN 4
 #define ELLIPTIC_JACOBI_STATE_LEN 8
+#define ELLIPTIC_POTENTIAL_LEN 1
 #define ELLIPTIC_METRIC_LEN 4
 #define ELLIPTIC_METRIC_INV_LEN 4
 #define ELLIPTIC_CHRISTOFFEL_LEN 8
@@ -51,6 +52,7 @@ int elliptic_abi_version(void);
 int elliptic_real_size(void);
 int elliptic_dim(void);
 int elliptic_nparam(void);
+int elliptic_potential_len(void);
 int elliptic_metric_len(void);
 int elliptic_metric_inv_len(void);
 int elliptic_christoffel_len(void);
@@ -73,6 +75,10 @@ int elliptic_kernel_len(void);
  * p holds the ELLIPTIC_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */
+
+/* F(x), the graph's height */
+int elliptic_potential(const elliptic_real *x, const elliptic_real *p, elliptic_real *out);
+int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out);
 
 /* g_ij = δ_ij + F_i F_j, g[i*n+j] */
 int elliptic_metric(const elliptic_real *x, const elliptic_real *p, elliptic_real *out);

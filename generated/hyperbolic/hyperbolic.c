@@ -57,6 +57,7 @@ int hyperbolic_abi_version(void) { return HYPERBOLIC_ABI_VERSION; }
 int hyperbolic_real_size(void) { return (int)sizeof(hyperbolic_real); }
 int hyperbolic_dim(void) { return HYPERBOLIC_DIM; }
 int hyperbolic_nparam(void) { return HYPERBOLIC_NPARAM; }
+int hyperbolic_potential_len(void) { return HYPERBOLIC_POTENTIAL_LEN; }
 int hyperbolic_metric_len(void) { return HYPERBOLIC_METRIC_LEN; }
 int hyperbolic_metric_inv_len(void) { return HYPERBOLIC_METRIC_INV_LEN; }
 int hyperbolic_christoffel_len(void) { return HYPERBOLIC_CHRISTOFFEL_LEN; }
@@ -71,26 +72,60 @@ int hyperbolic_geodesic_rk4_len(void) { return HYPERBOLIC_GEODESIC_STATE_LEN; }
 int hyperbolic_jacobi_rk4_len(void) { return HYPERBOLIC_JACOBI_STATE_LEN; }
 int hyperbolic_kernel_len(void) { return HYPERBOLIC_KERNEL_LEN; }
 
+/* potential without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
+static int hyperbolic_potential_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
+{
+    hyperbolic_real s0 = 0;
+    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    out[0] = t0*(t1 - t2);
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
+int hyperbolic_potential(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    hyperbolic_real sum;
+    const int rc = hyperbolic_potential_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_POTENTIAL_LEN);
+}
+
+int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (hyperbolic_potential(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_POTENTIAL_LEN) != 0 && first == 0) {
+            first = i + 1;
+        }
+    }
+    return first;
+}
+
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_metric_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t5 = t2*x[0];
-    const hyperbolic_real t6 = t5*x[1];
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t9 = t8 + 1;
-    out[0] = t4;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t7 = t4*x[0];
+    const hyperbolic_real t8 = t7*x[1];
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t10 = t9 + 1;
+    out[0] = t6;
     s0 += out[0];
-    out[1] = -t6;
+    out[1] = -t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t9;
+    out[3] = t10;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -121,25 +156,25 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
 static int hyperbolic_metric_inv_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t5 = t2*x[0];
-    const hyperbolic_real t6 = t5*x[1];
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t12 = -t11*t3 + 1;
-    const hyperbolic_real t13 = -t11*t8 + 1;
-    out[0] = t12;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t7 = t4*x[0];
+    const hyperbolic_real t8 = t7*x[1];
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t13 = -t12*t5 + 1;
+    const hyperbolic_real t14 = -t12*t9 + 1;
+    out[0] = t13;
     s0 += out[0];
-    out[1] = t11*t6;
+    out[1] = t12*t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t13;
+    out[3] = t14;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -170,25 +205,25 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
 static int hyperbolic_christoffel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t5 = t2*x[0];
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t14 = t11*t5;
-    const hyperbolic_real t15 = t11*t2;
-    const hyperbolic_real t16 = t15*x[1];
-    out[0] = t14;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t7 = t4*x[0];
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t15 = t12*t7;
+    const hyperbolic_real t16 = t12*t4;
+    const hyperbolic_real t17 = t16*x[1];
+    out[0] = t15;
     s0 += out[0];
     out[1] = 0;
     out[2] = 0;
     out[3] = -out[0];
-    out[4] = -t16;
+    out[4] = -t17;
     s1 += out[4];
     out[5] = 0;
     out[6] = 0;
@@ -222,34 +257,34 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
 static int hyperbolic_riemann_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t12 = -t11*t3 + 1;
-    const hyperbolic_real t13 = -t11*t8 + 1;
-    const hyperbolic_real t15 = t11*t2;
-    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
-    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const hyperbolic_real t19 = t12*t15;
-    const hyperbolic_real t20 = t13*t15;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t13 = -t12*t5 + 1;
+    const hyperbolic_real t14 = -t12*t9 + 1;
+    const hyperbolic_real t16 = t12*t4;
+    const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+    const hyperbolic_real t19 = 16*t18*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t20 = t13*t16;
+    const hyperbolic_real t21 = t14*t16;
     out[0] = 0;
-    out[1] = t18;
+    out[1] = t19;
     s0 += out[1];
     out[2] = -out[1];
     out[3] = 0;
     out[4] = 0;
-    out[5] = -t19;
+    out[5] = -t20;
     s1 += out[5];
     out[6] = -out[5];
     out[7] = 0;
     out[8] = 0;
-    out[9] = t20;
+    out[9] = t21;
     s2 += out[9];
     out[10] = -out[9];
     out[11] = 0;
@@ -286,28 +321,28 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
 static int hyperbolic_ricci_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t12 = -t11*t3 + 1;
-    const hyperbolic_real t13 = -t11*t8 + 1;
-    const hyperbolic_real t15 = t11*t2;
-    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
-    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const hyperbolic_real t19 = t12*t15;
-    const hyperbolic_real t20 = t13*t15;
-    out[0] = -t20;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t13 = -t12*t5 + 1;
+    const hyperbolic_real t14 = -t12*t9 + 1;
+    const hyperbolic_real t16 = t12*t4;
+    const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+    const hyperbolic_real t19 = 16*t18*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t20 = t13*t16;
+    const hyperbolic_real t21 = t14*t16;
+    out[0] = -t21;
     s0 += out[0];
-    out[1] = t18;
+    out[1] = t19;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = -t19;
+    out[3] = -t20;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -338,19 +373,19 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
 static int hyperbolic_scalar_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t12 = -t11*t3 + 1;
-    const hyperbolic_real t13 = -t11*t8 + 1;
-    const hyperbolic_real t21 = 8*t1;
-    out[0] = 128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t11*t12*t13*t21;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t13 = -t12*t5 + 1;
+    const hyperbolic_real t14 = -t12*t9 + 1;
+    const hyperbolic_real t22 = 8*t3;
+    out[0] = 128*t1*t2/((t11*t11*t11)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t12*t13*t14*t22;
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -381,16 +416,16 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
 static int hyperbolic_gaussian_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
-    out[0] = -t17*t2;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+    out[0] = -t18*t4;
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -421,25 +456,25 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
 static int hyperbolic_sectional_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t5 = t2*x[0];
-    const hyperbolic_real t6 = t5*x[1];
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t9 = t8 + 1;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t15 = t11*t2;
-    const hyperbolic_real t21 = 8*t1;
-    const hyperbolic_real t22 = u[0]*v[1];
-    const hyperbolic_real t23 = u[1]*v[0];
-    const hyperbolic_real t24 = t21*x[0];
-    const hyperbolic_real t25 = t24*x[1];
-    out[0] = -t15*((t22 - t23)*(t22 - t23))/((-t25*u[0]*u[1] + t4*(u[0]*u[0]) + t9*(u[1]*u[1]))*(-t25*v[0]*v[1] + t4*(v[0]*v[0]) + t9*(v[1]*v[1])) - ((-t22*t6 - t23*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])*(-t22*t6 - t23*t6 + t4*u[0]*v[0] + t9*u[1]*v[1])));
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t7 = t4*x[0];
+    const hyperbolic_real t8 = t7*x[1];
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t10 = t9 + 1;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t16 = t12*t4;
+    const hyperbolic_real t22 = 8*t3;
+    const hyperbolic_real t23 = u[0]*v[1];
+    const hyperbolic_real t24 = u[1]*v[0];
+    const hyperbolic_real t25 = t22*x[0];
+    const hyperbolic_real t26 = t25*x[1];
+    out[0] = -t16*((t23 - t24)*(t23 - t24))/((t10*(u[1]*u[1]) - t26*u[0]*u[1] + t6*(u[0]*u[0]))*(t10*(v[1]*v[1]) - t26*v[0]*v[1] + t6*(v[0]*v[0])) - ((t10*u[1]*v[1] - t23*t8 - t24*t8 + t6*u[0]*v[0])*(t10*u[1]*v[1] - t23*t8 - t24*t8 + t6*u[0]*v[0])));
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -469,24 +504,24 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
 /* geodesic_rhs without the finiteness test. */
 static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t26 = t11*x[0];
-    const hyperbolic_real t27 = (HYPERBOLIC_LIT(1.0)/(p[0]));
-    const hyperbolic_real t28 = 2*t27;
+    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t27 = t12*x[0];
+    const hyperbolic_real t28 = 2*t0;
     const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
     const hyperbolic_real t30 = t28*t29;
-    const hyperbolic_real t31 = t11*t30;
+    const hyperbolic_real t31 = t12*t30;
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t26*t30;
+    out[2] = -t27*t30;
     out[3] = t31*x[1];
     return 0;
 }
@@ -511,34 +546,34 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
 /* jacobi_rhs without the finiteness test. */
 static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
-    const hyperbolic_real t21 = 8*t1;
-    const hyperbolic_real t24 = t21*x[0];
-    const hyperbolic_real t26 = t11*x[0];
-    const hyperbolic_real t27 = (HYPERBOLIC_LIT(1.0)/(p[0]));
-    const hyperbolic_real t28 = 2*t27;
+    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+    const hyperbolic_real t22 = 8*t3;
+    const hyperbolic_real t25 = t22*x[0];
+    const hyperbolic_real t27 = t12*x[0];
+    const hyperbolic_real t28 = 2*t0;
     const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
     const hyperbolic_real t30 = t28*t29;
-    const hyperbolic_real t31 = t11*t30;
-    const hyperbolic_real t32 = 4*t27*(x[6]*t28*x[2] - x[7]*t28*x[3]);
-    const hyperbolic_real t33 = x[4]*t24 + x[5]*t21*x[1];
+    const hyperbolic_real t31 = t12*t30;
+    const hyperbolic_real t32 = 4*t0*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+    const hyperbolic_real t33 = x[4]*t25 + x[5]*t22*x[1];
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t26*t30;
+    out[2] = -t27*t30;
     out[3] = t31*x[1];
     out[4] = x[6];
     out[5] = x[7];
-    out[6] = -x[4]*t31 + 2*t17*t27*t29*t33*x[0] - t26*t32;
-    out[7] = x[5]*t31 + t11*t32*x[1] - t17*t30*t33*x[1];
+    out[6] = -x[4]*t31 + 2*t0*t18*t29*t33*x[0] - t27*t32;
+    out[7] = x[5]*t31 + t12*t32*x[1] - t18*t30*t33*x[1];
     return 0;
 }
 
@@ -671,64 +706,64 @@ int hyperbolic_jacobi_rk4_n(int count, hyperbolic_real *states, const hyperbolic
 static int hyperbolic_kernel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
 {
     hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    const hyperbolic_real t0 = (x[0]*x[0]);
-    const hyperbolic_real t1 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
-    const hyperbolic_real t2 = 4*t1;
-    const hyperbolic_real t3 = t0*t2;
-    const hyperbolic_real t4 = t3 + 1;
-    const hyperbolic_real t5 = t2*x[0];
-    const hyperbolic_real t6 = t5*x[1];
-    const hyperbolic_real t7 = (x[1]*x[1]);
-    const hyperbolic_real t8 = t2*t7;
-    const hyperbolic_real t9 = t8 + 1;
-    const hyperbolic_real t10 = t4 + t8;
-    const hyperbolic_real t11 = (HYPERBOLIC_LIT(1.0)/(t10));
-    const hyperbolic_real t12 = -t11*t3 + 1;
-    const hyperbolic_real t13 = -t11*t8 + 1;
-    const hyperbolic_real t14 = t11*t5;
-    const hyperbolic_real t15 = t11*t2;
-    const hyperbolic_real t16 = t15*x[1];
-    const hyperbolic_real t17 = (HYPERBOLIC_LIT(1.0)/(t10*t10));
-    const hyperbolic_real t18 = 16*t17*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
-    const hyperbolic_real t19 = t12*t15;
-    const hyperbolic_real t20 = t13*t15;
-    const hyperbolic_real t21 = 8*t1;
-    out[0] = t4;
+    const hyperbolic_real t1 = (x[0]*x[0]);
+    const hyperbolic_real t2 = (x[1]*x[1]);
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t5 = t1*t4;
+    const hyperbolic_real t6 = t5 + 1;
+    const hyperbolic_real t7 = t4*x[0];
+    const hyperbolic_real t8 = t7*x[1];
+    const hyperbolic_real t9 = t2*t4;
+    const hyperbolic_real t10 = t9 + 1;
+    const hyperbolic_real t11 = t6 + t9;
+    const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+    const hyperbolic_real t13 = -t12*t5 + 1;
+    const hyperbolic_real t14 = -t12*t9 + 1;
+    const hyperbolic_real t15 = t12*t7;
+    const hyperbolic_real t16 = t12*t4;
+    const hyperbolic_real t17 = t16*x[1];
+    const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+    const hyperbolic_real t19 = 16*t18*x[0]*x[1]/(p[0]*p[0]*p[0]*p[0]);
+    const hyperbolic_real t20 = t13*t16;
+    const hyperbolic_real t21 = t14*t16;
+    const hyperbolic_real t22 = 8*t3;
+    out[0] = t6;
     s0 += out[0];
-    out[1] = -t6;
+    out[1] = -t8;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t9;
+    out[3] = t10;
     s2 += out[3];
-    out[4] = t12;
+    out[4] = t13;
     s3 += out[4];
-    out[5] = t11*t6;
+    out[5] = t12*t8;
     s0 += out[5];
     out[6] = out[5];
-    out[7] = t13;
+    out[7] = t14;
     s1 += out[7];
-    out[8] = t14;
+    out[8] = t15;
     s2 += out[8];
     out[9] = 0;
     out[10] = 0;
     out[11] = -out[8];
-    out[12] = -t16;
+    out[12] = -t17;
     s3 += out[12];
     out[13] = 0;
     out[14] = 0;
     out[15] = -out[12];
     out[16] = 0;
-    out[17] = t18;
+    out[17] = t19;
     s0 += out[17];
     out[18] = -out[17];
     out[19] = 0;
     out[20] = 0;
-    out[21] = -t19;
+    out[21] = -t20;
     s1 += out[21];
     out[22] = -out[21];
     out[23] = 0;
     out[24] = 0;
-    out[25] = t20;
+    out[25] = t21;
     s2 += out[25];
     out[26] = -out[25];
     out[27] = 0;
@@ -740,9 +775,9 @@ static int hyperbolic_kernel_eval(const hyperbolic_real *x, const hyperbolic_rea
     out[33] = out[17];
     out[34] = out[17];
     out[35] = out[21];
-    out[36] = 128*t0*t7/((t10*t10*t10)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t11*t12*t13*t21;
+    out[36] = 128*t1*t2/((t11*t11*t11)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) - t12*t13*t14*t22;
     s3 += out[36];
-    out[37] = -t17*t2;
+    out[37] = -t18*t4;
     s0 += out[37];
     *sum = s0 + s1 + s2 + s3;
     return 0;

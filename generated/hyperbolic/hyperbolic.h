@@ -24,6 +24,7 @@ typedef double hyperbolic_real;
 #define HYPERBOLIC_PARAM_NAMES {"a"}
 #define HYPERBOLIC_GEODESIC_STATE_LEN 4
 #define HYPERBOLIC_JACOBI_STATE_LEN 8
+#define HYPERBOLIC_POTENTIAL_LEN 1
 #define HYPERBOLIC_METRIC_LEN 4
 #define HYPERBOLIC_METRIC_INV_LEN 4
 #define HYPERBOLIC_CHRISTOFFEL_LEN 8
@@ -51,6 +52,7 @@ int hyperbolic_abi_version(void);
 int hyperbolic_real_size(void);
 int hyperbolic_dim(void);
 int hyperbolic_nparam(void);
+int hyperbolic_potential_len(void);
 int hyperbolic_metric_len(void);
 int hyperbolic_metric_inv_len(void);
 int hyperbolic_christoffel_len(void);
@@ -73,6 +75,10 @@ int hyperbolic_kernel_len(void);
  * p holds the HYPERBOLIC_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */
+
+/* F(x), the graph's height */
+int hyperbolic_potential(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out);
+int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out);
 
 /* g_ij = δ_ij + F_i F_j, g[i*n+j] */
 int hyperbolic_metric(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out);

@@ -57,6 +57,7 @@ int sincos_abi_version(void) { return SINCOS_ABI_VERSION; }
 int sincos_real_size(void) { return (int)sizeof(sincos_real); }
 int sincos_dim(void) { return SINCOS_DIM; }
 int sincos_nparam(void) { return SINCOS_NPARAM; }
+int sincos_potential_len(void) { return SINCOS_POTENTIAL_LEN; }
 int sincos_metric_len(void) { return SINCOS_METRIC_LEN; }
 int sincos_metric_inv_len(void) { return SINCOS_METRIC_INV_LEN; }
 int sincos_christoffel_len(void) { return SINCOS_CHRISTOFFEL_LEN; }
@@ -71,30 +72,66 @@ int sincos_geodesic_rk4_len(void) { return SINCOS_GEODESIC_STATE_LEN; }
 int sincos_jacobi_rk4_len(void) { return SINCOS_JACOBI_STATE_LEN; }
 int sincos_kernel_len(void) { return SINCOS_KERNEL_LEN; }
 
+/* potential without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
+static int sincos_potential_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
+{
+    sincos_real s0 = 0;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    out[0] = t2 + t4;
+    s0 += out[0];
+    *sum = s0;
+    return 0;
+}
+
+int sincos_potential(const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    sincos_real sum;
+    const int rc = sincos_potential_eval(x, p, out, &sum);
+    /* The sum is finite when every output is: one addition per output instead of a test per output. Only
+     * when it is not (a non-finite output, or finite ones whose sum overflows) are the outputs tested. */
+    if (rc) return rc;
+    return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_POTENTIAL_LEN);
+}
+
+int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
+{
+    int i, first = 0;
+    for (i = 0; i < count; ++i) {
+        if (sincos_potential(x + i * SINCOS_DIM, p, out + i * SINCOS_POTENTIAL_LEN) != 0 && first == 0) {
+            first = i + 1;
+        }
+    }
+    return first;
+}
+
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_metric_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t10 = t0*t9;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t13 = t12 + 1;
-    out[0] = t6;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t12 = t11*t5;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t15 = t14 + 1;
+    out[0] = t9;
     s0 += out[0];
-    out[1] = -t10;
+    out[1] = -t12;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t13;
+    out[3] = t15;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -125,29 +162,29 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
 static int sincos_metric_inv_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t10 = t0*t9;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t16 = -t15*t5 + 1;
-    const sincos_real t17 = -t12*t15 + 1;
-    out[0] = t16;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t12 = t11*t5;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t18 = -t17*t8 + 1;
+    const sincos_real t19 = -t14*t17 + 1;
+    out[0] = t18;
     s0 += out[0];
-    out[1] = t10*t15;
+    out[1] = t12*t17;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t17;
+    out[3] = t19;
     s2 += out[3];
     *sum = s0 + s1 + s2;
     return 0;
@@ -178,36 +215,36 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
 static int sincos_christoffel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-    const sincos_real t20 = t15*t19;
-    const sincos_real t21 = t20*t3;
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t23 = t20*t8;
-    out[0] = -t18*t21;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t21 = t17*t20;
+    const sincos_real t22 = t21*t6;
+    const sincos_real t23 = t10*t21;
+    out[0] = -t2*t22;
     s0 += out[0];
     out[1] = 0;
     out[2] = 0;
-    out[3] = -t21*t22;
+    out[3] = -t22*t4;
     s1 += out[3];
-    out[4] = t18*t23;
+    out[4] = t2*t23;
     s2 += out[4];
     out[5] = 0;
     out[6] = 0;
-    out[7] = t22*t23;
+    out[7] = t23*t4;
     s3 += out[7];
     *sum = s0 + s1 + s2 + s3;
     return 0;
@@ -238,31 +275,31 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
 static int sincos_riemann_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t16 = -t15*t5 + 1;
-    const sincos_real t17 = -t12*t15 + 1;
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
-    const sincos_real t25 = t18*t22;
-    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t18 = -t17*t8 + 1;
+    const sincos_real t19 = -t14*t17 + 1;
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+    const sincos_real t25 = t2*t4;
+    const sincos_real t26 = t11*t24*t25/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t28 = t15*t27;
-    const sincos_real t29 = t16*t28;
-    const sincos_real t30 = t17*t28;
+    const sincos_real t28 = t17*t27;
+    const sincos_real t29 = t18*t28;
+    const sincos_real t30 = t19*t28;
     out[0] = 0;
     out[1] = -t26;
     s0 += out[1];
@@ -311,31 +348,31 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
 static int sincos_ricci_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t16 = -t15*t5 + 1;
-    const sincos_real t17 = -t12*t15 + 1;
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
-    const sincos_real t25 = t18*t22;
-    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t18 = -t17*t8 + 1;
+    const sincos_real t19 = -t14*t17 + 1;
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+    const sincos_real t25 = t2*t4;
+    const sincos_real t26 = t11*t24*t25/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t28 = t15*t27;
-    const sincos_real t29 = t16*t28;
-    const sincos_real t30 = t17*t28;
+    const sincos_real t28 = t17*t27;
+    const sincos_real t29 = t18*t28;
+    const sincos_real t30 = t19*t28;
     out[0] = t30;
     s0 += out[0];
     out[1] = -t26;
@@ -372,28 +409,28 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
 static int sincos_scalar_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t16 = -t15*t5 + 1;
-    const sincos_real t17 = -t12*t15 + 1;
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t25 = t18*t22;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t18 = -t17*t8 + 1;
+    const sincos_real t19 = -t14*t17 + 1;
+    const sincos_real t25 = t2*t4;
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t28 = t15*t27;
-    const sincos_real t29 = t16*t28;
-    out[0] = -2*t11*t25*t4/((t14*t14*t14)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t17*t29;
+    const sincos_real t28 = t17*t27;
+    const sincos_real t29 = t18*t28;
+    out[0] = -2*t13*t25*t7/((t16*t16*t16)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t19*t29;
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -424,22 +461,22 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
 static int sincos_gaussian_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
-    const sincos_real t25 = t18*t22;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+    const sincos_real t25 = t2*t4;
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
     out[0] = t24*t27;
     s0 += out[0];
@@ -472,31 +509,31 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
 static int sincos_sectional_curvature_eval(const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t10 = t0*t9;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t13 = t12 + 1;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t25 = t18*t22;
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t12 = t11*t5;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t15 = t14 + 1;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t25 = t2*t4;
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t28 = t15*t27;
+    const sincos_real t28 = t17*t27;
     const sincos_real t31 = u[0]*v[1];
     const sincos_real t32 = u[1]*v[0];
-    const sincos_real t33 = 2*t10;
-    out[0] = t28*((t31 - t32)*(t31 - t32))/((t13*(u[1]*u[1]) - t33*u[0]*u[1] + t6*(u[0]*u[0]))*(t13*(v[1]*v[1]) - t33*v[0]*v[1] + t6*(v[0]*v[0])) - ((-t10*t31 - t10*t32 + t13*u[1]*v[1] + t6*u[0]*v[0])*(-t10*t31 - t10*t32 + t13*u[1]*v[1] + t6*u[0]*v[0])));
+    const sincos_real t33 = 2*t12;
+    out[0] = t28*((t31 - t32)*(t31 - t32))/((t15*(u[1]*u[1]) - t33*u[0]*u[1] + t9*(u[0]*u[0]))*(t15*(v[1]*v[1]) - t33*v[0]*v[1] + t9*(v[0]*v[0])) - ((-t12*t31 - t12*t32 + t15*u[1]*v[1] + t9*u[0]*v[0])*(-t12*t31 - t12*t32 + t15*u[1]*v[1] + t9*u[0]*v[0])));
     s0 += out[0];
     *sum = s0;
     return 0;
@@ -526,32 +563,32 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
 /* geodesic_rhs without the finiteness test. */
 static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t22 = SINCOS_COS(t7);
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
     const sincos_real t34 = (x[2]*x[2]);
-    const sincos_real t35 = t0*t18;
+    const sincos_real t35 = t2*t5;
     const sincos_real t36 = (x[3]*x[3]);
-    const sincos_real t37 = t0*t22;
+    const sincos_real t37 = t4*t5;
     const sincos_real t38 = -t34*t35 - t36*t37;
-    const sincos_real t39 = t1*t15;
+    const sincos_real t39 = t0*t17;
     const sincos_real t40 = t38*t39;
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t3*t40;
-    out[3] = t40*t8;
+    out[2] = -t40*t6;
+    out[3] = t10*t40;
     return 0;
 }
 
@@ -575,42 +612,42 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
 /* jacobi_rhs without the finiteness test. */
 static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
     const sincos_real t34 = (x[2]*x[2]);
-    const sincos_real t35 = t0*t18;
+    const sincos_real t35 = t2*t5;
     const sincos_real t36 = (x[3]*x[3]);
-    const sincos_real t37 = t0*t22;
+    const sincos_real t37 = t4*t5;
     const sincos_real t38 = -t34*t35 - t36*t37;
-    const sincos_real t39 = t1*t15;
+    const sincos_real t39 = t0*t17;
     const sincos_real t40 = t38*t39;
     const sincos_real t41 = -x[6]*t35*x[2] - x[7]*t37*x[3];
-    const sincos_real t42 = x[4]*t19*t3;
-    const sincos_real t43 = 2*x[5]*t19*t22*t8 - 2*t18*t42;
-    const sincos_real t44 = x[5]*t19*t36*t8 - t34*t42;
+    const sincos_real t42 = x[4]*t20*t6;
+    const sincos_real t43 = 2*x[5]*t10*t20*t4 - 2*t2*t42;
+    const sincos_real t44 = x[5]*t10*t20*t36 - t34*t42;
     out[0] = x[2];
     out[1] = x[3];
-    out[2] = -t3*t40;
-    out[3] = t40*t8;
+    out[2] = -t40*t6;
+    out[3] = t10*t40;
     out[4] = x[6];
     out[5] = x[7];
-    out[6] = t1*t24*t3*t38*t43 - t15*(-x[4]*t35*t38 + t1*t3*t44) - 2*t3*t39*t41;
-    out[7] = 2*t1*t15*t41*t8 - t1*t24*t38*t43*t8 - t15*(-x[5]*t37*t38 - t1*t44*t8);
+    out[6] = t0*t24*t38*t43*t6 - t17*(-x[4]*t35*t38 + t0*t44*t6) - 2*t39*t41*t6;
+    out[7] = 2*t0*t10*t17*t41 - t0*t10*t24*t38*t43 - t17*(-x[5]*t37*t38 - t0*t10*t44);
     return 0;
 }
 
@@ -743,62 +780,62 @@ int sincos_jacobi_rk4_n(int count, sincos_real *states, const sincos_real *p, si
 static int sincos_kernel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
 {
     sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-    const sincos_real t1 = (SINCOS_LIT(1.0)/(p[0]));
-    const sincos_real t2 = t1*x[0];
-    const sincos_real t3 = SINCOS_COS(t2);
-    const sincos_real t4 = (t3*t3);
-    const sincos_real t5 = t0*t4;
-    const sincos_real t6 = t5 + 1;
-    const sincos_real t7 = t1*x[1];
-    const sincos_real t8 = SINCOS_SIN(t7);
-    const sincos_real t9 = t3*t8;
-    const sincos_real t10 = t0*t9;
-    const sincos_real t11 = (t8*t8);
-    const sincos_real t12 = t0*t11;
-    const sincos_real t13 = t12 + 1;
-    const sincos_real t14 = t12 + t6;
-    const sincos_real t15 = (SINCOS_LIT(1.0)/(t14));
-    const sincos_real t16 = -t15*t5 + 1;
-    const sincos_real t17 = -t12*t15 + 1;
-    const sincos_real t18 = SINCOS_SIN(t2);
-    const sincos_real t19 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-    const sincos_real t20 = t15*t19;
-    const sincos_real t21 = t20*t3;
-    const sincos_real t22 = SINCOS_COS(t7);
-    const sincos_real t23 = t20*t8;
-    const sincos_real t24 = (SINCOS_LIT(1.0)/(t14*t14));
-    const sincos_real t25 = t18*t22;
-    const sincos_real t26 = t24*t25*t9/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
+    const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+    const sincos_real t1 = t0*x[0];
+    const sincos_real t2 = SINCOS_SIN(t1);
+    const sincos_real t3 = t0*x[1];
+    const sincos_real t4 = SINCOS_COS(t3);
+    const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+    const sincos_real t6 = SINCOS_COS(t1);
+    const sincos_real t7 = (t6*t6);
+    const sincos_real t8 = t5*t7;
+    const sincos_real t9 = t8 + 1;
+    const sincos_real t10 = SINCOS_SIN(t3);
+    const sincos_real t11 = t10*t6;
+    const sincos_real t12 = t11*t5;
+    const sincos_real t13 = (t10*t10);
+    const sincos_real t14 = t13*t5;
+    const sincos_real t15 = t14 + 1;
+    const sincos_real t16 = t14 + t9;
+    const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+    const sincos_real t18 = -t17*t8 + 1;
+    const sincos_real t19 = -t14*t17 + 1;
+    const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+    const sincos_real t21 = t17*t20;
+    const sincos_real t22 = t21*t6;
+    const sincos_real t23 = t10*t21;
+    const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+    const sincos_real t25 = t2*t4;
+    const sincos_real t26 = t11*t24*t25/(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]);
     const sincos_real t27 = t25/(p[0]*p[0]*p[0]*p[0]);
-    const sincos_real t28 = t15*t27;
-    const sincos_real t29 = t16*t28;
-    const sincos_real t30 = t17*t28;
-    out[0] = t6;
+    const sincos_real t28 = t17*t27;
+    const sincos_real t29 = t18*t28;
+    const sincos_real t30 = t19*t28;
+    out[0] = t9;
     s0 += out[0];
-    out[1] = -t10;
+    out[1] = -t12;
     s1 += out[1];
     out[2] = out[1];
-    out[3] = t13;
+    out[3] = t15;
     s2 += out[3];
-    out[4] = t16;
+    out[4] = t18;
     s3 += out[4];
-    out[5] = t10*t15;
+    out[5] = t12*t17;
     s0 += out[5];
     out[6] = out[5];
-    out[7] = t17;
+    out[7] = t19;
     s1 += out[7];
-    out[8] = -t18*t21;
+    out[8] = -t2*t22;
     s2 += out[8];
     out[9] = 0;
     out[10] = 0;
-    out[11] = -t21*t22;
+    out[11] = -t22*t4;
     s3 += out[11];
-    out[12] = t18*t23;
+    out[12] = t2*t23;
     s0 += out[12];
     out[13] = 0;
     out[14] = 0;
-    out[15] = t22*t23;
+    out[15] = t23*t4;
     s1 += out[15];
     out[16] = 0;
     out[17] = -t26;
@@ -823,7 +860,7 @@ static int sincos_kernel_eval(const sincos_real *x, const sincos_real *p, sincos
     out[33] = out[17];
     out[34] = out[17];
     out[35] = out[21];
-    out[36] = -2*t11*t25*t4/((t14*t14*t14)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t17*t29;
+    out[36] = -2*t13*t25*t7/((t16*t16*t16)*(p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0]*p[0])) + 2*t19*t29;
     s1 += out[36];
     out[37] = t24*t27;
     s2 += out[37];

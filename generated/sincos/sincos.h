@@ -24,6 +24,7 @@ typedef double sincos_real;
 #define SINCOS_PARAM_NAMES {"a"}
 #define SINCOS_GEODESIC_STATE_LEN 4
 #define SINCOS_JACOBI_STATE_LEN 8
+#define SINCOS_POTENTIAL_LEN 1
 #define SINCOS_METRIC_LEN 4
 #define SINCOS_METRIC_INV_LEN 4
 #define SINCOS_CHRISTOFFEL_LEN 8
@@ -51,6 +52,7 @@ int sincos_abi_version(void);
 int sincos_real_size(void);
 int sincos_dim(void);
 int sincos_nparam(void);
+int sincos_potential_len(void);
 int sincos_metric_len(void);
 int sincos_metric_inv_len(void);
 int sincos_christoffel_len(void);
@@ -73,6 +75,10 @@ int sincos_kernel_len(void);
  * p holds the SINCOS_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */
+
+/* F(x), the graph's height */
+int sincos_potential(const sincos_real *x, const sincos_real *p, sincos_real *out);
+int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out);
 
 /* g_ij = δ_ij + F_i F_j, g[i*n+j] */
 int sincos_metric(const sincos_real *x, const sincos_real *p, sincos_real *out);

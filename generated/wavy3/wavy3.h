@@ -23,6 +23,7 @@ typedef double wavy3_real;
 #define WAVY3_NPARAM 0
 #define WAVY3_GEODESIC_STATE_LEN 6
 #define WAVY3_JACOBI_STATE_LEN 12
+#define WAVY3_POTENTIAL_LEN 1
 #define WAVY3_METRIC_LEN 9
 #define WAVY3_METRIC_INV_LEN 9
 #define WAVY3_CHRISTOFFEL_LEN 27
@@ -48,6 +49,7 @@ int wavy3_abi_version(void);
 int wavy3_real_size(void);
 int wavy3_dim(void);
 int wavy3_nparam(void);
+int wavy3_potential_len(void);
 int wavy3_metric_len(void);
 int wavy3_metric_inv_len(void);
 int wavy3_christoffel_len(void);
@@ -69,6 +71,10 @@ int wavy3_kernel_len(void);
  * p holds the WAVY3_NPARAM runtime parameters and may be NULL when there are none.
  * The _n forms loop over count contiguous rows (p shared) and return the
  * index+1 of the first row that went non-finite, or 0. */
+
+/* F(x), the graph's height */
+int wavy3_potential(const wavy3_real *x, const wavy3_real *p, wavy3_real *out);
+int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out);
 
 /* g_ij = δ_ij + F_i F_j, g[i*n+j] */
 int wavy3_metric(const wavy3_real *x, const wavy3_real *p, wavy3_real *out);

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.c_emit import ABI_VERSION
 from geoswarm.codegen.errors import InputError, ManifestError, NonFiniteError
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.codegen.names import ABI_VERSION
 from geoswarm.runtime.build import host_library
 
 from .base import check_rows, extra_inputs, state_width

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from geoswarm.codegen.errors import InputError, NonFiniteError
-from geoswarm.codegen.folder import load_casadi
 from geoswarm.codegen.manifest import Manifest
 
 from .base import check_rows, extra_inputs, state_width
@@ -23,6 +22,8 @@ class CasadiLibrary:
         self.name, self.dim = self.manifest.name, self.manifest.dim
         self.nparam = len(self.manifest.runtime_params)
         self.dtype = np.float64
+        from geoswarm.codegen.folder import load_casadi  # CasADi loads only for this backend
+
         self._funcs = load_casadi(folder, allow_modified=allow_modified)
         self.lengths = {fn: int(f.size1_out(0)) for fn, f in self._funcs.items()}  # what the functions say
         self._maps: dict[tuple[str, int], Any] = {}

@@ -1,26 +1,36 @@
 """The folder's source expression itself (F of a graph, g of a metric) as a NumPy evaluator of rows.
 
 This is ``lambdify`` of the manifest's expression text only — none of the
-derived geometry — so ``check`` can differentiate it as an independent path,
-and the ``ambient`` estimator can lift agents to ``(x, F(x))``.
+derived geometry — so ``check`` can differentiate it as an independent path.
+The ``ambient`` estimator lifts agents to ``(x, F(x))`` with the folder's
+generated ``potential`` function when it has one (no SymPy at run time),
+and with this evaluator for a folder written before it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
 
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.codegen.potential import Metric, Potential
+
+from .base import Backend
+
+if TYPE_CHECKING:
+    from geoswarm.codegen.potential import Metric, Potential
 
 RowFunction = Callable[[np.ndarray], np.ndarray]
 
 
 def source_function(source: Potential | Metric, p: Sequence[float]) -> RowFunction:
     """F (graph: rows (count, n) → (count,)) or g (metric: → (count, n, n)) with runtime parameters ``p``."""
+    import sympy as sp
+
+    from geoswarm.codegen.potential import Potential
+
     subs = dict(zip(source.runtime_params, p, strict=True))
     if isinstance(source, Potential):
         f = sp.lambdify(source.coords, source.F.xreplace(subs), "numpy")
@@ -32,10 +42,15 @@ def source_function(source: Potential | Metric, p: Sequence[float]) -> RowFuncti
 
 @lru_cache(maxsize=32)
 def _graph_function(manifest: Manifest, p: tuple[float, ...]) -> RowFunction | None:
-    source = manifest.source()
-    return source_function(source, p) if isinstance(source, Potential) else None
+    if manifest.kind != "graph":
+        return None
+    return source_function(manifest.source(), p)
 
 
-def potential_function(manifest: Manifest, p: Sequence[float]) -> RowFunction | None:
-    """F of a graph folder as a row evaluator (None for a general metric), cached per manifest and ``p``."""
+def potential_function(manifest: Manifest, p: Sequence[float], lib: Backend | None = None) -> RowFunction | None:
+    """F of a graph folder as a row evaluator (None for a general metric): the generated ``potential`` of
+    ``lib`` when the folder has one, else ``lambdify`` of the manifest's text (cached per manifest and ``p``)."""
+    if lib is not None and "potential" in manifest.functions:
+        values = [float(v) for v in p]
+        return lambda X: lib.call("potential", X, values)[:, 0]
     return _graph_function(manifest, tuple(float(v) for v in p))

@@ -43,6 +43,7 @@ from .rows import Row, check, skipped
 from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
 
 SAMPLE_FNS = (
+    "potential",
     "metric",
     "metric_inv",
     "christoffel",

@@ -64,7 +64,8 @@ def _run_options(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.swarm import simulate
 
-    return _finished(simulate(args.dir, swarm_config(args), args.out, **_run_options(args)), args.out)
+    opts = {**_run_options(args), "plot": not args.no_plot, "compress": args.npz == "compressed"}
+    return _finished(simulate(args.dir, swarm_config(args), args.out, **opts), args.out)
 
 
 def cmd_control(args: argparse.Namespace) -> dict[str, Any]:

@@ -8,13 +8,16 @@ from __future__ import annotations
 import argparse
 import importlib.util
 from pathlib import Path
-from typing import Any
-
-import sympy as sp
+from typing import TYPE_CHECKING, Any
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
-from geoswarm.codegen.parser import parse_number
-from geoswarm.codegen.potential import Metric, Potential, check_name
+from geoswarm.codegen.literal import real_value
+from geoswarm.codegen.names import check_name
+
+if TYPE_CHECKING:  # SymPy loads only for generate (and for a number that is not a plain decimal)
+    import sympy as sp
+
+    from geoswarm.codegen.potential import Metric, Potential
 
 
 def _split_assign(text: str, flag: str) -> tuple[str, str | None]:
@@ -39,13 +42,15 @@ def _assignments(items: list[str] | None, flag: str, need_value: bool) -> dict[s
 
 
 def parse_params(items: list[str] | None) -> dict[str, sp.Expr | None]:
+    from geoswarm.codegen.parser import parse_number
+
     """``--param a`` (runtime) / ``--param a=pi/2`` (baked, read by the whitelist parser)."""
     return {k: None if v is None else parse_number(v) for k, v in _assignments(items, "--param", False).items()}
 
 
 def param_floats(items: list[str] | None) -> dict[str, float]:
     """``--param a=2`` values for commands that run a folder (every value required)."""
-    return {k: float(parse_number(v or "")) for k, v in _assignments(items, "--param", True).items()}
+    return {k: real_value(v or "") for k, v in _assignments(items, "--param", True).items()}
 
 
 def parse_domain(items: list[str] | None) -> dict[str, tuple[float, float]]:
@@ -55,7 +60,7 @@ def parse_domain(items: list[str] | None) -> dict[str, tuple[float, float]]:
         lo, colon, hi = (value or "").partition(":")
         if not colon:
             raise InputError(f"--domain {name}={value}: expected NAME=LO:HI")
-        out[name] = (float(parse_number(lo)), float(parse_number(hi)))
+        out[name] = (real_value(lo), real_value(hi))
     return out
 
 
@@ -80,6 +85,11 @@ def _load_from(spec: str) -> Any:
 
 def source_from_args(args: argparse.Namespace) -> Potential | Metric:
     """Build the Potential or Metric a ``generate`` invocation describes."""
+    import sympy as sp
+
+    from geoswarm.codegen.parser import parse_number
+    from geoswarm.codegen.potential import Metric, Potential
+
     params, domain = parse_params(args.param), parse_domain(args.domain)
     defaults = {k: parse_number(v or "") for k, v in _assignments(args.default, "--default", True).items()}
     if bool(args.from_) == bool(args.expr):
@@ -122,7 +132,7 @@ def swarm_config(args: argparse.Namespace) -> Any:
 
     manifest = Manifest.read(args.dir)
     try:
-        head = tuple(float(parse_number(v)) for v in args.head.split(","))
+        head = tuple(real_value(v) for v in args.head.split(","))
     except GeoswarmError as exc:
         raise InputError(f"head {args.head!r}: {exc}", param="head") from None
     cfg = SwarmConfig(

@@ -9,7 +9,7 @@ from typing import NoReturn
 
 from geoswarm.codegen import __version__
 from geoswarm.codegen.errors import GeoswarmError
-from geoswarm.codegen.parser import parse_number
+from geoswarm.codegen.literal import real_value
 
 
 class Parser(argparse.ArgumentParser):
@@ -23,7 +23,7 @@ class Parser(argparse.ArgumentParser):
 def number(text: str) -> float:
     """argparse ``type=``: a finite real number read by the whitelist parser (``pi/2``, ``1e-3``)."""
     try:
-        return float(parse_number(text))
+        return real_value(text)
     except GeoswarmError as exc:
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite real number ({exc})") from None
 
@@ -98,7 +98,15 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
     v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
-    _run_flags(sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder"))
+    sim = sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder")
+    _run_flags(sim)
+    sim.add_argument("--no-plot", action="store_true", help="skip formation.png (matplotlib's import is most of a run)")
+    sim.add_argument(
+        "--npz",
+        choices=["compressed", "plain"],
+        default="compressed",
+        help="agents.npz compressed (default, about 2x smaller) or plain (faster to write)",
+    )
     c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
     _run_flags(c)
     c.add_argument("--k", type=count(2), default=3, help="snapshots in the first window (default 3)")

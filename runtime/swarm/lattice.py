@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from geoswarm.codegen.errors import NonFiniteError, SimulationError
 from geoswarm.runtime.backends import Backend
@@ -63,6 +62,8 @@ def _ivp(lib, rhs: str, S0: np.ndarray, p, t_eval: np.ndarray) -> np.ndarray:
     """DOP853 over the whole batch as one system; returns states at t_eval, shape (len(t_eval), *S0.shape)."""
     shape = S0.shape
     fun = lambda t, y: lib.call(rhs, y.reshape(shape), p).ravel()  # noqa: E731
+    from scipy.integrate import solve_ivp  # only for --reference: SciPy's import costs more than a run
+
     sol = solve_ivp(fun, (t_eval[0], t_eval[-1]), S0.ravel(), method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
     if not sol.success:
         raise SimulationError(f"reference integration failed: {sol.message}")
@@ -158,26 +159,35 @@ def build_lattice(lib: Backend, cfg: SwarmConfig) -> Lattice:
     )
 
 
+XTOL = 1e-12  # conjugate points are refined to this arclength
+
+
 def conjugate_points(lib: Backend, cfg: SwarmConfig, lat: Lattice) -> dict[str, Any]:
     """Zeros of J along each γ_j (j = 0..J) within s ≤ N·d: bracketed between agents, refined by bisection
-    on re-integrated Jacobi states; returns ``{"geodesics_with_zero", "min_s", "roots"}``."""
-    from scipy.optimize import brentq
+    to ``XTOL``; returns ``{"geodesics_with_zero", "min_s", "roots"}``.
 
+    Batched: every bracket starts as wide as d, so all of them halve together and each round is one call of
+    the Jacobi stepper on the states at the brackets' left ends (moved to the midpoint where J keeps its sign
+    there), however many brackets there are.
+    """
     side = 1.0 if cfg.side == "left" else -1.0
     p, d = cfg.params, cfg.d
+    J = lat.J[PAD : PAD + cfg.steps + 1]
+    ks, idx = np.nonzero(np.sign(J[:, :-1]) * np.sign(J[:, 1:]) < 0)
     roots: dict[int, list[float]] = {}
-    for k in range(PAD, PAD + cfg.steps + 1):
-        Jk = lat.J[k]
-        for i in np.nonzero(np.sign(Jk[:-1]) * np.sign(Jk[1:]) < 0)[0]:
-            state = np.hstack([lat.x[k, i], lat.vel[k, i], lat.jac[k, i], lat.jac_d[k, i]])[None, :]
-
-            def J_at(s, state=state):
-                m, h = _substeps(s, cfg.step / 4)
-                S = lib.step("jacobi_rk4", state, p, h, steps=m) if s > 0 else state
-                e = rotate(lib, S[:, :2], S[:, 2:4], p, -side)
-                return float(gdot(lib, S[:, :2], S[:, 4:6], e, p)[0])
-
-            roots.setdefault(k - PAD, []).append(i * d + brentq(J_at, 0.0, d, xtol=1e-12))
+    if ks.size:
+        rows = ks + PAD
+        S = np.hstack([lat.x[rows, idx], lat.vel[rows, idx], lat.jac[rows, idx], lat.jac_d[rows, idx]])
+        sign_lo, lo, w = np.sign(J[ks, idx]), np.zeros(ks.size), d
+        while w > XTOL:
+            w /= 2
+            m, h = _substeps(w, cfg.step / 4)
+            mid = lib.step("jacobi_rk4", S, p, h, steps=m)
+            e = rotate(lib, mid[:, :2], mid[:, 2:4], p, -side)
+            keep = np.sign(gdot(lib, mid[:, :2], mid[:, 4:6], e, p)) == sign_lo
+            S[keep], lo[keep] = mid[keep], lo[keep] + w
+        for k, i, s in zip(ks, idx, lo + w / 2, strict=True):
+            roots.setdefault(int(k), []).append(float(i * d + s))
     firsts = [min(r) for r in roots.values()]
     return {
         "geodesics_with_zero": len(roots),

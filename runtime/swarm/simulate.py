@@ -49,7 +49,7 @@ def run_swarm(
     except NonFiniteError as exc:
         j, i = divmod(exc.row, X.shape[1])
         raise SimulationError(f"K is not finite at agent {i}, t = {j * cfg.ts:g}") from None
-    F = potential_function(manifest, cfg.params)
+    F = potential_function(manifest, cfg.params, lib)
     kappa = estimates(lib, lat, cfg.ts, cfg.d, cfg.params, F)
     Jt = lat.J[PAD : PAD + J + 1]
     stats, masks = statistics(kappa, K, Jt)
@@ -76,8 +76,10 @@ def simulate(
     plot: bool = True,
     force: bool = False,
     allow_modified: bool = False,
+    compress: bool = True,
 ) -> dict[str, Any]:
-    """Run and write ``out/summary.json``, ``out/agents.npz`` and ``out/formation.png``; returns the summary.
+    """Run and write ``out/summary.json``, ``out/agents.npz`` (``compress``ed or plain) and ``out/formation.png``
+    (unless not ``plot``); returns the summary.
 
     Every parameter and the output folder are checked before the filesystem is
     touched; an existing ``out`` is replaced only with ``force``.
@@ -99,7 +101,7 @@ def simulate(
         for key in ("lattice", "roots", "status"):
             result.pop(key)
         summary.update(result)
-        np.savez_compressed(tmp / "agents.npz", **arrays)
+        (np.savez_compressed if compress else np.savez)(tmp / "agents.npz", **arrays)
         if plot:
             from geoswarm.runtime.plots import formation_figure
 
