@@ -18,6 +18,7 @@ from typing import Any
 import sympy as sp
 
 from .errors import InputError
+from .general import metric_parts
 from .names import POINT_QUANTITIES
 from .potential import Metric, Potential
 
@@ -293,53 +294,17 @@ def _graph_parts(pot: Potential) -> Parts:
     return g, ginv, G, dG, Rl, K, geo, geo + tuple(Jd) + tuple(jacc)
 
 
-def _inverse(g: sp.Matrix) -> sp.Matrix:
-    """Adjugate inverse; SymPy's default ``Matrix.inv()`` is far slower on metrics (docs/conventions.md)."""
-    return g.inv(method="ADJ")
-
-
-def _metric_parts(source: Potential | Metric) -> Parts:
-    """General path from g alone: Γ^a_bc = ½ g^ad (∂_c g_db + ∂_b g_dc − ∂_d g_bc), R^e_bcd from Γ."""
+def _general_parts(source: Potential | Metric) -> Parts:
+    """The general path (:mod:`geoswarm.codegen.general`), then the contractions shared with the graph path."""
     x, n = source.coords, source.dim
     if isinstance(source, Potential):
         d1 = [sp.diff(source.F, xi) for xi in x]
         g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
     else:
         g = source.g
-    ginv = _inverse(g)
-    dg = [[[sp.diff(g[i, j], x[k]) for k in range(n)] for j in range(n)] for i in range(n)]
-    Gl = {}
-    for d in range(n):
-        for b in range(n):
-            for c in range(b, n):
-                Gl[d, b, c] = Gl[d, c, b] = (dg[d][b][c] + dg[d][c][b] - dg[b][c][d]) / 2
-    Gd = {}
-    for a in range(n):
-        for b in range(n):
-            for c in range(b, n):
-                Gd[a, b, c] = Gd[a, c, b] = sum(ginv[a, d] * Gl[d, b, c] for d in range(n))
+    ginv, Gd, dGd, Ru = metric_parts(g, x)
     G = _sym_array(n, 3, [Gd[a, b, c] for a in range(n) for b in range(n) for c in range(n)])
-    dGd = {}
-    for a in range(n):
-        for b in range(n):
-            for c in range(b, n):
-                for d in range(n):
-                    dGd[a, b, c, d] = dGd[a, c, b, d] = sp.diff(Gd[a, b, c], x[d])
     dG = _sym_array(n, 4, [dGd[a, b, c, d] for a in range(n) for b in range(n) for c in range(n) for d in range(n)])
-    Ru = {}
-    for e in range(n):
-        for b in range(n):
-            for c in range(n):
-                for d in range(n):
-                    if c == d:
-                        Ru[e, b, c, d] = sp.S.Zero
-                    elif c < d:
-                        val = (
-                            dGd[e, d, b, c]
-                            - dGd[e, c, b, d]
-                            + sum(Gd[e, c, l] * Gd[l, d, b] - Gd[e, d, l] * Gd[l, c, b] for l in range(n))
-                        )
-                        Ru[e, b, c, d], Ru[e, b, d, c] = val, -val
     Rl = _first_index(g, Ru, n)
     K = Rl[0, 1, 0, 1] / g.det(method="berkowitz") if n == 2 else None
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
@@ -365,7 +330,7 @@ def derive(source: Potential | Metric, method: str = "auto", kernel: Sequence[st
         g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
         R = _first_index(ginv, Rl, n)
     else:
-        g, ginv, G, dG, Rl, K, geo, jac, Ru = _metric_parts(source)
+        g, ginv, G, dG, Rl, K, geo, jac, Ru = _general_parts(source)
         R = _sym_array(n, 4, [Ru[e, b, c, d] for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
     ricci = sp.Matrix(n, n, lambda b, d: sum(R[a, b, a, d] for a in range(n)))
     scalar = sum(ginv[b, d] * ricci[b, d] for b in range(n) for d in range(n))

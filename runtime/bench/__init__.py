@@ -9,6 +9,7 @@ from .codegen import bench_c, bench_codegen
 from .core import Row, format_rows, row
 from .kernel import bench_generate, bench_kernel
 from .m4 import bench_m4
+from .metrics import bench_metrics
 from .runtime import bench_dmd, bench_swarm, bench_verify
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
@@ -17,6 +18,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "kernel": bench_kernel,
     "generate": bench_generate,
     "m4": bench_m4,
+    "metrics": bench_metrics,
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
@@ -30,6 +32,7 @@ __all__ = [
     "bench_generate",
     "bench_kernel",
     "bench_m4",
+    "bench_metrics",
     "bench_swarm",
     "bench_verify",
     "format_rows",
