@@ -168,3 +168,44 @@ def test_the_rest_of_the_odmd_interface():
     assert np.allclose(m.A @ modes, modes * evals)
     with pytest.raises(ValueError, match="not ready: it has seen 0 snapshot pairs, needs 4"):
         OnlineDMD(2).computemodes()
+
+
+@pytest.mark.parametrize("rho", [1.0, 0.9, 0.5])
+def test_the_batched_form_is_m_independent_models(rho):
+    """BatchedOnlineDMD over m models equals m OnlineDMD models fed the same pairs, stays on each model's
+    weighted least squares for 10⁴ updates, and keeps every P exactly symmetric."""
+    from geoswarm.runtime.control.odmd import BatchedOnlineDMD
+
+    rng = np.random.default_rng(5)
+    m, n, T = 7, 3, 10_000
+    A = rng.standard_normal((m, n, n)) / np.sqrt(n)
+    X = rng.standard_normal((m, n, T))
+    Y = A @ X + 1e-3 * rng.standard_normal((m, n, T))
+    batch = BatchedOnlineDMD(m, n, rho).initialize(X[:, :, : 2 * n], Y[:, :, : 2 * n])
+    singles = [OnlineDMD(n, rho).initialize(X[i, :, : 2 * n], Y[i, :, : 2 * n]) for i in range(m)]
+    for t in range(2 * n, T):
+        batch.update(X[:, :, t], Y[:, :, t])
+        if t < 2 * n + 200:
+            for i, s in enumerate(singles):
+                s.update(X[i, :, t], Y[i, :, t])
+        if t == 2 * n + 199:
+            assert max(rel_err(batch.A[i], s.A) for i, s in enumerate(singles)) < 1e-12
+            want = np.linalg.matrix_power(batch.A[2], 3) @ X[2, :, t]
+            assert np.allclose(batch.predict(X[:, :, t], 3)[2], want, rtol=1e-13, atol=0)
+    assert max(rel_err(batch.A[i], _wls(X[i], Y[i], rho)) for i in range(m)) < 1e-12
+    assert np.array_equal(batch.P, batch.P.transpose(0, 2, 1))
+    assert batch.cond().shape == (m,) and np.all(batch.cond() >= 1)
+
+
+def test_the_batched_form_names_a_singular_window_and_refuses_bad_data():
+    from geoswarm.codegen.errors import InputError
+    from geoswarm.runtime.control.odmd import BatchedOnlineDMD
+
+    X = np.ones((3, 2, 4))
+    X[0] = np.random.default_rng(1).standard_normal((2, 4))  # model 0 is informative, models 1 and 2 are not
+    assert list(BatchedOnlineDMD.singular(X)) == [False, True, True]
+    with pytest.raises(InputError, match="model 1 is singular"):
+        BatchedOnlineDMD(3, 2).initialize(X, X)
+    model = BatchedOnlineDMD(3, 2).initialize(X, X, ridge=[0.0, 1e-9, 1e-9])
+    with pytest.raises(InputError, match="non-finite"):
+        model.update(np.full((3, 2), np.nan), np.zeros((3, 2)))

@@ -33,19 +33,21 @@ def measurements(V: np.ndarray, cc: ControlConfig) -> np.ndarray:
     return V + (cc.noise * rng.standard_normal(V.shape) if cc.noise > 0 else 0.0)
 
 
-def run_follower(name: str, i: int, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> dict[str, Any]:
-    """One predictor on follower i: one-step and 10-step predictions and the fallback record, per step."""
-    J = V.shape[0] - 1
-    window = M[: cc.k + 1, 0] if cc.data == "approximate" else M[: cc.k + 1, i]
-    pred = make_predictor(name, cc)
-    pred.start(np.array(window, float))
-    one, ten, fb = np.full((J + 1, 2), np.nan), np.full((J + 1, 2), np.nan), np.zeros(J + 1, bool)
+def run_predictor(name: str, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> dict[str, Any]:
+    """One predictor on every follower at once (a batched model per follower): one-step and 10-step
+    predictions, shape (J + 1, N, 2), and the fallback record (J + 1, N)."""
+    J, N = V.shape[0] - 1, V.shape[1] - 1
+    first = M[: cc.k + 1, :1] if cc.data == "approximate" else M[: cc.k + 1, 1:]
+    pred = make_predictor(name, cc, N)
+    pred.start(np.broadcast_to(np.asarray(first, float), (cc.k + 1, N, 2)).copy())
+    one, ten = np.full((J + 1, N, 2), np.nan), np.full((J + 1, N, 2), np.nan)
+    fb = np.zeros((J + 1, N), bool)
     for t in range(cc.k, J):
         fb[t + 1] = pred.fallback
         one[t + 1] = pred.predict(1)
         if t + HORIZON <= J:
             ten[t + HORIZON] = pred.predict(HORIZON)
-        pred.update(M[t + 1, i])
+        pred.update(M[t + 1, 1:])
     return {"one": one, "ten": ten, "fallback": fb, "note": pred.note}
 
 
@@ -66,9 +68,8 @@ def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> dict[str, 
     series: dict[str, np.ndarray] = {}
     notes: dict[str, str] = {}
     for name in PREDICTORS:
-        results = [run_follower(name, i, V, M, cc) for i in range(1, N + 1)]
-        one = np.stack([r["one"] for r in results], axis=1)  # [t, follower-1, 2]
-        ten = np.stack([r["ten"] for r in results], axis=1)
+        result = run_predictor(name, V, M, cc)
+        one, ten = result["one"], result["ten"]  # [t, follower-1, 2]
         # Moving on the prediction over [t, t+1] displaces the agent by t_s·(ŷ − v) from its lattice site.
         moved = X[:, 1:] + cfg.ts * (one - V[:, 1:])
         steps = np.arange(cc.k + 1, J + 1)
@@ -82,7 +83,7 @@ def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> dict[str, 
         e1 = _pct(one[steps], V[steps][:, 1:])
         e10 = _pct(ten[cc.k + HORIZON :], V[cc.k + HORIZON :, 1:])
         for f in range(N):
-            fb = results[f]["fallback"][steps]
+            fb = result["fallback"][steps, f]
             rows.append(
                 {
                     "follower": f + 1,
@@ -97,8 +98,8 @@ def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> dict[str, 
                 }
             )
         series[name] = one[:, 0]
-        if results[0]["note"]:
-            notes[name] = results[0]["note"]
+        if result["note"]:
+            notes[name] = result["note"]
     return {"rows": rows, "ideal": V[:, 1], "t": lat.t[sl], "series": series, "notes": notes}
 
 

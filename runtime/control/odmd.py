@@ -124,3 +124,78 @@ class OnlineDMD:
         """2-norm condition number of the symmetric P (ratio of extreme |eigenvalues|)."""
         ev = np.abs(np.linalg.eigvalsh(self._P, UPLO="U"))
         return float(ev.max() / ev.min()) if ev.min() > 0 else float("inf")
+
+
+class BatchedOnlineDMD:
+    """``m`` independent online-DMD models of size ``n``, updated together: ``A`` and ``P`` are (m, n, n).
+
+    The same recursion as :class:`OnlineDMD`, one NumPy operation per step for all models instead of a
+    Python call per model: γ = 1/(1 + xᵀPx), A ← A + γ(y − Ax)(Px)ᵀ, P ← (P − γ (Px)(Px)ᵀ)/ρ. The outer
+    product (Px)(Px)ᵀ is formed once, so it is exactly symmetric and P stays exactly symmetric.
+    """
+
+    def __init__(self, m: int, n: int, weighting: float = 1.0) -> None:
+        if not isinstance(m, (int, np.integer)) or m < 1:
+            raise InputError(f"the number of models m must be a positive integer, got {m!r}")
+        single = OnlineDMD(n, weighting)  # validates n and the weighting
+        self.m, self.n, self.weighting = int(m), single.n, single.weighting
+        self.A = np.zeros((self.m, self.n, self.n))
+        self.P = np.tile(np.eye(self.n) * 1e15, (self.m, 1, 1))
+        self.timestep = 0
+
+    @staticmethod
+    def singular(X: np.ndarray) -> np.ndarray:
+        """Which of the (m, n, k) snapshot windows span fewer than n dimensions (rank of each X)."""
+        return np.linalg.matrix_rank(X) < X.shape[1]
+
+    def initialize(self, X: Any, Y: Any, ridge: Any = 0.0) -> BatchedOnlineDMD:
+        """Batch start of every model from its (n, k) window: as :meth:`OnlineDMD.initialize`, with ``ridge``
+        a number or one per model; a singular window with no ridge raises ``InputError`` naming the model."""
+        X, Y = np.asarray(X, float), np.asarray(Y, float)
+        if X.shape != Y.shape or X.ndim != 3 or X.shape[:2] != (self.m, self.n):
+            raise InputError(f"X and Y must both be {self.m} x {self.n} x k windows, got {X.shape} and {Y.shape}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
+            raise InputError("online DMD got non-finite data (NaN or Inf)")
+        ridge = np.broadcast_to(np.asarray(ridge, float), (self.m,))
+        bad = np.nonzero(self.singular(X) & (ridge == 0))[0]
+        if bad.size:
+            raise InputError(
+                f"the initial window X Xᵀ of model {int(bad[0])} is singular: online DMD needs at least "
+                f"{self.n} linearly independent snapshots"
+            )
+        k = X.shape[2]
+        lam = self.weighting ** np.arange(k - 1, -1, -1)
+        C = (X * lam) @ X.transpose(0, 2, 1) + ridge[:, None, None] * np.eye(self.n)
+        Cinv = np.linalg.inv(C)
+        Cinv = (Cinv + Cinv.transpose(0, 2, 1)) / 2
+        self.A = ((Y * lam) @ X.transpose(0, 2, 1)) @ Cinv
+        self.P = Cinv / self.weighting
+        self.timestep = k
+        return self
+
+    def update(self, x: Any, y: Any) -> BatchedOnlineDMD:
+        """One rank-1 update of every model with its pair (rows of the (m, n) arrays ``x`` and ``y``)."""
+        x, y = np.asarray(x, float).reshape(self.m, self.n), np.asarray(y, float).reshape(self.m, self.n)
+        if not (np.isfinite(x.sum()) and np.isfinite(y.sum())):
+            raise InputError("online DMD got non-finite data (NaN or Inf)")
+        Px = np.einsum("mij,mj->mi", self.P, x)
+        gamma = 1.0 / (1.0 + np.einsum("mi,mi->m", x, Px))
+        resid = y - np.einsum("mij,mj->mi", self.A, x)
+        self.A += (gamma[:, None] * resid)[:, :, None] * Px[:, None, :]
+        self.P -= gamma[:, None, None] * (Px[:, :, None] * Px[:, None, :])
+        if self.weighting != 1.0:
+            self.P *= 1.0 / self.weighting
+        self.timestep += 1
+        return self
+
+    def predict(self, x: Any, h: int = 1) -> np.ndarray:
+        """ŷ = A^h x for every model (rows of the (m, n) array ``x``)."""
+        Ah = self.A if h == 1 else np.linalg.matrix_power(self.A, h)
+        return np.einsum("mij,mj->mi", Ah, np.asarray(x, float))
+
+    def cond(self) -> np.ndarray:
+        """The 2-norm condition number of every P (ratio of extreme |eigenvalues|; inf when singular)."""
+        ev = np.abs(np.linalg.eigvalsh(self.P))
+        lo, hi = ev.min(axis=1), ev.max(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.inf)

@@ -217,9 +217,12 @@ def geodesic_distance(lib: Backend, a: Any, b: Any, p: Any, steps: int = 200) ->
 
 
 def geodesic_distances(
-    lib: Backend, A: np.ndarray, B: np.ndarray, p: Any, steps: int = 20, iterations: int = 6
+    lib: Backend, A: np.ndarray, B: np.ndarray, p: Any, steps: int = 10, iterations: int = 6
 ) -> np.ndarray:
     """Batched geodesic distance of nearby point pairs by Newton shooting on exp_a(v) = b.
+
+    Ten RK4 steps suffice for the pairs of a formation (d ≈ 0.1): on sincos they agree with 80 steps to
+    2e-13 absolute, against formation errors of 1e-6 and more, at a quarter of the cost of twenty.
 
     The Jacobian ∂ exp_a(v)/∂v comes from the generated Jacobi stepper (the
     variational equation, J(0) = 0, J'(0) = e_k), so all pairs converge together
