@@ -15,6 +15,7 @@ _EXPORTS = {
     "CLibrary": "geoswarm.runtime.backends",
     "CasadiLibrary": "geoswarm.runtime.backends",
     "OnlineDMD": "geoswarm.runtime.control",
+    "BatchedOnlineDMD": "geoswarm.runtime.control",
     "NonFiniteError": "geoswarm.codegen.errors",
     "GeoswarmError": "geoswarm.codegen.errors",
 }

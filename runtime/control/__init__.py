@@ -1,7 +1,16 @@
 """Online-DMD formation control (paper section IV): the OnlineDMD model, the predictors and the loop."""
 
 from .loop import control, format_control, run_control
-from .odmd import OnlineDMD
+from .odmd import BatchedOnlineDMD, OnlineDMD
 from .predictors import PREDICTORS, ControlConfig, make_predictor
 
-__all__ = ["PREDICTORS", "ControlConfig", "OnlineDMD", "control", "format_control", "make_predictor", "run_control"]
+__all__ = [
+    "PREDICTORS",
+    "BatchedOnlineDMD",
+    "ControlConfig",
+    "OnlineDMD",
+    "control",
+    "format_control",
+    "make_predictor",
+    "run_control",
+]
