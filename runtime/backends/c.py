@@ -72,6 +72,8 @@ class CLibrary:
         return np.ascontiguousarray(check_rows(a, width, what, self.dtype))
 
     def _params(self, p: Any) -> np.ndarray:
+        if type(p) is np.ndarray and p.dtype == self.dtype and p.ndim == 1 and p.size == self.nparam > 0:
+            return p  # already what the C takes (the marching loops pass it thousands of times)
         p = np.ascontiguousarray(np.asarray([] if p is None else p, dtype=self.dtype).reshape(-1))
         if p.size != self.nparam:
             raise InputError(f"{self.name} takes {self.nparam} runtime parameter(s), got {p.size}")
@@ -113,7 +115,7 @@ class CLibrary:
         if not (isinstance(steps, (int, np.integer)) and 0 <= steps < 2**31):
             raise InputError(f"steps must be an integer in [0, 2^31) (got {steps!r})")
         fn = self._fn(name, 2, stepper=True)
-        S = self._arr(states, state_width(name, self.dim), "states").copy()
+        S = np.array(check_rows(states, state_width(name, self.dim), "states", self.dtype), order="C")  # a copy
         pv = self._params(p)
         rc = fn(S.shape[0], S.ctypes.data, pv.ctypes.data, h, int(steps))
         if check and rc:

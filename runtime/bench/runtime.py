@@ -110,7 +110,45 @@ def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[Row]:
     from geoswarm.runtime.backends import load
 
     with golden_copy("sincos") as folder:
-        return _bench_swarm(folder, load(folder), repeats, step)
+        lib = load(folder)
+        return _bench_swarm(folder, lib, repeats, step) + _bench_large(folder, lib)
+
+
+def _bench_large(folder: Path, lib: Any, followers: int = 2000, T: float = 50.0) -> list[Row]:
+    """A long run (10⁶ agent-steps): wall time against the time inside the C steppers (the work that cannot
+    go), and the peak Python heap per agent-step (tracemalloc)."""
+    import tracemalloc
+
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.0), followers=followers, d=0.001, ts=0.1, T=T, params=[2.0])
+    inside = [0.0]
+    step = lib.step
+
+    def timed_step(*args: Any, **kw: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return step(*args, **kw)
+        finally:
+            inside[0] += time.perf_counter() - t0
+
+    lib.step = timed_step
+    try:
+        t0 = time.perf_counter()
+        run_swarm(folder, cfg, lib=lib)
+        wall = time.perf_counter() - t0
+    finally:
+        lib.step = step
+    tracemalloc.start()
+    run_swarm(folder, cfg, lib=lib)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    n = (cfg.steps + 1) * (followers + 1)
+    case = f"sincos N={followers} T={T:g} ({n:.2g} agent-steps)"
+    return [
+        row("swarm", case, wall, "s", "time inside the C steppers", inside[0], "ratio = share of the run"),
+        row("swarm", f"{case} peak heap", peak / n, "B/agent-step", note="tracemalloc; outputs alone are 88 B"),
+    ]
 
 
 def _bench_swarm(folder: Path, lib: Any, repeats: int, step: float) -> list[Row]:

@@ -123,6 +123,20 @@ def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
     return nonpos[:, far]
 
 
+STAT_BLOCK = 2**16  # agent-steps per block of rows in the masks of :func:`statistics`
+
+
+def _row_blocks(J: np.ndarray) -> list[slice]:
+    step = max(1, STAT_BLOCK // J.shape[1])
+    return [slice(r, min(r + step, J.shape[0])) for r in range(0, J.shape[0], step)]
+
+
+def _rule_i(J: np.ndarray) -> np.ndarray:
+    ok = np.abs(J) >= J_MIN
+    ok[:, 0] = ok[:, -1] = False
+    return ok
+
+
 def statistics(
     kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray
 ) -> tuple[dict[str, dict[str, Any]], dict[str, np.ndarray]]:
@@ -133,32 +147,45 @@ def statistics(
     conjugate point of each orthogonal geodesic (the paper: the algorithm
     fails there), so they also lose every point beyond it.
     ``n_lost_conjugate`` counts points that pass (i) and (iii) but are lost to
-    a conjugate point.
+    a conjugate point. The masks are built in blocks of rows (the rules look along a geodesic only), so
+    their temporaries stay small next to a long run's arrays.
     """
-    interior = np.zeros(J.shape, bool)
-    interior[:, 1:-1] = True
-    rule_i = interior & (np.abs(J) >= J_MIN)
-    base = rule_i & _same_sign(J, 1)
-    kmax = float(np.max(np.abs(K[base]))) if base.any() else 0.0
-    candidates = rule_i & (np.abs(K) >= K_FRACTION * kmax) & (np.abs(K) > 0)
-    stats, masks = {}, {}
-    same = {w: _same_sign(J, w) for w in (1, 2)}
-    beyond = {w: _past_zero(J, w) for w in (1, 2)}
+    blocks = _row_blocks(J)
+    kmax = 0.0
+    for sl in blocks:  # rule (iii) needs the largest |K| among the points that pass (i) and (ii) first
+        base = _rule_i(J[sl]) & _same_sign(J[sl], 1)
+        if base.any():
+            kmax = max(kmax, float(np.max(np.abs(K[sl][base]))))
+    masks = {name: np.zeros(J.shape, bool) for name in kappa}
+    lost = dict.fromkeys(kappa, 0)
+    for sl in blocks:
+        Jb, Kb = J[sl], np.abs(K[sl])
+        candidates = _rule_i(Jb) & (Kb >= K_FRACTION * kmax) & (Kb > 0)
+        same = {w: _same_sign(Jb, w) for w in (1, 2)}
+        beyond = {w: _past_zero(Jb, w) for w in (1, 2)}
+        for name, kap in kappa.items():
+            width = 2 if name == "metric4" else 1
+            usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
+            masks[name][sl] = candidates & usable & np.isfinite(kap[sl])
+            lost[name] += int((candidates & ~usable).sum())
+    stats = {}
     for name, kap in kappa.items():
-        width = 2 if name == "metric4" else 1
-        usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
-        keep = candidates & usable & np.isfinite(kap)
-        masks[name] = keep
-        err = 100 * np.abs(kap[keep] - K[keep]) / np.abs(K[keep])
-        scaled = 100 * np.abs(kap[keep] - K[keep]) / kmax if kmax > 0 else np.array([])
+        keep = masks[name]
+        err = kap[keep]  # one kept-size array at a time, worked in place: |κ − K|, then 100 |κ − K| / |K|
+        err -= K[keep]
+        np.abs(err, out=err)
         stat = lambda f, a: float(f(a)) if a.size else None  # noqa: E731
+        scaled = stat(np.mean, (100 * err) / kmax) if kmax > 0 else None
+        err *= 100
+        err /= np.abs(K[keep])
         stats[name] = {
             "mean_pct": stat(np.mean, err),
             "median_pct": stat(np.median, err),
             "p90_pct": stat(lambda a: np.percentile(a, 90), err),
             "max_pct": stat(np.max, err),
-            "scaled_mean_pct": stat(np.mean, scaled),
+            "scaled_mean_pct": scaled,
             "n_kept": int(keep.sum()),
-            "n_lost_conjugate": int((candidates & ~usable).sum()),
+            "n_lost_conjugate": lost[name],
         }
+        del err
     return stats, masks

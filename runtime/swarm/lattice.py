@@ -79,14 +79,15 @@ class _MarchError(Exception):
 def _march(lib, stepper: str, S: np.ndarray, p, length: float, stations: int, step: float) -> np.ndarray:
     """RK4 from S through ``stations`` equal intervals of ``length``; returns states at every station (incl. 0)."""
     m, h = _substeps(length, step)
-    out = [S]
+    out = np.empty((stations + 1, *S.shape))
+    out[0] = S
+    pv = np.asarray(p, float)  # converted once, not at every station
     for station in range(1, stations + 1):
         try:
-            S = lib.step(stepper, S, p, h, steps=m)
+            out[station] = lib.step(stepper, out[station - 1], pv, h, steps=m)
         except NonFiniteError as exc:
             raise _MarchError(station, exc.row) from None
-        out.append(S)
-    return np.stack(out)
+    return out
 
 
 def head_states(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -106,18 +107,34 @@ def head_states(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]
     return np.arange(-PAD, J + PAD + 1) * cfg.ts, states
 
 
-def build_lattice(lib: Backend, cfg: SwarmConfig) -> Lattice:
-    """Head, orthogonal geodesics γ_j from h(t_j) with n_j = R± ḣ(t_j), followers at γ_j(i·d) (docs/swarm.md)."""
-    cfg.validate()
-    p, n = cfg.params, 2
-    side = 1.0 if cfg.side == "left" else -1.0
+def head(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`head_states`, its failure as one :class:`SimulationError` naming the time."""
     try:
-        t, H = head_states(lib, cfg)
+        return head_states(lib, cfg)
     except (_MarchError, NonFiniteError) as exc:
         when = f"at t = {exc.station * cfg.ts:g}" if isinstance(exc, _MarchError) else "in the reference solve"
         raise SimulationError(
             f"the head (agent 0) went non-finite {when}: it left the domain where F is finite"
         ) from None
+
+
+def build_lattice(
+    lib: Backend,
+    cfg: SwarmConfig,
+    heads: tuple[np.ndarray, np.ndarray] | None = None,
+    rows: slice | None = None,
+) -> Lattice:
+    """Head, orthogonal geodesics γ_j from h(t_j) with n_j = R± ḣ(t_j), followers at γ_j(i·d) (docs/swarm.md).
+
+    ``heads`` reuses :func:`head` states, and ``rows`` keeps only those communication times (padded index):
+    each γ_j is independent of the others, so a long run is built in blocks of times.
+    """
+    cfg.validate()
+    p, n = cfg.params, 2
+    side = 1.0 if cfg.side == "left" else -1.0
+    t, H = heads if heads is not None else head(lib, cfg)
+    if rows is not None:
+        t, H = t[rows], H[rows]
     X0, hd = H[:, :n], H[:, n:]
     nrm = rotate(lib, X0, hd, p, side)
     G = lib.call("christoffel", X0, p).reshape(-1, n, n, n)
@@ -162,7 +179,31 @@ def build_lattice(lib: Backend, cfg: SwarmConfig) -> Lattice:
 XTOL = 1e-12  # conjugate points are refined to this arclength
 
 
-def conjugate_points(lib: Backend, cfg: SwarmConfig, lat: Lattice) -> dict[str, Any]:
+@dataclass
+class Brackets:
+    """Sign changes of J between neighbouring agents: the geodesic ``k`` (0 = t_0), the agent ``i`` before
+    the change, J's sign there and the Jacobi state of that agent (rows of ``state``)."""
+
+    k: np.ndarray
+    i: np.ndarray
+    sign: np.ndarray
+    state: np.ndarray
+
+    @classmethod
+    def of(cls, lat: Lattice, first: int, count: int, offset: int = 0) -> Brackets:
+        """The brackets on lattice rows ``first … first + count − 1``, numbered from ``offset``."""
+        J = lat.J[first : first + count]
+        ks, idx = np.nonzero(np.sign(J[:, :-1]) * np.sign(J[:, 1:]) < 0)
+        rows = ks + first
+        state = np.hstack([lat.x[rows, idx], lat.vel[rows, idx], lat.jac[rows, idx], lat.jac_d[rows, idx]])
+        return cls(ks + offset, idx, np.sign(J[ks, idx]), state.reshape(-1, 8))
+
+    @classmethod
+    def join(cls, parts: list[Brackets]) -> Brackets:
+        return cls(*(np.concatenate([getattr(b, f) for b in parts]) for f in ("k", "i", "sign", "state")))
+
+
+def conjugate_points(lib: Backend, cfg: SwarmConfig, lat: Lattice | Brackets) -> dict[str, Any]:
     """Zeros of J along each γ_j (j = 0..J) within s ≤ N·d: bracketed between agents, refined by bisection
     to ``XTOL``; returns ``{"geodesics_with_zero", "min_s", "roots"}``.
 
@@ -170,24 +211,21 @@ def conjugate_points(lib: Backend, cfg: SwarmConfig, lat: Lattice) -> dict[str, 
     the Jacobi stepper on the states at the brackets' left ends (moved to the midpoint where J keeps its sign
     there), however many brackets there are.
     """
+    br = lat if isinstance(lat, Brackets) else Brackets.of(lat, PAD, cfg.steps + 1)
     side = 1.0 if cfg.side == "left" else -1.0
     p, d = cfg.params, cfg.d
-    J = lat.J[PAD : PAD + cfg.steps + 1]
-    ks, idx = np.nonzero(np.sign(J[:, :-1]) * np.sign(J[:, 1:]) < 0)
     roots: dict[int, list[float]] = {}
-    if ks.size:
-        rows = ks + PAD
-        S = np.hstack([lat.x[rows, idx], lat.vel[rows, idx], lat.jac[rows, idx], lat.jac_d[rows, idx]])
-        sign_lo, lo, w = np.sign(J[ks, idx]), np.zeros(ks.size), d
+    if br.k.size:
+        S, lo, w = br.state.copy(), np.zeros(br.k.size), d
         while w > XTOL:
             w /= 2
             m, h = _substeps(w, cfg.step / 4)
             mid = lib.step("jacobi_rk4", S, p, h, steps=m)
             e = rotate(lib, mid[:, :2], mid[:, 2:4], p, -side)
-            keep = np.sign(gdot(lib, mid[:, :2], mid[:, 4:6], e, p)) == sign_lo
+            keep = np.sign(gdot(lib, mid[:, :2], mid[:, 4:6], e, p)) == br.sign
             S[keep], lo[keep] = mid[keep], lo[keep] + w
-        for k, i, s in zip(ks, idx, lo + w / 2, strict=True):
-            roots.setdefault(int(k), []).append(float(i * d + s))
+        for k, i, s in sorted(zip(br.k.tolist(), br.i.tolist(), (lo + w / 2).tolist(), strict=True)):
+            roots.setdefault(k, []).append(i * d + s)
     firsts = [min(r) for r in roots.values()]
     return {
         "geodesics_with_zero": len(roots),

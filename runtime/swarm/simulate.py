@@ -21,7 +21,18 @@ from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
 from .estimators import ESTIMATORS, estimates, statistics
-from .lattice import build_lattice, conjugate_points
+from .lattice import Brackets, build_lattice, conjugate_points, head
+
+BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
+
+
+def _check_surface(manifest: Manifest) -> None:
+    if manifest.dim != 2:
+        raise InputError(f"the swarm runs on surfaces (n = 2); {manifest.name} has n = {manifest.dim}")
+    if not manifest.riemannian:
+        raise InputError(
+            f"the swarm needs a Riemannian surface; {manifest.name} has signature {tuple(manifest.signature)}"
+        )
 
 
 def run_swarm(
@@ -29,34 +40,44 @@ def run_swarm(
 ) -> dict[str, Any]:
     """Simulate and estimate; returns the summary (without writing) plus ``arrays`` for agents.npz.
 
+    The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
+    dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
+    a run holds its outputs (x, K, J and seven estimates, 88 B per agent-step) and one block.
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
     """
     manifest = lib.manifest if lib is not None else Manifest.read(folder)
-    if manifest.dim != 2:
-        raise InputError(f"the swarm runs on surfaces (n = 2); {manifest.name} has n = {manifest.dim}")
-    if not manifest.riemannian:
-        raise InputError(
-            f"the swarm needs a Riemannian surface; {manifest.name} has signature {tuple(manifest.signature)}"
-        )
+    _check_surface(manifest)
     cfg.validate()
     lib = lib or load(folder, backend, allow_modified=allow_modified)
     t0 = time.perf_counter()
-    lat = build_lattice(lib, cfg)
-    J = cfg.steps
-    X = lat.x[PAD : PAD + J + 1]
-    try:
-        K = lib.call("gaussian_curvature", X.reshape(-1, 2), cfg.params).reshape(X.shape[:2])
-    except NonFiniteError as exc:
-        j, i = divmod(exc.row, X.shape[1])
-        raise SimulationError(f"K is not finite at agent {i}, t = {j * cfg.ts:g}") from None
+    heads = head(lib, cfg)
+    J, N = cfg.steps, cfg.followers
+    X = np.empty((J + 1, N + 1, 2))
+    K, Jt = np.empty((J + 1, N + 1)), np.empty((J + 1, N + 1))
+    kappa = {k: np.empty((J + 1, N + 1)) for k in ESTIMATORS}
     F = potential_function(manifest, cfg.params, lib)
-    kappa = estimates(lib, lat, cfg.ts, cfg.d, cfg.params, F)
-    Jt = lat.J[PAD : PAD + J + 1]
+    block = max(32, BLOCK_AGENT_STEPS // (N + 1))
+    found = []
+    for b0 in range(0, J + 1, block):
+        b1 = min(J + 1, b0 + block)
+        lat = build_lattice(lib, cfg, heads, slice(b0, b1 + 2 * PAD))
+        X[b0:b1], Jt[b0:b1] = lat.x[PAD:-PAD], lat.J[PAD:-PAD]
+        try:
+            K[b0:b1] = lib.call("gaussian_curvature", X[b0:b1].reshape(-1, 2), cfg.params).reshape(b1 - b0, N + 1)
+        except NonFiniteError as exc:
+            j, i = divmod(exc.row, N + 1)
+            raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
+        for k, v in estimates(lib, lat, cfg.ts, cfg.d, cfg.params, F).items():
+            kappa[k][b0:b1] = v
+        found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
+        del lat
     stats, masks = statistics(kappa, K, Jt)
-    conj = conjugate_points(lib, cfg, lat)
+    conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
-    arrays = {"t": lat.t[PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
-    arrays.update({f"kappa_{k}": np.where(masks[k], kappa[k], np.nan) for k in ESTIMATORS})
+    for k in ESTIMATORS:  # in place: a masked copy of each would double the estimates' memory
+        kappa[k][~masks.pop(k)] = np.nan
+    arrays = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
+    arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})
     return {
         "status": "ok",
         "estimators": stats,
@@ -64,7 +85,6 @@ def run_swarm(
         "roots": conj["roots"],
         "wall_s": wall,
         "arrays": arrays,
-        "lattice": lat,
     }
 
 
@@ -98,7 +118,7 @@ def simulate(
     def body(tmp: Path) -> None:
         result = run_swarm(folder, cfg, backend, allow_modified=allow_modified)
         arrays = result.pop("arrays")
-        for key in ("lattice", "roots", "status"):
+        for key in ("roots", "status"):
             result.pop(key)
         summary.update(result)
         (np.savez_compressed if compress else np.savez)(tmp / "agents.npz", **arrays)
