@@ -74,7 +74,7 @@ def test_verify_fails_on_a_changed_coefficient(golden_copy):
     text = src.read_text()
     start = text.index("static int elliptic_gaussian_curvature_eval(")
     body = text[start:]
-    new_body = re.sub(r"= 4\*t1;", "= 4.0001*t1;", body, count=1)
+    new_body = re.sub(r"= 4\*(t\d+);", r"= 4.0001*\1;", body, count=1)
     assert new_body != body
     src.write_text(text[:start] + new_body)
     refused = cli(str(d), "--points", "100")
