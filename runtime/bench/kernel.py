@@ -166,8 +166,15 @@ def bench_kernel() -> list[Row]:
         peer = lambda key: best[key][0] if key in best else None  # noqa: E731
         case = f"{name} kernel {'+'.join(parts)}"
         note = "best of 5 alternating runs x 15 x 20480 calls"
+        sf_ns = peer("symforce")
+        goal = (
+            f"{note}; goal >= 1.3x symforce: {'met' if sf_ns / fused >= 1.3 else 'missed'} "
+            "(the exact finiteness test costs 7-12 %; symforce has none)"
+            if sf_ns
+            else ""
+        )
         rows += [
-            row("kernel", case, fused, "ns/point", "symforce fused C++", peer("symforce"), sf_note or note),
+            row("kernel", case, fused, "ns/point", "symforce fused C++", sf_ns, sf_note or goal),
             row("kernel", case, fused, "ns/point", "casadi C (kernel.casadi)", peer("casadi"), ca_note or note),
             row("kernel", case, fused, "ns/point", "geoswarm, the parts one by one", separate, note),
             row(
@@ -175,7 +182,9 @@ def bench_kernel() -> list[Row]:
                 f"{name} finiteness check share",
                 None if share is None else 100 * share,
                 "% instr",
-                note="valgrind not installed" if share is None else "the summing and the test, by valgrind",
+                note="valgrind not installed"
+                if share is None
+                else f"the summing and the test, by valgrind; goal <= 5 %: {'met' if share <= 0.05 else 'missed'}",
             ),
             row(
                 "kernel",
@@ -228,5 +237,9 @@ def bench_generate(sizes: tuple[int, ...] = (2, 3, 4, 5, 6)) -> list[Row]:
         )
     if 3 in ours and 6 in ours:
         k = math.log(ours[6] / ours[3]) / math.log(2)
-        rows.append(row("generate", "growth exponent n=3..6", k, "", note="time ~ n^k; the goal is k <= 2"))
+        note = f"time ~ n^k; goal k <= 2: {'met' if k <= 2 else 'missed'} (SymPy's CSE and tree building)"
+        rows.append(row("generate", "growth exponent n=3..6", k, "", note=note))
+    if 6 in ours:
+        verdict = "met" if ours[6] <= 1.5 else f"missed by {ours[6] - 1.5:.2g} s"
+        rows.append(row("generate", "goal: n=6 every file <= 1.5 s", ours[6], "s", note=verdict))
     return rows

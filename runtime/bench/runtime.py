@@ -145,9 +145,12 @@ def _bench_large(folder: Path, lib: Any, followers: int = 2000, T: float = 50.0)
     tracemalloc.stop()
     n = (cfg.steps + 1) * (followers + 1)
     case = f"sincos N={followers} T={T:g} ({n:.2g} agent-steps)"
+    over = wall / inside[0]
+    verdict = "met" if over <= 1.3 else f"missed: {over:.2g}x (the estimators are NumPy over the lattice)"
+    heap = "met" if peak / n <= 120 else "missed"
     return [
-        row("swarm", case, wall, "s", "time inside the C steppers", inside[0], "ratio = share of the run"),
-        row("swarm", f"{case} peak heap", peak / n, "B/agent-step", note="tracemalloc; outputs alone are 88 B"),
+        row("swarm", case, wall, "s", "time inside the C steppers", inside[0], f"goal <= 1.3x the stepping: {verdict}"),
+        row("swarm", f"{case} peak heap", peak / n, "B/agent-step", note=f"tracemalloc; goal <= 120 B: {heap}"),
     ]
 
 
@@ -308,7 +311,12 @@ def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 100, 1000)) -
                 "ns/update",
                 "geoswarm Python OnlineDMD",
                 py_s * 1e9,
-                "C timing loop, -O2, best of 15",
+                "C timing loop, -O2, best of 15"
+                + (
+                    f"; goal <= 11 us: {'met' if c_ns <= 11e3 else 'missed (SSE2 throughput; -march=native halves it)'}"
+                    if n == 100
+                    else ""
+                ),
             )
         )
     if shutil.which("arm-none-eabi-gcc"):

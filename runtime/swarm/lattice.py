@@ -269,12 +269,15 @@ def geodesic_distances(
     A, B = np.atleast_2d(A).astype(float), np.atleast_2d(B).astype(float)
     m, n = A.shape
     v = B - A
+    active = np.arange(m)  # a pair that has converged leaves the batch: later rounds shoot the few left
     for _ in range(iterations):
-        S = np.concatenate([np.hstack([A, v, np.zeros((m, n)), np.tile(e, (m, 1))]) for e in np.eye(n)])
-        S = lib.step("jacobi_rk4", S, p, 1.0 / steps, steps=steps).reshape(n, m, 4 * n)
-        miss = S[0, :, :n] - B
-        jac = np.stack([S[k, :, 2 * n : 3 * n] for k in range(n)], axis=-1)  # [pair, coord, k]
-        v = v - np.linalg.solve(jac, miss[..., None])[..., 0]
-        if np.max(np.abs(miss)) < 1e-14:
+        a, va, k = A[active], v[active], active.size
+        S = np.concatenate([np.hstack([a, va, np.zeros((k, n)), np.tile(e, (k, 1))]) for e in np.eye(n)])
+        S = lib.step("jacobi_rk4", S, p, 1.0 / steps, steps=steps).reshape(n, k, 4 * n)
+        miss = S[0, :, :n] - B[active]
+        jac = np.stack([S[j, :, 2 * n : 3 * n] for j in range(n)], axis=-1)  # [pair, coord, k]
+        v[active] = va - np.linalg.solve(jac, miss[..., None])[..., 0]
+        active = active[np.max(np.abs(miss), axis=1) >= 1e-14]
+        if not active.size:
             break
     return np.sqrt(np.maximum(gdot(lib, A, v, v, p), 0))
