@@ -95,3 +95,22 @@ def test_rk4_against_reference_dop853(golden_copy):
     ref = build_lattice(lib, cfg(reference=True))
     assert np.max(np.abs(rk.x - ref.x)) < 1e-8
     assert np.max(np.abs(rk.J - ref.J)) < 1e-8
+
+
+def test_batched_geodesic_distances_match_the_lattice_and_finer_shooting(golden_copy):
+    """Newton, then chord steps with converged pairs dropping out: neighbours on an orthogonal geodesic are
+    d apart by construction (unit speed, step d), perturbed pairs agree with 80-step shooting run to
+    convergence, and a pair at zero distance gives 0."""
+    from geoswarm.runtime.swarm import geodesic_distances
+
+    lib = load(golden_copy("sincos"))
+    cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.0), followers=12, d=0.1, ts=0.1, T=1.0, params=[2.0])
+    lat = build_lattice(lib, cfg)
+    A = lat.x[PAD : PAD + 5, :-1].reshape(-1, 2)
+    B = lat.x[PAD : PAD + 5, 1:].reshape(-1, 2)
+    assert np.max(np.abs(geodesic_distances(lib, A, B, [2.0]) - 0.1)) < 1e-9
+    B = B + 1e-3 * np.random.default_rng(3).standard_normal(B.shape)
+    got = geodesic_distances(lib, A, B, [2.0])
+    want = geodesic_distances(lib, A, B, [2.0], steps=80, iterations=12)
+    assert np.max(np.abs(got - want)) < 1e-11 and np.all(np.abs(got - 0.1) > 0)
+    assert geodesic_distances(lib, A[:1], A[:1], [2.0])[0] == 0
