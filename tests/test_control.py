@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import lattice
 
@@ -130,3 +131,20 @@ def test_control_bad_input(golden_copy, tmp_path):
     assert proc.returncode == 2 and "k = 3 needs at least" in proc.stderr and "Traceback" not in proc.stderr
     assert "--T / ts gives 4 communication times" in proc.stderr, proc.stderr
     assert not (tmp_path / "c").exists(), "flags are validated before anything is written"
+
+
+def test_a_clean_first_window_breaks_the_papers_predictor_and_not_geoswarms(golden_copy):
+    """--noise-window clean: the first k + 1 velocities are exact and the corrections carry the same noise
+    as before. On the near-linear case cond(X Xᵀ) ≈ 1e17, so the paper's predictor, started on exact data,
+    amplifies the first noisy correction without bound; geoswarm's falls back and stays at about 1 %."""
+    from geoswarm.runtime.control.loop import measurements
+
+    lib = load(golden_copy("elliptic"))
+    cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.0), followers=3, d=0.1, ts=0.1, T=10.0, params=[20.0])
+    V = np.random.default_rng(0).standard_normal((20, 4, 2))
+    noisy = measurements(V, ControlConfig(noise=1e-4, seed=2))
+    clean = measurements(V, ControlConfig(noise=1e-4, seed=2, noise_window="clean"))
+    assert np.array_equal(clean[:4], V[:4]) and np.array_equal(clean[4:], noisy[4:])
+    rows = run_control(lib, cfg, ControlConfig(noise=1e-4, seed=0, noise_window="clean"))["rows"]
+    ten = {r["predictor"]: r["open_loop10_max_pct"] for r in rows if r["follower"] == 1}
+    assert ten["odmd_paper"] > 1e6 and ten["odmd"] < 2

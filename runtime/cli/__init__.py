@@ -72,7 +72,13 @@ def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.control import ControlConfig, control
 
     cc = ControlConfig(
-        k=args.k, data=args.data, rho=args.rho, noise=args.noise, seed=args.seed, switch=not args.no_switch
+        k=args.k,
+        data=args.data,
+        rho=args.rho,
+        noise=args.noise,
+        seed=args.seed,
+        switch=not args.no_switch,
+        noise_window=args.noise_window,
     )
     return _finished(control(args.dir, swarm_config(args), cc, args.out, **_run_options(args)), args.out)
 

@@ -114,6 +114,12 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--rho", type=number, default=1.0, help="forgetting factor of the odmd predictor (default 1)")
     c.add_argument("--noise", type=number, default=0.0, help="std of absolute Gaussian noise on measured velocities")
     c.add_argument("--seed", type=count(0), default=0)
+    c.add_argument(
+        "--noise-window",
+        choices=["noisy", "clean"],
+        default="noisy",
+        help="noise on the first window too (default), or on the corrections only",
+    )
     c.add_argument("--no-switch", action="store_true", help="odmd predictor: no fallback on ill-conditioned P")
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)

@@ -28,9 +28,16 @@ HORIZON = 10
 
 
 def measurements(V: np.ndarray, cc: ControlConfig) -> np.ndarray:
-    """Measured velocities: the ideal lattice velocity plus i.i.d. Gaussian noise (absolute, chart units)."""
+    """Measured velocities: the ideal lattice velocity plus i.i.d. Gaussian noise (absolute, chart units).
+
+    With ``noise_window="clean"`` the first window (k + 1 times) is the ideal velocity and only the later
+    corrections are noisy; the noise drawn is the same either way, so the two runs differ only there.
+    """
     rng = np.random.default_rng(cc.seed)
-    return V + (cc.noise * rng.standard_normal(V.shape) if cc.noise > 0 else 0.0)
+    M = V + (cc.noise * rng.standard_normal(V.shape) if cc.noise > 0 else 0.0)
+    if cc.noise_window == "clean":
+        M[: cc.k + 1] = V[: cc.k + 1]
+    return M
 
 
 def run_predictor(name: str, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> dict[str, Any]:

@@ -35,6 +35,7 @@ class ControlConfig:
     seed: int = 0
     switch: bool = True
     threshold: float = 1e6
+    noise_window: str = "noisy"  # "clean": the first window is noise-free, only the corrections are noisy
 
     def validate(self, cfg: SwarmConfig) -> None:
         """Refuse values the loop cannot use, naming the parameter; ``cfg`` gives the number of steps."""
@@ -49,6 +50,8 @@ class ControlConfig:
             raise InputError(f"rho must be in (0, 1] (got {self.rho})", param="rho")
         if not (math.isfinite(self.noise) and self.noise >= 0):
             raise InputError(f"noise must be a non-negative number (got {self.noise})", param="noise")
+        if self.noise_window not in ("noisy", "clean"):
+            raise InputError(f"noise_window must be noisy or clean (got {self.noise_window!r})", param="noise_window")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"seed must be a non-negative integer (got {self.seed})", param="seed")
         if cfg.steps < self.k + 2:
