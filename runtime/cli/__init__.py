@@ -95,6 +95,14 @@ def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     return run_bench(args.section, progress=not args.json)
 
 
+def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.runtime.sweep import sweep
+
+    return sweep(
+        args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, progress=not args.json
+    )
+
+
 def _print_build(result: dict[str, Any]) -> None:
     print(f"built {result['target']} {result['precision']}:")
     for a in result["artifacts"]:
@@ -131,6 +139,8 @@ def print_human(command: str, result: dict[str, Any]) -> None:
         from geoswarm.runtime.bench import format_rows
 
         print(format_rows(result["rows"]))
+    elif command == "sweep":
+        print(f"{result['runs']} runs ({result['failed']} failed) in {result['wall_s']:.1f} s: {result['table']}")
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
@@ -141,6 +151,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "control": cmd_control,
     "figures": cmd_figures,
     "bench": cmd_bench,
+    "sweep": cmd_sweep,
 }
 
 

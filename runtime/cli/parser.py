@@ -124,6 +124,13 @@ def make_parser() -> argparse.ArgumentParser:
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)
     f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
+    sw = sub.add_parser("sweep", help="a grid of simulate or control runs on Dask, into a Parquet table")
+    sw.add_argument("spec", help="SPEC.toml: command, folder(s), [grid] lists, [fixed] values")
+    sw.add_argument("--out", required=True, help="the sweep folder (results.parquet inside)")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(0), help="local worker processes (default: the cores; 0: serial)")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument(
         "section",

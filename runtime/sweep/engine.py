@@ -1,0 +1,226 @@
+"""``geoswarm sweep``: the cells of a spec on Dask distributed (DESIGN §7, docs/sweep.md).
+
+``workers=0`` runs the cells in this process through the same code path; ``workers=N`` starts a
+LocalCluster of N processes on 127.0.0.1; ``scheduler`` connects to a running cluster. Rows arrive in
+parts (``DIR/results.parquet/part-*.parquet``, each written atomically) as runs finish, so the client holds
+at most one part, and a killed client or worker loses at most the runs in flight; ``resume`` runs only the
+keys no part has yet.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from geoswarm.codegen.errors import InputError
+from geoswarm.codegen.manifest import Manifest
+
+from .cell import pack, run_cell
+from .spec import Cell, Spec
+
+MARKER = "sweep.json"
+TABLE = "results.parquet"
+PART_ROWS = 64
+PART_SECONDS = 5.0
+
+
+def _result_columns(command: str) -> list[tuple[str, str]]:
+    """The summary columns of a command, flattened, with their types (a failed run has them all null)."""
+    if command == "simulate":
+        from geoswarm.runtime.swarm import ESTIMATORS
+
+        stats = [(s, "float64") for s in ("mean_pct", "median_pct", "p90_pct", "max_pct", "scaled_mean_pct")]
+        stats += [("n_kept", "int64"), ("n_lost_conjugate", "int64")]
+        cols = [(f"{e}_{s}", t) for e in ESTIMATORS for s, t in stats]
+        return [*cols, ("conjugate_geodesics_with_zero", "int64"), ("conjugate_min_s", "float64")]
+    from geoswarm.runtime.control import PREDICTORS
+    from geoswarm.runtime.control.loop import FOLLOWER_FIELDS
+
+    ints = {"nan_count"}
+    return [(f"{p}_{f}", "int64" if f in ints else "float64") for p in PREDICTORS for f in FOLLOWER_FIELDS[2:]]
+
+
+def _param_type(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int64"
+    if isinstance(value, float):
+        return "float64"
+    return "string"  # text, and a head as JSON
+
+
+def schema(spec: Spec, cell: Cell) -> Any:
+    """One schema for every part (the cell's parameters, the summary, status): parts read as one table."""
+    import pyarrow as pa
+
+    types = {"float64": pa.float64(), "int64": pa.int64(), "string": pa.string(), "bool": pa.bool_()}
+    fields = [("key", "string"), ("index", "int64"), ("folder", "string")]
+    fields += [(k, _param_type(v)) for k, v in cell.params.items()]
+    fields += [*_result_columns(spec.command), ("status", "string"), ("error", "string"), ("wall_s", "float64")]
+    return pa.schema([(name, types[t]) for name, t in fields])
+
+
+class Table:
+    """The results table as a directory of Parquet parts, written atomically one part at a time."""
+
+    def __init__(self, out: Path, spec: Spec, first: Cell) -> None:
+        self.dir = out / TABLE
+        self.rows: list[dict[str, Any]] = []
+        self.parts = len(list(self.dir.glob("part-*.parquet"))) if self.dir.is_dir() else 0
+        self.schema = schema(spec, first)
+        self.flushed = time.monotonic()
+
+    def done_keys(self) -> set[str]:
+        """The keys already in the table (only that column is read: memory stays flat)."""
+        import pyarrow.parquet as pq
+
+        keys: set[str] = set()
+        for part in sorted(self.dir.glob("part-*.parquet")):
+            keys.update(pq.read_table(part, columns=["key"]).column("key").to_pylist())
+        return keys
+
+    def add(self, cell: Cell, result: dict[str, Any]) -> None:
+        params = {k: json.dumps(v) if isinstance(v, list) else v for k, v in cell.params.items()}
+        params = {k: float(v) if self.schema.field(k).type == "double" else v for k, v in params.items()}
+        self.rows.append({"key": cell.key, "index": cell.index, "folder": Path(cell.folder).name, **params, **result})
+        if len(self.rows) >= PART_ROWS or time.monotonic() - self.flushed > PART_SECONDS:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered rows as the next part (temporary name, then rename: a part is whole or absent)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.flushed = time.monotonic()
+        if not self.rows:
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        table = pa.Table.from_pylist(self.rows, schema=self.schema)
+        name = f"part-{self.parts:06d}-{os.getpid()}.parquet"
+        tmp = self.dir / f".{name}.tmp"
+        pq.write_table(table, tmp)
+        tmp.rename(self.dir / name)
+        self.parts += 1
+        self.rows = []
+
+
+def _prepare(out: Path, spec: Spec, resume: bool) -> None:
+    marker = out / MARKER
+    if out.exists() and not marker.is_file():
+        if any(out.iterdir()):
+            raise InputError(f"{out} exists and is not a sweep folder; choose a new --out", param="out")
+    elif marker.is_file() and not resume:
+        raise InputError(f"{out} holds a sweep already: --resume continues it, or choose a new --out", param="out")
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"command": spec.command, "folders": list(spec.folders), "grid": spec.grid, "fixed": spec.fixed}
+    if marker.is_file() and json.loads(marker.read_text()) != record:
+        raise InputError(f"{out} holds a different sweep; --resume needs the same spec", param="out")
+    marker.write_text(json.dumps(record, indent=2))
+
+
+def _blobs(spec: Spec) -> dict[str, tuple[bytes, str]]:
+    out = {}
+    for f in spec.folders:
+        manifest = Manifest.read(f)
+        manifest.check_files(f)
+        out[f] = (pack(f), manifest.digest)
+    return out
+
+
+def _serial(cells: list[Cell], spec: Spec, blobs: dict[str, tuple[bytes, str]]) -> Iterator[tuple[Cell, Any]]:
+    for cell in cells:
+        blob, digest = blobs[cell.folder]
+        yield cell, run_cell(spec.command, cell.params, blob, digest)
+
+
+def _distributed(
+    cells: list[Cell], spec: Spec, blobs: dict[str, tuple[bytes, str]], client: Any, in_flight: int
+) -> Iterator[tuple[Cell, Any]]:
+    """Submit at most ``in_flight`` cells at a time (memory stays flat); yield them as they finish."""
+    from distributed import as_completed
+
+    shipped = {f: (client.scatter(b, broadcast=True), d) for f, (b, d) in blobs.items()}
+    todo = iter(cells)
+    pending: dict[Any, Cell] = {}
+
+    def submit(cell: Cell) -> Any:
+        blob, digest = shipped[cell.folder]
+        fut = client.submit(run_cell, spec.command, cell.params, blob, digest, key=f"cell-{cell.key}", pure=False)
+        pending[fut] = cell
+        return fut
+
+    seq = as_completed([submit(c) for c in itertools.islice(todo, in_flight)])
+    for fut in seq:
+        cell = pending.pop(fut)
+        yield cell, fut.result()
+        nxt = next(todo, None)
+        if nxt is not None:
+            seq.add(submit(nxt))
+
+
+def sweep(
+    spec_path: str | Path,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the spec's cells and write ``out/results.parquet``; returns the sweep summary of docs/cli.md."""
+    from geoswarm.runtime.progress import bar
+
+    t0 = time.perf_counter()
+    spec = Spec.read(spec_path)
+    cells = spec.cells()  # every cell checked before anything runs
+    if workers is not None and workers < 0:
+        raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
+    out = Path(out)
+    _prepare(out, spec, resume)
+    table = Table(out, spec, cells[0])
+    done = table.done_keys() if resume else set()
+    todo = [c for c in cells if c.key not in done]
+    blobs = _blobs(spec)
+    failed = 0
+    client = cluster = None
+    try:
+        if scheduler is None and workers == 0:
+            results = _serial(todo, spec, blobs)
+        else:
+            client, cluster = _client(workers, scheduler)
+            n = len(client.scheduler_info()["workers"]) or 1
+            results = _distributed(todo, spec, blobs, client, in_flight=4 * n)
+        with bar(len(todo), "sweep", progress, unit="run") as pb:
+            for cell, result in results:
+                failed += result["status"] != "ok"
+                table.add(cell, result)
+                pb.set_postfix_str(f"failed {failed}")
+                pb.update()
+    finally:
+        table.flush()  # the runs that finished are kept, also on Ctrl-C
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return {
+        "status": "ok",
+        "runs": len(todo),
+        "failed": failed,
+        "table": str(out / TABLE),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        return Client(scheduler, timeout="20s"), None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
+    return Client(cluster), cluster
