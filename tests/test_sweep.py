@@ -147,3 +147,56 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_keys(golden_copy, tm
     assert table(tmp_path / "cut") == table(tmp_path / "whole")
     with pytest.raises(Exception, match="--resume"):
         sweep(spec, tmp_path / "cut", workers=0, progress=False)
+
+
+def _free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
+    """`dask scheduler` and two `dask worker` processes on 127.0.0.1, started in a folder with no checkout:
+    the sweep ships the generated folder to them. One worker is SIGKILLed mid-sweep; Dask reruns its
+    tasks on the other, and the table is complete and equal to the serial one."""
+    from pathlib import Path
+
+    dask = str(Path(sys.executable).parent / "dask")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    text = SPEC.format(folder=golden_copy("sincos")).replace("a = [1.5, 2.5]", "a = [1.2, 1.5, 1.8, 2.1, 2.4, 2.7]")
+    spec = spec_file(tmp_path, text)
+    sweep(spec, tmp_path / "serial", workers=0, progress=False)
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    common = {"cwd": bare, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [
+        subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **common)
+    ]
+    try:
+        worker = [dask, "worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"]
+        procs += [subprocess.Popen(worker, **common) for _ in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+        code = (
+            "import sys, geoswarm.runtime.sweep.engine as e\n"
+            "e.PART_ROWS = 1\n"
+            "from geoswarm.runtime.cli import main\n"
+            f"sys.exit(main(['sweep', {str(spec)!r}, '--out', {str(tmp_path / 'remote')!r}, '--scheduler', {address!r}]))\n"
+        )
+        client_proc = subprocess.Popen([sys.executable, "-c", code], cwd=bare, stderr=subprocess.PIPE, text=True)
+        parts = tmp_path / "remote" / "results.parquet"
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and len(list(parts.glob("part-*.parquet"))) < 2:
+            time.sleep(0.02)
+        procs[1].send_signal(signal.SIGKILL)
+        assert client_proc.wait(180) == 0, client_proc.stderr.read()
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(30)
+    assert table(tmp_path / "remote") == table(tmp_path / "serial")
