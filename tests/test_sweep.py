@@ -186,7 +186,8 @@ def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
             "import sys, geoswarm.runtime.sweep.engine as e\n"
             "e.PART_ROWS = 1\n"
             "from geoswarm.runtime.cli import main\n"
-            f"sys.exit(main(['sweep', {str(spec)!r}, '--out', {str(tmp_path / 'remote')!r}, '--scheduler', {address!r}]))\n"
+            f"out = {str(tmp_path / 'remote')!r}\n"
+            f"sys.exit(main(['sweep', {str(spec)!r}, '--out', out, '--scheduler', {address!r}]))\n"
         )
         client_proc = subprocess.Popen([sys.executable, "-c", code], cwd=bare, stderr=subprocess.PIPE, text=True)
         parts = tmp_path / "remote" / "results.parquet"
