@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 # The main job: generate the sincos potential, build it (host, and Cortex-M4 under qemu when installed),
-# verify it, simulate the swarm, run online-DMD control and write the paper's figures.
+# verify it, simulate the swarm, run online-DMD control, write the paper's figures and run a small sweep.
 demo: venv
 	mkdir -p $(DEMO)
 	$(GEOSWARM) generate 'sin(x/a) + cos(y/a)' --coords x,y --param a --default a=2 --name sincos --out $(DEMO)/sincos --force
@@ -27,6 +27,7 @@ demo: venv
 	$(GEOSWARM) generate '(x**2+y**2)/a' --coords x,y --param a --default a=20 --name elliptic --out $(DEMO)/elliptic --force
 	$(GEOSWARM) control $(DEMO)/elliptic --head=0,0,1,0 --followers 10 --d 0.1 --ts 0.1 --T 10 --noise 1e-4 --out $(DEMO)/control --force
 	$(GEOSWARM) figures --out $(DEMO)/figures --force
+	$(GEOSWARM) sweep examples/sweep_sincos.toml --out $(DEMO)/sweep --workers 2 --resume
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
 	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi

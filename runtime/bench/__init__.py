@@ -11,6 +11,7 @@ from .kernel import bench_generate, bench_kernel
 from .m4 import bench_m4
 from .metrics import bench_metrics
 from .runtime import bench_dmd, bench_swarm, bench_verify
+from .sweep import bench_sweep
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "codegen": bench_codegen,
@@ -19,6 +20,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "generate": bench_generate,
     "m4": bench_m4,
     "metrics": bench_metrics,
+    "sweep": bench_sweep,
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
@@ -34,6 +36,7 @@ __all__ = [
     "bench_m4",
     "bench_metrics",
     "bench_swarm",
+    "bench_sweep",
     "bench_verify",
     "format_rows",
     "row",

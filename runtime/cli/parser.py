@@ -136,7 +136,7 @@ def make_parser() -> argparse.ArgumentParser:
         "section",
         nargs="?",
         default="all",
-        choices=["all", "codegen", "c", "kernel", "generate", "m4", "metrics", "verify", "swarm", "dmd"],
+        choices=["all", "codegen", "c", "kernel", "generate", "m4", "metrics", "sweep", "verify", "swarm", "dmd"],
     )
     for p in sub.choices.values():
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")

@@ -217,8 +217,12 @@ def sweep(
 
 
 def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+    import dask
     from distributed import Client, LocalCluster
 
+    # The workers' statistical profiler samples every task's stack every 10 ms: a cost on short runs, and
+    # nothing a sweep reads.
+    dask.config.set({"distributed.worker.profile.enabled": False})
     if scheduler is not None:
         return Client(scheduler, timeout="20s"), None
     n = workers or os.cpu_count() or 1
