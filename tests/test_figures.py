@@ -45,3 +45,35 @@ def test_figures_cli(tmp_path):
     tracked = [r for r in s if r["metric"] != "nan"]
     assert len(tracked) >= 0.8 * len(s)
     assert all(abs(float(r["metric"]) - float(r["K"])) <= 1e-2 * abs(float(r["K"])) for r in tracked)
+
+
+def test_the_grid_of_figs_3_and_4_gives_the_same_csv_on_two_local_workers(tmp_path):
+    """Fig. 3 runs on the sweep engine: its CSV is byte for byte the same serially and on a LocalCluster of
+    two processes, and each row matches a direct run_swarm of its cell."""
+    import math
+
+    from geoswarm.runtime.figures.paper import PAPER_HEAD, _golden, fig34
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    class Quiet:
+        def set_postfix_str(self, s):
+            pass
+
+        def update(self):
+            pass
+
+    libs = _golden(tmp_path / "work")
+    (tmp_path / "serial").mkdir()
+    (tmp_path / "local").mkdir()
+    fig34(libs, tmp_path / "serial", Quiet(), "ts", workers=0)
+    fig34(libs, tmp_path / "local", Quiet(), "ts", workers=2)
+    serial = (tmp_path / "serial" / "fig3_error_ts.csv").read_bytes()
+    assert serial == (tmp_path / "local" / "fig3_error_ts.csv").read_bytes()
+    with open(tmp_path / "serial" / "fig3_error_ts.csv") as fh:
+        row = next(
+            r for r in csv.DictReader(fh) if r["potential"] == "hyperbolic" and r["a"] == "10" and r["ts"] == "0.5"
+        )
+    folder, lib = libs["hyperbolic"]
+    cfg = SwarmConfig(head=PAPER_HEAD, followers=100, d=0.1, ts=0.5, T=10.0, params=[10.0])
+    direct = run_swarm(folder, cfg, lib=lib)["estimators"][row["estimator"]]
+    assert math.isclose(float(row["median_pct"]), direct["median_pct"], rel_tol=0, abs_tol=0)

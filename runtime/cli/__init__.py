@@ -86,7 +86,9 @@ def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
     from geoswarm.runtime.figures import make_figures
 
-    return make_figures(args.out, progress=not args.json, force=args.force)
+    return make_figures(
+        args.out, progress=not args.json, force=args.force, workers=args.workers, scheduler=args.scheduler
+    )
 
 
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:

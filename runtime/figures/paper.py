@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from geoswarm.codegen.atomic import atomic_output
+from geoswarm.codegen.errors import SimulationError
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.control import ControlConfig, run_control
 from geoswarm.runtime.plots import conjugate_figure, dmd_figure, error_bars, formation_figure, striction_figure
@@ -111,16 +112,38 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
 
 
-def fig34(libs: Libs, out: Path, bar: Any, which: str) -> dict[str, str]:
+STATS = ("mean_pct", "median_pct", "p90_pct", "max_pct", "n_kept")
+
+
+def fig34(
+    libs: Libs, out: Path, bar: Any, which: str, workers: int = 0, scheduler: str | None = None
+) -> dict[str, str]:
+    """Figs. 3–4: the grid of potentials × a × (t_s or d) on the sweep engine (serial by default), the rows
+    put back in the grid's order, so the CSV is the same however the runs were spread."""
+    from geoswarm.runtime.swarm import ESTIMATORS
+    from geoswarm.runtime.sweep import Spec, execute
+
+    grid: dict[str, Any] = {"a": [float(a) for a in A_VALUES]}
+    grid.update({"ts": [0.1, 0.5]} if which == "ts" else {"d": [0.05, 0.1, 0.2]})
+    fixed = {"head": list(PAPER_HEAD), "followers": 100, "T": 10.0, **({"d": 0.1} if which == "ts" else {"ts": 0.1})}
+    spec = Spec.of(
+        {"command": "simulate", "folder": [str(libs[n][0]) for n in POTENTIALS], "grid": grid, "fixed": fixed}
+    )
+    cells = spec.cells()
+    results: dict[int, dict[str, Any]] = {}
+    with execute(spec, cells, workers, scheduler) as runs:
+        for cell, row in runs:
+            if row["status"] != "ok":
+                raise SimulationError(f"fig{3 if which == 'ts' else 4}: {row['error']}")
+            results[cell.index] = row
+            bar.set_postfix_str(f"fig{3 if which == 'ts' else 4} {Path(cell.folder).name} a={cell.params['a']:g}")
+            bar.update()
     rows = []
-    for name in POTENTIALS:
-        for a in A_VALUES:
-            grid = [(0.1, ts) for ts in (0.1, 0.5)] if which == "ts" else [(d, 0.1) for d in (0.05, 0.1, 0.2)]
-            for d, ts in grid:
-                r = _run(libs, name, d=d, ts=ts, params=[float(a)])
-                rows += _error_rows(name, a, d, ts, "left", r["estimators"])
-                bar.set_postfix_str(f"fig{3 if which == 'ts' else 4} {name} a={a} d={d} ts={ts}")
-                bar.update()
+    for cell in cells:
+        p, row = cell.params, results[cell.index]
+        stats = {e: {k: row[f"{e}_{k}"] for k in STATS} for e in ESTIMATORS}
+        a = int(p["a"]) if float(p["a"]).is_integer() else p["a"]
+        rows += _error_rows(Path(cell.folder).name, a, p["d"], p["ts"], "left", stats)
     stem = "fig3_error_ts" if which == "ts" else "fig4_error_d"
     _write_csv(out / f"{stem}.csv", ERROR_FIELDS, rows)
     group = "ts" if which == "ts" else "d"
@@ -220,8 +243,11 @@ def is_figures_folder(path: Path) -> bool:
         return False
 
 
-def make_figures(out: str | Path, progress: bool = True, force: bool = False) -> dict[str, Any]:
-    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``.
+def make_figures(
+    out: str | Path, progress: bool = True, force: bool = False, workers: int = 0, scheduler: str | None = None
+) -> dict[str, Any]:
+    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``. The grid of
+    Figs. 3–4 runs on the sweep engine (``workers`` local processes, 0 = in this process, or ``scheduler``).
 
     The working copies of the generated folders live inside the temporary
     output folder, so a killed run leaves nothing elsewhere.
@@ -237,8 +263,8 @@ def make_figures(out: str | Path, progress: bool = True, force: bool = False) ->
         libs = _golden(work)
         figs = [
             fig1(libs, tmp, bar),
-            fig34(libs, tmp, bar, "ts"),
-            fig34(libs, tmp, bar, "d"),
+            fig34(libs, tmp, bar, "ts", workers, scheduler),
+            fig34(libs, tmp, bar, "d", workers, scheduler),
             fig5(libs, tmp, bar),
             fig6(libs, tmp, bar),
             fig7(libs, tmp, bar),

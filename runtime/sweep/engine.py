@@ -14,6 +14,7 @@ import json
 import os
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -164,6 +165,31 @@ def _distributed(
             seq.add(submit(nxt))
 
 
+@contextmanager
+def execute(
+    spec: Spec, cells: list[Cell], workers: int | None = None, scheduler: str | None = None
+) -> Iterator[Iterator[tuple[Cell, dict[str, Any]]]]:
+    """The engine itself: ``with execute(spec, cells, workers) as results:`` yields (cell, result row) as runs
+    finish, serially (``workers=0``), on a LocalCluster, or on the cluster at ``scheduler``; the cluster is
+    closed on the way out. ``sweep`` and ``geoswarm figures`` both run on it."""
+    if workers is not None and workers < 0:
+        raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
+    blobs = _blobs(spec)
+    client = cluster = None
+    try:
+        if scheduler is None and workers == 0:
+            yield _serial(cells, spec, blobs)
+        else:
+            client, cluster = _client(workers, scheduler)
+            n = len(client.scheduler_info()["workers"]) or 1
+            yield _distributed(cells, spec, blobs, client, in_flight=4 * n)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def sweep(
     spec_path: str | Path,
     out: str | Path,
@@ -185,17 +211,9 @@ def sweep(
     table = Table(out, spec, cells[0])
     done = table.done_keys() if resume else set()
     todo = [c for c in cells if c.key not in done]
-    blobs = _blobs(spec)
     failed = 0
-    client = cluster = None
     try:
-        if scheduler is None and workers == 0:
-            results = _serial(todo, spec, blobs)
-        else:
-            client, cluster = _client(workers, scheduler)
-            n = len(client.scheduler_info()["workers"]) or 1
-            results = _distributed(todo, spec, blobs, client, in_flight=4 * n)
-        with bar(len(todo), "sweep", progress, unit="run") as pb:
+        with execute(spec, todo, workers, scheduler) as results, bar(len(todo), "sweep", progress, unit="run") as pb:
             for cell, result in results:
                 failed += result["status"] != "ok"
                 table.add(cell, result)
@@ -203,10 +221,6 @@ def sweep(
                 pb.update()
     finally:
         table.flush()  # the runs that finished are kept, also on Ctrl-C
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     return {
         "status": "ok",
         "runs": len(todo),
