@@ -51,7 +51,7 @@ def _make_cache() -> Path:
 
 
 def flatten(summary: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"estimators": {"metric": {"median_pct": 1}}}`` → ``{"metric_median_pct": 1}`` (DESIGN §7)."""
+    """``{"estimators": {"metric": {"median_pct": 1}}}`` → ``{"metric_median_pct": 1}`` (docs/sweep.md)."""
     out: dict[str, Any] = {}
     for k, v in summary.items():
         name = f"{prefix}{k}"

@@ -1,4 +1,4 @@
-"""``geoswarm sweep``: the cells of a spec on Dask distributed (DESIGN §7, docs/sweep.md).
+"""``geoswarm sweep``: the cells of a spec on Dask distributed (docs/sweep.md).
 
 ``workers=0`` runs the cells in this process through the same code path; ``workers=N`` starts a
 LocalCluster of N processes on 127.0.0.1; ``scheduler`` connects to a running cluster. Rows arrive in

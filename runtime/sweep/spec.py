@@ -1,4 +1,4 @@
-"""A sweep's SPEC.toml (DESIGN §7, docs/sweep.md): the command, the folder(s), a ``[grid]`` whose lists span
+"""A sweep's SPEC.toml (docs/sweep.md): the command, the folder(s), a ``[grid]`` whose lists span
 a cartesian product, and ``[fixed]`` values. Everything is checked before any run starts; an error is one
 line naming the key.
 """
