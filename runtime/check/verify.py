@@ -32,6 +32,7 @@ from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.folder import load_casadi
 from geoswarm.codegen.geometry import Geometry, derive
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.codegen.names import POINT_QUANTITIES
 from geoswarm.codegen.potential import Metric, Potential
 from geoswarm.runtime.backends import CLibrary
 from geoswarm.runtime.backends.source import source_function
@@ -42,15 +43,10 @@ from .gauss_bonnet import gauss_bonnet_rows
 from .rows import Row, check, skipped
 from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
 
+# Every function of the API, in its order (the point quantities from the one list of them).
 SAMPLE_FNS = (
     "potential",
-    "metric",
-    "metric_inv",
-    "christoffel",
-    "riemann",
-    "ricci",
-    "scalar_curvature",
-    "gaussian_curvature",
+    *POINT_QUANTITIES,
     "sectional_curvature",
     "geodesic_rhs",
     "jacobi_rhs",

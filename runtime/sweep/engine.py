@@ -204,7 +204,7 @@ def sweep(
     t0 = time.perf_counter()
     spec = Spec.read(spec_path)
     cells = spec.cells()  # every cell checked before anything runs
-    if workers is not None and workers < 0:
+    if workers is not None and workers < 0:  # before the out folder is made
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
     out = Path(out)
     _prepare(out, spec, resume)
