@@ -213,6 +213,8 @@ def sweep(
     todo = [c for c in cells if c.key not in done]
     failed = 0
     try:
+        if not todo:  # a resumed sweep with nothing left: no cluster to start
+            return _summary(0, 0, out, t0)
         with execute(spec, todo, workers, scheduler) as results, bar(len(todo), "sweep", progress, unit="run") as pb:
             for cell, result in results:
                 failed += result["status"] != "ok"
@@ -221,9 +223,14 @@ def sweep(
                 pb.update()
     finally:
         table.flush()  # the runs that finished are kept, also on Ctrl-C
+    return _summary(len(todo), failed, out, t0)
+
+
+def _summary(runs: int, failed: int, out: Path, t0: float) -> dict[str, Any]:
+    """The ``sweep --json`` record."""
     return {
         "status": "ok",
-        "runs": len(todo),
+        "runs": runs,
         "failed": failed,
         "table": str(out / TABLE),
         "wall_s": time.perf_counter() - t0,
