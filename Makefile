@@ -28,6 +28,7 @@ demo: venv
 	$(GEOSWARM) control $(DEMO)/elliptic --head=0,0,1,0 --followers 10 --d 0.1 --ts 0.1 --T 10 --noise 1e-4 --out $(DEMO)/control --force
 	$(GEOSWARM) figures --out $(DEMO)/figures --force
 	$(GEOSWARM) sweep examples/sweep_sincos.toml --out $(DEMO)/sweep --workers 2 --resume
+	$(GEOSWARM) map $(DEMO)/sincos --region x=-4:4,y=-4:4 --followers 20 --d 0.1 --ts 0.1 --workers 2 --out $(DEMO)/map --force
 	@if command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null; then \
 	  $(GEOSWARM) build $(DEMO)/sincos --target cortex-m4 --precision float --run; \
 	else echo "arm-none-eabi-gcc/qemu-system-arm not found: skipping the Cortex-M4 build (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"; fi

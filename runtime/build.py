@@ -142,7 +142,12 @@ def build_host(
     dest = folder / "build" / f"host-{precision}"
     stamp = _stamp(folder, name, flags)
     artifacts = [dest / f"lib{name}.a", dest / f"lib{name}.so", dest / f"{name}_selftest"]
-    cached = not force and (dest / "stamp").is_file() and (dest / "stamp").read_text() == stamp
+    cached = (
+        not force
+        and all(a.is_file() for a in artifacts)
+        and (dest / "stamp").is_file()
+        and (dest / "stamp").read_text() == stamp
+    )
     if not cached:
         with _build_dir(dest) as tmp:
             _compile_lib(cc, flags, folder, name, tmp, "ar")
@@ -238,6 +243,25 @@ def build(
 
 
 def host_library(folder: str | Path, precision: str = "double", allow_modified: bool = False) -> Path:
-    """Path of the host shared library, building it on demand (what the runtime loads)."""
-    build_host(folder, precision, run_selftest=False, allow_modified=allow_modified)
-    return Path(folder) / "build" / f"host-{precision}" / f"lib{Manifest.read(folder).name}.so"
+    """Path of the host shared library the runtime loads, building it on demand.
+
+    A current ``geoswarm build`` (``build/host-<precision>/``) is reused; otherwise only
+    ``libNAME.so`` is compiled, into ``build/lib-<precision>/`` (one compiler call instead of three:
+    the first ``simulate`` of a folder and every sweep worker wait for it), cached by the same stamp.
+    """
+    folder = Path(folder)
+    name = _checked_name(folder, allow_modified)
+    flags = HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    stamp = _stamp(folder, name, flags)
+    for dest in (folder / "build" / f"host-{precision}", folder / "build" / f"lib-{precision}"):
+        lib = dest / f"lib{name}.so"
+        if lib.is_file() and (dest / "stamp").is_file() and (dest / "stamp").read_text() == stamp:
+            return lib
+    if not (folder / f"{name}.c").is_file():
+        raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
+    cc = os.environ.get("CC") or _tool("cc", "gcc")
+    with _build_dir(dest) as tmp:
+        srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
+        _run([cc, *flags, "-fPIC", "-shared", *srcs, "-o", str(tmp / f"lib{name}.so"), "-lm"])
+        (tmp / "stamp").write_text(stamp)
+    return lib

@@ -61,3 +61,16 @@ def golden_copy(tmp_path):
         return dest
 
     return make
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_sweep_cache(tmp_path_factory):
+    """Sweep workers build into ``$GEOSWARM_CACHE``: the tests (and the processes they start) use their own,
+    never the user's ``~/.cache/geoswarm``."""
+    old = os.environ.get("GEOSWARM_CACHE")
+    os.environ["GEOSWARM_CACHE"] = str(tmp_path_factory.mktemp("geoswarm-cache"))
+    yield
+    if old is None:
+        del os.environ["GEOSWARM_CACHE"]
+    else:
+        os.environ["GEOSWARM_CACHE"] = old

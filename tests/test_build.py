@@ -8,8 +8,9 @@ import sys
 import pytest
 from conftest import GOLDEN, need_tool
 
+from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.runtime.build import M4_FLAGS, build, build_host
+from geoswarm.runtime.build import M4_FLAGS, build, build_host, host_library
 
 M4 = M4_FLAGS[:7]  # the ABI and size flags of the library build, without its warning flags
 
@@ -40,6 +41,20 @@ def test_host_build_is_cached_by_content(golden_copy):
     d = golden_copy("elliptic")
     assert build_host(d, run_selftest=False)["cached"] is False
     assert build_host(d, run_selftest=False)["cached"] is True
+
+
+def test_runtime_builds_only_the_shared_library_and_reuses_a_full_build(golden_copy):
+    d = golden_copy("elliptic")
+    lib = host_library(d)
+    assert lib == d / "build" / "lib-double" / "libelliptic.so"
+    assert sorted(p.name for p in lib.parent.iterdir()) == ["libelliptic.so", "stamp"]
+    mtime = lib.stat().st_mtime_ns
+    assert host_library(d).stat().st_mtime_ns == mtime  # cached by content
+    build_host(d, run_selftest=False)
+    assert host_library(d) == d / "build" / "host-double" / "libelliptic.so"
+    (d / "elliptic.c").write_text((d / "elliptic.c").read_text() + "\n")
+    with pytest.raises(ManifestError, match=r"elliptic\.c differ from the manifest"):
+        host_library(d)  # a changed source is refused before any compile, not built
 
 
 def _host_values(d, name):

@@ -140,7 +140,7 @@ def test_non_finite_is_reported_with_row(golden_copy):
 def test_null_p_when_no_parameters(golden_copy):
     d = golden_copy("wavy3")
     lib = CLibrary(d)
-    raw = ctypes.CDLL(str(d / "build" / "host-double" / "libwavy3.so"))
+    raw = ctypes.CDLL(str(d / "build" / "lib-double" / "libwavy3.so"))  # what CLibrary built and loaded
     x = (ctypes.c_double * 3)(0.1, 0.2, 0.3)
     out = (ctypes.c_double * 1)()
     assert raw.wavy3_scalar_curvature(x, None, out) == 0
@@ -172,8 +172,10 @@ def test_header_contract(golden_copy):
 
 
 def test_exported_symbols_carry_prefix(golden_copy):
+    from geoswarm.runtime.build import build_host
+
     d = golden_copy("hyperbolic")
-    CLibrary(d)
+    build_host(d, run_selftest=False)
     syms = subprocess.run(
         ["nm", "-g", "--defined-only", str(d / "build" / "host-double" / "libhyperbolic.a")],
         capture_output=True,

@@ -7,7 +7,15 @@ import sys
 
 from geoswarm.runtime.figures import ERROR_FIELDS
 
-NAMES = ["fig1_formation", "fig3_error_ts", "fig4_error_d", "fig5_conjugate", "fig6_striction", "fig7_dmd_velocity"]
+NAMES = [
+    "fig1_formation",
+    "fig3_error_ts",
+    "fig4_error_d",
+    "fig5_conjugate",
+    "fig6_striction",
+    "fig7_dmd_velocity",
+    "fig8_curvature_map",
+]
 
 
 def test_figures_cli(tmp_path):

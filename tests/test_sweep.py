@@ -1,6 +1,7 @@
 """geoswarm sweep: real Dask workers on 127.0.0.1, the Parquet table, resume, failures and spec errors."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -11,7 +12,9 @@ import pytest
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
+from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
+from geoswarm.runtime.sweep.cell import _library, pack
 
 SPEC = """
 command = "simulate"
@@ -101,7 +104,7 @@ def test_spec_errors_are_one_line_naming_the_key_before_any_run(golden_copy, tmp
     )
     path = spec_file(tmp_path, text)
     with pytest.raises(SpecError, match=fragment):
-        Spec.read(path).cells()
+        list(Spec.read(path).cells())
     proc = subprocess.run(
         [
             sys.executable,
@@ -177,7 +180,9 @@ def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
     ]
     try:
         worker = [dask, "worker", address, "--no-nanny", "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"]
-        procs += [subprocess.Popen(worker, **common) for _ in range(2)]
+        for i in range(2):  # each worker its own cache: nothing shared on disk but what travels with the tasks
+            env = {**os.environ, "GEOSWARM_CACHE": str(tmp_path / f"cache-{i}")}
+            procs.append(subprocess.Popen(worker, env=env, **common))
         from distributed import Client
 
         with Client(address, timeout="30s") as client:
@@ -201,3 +206,25 @@ def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
             p.kill()
             p.wait(30)
     assert table(tmp_path / "remote") == table(tmp_path / "serial")
+    survivor = list((tmp_path / "cache-1" / "sweep").glob("*/sincos/build/lib-double/libsincos.so"))
+    assert len(survivor) == 1  # the worker built the folder that travelled with its tasks
+
+
+def test_the_build_cache_is_keyed_by_content_and_a_tampered_copy_is_replaced(golden_copy, tmp_path, monkeypatch):
+    monkeypatch.setenv("GEOSWARM_CACHE", str(tmp_path / "cache"))
+    folder = golden_copy("sincos")
+    blob, digest = pack(folder), Manifest.read(folder).digest
+    lib = _library.__wrapped__(blob, digest)
+    root = tmp_path / "cache" / "sweep" / digest[:32] / "sincos"
+    assert lib.folder == root and (root / "build" / "lib-double" / "libsincos.so").is_file()
+    built = (root / "build" / "lib-double" / "libsincos.so").stat().st_mtime_ns
+    assert _library.__wrapped__(blob, digest).folder == root  # a second load builds nothing
+    assert (root / "build" / "lib-double" / "libsincos.so").stat().st_mtime_ns == built
+    source = (root / "sincos.c").read_bytes()
+    (root / "sincos.c").write_bytes(source + b"int injected;\n")
+    lib = _library.__wrapped__(blob, digest)
+    assert (root / "sincos.c").read_bytes() == source and lib.call("gaussian_curvature", [[0.1, 0.2]], [2.0]).shape == (
+        1,
+        1,
+    )
+    assert not [p for p in (tmp_path / "cache" / "sweep").iterdir() if p.name.startswith(".")]

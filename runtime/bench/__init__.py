@@ -9,6 +9,7 @@ from .codegen import bench_c, bench_codegen
 from .core import Row, format_rows, row
 from .kernel import bench_generate, bench_kernel
 from .m4 import bench_m4
+from .maps import bench_map
 from .metrics import bench_metrics
 from .runtime import bench_dmd, bench_swarm, bench_verify
 from .sweep import bench_sweep
@@ -21,6 +22,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "m4": bench_m4,
     "metrics": bench_metrics,
     "sweep": bench_sweep,
+    "map": bench_map,
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
@@ -34,6 +36,7 @@ __all__ = [
     "bench_generate",
     "bench_kernel",
     "bench_m4",
+    "bench_map",
     "bench_metrics",
     "bench_swarm",
     "bench_sweep",

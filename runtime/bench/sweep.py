@@ -1,16 +1,21 @@
-"""``geoswarm bench sweep``: the engine's speed-up on 2 local workers, its overhead per run, and the
-client's memory at 200 and 2000 runs (it must stay flat: one part and a bounded set of futures)."""
+"""``geoswarm bench sweep``: the engine's speed-up on 2 local workers (running, and from a cold start),
+its overhead per run, and the client's memory at 200 and 2000 runs (it must stay flat)."""
 
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 import tracemalloc
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from .core import Row, golden_copy, row
 
+MEMORY_RUNS = (200, 2000, 6000)
 SPEC = """
 command = "simulate"
 folder = "{folder}"
@@ -36,67 +41,146 @@ def _spec(tmp: Path, folder: Path, runs: int, followers: int, T: float) -> Path:
     return path
 
 
-def bench_sweep(runs: int = 200) -> list[Row]:
-    """Serial and 2-worker sweeps of ``runs`` paper-size simulate runs, side by side; then client memory."""
-    import pyarrow.dataset as ds
+@contextmanager
+def _cache(path: Path) -> Iterator[None]:
+    """Point this process, and the workers it starts, at a fresh build cache (a cold start), then restore."""
+    old = os.environ.get("GEOSWARM_CACHE")
+    os.environ["GEOSWARM_CACHE"] = str(path)
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["GEOSWARM_CACHE"]
+        else:
+            os.environ["GEOSWARM_CACHE"] = old
 
+
+def _timed(spec: Path, out: Path, **kw: Any) -> float:
     from geoswarm.runtime.sweep import sweep
 
-    rows = []
+    t0 = time.perf_counter()
+    sweep(spec, out, progress=False, **kw)
+    return time.perf_counter() - t0
+
+
+def _steady(spec: Path, warm: Path, out: Path) -> float:
+    """The sweep on 2 local workers that are already up and have built the folder (a running cluster)."""
+    import dask
+    from distributed import LocalCluster
+
+    from geoswarm.runtime.sweep.engine import CLUSTER_CONFIG
+
+    with (
+        dask.config.set(CLUSTER_CONFIG),
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+    ):
+        _timed(warm, out / "warm-up", scheduler=cluster.scheduler_address)
+        return _timed(spec, out / "steady", scheduler=cluster.scheduler_address)
+
+
+def bench_sweep(runs: int = 200) -> list[Row]:
+    """``runs`` paper-size simulate runs serially and on 2 local workers, side by side: from a cold start
+    (fresh build caches, the cluster started and closed inside the time) and in steady state (a warm cache
+    serially; a running cluster whose workers have built the folder); then the client's memory."""
+    import pyarrow.dataset as ds
+
     with golden_copy("sincos") as folder, tempfile.TemporaryDirectory() as tmp:
-        spec = _spec(Path(tmp), folder, runs, 100, 10.0)
-        t0 = time.perf_counter()
-        sweep(spec, Path(tmp) / "serial", workers=0, progress=False)
-        serial = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        sweep(spec, Path(tmp) / "local", workers=2, progress=False)
-        local = time.perf_counter() - t0
-        runs_s = sum(ds.dataset(Path(tmp) / "serial" / "results.parquet").to_table().column("wall_s").to_pylist())
+        t = Path(tmp)
+        spec = _spec(t, folder, runs, 100, 10.0)
+        with _cache(t / "cache-serial"):
+            serial_cold = _timed(spec, t / "serial", workers=0)
+            serial = _timed(spec, t / "serial-warm", workers=0)
+        with _cache(t / "cache-local"):
+            local_cold = _timed(spec, t / "local", workers=2)
+            steady = _steady(spec, _spec(t, folder, 4, 100, 10.0), t)
+        runs_s = sum(ds.dataset(t / "serial-warm" / "results.parquet").to_table().column("wall_s").to_pylist())
         overhead = (serial - runs_s) / runs
-        rows.append(
-            row(
-                "sweep",
-                f"{runs} paper-size runs, 2 local workers",
-                local,
-                "s",
-                "serial",
-                serial,
-                f"speed-up = ratio; goal >= 1.7: {'met' if serial / local >= 1.7 else 'missed'}",
-            )
-        )
-        rows.append(
-            row(
-                "sweep",
-                "engine overhead per run (serial)",
-                overhead * 1e3,
-                "ms",
-                "one run",
-                runs_s / runs * 1e3,
-                f"{100 * overhead / (runs_s / runs):.1f} % of a run; goal <= 10 %",
-            )
-        )
-        for n in (200, 2000):
-            spec = _spec(Path(tmp), folder, n, 10, 1.0)
+        mem = {}
+        for n in MEMORY_RUNS:
+            small = _spec(t, folder, n, 10, 1.0)
             tracemalloc.start()
-            sweep(spec, Path(tmp) / f"mem{n}", workers=2, progress=False)
-            peak = tracemalloc.get_traced_memory()[1]
+            _timed(small, t / f"mem{n}", workers=2)
+            mem[n] = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
-            rows.append(
-                row(
-                    "sweep",
-                    f"client peak heap, {n} small runs on 2 workers",
-                    peak / 1e6,
-                    "MB",
-                    note="tracemalloc of the client; flat means independent of the run count",
-                )
+    return _rows(runs, serial_cold, local_cold, serial, steady, overhead, runs_s / runs, mem)
+
+
+def _rows(
+    runs: int,
+    serial_cold: float,
+    local_cold: float,
+    serial: float,
+    steady: float,
+    overhead: float,
+    one: float,
+    mem: dict[int, int],
+) -> list[Row]:
+    def goal(ratio: float) -> str:
+        return f"speed-up = ratio; goal >= 1.7: {'met' if ratio >= 1.7 else 'missed'}"
+
+    big, mid = MEMORY_RUNS[-1], MEMORY_RUNS[-2]
+    flat = mem[big] <= 1.25 * max(mem[n] for n in MEMORY_RUNS[:-1])
+    return [
+        row(
+            "sweep",
+            f"{runs} paper-size runs, 2 running local workers",
+            steady,
+            "s",
+            "serial",
+            serial,
+            goal(serial / steady),
+        ),
+        row(
+            "sweep",
+            f"{runs} paper-size runs, 2 local workers from a cold start",
+            local_cold,
+            "s",
+            "serial",
+            serial_cold,
+            "cluster start, one build per host and close inside the time, and in the serial one its build",
+        ),
+        row(
+            "sweep",
+            "fixed cost of a local cluster from a cold start",
+            local_cold - steady,
+            "s",
+            note="start + build + close; independent of the run count",
+        ),
+        row(
+            "sweep",
+            "engine overhead per run (serial)",
+            overhead * 1e3,
+            "ms",
+            "one run",
+            one * 1e3,
+            f"{100 * overhead / one:.1f} % of a run; goal <= 10 %: {'met' if overhead <= 0.1 * one else 'missed'}",
+        ),
+        *[
+            row(
+                "sweep",
+                f"client peak heap, {n} small runs on 2 workers",
+                mem[n] / 1e6,
+                "MB",
+                note="tracemalloc of the client, which also hosts the LocalCluster's scheduler",
             )
-    rows.append(
+            for n in MEMORY_RUNS[:-1]
+        ],
+        row(
+            "sweep",
+            f"client peak heap, {big} small runs on 2 workers",
+            mem[big] / 1e6,
+            "MB",
+            f"{mid} runs",
+            mem[mid] / 1e6,
+            f"flat (at most 25 % over the smaller sweeps): {'met' if flat else 'missed'}",
+        ),
         row(
             "sweep",
             "extrapolated 1e5 paper-size runs, 2 local workers",
-            local / runs * 1e5 / 3600,
+            steady / runs * 1e5 / 3600,
             "h",
-            note="from the row above; a cluster divides it by its workers",
-        )
-    )
-    return rows
+            note="from the running-cluster row; a cluster of W such workers divides it by W/2",
+        ),
+    ]

@@ -105,6 +105,40 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
+def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
+    from geoswarm.codegen.manifest import Manifest
+    from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+    from geoswarm.runtime.maps.map import check_folder
+
+    manifest = Manifest.read(args.dir)
+    check_folder(manifest)
+    cfg = MapConfig(
+        region=Region.parse(args.region, manifest.coords),
+        followers=args.followers,
+        d=args.d,
+        ts=args.ts,
+        T=args.T,
+        passes=args.passes,
+        estimator=args.estimator,
+        noise_pos=args.noise_pos,
+        seed=args.seed,
+        grid=args.grid,
+        method=args.reconstruct,
+        step=args.step,
+        params=manifest.param_values(param_floats(args.param)),
+    )
+    summary = curvature_map(
+        args.dir,
+        cfg,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.json,
+        force=args.force,
+    )
+    return _finished(summary, args.out)
+
+
 def _print_build(result: dict[str, Any]) -> None:
     print(f"built {result['target']} {result['precision']}:")
     for a in result["artifacts"]:
@@ -141,6 +175,10 @@ def print_human(command: str, result: dict[str, Any]) -> None:
         from geoswarm.runtime.bench import format_rows
 
         print(format_rows(result["rows"]))
+    elif command == "map":
+        from geoswarm.runtime.maps.map import format_map
+
+        print(format_map(result))
     elif command == "sweep":
         print(f"{result['runs']} runs ({result['failed']} failed) in {result['wall_s']:.1f} s: {result['table']}")
 
@@ -154,6 +192,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "figures": cmd_figures,
     "bench": cmd_bench,
     "sweep": cmd_sweep,
+    "map": cmd_map,
 }
 
 

@@ -145,6 +145,8 @@ def swarm_config(args: argparse.Namespace) -> Any:
         step=args.step,
         reference=args.reference,
         params=manifest.param_values(param_floats(args.param)),
+        noise_pos=getattr(args, "noise_pos", 0.0),
+        noise_seed=getattr(args, "seed", 0) if hasattr(args, "noise_pos") else 0,
     )
     cfg.validate()
     return cfg

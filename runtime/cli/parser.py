@@ -79,6 +79,29 @@ def _generate_flags(g: argparse.ArgumentParser) -> None:
     g.add_argument("--force", action="store_true", help="replace an existing generated folder")
 
 
+def _map_flags(m: argparse.ArgumentParser) -> None:
+    """``geoswarm map`` (docs/maps.md)."""
+    m.add_argument("dir")
+    m.add_argument("--region", required=True, help="the chart rectangle, e.g. x=-4:4,y=-4:4")
+    m.add_argument("--passes", type=count(1), help="heads per edge (default: planned to cover the region)")
+    m.add_argument("--followers", type=count(3), required=True, help="followers N on each side of a head")
+    m.add_argument("--d", type=number, required=True, help="inter-agent geodesic distance")
+    m.add_argument("--ts", type=number, required=True, help="communication period")
+    m.add_argument("--T", type=number, help="travel time of each head (default: the time to cross the region)")
+    m.add_argument("--estimator", default="metric4", help="the swarm's estimator (default metric4)")
+    m.add_argument("--noise-pos", type=number, default=0.0, help="std of Gaussian noise on measured positions")
+    m.add_argument("--seed", type=count(0), default=0, help="seed of the position noise")
+    m.add_argument("--grid", type=count(8), default=200, help="cells per side of the map (default 200)")
+    m.add_argument("--reconstruct", choices=["cubic", "linear", "rbf"], default="cubic")
+    m.add_argument("--step", type=number, default=0.01, help="RK4 step in arclength (default 0.01)")
+    m.add_argument("--param", action="append", metavar="NAME=VALUE")
+    where = m.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(0), default=0, help="local Dask workers (default 0: here)")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    m.add_argument("--out", required=True, help="the map folder")
+    m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """Every command and flag of docs/cli.md."""
     ap = Parser(prog="geoswarm", description="Curvature-sensing swarms: symbolic geometry to code.")
@@ -107,6 +130,10 @@ def make_parser() -> argparse.ArgumentParser:
         default="compressed",
         help="agents.npz compressed (default, about 2x smaller) or plain (faster to write)",
     )
+    sim.add_argument(
+        "--noise-pos", type=number, default=0.0, help="std of Gaussian noise on measured positions (chart units)"
+    )
+    sim.add_argument("--seed", type=count(0), default=0, help="seed of the position noise")
     c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
     _run_flags(c)
     c.add_argument("--k", type=count(2), default=3, help="snapshots in the first window (default 3)")
@@ -134,12 +161,26 @@ def make_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=count(0), help="local worker processes (default: the cores; 0: serial)")
     where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
+    _map_flags(sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh"))
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument(
         "section",
         nargs="?",
         default="all",
-        choices=["all", "codegen", "c", "kernel", "generate", "m4", "metrics", "sweep", "verify", "swarm", "dmd"],
+        choices=[
+            "all",
+            "codegen",
+            "c",
+            "kernel",
+            "generate",
+            "m4",
+            "metrics",
+            "sweep",
+            "map",
+            "verify",
+            "swarm",
+            "dmd",
+        ],
     )
     for p in sub.choices.values():
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")

@@ -129,7 +129,7 @@ def fig34(
     spec = Spec.of(
         {"command": "simulate", "folder": [str(libs[n][0]) for n in POTENTIALS], "grid": grid, "fixed": fixed}
     )
-    cells = spec.cells()
+    cells = list(spec.cells())
     results: dict[int, dict[str, Any]] = {}
     with execute(spec, cells, workers, scheduler) as runs:
         for cell, row in runs:
@@ -235,6 +235,30 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     }
 
 
+def fig8(libs: dict[str, Any], out: Path, bar: Any, workers: int, scheduler: str | None) -> dict[str, str]:
+    """Fig. 8 (geoswarm's, not the paper's): the curvature map of sincos, a = 2, on x, y ∈ [−4, 4] from the
+    planned passes (20 followers a side, d = t_s = 0.1), against the mesh angle defect (docs/maps.md)."""
+    from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+
+    bar.set_postfix_str("fig8 curvature map")
+    cfg = MapConfig(region=Region(-4.0, 4.0, -4.0, 4.0), followers=20, d=0.1, ts=0.1, params=[2.0])
+    work = out / ".work" / "fig8"
+    summary = curvature_map(libs["sincos"][0], cfg, work, workers=workers, scheduler=scheduler, progress=False)
+    shutil.copyfile(work / "map.png", out / "fig8_curvature_map.png")
+    methods = {**summary["estimators"], "mesh": summary["mesh"]}
+    rows = [{"method": name, **{k: st[k] for k in MAP_FIELDS[1:]}} for name, st in methods.items()]
+    _write_csv(out / "fig8_curvature_map.csv", MAP_FIELDS, rows)
+    bar.update()
+    return {
+        "name": "fig8_curvature_map",
+        "png": str(out / "fig8_curvature_map.png"),
+        "csv": str(out / "fig8_curvature_map.csv"),
+    }
+
+
+MAP_FIELDS = ["method", "median_scaled_pct", "p90_scaled_pct", "coverage", "points"]
+
+
 def is_figures_folder(path: Path) -> bool:
     """True when ``path`` holds the ``figures.json`` index that ``geoswarm figures`` writes."""
     try:
@@ -253,7 +277,7 @@ def make_figures(
     output folder, so a killed run leaves nothing elsewhere.
     """
     out = Path(out)
-    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2
+    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1
     with (
         atomic_output(out, is_figures_folder, "a geoswarm figures folder", force=force) as tmp,
         progress_bar(total, "figures", progress) as bar,
@@ -268,6 +292,7 @@ def make_figures(
             fig5(libs, tmp, bar),
             fig6(libs, tmp, bar),
             fig7(libs, tmp, bar),
+            fig8(libs, tmp, bar, workers, scheduler),
         ]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
         shutil.rmtree(work)

@@ -20,7 +20,9 @@ MAX_SUBSTEPS = 10**6
 
 @dataclass
 class SwarmConfig:
-    """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step."""
+    """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step;
+    ``noise_pos``: the std of i.i.d. Gaussian noise on every measured position (chart units), seeded by
+    ``noise_seed`` (the agents move exactly; only what the estimators see is noisy)."""
 
     head: tuple[float, ...]
     followers: int
@@ -31,6 +33,8 @@ class SwarmConfig:
     step: float = 0.01
     reference: bool = False
     params: list[float] = field(default_factory=list)
+    noise_pos: float = 0.0
+    noise_seed: int = 0
 
     def validate(self) -> None:
         """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""
@@ -38,6 +42,10 @@ class SwarmConfig:
             raise InputError(f"followers must be at least 3 (got {self.followers})", param="followers")
         for name in ("d", "ts", "T", "step"):
             check_positive(name, getattr(self, name))
+        if not (isinstance(self.noise_pos, (int, float)) and math.isfinite(self.noise_pos) and self.noise_pos >= 0):
+            raise InputError(f"noise_pos must be a finite number >= 0 (got {self.noise_pos})", param="noise_pos")
+        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, int) or self.noise_seed < 0:
+            raise InputError(f"noise_seed must be an integer >= 0 (got {self.noise_seed})", param="noise_seed")
         if self.side not in ("left", "right"):
             raise InputError(f"side must be left or right (got {self.side!r})", param="side")
         if len(self.head) != 4 or not all(math.isfinite(v) for v in self.head):

@@ -34,6 +34,24 @@ EDGE4 = np.array([10.0, -15.0, -4.0, 14.0, -6.0, 1.0]) / 12.0
 CENTRE4 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
 
 
+def measured(x: np.ndarray, k0: int, sigma: float, seed: int) -> np.ndarray:
+    """Positions as the agents measure them: ``x`` (padded times k0, k0+1, …; [k, agent, coord]) plus i.i.d.
+    N(0, σ²) per coordinate. The noise of padded time k comes from its own generator ``(seed, k)``, so a time
+    shared by two blocks of a run reads the same noise in both, and the noise does not depend on the blocks."""
+    if sigma == 0:
+        return x
+    noise = np.stack([np.random.default_rng([seed, k0 + k]).standard_normal(x.shape[1:]) for k in range(len(x))])
+    return x + sigma * noise
+
+
+def usable(J: np.ndarray, name: str) -> np.ndarray:
+    """Rules (i)–(ii) of docs/swarm.md without rule (iii), which needs the exact K: |J_i| ≥ 0.1 and no zero of
+    J inside the estimator's stencil (nor before it, for the paper's estimators). What a map may pool."""
+    width = 2 if name == "metric4" else 1
+    ok = _rule_i(J) & _same_sign(J, width)
+    return ok if name == "metric_signed" else ok & ~_past_zero(J, width)
+
+
 def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
     """σ''·d² across the agent axis (last): 3-point (order 2) or 5-point with 6-point edges (order 4).
 

@@ -8,6 +8,7 @@ error next to what was computed.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
-from .estimators import ESTIMATORS, estimates, statistics
+from .estimators import ESTIMATORS, estimates, measured, statistics
 from .lattice import Brackets, build_lattice, conjugate_points, head
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
@@ -36,13 +37,20 @@ def _check_surface(manifest: Manifest) -> None:
 
 
 def run_swarm(
-    folder: str | Path, cfg: SwarmConfig, backend: str = "c", lib: Backend | None = None, allow_modified: bool = False
+    folder: str | Path,
+    cfg: SwarmConfig,
+    backend: str = "c",
+    lib: Backend | None = None,
+    allow_modified: bool = False,
+    mask: bool = True,
 ) -> dict[str, Any]:
     """Simulate and estimate; returns the summary (without writing) plus ``arrays`` for agents.npz.
 
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
     a run holds its outputs (x, K, J and seven estimates, 88 B per agent-step) and one block.
+    With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
+    ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
     """
     manifest = lib.manifest if lib is not None else Manifest.read(folder)
@@ -67,14 +75,15 @@ def run_swarm(
         except NonFiniteError as exc:
             j, i = divmod(exc.row, N + 1)
             raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
-        for k, v in estimates(lib, lat, cfg.ts, cfg.d, cfg.params, F).items():
+        seen = replace(lat, x=measured(lat.x, b0, cfg.noise_pos, cfg.noise_seed)) if cfg.noise_pos else lat
+        for k, v in estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F).items():
             kappa[k][b0:b1] = v
         found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
         del lat
     stats, masks = statistics(kappa, K, Jt)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
-    for k in ESTIMATORS:  # in place: a masked copy of each would double the estimates' memory
+    for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
         kappa[k][~masks.pop(k)] = np.nan
     arrays = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
     arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})

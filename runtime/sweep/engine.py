@@ -9,11 +9,11 @@ keys no part has yet.
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import time
-from collections.abc import Iterator
+import uuid
+from collections.abc import Iterable, Iterator, Sized
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -21,13 +21,24 @@ from typing import Any
 from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.manifest import Manifest
 
-from .cell import pack, run_cell
+from .cell import Task, pack, run_cell, run_cells
 from .spec import Cell, Spec
 
 MARKER = "sweep.json"
 TABLE = "results.parquet"
 PART_ROWS = 64
 PART_SECONDS = 5.0
+TASK_SECONDS = 0.5
+MAX_CHUNK = 16
+# Set while the engine runs (a LocalCluster's scheduler and workers take it over). The workers' statistical
+# profiler samples every task's stack every 10 ms: a cost on short runs, and nothing a sweep reads. The
+# scheduler of a LocalCluster lives in this process and keeps its last 1000 events per topic and messages
+# per comm (one per task): 10 keep the client's heap flat from a few hundred runs on.
+CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.low-level-log-length": 10,
+    "distributed.diagnostics.computations.max-history": 10,
+}
 
 
 def _result_columns(command: str) -> list[tuple[str, str]]:
@@ -134,60 +145,130 @@ def _blobs(spec: Spec) -> dict[str, tuple[bytes, str]]:
     return out
 
 
-def _serial(cells: list[Cell], spec: Spec, blobs: dict[str, tuple[bytes, str]]) -> Iterator[tuple[Cell, Any]]:
+def _serial(
+    cells: Iterable[Cell], command: str | Task, blobs: dict[str, tuple[bytes, str]]
+) -> Iterator[tuple[Cell, Any]]:
     for cell in cells:
         blob, digest = blobs[cell.folder]
-        yield cell, run_cell(spec.command, cell.params, blob, digest)
+        yield cell, run_cell(command, cell.params, blob, digest)
+
+
+class _Chunker:
+    """How many cells go into the next task. Short runs are grouped so that a task is about ``TASK_SECONDS``
+    of work: each task costs the scheduler, which on a LocalCluster shares this process and the cores
+    with the workers; near the end, tasks shrink again so that every worker stays busy to the last run."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers, self.runs, self.seconds = workers, 0, 0.0
+
+    def observe(self, results: list[dict[str, Any]]) -> None:
+        self.runs += len(results)
+        self.seconds += sum(r["wall_s"] for r in results)
+
+    def size(self, left: int) -> int:
+        if not self.runs:
+            return 1  # nothing measured yet (the first runs also pay the build)
+        by_time = int(TASK_SECONDS * self.runs / max(self.seconds, 1e-6))
+        return max(1, min(MAX_CHUNK, by_time, left // (2 * self.workers)))
 
 
 def _distributed(
-    cells: list[Cell], spec: Spec, blobs: dict[str, tuple[bytes, str]], client: Any, in_flight: int
+    cells: Iterable[Cell],
+    count: int,
+    command: str | Task,
+    blobs: dict[str, tuple[bytes, str]],
+    client: Any,
+    workers: int,
 ) -> Iterator[tuple[Cell, Any]]:
-    """Submit at most ``in_flight`` cells at a time (memory stays flat); yield them as they finish."""
+    """Keep two tasks per worker in flight (memory stays flat); yield each cell as its task finishes."""
     from distributed import as_completed
 
     shipped = {f: (client.scatter(b, broadcast=True), d) for f, (b, d) in blobs.items()}
-    todo = iter(cells)
-    pending: dict[Any, Cell] = {}
+    todo = _Peekable(cells)
+    pending: dict[Any, list[Cell]] = {}
+    chunker = _Chunker(workers)
+    token = uuid.uuid4().hex[:12]
+    left = count
 
-    def submit(cell: Cell) -> Any:
-        blob, digest = shipped[cell.folder]
-        fut = client.submit(run_cell, spec.command, cell.params, blob, digest, key=f"cell-{cell.key}", pure=False)
-        pending[fut] = cell
+    def submit() -> Any:
+        nonlocal left
+        n, folder = chunker.size(left), todo.peek().folder
+        batch = [todo.pop()]
+        while len(batch) < n and todo and todo.peek().folder == folder:
+            batch.append(todo.pop())
+        left -= len(batch)
+        blob, digest = shipped[folder]
+        params = [c.params for c in batch]
+        fut = client.submit(run_cells, command, params, blob, digest, key=f"cells-{token}-{batch[0].index}")
+        pending[fut] = batch
         return fut
 
-    seq = as_completed([submit(c) for c in itertools.islice(todo, in_flight)])
+    seq = as_completed([submit() for _ in range(2 * workers) if todo])
     for fut in seq:
-        cell = pending.pop(fut)
-        yield cell, fut.result()
-        nxt = next(todo, None)
-        if nxt is not None:
-            seq.add(submit(nxt))
+        batch, results = pending.pop(fut), fut.result()
+        chunker.observe(results)
+        yield from zip(batch, results, strict=True)
+        if todo:
+            seq.add(submit())
+
+
+class _Peekable:
+    """An iterator of cells with a look at the next one (a task takes consecutive cells of one folder)."""
+
+    def __init__(self, items: Iterable[Cell]) -> None:
+        self._it = iter(items)
+        self._next: Cell | None = None
+        self._advance()
+
+    def _advance(self) -> None:
+        self._next = next(self._it, None)
+
+    def __bool__(self) -> bool:
+        return self._next is not None
+
+    def peek(self) -> Cell:
+        assert self._next is not None
+        return self._next
+
+    def pop(self) -> Cell:
+        cell = self.peek()
+        self._advance()
+        return cell
 
 
 @contextmanager
 def execute(
-    spec: Spec, cells: list[Cell], workers: int | None = None, scheduler: str | None = None
+    spec: Spec,
+    cells: Iterable[Cell],
+    workers: int | None = None,
+    scheduler: str | None = None,
+    count: int | None = None,
+    task: Task | None = None,
 ) -> Iterator[Iterator[tuple[Cell, dict[str, Any]]]]:
     """The engine itself: ``with execute(spec, cells, workers) as results:`` yields (cell, result row) as runs
     finish, serially (``workers=0``), on a LocalCluster, or on the cluster at ``scheduler``; the cluster is
-    closed on the way out. ``sweep`` and ``geoswarm figures`` both run on it."""
+    closed on the way out. ``cells`` may be lazy, with ``count`` how many it holds (a list: its length).
+    ``task(lib, params)`` replaces the spec's command (a map's passes). ``sweep``, ``geoswarm figures`` and
+    ``geoswarm map`` all run on it."""
     if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
     blobs = _blobs(spec)
-    client = cluster = None
-    try:
-        if scheduler is None and workers == 0:
-            yield _serial(cells, spec, blobs)
-        else:
-            client, cluster = _client(workers, scheduler)
+    if scheduler is None and workers == 0:
+        yield _serial(cells, task or spec.command, blobs)
+        return
+    import dask
+    import distributed  # noqa: F401  (its defaults are loaded before the engine's settings go on top)
+
+    with dask.config.set(CLUSTER_CONFIG):
+        client, cluster = _client(workers, scheduler)
+        try:
             n = len(client.scheduler_info()["workers"]) or 1
-            yield _distributed(cells, spec, blobs, client, in_flight=4 * n)
-    finally:
-        if client is not None:
+            total = len(cells) if count is None and isinstance(cells, Sized) else (count or 0)
+            yield _distributed(cells, total, task or spec.command, blobs, client, n)
+        finally:
             client.close()
-        if cluster is not None:
-            cluster.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def sweep(
@@ -203,19 +284,25 @@ def sweep(
 
     t0 = time.perf_counter()
     spec = Spec.read(spec_path)
-    cells = spec.cells()  # every cell checked before anything runs
-    if workers is not None and workers < 0:  # before the out folder is made
+    first = next(spec.cells())
+    for _cell in spec.cells():  # every cell checked before anything runs (and before the out folder is made)
+        pass
+    if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
     out = Path(out)
     _prepare(out, spec, resume)
-    table = Table(out, spec, cells[0])
+    table = Table(out, spec, first)
     done = table.done_keys() if resume else set()
-    todo = [c for c in cells if c.key not in done]
+    left = sum(1 for c in spec.cells() if c.key not in done) if done else spec.count()
     failed = 0
     try:
-        if not todo:  # a resumed sweep with nothing left: no cluster to start
+        if not left:  # a resumed sweep with nothing left: no cluster to start
             return _summary(0, 0, out, t0)
-        with execute(spec, todo, workers, scheduler) as results, bar(len(todo), "sweep", progress, unit="run") as pb:
+        todo = (c for c in spec.cells() if c.key not in done)
+        with (
+            execute(spec, todo, workers, scheduler, count=left) as results,
+            bar(left, "sweep", progress, unit="run") as pb,
+        ):
             for cell, result in results:
                 failed += result["status"] != "ok"
                 table.add(cell, result)
@@ -223,7 +310,7 @@ def sweep(
                 pb.update()
     finally:
         table.flush()  # the runs that finished are kept, also on Ctrl-C
-    return _summary(len(todo), failed, out, t0)
+    return _summary(left, failed, out, t0)
 
 
 def _summary(runs: int, failed: int, out: Path, t0: float) -> dict[str, Any]:
@@ -238,12 +325,8 @@ def _summary(runs: int, failed: int, out: Path, t0: float) -> dict[str, Any]:
 
 
 def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
-    import dask
     from distributed import Client, LocalCluster
 
-    # The workers' statistical profiler samples every task's stack every 10 ms: a cost on short runs, and
-    # nothing a sweep reads.
-    dask.config.set({"distributed.worker.profile.enabled": False})
     if scheduler is not None:
         return Client(scheduler, timeout="20s"), None
     n = workers or os.cpu_count() or 1

@@ -9,6 +9,7 @@ import hashlib
 import itertools
 import json
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ from geoswarm.codegen.manifest import Manifest
 
 TOP = ("command", "folder", "grid", "fixed")
 # Every flag of the command, as spec keys (a folder's runtime parameters are keys too).
-SIMULATE_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "reference")
+SIMULATE_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "reference", "noise_pos", "noise_seed")
 CONTROL_KEYS = (*SIMULATE_KEYS, "k", "data", "rho", "noise", "seed", "switch", "noise_window")
 REQUIRED = ("head", "followers", "d", "ts", "T")
 MAX_CELLS = 10**6
@@ -58,7 +59,7 @@ def _value(key: str, name: str, value: Any) -> Any:
         if not isinstance(value, list) or len(value) != 4:
             raise SpecError(f"{key}: a head is a list of four numbers x0, y0, vx, vy")
         return [_number(key, v) for v in value]
-    if name in ("followers", "k", "seed"):
+    if name in ("followers", "k", "seed", "noise_seed"):
         if isinstance(value, bool) or not isinstance(value, int):
             raise SpecError(f"{key}: expected an integer, got {value!r}")
         return value
@@ -132,26 +133,30 @@ class Spec:
         if missing:
             raise SpecError(f"{missing[0]}: required, in [grid] or [fixed]")
         spec = cls(command, resolved, out_grid, out_fixed)
-        count = len(resolved) * _product_size(out_grid)
+        count = spec.count()
         if count > MAX_CELLS:
             raise SpecError(f"grid: {count} runs; the limit is {MAX_CELLS}")
         return spec
 
-    def cells(self) -> list[Cell]:
-        """Every cell, in a fixed order (folders, then the grid's keys as written), each checked as the command
-        would check it; the first refusal is a :class:`SpecError` naming the key."""
-        manifests = {f: Manifest.read(f) for f in self.folders}
+    def cells(self) -> Iterator[Cell]:
+        """Every cell, lazily, in a fixed order (folders, then the grid's keys as written), each checked as the
+        command would check it; the first refusal is a :class:`SpecError` naming the key. A sweep walks it
+        once to check everything before any run, then again to run: no list of 10⁵ cells is held."""
         names = list(self.grid)
-        out: list[Cell] = []
+        index = 0
         for folder in self.folders:
-            digest = manifests[folder].digest
+            manifest = Manifest.read(folder)
             for combo in itertools.product(*(self.grid[k] for k in names)):
                 params = {**self.fixed, **dict(zip(names, combo, strict=True))}
-                check_cell(self.command, manifests[folder], params, names)
+                check_cell(self.command, manifest, params, names)
                 canon = json.dumps({"command": self.command, "params": params}, sort_keys=True)
-                key = hashlib.sha256((canon + digest).encode()).hexdigest()
-                out.append(Cell(len(out), folder, params, key))
-        return out
+                key = hashlib.sha256((canon + manifest.digest).encode()).hexdigest()
+                yield Cell(index, folder, params, key)
+                index += 1
+
+    def count(self) -> int:
+        """The number of cells (folders × the grid's product)."""
+        return len(self.folders) * _product_size(self.grid)
 
 
 def _product_size(grid: dict[str, list[Any]]) -> int:

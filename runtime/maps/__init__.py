@@ -1,0 +1,6 @@
+"""``geoswarm map``: curvature maps of a region from many passes of the swarm (docs/maps.md)."""
+
+from .map import MapConfig, curvature_map
+from .region import Region
+
+__all__ = ["MapConfig", "Region", "curvature_map"]

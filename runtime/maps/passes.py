@@ -1,0 +1,63 @@
+"""One pass of a map, as a worker runs it: the swarm, its kept estimates, and the mesh anchor on the same
+measured positions (docs/maps.md)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from geoswarm.codegen.errors import InputError
+from geoswarm.runtime.backends.source import potential_function
+from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig, run_swarm
+from geoswarm.runtime.swarm.config import PAD
+from geoswarm.runtime.swarm.estimators import measured, usable
+
+SWARM_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "params", "noise_pos", "noise_seed")
+
+
+def grid_faces(times: int, agents: int) -> np.ndarray:
+    """Two triangles per quad of the (time, agent) lattice, vertex ``j * agents + i``, all split the same way."""
+    j, i = np.meshgrid(np.arange(times - 1), np.arange(agents - 1), indexing="ij")
+    a = (j * agents + i).ravel()
+    b, c, e = a + agents, a + agents + 1, a + 1
+    return np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, e])])
+
+
+def mesh_curvature(points: np.ndarray) -> np.ndarray:
+    """Discrete Gaussian curvature at every vertex of the lattice surface ``points`` [time, agent, 3]: trimesh's
+    angle defect 2π − Σθ over the barycentric area (a third of the incident triangles'), Meyer et al. 2003."""
+    import trimesh
+
+    times, agents = points.shape[:2]
+    mesh = trimesh.Trimesh(points.reshape(-1, 3), grid_faces(times, agents), process=False)
+    area = mesh.faces_sparse @ mesh.area_faces / 3.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (mesh.vertex_defects / area).reshape(times, agents)
+
+
+def run_pass(lib: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """One pass on its lattice [time, agent]: ``x``, the measured positions; ``k_<method>`` for each of
+    ``params["methods"]``, κ̂ where rules (i)–(ii) keep it and NaN elsewhere (nothing here knows the exact K);
+    and ``k_mesh``, the angle defect at the interior vertices that the same rules keep."""
+    cfg = SwarmConfig(**{k: params[k] for k in SWARM_KEYS if k in params})
+    cfg.head = tuple(cfg.head)
+    result = run_swarm(lib.folder, cfg, lib=lib, mask=False)
+    arrays = result["arrays"]
+    x, J = measured(arrays["x"], PAD, cfg.noise_pos, cfg.noise_seed), arrays["J"]
+    out: dict[str, Any] = {}
+    for name in params["methods"]:
+        if name not in ESTIMATORS:
+            raise InputError(f"estimator must be one of {', '.join(ESTIMATORS)} (got {name!r})", param="estimator")
+        kappa = arrays[f"kappa_{name}"]
+        out[f"k_{name}"] = np.where(usable(J, name) & np.isfinite(kappa), kappa, np.nan)
+    F = potential_function(lib.manifest, cfg.params, lib)
+    if F is None:
+        raise InputError("a curvature map needs a graph potential F (its mesh is the surface (x, F(x)))")
+    lifted = np.concatenate([x, F(x.reshape(-1, 2)).reshape(*x.shape[:2], 1)], axis=-1)
+    km = mesh_curvature(lifted)
+    keep = usable(J, "metric") & np.isfinite(km)
+    keep[0], keep[-1] = False, False  # the first and last times are the mesh's boundary
+    out["k_mesh"] = np.where(keep, km, np.nan)
+    out["x"] = x
+    return out

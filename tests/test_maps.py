@@ -1,0 +1,170 @@
+"""geoswarm map: the planner's coverage, the exact-K grid, the mesh anchor, the error targets, noise, bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from geoswarm.runtime.backends import load
+from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+from geoswarm.runtime.maps.passes import grid_faces, mesh_curvature
+
+FAST = {"followers": 20, "d": 0.1, "ts": 0.1, "grid": 60}
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def sincos_map(tmp_path_factory):
+    """The README's map: sincos, a = 2, x, y in [-4, 4], 20 followers a side, on 2 local workers."""
+    from conftest import GENERATED
+
+    out = tmp_path_factory.mktemp("maps") / "sincos"
+    cfg = MapConfig(region=Region(-4, 4, -4, 4), followers=20, d=0.1, ts=0.1, params=[2.0])
+    summary = curvature_map(GENERATED / "sincos", cfg, out, workers=2, progress=False)
+    return out, summary
+
+
+def test_the_exact_grid_is_the_generated_K_and_the_closed_form(sincos_map, golden_copy):
+    out, summary = sincos_map
+    z = np.load(out / "map.npz")
+    X, Y = np.meshgrid(z["x"], z["y"])
+    lib = load(golden_copy("sincos"))
+    K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), [2.0]).reshape(X.shape)
+    assert np.array_equal(z["K"], K)
+    a = 2.0  # K = det Hess F / W⁴ for F = sin(x/a) + cos(y/a)
+    fx, fy = np.cos(X / a) / a, -np.sin(Y / a) / a
+    fxx, fyy = -np.sin(X / a) / a**2, -np.cos(Y / a) / a**2
+    closed = fxx * fyy / (1 + fx**2 + fy**2) ** 2
+    assert np.max(np.abs(z["K"] - closed)) < 1e-15
+    assert z["x"][0] == pytest.approx(-4 + 4 / 200) and len(z["x"]) == 200
+    assert summary["max_abs_K"] == pytest.approx(np.max(np.abs(closed)))
+
+
+def test_the_sincos_map_meets_its_targets(sincos_map):
+    """Targets of docs/maps.md; the measured values (README) are median 1.2e-4 % (metric4), 3.2e-3 % (mesh)."""
+    out, s = sincos_map
+    est, amb, mesh = s["estimators"]["metric4"], s["estimators"]["ambient"], s["mesh"]
+    assert s["coverage"] >= 0.95 and mesh["coverage"] >= 0.95
+    assert est["median_scaled_pct"] <= 0.1
+    assert est["median_scaled_pct"] * 10 <= mesh["median_scaled_pct"]
+    assert amb["median_scaled_pct"] <= 1.0
+    assert 3e-5 < est["median_scaled_pct"] < 5e-4 and 1e-3 < mesh["median_scaled_pct"] < 1e-2  # the measured ones
+    assert (out / "map.png").stat().st_size > 10_000
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["status"] == "ok" and on_disk["config"]["passes"] == s["config"]["passes"] == 12
+
+
+@pytest.mark.parametrize("name, a", [("sincos", 2.0), ("elliptic", 4.0), ("hyperbolic", 4.0)])
+def test_the_planner_covers_random_rectangles(name, a, golden_copy, tmp_path):
+    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    for k in range(2):
+        x0, y0 = rng.uniform(-4, 1, size=2)
+        w, h = rng.uniform(1.5, 3.0, size=2)
+        cfg = MapConfig(region=Region(x0, x0 + w, y0, y0 + h), params=[a], **FAST)
+        s = curvature_map(golden_copy(name), cfg, tmp_path / f"m{k}", progress=False)
+        assert s["coverage"] >= 0.95, (x0, y0, w, h, s["coverage"])
+
+
+def test_the_mesh_anchor_recovers_the_paraboloid_K_on_a_fine_lattice():
+    a, h = 4.0, 0.02
+    u = np.arange(-1, 1 + h / 2, h)
+    X, Y = np.meshgrid(u, u, indexing="ij")
+    surface = np.stack([X, Y, (X**2 + Y**2) / a], axis=-1)
+    K = mesh_curvature(surface)[1:-1, 1:-1]
+    exact = (4 / a**2) / (1 + 4 * (X**2 + Y**2) / a**2) ** 2
+    assert np.max(np.abs(K - exact[1:-1, 1:-1])) / np.max(exact) < 1e-3
+    assert grid_faces(3, 4).shape == (12, 3)
+
+
+def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tmp_path):
+    d = golden_copy("sincos")
+    base = {"region": Region(-1, 1, -1, 1), "params": [2.0], **FAST}
+    clean = curvature_map(d, MapConfig(**base), tmp_path / "clean", progress=False)
+    zero = curvature_map(d, MapConfig(**base, noise_pos=0.0, seed=7), tmp_path / "zero", progress=False)
+    noisy = [
+        curvature_map(d, MapConfig(**base, noise_pos=1e-5, seed=s), tmp_path / f"n{i}", progress=False)
+        for i, s in enumerate((1, 1, 2))
+    ]
+    z = {k: np.load(tmp_path / k / "map.npz") for k in ("clean", "zero", "n0", "n1", "n2")}
+    assert np.array_equal(z["clean"]["K_metric4"], z["zero"]["K_metric4"], equal_nan=True)
+    assert np.array_equal(z["n0"]["K_metric4"], z["n1"]["K_metric4"], equal_nan=True)
+    assert not np.array_equal(z["n0"]["K_metric4"], z["n2"]["K_metric4"], equal_nan=True)
+    assert np.array_equal(z["n0"]["K"], z["clean"]["K"])  # the exact baseline does not see the noise
+    assert (
+        noisy[0]["estimators"]["metric4"]["median_scaled_pct"]
+        > 10 * clean["estimators"]["metric4"]["median_scaled_pct"]
+    )
+    assert zero["coverage"] == clean["coverage"]
+
+
+@pytest.mark.parametrize(
+    "flags, fragment",
+    [
+        (["--region", "x=-4:4"], "--region: give each of x, y once"),
+        (["--region", "x=4:-4,y=0:1"], "--region x: the low bound must be below the high one"),
+        (["--region", "x=-4:4,q=0:1"], "--region: 'q' is not"),
+        (["--region", "x=-4:four,y=0:1"], "--region x:"),
+        (["--region", "x=-1:1,y=0:1", "--estimator", "magic"], "--estimator must be one of"),
+        (["--region", "x=-1:1,y=0:1", "--grid", "3"], "--grid: must be at least 8"),
+        (["--region", "x=-1:1,y=0:1", "--noise-pos", "-1"], "--noise-pos must be a finite number >= 0"),
+        (["--region", "x=-1:1,y=0:1", "--T", "0"], "--T must be a positive finite number"),
+    ],
+)
+def test_bad_regions_and_flags_are_one_line_and_exit_2(flags, fragment, golden_copy, tmp_path):
+    base = ["map", str(golden_copy("sincos")), "--followers", "10", "--d", "0.1", "--ts", "0.1"]
+    proc = cli(*base, *flags, "--out", str(tmp_path / "m"))
+    assert proc.returncode == 2, proc.stderr
+    assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "m").exists()
+
+
+def test_a_map_refuses_a_folder_that_is_not_a_graph_surface(tmp_path, golden_copy):
+    proc = cli(
+        "map",
+        str(golden_copy("wavy3")),
+        "--region",
+        "x=-1:1,y=-1:1",
+        "--followers",
+        "5",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--out",
+        str(tmp_path / "m"),
+    )
+    assert proc.returncode == 2 and "needs a graph potential F(x, y)" in proc.stderr
+
+
+def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
+    d = golden_copy("sincos")
+    args = [
+        "map",
+        str(d),
+        "--region",
+        "x=-1:1,y=-1:1",
+        "--followers",
+        "10",
+        "--d",
+        "0.1",
+        "--ts",
+        "0.1",
+        "--grid",
+        "20",
+        "--out",
+        str(tmp_path / "m"),
+    ]
+    assert cli(*args).returncode == 0
+    before = (tmp_path / "m" / "map.npz").read_bytes()
+    again = cli(*args)
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert (tmp_path / "m" / "map.npz").read_bytes() == before
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine")
+    refused = cli(*args[:-1], str(tmp_path / "mine"), "--force")
+    assert refused.returncode == 2 and (tmp_path / "mine" / "notes.txt").read_text() == "mine"
