@@ -7,7 +7,7 @@ import pytest
 
 from geoswarm.runtime import load
 from geoswarm.runtime.swarm import SwarmConfig, run_swarm
-from geoswarm.runtime.swarm.estimators import second_difference
+from geoswarm.runtime.swarm.estimators import LSQ_HALF, SG_CURVE, SG_SLOPE5, position_noise, second_difference
 
 HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))
@@ -102,3 +102,43 @@ def test_metric4_keeps_the_edge_stencils_without_conjugate_points(golden_copy):
     est = run(golden_copy("sincos"), T=2.0)["estimators"]
     assert est["metric4"]["n_lost_conjugate"] == 0
     assert est["metric4"]["n_kept"] == est["metric"]["n_kept"]
+
+
+def test_least_squares_stencils_are_exact_on_parabolas():
+    rng = np.random.default_rng(3)
+    a, b, c = rng.normal(size=3)
+    k = np.arange(-LSQ_HALF, LSQ_HALF + 1)
+    assert abs((a * k**2 + b * k + c) @ SG_CURVE - 2 * a) < 1e-12
+    t = np.arange(-2, 3)
+    assert abs((a * t**2 + b * t + c) @ SG_SLOPE5 - b) < 1e-12
+    n = np.arange(30.0)
+    f = (a * n**2 + b * n)[None, :]  # order 0: 2a at agents 1..N-1, NaN at 0 and N
+    out = second_difference(f, 0)[0]
+    assert np.allclose(out[1:-1], 2 * a, atol=1e-9) and np.isnan(out[[0, -1]]).all()
+    cubic = second_difference((n**3 / 6)[None, :], 0)[0]  # the edge stencils are exact on cubics: f'' = n
+    edges = list(range(1, LSQ_HALF)) + list(range(30 - LSQ_HALF, 29))
+    assert np.allclose(cubic[edges], n[edges], atol=1e-9)
+
+
+def test_metric_lsq_trades_a_small_bias_for_far_less_noise(golden_copy):
+    d = golden_copy("sincos")
+    clean = run(d, followers=40)["estimators"]
+    noisy = run(d, followers=40, noise_pos=1e-6, noise_seed=4)["estimators"]
+    assert clean["metric_lsq"]["median_pct"] < 1.0  # its bias (relative to the local K)
+    assert clean["metric4"]["median_pct"] < clean["metric_lsq"]["median_pct"]
+    assert noisy["metric_lsq"]["median_pct"] * 10 < noisy["metric4"]["median_pct"]
+    assert noisy["jacobi"] == clean["jacobi"]  # J is exact: the noise is on measured positions only
+
+
+def test_position_noise_does_not_depend_on_the_blocks(golden_copy, monkeypatch):
+    import importlib
+
+    sim = importlib.import_module("geoswarm.runtime.swarm.simulate")
+    d = golden_copy("sincos")
+    whole = run(d, followers=20, noise_pos=1e-5, noise_seed=2)["arrays"]
+    monkeypatch.setattr(sim, "BLOCK_AGENT_STEPS", 1)  # blocks of 32 times: shared padded times read one noise
+    blocks = run(d, followers=20, noise_pos=1e-5, noise_seed=2)["arrays"]
+    for key in ("kappa_metric4", "kappa_ambient", "kappa_metric_lsq", "K", "x"):
+        assert np.array_equal(whole[key], blocks[key], equal_nan=True), key
+    a = position_noise((3, 4), 5, 1.0, 9)
+    assert a.shape == (3, 4, 3) and np.array_equal(a[1:], position_noise((2, 4), 6, 1.0, 9))

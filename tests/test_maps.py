@@ -168,3 +168,14 @@ def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
     (tmp_path / "mine" / "notes.txt").write_text("mine")
     refused = cli(*args[:-1], str(tmp_path / "mine"), "--force")
     assert refused.returncode == 2 and (tmp_path / "mine" / "notes.txt").read_text() == "mine"
+
+
+def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
+    d = golden_copy("hyperbolic")
+    cfg = MapConfig(region=Region(-1.5, 1.0, -1.0, 1.2), params=[4.0], noise_pos=1e-6, seed=5, **FAST)
+    curvature_map(d, cfg, tmp_path / "serial", progress=False)
+    curvature_map(d, cfg, tmp_path / "local", workers=2, progress=False)
+    a, b = np.load(tmp_path / "serial" / "map.npz"), np.load(tmp_path / "local" / "map.npz")
+    assert sorted(a.files) == ["K", "K_ambient", "K_mesh", "K_metric4", "covered", "x", "y"]
+    for key in a.files:
+        assert np.array_equal(a[key], b[key], equal_nan=True), key

@@ -120,9 +120,7 @@ def _rows(
     def goal(ratio: float) -> str:
         return f"speed-up = ratio; goal >= 1.7: {'met' if ratio >= 1.7 else 'missed'}"
 
-    big, mid = MEMORY_RUNS[-1], MEMORY_RUNS[-2]
-    flat = mem[big] <= 1.25 * max(mem[n] for n in MEMORY_RUNS[:-1])
-    return [
+    speed = [
         row(
             "sweep",
             f"{runs} paper-size runs, 2 running local workers",
@@ -157,25 +155,6 @@ def _rows(
             one * 1e3,
             f"{100 * overhead / one:.1f} % of a run; goal <= 10 %: {'met' if overhead <= 0.1 * one else 'missed'}",
         ),
-        *[
-            row(
-                "sweep",
-                f"client peak heap, {n} small runs on 2 workers",
-                mem[n] / 1e6,
-                "MB",
-                note="tracemalloc of the client, which also hosts the LocalCluster's scheduler",
-            )
-            for n in MEMORY_RUNS[:-1]
-        ],
-        row(
-            "sweep",
-            f"client peak heap, {big} small runs on 2 workers",
-            mem[big] / 1e6,
-            "MB",
-            f"{mid} runs",
-            mem[mid] / 1e6,
-            f"flat (at most 25 % over the smaller sweeps): {'met' if flat else 'missed'}",
-        ),
         row(
             "sweep",
             "extrapolated 1e5 paper-size runs, 2 local workers",
@@ -184,3 +163,18 @@ def _rows(
             note="from the running-cluster row; a cluster of W such workers divides it by W/2",
         ),
     ]
+    return [*speed, *_memory_rows(mem)]
+
+
+def _memory_rows(mem: dict[int, int]) -> list[Row]:
+    """The client's peak heap per sweep size; flat means the largest is within 25 % of the smaller ones."""
+    big, mid = MEMORY_RUNS[-1], MEMORY_RUNS[-2]
+    flat = mem[big] <= 1.25 * max(mem[n] for n in MEMORY_RUNS[:-1])
+    note = "tracemalloc of the client, which also hosts the LocalCluster's scheduler"
+    rows = [
+        row("sweep", f"client peak heap, {n} small runs on 2 workers", mem[n] / 1e6, "MB", note=note)
+        for n in MEMORY_RUNS[:-1]
+    ]
+    verdict = f"flat (at most 25 % over the smaller sweeps): {'met' if flat else 'missed'}"
+    big_case = f"client peak heap, {big} small runs on 2 workers"
+    return [*rows, row("sweep", big_case, mem[big] / 1e6, "MB", f"{mid} runs", mem[mid] / 1e6, verdict)]

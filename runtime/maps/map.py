@@ -128,6 +128,29 @@ def per_pass(results: list[dict[str, Any]], name: str) -> list[tuple[np.ndarray,
     return [(r["x"], r[f"k_{name}"]) for r in results]
 
 
+def assemble(lib: Any, cfg: MapConfig, results: list[dict[str, Any]], summary: dict[str, Any]) -> dict[str, Any]:
+    """The grid: exact K from the generated code, each method's reconstruction, its errors into ``summary``."""
+    gx, gy = cfg.region.grid(cfg.grid)
+    X, Y = np.meshgrid(gx, gy)
+    K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
+    kmax = float(np.max(np.abs(K)))
+    radius = 1.5 * max(cfg.d, cfg.ts)
+    arrays: dict[str, Any] = {"x": gx, "y": gy, "K": K}
+    for name in [*cfg.methods(), "mesh"]:
+        parts = per_pass(results, name)
+        arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
+        points = sum(int(np.isfinite(v).sum()) for _, v in parts)
+        stats = {**scaled_error(arrays[f"K_{name}"], K, kmax), "points": points}
+        if name == "mesh":
+            summary["mesh"] = stats
+        else:
+            summary["estimators"][name] = stats
+    arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
+    summary["coverage"] = summary["estimators"][cfg.estimator]["coverage"]
+    summary["max_abs_K"] = kmax
+    return arrays
+
+
 def curvature_map(
     folder: str | Path,
     cfg: MapConfig,
@@ -171,24 +194,7 @@ def curvature_map(
     def body(tmp: Path) -> None:
         t0 = time.perf_counter()
         results = run_passes(folder, runs, cfg.methods(), workers, scheduler, progress)
-        gx, gy = cfg.region.grid(cfg.grid)
-        X, Y = np.meshgrid(gx, gy)
-        K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
-        kmax = float(np.max(np.abs(K)))
-        radius = 1.5 * max(cfg.d, cfg.ts)
-        arrays: dict[str, Any] = {"x": gx, "y": gy, "K": K}
-        for name in [*cfg.methods(), "mesh"]:
-            parts = per_pass(results, name)
-            arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
-            points = sum(int(np.isfinite(v).sum()) for _, v in parts)
-            stats = {**scaled_error(arrays[f"K_{name}"], K, kmax), "points": points}
-            if name == "mesh":
-                summary["mesh"] = stats
-            else:
-                summary["estimators"][name] = stats
-        arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
-        summary["coverage"] = summary["estimators"][cfg.estimator]["coverage"]
-        summary["max_abs_K"] = kmax
+        arrays = assemble(lib, cfg, results, summary)
         summary["wall_s"] = time.perf_counter() - t0
         np.savez_compressed(tmp / "map.npz", **arrays)
         from .plot import map_figure

@@ -11,7 +11,7 @@ from geoswarm.codegen.errors import InputError
 from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig, run_swarm
 from geoswarm.runtime.swarm.config import PAD
-from geoswarm.runtime.swarm.estimators import measured, usable
+from geoswarm.runtime.swarm.estimators import position_noise, usable
 
 SWARM_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "params", "noise_pos", "noise_seed")
 
@@ -44,7 +44,8 @@ def run_pass(lib: Any, params: dict[str, Any]) -> dict[str, Any]:
     cfg.head = tuple(cfg.head)
     result = run_swarm(lib.folder, cfg, lib=lib, mask=False)
     arrays = result["arrays"]
-    x, J = measured(arrays["x"], PAD, cfg.noise_pos, cfg.noise_seed), arrays["J"]
+    noise = position_noise(arrays["x"].shape, PAD, cfg.noise_pos, cfg.noise_seed)  # the estimators' noise
+    x, J = arrays["x"] + noise[..., :2], arrays["J"]
     out: dict[str, Any] = {}
     for name in params["methods"]:
         if name not in ESTIMATORS:
@@ -54,7 +55,8 @@ def run_pass(lib: Any, params: dict[str, Any]) -> dict[str, Any]:
     F = potential_function(lib.manifest, cfg.params, lib)
     if F is None:
         raise InputError("a curvature map needs a graph potential F (its mesh is the surface (x, F(x)))")
-    lifted = np.concatenate([x, F(x.reshape(-1, 2)).reshape(*x.shape[:2], 1)], axis=-1)
+    height = F(x.reshape(-1, 2)).reshape(x.shape[:2]) + noise[..., 2]
+    lifted = np.concatenate([x, height[..., None]], axis=-1)
     km = mesh_curvature(lifted)
     keep = usable(J, "metric") & np.isfinite(km)
     keep[0], keep[-1] = False, False  # the first and last times are the mesh's boundary

@@ -86,7 +86,33 @@ def reconstruct_passes(
         total[seen] += part[seen]
         count[seen] += 1
     with np.errstate(invalid="ignore"):
-        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+        out = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+    return _fill_gaps(out, passes, gx, gy, radius)
+
+
+def _fill_gaps(
+    out: np.ndarray, passes: list[tuple[np.ndarray, np.ndarray]], gx: np.ndarray, gy: np.ndarray, radius: float
+) -> np.ndarray:
+    """Cells that no pass's triangles hold but that lie within ``radius`` of an estimate (the strip of width
+    2d along a head, whose own agent has no stencil, between its left and right runs): linear interpolation
+    over the pooled points of every pass."""
+    from scipy.interpolate import griddata
+    from scipy.spatial import cKDTree
+
+    pts = np.concatenate([x[np.isfinite(v)] for x, v in passes])
+    vals = np.concatenate([v[np.isfinite(v)] for _, v in passes])
+    X, Y = np.meshgrid(gx, gy)
+    gap = ~np.isfinite(out)
+    if len(pts) < 4 or not gap.any():
+        return out
+    cells = np.column_stack([X[gap], Y[gap]])
+    near = cKDTree(pts).query(cells, distance_upper_bound=radius)[0] <= radius
+    filled = np.full(len(cells), np.nan)
+    if near.any():
+        filled[near] = griddata(pts, vals, cells[near], method="linear")
+    out = out.copy()
+    out[gap] = filled
+    return out
 
 
 def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float) -> dict[str, Any]:

@@ -12,7 +12,11 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 - ``chart``: Euclidean chart length, sign from g(v, e);
 - ``chart_vector``: κ = −W·v_i/|v_i|² with W the chart second difference of v;
 - ``metric4``: fourth-order time difference (t_{j±1}, t_{j±2}) and the
-  fourth-order second difference across neighbours (one-sided 6-point at i = 1, N−1).
+  fourth-order second difference across neighbours (one-sided 6-point at i = 1, N−1);
+- ``metric_lsq``: for noisy positions, least squares (Savitzky–Golay): the velocity is the slope of a
+  parabola through t_{j−2..j+2}, σ'' the curvature of a parabola through 11 neighbours (near the ends
+  of the formation, of a cubic through the first or last 11, at the agent); about 25× less noise
+  amplification than ``metric4``, for a bias of about 0.5 % of K at d = t_s = 0.1 (docs/swarm.md).
 """
 
 from __future__ import annotations
@@ -27,38 +31,60 @@ from geoswarm.runtime.backends.source import RowFunction
 from .config import PAD
 from .lattice import Lattice
 
-ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed")
+ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed", "metric_lsq")
+LSQ_HALF = 5  # metric_lsq fits a parabola to σ over 2·5 + 1 agents
+WIDTH = {"metric4": 2, "metric_lsq": LSQ_HALF}  # the half-width of each estimator's stencil across agents
 J_MIN, K_FRACTION = 0.1, 0.01
+# Least squares: the slope of a parabola through x at times −2..2, and the curvature 2a of a parabola a·k² + …
+# through σ at agents i−m..i+m (Savitzky–Golay).
+SG_SLOPE5 = np.array([-2.0, -1.0, 0.0, 1.0, 2.0]) / 10.0
+_k2 = np.arange(-LSQ_HALF, LSQ_HALF + 1) ** 2 - np.mean(np.arange(-LSQ_HALF, LSQ_HALF + 1) ** 2)
+SG_CURVE = 2 * _k2 / np.sum(_k2**2)
+# Near the ends: p''(i) of the least-squares cubic through agents 0..2m, at agents i = 1..m−1 (a parabola's
+# curvature is one number over its window; off the centre, a cubic's follows σ'' to first order).
+_V = np.vander(np.arange(2 * LSQ_HALF + 1.0), 4, increasing=True)
+SG_EDGE = np.array([[0.0, 0.0, 2.0, 6.0 * i] for i in range(1, LSQ_HALF)]) @ np.linalg.pinv(_V)
 # f''(x_1) from f(x_0..x_5) to O(h⁴); mirrored at the far end.
 EDGE4 = np.array([10.0, -15.0, -4.0, 14.0, -6.0, 1.0]) / 12.0
 CENTRE4 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
 
 
-def measured(x: np.ndarray, k0: int, sigma: float, seed: int) -> np.ndarray:
-    """Positions as the agents measure them: ``x`` (padded times k0, k0+1, …; [k, agent, coord]) plus i.i.d.
-    N(0, σ²) per coordinate. The noise of padded time k comes from its own generator ``(seed, k)``, so a time
-    shared by two blocks of a run reads the same noise in both, and the noise does not depend on the blocks."""
+def position_noise(shape: tuple[int, ...], k0: int, sigma: float, seed: int) -> np.ndarray:
+    """i.i.d. N(0, σ²) on each of the three coordinates (chart x, y and the height) of every measured position,
+    shape [k, agent, 3] for padded times k0, k0+1, …. Padded time k has its own generator ``(seed, k)``, so a
+    time shared by two blocks of a run reads the same noise in both, and the noise does not depend on the
+    blocks."""
+    times, agents = shape[:2]
     if sigma == 0:
-        return x
-    noise = np.stack([np.random.default_rng([seed, k0 + k]).standard_normal(x.shape[1:]) for k in range(len(x))])
-    return x + sigma * noise
+        return np.zeros((times, agents, 3))
+    return sigma * np.stack([np.random.default_rng([seed, k0 + k]).standard_normal((agents, 3)) for k in range(times)])
 
 
 def usable(J: np.ndarray, name: str) -> np.ndarray:
     """Rules (i)–(ii) of docs/swarm.md without rule (iii), which needs the exact K: |J_i| ≥ 0.1 and no zero of
     J inside the estimator's stencil (nor before it, for the paper's estimators). What a map may pool."""
-    width = 2 if name == "metric4" else 1
+    width = WIDTH.get(name, 1)
     ok = _rule_i(J) & _same_sign(J, width)
     return ok if name == "metric_signed" else ok & ~_past_zero(J, width)
 
 
 def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
-    """σ''·d² across the agent axis (last): 3-point (order 2) or 5-point with 6-point edges (order 4).
+    """σ''·d² across the agent axis (last): 3-point (order 2), 5-point with 6-point edges (order 4), or the
+    least-squares parabola over 2·LSQ_HALF + 1 agents (order 0, ``metric_lsq``; the first or last ones near
+    the ends).
 
     NaN at agents 0 and N (and everywhere for order 4 with fewer than 6 followers).
     """
     out = np.full(sig.shape, np.nan)
     N = sig.shape[-1] - 1
+    if order == 0:  # least squares over 2m + 1 agents; near the ends, the first or last 2m + 1 agents
+        m = LSQ_HALF
+        if 2 * m <= N:
+            win = np.lib.stride_tricks.sliding_window_view(sig, 2 * m + 1, axis=-1)
+            out[..., m : N - m + 1] = win @ SG_CURVE
+            out[..., 1:m] = sig[..., : 2 * m + 1] @ SG_EDGE.T
+            out[..., N - m + 1 : N] = (sig[..., N - 2 * m :][..., ::-1] @ SG_EDGE.T)[..., ::-1]
+        return out
     if order == 2:
         out[..., 1:-1] = sig[..., 2:] - 2 * sig[..., 1:-1] + sig[..., :-2]
         return out
@@ -71,28 +97,36 @@ def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
     return out
 
 
-def _signed_speeds(lib: Backend, lat: Lattice, ts: float, p: Any, F: RowFunction | None) -> dict[str, np.ndarray]:
+def _signed_speeds(
+    lib: Backend, lat: Lattice, ts: float, p: Any, F: RowFunction | None, height_noise: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
     n, T = lat.x.shape[-1], lat.x.shape[0]
     central = lambda a: (a[PAD + 1 : T - PAD + 1] - a[PAD - 1 : T - PAD - 1]) / (2 * ts)  # noqa: E731
     xs = lat.x
     v2 = central(xs)
     v4 = (-xs[PAD + 2 :] + 8 * xs[PAD + 1 : -1] - 8 * xs[PAD - 1 : -3] + xs[PAD - 2 : -4]) / (12 * ts)
+    vls = sum(c * xs[q : T - 2 * PAD + q] for q, c in enumerate(SG_SLOPE5)) / ts
     x, e = xs[PAD : T - PAD], lat.e[PAD : T - PAD]
     g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)  # one metric evaluation for all
     dot = lambda a, b: np.einsum("...i,...ij,...j->...", a, g, b)  # noqa: E731
     speed2, speed4 = np.sqrt(np.maximum(dot(v2, v2), 0)), np.sqrt(np.maximum(dot(v4, v4), 0))
+    speed_ls = np.sqrt(np.maximum(dot(vls, vls), 0))
     sign, sign4 = np.sign(dot(v2, e)), np.sign(dot(v4, e))
     sig = {
         "jacobi": lat.J[PAD : T - PAD],
         "metric": sign * speed2,
         "metric_signed": sign * speed2,
         "metric4": sign4 * speed4,
+        "metric_lsq": np.sign(dot(vls, e)) * speed_ls,
         "chart": sign * np.linalg.norm(v2, axis=-1),
         "chart_vector": v2,
     }
     if F is not None:
-        lifted = np.concatenate([xs, F(xs.reshape(-1, n)).reshape(*xs.shape[:-1], 1)], axis=-1)
+        height = F(xs.reshape(-1, n)).reshape(*xs.shape[:-1], 1)
+        if height_noise is not None:
+            height = height + height_noise[..., None]
+        lifted = np.concatenate([xs, height], axis=-1)
         sig["ambient"] = sign * np.linalg.norm(central(lifted), axis=-1)
     else:
         sig["ambient"] = np.full(x.shape[:2], np.nan)
@@ -100,10 +134,17 @@ def _signed_speeds(lib: Backend, lat: Lattice, ts: float, p: Any, F: RowFunction
 
 
 def estimates(
-    lib: Backend, lat: Lattice, ts: float, d: float, p: Any, F: RowFunction | None = None
+    lib: Backend,
+    lat: Lattice,
+    ts: float,
+    d: float,
+    p: Any,
+    F: RowFunction | None = None,
+    height_noise: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """κ_est per estimator at t_0..t_J, shape [j, agent], NaN at agents 0 and N."""
-    sig = _signed_speeds(lib, lat, ts, p, F)
+    """κ_est per estimator at t_0..t_J, shape [j, agent], NaN at agents 0 and N. ``height_noise`` [k, agent]
+    is added to the measured height F(x) of the ``ambient`` estimator."""
+    sig = _signed_speeds(lib, lat, ts, p, F, height_noise)
     out = {}
     for name, s in sig.items():
         if name == "chart_vector":
@@ -112,7 +153,8 @@ def estimates(
             W[:, 1:-1] = (v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2]) / d**2
             out[name] = -np.sum(W * v, axis=-1) / np.sum(v * v, axis=-1)
         else:
-            out[name] = -second_difference(s, 4 if name == "metric4" else 2) / (d**2 * s)
+            order = {"metric4": 4, "metric_lsq": 0}.get(name, 2)
+            out[name] = -second_difference(s, order) / (d**2 * s)
     return {k: out[k] for k in ESTIMATORS}
 
 
@@ -123,6 +165,15 @@ def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
     ok = np.zeros(J.shape, bool)
     if width == 1:
         ok[:, 1:-1] = (sg[:, :-2] == sg[:, 1:-1]) & (sg[:, 2:] == sg[:, 1:-1]) & (sg[:, 1:-1] != 0)
+        return ok
+    if width > 2:  # metric_lsq: windows i-w..i+w for i = w..N-w, the first or last 2w + 1 agents nearer the ends
+        if 2 * width <= N:
+            win = np.lib.stride_tricks.sliding_window_view(sg, 2 * width + 1, axis=1)
+            ok[:, width : N - width + 1] = np.all(win == win[..., width : width + 1], axis=-1) & (win[..., width] != 0)
+            for lo, idx in ((0, range(1, width)), (N - 2 * width, range(N - width + 1, N))):
+                seg = sg[:, lo : lo + 2 * width + 1]
+                for i in idx:
+                    ok[:, i] = np.all(seg == sg[:, i : i + 1], axis=1) & (sg[:, i] != 0)
         return ok
     if N < 6:
         return ok
@@ -137,7 +188,10 @@ def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
 def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
     """True where a zero of J lies at or before the far end of agent i's stencil, min(i+w, N) (J_0 = 1 > 0)."""
     nonpos = np.cumsum(J <= 0, axis=1) > 0
-    far = np.minimum(np.arange(J.shape[1]) + width, J.shape[1] - 1)  # the edge stencils end at agent N
+    far = np.arange(J.shape[1]) + width
+    if width > 2:  # metric_lsq's first stencils reach agent 2w
+        far = np.maximum(far, 2 * width)
+    far = np.minimum(far, J.shape[1] - 1)  # the edge stencils end at agent N
     return nonpos[:, far]
 
 
@@ -179,10 +233,10 @@ def statistics(
     for sl in blocks:
         Jb, Kb = J[sl], np.abs(K[sl])
         candidates = _rule_i(Jb) & (Kb >= K_FRACTION * kmax) & (Kb > 0)
-        same = {w: _same_sign(Jb, w) for w in (1, 2)}
-        beyond = {w: _past_zero(Jb, w) for w in (1, 2)}
+        same = {w: _same_sign(Jb, w) for w in (1, *WIDTH.values())}
+        beyond = {w: _past_zero(Jb, w) for w in (1, *WIDTH.values())}
         for name, kap in kappa.items():
-            width = 2 if name == "metric4" else 1
+            width = WIDTH.get(name, 1)
             usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
             masks[name][sl] = candidates & usable & np.isfinite(kap[sl])
             lost[name] += int((candidates & ~usable).sum())

@@ -21,7 +21,7 @@ from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
-from .estimators import ESTIMATORS, estimates, measured, statistics
+from .estimators import ESTIMATORS, estimates, position_noise, statistics
 from .lattice import Brackets, build_lattice, conjugate_points, head
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
@@ -75,8 +75,10 @@ def run_swarm(
         except NonFiniteError as exc:
             j, i = divmod(exc.row, N + 1)
             raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
-        seen = replace(lat, x=measured(lat.x, b0, cfg.noise_pos, cfg.noise_seed)) if cfg.noise_pos else lat
-        for k, v in estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F).items():
+        noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed) if cfg.noise_pos else None
+        seen = replace(lat, x=lat.x + noise[..., :2]) if noise is not None else lat
+        height = noise[..., 2] if noise is not None else None
+        for k, v in estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height).items():
             kappa[k][b0:b1] = v
         found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
         del lat
