@@ -179,3 +179,18 @@ def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
     assert sorted(a.files) == ["K", "K_ambient", "K_mesh", "K_metric4", "covered", "x", "y"]
     for key in a.files:
         assert np.array_equal(a[key], b[key], equal_nan=True), key
+
+
+def test_a_tall_region_is_flown_along_y_and_mirrors_its_transpose(golden_copy, tmp_path):
+    """The elliptic paraboloid is symmetric under x ↔ y: the tall region's map is the wide one's transpose."""
+    d = golden_copy("elliptic")
+    wide = curvature_map(
+        d, MapConfig(region=Region(-3, 3, -1, 1), params=[4.0], **FAST), tmp_path / "w", progress=False
+    )
+    tall = curvature_map(
+        d, MapConfig(region=Region(-1, 1, -3, 3), params=[4.0], **FAST), tmp_path / "t", progress=False
+    )
+    assert tall["config"]["passes"] == wide["config"]["passes"] == 4
+    a, b = np.load(tmp_path / "w" / "map.npz"), np.load(tmp_path / "t" / "map.npz")
+    assert np.allclose(a["K_metric4"], b["K_metric4"].T, atol=1e-12, equal_nan=True)
+    assert tall["coverage"] >= 0.95

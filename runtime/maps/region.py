@@ -73,7 +73,12 @@ def plan_passes(
     so a head covers a strip of half-width N·d in arc length. In the chart that
     is at least N·d / √g_yy, with g_yy at its largest over the strip, so the heads are placed bottom to top,
     each strip reaching down to the last one's top with ``OVERLAP`` of its half-width (the rest absorbs the
-    bending of the heads). ``passes`` lays that many heads at the centres of equal bands instead."""
+    bending of the heads). ``passes`` lays that many heads at the centres of equal bands instead.
+    A region taller than it is wide is flown along y instead (the same plan, with x and y swapped)."""
+    if region.y1 - region.y0 > region.x1 - region.x0:
+        swapped = Region(region.y0, region.y1, region.x0, region.x1)
+        flipped = plan_passes(swapped, followers, d, passes, lambda X: metric(X[:, ::-1])[:, ::-1])
+        return [([h[1], h[0], h[3], h[2]], side) for h, side in flipped]
     if passes is not None:
         band = (region.y1 - region.y0) / passes
         ys = [region.y0 + band * (k + 0.5) for k in range(passes)]
@@ -112,12 +117,15 @@ def _greedy_heads(region: Region, reach: float, metric: Metric) -> list[float]:
 
 def crossing_time(metric: Metric, region: Region, heads: list[list[float]], samples: int = 400) -> float:
     """Arc length a head needs to cross the region and its margins along its starting line, the longest over
-    the heads: ∫ √g_00 dx (a unit-speed head); ``metric`` maps rows of points to rows of g."""
-    margin = MARGIN * (region.x1 - region.x0)
-    xs = np.linspace(region.x0 - margin, region.x1 + margin, samples)
+    the heads: ∫ √(u·g·u) ds along the head's chart direction u (a unit-speed head; the planner's heads run
+    along x or y); ``metric`` maps rows of points to rows of g."""
     longest = 0.0
     for h in heads:
-        pts = np.column_stack([xs, np.full_like(xs, h[1])])
-        speed = np.sqrt(metric(pts)[:, 0])
-        longest = max(longest, float(np.sum((speed[1:] + speed[:-1]) / 2 * np.diff(xs))))
+        u = np.array(h[2:]) / np.hypot(h[2], h[3])
+        extent = region.x1 - region.x0 if abs(u[0]) >= abs(u[1]) else region.y1 - region.y0
+        s = np.linspace(0.0, extent * (1 + 2 * MARGIN), samples)
+        pts = np.array(h[:2]) + s[:, None] * u
+        g = metric(pts).reshape(-1, 2, 2)
+        speed = np.sqrt(np.einsum("i,nij,j->n", u, g, u))
+        longest = max(longest, float(np.sum((speed[1:] + speed[:-1]) / 2 * np.diff(s))))
     return longest
