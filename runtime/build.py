@@ -75,6 +75,10 @@ def _stamp(folder: Path, name: str, flags: list[str]) -> str:
     return h.hexdigest()
 
 
+def _host_flags(name: str, precision: str) -> list[str]:
+    return HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+
+
 def _sources(folder: Path, name: str) -> list[str]:
     """The library's C sources: NAME.c and, in folders generated since the DMD issue, NAME_odmd.c."""
     return [f for f in (f"{name}.c", f"{name}_odmd.c") if (folder / f).is_file()]
@@ -138,7 +142,7 @@ def build_host(
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
     cc = os.environ.get("CC") or _tool("cc", "gcc")
-    flags = HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    flags = _host_flags(name, precision)
     dest = folder / "build" / f"host-{precision}"
     stamp = _stamp(folder, name, flags)
     artifacts = [dest / f"lib{name}.a", dest / f"lib{name}.so", dest / f"{name}_selftest"]
@@ -251,7 +255,7 @@ def host_library(folder: str | Path, precision: str = "double", allow_modified: 
     """
     folder = Path(folder)
     name = _checked_name(folder, allow_modified)
-    flags = HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    flags = _host_flags(name, precision)
     stamp = _stamp(folder, name, flags)
     for dest in (folder / "build" / f"host-{precision}", folder / "build" / f"lib-{precision}"):
         lib = dest / f"lib{name}.so"

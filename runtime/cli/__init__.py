@@ -16,7 +16,7 @@ from typing import Any
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import param_floats, source_from_args, swarm_config
+from .inputs import map_config, param_floats, source_from_args, swarm_config
 from .parser import expression_arguments, make_parser
 
 
@@ -106,27 +106,9 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
-    from geoswarm.codegen.manifest import Manifest
-    from geoswarm.runtime.maps import MapConfig, Region, curvature_map
-    from geoswarm.runtime.maps.map import check_folder
+    from geoswarm.runtime.maps import curvature_map
 
-    manifest = Manifest.read(args.dir)
-    check_folder(manifest)
-    cfg = MapConfig(
-        region=Region.parse(args.region, manifest.coords),
-        followers=args.followers,
-        d=args.d,
-        ts=args.ts,
-        T=args.T,
-        passes=args.passes,
-        estimator=args.estimator,
-        noise_pos=args.noise_pos,
-        seed=args.seed,
-        grid=args.grid,
-        method=args.reconstruct,
-        step=args.step,
-        params=manifest.param_values(param_floats(args.param)),
-    )
+    cfg = map_config(args)
     summary = curvature_map(
         args.dir,
         cfg,

@@ -135,6 +135,8 @@ def swarm_config(args: argparse.Namespace) -> Any:
         head = tuple(real_value(v) for v in args.head.split(","))
     except GeoswarmError as exc:
         raise InputError(f"head {args.head!r}: {exc}", param="head") from None
+    # simulate's --seed seeds its position noise; control's --seed is its velocity noise (ControlConfig)
+    noise = {"noise_pos": args.noise_pos, "noise_seed": args.seed} if hasattr(args, "noise_pos") else {}
     cfg = SwarmConfig(
         head=head,
         followers=args.followers,
@@ -145,8 +147,33 @@ def swarm_config(args: argparse.Namespace) -> Any:
         step=args.step,
         reference=args.reference,
         params=manifest.param_values(param_floats(args.param)),
-        noise_pos=getattr(args, "noise_pos", 0.0),
-        noise_seed=getattr(args, "seed", 0) if hasattr(args, "noise_pos") else 0,
+        **noise,
     )
     cfg.validate()
     return cfg
+
+
+def map_config(args: argparse.Namespace) -> Any:
+    """The MapConfig of ``map`` flags; the folder is checked to be a graph surface before the region is read
+    (a region names the folder's coordinates)."""
+    from geoswarm.codegen.manifest import Manifest
+    from geoswarm.runtime.maps import MapConfig, Region
+    from geoswarm.runtime.maps.map import check_folder
+
+    manifest = Manifest.read(args.dir)
+    check_folder(manifest)
+    return MapConfig(
+        region=Region.parse(args.region, manifest.coords),
+        followers=args.followers,
+        d=args.d,
+        ts=args.ts,
+        T=args.T,
+        passes=args.passes,
+        estimator=args.estimator,
+        noise_pos=args.noise_pos,
+        seed=args.seed,
+        grid=args.grid,
+        method=args.reconstruct,
+        step=args.step,
+        params=manifest.param_values(param_floats(args.param)),
+    )

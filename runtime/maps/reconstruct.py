@@ -9,13 +9,13 @@ import numpy as np
 METHODS = ("cubic", "linear", "rbf")
 
 
-def reconstruct(
-    points: np.ndarray, values: np.ndarray, gx: np.ndarray, gy: np.ndarray, radius: float, method: str = "cubic"
+def rbf_reconstruct(
+    points: np.ndarray, values: np.ndarray, gx: np.ndarray, gy: np.ndarray, radius: float
 ) -> np.ndarray:
-    """Values on the grid ``gx × gy`` (shape [len(gy), len(gx)]) from scattered ``(points, values)``: SciPy's
-    ``griddata`` (``cubic``: Clough–Tocher, ``linear``) or a smoothing thin-plate ``RBFInterpolator`` on the
-    64 nearest points (``rbf``, for noisy estimates). Cells farther than ``radius`` from every point are NaN."""
-    from scipy.interpolate import RBFInterpolator, griddata
+    """Values on the grid ``gx × gy`` (shape [len(gy), len(gx)]) from scattered ``(points, values)``: a
+    smoothing thin-plate ``RBFInterpolator`` on the 64 nearest points (``rbf``, for noisy estimates). Cells
+    farther than ``radius`` from every point are NaN."""
+    from scipy.interpolate import RBFInterpolator
     from scipy.spatial import cKDTree
 
     X, Y = np.meshgrid(gx, gy)
@@ -24,12 +24,8 @@ def reconstruct(
     if len(points) < 4:
         return out.reshape(X.shape)
     near = cKDTree(points).query(cells, distance_upper_bound=radius)[0] <= radius
-    if method == "rbf":
-        smoothing = len(points) * 1e-6
-        rbf = RBFInterpolator(points, values, neighbors=64, smoothing=smoothing, kernel="thin_plate_spline")
-        out[near] = rbf(cells[near])
-    else:
-        out[near] = griddata(points, values, cells[near], method=method)
+    rbf = RBFInterpolator(points, values, neighbors=64, smoothing=len(points) * 1e-6, kernel="thin_plate_spline")
+    out[near] = rbf(cells[near])
     return out.reshape(X.shape)
 
 
@@ -73,13 +69,13 @@ def reconstruct_passes(
     A pass is a structured lattice (``cubic``/``linear``: :func:`lattice_reconstruct` over its own triangles);
     pooling the points of overlapping passes first would interleave two lattices into slivers, and the
     interpolation error there, not the estimators', would dominate the map. ``rbf`` fits each pass's
-    scattered points with smoothing (:func:`reconstruct`), for noisy estimates."""
+    scattered points with smoothing (:func:`rbf_reconstruct`), for noisy estimates."""
     total = np.zeros((len(gy), len(gx)))
     count = np.zeros((len(gy), len(gx)))
     for x, vals in passes:
         if method == "rbf":
             keep = np.isfinite(vals)
-            part = reconstruct(x[keep], vals[keep], gx, gy, radius, method)
+            part = rbf_reconstruct(x[keep], vals[keep], gx, gy, radius)
         else:
             part = lattice_reconstruct(x, vals, gx, gy, method)
         seen = np.isfinite(part)
