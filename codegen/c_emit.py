@@ -13,19 +13,19 @@ check. All maths and naming is decided here; the templates only lay out text.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from typing import Any
 
-import jinja2
 import sympy as sp
 
 from .c_printer import MATH_FUNCS, RealPrinter, domain_conditions
+from .c_templates import render, static_c
 from .geometry import FunctionSpec, Geometry, state_symbols
 from .names import ABI_VERSION, FORMAT_VERSION
 from .potential import Potential
 from .references import selftest_cases
+from .toolchain import HOST
 
-__all__ = ["ABI_VERSION", "FORMAT_VERSION", "CFunction", "print_functions", "render_c"]
+__all__ = ["ABI_VERSION", "FORMAT_VERSION", "CFunction", "StaticC", "print_functions", "render_c"]
 
 
 @dataclass(frozen=True)
@@ -186,18 +186,27 @@ def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
     return tuple(lines)
 
 
-def _environment() -> jinja2.Environment:
-    loader = jinja2.FunctionLoader(
-        lambda name: resources.files("geoswarm.templates").joinpath("c", name).read_text(encoding="utf-8")
-    )
-    return jinja2.Environment(
-        loader=loader,
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        autoescape=False,
-    )
+@dataclass(frozen=True)
+class StaticC:
+    """The static C of ``templates/c/runtime/`` renamed for one folder: what the templates paste in."""
+
+    nonfinite: str
+    outside: str
+    signature_ok: str
+    odmd_h: str
+    odmd_c: str
+
+    @classmethod
+    def of(cls, prefix: str, signature_neg: int) -> StaticC:
+        """The files for ``prefix``; ``signature_neg`` is the number of negative eigenvalues a metric declares."""
+        return cls(
+            nonfinite=static_c("nonfinite.c", prefix),
+            outside=static_c("outside.c", prefix),
+            signature_ok=static_c("signature.c", prefix, {"GS_SIGNATURE_NEG": str(signature_neg)}),
+            odmd_h=static_c("odmd.h", prefix),
+            # NAME_odmd.c's copy of the helper keeps the name it had before the two copies became one file
+            odmd_c=static_c("odmd.c", prefix, {"gs_nonfinite": f"{prefix}_odmd_bad"}),
+        )
 
 
 def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
@@ -233,8 +242,9 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         "cases": selftest_cases(geom, param_values),
         "geodesic_len": 2 * geom.dim,
         "jacobi_len": 4 * geom.dim,
+        "static": StaticC.of(prefix, geom.source.signature[1]),
+        "host": HOST,
     }
-    env = _environment()
     out = {}
     for template, target in (
         ("header.h.j2", f"{prefix}.h"),
@@ -245,5 +255,5 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         ("CMakeLists.txt.j2", "CMakeLists.txt"),
         ("Makefile.j2", "Makefile"),
     ):
-        out[target] = env.get_template(template).render(**ctx)
+        out[target] = render(template, **ctx)
     return out
