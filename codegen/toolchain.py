@@ -30,7 +30,7 @@ class Target:
     cc: str  # the compiler's program name
     package: str  # the Debian/Ubuntu package with cc, ar and size
     ar: str = "ar"
-    size: str | None = None  # Berkeley-format section sizes (arm-none-eabi-size)
+    size: str = "size"  # Berkeley-format section sizes
     cc_env: str | None = None  # an environment variable that overrides cc (make's CC)
     c_standard: str = "99"
     cpu_flags: tuple[str, ...] = ()

@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-import os
 import re
-import shutil
 import subprocess
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -15,36 +12,8 @@ from geoswarm.codegen.atomic import atomic_output
 from geoswarm.codegen.errors import BuildError, InputError
 from geoswarm.codegen.manifest import Manifest
 
-HOST_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-M4_FLAGS = [
-    "-mcpu=cortex-m4",
-    "-mthumb",
-    "-mfloat-abi=hard",
-    "-mfpu=fpv4-sp-d16",
-    "-Os",
-    "-ffunction-sections",
-    "-fdata-sections",
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Werror",
-    "-pedantic",
-]
-QEMU = [
-    "qemu-system-arm",
-    "-M",
-    "mps2-an386",
-    "-cpu",
-    "cortex-m4",
-    "-nographic",
-    "-monitor",
-    "none",
-    "-serial",
-    "none",
-    "-semihosting-config",
-    "enable=on,target=native",
-    "-kernel",
-]
+from .toolchain import CORTEX_M4, HOST, compiler, qemu_command, startup_source, tool
+
 SELFTEST_LINE = re.compile(r"^(\d+) passed, (\d+) failed$", re.M)
 
 
@@ -61,13 +30,6 @@ def _run(cmd: list[str], timeout: float = 300, check: bool = True) -> subprocess
     return proc
 
 
-def _tool(name: str, package: str) -> str:
-    path = shutil.which(name)
-    if path is None:
-        raise InputError(f"{name} not found; install it (Debian/Ubuntu: apt-get install {package})")
-    return path
-
-
 def _stamp(folder: Path, name: str, flags: list[str]) -> str:
     h = hashlib.sha256(" ".join(flags).encode())
     for f in (*_sources(folder, name), f"{name}.h", f"{name}_selftest.c"):
@@ -76,7 +38,7 @@ def _stamp(folder: Path, name: str, flags: list[str]) -> str:
 
 
 def _host_flags(name: str, precision: str) -> list[str]:
-    return HOST_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    return list(HOST.compile_flags(name.upper(), precision))
 
 
 def _sources(folder: Path, name: str) -> list[str]:
@@ -141,7 +103,7 @@ def build_host(
     name = _checked_name(folder, allow_modified)
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
-    cc = os.environ.get("CC") or _tool("cc", "gcc")
+    cc = compiler(HOST)
     flags = _host_flags(name, precision)
     dest = folder / "build" / f"host-{precision}"
     stamp = _stamp(folder, name, flags)
@@ -154,10 +116,10 @@ def build_host(
     )
     if not cached:
         with _build_dir(dest) as tmp:
-            _compile_lib(cc, flags, folder, name, tmp, "ar")
+            _compile_lib(cc, flags, folder, name, tmp, HOST.ar)
             srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
-            _run([cc, *flags, "-fPIC", "-shared", *srcs, "-o", str(tmp / f"lib{name}.so"), "-lm"])
-            selftest = [str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm"]
+            _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / f"lib{name}.so"), *HOST.lib_flags])
+            selftest = [str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), *HOST.lib_flags]
             _run([cc, *flags, *selftest, "-o", str(tmp / f"{name}_selftest")])
             (tmp / "stamp").write_text(stamp)
     result = _host_record(precision, artifacts, cached)
@@ -167,13 +129,9 @@ def build_host(
     return result
 
 
-def _m4_startup() -> str:
-    return resources.files("geoswarm.templates").joinpath("c", "m4_startup.c").read_text(encoding="utf-8")
-
-
 def sizes(obj: Path) -> dict[str, int]:
     """``.text``/``.data``/``.bss`` in bytes from ``arm-none-eabi-size`` (Berkeley format)."""
-    out = _run([_tool("arm-none-eabi-size", "gcc-arm-none-eabi"), str(obj)]).stdout.splitlines()
+    out = _run([tool(CORTEX_M4.size, CORTEX_M4.package), str(obj)]).stdout.splitlines()
     text, data, bss = (int(v) for v in out[1].split()[:3])
     return {"text": text, "data": data, "bss": bss}
 
@@ -189,23 +147,16 @@ def build_m4(
     """
     folder = Path(folder)
     name = _checked_name(folder, allow_modified)
-    gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
-    flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
+    gcc = compiler(CORTEX_M4)
+    flags = list(CORTEX_M4.compile_flags(name.upper(), precision))
     dest = folder / "build" / f"cortex-m4-{precision}"
     with _build_dir(dest) as tmp:
-        _compile_lib(gcc, flags, folder, name, tmp, _tool("arm-none-eabi-ar", "gcc-arm-none-eabi"))
-        # The start-up casts the stack address into the vector table, which ISO C
-        # (and so -pedantic) forbids; it is tooling, compiled with the ABI flags only.
-        (tmp / "m4_startup.c").write_text(_m4_startup())
-        _run([gcc, *M4_FLAGS[:5], "-c", str(tmp / "m4_startup.c"), "-o", str(tmp / "m4_startup.o")])
-        link = [
-            "--specs=rdimon.specs",
-            "-Wl,--gc-sections",
-            "-Wl,--undefined=geoswarm_vectors",
-            "-Wl,--section-start=.vectors=0x0",
-        ]
-        objs = [str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm"]
-        _run([gcc, *flags, *link, *objs, "-o", str(tmp / f"{name}_selftest.elf")])
+        _compile_lib(gcc, flags, folder, name, tmp, tool(CORTEX_M4.ar, CORTEX_M4.package))
+        (tmp / "m4_startup.c").write_text(startup_source(CORTEX_M4))
+        _run([gcc, *CORTEX_M4.startup_flags, "-c", str(tmp / "m4_startup.c"), "-o", str(tmp / "m4_startup.o")])
+        objs = [str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a")]
+        link = [*CORTEX_M4.link_flags, *objs, *CORTEX_M4.lib_flags]
+        _run([gcc, *flags, *link, "-o", str(tmp / f"{name}_selftest.elf")])
         for junk in ("m4_startup.c", "m4_startup.o"):
             (tmp / junk).unlink()
     result: dict[str, Any] = {
@@ -224,8 +175,7 @@ def build_m4(
 
 def run_qemu(elf: Path, timeout: float = 120) -> dict[str, Any]:
     """Run a semihosting ELF on an emulated Cortex-M4F; returns the self-test counts, exit code and output."""
-    qemu = _tool("qemu-system-arm", "qemu-system-arm")
-    proc = _run([qemu, *QEMU[1:], str(elf)], timeout=timeout, check=False)
+    proc = _run(qemu_command(CORTEX_M4, elf), timeout=timeout, check=False)
     result = _parse_selftest(proc.stdout)
     result["exit_code"] = proc.returncode
     return result
@@ -263,9 +213,9 @@ def host_library(folder: str | Path, precision: str = "double", allow_modified: 
             return lib
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
-    cc = os.environ.get("CC") or _tool("cc", "gcc")
+    cc = compiler(HOST)
     with _build_dir(dest) as tmp:
         srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
-        _run([cc, *flags, "-fPIC", "-shared", *srcs, "-o", str(tmp / f"lib{name}.so"), "-lm"])
+        _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / f"lib{name}.so"), *HOST.lib_flags])
         (tmp / "stamp").write_text(stamp)
     return lib

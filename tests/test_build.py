@@ -10,9 +10,10 @@ from conftest import GOLDEN, need_tool
 
 from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.runtime.build import M4_FLAGS, build, build_host, host_library
+from geoswarm.runtime.build import build, build_host, host_library
+from geoswarm.runtime.toolchain import CORTEX_M4
 
-M4 = M4_FLAGS[:7]  # the ABI and size flags of the library build, without its warning flags
+M4 = [*CORTEX_M4.cpu_flags, *CORTEX_M4.opt_flags, *CORTEX_M4.section_flags]  # the library build without -std, warnings
 
 
 def cli(*args):

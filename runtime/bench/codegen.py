@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from geoswarm.codegen.c_templates import render
+
 from .core import Row, golden_copy, median_time, row, run_peer
 
 CODEGEN_CASES = [
@@ -76,44 +78,10 @@ def bench_codegen(repeats: int = 5) -> list[Row]:
     return rows
 
 
-C_TIMER = r"""
-#include <stdio.h>
-#include <time.h>
-#include "@p@.h"
-#define NPTS 1024
-int main(void)
-{
-    static @p@_real x[NPTS * @P@_DIM], G[@P@_CHRISTOFFEL_LEN], K[1];
-    @p@_real p[@P@_NPARAM + 1] = {2};
-    struct timespec t0, t1;
-    double best = 1e30, sink = 0;
-    int rep, i, k;
-    for (i = 0; i < NPTS * @P@_DIM; ++i) x[i] = (@p@_real)(-2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0);
-    for (rep = 0; rep < 15; ++rep) {
-        clock_gettime(CLOCK_MONOTONIC, &t0);
-        for (k = 0; k < 20; ++k)
-            for (i = 0; i < NPTS; ++i) {
-                @p@_christoffel(x + i * @P@_DIM, p, G);
-                @p@_gaussian_curvature(x + i * @P@_DIM, p, K);
-                sink += (double)G[0] + (double)K[0];
-            }
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        {
-            double ns = ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (20.0 * NPTS);
-            if (ns < best) best = ns;
-        }
-    }
-    fprintf(stderr, "%g\n", sink);
-    printf("%.3f\n", best);
-    return 0;
-}
-"""
-
-
 def _c_ns_per_point(folder: Path, name: str) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "timer.c"
-        src.write_text(C_TIMER.replace("@p@", name).replace("@P@", name.upper()))
+        src.write_text(render("bench/c_timer.c.j2", prefix=name, macro=name.upper()))
         exe = Path(tmp) / "timer"
         subprocess.run(
             ["cc", "-std=gnu99", "-O2", f"-I{folder}", str(src), str(folder / f"{name}.c"), "-lm", "-o", str(exe)],

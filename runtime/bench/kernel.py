@@ -11,6 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from geoswarm.codegen.c_templates import render
+
 from .core import Row, row, run_peer_values
 from .peers import CASADI_C_KERNEL, SYMFORCE_KERNEL
 
@@ -19,59 +21,6 @@ KERNEL_CASES = [
     ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
 ]
 
-TIMER = r"""
-#include <stdio.h>
-#include <time.h>
-#include "@p@.h"
-#define NPTS 1024
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec * 1e9 + t.tv_nsec; }
-int main(void)
-{
-    static @p@_real x[NPTS * @P@_DIM], out[@P@_KERNEL_LEN];
-    @p@_real p[@P@_NPARAM + 1] = {2};
-    double best[2] = {1e30, 1e30}, sink = 0;
-    int rep, i, k;
-    for (i = 0; i < NPTS * @P@_DIM; ++i) x[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
-    for (rep = 0; rep < 15; ++rep) {
-        double t0 = now(), t1, t2;
-        for (k = 0; k < 20; ++k)
-            for (i = 0; i < NPTS; ++i) { @p@_kernel(x + i * @P@_DIM, p, out); sink += out[0]; }
-        t1 = now();
-        for (k = 0; k < 20; ++k)
-            for (i = 0; i < NPTS; ++i) { @separate@ sink += out[0]; }
-        t2 = now();
-        if ((t1 - t0) < best[0]) best[0] = t1 - t0;
-        if ((t2 - t1) < best[1]) best[1] = t2 - t1;
-    }
-    fprintf(stderr, "%g\n", sink);
-    printf("%.3f %.3f\n", best[0] / (20.0 * NPTS), best[1] / (20.0 * NPTS));
-    return 0;
-}
-"""
-
-# Counts instructions (valgrind), so the check's share is exact on a noisy machine: the kernel with and
-# without its finiteness test (the file's static _eval exposed by -Dstatic=).
-COUNTER = r"""
-#include "@p@.h"
-int @p@_kernel_eval(const @p@_real *x, const @p@_real *p, @p@_real *out, @p@_real *sum);
-int main(void)
-{
-    static @p@_real x[1000 * @P@_DIM], out[@P@_KERNEL_LEN], sum;
-    @p@_real p[@P@_NPARAM + 1] = {2};
-    int i, rc = 0;
-    for (i = 0; i < 1000 * @P@_DIM; ++i) x[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
-    for (i = 0; i < 1000; ++i) rc += @WHICH@;
-    return rc + (int)(out[0] > 1e300);
-}
-"""
-
-
-def _fill(text: str, name: str, **extra: str) -> str:
-    text = text.replace("@p@", name).replace("@P@", name.upper())
-    for key, val in extra.items():
-        text = text.replace(f"@{key}@", val)
-    return text
-
 
 def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> Path:
     """Build the timing program of NAME_kernel and of its parts called one by one (into the same buffer)."""
@@ -79,7 +28,7 @@ def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> P
         f"{name}_{q}(x + i * {name.upper()}_DIM, p, out + {name.upper()}_KERNEL_{q.upper()});" for q in parts
     )
     src, exe = dest / "timer.c", dest / "geoswarm_timer"
-    src.write_text(_fill(TIMER, name, separate=calls))
+    src.write_text(render("bench/kernel_timer.c.j2", prefix=name, macro=name.upper(), separate=calls))
     # one translation unit, as SymForce's header-only C++ is: the call can inline into the loop
     cmd = ["cc", "-std=gnu99", "-O2", f"-I{folder}", "-include", str(folder / f"{name}.c"), str(src), "-lm"]
     subprocess.run([*cmd, "-o", str(exe)], check=True, capture_output=True)
@@ -115,7 +64,7 @@ def check_share(folder: Path, name: str) -> float | None:
         baseline = f"{name}_kernel_eval(x + i * {name.upper()}_DIM, p, out, &sum)"
         for which, source in ((kernel, folder / f"{name}.c"), (baseline, Path(tmp) / f"{name}_bare.c")):
             src, exe, log = Path(tmp) / "count.c", Path(tmp) / "count", Path(tmp) / "cg.out"
-            src.write_text(_fill(COUNTER, name, WHICH=which))
+            src.write_text(render("bench/kernel_count.c.j2", prefix=name, macro=name.upper(), which=which))
             cmd = ["cc", "-std=gnu99", "-O2", "-Dstatic=", f"-I{folder}", str(src), str(source)]
             subprocess.run([*cmd, "-lm", "-o", str(exe)], check=True, capture_output=True)
             subprocess.run(
