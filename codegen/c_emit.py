@@ -204,7 +204,7 @@ class StaticC:
             outside=static_c("outside.c", prefix),
             signature_ok=static_c("signature.c", prefix, {"GS_SIGNATURE_NEG": str(signature_neg)}),
             odmd_h=static_c("odmd.h", prefix),
-            # NAME_odmd.c's copy of the helper keeps the name it had before the two copies became one file
+            # the DMD file keeps its old name for the helper: a rename would change every folder for nothing
             odmd_c=static_c("odmd.c", prefix, {"gs_nonfinite": f"{prefix}_odmd_bad"}),
         )
 
