@@ -10,7 +10,7 @@ import importlib.util
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from geoswarm.codegen.errors import GeoswarmError, InputError
+from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.literal import real_value
 from geoswarm.codegen.names import check_name
 
@@ -18,6 +18,9 @@ if TYPE_CHECKING:  # SymPy loads only for generate (and for a number that is not
     import sympy as sp
 
     from geoswarm.codegen.potential import Metric, Potential
+    from geoswarm.runtime.control import ControlConfig
+    from geoswarm.runtime.maps import MapConfig
+    from geoswarm.runtime.swarm import SwarmConfig
 
 
 def _split_assign(text: str, flag: str) -> tuple[str, str | None]:
@@ -125,55 +128,50 @@ def source_from_args(args: argparse.Namespace) -> Potential | Metric:
     raise InputError(f"--from: {args.from_} is a {type(obj).__name__}, not a SymPy expression, Potential or Metric")
 
 
-def swarm_config(args: argparse.Namespace) -> Any:
-    """The SwarmConfig of ``simulate``/``control`` flags; head components go through the whitelist parser."""
+def swarm_config(args: argparse.Namespace) -> SwarmConfig:
+    """The SwarmConfig of ``simulate``/``control`` flags (the fields the command declares flags for; head
+    components go through the whitelist parser), validated, an error naming the flag."""
     from geoswarm.codegen.manifest import Manifest
+    from geoswarm.runtime.params import for_cli, from_args
     from geoswarm.runtime.swarm import SwarmConfig
 
+    from .parser import CONTROL_SWARM_EXCLUDE
+
     manifest = Manifest.read(args.dir)
-    try:
-        head = tuple(real_value(v) for v in args.head.split(","))
-    except GeoswarmError as exc:
-        raise InputError(f"head {args.head!r}: {exc}", param="head") from None
-    # simulate's --seed seeds its position noise; control's --seed is its velocity noise (ControlConfig)
-    noise = {"noise_pos": args.noise_pos, "noise_seed": args.seed} if hasattr(args, "noise_pos") else {}
-    cfg = SwarmConfig(
-        head=head,
-        followers=args.followers,
-        d=args.d,
-        ts=args.ts,
-        T=args.T,
-        side=args.side,
-        step=args.step,
-        reference=args.reference,
-        params=manifest.param_values(param_floats(args.param)),
-        **noise,
+    exclude = CONTROL_SWARM_EXCLUDE if args.command == "control" else ()
+    cfg: SwarmConfig = from_args(
+        SwarmConfig, args, exclude=exclude, params=manifest.param_values(param_floats(args.param))
     )
-    cfg.validate()
+    try:
+        cfg.validate()
+    except InputError as exc:
+        raise for_cli(exc, SwarmConfig) from None
     return cfg
 
 
-def map_config(args: argparse.Namespace) -> Any:
+def control_config(args: argparse.Namespace) -> ControlConfig:
+    """The ControlConfig of ``control`` flags (validated with its SwarmConfig by ``control`` itself)."""
+    from geoswarm.runtime.control import ControlConfig
+    from geoswarm.runtime.params import from_args
+
+    cc: ControlConfig = from_args(ControlConfig, args)
+    return cc
+
+
+def map_config(args: argparse.Namespace) -> MapConfig:
     """The MapConfig of ``map`` flags; the folder is checked to be a graph surface before the region is read
     (a region names the folder's coordinates)."""
     from geoswarm.codegen.manifest import Manifest
     from geoswarm.runtime.maps import MapConfig, Region
     from geoswarm.runtime.maps.map import check_folder
+    from geoswarm.runtime.params import from_args
 
     manifest = Manifest.read(args.dir)
     check_folder(manifest)
-    return MapConfig(
+    cfg: MapConfig = from_args(
+        MapConfig,
+        args,
         region=Region.parse(args.region, manifest.coords),
-        followers=args.followers,
-        d=args.d,
-        ts=args.ts,
-        T=args.T,
-        passes=args.passes,
-        estimator=args.estimator,
-        noise_pos=args.noise_pos,
-        seed=args.seed,
-        grid=args.grid,
-        method=args.reconstruct,
-        step=args.step,
         params=manifest.param_values(param_floats(args.param)),
     )
+    return cfg

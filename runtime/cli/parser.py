@@ -1,64 +1,108 @@
-"""The flags of every command (docs/cli.md): argparse with one-line errors and typed numeric flags."""
+"""The flags of every command (docs/cli.md): argparse with one-line errors and typed numeric flags. The run
+parameters of ``simulate``, ``control`` and ``map`` are not written here: their flags derive from the config
+declarations (geoswarm.runtime.params)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from geoswarm.codegen import __version__
-from geoswarm.codegen.errors import GeoswarmError
-from geoswarm.codegen.literal import real_value
+from geoswarm.runtime.params import add_arguments, count, number
+
+# The flags of each run command that are no config field (docs/cli.md); tests/test_params.py holds the rest
+# of each command's flags equal to the declared ones.
+RUN_OPTIONS = ("--backend", "--out", "--force", "--allow-modified")
+COMMAND_OPTIONS = {
+    "simulate": (*RUN_OPTIONS, "--no-plot", "--npz"),
+    "control": RUN_OPTIONS,
+    "map": ("--workers", "--scheduler", "--out", "--force"),
+}
+# control's --seed is its velocity noise (ControlConfig.seed): control takes no position noise
+CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_seed")
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump) and exit code 2."""
+    """argparse with one-line errors (no usage dump) and exit code 2. ``fill`` adds the flags a run command
+    derives from its config declarations, once, when that command is parsed or its help shown: only the
+    configs of the command that runs are imported (``simulate`` loads no SciPy)."""
+
+    def __init__(self, *args: Any, fill: Callable[[argparse.ArgumentParser], None] | None = None, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self._fill = fill
+
+    def complete(self) -> Parser:
+        """This parser with every flag added (the declared ones too); returns itself."""
+        fill, self._fill = self._fill, None
+        if fill is not None:
+            fill(self)
+        return self
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:  # type: ignore[override]
+        self.complete()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self.complete()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self.complete()
+        return super().format_help()
 
     def error(self, message: str) -> NoReturn:
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 
 
-def number(text: str) -> float:
-    """argparse ``type=``: a finite real number read by the whitelist parser (``pi/2``, ``1e-3``)."""
-    try:
-        return real_value(text)
-    except GeoswarmError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite real number ({exc})") from None
-
-
-def count(minimum: int) -> Callable[[str], int]:
-    """argparse ``type=``: an integer no smaller than ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum} (got {value})")
-        return value
-
-    return parse
-
-
-def _run_flags(p: argparse.ArgumentParser) -> None:
-    """The lattice flags shared by ``simulate`` and ``control`` (docs/cli.md)."""
-    p.add_argument("dir")
-    p.add_argument("--head", required=True, help="x0,y0,vx,vy (write --head=-5,... for a negative first value)")
-    p.add_argument("--followers", type=count(3), required=True, help="number of followers N (at least 3)")
-    p.add_argument("--d", type=number, required=True, help="inter-agent geodesic distance")
-    p.add_argument("--ts", type=number, required=True, help="communication period")
-    p.add_argument("--T", type=number, required=True, help="travel time of the head")
-    p.add_argument("--side", choices=["left", "right"], default="left")
-    p.add_argument("--param", action="append", metavar="NAME=VALUE")
-    p.add_argument("--backend", choices=["c", "casadi"], default="c")
-    p.add_argument("--step", type=number, default=0.01, help="RK4 step in arclength (default 0.01)")
-    p.add_argument("--reference", action="store_true", help="integrate with SciPy DOP853 instead of RK4")
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """The flags of ``simulate`` and ``control`` that are no run parameter (docs/cli.md)."""
+    p.add_argument("--backend", choices=["c", "casadi"], default="c", help="generated C or CasADi (default c)")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
     p.add_argument("--allow-modified", action="store_true", help="use a folder whose files differ from its manifest")
+
+
+def _simulate_flags(p: argparse.ArgumentParser) -> None:
+    """``geoswarm simulate``: every SwarmConfig flag, then the run's options."""
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    p.add_argument("dir", help="the generated folder")
+    add_arguments(p, SwarmConfig)
+    _run_options(p)
+    p.add_argument("--no-plot", action="store_true", help="skip formation.png (matplotlib's import is most of a run)")
+    p.add_argument(
+        "--npz",
+        choices=["compressed", "plain"],
+        default="compressed",
+        help="agents.npz compressed (default, about 2x smaller) or plain (faster to write)",
+    )
+
+
+def _control_flags(p: argparse.ArgumentParser) -> None:
+    """``geoswarm control``: the SwarmConfig flags but the position noise, the run's options, ControlConfig."""
+    from geoswarm.runtime.control import ControlConfig
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    p.add_argument("dir", help="the generated folder")
+    add_arguments(p, SwarmConfig, exclude=CONTROL_SWARM_EXCLUDE)
+    _run_options(p)
+    add_arguments(p, ControlConfig)
+
+
+def _map_flags(m: argparse.ArgumentParser) -> None:
+    """``geoswarm map`` (docs/maps.md): every MapConfig flag, then where the passes run and the output."""
+    from geoswarm.runtime.maps import MapConfig
+
+    m.add_argument("dir", help="the generated folder (a graph potential F(x, y))")
+    add_arguments(m, MapConfig)
+    where = m.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(0), default=0, help="local Dask workers (default 0: here)")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    m.add_argument("--out", required=True, help="the map folder")
+    m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
 
 
 def _generate_flags(g: argparse.ArgumentParser) -> None:
@@ -77,29 +121,6 @@ def _generate_flags(g: argparse.ArgumentParser) -> None:
     g.add_argument("--name", required=True, help="C identifier used as the prefix of every symbol")
     g.add_argument("--out", required=True, help="output folder")
     g.add_argument("--force", action="store_true", help="replace an existing generated folder")
-
-
-def _map_flags(m: argparse.ArgumentParser) -> None:
-    """``geoswarm map`` (docs/maps.md)."""
-    m.add_argument("dir")
-    m.add_argument("--region", required=True, help="the chart rectangle, e.g. x=-4:4,y=-4:4")
-    m.add_argument("--passes", type=count(1), help="heads per edge (default: planned to cover the region)")
-    m.add_argument("--followers", type=count(3), required=True, help="followers N on each side of a head")
-    m.add_argument("--d", type=number, required=True, help="inter-agent geodesic distance")
-    m.add_argument("--ts", type=number, required=True, help="communication period")
-    m.add_argument("--T", type=number, help="travel time of each head (default: the time to cross the region)")
-    m.add_argument("--estimator", default="metric4", help="the swarm's estimator (default metric4)")
-    m.add_argument("--noise-pos", type=number, default=0.0, help="std of Gaussian noise on measured positions")
-    m.add_argument("--seed", type=count(0), default=0, help="seed of the position noise")
-    m.add_argument("--grid", type=count(8), default=200, help="cells per side of the map (default 200)")
-    m.add_argument("--reconstruct", choices=["cubic", "linear", "rbf"], default="cubic")
-    m.add_argument("--step", type=number, default=0.01, help="RK4 step in arclength (default 0.01)")
-    m.add_argument("--param", action="append", metavar="NAME=VALUE")
-    where = m.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(0), default=0, help="local Dask workers (default 0: here)")
-    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
-    m.add_argument("--out", required=True, help="the map folder")
-    m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -121,33 +142,8 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
     v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
-    sim = sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder")
-    _run_flags(sim)
-    sim.add_argument("--no-plot", action="store_true", help="skip formation.png (matplotlib's import is most of a run)")
-    sim.add_argument(
-        "--npz",
-        choices=["compressed", "plain"],
-        default="compressed",
-        help="agents.npz compressed (default, about 2x smaller) or plain (faster to write)",
-    )
-    sim.add_argument(
-        "--noise-pos", type=number, default=0.0, help="std of Gaussian noise on measured positions (chart units)"
-    )
-    sim.add_argument("--seed", type=count(0), default=0, help="seed of the position noise")
-    c = sub.add_parser("control", help="online-DMD formation control (paper section IV)")
-    _run_flags(c)
-    c.add_argument("--k", type=count(2), default=3, help="snapshots in the first window (default 3)")
-    c.add_argument("--data", choices=["original", "approximate"], default="original")
-    c.add_argument("--rho", type=number, default=1.0, help="forgetting factor of the odmd predictor (default 1)")
-    c.add_argument("--noise", type=number, default=0.0, help="std of absolute Gaussian noise on measured velocities")
-    c.add_argument("--seed", type=count(0), default=0)
-    c.add_argument(
-        "--noise-window",
-        choices=["noisy", "clean"],
-        default="noisy",
-        help="noise on the first window too (default), or on the corrections only",
-    )
-    c.add_argument("--no-switch", action="store_true", help="odmd predictor: no fallback on ill-conditioned P")
+    sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder", fill=_simulate_flags)
+    sub.add_parser("control", help="online-DMD formation control (paper section IV)", fill=_control_flags)
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
     f.add_argument("--out", required=True)
     f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
@@ -161,7 +157,7 @@ def make_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=count(0), help="local worker processes (default: the cores; 0: serial)")
     where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
-    _map_flags(sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh"))
+    sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh", fill=_map_flags)
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument(
         "section",

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError
-from geoswarm.runtime.swarm import SwarmConfig
-
+from .config import ControlConfig as ControlConfig  # re-exported: the loop and the package import it here
 from .odmd import BatchedOnlineDMD
 
 PREDICTORS = (
@@ -22,42 +18,6 @@ PREDICTORS = (
     "linear_extrapolation",
     "batch_dmd",
 )
-
-
-@dataclass
-class ControlConfig:
-    """The DMD side of a ``geoswarm control`` run (the lattice side is a SwarmConfig)."""
-
-    k: int = 3
-    data: str = "original"
-    rho: float = 1.0
-    noise: float = 0.0
-    seed: int = 0
-    switch: bool = True
-    threshold: float = 1e6
-    noise_window: str = "noisy"  # "clean": the first window is noise-free, only the corrections are noisy
-
-    def validate(self, cfg: SwarmConfig) -> None:
-        """Refuse values the loop cannot use, naming the parameter; ``cfg`` gives the number of steps."""
-        if not isinstance(self.k, int) or self.k < 2:
-            raise InputError(
-                f"k must be at least 2 (got {self.k}): online DMD of a 2-D velocity needs 2 informative snapshots",
-                param="k",
-            )
-        if self.data not in ("original", "approximate"):
-            raise InputError(f"data must be original or approximate (got {self.data!r})", param="data")
-        if not (math.isfinite(self.rho) and 0 < self.rho <= 1):
-            raise InputError(f"rho must be in (0, 1] (got {self.rho})", param="rho")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise InputError(f"noise must be a non-negative number (got {self.noise})", param="noise")
-        if self.noise_window not in ("noisy", "clean"):
-            raise InputError(f"noise_window must be noisy or clean (got {self.noise_window!r})", param="noise_window")
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError(f"seed must be a non-negative integer (got {self.seed})", param="seed")
-        if cfg.steps < self.k + 2:
-            raise InputError(
-                f"T / ts gives {cfg.steps + 1} communication times; k = {self.k} needs at least {self.k + 3}", param="T"
-            )
 
 
 class Predictor:

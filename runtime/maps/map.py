@@ -4,63 +4,21 @@ exact K of the generated code and the mesh angle defect of the same agent positi
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError, SimulationError, check_positive
+from geoswarm.codegen.errors import InputError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.rundir import check_run_target, write_run
-from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig
+from geoswarm.runtime.swarm import SwarmConfig
 
+from .config import MapConfig
 from .passes import run_pass
-from .reconstruct import METHODS, reconstruct_passes, scaled_error
-from .region import Region, crossing_time, plan_passes
-
-MAX_GRID = 2000
-
-
-@dataclass
-class MapConfig:
-    """A map: the region, the passes (planned when None), the lattice of each pass, the estimator, the
-    position noise, the grid and its reconstruction; ``T=None`` is the time a head needs to cross."""
-
-    region: Region
-    followers: int
-    d: float
-    ts: float
-    T: float | None = None
-    passes: int | None = None
-    estimator: str = "metric4"
-    noise_pos: float = 0.0
-    seed: int = 0
-    grid: int = 200
-    method: str = "cubic"
-    step: float = 0.01
-    params: list[float] = field(default_factory=list)
-
-    def validate(self) -> None:
-        """Refuse what no map can use, naming the parameter (the CLI names the flag)."""
-        if self.estimator not in ESTIMATORS:
-            raise InputError(
-                f"estimator must be one of {', '.join(ESTIMATORS)} (got {self.estimator!r})", param="estimator"
-            )
-        if self.method not in METHODS:
-            raise InputError(
-                f"reconstruct must be one of {', '.join(METHODS)} (got {self.method!r})", param="reconstruct"
-            )
-        if not 8 <= self.grid <= MAX_GRID:
-            raise InputError(f"grid must be between 8 and {MAX_GRID} (got {self.grid})", param="grid")
-        if self.passes is not None and self.passes < 1:
-            raise InputError(f"passes must be at least 1 (got {self.passes})", param="passes")
-        if self.T is not None:
-            check_positive("T", self.T)
-
-    def methods(self) -> list[str]:
-        """The estimator, and ``ambient`` (positions only) beside it."""
-        return [self.estimator] + ([] if self.estimator == "ambient" else ["ambient"])
+from .reconstruct import reconstruct_passes, scaled_error
+from .region import crossing_time, plan_passes
 
 
 def check_folder(manifest: Manifest) -> None:

@@ -9,11 +9,12 @@ import numpy as np
 
 from geoswarm.codegen.errors import InputError
 from geoswarm.runtime.backends.source import potential_function
+from geoswarm.runtime.params import field_names
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig, run_swarm
 from geoswarm.runtime.swarm.config import PAD
 from geoswarm.runtime.swarm.estimators import position_noise, usable
 
-SWARM_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "params", "noise_pos", "noise_seed")
+SWARM_KEYS = field_names(SwarmConfig)  # what a pass is given of its run
 
 
 def grid_faces(times: int, agents: int) -> np.ndarray:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from geoswarm.codegen.errors import InputError, check_positive
+from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.params import param
+from geoswarm.runtime.params import validate as validate_fields
 
 PAD = 2  # extra communication times on each side: central (±1) and fourth-order (±2) differences
 # Limits of one run, so that a mistyped flag is refused with an estimate instead of exhausting the machine.
@@ -22,34 +24,47 @@ MAX_SUBSTEPS = 10**6
 class SwarmConfig:
     """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step;
     ``noise_pos``: the std of i.i.d. Gaussian noise on every measured position (chart units), seeded by
-    ``noise_seed`` (the agents move exactly; only what the estimators see is noisy)."""
+    ``noise_seed`` (the agents move exactly; only what the estimators see is noisy). Each field declares its
+    flag, help, kind and bounds (geoswarm.runtime.params)."""
 
-    head: tuple[float, ...]
-    followers: int
-    d: float
-    ts: float
-    T: float
-    side: str = "left"
-    step: float = 0.01
-    reference: bool = False
-    params: list[float] = field(default_factory=list)
-    noise_pos: float = 0.0
-    noise_seed: int = 0
+    head: tuple[float, ...] = param(
+        kind="vector",
+        flag="--head",
+        components=("x0", "y0", "vx", "vy"),
+        help="start x0,y0 and chart velocity vx,vy of the head (write --head=-5,... for a negative first value)",
+    )
+    followers: int = param(kind="int", flag="--followers", minimum=3, help="number of followers N (at least 3)")
+    d: float = param(
+        kind="float", flag="--d", positive=True, help="inter-agent geodesic distance (arclength, chart units; > 0)"
+    )
+    ts: float = param(kind="float", flag="--ts", positive=True, help="communication period t_s (time units; > 0)")
+    T: float = param(kind="float", flag="--T", positive=True, help="travel time of the head (time units; at least ts)")
+    side: str = param(
+        "left", kind="str", flag="--side", choices=("left", "right"), help="side of the head the followers keep"
+    )
+    step: float = param(0.01, kind="float", flag="--step", positive=True, help="RK4 step (arclength, chart units; > 0)")
+    reference: bool = param(False, kind="bool", flag="--reference", help="integrate with SciPy DOP853 instead of RK4")
+    params: list[float] = param(
+        factory=list,
+        kind="assign",
+        flag="--param",
+        spec=False,  # a sweep names the folder's runtime parameters themselves
+        help="value of a runtime parameter of the folder (repeatable; default: the manifest's)",
+    )
+    noise_pos: float = param(
+        0.0,
+        kind="float",
+        flag="--noise-pos",
+        minimum=0,
+        help="std of i.i.d. Gaussian noise on measured positions (chart units; >= 0)",
+    )
+    noise_seed: int = param(
+        0, kind="int", flag="--seed", minimum=0, rule="an integer >= 0", help="seed of the position noise"
+    )
 
     def validate(self) -> None:
         """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""
-        if not isinstance(self.followers, int) or self.followers < 3:
-            raise InputError(f"followers must be at least 3 (got {self.followers})", param="followers")
-        for name in ("d", "ts", "T", "step"):
-            check_positive(name, getattr(self, name))
-        if not (isinstance(self.noise_pos, (int, float)) and math.isfinite(self.noise_pos) and self.noise_pos >= 0):
-            raise InputError(f"noise_pos must be a finite number >= 0 (got {self.noise_pos})", param="noise_pos")
-        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, int) or self.noise_seed < 0:
-            raise InputError(f"noise_seed must be an integer >= 0 (got {self.noise_seed})", param="noise_seed")
-        if self.side not in ("left", "right"):
-            raise InputError(f"side must be left or right (got {self.side!r})", param="side")
-        if len(self.head) != 4 or not all(math.isfinite(v) for v in self.head):
-            raise InputError("head must be four finite numbers x0,y0,vx,vy", param="head")
+        validate_fields(self)
         if self.head[2] == 0 and self.head[3] == 0:
             raise InputError("head velocity is zero: the head needs a direction", param="head")
         if self.ts > self.T:
