@@ -1,6 +1,7 @@
 """A sweep's SPEC.toml (docs/sweep.md): the command, the folder(s), a ``[grid]`` whose lists span
 a cartesian product, and ``[fixed]`` values. Everything is checked before any run starts; an error is one
-line naming the key.
+line naming the key. The keys, their types and their bounds are the run configs' declarations
+(geoswarm.runtime.params).
 """
 
 from __future__ import annotations
@@ -12,17 +13,18 @@ import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
-from geoswarm.codegen.literal import real_value
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.params import declaration, required_keys, spec_keys, spec_value
+
+if TYPE_CHECKING:
+    from geoswarm.runtime.control import ControlConfig
+    from geoswarm.runtime.swarm import SwarmConfig
 
 TOP = ("command", "folder", "grid", "fixed")
-# Every flag of the command, as spec keys (a folder's runtime parameters are keys too).
-SIMULATE_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "reference", "noise_pos", "noise_seed")
-CONTROL_KEYS = (*SIMULATE_KEYS, "k", "data", "rho", "noise", "seed", "switch", "noise_window")
-REQUIRED = ("head", "followers", "d", "ts", "T")
+COMMANDS = ("simulate", "control")
 MAX_CELLS = 10**6
 
 
@@ -40,38 +42,28 @@ class Cell:
     key: str
 
 
-def _number(key: str, value: Any) -> float:
-    if isinstance(value, bool):
-        raise SpecError(f"{key}: expected a number, got {value!r}")
-    if isinstance(value, (int, float)):
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return real_value(value)
-        except GeoswarmError as exc:
-            raise SpecError(f"{key}: {exc}") from None
-    raise SpecError(f"{key}: expected a number, got {value!r}")
+def _classes(command: str) -> tuple[type, ...]:
+    """The configs a command's cell builds (imported here: a simulate sweep loads no control code)."""
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    if command == "simulate":
+        return (SwarmConfig,)
+    from geoswarm.runtime.control import ControlConfig
+
+    return (SwarmConfig, ControlConfig)
 
 
-def _value(key: str, name: str, value: Any) -> Any:
+def command_keys(command: str) -> tuple[str, ...]:
+    """Every spec key of ``command`` but the folder's runtime parameters: its configs' declared fields."""
+    return spec_keys(*_classes(command))
+
+
+def _value(key: str, name: str, value: Any, classes: tuple[type, ...]) -> Any:
     """A spec value as the command takes it (numbers and expression strings, a head of four)."""
-    if name == "head":
-        if not isinstance(value, list) or len(value) != 4:
-            raise SpecError(f"{key}: a head is a list of four numbers x0, y0, vx, vy")
-        return [_number(key, v) for v in value]
-    if name in ("followers", "k", "seed", "noise_seed"):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise SpecError(f"{key}: expected an integer, got {value!r}")
-        return value
-    if name in ("side", "data", "noise_window"):
-        if not isinstance(value, str):
-            raise SpecError(f"{key}: expected a string, got {value!r}")
-        return value
-    if name in ("reference", "switch"):
-        if not isinstance(value, bool):
-            raise SpecError(f"{key}: expected true or false, got {value!r}")
-        return value
-    return _number(key, value)
+    try:
+        return spec_value(declaration(name, *classes), key, value)
+    except InputError as exc:
+        raise SpecError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -101,7 +93,7 @@ class Spec:
         if unknown:
             raise SpecError(f"{unknown[0]}: unknown key (a spec has {', '.join(TOP)})")
         command = data.get("command")
-        if command not in ("simulate", "control"):
+        if command not in COMMANDS:
             raise SpecError(f"command: must be simulate or control (got {command!r})")
         folders = data.get("folder")
         folders = [folders] if isinstance(folders, str) else folders
@@ -113,7 +105,8 @@ class Spec:
             if not isinstance(table, dict):
                 raise SpecError(f"{name}: must be a table")
         params = _runtime_params(resolved)
-        keys = (SIMULATE_KEYS if command == "simulate" else CONTROL_KEYS) + tuple(params)
+        classes = _classes(command)
+        keys = spec_keys(*classes) + tuple(params)
         both = [k for k in grid if k in fixed]
         if both:
             raise SpecError(f"grid.{both[0]}: also in [fixed]; give a key in one table")
@@ -123,13 +116,13 @@ class Spec:
                 raise SpecError(f"grid.{k}: unknown key for {command} (keys: {', '.join(keys)})")
             if not isinstance(values, list) or not values:
                 raise SpecError(f"grid.{k}: must be a non-empty list")
-            out_grid[k] = [_value(f"grid.{k}", k, v) for v in values]
+            out_grid[k] = [_value(f"grid.{k}", k, v, classes) for v in values]
         out_fixed = {}
         for k, v in fixed.items():
             if k not in keys:
                 raise SpecError(f"fixed.{k}: unknown key for {command} (keys: {', '.join(keys)})")
-            out_fixed[k] = _value(f"fixed.{k}", k, v)
-        missing = [k for k in REQUIRED if k not in out_grid and k not in out_fixed]
+            out_fixed[k] = _value(f"fixed.{k}", k, v, classes)
+        missing = [k for k in required_keys(*classes) if k not in out_grid and k not in out_fixed]
         if missing:
             raise SpecError(f"{missing[0]}: required, in [grid] or [fixed]")
         spec = cls(command, resolved, out_grid, out_fixed)
@@ -177,19 +170,16 @@ def _runtime_params(folders: tuple[str, ...]) -> list[str]:
     return params
 
 
-def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[Any, Any]:
+def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, ControlConfig | None]:
     """The SwarmConfig (and ControlConfig) of one cell, with the folder's parameter values."""
-    from geoswarm.runtime.control import ControlConfig
-    from geoswarm.runtime.swarm import SwarmConfig
-
+    classes = _classes(command)
     given = {p: params[p] for p in manifest.runtime_params if p in params}
-    sim = {k: params[k] for k in SIMULATE_KEYS if k in params}
+    sim = {k: params[k] for k in spec_keys(classes[0]) if k in params}
     sim["head"] = tuple(sim["head"])
-    cfg = SwarmConfig(**sim, params=manifest.param_values(given))
-    cc = None
+    cfg: SwarmConfig = classes[0](**sim, params=manifest.param_values(given))
+    cc: ControlConfig | None = None
     if command == "control":
-        ctl = {k: params[k] for k in CONTROL_KEYS if k in params and k not in SIMULATE_KEYS}
-        cc = ControlConfig(**ctl)
+        cc = classes[1](**{k: params[k] for k in spec_keys(classes[1]) if k in params})
     return cfg, cc
 
 
