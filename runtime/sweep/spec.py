@@ -170,8 +170,9 @@ def _runtime_params(folders: tuple[str, ...]) -> list[str]:
     return params
 
 
-def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, ControlConfig | None]:
-    """The SwarmConfig (and ControlConfig) of one cell, with the folder's parameter values."""
+def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, Any]:
+    """The SwarmConfig and, for ``control``, the ControlConfig (else None) of one cell, with the folder's
+    parameter values."""
     classes = _classes(command)
     given = {p: params[p] for p in manifest.runtime_params if p in params}
     sim = {k: params[k] for k in spec_keys(classes[0]) if k in params}
