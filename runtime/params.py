@@ -89,6 +89,8 @@ class Param:
 
     def accepts(self, value: Any) -> bool:
         """Whether ``value`` is within the declaration (a None only when ``optional``)."""
+        if self.kind in ("assign", "text"):  # the command parses these (and refuses what it cannot read)
+            return True
         if value is None:
             return self.optional
         if self.kind == "str":
@@ -101,8 +103,6 @@ class Param:
                 and len(value) == len(self.components)
                 and all(_real(v) and math.isfinite(v) for v in value)
             )
-        if self.kind in ("assign", "text"):
-            return True
         if not (_real(value) and math.isfinite(value)) or (self.kind == "int" and not isinstance(value, int)):
             return False
         return not (

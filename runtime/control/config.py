@@ -51,9 +51,7 @@ class ControlConfig:
         rule="a non-negative number",
         help="std of absolute i.i.d. Gaussian noise on measured velocities (chart units per time unit; >= 0)",
     )
-    seed: int = param(
-        0, kind="int", flag="--seed", minimum=0, rule="a non-negative integer", help="seed of the velocity noise"
-    )
+    seed: int = param(0, kind="int", flag="--seed", minimum=0, help="seed of the velocity noise")
     switch: bool = param(
         True,
         kind="bool",

@@ -53,7 +53,6 @@ class MapConfig:
         kind="int",
         flag="--seed",
         minimum=0,
-        rule="an integer >= 0",
         help="seed of the position noise (pass i draws with seed·100003 + i)",
     )
     grid: int = param(

@@ -58,9 +58,7 @@ class SwarmConfig:
         minimum=0,
         help="std of i.i.d. Gaussian noise on measured positions (chart units; >= 0)",
     )
-    noise_seed: int = param(
-        0, kind="int", flag="--seed", minimum=0, rule="an integer >= 0", help="seed of the position noise"
-    )
+    noise_seed: int = param(0, kind="int", flag="--seed", minimum=0, help="seed of the position noise")
 
     def validate(self) -> None:
         """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""
