@@ -7,6 +7,7 @@ import os
 import re
 import shutil
 import subprocess
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -94,28 +95,68 @@ def _compile_lib(cc: str, flags: list[str], folder: Path, name: str, tmp: Path, 
     return objs
 
 
-def _parse_selftest(text: str) -> dict[str, Any]:
+@dataclass(frozen=True)
+class SelftestRecord:
+    """The counts the self-test printed, the tail of its output, and (under qemu) its exit code."""
+
+    passed: int
+    failed: int
+    output: str
+    exit_code: int | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"passed", "failed", "output"}``, and ``exit_code`` for a run under qemu."""
+        rec: dict[str, Any] = {"passed": self.passed, "failed": self.failed, "output": self.output}
+        if self.exit_code is not None:
+            rec["exit_code"] = self.exit_code
+        return rec
+
+
+@dataclass(frozen=True)
+class BuildRecord:
+    """One build: its artifacts, the object's section sizes (Cortex-M4 only), whether a host build came from
+    the cache, and the self-test when it ran. ``error`` is set by the command line on a failed self-test."""
+
+    target: str
+    precision: str
+    artifacts: tuple[str, ...]
+    sizes: dict[str, int] | None
+    cached: bool | None = None
+    odmd_sizes: dict[str, int] | None = None
+    selftest: SelftestRecord | None = None
+    error: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``build --json`` record of docs/cli.md (the optional keys only when they apply)."""
+        rec: dict[str, Any] = {
+            "target": self.target,
+            "precision": self.precision,
+            "artifacts": list(self.artifacts),
+            "sizes": self.sizes,
+        }
+        if self.cached is not None:
+            rec["cached"] = self.cached
+        if self.odmd_sizes is not None:
+            rec["odmd_sizes"] = self.odmd_sizes
+        if self.selftest is not None:
+            rec["selftest"] = self.selftest.to_json()
+        if self.error is not None:
+            rec["error"] = self.error
+        return rec
+
+
+def _parse_selftest(text: str) -> SelftestRecord:
     m = SELFTEST_LINE.findall(text)
     if not m:
-        return {"passed": 0, "failed": 1, "output": text[-2000:]}
+        return SelftestRecord(0, 1, text[-2000:])
     passed, failed = map(int, m[-1])
-    return {"passed": passed, "failed": failed, "output": text[-2000:]}
+    return SelftestRecord(passed, failed, text[-2000:])
 
 
 def _build_dir(dest: Path) -> Any:
     """The atomic output of one build: ``DIR/build/`` holds only build products, so geoswarm owns all of it."""
     dest.parent.mkdir(exist_ok=True)
     return atomic_output(dest, lambda _p: True, "a build folder")
-
-
-def _host_record(precision: str, artifacts: list[Path], cached: bool) -> dict[str, Any]:
-    return {
-        "target": "host",
-        "precision": precision,
-        "artifacts": [str(a) for a in artifacts],
-        "sizes": None,
-        "cached": cached,
-    }
 
 
 def _checked_name(folder: Path, allow_modified: bool) -> str:
@@ -131,11 +172,11 @@ def build_host(
     run_selftest: bool = True,
     force: bool = False,
     allow_modified: bool = False,
-) -> dict[str, Any]:
+) -> BuildRecord:
     """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``.
 
     Builds libNAME.a, libNAME.so and NAME_selftest, cached by the content of
-    the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record.
+    the sources and flags; ``force`` rebuilds. Returns the build's record.
     """
     folder = Path(folder)
     name = _checked_name(folder, allow_modified)
@@ -160,11 +201,8 @@ def build_host(
             selftest = [str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a"), "-lm"]
             _run([cc, *flags, *selftest, "-o", str(tmp / f"{name}_selftest")])
             (tmp / "stamp").write_text(stamp)
-    result = _host_record(precision, artifacts, cached)
-    if run_selftest:
-        proc = _run([str(dest / f"{name}_selftest")], check=False)
-        result["selftest"] = _parse_selftest(proc.stdout)
-    return result
+    ran = _parse_selftest(_run([str(dest / f"{name}_selftest")], check=False).stdout) if run_selftest else None
+    return BuildRecord("host", precision, tuple(map(str, artifacts)), None, cached=cached, selftest=ran)
 
 
 def _m4_startup() -> str:
@@ -180,7 +218,7 @@ def sizes(obj: Path) -> dict[str, int]:
 
 def build_m4(
     folder: str | Path, precision: str = "float", run: bool = False, allow_modified: bool = False
-) -> dict[str, Any]:
+) -> BuildRecord:
     """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
 
     The self-test links newlib's ``rdimon.specs`` (semihosting) with a minimal
@@ -208,27 +246,20 @@ def build_m4(
         _run([gcc, *flags, *link, *objs, "-o", str(tmp / f"{name}_selftest.elf")])
         for junk in ("m4_startup.c", "m4_startup.o"):
             (tmp / junk).unlink()
-    result: dict[str, Any] = {
-        "target": "cortex-m4",
-        "precision": precision,
-        "artifacts": [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")],
-        "sizes": sizes(dest / f"{name}.o"),
-    }
+    artifacts = [str(dest / f) for f in (f"{name}.o", f"lib{name}.a", f"{name}_selftest.elf")]
+    lib_sizes, odmd_sizes = sizes(dest / f"{name}.o"), None
     if (dest / f"{name}_odmd.o").is_file():
-        result["artifacts"].insert(1, str(dest / f"{name}_odmd.o"))
-        result["odmd_sizes"] = sizes(dest / f"{name}_odmd.o")
-    if run:
-        result["selftest"] = run_qemu(dest / f"{name}_selftest.elf")
-    return result
+        artifacts.insert(1, str(dest / f"{name}_odmd.o"))
+        odmd_sizes = sizes(dest / f"{name}_odmd.o")
+    selftest = run_qemu(dest / f"{name}_selftest.elf") if run else None
+    return BuildRecord("cortex-m4", precision, tuple(artifacts), lib_sizes, odmd_sizes=odmd_sizes, selftest=selftest)
 
 
-def run_qemu(elf: Path, timeout: float = 120) -> dict[str, Any]:
+def run_qemu(elf: Path, timeout: float = 120) -> SelftestRecord:
     """Run a semihosting ELF on an emulated Cortex-M4F; returns the self-test counts, exit code and output."""
     qemu = _tool("qemu-system-arm", "qemu-system-arm")
     proc = _run([qemu, *QEMU[1:], str(elf)], timeout=timeout, check=False)
-    result = _parse_selftest(proc.stdout)
-    result["exit_code"] = proc.returncode
-    return result
+    return replace(_parse_selftest(proc.stdout), exit_code=proc.returncode)
 
 
 def build(
@@ -237,8 +268,8 @@ def build(
     precision: str = "double",
     run: bool = False,
     allow_modified: bool = False,
-) -> dict[str, Any]:
-    """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md."""
+) -> BuildRecord:
+    """Dispatch ``geoswarm build``: returns the build's record (``to_json()``: ``build --json`` of docs/cli.md)."""
     if target == "host":
         return build_host(folder, precision, run_selftest=True, force=True, allow_modified=allow_modified)
     if target == "cortex-m4":

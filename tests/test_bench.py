@@ -3,34 +3,34 @@
 import subprocess
 import sys
 
-from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, format_rows, row
+from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, row
+from geoswarm.runtime.cli.report import format_rows
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 
 
 def test_row_ratio_is_peer_over_ours():
     r = row("c", "x", 2.0, "ns", "peer", 10.0)
-    assert set(r) == KEYS and r["ratio"] == 5.0
-    assert row("codegen", "x", 1.0, "s", "diffgeom", None, "timeout")["ratio"] is None
+    assert set(r.to_json()) == KEYS and r.ratio == 5.0
+    assert row("codegen", "x", 1.0, "s", "diffgeom", None, "timeout").ratio is None
 
 
 def test_verify_section_rows():
     rows = bench_verify(repeats=1)
-    assert [r["section"] for r in rows] == ["verify"] * 3
-    assert all(set(r) == KEYS and r["value"] > 0 and "all checks pass" in r["note"] for r in rows)
-    assert "verify --points 1000" in format_rows(rows)
+    assert [r.section for r in rows] == ["verify"] * 3
+    assert all(set(r.to_json()) == KEYS and r.value and r.value > 0 and "all checks pass" in r.note for r in rows)
+    assert "verify --points 1000" in format_rows([r.to_json() for r in rows])
 
 
 def test_dmd_section_rows():
     rows = bench_dmd(updates=200, sizes=(2, 100))
-    cases = [r["case"] for r in rows]
+    cases = [r.case for r in rows]
     assert "C sincos_odmd_update n=2" in cases and "Python update n=100" in cases
-    assert all(set(r) == KEYS for r in rows)
-    c2 = next(r for r in rows if r["case"] == "C sincos_odmd_update n=2")
+    assert all(set(r.to_json()) == KEYS for r in rows)
+    c2 = next(r for r in rows if r.case == "C sincos_odmd_update n=2")
     # Speed is reported, never asserted: only that the row measured something and named its peer.
-    assert (
-        c2["value"] > 0 and c2["peer"] == "geoswarm Python OnlineDMD" and c2["ratio"] == c2["peer_value"] / c2["value"]
-    )
+    assert c2.value and c2.value > 0 and c2.peer == "geoswarm Python OnlineDMD"
+    assert c2.peer_value is not None and c2.ratio == c2.peer_value / c2.value
 
 
 def test_unknown_section_is_rejected():
@@ -43,8 +43,9 @@ def test_unknown_section_is_rejected():
 def test_c_section_rows():
     """Each paper potential gets a row per peer (CasADi VM, lambdify), with ratio = peer / ours."""
     rows = bench_c(points=2000, m4=False)
-    assert [r["peer"] for r in rows] == ["casadi VM (map)", "sympy.lambdify numpy"] * 3
-    assert all(set(r) == KEYS and r["value"] > 0 and r["ratio"] == r["peer_value"] / r["value"] for r in rows)
+    assert [r.peer for r in rows] == ["casadi VM (map)", "sympy.lambdify numpy"] * 3
+    assert all(set(r.to_json()) == KEYS and r.value and r.peer_value for r in rows)
+    assert all(r.ratio == r.peer_value / r.value for r in rows if r.value and r.peer_value)
 
 
 def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):

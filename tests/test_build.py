@@ -39,8 +39,8 @@ def test_build_rejects_non_geoswarm_folder(tmp_path):
 
 def test_host_build_is_cached_by_content(golden_copy):
     d = golden_copy("elliptic")
-    assert build_host(d, run_selftest=False)["cached"] is False
-    assert build_host(d, run_selftest=False)["cached"] is True
+    assert build_host(d, run_selftest=False).cached is False
+    assert build_host(d, run_selftest=False).cached is True
 
 
 def test_runtime_builds_only_the_shared_library_and_reuses_a_full_build(golden_copy):
@@ -58,7 +58,7 @@ def test_runtime_builds_only_the_shared_library_and_reuses_a_full_build(golden_c
 
 
 def _host_values(d, name):
-    r = build(d, "host", "float")
+    r = build(d, "host", "float").to_json()
     out = subprocess.run([str(d / "build" / "host-float" / f"{name}_selftest")], capture_output=True, text=True).stdout
     assert r["selftest"]["failed"] == 0
     return [float(v) for v in re.findall(r"^value \d+ (\S+)$", out, re.M)]
@@ -70,7 +70,7 @@ def test_cortex_m4_selftest_runs_under_qemu(name, golden_copy):
     d = golden_copy(name)
     host = _host_values(d, name)
     for precision in ("float", "double"):
-        r = build(d, "cortex-m4", precision, run=True)
+        r = build(d, "cortex-m4", precision, run=True).to_json()
         st = r["selftest"]
         assert st["exit_code"] == 0 and st["failed"] == 0 and st["passed"] > 50, st
         assert r["sizes"]["text"] > 0 and r["sizes"]["data"] == 0 and r["sizes"]["bss"] == 0
@@ -86,7 +86,7 @@ def test_qemu_reports_a_failing_selftest(golden_copy):
     d = golden_copy("hyperbolic")
     src = d / "hyperbolic_selftest.c"
     src.write_text(src.read_text().replace("static const double refs[] = {", "static const double refs[] = {1 + "))
-    st = build(d, "cortex-m4", "float", run=True, allow_modified=True)["selftest"]
+    st = build(d, "cortex-m4", "float", run=True, allow_modified=True).to_json()["selftest"]
     assert st["failed"] >= 1 and st["exit_code"] != 0
 
 
@@ -129,7 +129,7 @@ def test_float_image_links_no_double_helpers(golden_copy):
     names = {ln.split()[-1] for ln in syms.splitlines()}
     assert "sincos_christoffel" in names and "sinf" in names
     assert not [s for s in names if s.startswith("__aeabi_d") or s in ("sin", "cos", "sqrt", "__ieee754_sqrt")]
-    obj = build(d, "cortex-m4", "float")
+    obj = build(d, "cortex-m4", "float").to_json()
     undefined = subprocess.run(["arm-none-eabi-nm", "-u", obj["artifacts"][0]], capture_output=True, text=True).stdout
     assert "__aeabi_d" not in undefined and not re.search(r"\b(sin|cos|sqrt)\b", undefined)
     assert obj["sizes"]["text"] < 6 * 1024
@@ -157,7 +157,7 @@ def test_selftest_passes_on_correct_potentials(tmp_path, text, params):
     d = tmp_path / "p"
     write_generated(Potential.parse(text, ["x", "y"], params, name="p"), d)
     for precision in ("double", "float"):
-        st = build(d, "host", precision)["selftest"]
+        st = build(d, "host", precision).to_json()["selftest"]
         assert st["failed"] == 0 and st["passed"] > 200, st["output"]
 
 
@@ -168,5 +168,5 @@ def test_cortex_m4_double_selftest_passes_on_a_short_wavelength(tmp_path):
 
     d = tmp_path / "p"
     write_generated(Potential.parse("sin(x/a)+cos(y/a)", ["x", "y"], {"a": 0.5}, name="p"), d)
-    st = build(d, "cortex-m4", "double", run=True)["selftest"]
+    st = build(d, "cortex-m4", "double", run=True).to_json()["selftest"]
     assert st["failed"] == 0 and st["exit_code"] == 0, st["output"]

@@ -333,7 +333,7 @@ def test_every_metric_geoswarm_accepts_builds(tmp_path_factory, a, b, c):
     write_generated(m, d)
     for defs in ([], ["-DRM_REAL_FLOAT"]):
         cc(*STRICT, *defs, "-c", "rm.c", "-o", "rm.o", cwd=d)
-    assert build_host(d)["selftest"]["failed"] == 0
+    assert build_host(d).to_json()["selftest"]["failed"] == 0
 
 
 def test_kernel_equals_its_parts_and_the_header_gives_its_offsets(golden_copy, rng):

@@ -40,12 +40,12 @@ def cli(*args):
 @pytest.mark.parametrize("name", GOLDEN)
 def test_verify_passes_on_generated(name, golden_copy):
     r = verify(golden_copy(name), points=300, seed=1)
-    assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
-    assert {c["name"] for c in r["checks"]} == NAMES
-    for c in r["checks"]:
-        assert set(c) >= ROW_KEYS
-    fd = [c for c in r["checks"] if c["name"] == "fd_vs_generated"]
-    assert {c["quantity"] for c in fd} >= {"metric", "christoffel", "riemann", "scalar_curvature"}
+    assert r.pass_, r.failed()
+    assert {c.name for c in r.checks} == NAMES
+    for c in r.checks:
+        assert set(c.to_json()) >= ROW_KEYS
+    fd = [c for c in r.checks if c.name == "fd_vs_generated"]
+    assert {c.quantity for c in fd} >= {"metric", "christoffel", "riemann", "scalar_curvature"}
 
 
 def test_verify_passes_on_sphere_metric_and_skips_closed_forms(tmp_path):
@@ -60,12 +60,12 @@ def test_verify_passes_on_sphere_metric_and_skips_closed_forms(tmp_path):
     )
     write_generated(m, tmp_path / "sphere")
     r = verify(tmp_path / "sphere", points=200)
-    assert r["pass"]
-    skipped = {c["name"]: c for c in r["checks"] if c["pass"] is None}
+    assert r.pass_
+    skipped = {c.name: c for c in r.checks if c.pass_ is None}
     assert set(skipped) == {"closed_form_gaussian", "gauss_equation"}
-    assert all(c["skipped"] for c in skipped.values())
-    gb = next(c for c in r["checks"] if c["name"] == "gauss_bonnet")
-    assert gb["pass"] is True
+    assert all(c.skipped for c in skipped.values())
+    gb = next(c for c in r.checks if c.name == "gauss_bonnet")
+    assert gb.pass_ is True
 
 
 def test_verify_fails_on_a_changed_coefficient(golden_copy):
@@ -98,8 +98,8 @@ def test_verify_fails_on_a_swapped_casadi_file(golden_copy):
     with pytest.raises(ManifestError, match=r"casadi/christoffel\.casadi"):
         verify(d, points=100)
     r = verify(d, points=100, allow_modified=True)  # looked at on purpose: the checks themselves catch it
-    assert r["pass"] is False
-    failed = {(c["name"], c["quantity"]) for c in r["checks"] if c["pass"] is False}
+    assert r.pass_ is False
+    failed = {(c.name, c.quantity) for c in r.failed()}
     assert ("c_double_vs_casadi", "christoffel") in failed and ("casadi_vs_sympy", "christoffel") in failed
 
 
@@ -124,13 +124,13 @@ def test_verify_param_values_and_errors(tmp_path):
 
 def test_verify_is_seeded(golden_copy):
     d = golden_copy("sincos")
-    a = verify(d, points=50, seed=7)["checks"]
-    b = verify(d, points=50, seed=7)["checks"]
-    assert [c["max_abs"] for c in a] == [c["max_abs"] for c in b]
+    a = verify(d, points=50, seed=7).checks
+    b = verify(d, points=50, seed=7).checks
+    assert [c.max_abs for c in a] == [c.max_abs for c in b]
 
 
 def test_tiny_sample(golden_copy):
-    assert verify(golden_copy("sincos"), points=1)["pass"]
+    assert verify(golden_copy("sincos"), points=1).pass_
 
 
 def test_box_option(golden_copy):
@@ -158,12 +158,12 @@ def test_no_false_failures_on_correct_code(tmp_path, text, domain):
     d = _gen(tmp_path, text, "ok", **({"domain": domain} if domain else {}))
     for seed in (1, 2):
         r = verify(d, points=300, seed=seed)
-        assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
+        assert r.pass_, r.failed()
 
 
 def test_float_rows_follow_the_builds_own_noise_on_many_seeds(golden_copy):
     d = golden_copy("sincos")
-    fails = [s for s in range(1, 6) if not verify(d, points=300, seed=s)["pass"]]
+    fails = [s for s in range(1, 6) if not verify(d, points=300, seed=s).pass_]
     assert not fails
 
 
@@ -186,8 +186,8 @@ def test_a_ricci_flat_metric_passes(tmp_path):
         d,
     )
     r = verify(d, points=100)
-    assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
-    assert any(c["name"] == "gauss_bonnet" and c["pass"] is None for c in r["checks"])
+    assert r.pass_, r.failed()
+    assert any(c.name == "gauss_bonnet" and c.pass_ is None for c in r.checks)
 
 
 @pytest.mark.parametrize(
@@ -244,6 +244,7 @@ def test_random_smooth_potentials_build_and_verify(tmp_path_factory, terms, a, l
     )
     d = tmp_path_factory.mktemp("rs") / "rs"
     write_generated(pot, d)
-    assert build_host(d)["selftest"]["failed"] == 0, text
+    st = build_host(d).selftest
+    assert st is not None and st.failed == 0, text
     r = verify(d, points=150, seed=3)
-    assert r["pass"], (text, a, lo, width, [c for c in r["checks"] if c["pass"] is False])
+    assert r.pass_, (text, a, lo, width, r.failed())

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from .codegen import bench_c, bench_codegen
-from .core import Row, format_rows, row
+from .core import BenchResult, Row, row
 from .kernel import bench_generate, bench_kernel
 from .m4 import bench_m4
 from .maps import bench_map
@@ -30,6 +29,8 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
 
 __all__ = [
     "SECTIONS",
+    "BenchResult",
+    "Row",
     "bench_c",
     "bench_codegen",
     "bench_dmd",
@@ -41,14 +42,13 @@ __all__ = [
     "bench_swarm",
     "bench_sweep",
     "bench_verify",
-    "format_rows",
     "row",
     "run_bench",
 ]
 
 
-def run_bench(section: str = "all", progress: bool = True) -> dict[str, Any]:
-    """Run one section (or all of them, in order) and return ``{"rows": [...]}``."""
+def run_bench(section: str = "all", progress: bool = True) -> BenchResult:
+    """Run one section (or all of them, in order) and return its rows."""
     from geoswarm.runtime.progress import bar
 
     names = list(SECTIONS) if section == "all" else [section]
@@ -58,4 +58,4 @@ def run_bench(section: str = "all", progress: bool = True) -> dict[str, Any]:
             pb.set_postfix_str(name)
             rows += SECTIONS[name]()
             pb.update()
-    return {"rows": rows}
+    return BenchResult(tuple(rows))

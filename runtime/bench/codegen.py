@@ -169,7 +169,7 @@ def _m4_size_rows() -> list[Row]:
     for name in ("elliptic", "hyperbolic", "sincos", "wavy3"):
         for precision in ("float", "double"):
             with golden_copy(name) as folder:
-                sizes = build_m4(folder, precision)["sizes"]
+                sizes = build_m4(folder, precision).sizes or {}
             rows.append(
                 row(
                     "c",

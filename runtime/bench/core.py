@@ -1,4 +1,4 @@
-"""Shared parts of ``geoswarm bench``: the row of docs/cli.md, medians, peers run with a time cap, the table.
+"""Shared parts of ``geoswarm bench``: the row of docs/cli.md, medians, and peers run with a time cap.
 
 Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm).
 Peers that may hang run in a subprocess with a 60 s cap and get
@@ -15,12 +15,51 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 PEER_CAP_S = 60.0
-Row = dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Row:
+    """One measurement: ``value`` in ``unit``, and the peer's ``peer_value`` on the same case when there is
+    one, with ``ratio = peer_value / value``."""
+
+    section: str
+    case: str
+    value: float | None
+    unit: str
+    peer: str | None
+    peer_value: float | None
+    ratio: float | None
+    note: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The row as ``bench --json`` prints it."""
+        return {
+            "section": self.section,
+            "case": self.case,
+            "value": self.value,
+            "unit": self.unit,
+            "peer": self.peer,
+            "peer_value": self.peer_value,
+            "ratio": self.ratio,
+            "note": self.note,
+        }
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """The rows of one ``geoswarm bench`` run, in section order."""
+
+    rows: tuple[Row, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``bench --json`` record: ``{"rows": [...]}``."""
+        return {"rows": [r.to_json() for r in self.rows]}
 
 
 def row(
@@ -34,16 +73,7 @@ def row(
 ) -> Row:
     """One bench row; ``ratio = peer_value / value`` when both are known."""
     ratio = (peer_value / value) if (peer_value is not None and value) else None
-    return {
-        "section": section,
-        "case": case,
-        "value": value,
-        "unit": unit,
-        "peer": peer,
-        "peer_value": peer_value,
-        "ratio": ratio,
-        "note": note,
-    }
+    return Row(section, case, value, unit, peer, peer_value, ratio, note)
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> float:
@@ -83,21 +113,3 @@ def golden_copy(name: str) -> Iterator[Path]:
         folder = Path(tmp) / name
         shutil.copytree(root / name, folder, ignore=shutil.ignore_patterns("build"))
         yield folder
-
-
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, int):
-        return str(v)
-    return f"{v:.4g}"
-
-
-def format_rows(rows: list[Row]) -> str:
-    """A plain table of the rows for people."""
-    head = ["section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"]
-    table = [head] + [
-        [_fmt(r[k]) if k in ("value", "peer_value", "ratio") else str(r[k] or "-") for k in head] for r in rows
-    ]
-    widths = [max(len(line[i]) for line in table) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(line, widths, strict=True)).rstrip() for line in table)

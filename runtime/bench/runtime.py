@@ -24,7 +24,7 @@ def bench_verify(repeats: int = 3) -> list[Row]:
         with golden_copy(name) as folder:
             verify(folder, points=10)  # builds the host libraries once, outside the timing
             ok = []
-            t = median_time(lambda: ok.append(verify(folder, points=1000)["pass"]), repeats)
+            t = median_time(lambda: ok.append(verify(folder, points=1000).pass_), repeats)
         rows.append(
             row(
                 "verify",
@@ -322,7 +322,7 @@ def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 100, 1000)) -
     if shutil.which("arm-none-eabi-gcc"):
         for precision in ("float", "double"):
             with golden_copy("sincos") as dest:
-                sz = build_m4(dest, precision).get("odmd_sizes") or {}
+                sz = build_m4(dest, precision).odmd_sizes or {}
             rows.append(
                 row(
                     "dmd",

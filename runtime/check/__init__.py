@@ -1,6 +1,6 @@
 """Verification: generated code against paths that share nothing with its derivation (``geoswarm verify``)."""
 
-from .rows import check, rel, skipped
-from .verify import format_table, verify
+from .rows import Row, VerifyResult, check, rel, skipped
+from .verify import verify
 
-__all__ = ["check", "format_table", "rel", "skipped", "verify"]
+__all__ = ["Row", "VerifyResult", "check", "rel", "skipped", "verify"]

@@ -40,7 +40,7 @@ from geoswarm.runtime.progress import bar as progress_bar
 
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
-from .rows import Row, check, skipped
+from .rows import Row, VerifyResult, check, skipped
 from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
 
 # Every function of the API, in its order (the point quantities from the one list of them).
@@ -295,8 +295,8 @@ def verify(
     params: dict[str, float] | None = None,
     progress: bool = False,
     allow_modified: bool = False,
-) -> dict[str, Any]:
-    """Run every check of docs/cli.md (``verify``) on ``folder``; returns ``{"pass", "checks"}``.
+) -> VerifyResult:
+    """Run every check of docs/cli.md (``verify``) on ``folder``; returns its rows (``to_json()``: the record).
 
     ``progress`` shows a bar over the five groups of checks on stderr.
     """
@@ -349,20 +349,4 @@ def verify(
             bar.set_postfix_str(name)
             rows += run()
             bar.update()
-    return {"pass": all(r["pass"] for r in rows if r["pass"] is not None), "checks": rows}
-
-
-def format_table(result: dict[str, Any]) -> str:
-    """The verify rows as a table for people, with a closing verdict line."""
-    lines = [f"{'check':24} {'quantity':22} {'max_abs':>10} {'max_rel':>10} {'tol':>8}  result"]
-    for r in result["checks"]:
-        if r["pass"] is None:
-            lines.append(f"{r['name']:24} {r['quantity']:22} {'':>10} {'':>10} {'':>8}  skipped: {r['skipped']}")
-            continue
-        lines.append(
-            f"{r['name']:24} {r['quantity']:22} {r['max_abs']:10.2e} {r['max_rel']:10.2e} {r['tol']:8.0e}  "
-            + ("pass" if r["pass"] else "FAIL")
-        )
-    failed = [f"{r['name']}/{r['quantity']}" for r in result["checks"] if r["pass"] is False]
-    lines.append("all checks pass" if not failed else f"FAILED: {', '.join(failed)}")
-    return "\n".join(lines)
+    return VerifyResult(tuple(rows))

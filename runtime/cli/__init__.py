@@ -12,12 +12,17 @@ import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
 from .inputs import map_config, param_floats, source_from_args, swarm_config
 from .parser import expression_arguments, make_parser
+
+if TYPE_CHECKING:
+    from geoswarm.runtime.bench import BenchResult
+    from geoswarm.runtime.build import BuildRecord
+    from geoswarm.runtime.check import VerifyResult
 
 
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
@@ -26,17 +31,19 @@ def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
     return write_generated(source_from_args(args), args.out, force=args.force, kernel=args.kernel)
 
 
-def cmd_build(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_build(args: argparse.Namespace) -> BuildRecord:
+    from dataclasses import replace
+
     from geoswarm.runtime.build import build
 
     result = build(args.dir, args.target, args.precision, run=args.run, allow_modified=args.allow_modified)
-    st = result.get("selftest") or {}
-    if st.get("failed") or st.get("exit_code"):
-        result["error"] = f"self-test failed: {st.get('failed')} failed"
+    st = result.selftest
+    if st is not None and (st.failed or st.exit_code):
+        result = replace(result, error=f"self-test failed: {st.failed} failed")
     return result
 
 
-def cmd_verify(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_verify(args: argparse.Namespace) -> VerifyResult:
     from geoswarm.runtime.check import verify
 
     return verify(
@@ -91,7 +98,7 @@ def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
-def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_bench(args: argparse.Namespace) -> BenchResult:
     from geoswarm.runtime.bench import run_bench
 
     return run_bench(args.section, progress=not args.json)
@@ -121,15 +128,10 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     return _finished(summary, args.out)
 
 
-def _print_build(result: dict[str, Any]) -> None:
-    print(f"built {result['target']} {result['precision']}:")
-    for a in result["artifacts"]:
-        print(f"  {a}")
-    if result.get("sizes"):
-        s = result["sizes"]
-        print(f"  size of the library object: text {s['text']} B, data {s['data']} B, bss {s['bss']} B")
-    if result.get("selftest"):
-        print(f"  self-test: {result['selftest']['passed']} passed, {result['selftest']['failed']} failed")
+def _print_build(record: dict[str, Any]) -> None:
+    from .report import format_build
+
+    print(format_build(record))
 
 
 def print_human(command: str, result: dict[str, Any]) -> None:
@@ -139,7 +141,7 @@ def print_human(command: str, result: dict[str, Any]) -> None:
     elif command == "build":
         _print_build(result)
     elif command == "verify":
-        from geoswarm.runtime.check import format_table
+        from .report import format_table
 
         print(format_table(result))
     elif command == "simulate":
@@ -154,7 +156,7 @@ def print_human(command: str, result: dict[str, Any]) -> None:
         for fig in result["figures"]:
             print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
     elif command == "bench":
-        from geoswarm.runtime.bench import format_rows
+        from .report import format_rows
 
         print(format_rows(result["rows"]))
     elif command == "map":
@@ -165,7 +167,7 @@ def print_human(command: str, result: dict[str, Any]) -> None:
         print(f"{result['runs']} runs ({result['failed']} failed) in {result['wall_s']:.1f} s: {result['table']}")
 
 
-COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
+COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
     "generate": cmd_generate,
     "build": cmd_build,
     "verify": cmd_verify,
@@ -203,13 +205,14 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print(f"geoswarm {args.command}: terminated", file=sys.stderr)
         return 143
+    record = result.to_json() if hasattr(result, "to_json") else result
     if args.json:
         from geoswarm.runtime.rundir import dumps
 
-        sys.stdout.write(dumps(result))
+        sys.stdout.write(dumps(record))
     else:
-        print_human(args.command, result)
-    if result.get("error"):
-        print(f"geoswarm {args.command}: error: {result['error']}", file=sys.stderr)
+        print_human(args.command, record)
+    if record.get("error"):
+        print(f"geoswarm {args.command}: error: {record['error']}", file=sys.stderr)
         return 1
-    return 1 if result.get("pass") is False else 0
+    return 1 if record.get("pass") is False else 0
