@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 GEOSWARM := $(VENV)/bin/geoswarm
 DEMO := out/demo
 
-.PHONY: demo test lint typecheck generated clean venv
+.PHONY: demo test lint typecheck typecheck-strict generated clean venv
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -51,6 +51,12 @@ typecheck: venv
 	ln -sfn $(CURDIR)/runtime $(VENV)/typecheck/geoswarm/runtime
 	cd $(VENV)/typecheck && $(CURDIR)/$(VENV)/bin/mypy --config-file $(CURDIR)/pyproject.toml \
 	  -p geoswarm.codegen -p geoswarm.runtime
+
+# Informational: how far runtime/ is from `mypy --strict` (the count, and the errors per file); never fails.
+typecheck-strict: typecheck
+	@cd $(VENV)/typecheck && $(CURDIR)/$(VENV)/bin/mypy --config-file $(CURDIR)/pyproject.toml --strict \
+	  -p geoswarm.runtime > strict.txt 2>&1; \
+	grep -o '^geoswarm/[^:]*' strict.txt | sort | uniq -c | sort -rn; tail -n 1 strict.txt
 
 # The one update switch for the checked-in generated/ folders (docs/generated_folder.md).
 generated: venv

@@ -102,7 +102,7 @@ class Geometry:
     def dim(self) -> int:
         return self.source.dim
 
-    def sectional_curvature(self, u: Sequence, v: Sequence) -> sp.Expr:
+    def sectional_curvature(self, u: Sequence[Any], v: Sequence[Any]) -> sp.Expr:
         """κ(u,v) = R_abcd u^a v^b u^c v^d / (g(u,u) g(v,v) − g(u,v)²) (paper eq. sectional curvature).
 
         Uses the antisymmetry of R in (a,b) and (c,d): the numerator is
@@ -112,7 +112,10 @@ class Geometry:
         pairs = list(combinations(range(n), 2))
         omega = {(a, b): u[a] * v[b] - u[b] * v[a] for a, b in pairs}
         num = sum(R[a, b, c, d] * omega[a, b] * omega[c, d] for a, b in pairs for c, d in pairs)
-        guv = lambda s, t: sum(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n))  # noqa: E731
+
+        def guv(s: Sequence[Any], t: Sequence[Any]) -> sp.Expr:
+            return sum(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n))
+
         return num / (guv(u, u) * guv(v, v) - guv(u, v) ** 2)
 
     def kernel_parts(self) -> tuple[str, ...]:
@@ -128,7 +131,10 @@ class Geometry:
 
     def _functions(self) -> list[FunctionSpec]:
         n, x = self.dim, self.coords
-        flat = lambda arr: tuple(sp.flatten(arr))  # noqa: E731
+
+        def flat(arr: Any) -> tuple[sp.Expr, ...]:
+            return tuple(sp.flatten(arr))
+
         v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
         u, w = state_symbols("u", n), state_symbols("w", n)
         specs = []
@@ -281,7 +287,10 @@ def _graph_parts(pot: Potential) -> Parts:
     K = (d2[0, 0] * d2[1, 1] - d2[0, 1] ** 2) * iW2**2 if n == 2 else None
 
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
-    hess = lambda s, t: sum(d2[b, c] * s[b] * t[c] for b in range(n) for c in range(n))  # noqa: E731
+
+    def hess(s: Sequence[Any], t: Sequence[Any]) -> sp.Expr:
+        return sum(d2[b, c] * s[b] * t[c] for b in range(n) for c in range(n))
+
     Q = hess(v, v)
     dQ = sum(d3[b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n))
     dW2J = sum(dW2[d] * J[d] for d in range(n))

@@ -15,7 +15,7 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 from .errors import InputError, ManifestError
 from .names import POINT_QUANTITIES, check_name
@@ -252,7 +252,7 @@ def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _str_list(value: object, length: int | None = None) -> bool:
+def _str_list(value: object, length: int | None = None) -> TypeGuard[list[str]]:
     return (
         isinstance(value, list) and (length is None or len(value) == length) and all(isinstance(t, str) for t in value)
     )

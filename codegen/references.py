@@ -40,7 +40,10 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
         idx = [c for order in (1, 2, 3) for c in combinations_with_replacement(range(n), order)]
         exprs = [sp.diff(src.F, *[x[i] for i in c]) for c in idx]
         vals = dict(zip(idx, sp.lambdify(args, exprs, "mpmath")(*point, *params), strict=True))
-        D = lambda *c: vals[tuple(sorted(c))]  # noqa: E731
+
+        def D(*c: int) -> Any:
+            return vals[tuple(sorted(c))]
+
         g = [[int(i == j) + D(i) * D(j) for j in range(n)] for i in range(n)]
         dg = [[[D(i, k) * D(j) + D(i) * D(j, k) for k in range(n)] for j in range(n)] for i in range(n)]
         ddg = [
@@ -63,7 +66,10 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
     G = {p: next(it) for p in pairs}
     dG = {(p, k): next(it) for p in pairs for k in range(n)}
     ddG = {(p, k, l): next(it) for p in pairs for k, l in kl}
-    key = lambda i, j: (min(i, j), max(i, j))  # noqa: E731
+
+    def key(i: int, j: int) -> tuple[int, int]:
+        return (min(i, j), max(i, j))
+
     g = [[G[key(i, j)] for j in range(n)] for i in range(n)]
     dg = [[[dG[key(i, j), k] for k in range(n)] for j in range(n)] for i in range(n)]
     ddg = [

@@ -56,7 +56,7 @@ def bench_codegen(repeats: int = 5) -> list[Row]:
     for name, expr, coords, params in CODEGEN_CASES:
         pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
 
-        def job():
+        def job() -> None:
             clear_cache()  # cold SymPy cache each time, as in a fresh process
             build_functions(derive(pot))
 

@@ -163,7 +163,10 @@ def bench_kernel() -> list[Row]:
             programs.update({k: dest / f"{k}_timer" for k, v in (("symforce", sf), ("casadi", ca_c)) if v})
             best = _alternate(programs)
         fused, separate = best["ours"]
-        peer = lambda key: best[key][0] if key in best else None  # noqa: E731
+
+        def peer(key: str) -> float | None:
+            return best[key][0] if key in best else None
+
         case = f"{name} kernel {'+'.join(parts)}"
         note = "best of 5 alternating runs x 15 x 20480 calls"
         sf_ns = peer("symforce")

@@ -6,13 +6,21 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .core import Row, golden_copy, median_time, row
+
+if TYPE_CHECKING:
+    from geoswarm.codegen.geometry import Geometry
+
+Array = npt.NDArray[np.float64]
+Peer = tuple[str, float, Array | None, str]  # name, seconds, positions (when it computes them), note
 
 
 def bench_verify(repeats: int = 3) -> list[Row]:
@@ -37,9 +45,12 @@ def bench_verify(repeats: int = 3) -> list[Row]:
     return rows
 
 
-def _numpy_rk4(f, S, d, N, step):
+def _numpy_rk4(f: Callable[..., Sequence[Any]], S: Array, d: float, N: int, step: float) -> tuple[float, Array]:
     """Fixed-step RK4 over all rows at once with a lambdified RHS; returns (seconds, states at i·d)."""
-    vec = lambda S: np.stack([np.broadcast_to(np.asarray(c, float), S.shape[:1]) for c in f(S.T, [2.0])], 1)  # noqa
+
+    def vec(S: Array) -> Array:
+        return np.stack([np.broadcast_to(np.asarray(c, float), S.shape[:1]) for c in f(S.T, [2.0])], 1)
+
     t0 = time.perf_counter()
     m = max(1, round(d / step))
     h = d / m
@@ -55,7 +66,17 @@ def _numpy_rk4(f, S, d, N, step):
     return time.perf_counter() - t0, np.stack(out, 1)
 
 
-def _swarm_peers(geom, X0, N0, J0, d, N, step, rng, sample=500):
+def _swarm_peers(
+    geom: Geometry,
+    X0: Array,
+    N0: Array,
+    J0: Array,
+    d: float,
+    N: int,
+    step: float,
+    rng: np.random.Generator,
+    sample: int = 500,
+) -> list[Peer]:
     """The three peer implementations of the orthogonal family; returns (name, seconds, positions or None)."""
     import sympy as sp
     from scipy.integrate import solve_ivp

@@ -11,8 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 
-Array = np.ndarray
+Array = npt.NDArray[np.float64]
 # Step per level: the roundoff of level k grows like eps / h^k, the truncation
 # like h^4, so three nested levels at h = 4e-3 keep both near 1e-9 relative.
 STEP = 4e-3
@@ -54,7 +55,8 @@ def christoffel_from_metric(g: Callable[[Array], Array], h: float = STEP) -> Cal
         G = g(X)
         dG = richardson_grad(g, X, h)  # dG[:, i, j, k] = ∂_k g_ij
         low = 0.5 * (np.einsum("xdbc->xdbc", dG) + np.einsum("xdcb->xdbc", dG) - np.einsum("xbcd->xdbc", dG))
-        return np.einsum("xad,xdbc->xabc", np.linalg.inv(G), low)
+        out: Array = np.einsum("xad,xdbc->xabc", np.linalg.inv(G), low)
+        return out
 
     return gamma
 
@@ -63,7 +65,7 @@ def riemann_from_christoffel(gamma: Callable[[Array], Array], X: Array, h: float
     """R^e_bcd = ∂_c Γ^e_db − ∂_d Γ^e_cb + Γ^e_cλ Γ^λ_db − Γ^e_dλ Γ^λ_cb: (count, n, n, n, n)."""
     G = gamma(X)
     dG = richardson_grad(gamma, X, h)  # dG[:, e, b, c, k] = ∂_k Γ^e_bc
-    term = np.einsum("xedbc->xebcd", dG)  # ∂_c Γ^e_db  at [e, b, c, d]
+    term: Array = np.einsum("xedbc->xebcd", dG)  # ∂_c Γ^e_db  at [e, b, c, d]
     term = term - np.einsum("xecbd->xebcd", dG)  # ∂_d Γ^e_cb
     term = term + np.einsum("xecl,xldb->xebcd", G, G) - np.einsum("xedl,xlcb->xebcd", G, G)
     return term

@@ -10,9 +10,10 @@ Gauss–Legendre, and Simpson's rule along the sides.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 from scipy.integrate import simpson
 from scipy.optimize import root
 
@@ -21,11 +22,16 @@ from geoswarm.runtime.backends import Backend
 
 from .rows import Row, row
 
+if TYPE_CHECKING:
+    from .verify import Sample
+
+Array = npt.NDArray[np.float64]
+Side = tuple[Array, float, float]  # the states along a side, its time, and +1 or -1 for its direction
 STEPS = 800
 LEGENDRE = np.polynomial.legendre.leggauss(24)
 
 
-def _path(lib: Backend, x0, v0, p, T: float) -> np.ndarray:
+def _path(lib: Backend, x0: Array, v0: Array, p: Sequence[float], T: float) -> Array:
     """States (STEPS+1, 4) of the geodesic from x0 with chart velocity v0 over time T."""
     s = np.hstack([x0, v0])[None, :]
     out = [s[0]]
@@ -35,24 +41,24 @@ def _path(lib: Backend, x0, v0, p, T: float) -> np.ndarray:
     return np.array(out)
 
 
-def _angle(lib, x, a, b, p) -> float:
+def _angle(lib: Backend, x: Array, a: Array, b: Array, p: Sequence[float]) -> float:
     g = lib.call("metric", x[None, :], p).reshape(2, 2)
     wedge = np.sqrt(np.linalg.det(g)) * abs(a[0] * b[1] - a[1] * b[0])
     return float(np.arctan2(wedge, a @ g @ b))
 
 
-def _unit(lib, x, v, p):
-    g = lib.call("metric", x[None, :], p).reshape(2, 2)
+def _unit(lib: Backend, x: Array, v: Array, p: Sequence[float]) -> Array:
+    g: Array = lib.call("metric", x[None, :], p).reshape(2, 2)
     return v / np.sqrt(v @ g @ v)
 
 
-def _density(lib, pts, p) -> np.ndarray:
-    K = lib.call("gaussian_curvature", pts, p)[:, 0]
-    g = lib.call("metric", pts, p).reshape(-1, 2, 2)
-    return K * np.sqrt(np.linalg.det(g))
+def _density(lib: Backend, pts: Array, p: Sequence[float]) -> Array:
+    K: Array = lib.call("gaussian_curvature", pts, p)[:, 0]
+    det: Array = np.linalg.det(lib.call("metric", pts, p).reshape(-1, 2, 2))
+    return K * np.sqrt(det)
 
 
-def _green(lib, sides, x_ref: float, p) -> float:
+def _green(lib: Backend, sides: list[Side], x_ref: float, p: Sequence[float]) -> float:
     """∮ P dy over the closed boundary given as (states, T, sign) sides, counterclockwise-normalised."""
     nodes, weights = LEGENDRE
     total, signed_area = 0.0, 0.0
@@ -68,14 +74,14 @@ def _green(lib, sides, x_ref: float, p) -> float:
     return total if signed_area > 0 else -total
 
 
-def triangle(lib: Backend, A, theta: float, psi: float, L: float, p) -> tuple[float, float]:
+def triangle(lib: Backend, A: Array, theta: float, psi: float, L: float, p: Sequence[float]) -> tuple[float, float]:
     """Angle excess and ∫∫K dA of the geodesic triangle with vertex A and sides of length L at angles θ, θ+ψ."""
     u = _unit(lib, A, np.array([np.cos(theta), np.sin(theta)]), p)
     w = _unit(lib, A, np.array([np.cos(theta + psi), np.sin(theta + psi)]), p)
     AB, AC = _path(lib, A, u, p, L), _path(lib, A, w, p, L)
     B, C = AB[-1, :2], AC[-1, :2]
 
-    def miss(q):
+    def miss(q: Array) -> Array:
         return lib.step("geodesic_rk4", np.hstack([B, q])[None, :], p, 1.0 / STEPS, steps=STEPS)[0, :2] - C
 
     sol = root(miss, C - B, method="hybr", tol=1e-14)
@@ -89,7 +95,7 @@ def triangle(lib: Backend, A, theta: float, psi: float, L: float, p) -> tuple[fl
 
 
 def gauss_bonnet_rows(
-    lib: Backend, sample: Any, p: Sequence[float], seed: int, ell: float = 1.0, count: int = 3
+    lib: Backend, sample: Sample, p: Sequence[float], seed: int, ell: float = 1.0, count: int = 3
 ) -> list[Row]:
     """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box.
 

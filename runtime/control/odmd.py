@@ -112,7 +112,8 @@ class OnlineDMD:
 
     def predict(self, x: Any) -> np.ndarray:
         """ŷ = A x."""
-        return self.A @ np.asarray(x, float)
+        y: np.ndarray = self.A @ np.asarray(x, float)
+        return y
 
     def computemodes(self) -> tuple[np.ndarray, np.ndarray]:
         """DMD eigenvalues and modes of the current A (``np.linalg.eig``); the model must be ``ready``."""
@@ -146,7 +147,8 @@ class BatchedOnlineDMD:
     @staticmethod
     def singular(X: np.ndarray) -> np.ndarray:
         """Which of the (m, n, k) snapshot windows span fewer than n dimensions (rank of each X)."""
-        return np.linalg.matrix_rank(X) < X.shape[1]
+        low: np.ndarray = np.linalg.matrix_rank(X) < X.shape[1]
+        return low
 
     def initialize(self, X: Any, Y: Any, ridge: Any = 0.0) -> BatchedOnlineDMD:
         """Batch start of every model from its (n, k) window: as :meth:`OnlineDMD.initialize`, with ``ridge``
@@ -191,7 +193,8 @@ class BatchedOnlineDMD:
     def predict(self, x: Any, h: int = 1) -> np.ndarray:
         """ŷ = A^h x for every model (rows of the (m, n) array ``x``)."""
         Ah = self.A if h == 1 else np.linalg.matrix_power(self.A, h)
-        return np.einsum("mij,mj->mi", Ah, np.asarray(x, float))
+        y: np.ndarray = np.einsum("mij,mj->mi", Ah, np.asarray(x, float))
+        return y
 
     def cond(self) -> np.ndarray:
         """The 2-norm condition number of every P (ratio of extreme |eigenvalues|; inf when singular)."""

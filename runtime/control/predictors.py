@@ -144,7 +144,8 @@ class BatchDMD(Predictor):
         W = np.stack(self.ys)  # (k + 1, m, 2)
         X, Y = W[:-1].transpose(1, 2, 0), W[1:].transpose(1, 2, 0)
         A = Y @ np.linalg.pinv(X)
-        return np.einsum("mij,mj->mi", np.linalg.matrix_power(A, h), self.ys[-1])
+        y: np.ndarray = np.einsum("mij,mj->mi", np.linalg.matrix_power(A, h), self.ys[-1])
+        return y
 
 
 def make_predictor(name: str, cc: ControlConfig, m: int) -> Predictor:

@@ -115,5 +115,8 @@ def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float) -> dict[s
     """``100·|κ̂ − K| / max|K|`` over the covered cells: median, p90, and the coverage (covered / all cells)."""
     covered = np.isfinite(estimate)
     err = 100 * np.abs(estimate[covered] - exact[covered]) / kmax
-    stat = lambda q: float(np.percentile(err, q)) if err.size else None  # noqa: E731
+
+    def stat(q: float) -> float | None:
+        return float(np.percentile(err, q)) if err.size else None
+
     return {"coverage": float(covered.mean()), "median_scaled_pct": stat(50), "p90_scaled_pct": stat(90)}

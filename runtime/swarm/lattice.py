@@ -44,13 +44,15 @@ def rotate(lib: Backend, X: np.ndarray, V: np.ndarray, p: Any, sign: float = 1.0
     g = lib.call("metric", X, p).reshape(-1, 2, 2)
     ginv = lib.call("metric_inv", X, p).reshape(-1, 2, 2)
     ev = V @ EPS.T
-    return sign * np.sqrt(np.linalg.det(g))[:, None] * np.einsum("xij,xj->xi", ginv, ev)
+    turned: np.ndarray = sign * np.sqrt(np.linalg.det(g))[:, None] * np.einsum("xij,xj->xi", ginv, ev)
+    return turned
 
 
 def gdot(lib: Backend, X: np.ndarray, A: np.ndarray, B: np.ndarray, p: Any) -> np.ndarray:
     """g(A, B) row by row, with g evaluated at the rows of X."""
     g = lib.call("metric", X, p).reshape(-1, 2, 2)
-    return np.einsum("xi,xij,xj->x", A, g, B)
+    out: np.ndarray = np.einsum("xi,xij,xj->x", A, g, B)
+    return out
 
 
 def _substeps(length: float, step: float) -> tuple[int, float]:
@@ -58,16 +60,20 @@ def _substeps(length: float, step: float) -> tuple[int, float]:
     return m, length / m
 
 
-def _ivp(lib, rhs: str, S0: np.ndarray, p, t_eval: np.ndarray) -> np.ndarray:
+def _ivp(lib: Backend, rhs: str, S0: np.ndarray, p: Any, t_eval: np.ndarray) -> np.ndarray:
     """DOP853 over the whole batch as one system; returns states at t_eval, shape (len(t_eval), *S0.shape)."""
     shape = S0.shape
-    fun = lambda t, y: lib.call(rhs, y.reshape(shape), p).ravel()  # noqa: E731
+
+    def fun(t: float, y: np.ndarray) -> np.ndarray:
+        return lib.call(rhs, y.reshape(shape), p).ravel()
+
     from scipy.integrate import solve_ivp  # only for --reference: SciPy's import costs more than a run
 
     sol = solve_ivp(fun, (t_eval[0], t_eval[-1]), S0.ravel(), method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
     if not sol.success:
         raise SimulationError(f"reference integration failed: {sol.message}")
-    return sol.y.T.reshape(len(t_eval), *shape)
+    states: np.ndarray = sol.y.T.reshape(len(t_eval), *shape)
+    return states
 
 
 class _MarchError(Exception):
@@ -76,7 +82,7 @@ class _MarchError(Exception):
         self.station, self.row = station, row
 
 
-def _march(lib, stepper: str, S: np.ndarray, p, length: float, stations: int, step: float) -> np.ndarray:
+def _march(lib: Backend, stepper: str, S: np.ndarray, p: Any, length: float, stations: int, step: float) -> np.ndarray:
     """RK4 from S through ``stations`` equal intervals of ``length``; returns states at every station (incl. 0)."""
     m, h = _substeps(length, step)
     out = np.empty((stations + 1, *S.shape))
@@ -246,8 +252,9 @@ def geodesic_distance(lib: Backend, a: Any, b: Any, p: Any, steps: int = 200) ->
     a, b = np.asarray(a, float), np.asarray(b, float)
     n = a.size
 
-    def miss(v):
-        return lib.step("geodesic_rk4", np.hstack([a, v])[None, :], p, 1.0 / steps, steps=steps)[0, :n] - b
+    def miss(v: np.ndarray) -> np.ndarray:
+        off: np.ndarray = lib.step("geodesic_rk4", np.hstack([a, v])[None, :], p, 1.0 / steps, steps=steps)[0, :n] - b
+        return off
 
     sol = root(miss, b - a, method="hybr", tol=1e-14)
     if not sol.success:
@@ -294,4 +301,5 @@ def geodesic_distances(
         miss = S[:, :n] - B[active]
         v[active] -= np.linalg.solve(jac[active], miss[..., None])[..., 0]
         active = active[np.max(np.abs(miss), axis=1) >= 1e-14]
-    return np.sqrt(np.maximum(gdot(lib, A, v, v, p), 0))
+    dist: np.ndarray = np.sqrt(np.maximum(gdot(lib, A, v, v, p), 0))
+    return dist
