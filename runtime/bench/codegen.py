@@ -58,7 +58,7 @@ def bench_codegen(repeats: int = 5) -> list[Row]:
     for name, expr, coords, params in CODEGEN_CASES:
         pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
 
-        def job():
+        def job() -> None:
             clear_cache()  # cold SymPy cache each time, as in a fresh process
             build_functions(derive(pot))
 
@@ -137,7 +137,7 @@ def _m4_size_rows() -> list[Row]:
     for name in ("elliptic", "hyperbolic", "sincos", "wavy3"):
         for precision in ("float", "double"):
             with golden_copy(name) as folder:
-                sizes = build_m4(folder, precision)["sizes"]
+                sizes = build_m4(folder, precision).sizes or {}
             rows.append(
                 row(
                     "c",
