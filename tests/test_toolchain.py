@@ -89,7 +89,7 @@ def test_the_m4_build_reads_the_toolchain(golden_copy, monkeypatch):
     real = build_mod._run
     monkeypatch.setattr(build_mod, "_run", lambda cmd, *a, **k: calls.append(cmd) or real(cmd, *a, **k))
     r = build_mod.build(golden_copy("sincos"), "cortex-m4", "float", run=True)
-    assert r["selftest"]["failed"] == 0
+    assert r.selftest is not None and r.selftest.failed == 0
     gcc = [c for c in calls if c[0] == compiler(CORTEX_M4)]
     startup = next(c for c in gcc if any(a.endswith("m4_startup.c") for a in c))
     assert startup[1:-4] == list(CORTEX_M4.startup_flags)
