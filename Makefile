@@ -5,9 +5,9 @@ PY := $(VENV)/bin/python
 GEOSWARM := $(VENV)/bin/geoswarm
 DEMO := out/demo
 
-.PHONY: demo test lint typecheck generated clean venv
+.PHONY: demo test test-fast lint typecheck generated clean venv
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
@@ -36,6 +36,11 @@ demo: venv
 # Lint, types and layering first (fast, and a wrong-way import fails here), then the test suite.
 test: venv lint
 	$(PY) -m pytest
+
+# The suite without the tests marked slow (wheel, Cortex-M4 under qemu, real Dask clusters, the figures):
+# under a minute on two cores, for the edit-test loop. `make test` still runs everything.
+test-fast: venv
+	$(PY) -m pytest -m "not slow"
 
 lint: venv
 	$(VENV)/bin/lint-imports

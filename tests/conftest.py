@@ -1,6 +1,11 @@
+import json
 import os
 import shutil
+import subprocess
+import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -10,6 +15,7 @@ from geoswarm.codegen.golden import GOLDEN as GOLDEN_SOURCES
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 GOLDEN = list(GOLDEN_SOURCES)  # the golden set is defined once, in geoswarm.codegen.golden
+CLI = (sys.executable, "-m", "geoswarm.runtime.cli")  # `geoswarm` as the checkout's editable install runs it
 
 
 def rel_err(a, b) -> float:
@@ -30,6 +36,41 @@ def np_rk4(f, s, h):
 def lattice(followers: str = "5", d: str = "0.1", ts: str = "0.1", T: str = "1") -> list[str]:
     """The lattice flags of ``simulate`` and ``control`` as a user types them (a small, fast run by default)."""
     return ["--followers", followers, "--d", d, "--ts", ts, "--T", T]
+
+
+def run_cli(
+    *args: str | os.PathLike[str],
+    cwd: str | os.PathLike[str] | None = None,
+    env: Mapping[str, str] | None = None,
+    timeout: float | None = None,
+    exe: str | os.PathLike[str] | None = None,
+) -> subprocess.CompletedProcess[str]:
+    """Run ``geoswarm ARGS...`` as a user does, in a child process, and return it with stdout/stderr as text.
+
+    By default the child is ``python -m geoswarm.runtime.cli`` under the test's own interpreter (so the
+    checkout's editable install); ``exe`` names another ``geoswarm`` executable instead (an installed wheel's).
+    The exit code is returned, never checked: tests assert on it.
+    """
+    argv = [str(exe)] if exe is not None else list(CLI)
+    return subprocess.run([*argv, *map(str, args)], capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout)
+
+
+def cli_json(*args: str | os.PathLike[str], **kw: Any) -> Any:
+    """``run_cli`` for a command that must succeed: asserts exit 0 (showing its stderr) and parses stdout as JSON.
+
+    The caller passes ``--json`` itself; keyword arguments are those of ``run_cli``.
+    """
+    proc = run_cli(*args, **kw)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def start_cli(*args: str | os.PathLike[str], **kw: Any) -> "subprocess.Popen[str]":
+    """Start ``geoswarm ARGS...`` like ``run_cli`` but without waiting (for signal and race tests).
+
+    stdout and stderr are pipes of text; keyword arguments go to ``subprocess.Popen``.
+    """
+    return subprocess.Popen([*CLI, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
 def need_tool(*tools: str) -> None:

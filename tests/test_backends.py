@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import lattice
+from conftest import lattice, run_cli
 
 from geoswarm.codegen.errors import InputError, ManifestError
 from geoswarm.runtime.backends import CasadiLibrary, CLibrary, load
@@ -41,21 +41,7 @@ def test_a_lie_does_not_crash_the_process(golden_copy, tmp_path):
     code = f"from geoswarm.runtime import load\nload({str(d)!r}).call('christoffel', [[0.1, 0.2]], [2.0])"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 1 and "ManifestError" in proc.stderr
-    sim = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "simulate",
-            str(d),
-            "--head=0,0,1,0",
-            *lattice(),
-            "--out",
-            str(tmp_path / "r"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    sim = run_cli("simulate", str(d), "--head=0,0,1,0", *lattice(), "--out", str(tmp_path / "r"))
     assert sim.returncode == 2 and "Traceback" not in sim.stderr and "compiled library says" in sim.stderr
 
 

@@ -1,7 +1,7 @@
 """`geoswarm bench`: the row shape of docs/cli.md and its ratio convention."""
 
-import subprocess
-import sys
+import pytest
+from conftest import run_cli
 
 from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, format_rows, row
 
@@ -34,9 +34,7 @@ def test_dmd_section_rows():
 
 
 def test_unknown_section_is_rejected():
-    proc = subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True, text=True
-    )
+    proc = run_cli("bench", "nope")
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
@@ -66,6 +64,7 @@ def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
     assert share is not None and 0 < share < 0.5
 
 
+@pytest.mark.slow
 def test_m4_counts_are_instructions():
     """Under -icount one SysTick tick is 40 instructions (25 MHz, 1 ns each): the nop block says so within
     1 % (the call around it), and every counted call ran and returned 0 on the emulated Cortex-M4."""

@@ -1,12 +1,10 @@
 """`geoswarm build`: host libraries, Cortex-M4 objects, and the self-test on an emulated Cortex-M4F."""
 
-import json
 import re
 import subprocess
-import sys
 
 import pytest
-from conftest import GOLDEN, need_tool
+from conftest import GOLDEN, cli_json, need_tool, run_cli
 
 from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.manifest import Manifest
@@ -15,15 +13,9 @@ from geoswarm.runtime.build import M4_FLAGS, build, build_host, host_library
 M4 = M4_FLAGS[:7]  # the ABI and size flags of the library build, without its warning flags
 
 
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True)
-
-
 def test_host_build_json(golden_copy):
     d = golden_copy("sincos")
-    proc = cli("build", str(d), "--json")
-    assert proc.returncode == 0, proc.stderr
-    r = json.loads(proc.stdout)
+    r = cli_json("build", str(d), "--json")
     assert r["target"] == "host" and r["precision"] == "double"
     assert r["selftest"]["failed"] == 0 and r["selftest"]["passed"] > 50
     for art in ("libsincos.a", "libsincos.so", "sincos_selftest"):
@@ -32,7 +24,7 @@ def test_host_build_json(golden_copy):
 
 
 def test_build_rejects_non_geoswarm_folder(tmp_path):
-    proc = cli("build", str(tmp_path))
+    proc = run_cli("build", str(tmp_path))
     assert proc.returncode == 2 and "not a geoswarm output" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
 
@@ -64,6 +56,7 @@ def _host_values(d, name):
     return [float(v) for v in re.findall(r"^value \d+ (\S+)$", out, re.M)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GOLDEN)
 def test_cortex_m4_selftest_runs_under_qemu(name, golden_copy):
     need_tool("arm-none-eabi-gcc", "qemu-system-arm")
@@ -81,6 +74,7 @@ def test_cortex_m4_selftest_runs_under_qemu(name, golden_copy):
             assert abs(a - b) <= tol * max(1.0, abs(b))
 
 
+@pytest.mark.slow
 def test_qemu_reports_a_failing_selftest(golden_copy):
     need_tool("arm-none-eabi-gcc", "qemu-system-arm")
     d = golden_copy("hyperbolic")
@@ -90,6 +84,7 @@ def test_qemu_reports_a_failing_selftest(golden_copy):
     assert st["failed"] >= 1 and st["exit_code"] != 0
 
 
+@pytest.mark.slow
 def test_float_image_links_no_double_helpers(golden_copy):
     need_tool("arm-none-eabi-gcc", "arm-none-eabi-nm")
     d = golden_copy("sincos")
@@ -138,11 +133,7 @@ def test_float_image_links_no_double_helpers(golden_copy):
 def test_missing_cross_toolchain_is_a_clear_error(golden_copy, monkeypatch):
     d = golden_copy("sincos")
     monkeypatch.setenv("PATH", "/nonexistent")
-    proc = subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "build", str(d), "--target", "cortex-m4"],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_cli("build", str(d), "--target", "cortex-m4")
     assert proc.returncode == 2 and "apt-get install gcc-arm-none-eabi" in proc.stderr
 
 
@@ -161,6 +152,7 @@ def test_selftest_passes_on_correct_potentials(tmp_path, text, params):
         assert st["failed"] == 0 and st["passed"] > 200, st["output"]
 
 
+@pytest.mark.slow
 def test_cortex_m4_double_selftest_passes_on_a_short_wavelength(tmp_path):
     need_tool("arm-none-eabi-gcc", "qemu-system-arm")
     from geoswarm.codegen import Potential

@@ -1,33 +1,24 @@
 """`geoswarm generate` and friends as a user runs them: exit codes, one-line errors, no half-written folders."""
 
 import json
-import subprocess
-import sys
 
 import pytest
-from conftest import lattice
+from conftest import cli_json, lattice, run_cli, start_cli
 
 from geoswarm.codegen import load
 from geoswarm.runtime.cli import main
 
 
-def run(*args, cwd=None):
-    proc = subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
-    return proc.returncode, proc.stdout, proc.stderr
-
-
-def assert_one_line_error(rc, err, fragment):
-    assert rc == 2
-    assert "Traceback" not in err
-    assert len(err.strip().splitlines()) == 1, err
-    assert fragment in err
+def assert_one_line_error(proc, fragment):
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert fragment in proc.stderr
 
 
 def test_generate_json_and_manifest(tmp_path):
     out = tmp_path / "sc"
-    rc, stdout, err = run(
+    summary = cli_json(
         "generate",
         "sin(x/a) + cos(y/a)",
         "--coords",
@@ -44,8 +35,6 @@ def test_generate_json_and_manifest(tmp_path):
         str(out),
         "--json",
     )
-    assert rc == 0, err
-    summary = json.loads(stdout)
     assert summary["name"] == "sincos" and summary["out"] == str(out)
     m = json.loads((out / "manifest.json").read_text())
     assert m["kind"] == "graph" and m["expression"] == "sin(x/a) + cos(y/a)" and m["metric"] is None
@@ -62,12 +51,12 @@ def test_generate_json_and_manifest(tmp_path):
 def test_generate_refuses_existing_and_force_replaces(tmp_path):
     out = tmp_path / "e"
     args = ["generate", "(x**2+y**2)/a", "--coords", "x,y", "--param", "a=2", "--name", "ell", "--out", str(out)]
-    assert run(*args)[0] == 0
+    assert run_cli(*args).returncode == 0
     before = (out / "manifest.json").read_bytes()
-    rc, _, err = run(*args)
-    assert_one_line_error(rc, err, "already exists; pass --force")
+    proc = run_cli(*args)
+    assert_one_line_error(proc, "already exists; pass --force")
     assert (out / "manifest.json").read_bytes() == before
-    assert run(*args, "--force")[0] == 0
+    assert run_cli(*args, "--force").returncode == 0
     assert json.loads((out / "manifest.json").read_text())["params"] == {"a": 2}
 
 
@@ -75,8 +64,8 @@ def test_force_never_replaces_a_foreign_folder(tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "thesis.tex").write_text("precious")
-    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(out), "--force")
-    assert_one_line_error(rc, err, "is not a folder geoswarm generated")
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(out), "--force")
+    assert_one_line_error(proc, "is not a folder geoswarm generated")
     assert (out / "thesis.tex").read_text() == "precious"
 
 
@@ -94,14 +83,14 @@ def test_force_never_replaces_a_foreign_folder(tmp_path):
     ],
 )
 def test_bad_input_is_one_line(tmp_path, args, fragment):
-    rc, _, err = run("generate", *args, "--out", str(tmp_path / "o"))
-    assert_one_line_error(rc, err, fragment)
+    proc = run_cli("generate", *args, "--out", str(tmp_path / "o"))
+    assert_one_line_error(proc, fragment)
     assert not (tmp_path / "o").exists()
 
 
 def test_unwritable_out(tmp_path):
-    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "no" / "such" / "o"))
-    assert_one_line_error(rc, err, "does not exist")
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "no" / "such" / "o"))
+    assert_one_line_error(proc, "does not exist")
 
 
 def test_generate_from_file_metric(tmp_path):
@@ -113,19 +102,19 @@ def test_generate_from_file_metric(tmp_path):
         " domain={'theta': (0.3, 2.8), 'phi': (-3, 3)})\n"
         "EXPR = sp.sin(th) * sp.cos(ph)\n"
     )
-    rc, _, err = run("generate", "--from", f"{src}:SPHERE", "--name", "sph", "--out", str(tmp_path / "s"))
-    assert rc == 0, err
+    proc = run_cli("generate", "--from", f"{src}:SPHERE", "--name", "sph", "--out", str(tmp_path / "s"))
+    assert proc.returncode == 0, proc.stderr
     m = json.loads((tmp_path / "s" / "manifest.json").read_text())
     assert m["kind"] == "metric" and m["expression"] is None
     assert m["metric"] == [["1", "0"], ["0", "sin(theta)**2"]]
     f = load(tmp_path / "s")["gaussian_curvature"]
     assert float(f([1.0, 0.2], [])) == pytest.approx(1.0, rel=1e-13)
-    rc, _, err = run(
+    proc = run_cli(
         "generate", "--from", f"{src}:EXPR", "--coords", "theta,phi", "--name", "w", "--out", str(tmp_path / "w")
     )
-    assert rc == 0, err
-    rc, _, err = run("generate", "--from", f"{src}:NOPE", "--name", "w", "--out", str(tmp_path / "w2"))
-    assert_one_line_error(rc, err, "no attribute 'NOPE'")
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("generate", "--from", f"{src}:NOPE", "--name", "w", "--out", str(tmp_path / "w2"))
+    assert_one_line_error(proc, "no attribute 'NOPE'")
 
 
 def test_main_in_process_returns_codes(tmp_path, capsys):
@@ -135,10 +124,10 @@ def test_main_in_process_returns_codes(tmp_path, capsys):
 
 
 def test_version():
-    rc, out, _ = run("--version")
+    proc = run_cli("--version")
     from geoswarm.codegen import __version__
 
-    assert rc == 0 and out.strip() == f"geoswarm {__version__}"
+    assert proc.returncode == 0 and proc.stdout.strip() == f"geoswarm {__version__}"
 
 
 @pytest.mark.parametrize(
@@ -196,12 +185,12 @@ def test_version():
     ],
 )
 def test_flag_errors_are_one_line_naming_the_flag(tmp_path, argv, fragment):
-    rc, _, err = run(*argv, cwd=tmp_path)
-    assert_one_line_error(rc, err, fragment)
+    proc = run_cli(*argv, cwd=tmp_path)
+    assert_one_line_error(proc, fragment)
 
 
 def test_a_repeated_parameter_is_refused(tmp_path):
-    rc, _, err = run(
+    proc = run_cli(
         "generate",
         "x*y/a",
         "--coords",
@@ -215,12 +204,12 @@ def test_a_repeated_parameter_is_refused(tmp_path):
         "--out",
         str(tmp_path / "o"),
     )
-    assert_one_line_error(rc, err, "--param a is given twice")
+    assert_one_line_error(proc, "--param a is given twice")
     assert not (tmp_path / "o").exists()
 
 
 def test_library_errors_name_the_flag(golden_copy, tmp_path):
-    rc, _, err = run(
+    proc = run_cli(
         "simulate",
         str(golden_copy("sincos")),
         "--head=0,0,1,0",
@@ -228,16 +217,10 @@ def test_library_errors_name_the_flag(golden_copy, tmp_path):
         "--out",
         str(tmp_path / "r"),
     )
-    assert_one_line_error(rc, err, "--d must be a positive finite number (got 0.0)")
+    assert_one_line_error(proc, "--d must be a positive finite number (got 0.0)")
 
 
 GEN = ["generate", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "--coords", "x,y,z", "--name", "w3"]
-
-
-def _start(*args):
-    return subprocess.Popen(
-        [sys.executable, "-m", "geoswarm.runtime.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
 
 
 def _wait_for_sibling(parent, name, proc, timeout=60.0):
@@ -256,9 +239,9 @@ def test_a_signal_mid_generate_keeps_the_previous_output(tmp_path, sig, code):
     import signal
 
     out = tmp_path / "w3"
-    assert run(*GEN, "--out", str(out))[0] == 0
+    assert run_cli(*GEN, "--out", str(out)).returncode == 0
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    proc = _start(*GEN, "--out", str(out), "--force")
+    proc = start_cli(*GEN, "--out", str(out), "--force")
     assert _wait_for_sibling(tmp_path, "w3", proc), "the command never started writing"
     proc.send_signal(getattr(signal, sig))
     _, err = proc.communicate(timeout=60)
@@ -267,13 +250,13 @@ def test_a_signal_mid_generate_keeps_the_previous_output(tmp_path, sig, code):
     if sig != "SIGKILL":
         assert sorted(p.name for p in tmp_path.iterdir()) == ["w3"], "no temporary sibling is left"
     else:  # nothing could clean up; the next command that writes w3 does
-        assert run(*GEN, "--out", str(out), "--force")[0] == 0
+        assert run_cli(*GEN, "--out", str(out), "--force").returncode == 0
         assert sorted(p.name for p in tmp_path.iterdir()) == ["w3"]
 
 
 def test_two_generates_to_one_folder_exactly_one_wins(tmp_path):
     out = tmp_path / "same"
-    procs = [_start(*GEN, "--out", str(out)) for _ in range(2)]
+    procs = [start_cli(*GEN, "--out", str(out)) for _ in range(2)]
     results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
     codes = sorted(rc for rc, _ in results)
     assert codes == [0, 2], results
@@ -287,21 +270,21 @@ def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, go
     folder = str(golden_copy("sincos"))
     base = ["simulate", folder, "--head=0,0,1,0", *lattice()]
     out = tmp_path / "r"
-    assert run(*base, "--out", str(out))[0] == 0
-    rc, _, err = run(*base, "--out", str(out))
-    assert_one_line_error(rc, err, "already exists; pass --force")
-    assert run(*base, "--out", str(out), "--force")[0] == 0
+    assert run_cli(*base, "--out", str(out)).returncode == 0
+    proc = run_cli(*base, "--out", str(out))
+    assert_one_line_error(proc, "already exists; pass --force")
+    assert run_cli(*base, "--out", str(out), "--force").returncode == 0
     mine = tmp_path / "report"
     mine.mkdir()
     (mine / "summary.json").write_text('{"title": "my summary"}')
-    rc, _, err = run(*base, "--out", str(mine), "--force")
-    assert_one_line_error(rc, err, "is not a geoswarm run folder")
+    proc = run_cli(*base, "--out", str(mine), "--force")
+    assert_one_line_error(proc, "is not a geoswarm run folder")
     assert (mine / "summary.json").read_text() == '{"title": "my summary"}'
     ext = tmp_path / "extension"
     ext.mkdir()
     (ext / "manifest.json").write_text('{"manifest_version": 3, "name": "my browser extension"}')
-    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(ext), "--force")
-    assert_one_line_error(rc, err, "is not a folder geoswarm generated")
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(ext), "--force")
+    assert_one_line_error(proc, "is not a folder geoswarm generated")
     assert "browser extension" in (ext / "manifest.json").read_text()
 
 
@@ -311,25 +294,23 @@ def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
     run_args = [folder, "--head=0,0,1,0", *lattice()]
     args = {"simulate": run_args, "control": [*run_args, "--param", "a=20"], "figures": []}[command]
     (tmp_path / "file").write_text("x")
-    rc, _, err = run(command, *args, "--out", str(tmp_path / "file"))
-    assert_one_line_error(rc, err, "already exists")
-    rc, _, err = run(command, *args, "--out", str(tmp_path / "file" / "below"))
-    assert_one_line_error(rc, err, "is not a folder")
+    proc = run_cli(command, *args, "--out", str(tmp_path / "file"))
+    assert_one_line_error(proc, "already exists")
+    proc = run_cli(command, *args, "--out", str(tmp_path / "file" / "below"))
+    assert_one_line_error(proc, "is not a folder")
     assert (tmp_path / "file").read_text() == "x"
 
 
 def test_an_expression_may_start_with_a_minus(tmp_path):
-    rc, _out, err = run(
-        "generate", "-x**2-y**2", "--coords", "x,y", "--name", "neg", "--out", str(tmp_path / "n"), "--json"
-    )
-    assert rc == 0, err
+    proc = run_cli("generate", "-x**2-y**2", "--coords", "x,y", "--name", "neg", "--out", str(tmp_path / "n"), "--json")
+    assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "n" / "manifest.json").read_text())["expression"] == "-x**2 - y**2"
-    rc, _, err = run("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "q"), "--nope")
-    assert_one_line_error(rc, err, "unrecognized arguments: --nope")
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "p", "--out", str(tmp_path / "q"), "--nope")
+    assert_one_line_error(proc, "unrecognized arguments: --nope")
 
 
 def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
-    rc, out, _ = run(
+    proc = run_cli(
         "simulate",
         str(golden_copy("sincos")),
         "--head=0,0,1,0",
@@ -338,14 +319,14 @@ def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
         str(tmp_path / "r"),
         "--json",
     )
-    assert rc == 0 and "NaN" not in out and "Infinity" not in out
-    json.loads(out, parse_constant=lambda c: pytest.fail(f"bare {c} in --json output"))
+    assert proc.returncode == 0 and "NaN" not in proc.stdout and "Infinity" not in proc.stdout
+    json.loads(proc.stdout, parse_constant=lambda c: pytest.fail(f"bare {c} in --json output"))
 
 
 def test_a_derived_constant_beyond_float_is_refused_before_writing(tmp_path):
     # 1e38 fits a float, but F_x = 256e38 x^255 does not: the float build would fail -Werror=overflow.
-    rc, _, err = run("generate", "1e38*x**256 + y", "--coords", "x,y", "--name", "big", "--out", str(tmp_path / "b"))
-    assert_one_line_error(rc, err, "which a float build cannot hold")
+    proc = run_cli("generate", "1e38*x**256 + y", "--coords", "x,y", "--name", "big", "--out", str(tmp_path / "b"))
+    assert_one_line_error(proc, "which a float build cannot hold")
     assert not (tmp_path / "b").exists() and not list(tmp_path.iterdir())
 
 
@@ -354,6 +335,6 @@ def test_figures_refuse_a_folder_of_the_users(tmp_path):
     mine.mkdir()
     (mine / "fig1_formation.png").write_bytes(b"my own figure")
     for extra in ([], ["--force"]):
-        rc, _, err = run("figures", "--out", str(mine), *extra)
-        assert rc == 2 and "Traceback" not in err
+        proc = run_cli("figures", "--out", str(mine), *extra)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert (mine / "fig1_formation.png").read_bytes() == b"my own figure"

@@ -3,12 +3,10 @@
 import csv
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import lattice
+from conftest import cli_json, lattice, run_cli
 
 from geoswarm.runtime import load
 from geoswarm.runtime.control import PREDICTORS, ControlConfig, run_control
@@ -69,30 +67,21 @@ def test_no_switch_gives_the_papers_behaviour(golden_copy):
 
 def test_control_cli_outputs(golden_copy, tmp_path):
     out = tmp_path / "ctl"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "control",
-            str(golden_copy("elliptic")),
-            "--head=-5,0,cos(6/pi),sin(6/pi)",
-            *lattice("4", "0.1", "0.1", "5"),
-            "--param",
-            "a=20",
-            "--noise",
-            "1e-4",
-            "--seed",
-            "3",
-            "--out",
-            str(out),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    s = cli_json(
+        "control",
+        str(golden_copy("elliptic")),
+        "--head=-5,0,cos(6/pi),sin(6/pi)",
+        *lattice("4", "0.1", "0.1", "5"),
+        "--param",
+        "a=20",
+        "--noise",
+        "1e-4",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--json",
     )
-    assert proc.returncode == 0, proc.stderr
-    s = json.loads(proc.stdout)
     assert s == json.loads((out / "summary.json").read_text()) and s["status"] == "ok"
     assert set(s["predictors"]) == set(PREDICTORS) == set(s["formation"])
     for p in s["predictors"].values():
@@ -111,22 +100,15 @@ def test_control_cli_outputs(golden_copy, tmp_path):
 
 
 def test_control_bad_input(golden_copy, tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "control",
-            str(golden_copy("elliptic")),
-            "--head=0,0,1,0",
-            *lattice("4", "0.1", "0.1", "0.3"),
-            "--param",
-            "a=20",
-            "--out",
-            str(tmp_path / "c"),
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_cli(
+        "control",
+        str(golden_copy("elliptic")),
+        "--head=0,0,1,0",
+        *lattice("4", "0.1", "0.1", "0.3"),
+        "--param",
+        "a=20",
+        "--out",
+        str(tmp_path / "c"),
     )
     assert proc.returncode == 2 and "k = 3 needs at least" in proc.stderr and "Traceback" not in proc.stderr
     assert "--T / ts gives 4 communication times" in proc.stderr, proc.stderr

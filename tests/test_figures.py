@@ -2,10 +2,13 @@
 
 import csv
 import json
-import subprocess
-import sys
+
+import pytest
+from conftest import cli_json
 
 from geoswarm.runtime.figures import ERROR_FIELDS
+
+pytestmark = pytest.mark.slow  # every paper figure, and a LocalCluster
 
 NAMES = [
     "fig1_formation",
@@ -19,13 +22,7 @@ NAMES = [
 
 
 def test_figures_cli(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "figures", "--out", str(tmp_path), "--json"],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode == 0, proc.stderr
-    figs = json.loads(proc.stdout)["figures"]
+    figs = cli_json("figures", "--out", str(tmp_path), "--json")["figures"]
     assert [f["name"] for f in figs] == NAMES
     assert json.loads((tmp_path / "figures.json").read_text())["figures"] == figs
     for f in figs:

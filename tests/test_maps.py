@@ -1,21 +1,16 @@
 """geoswarm map: the planner's coverage, the exact-K grid, the mesh anchor, the error targets, noise, bad input."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from geoswarm.runtime.backends import load
 from geoswarm.runtime.maps import MapConfig, Region, curvature_map
 from geoswarm.runtime.maps.passes import grid_faces, mesh_curvature
 
 FAST = {"followers": 20, "d": 0.1, "ts": 0.1, "grid": 60}
-
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "geoswarm.runtime.cli", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")
@@ -29,6 +24,7 @@ def sincos_map(tmp_path_factory):
     return out, summary
 
 
+@pytest.mark.slow
 def test_the_exact_grid_is_the_generated_K_and_the_closed_form(sincos_map, golden_copy):
     out, summary = sincos_map
     z = np.load(out / "map.npz")
@@ -45,6 +41,7 @@ def test_the_exact_grid_is_the_generated_K_and_the_closed_form(sincos_map, golde
     assert summary["max_abs_K"] == pytest.approx(np.max(np.abs(closed)))
 
 
+@pytest.mark.slow
 def test_the_sincos_map_meets_its_targets(sincos_map):
     """Targets of docs/maps.md; the measured values (README) are median 1.2e-4 % (metric4), 3.2e-3 % (mesh)."""
     out, s = sincos_map
@@ -117,14 +114,14 @@ def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tm
 )
 def test_bad_regions_and_flags_are_one_line_and_exit_2(flags, fragment, golden_copy, tmp_path):
     base = ["map", str(golden_copy("sincos")), "--followers", "10", "--d", "0.1", "--ts", "0.1"]
-    proc = cli(*base, *flags, "--out", str(tmp_path / "m"))
+    proc = run_cli(*base, *flags, "--out", str(tmp_path / "m"))
     assert proc.returncode == 2, proc.stderr
     assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "m").exists()
 
 
 def test_a_map_refuses_a_folder_that_is_not_a_graph_surface(tmp_path, golden_copy):
-    proc = cli(
+    proc = run_cli(
         "map",
         str(golden_copy("wavy3")),
         "--region",
@@ -159,17 +156,18 @@ def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
         "--out",
         str(tmp_path / "m"),
     ]
-    assert cli(*args).returncode == 0
+    assert run_cli(*args).returncode == 0
     before = (tmp_path / "m" / "map.npz").read_bytes()
-    again = cli(*args)
+    again = run_cli(*args)
     assert again.returncode == 2 and "--force" in again.stderr
     assert (tmp_path / "m" / "map.npz").read_bytes() == before
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("mine")
-    refused = cli(*args[:-1], str(tmp_path / "mine"), "--force")
+    refused = run_cli(*args[:-1], str(tmp_path / "mine"), "--force")
     assert refused.returncode == 2 and (tmp_path / "mine" / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.slow
 def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
     d = golden_copy("hyperbolic")
     cfg = MapConfig(region=Region(-1.5, 1.0, -1.0, 1.2), params=[4.0], noise_pos=1e-6, seed=5, **FAST)

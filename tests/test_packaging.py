@@ -8,6 +8,7 @@ visible there. Every file geoswarm itself needs must therefore be in the wheel.
 """
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -16,15 +17,36 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, need_tool
+from conftest import ROOT, need_tool, run_cli
+
+pytestmark = pytest.mark.slow  # builds a wheel and a venv
+
+ROOTS = ("codegen", "runtime", "templates", "generated")  # each is geoswarm/<root> in the wheel
+
+
+def _not_in_a_checkout(folder: str, names: list[str]) -> set[str]:
+    """What a fresh clone would not have (.gitignore): the venv, outputs, build products, caches."""
+    top = {"out", "runs", "figures"} if Path(folder) == ROOT else set()
+    return {n for n in names if n in top | {"build", "__pycache__"} or n.startswith(".") or n.endswith(".egg-info")}
+
+
+def _tree(root: str) -> list[Path]:
+    """The files of the checkout below ``root``, as git keeps them: no build products, caches or dot-files."""
+    ignored = {"build", "__pycache__"}
+    files = (p.relative_to(ROOT) for p in (ROOT / root).rglob("*") if p.is_file())
+    return [p for p in files if not ignored & set(p.parts) and not any(q.startswith(".") for q in p.parts)]
 
 
 @pytest.fixture(scope="module")
 def wheel_env(tmp_path_factory):
     base = tmp_path_factory.mktemp("wheel")
     dist = base / "dist"
+    # From a clean copy, as a fresh checkout builds: setuptools builds in place, and a stale build/lib/ of an
+    # earlier wheel (a module since moved) would ship too.
+    src = base / "src"
+    shutil.copytree(ROOT, src, ignore=_not_in_a_checkout)
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(src)],
         check=True,
         capture_output=True,
         text=True,
@@ -47,10 +69,9 @@ def wheel_env(tmp_path_factory):
 
 
 def _run(env, *args):
+    """The wheel's own ``geoswarm``, run from a folder outside the checkout and blind to its environment."""
     clean = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    return subprocess.run(
-        [str(env["bin"] / "geoswarm"), *args], cwd=env["work"], capture_output=True, text=True, env=clean, timeout=600
-    )
+    return run_cli(*args, cwd=env["work"], env=clean, timeout=600, exe=env["bin"] / "geoswarm")
 
 
 def test_wheel_ships_every_file_a_build_needs(wheel_env):
@@ -64,6 +85,38 @@ def test_wheel_ships_every_file_a_build_needs(wheel_env):
         "geoswarm/runtime/swarm/lattice.py",
         "geoswarm/codegen/golden.py",
     } <= names
+
+
+def test_wheel_ships_every_package_and_data_file_of_the_tree(wheel_env):
+    """By construction: every package (``__init__.py``), module, template and generated file in the tree is in
+    the wheel, so a folder or file added to the tree cannot be left out of it."""
+    names = set(zipfile.ZipFile(wheel_env["wheel"]).namelist())
+    tree = {f"geoswarm/{p.as_posix()}" for root in ROOTS for p in _tree(root)}
+    inits = {n for n in tree if n.endswith("/__init__.py")}
+    assert {"geoswarm/runtime/maps/__init__.py", "geoswarm/templates/__init__.py"} <= inits
+    assert len([n for n in tree if n.startswith("geoswarm/templates/c/")]) >= 9
+    assert sorted(tree - names) == []
+    shipped = {n for n in names if n.startswith(tuple(f"geoswarm/{root}/" for root in ROOTS))}
+    assert sorted(shipped - tree) == []  # nor anything the tree does not hold (a stale build/ product)
+
+
+def test_every_package_imports_and_map_and_figures_start_from_the_wheel(wheel_env):
+    """The hand-kept package list once left out geoswarm.runtime.maps: `map` and `figures` failed from a wheel."""
+    packages = sorted(
+        ".".join(("geoswarm", *p.parent.parts))
+        for root in ("codegen", "runtime")
+        for p in _tree(root)
+        if p.name == "__init__.py"
+    )
+    assert "geoswarm.runtime.maps" in packages
+    code = f"import importlib\nfor name in {packages!r}:\n    importlib.import_module(name)\nprint('ok')"
+    proc = subprocess.run(
+        [str(wheel_env["bin"] / "python"), "-c", code], cwd=wheel_env["work"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+    for command in ("map", "figures"):
+        proc = _run(wheel_env, command, "--help")
+        assert proc.returncode == 0 and f"usage: geoswarm {command}" in proc.stdout, proc.stderr
 
 
 def test_installed_geoswarm_is_the_wheel(wheel_env):

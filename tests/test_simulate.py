@@ -1,12 +1,10 @@
 """`geoswarm simulate` as a user runs it: outputs of docs/cli.md, bad input, runs that fail midway."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import lattice
+from conftest import cli_json, lattice, run_cli
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -15,18 +13,10 @@ from geoswarm.runtime.swarm import ESTIMATORS
 HEAD = "--head=0,0,cos(pi/18),sin(pi/18)"
 
 
-def sim(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args], capture_output=True, text=True
-    )
-
-
 def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
     d = golden_copy("sincos")
     out = tmp_path / "run"
-    proc = sim(str(d), HEAD, *lattice("10"), "--out", str(out), "--json")
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout)
+    summary = cli_json("simulate", str(d), HEAD, *lattice("10"), "--out", str(out), "--json")
     assert summary == json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and set(summary) >= {"status", "config", "estimators", "conjugate", "wall_s"}
     assert set(summary["estimators"]) == set(ESTIMATORS)
@@ -49,7 +39,7 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
         k = z[f"kappa_{name}"]
         assert k.shape == (11, 11) and np.all(np.isnan(k[:, [0, 10]]))
     assert (out / "formation.png").stat().st_size > 10_000
-    human = sim(str(d), HEAD, *lattice("10"), "--out", str(out), "--force")
+    human = run_cli("simulate", str(d), HEAD, *lattice("10"), "--out", str(out), "--force")
     assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
 
 
@@ -77,7 +67,7 @@ def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
     argv = [str(golden_copy("sincos")), head, "--T", "1", "--out", str(tmp_path / "r")]
     for k, v in flags.items():
         argv += [k, v]
-    proc = sim(*argv)
+    proc = run_cli("simulate", *argv)
     assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists(), "bad flags are refused before anything is written"
@@ -86,10 +76,10 @@ def test_bad_input_one_line_exit_2(golden_copy, tmp_path, args, fragment):
 
 def test_bad_flags_leave_an_existing_run_intact(golden_copy, tmp_path):
     folder, out = str(golden_copy("sincos")), tmp_path / "r"
-    good = sim(folder, HEAD, *lattice("10"), "--out", str(out))
+    good = run_cli("simulate", folder, HEAD, *lattice("10"), "--out", str(out))
     assert good.returncode == 0, good.stderr
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    bad = sim(folder, HEAD, *lattice("0"), "--out", str(out))
+    bad = run_cli("simulate", folder, HEAD, *lattice("0"), "--out", str(out))
     assert bad.returncode == 2 and "--followers" in bad.stderr and "got 0" in bad.stderr, bad.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
@@ -101,7 +91,8 @@ def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
         tmp_path / "cap",
     )
     out = tmp_path / "r"
-    proc = sim(
+    proc = run_cli(
+        "simulate",
         str(tmp_path / "cap"),
         "--head=0,0,0,1",
         *lattice("40"),
@@ -117,7 +108,8 @@ def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
 
 def test_missing_parameter_value(tmp_path):
     write_generated(Potential.parse("(x**2+y**2)/a", ["x", "y"], {"a": None}, name="ell"), tmp_path / "e")
-    proc = sim(
+    proc = run_cli(
+        "simulate",
         str(tmp_path / "e"),
         HEAD,
         *lattice(),
@@ -125,7 +117,8 @@ def test_missing_parameter_value(tmp_path):
         str(tmp_path / "r"),
     )
     assert proc.returncode == 2 and "--param a=VALUE" in proc.stderr
-    proc = sim(
+    proc = run_cli(
+        "simulate",
         str(tmp_path / "e"),
         HEAD,
         *lattice(),
@@ -142,7 +135,8 @@ def test_missing_parameter_value(tmp_path):
 def test_refuses_to_replace_a_foreign_folder(golden_copy, tmp_path):
     (tmp_path / "r").mkdir()
     (tmp_path / "r" / "notes.txt").write_text("keep")
-    proc = sim(
+    proc = run_cli(
+        "simulate",
         str(golden_copy("sincos")),
         HEAD,
         *lattice(),
@@ -168,7 +162,7 @@ def test_absurd_runs_are_refused_with_an_estimate(golden_copy, tmp_path, flags, 
     argv = [str(golden_copy("sincos")), HEAD, "--out", str(tmp_path / "r")]
     for k, v in base.items():
         argv += [k, v]
-    proc = sim(*argv)
+    proc = run_cli("simulate", *argv)
     assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
 
@@ -180,7 +174,8 @@ def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
 
     x, y = sp.symbols("x y", real=True)
     write_generated(Metric(sp.Matrix([[-1, 0], [0, 1 + x**2]]), [x, y], name="lor", signature=(1, 1)), tmp_path / "l")
-    proc = sim(
+    proc = run_cli(
+        "simulate",
         str(tmp_path / "l"),
         HEAD,
         *lattice(),
@@ -217,9 +212,8 @@ def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_pa
     assert not (tmp_path / "r" / "formation.png").exists()
     with zipfile.ZipFile(tmp_path / "r" / "agents.npz") as z:
         assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
-    subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "simulate", *args, "--out", str(tmp_path / "c")], check=True
-    )
+    plain = run_cli("simulate", *args, "--out", str(tmp_path / "c"))
+    assert plain.returncode == 0, plain.stderr
     a, b = np.load(tmp_path / "r" / "agents.npz"), np.load(tmp_path / "c" / "agents.npz")
     assert sorted(a) == sorted(b) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
     assert json.loads((tmp_path / "c" / "summary.json").read_text())["status"] == "ok"

@@ -9,6 +9,7 @@ import time
 
 import pyarrow.dataset as ds
 import pytest
+from conftest import run_cli
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -42,6 +43,7 @@ def spec_file(tmp_path, text, name="spec.toml"):
     return path
 
 
+@pytest.mark.slow
 def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path):
     spec = spec_file(tmp_path, SPEC.format(folder=golden_copy("sincos")))
     serial = sweep(spec, tmp_path / "serial", workers=0, progress=False)
@@ -105,21 +107,7 @@ def test_spec_errors_are_one_line_naming_the_key_before_any_run(golden_copy, tmp
     path = spec_file(tmp_path, text)
     with pytest.raises(SpecError, match=fragment):
         list(Spec.read(path).cells())
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "sweep",
-            str(path),
-            "--out",
-            str(tmp_path / "o"),
-            "--workers",
-            "0",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_cli("sweep", str(path), "--out", str(tmp_path / "o"), "--workers", "0")
     assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
@@ -160,6 +148,7 @@ def _free_port():
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
     """`dask scheduler` and two `dask worker` processes on 127.0.0.1, started in a folder with no checkout:
     the sweep ships the generated folder to them. One worker is SIGKILLed mid-sweep; Dask reruns its

@@ -3,11 +3,9 @@
 import json
 import re
 import shutil
-import subprocess
-import sys
 
 import pytest
-from conftest import GOLDEN
+from conftest import GOLDEN, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,12 +27,6 @@ NAMES = {
     "steppers_vs_solve_ivp",
     "speed_conservation",
 }
-
-
-def cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "verify", *args], capture_output=True, text=True
-    )
 
 
 @pytest.mark.parametrize("name", GOLDEN)
@@ -77,15 +69,15 @@ def test_verify_fails_on_a_changed_coefficient(golden_copy):
     new_body = re.sub(r"= 4\*(t\d+);", r"= 4.0001*\1;", body, count=1)
     assert new_body != body
     src.write_text(text[:start] + new_body)
-    refused = cli(str(d), "--points", "100")
+    refused = run_cli("verify", str(d), "--points", "100")
     assert refused.returncode == 2 and "was modified after it was generated (elliptic.c" in refused.stderr
-    proc = cli(str(d), "--points", "100", "--json", "--allow-modified")
+    proc = run_cli("verify", str(d), "--points", "100", "--json", "--allow-modified")
     assert proc.returncode == 1
     r = json.loads(proc.stdout)
     failed = {(c["name"], c["quantity"]) for c in r["checks"] if c["pass"] is False}
     assert ("c_double_vs_casadi", "gaussian_curvature") in failed
     assert ("closed_form_gaussian", "gaussian_curvature") in failed
-    human = cli(str(d), "--points", "100", "--allow-modified")
+    human = run_cli("verify", str(d), "--points", "100", "--allow-modified")
     assert (
         human.returncode == 1 and "FAILED: " in human.stdout and "c_double_vs_casadi/gaussian_curvature" in human.stdout
     )
@@ -111,14 +103,14 @@ def test_verify_param_values_and_errors(tmp_path):
         ),
         out,
     )
-    proc = cli(str(out), "--points", "10")
+    proc = run_cli("verify", str(out), "--points", "10")
     assert proc.returncode == 2 and "pass --param a=VALUE" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-    proc = cli(str(out), "--points", "50", "--param", "a=5", "--json")
+    proc = run_cli("verify", str(out), "--points", "50", "--param", "a=5", "--json")
     assert proc.returncode == 0 and json.loads(proc.stdout)["pass"] is True
-    proc = cli(str(out), "--param", "b=1")
+    proc = run_cli("verify", str(out), "--param", "b=1")
     assert proc.returncode == 2 and "not a runtime parameter" in proc.stderr
-    proc = cli(str(tmp_path))
+    proc = run_cli("verify", str(tmp_path))
     assert proc.returncode == 2 and "not a geoswarm output" in proc.stderr
 
 
@@ -134,7 +126,7 @@ def test_tiny_sample(golden_copy):
 
 
 def test_box_option(golden_copy):
-    proc = cli(str(golden_copy("hyperbolic")), "--points", "50", "--box", "1", "--json")
+    proc = run_cli("verify", str(golden_copy("hyperbolic")), "--points", "50", "--box", "1", "--json")
     assert proc.returncode == 0 and json.loads(proc.stdout)["pass"]
 
 
@@ -198,14 +190,14 @@ def test_a_ricci_flat_metric_passes(tmp_path):
     ],
 )
 def test_a_sample_where_the_source_is_undefined_is_one_line(golden_copy, args, fragment):
-    proc = cli(str(golden_copy("sincos")), "--points", "50", *args)
+    proc = run_cli("verify", str(golden_copy("sincos")), "--points", "50", *args)
     assert proc.returncode == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
 
 def test_a_domain_where_f_is_not_real_is_one_line(tmp_path):
     d = _gen(tmp_path, "sqrt(1 - x**2 - y**2)", "hemi")  # default box [-2, 2]²: mostly outside the unit disc
-    proc = cli(str(d), "--points", "50")
+    proc = run_cli("verify", str(d), "--points", "50")
     assert proc.returncode == 2 and "choose a box, domain or --param" in proc.stderr, proc.stderr
 
 
