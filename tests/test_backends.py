@@ -20,11 +20,13 @@ def _rewrite_manifest(folder, **changes):
     path.write_text(json.dumps(data, indent=2))
 
 
+@pytest.mark.slow
 def test_library_sizes_its_buffers_from_its_own_declaration(golden_copy):
     lib = CLibrary(golden_copy("sincos"))
     assert lib.lengths["christoffel"] == 8 and lib.lengths["riemann"] == 16 and lib.lengths["jacobi_rk4"] == 8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fn, lie", [("christoffel", 800), ("riemann", 2), ("metric", 1)])
 def test_a_manifest_lying_about_output_sizes_is_refused(golden_copy, fn, lie):
     d = golden_copy("sincos")
@@ -34,6 +36,7 @@ def test_a_manifest_lying_about_output_sizes_is_refused(golden_copy, fn, lie):
         CLibrary(d)
 
 
+@pytest.mark.slow
 def test_a_lie_does_not_crash_the_process(golden_copy, tmp_path):
     """What segfaulted before: a call through a folder whose manifest lies about sizes, and simulate on it."""
     d = golden_copy("sincos")
@@ -45,6 +48,7 @@ def test_a_lie_does_not_crash_the_process(golden_copy, tmp_path):
     assert sim.returncode == 2 and "Traceback" not in sim.stderr and "compiled library says" in sim.stderr
 
 
+@pytest.mark.slow
 def test_an_edited_source_is_refused_before_it_is_compiled(golden_copy):
     d = golden_copy("sincos")
     src = d / "sincos.c"
@@ -66,6 +70,7 @@ def test_edited_casadi_files_and_unlisted_sources_are_refused(golden_copy):
         load(d2, allow_modified=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["c", "casadi"])
 def test_wrong_shapes_are_errors_not_crashes(golden_copy, backend):
     lib = load(golden_copy("sincos"), backend)

@@ -14,6 +14,7 @@ def test_row_ratio_is_peer_over_ours():
     assert row("codegen", "x", 1.0, "s", "diffgeom", None, "timeout")["ratio"] is None
 
 
+@pytest.mark.slow
 def test_verify_section_rows():
     rows = bench_verify(repeats=1)
     assert [r["section"] for r in rows] == ["verify"] * 3
@@ -21,6 +22,7 @@ def test_verify_section_rows():
     assert "verify --points 1000" in format_rows(rows)
 
 
+@pytest.mark.slow
 def test_dmd_section_rows():
     rows = bench_dmd(updates=200, sizes=(2, 100))
     cases = [r["case"] for r in rows]
@@ -38,6 +40,7 @@ def test_unknown_section_is_rejected():
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
+@pytest.mark.slow
 def test_c_section_rows():
     """Each paper potential gets a row per peer (CasADi VM, lambdify), with ratio = peer / ours."""
     rows = bench_c(points=2000, m4=False)
@@ -45,6 +48,7 @@ def test_c_section_rows():
     assert all(set(r) == KEYS and r["value"] > 0 and r["ratio"] == r["peer_value"] / r["value"] for r in rows)
 
 
+@pytest.mark.slow
 def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
     """The kernel timer runs, the fused kernel is not slower than its parts one by one, and valgrind's count
     of the finiteness check is a real share of the kernel (0 < share < 50 %)."""

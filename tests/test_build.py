@@ -13,6 +13,7 @@ from geoswarm.runtime.build import M4_FLAGS, build, build_host, host_library
 M4 = M4_FLAGS[:7]  # the ABI and size flags of the library build, without its warning flags
 
 
+@pytest.mark.slow
 def test_host_build_json(golden_copy):
     d = golden_copy("sincos")
     r = cli_json("build", str(d), "--json")
@@ -29,12 +30,14 @@ def test_build_rejects_non_geoswarm_folder(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_host_build_is_cached_by_content(golden_copy):
     d = golden_copy("elliptic")
     assert build_host(d, run_selftest=False)["cached"] is False
     assert build_host(d, run_selftest=False)["cached"] is True
 
 
+@pytest.mark.slow
 def test_runtime_builds_only_the_shared_library_and_reuses_a_full_build(golden_copy):
     d = golden_copy("elliptic")
     lib = host_library(d)
@@ -137,6 +140,7 @@ def test_missing_cross_toolchain_is_a_clear_error(golden_copy, monkeypatch):
     assert proc.returncode == 2 and "apt-get install gcc-arm-none-eabi" in proc.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "text, params", [("x**2+y**2", None), ("sin(2*x)*cos(2*y)", None), ("sin(x/a)+cos(y/a)", {"a": 0.5})]
 )

@@ -39,6 +39,7 @@ def cc(*args, cwd):
     assert proc.stderr == "", proc.stderr  # not one warning
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GOLDEN)
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_strict_flags_and_sanitizers(name, precision, golden_copy):
@@ -78,6 +79,7 @@ def _plane(rng, n, count=40):
     return [u, v + 0.1 * np.eye(n)[1]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GOLDEN)
 @pytest.mark.parametrize("precision, tol", [("double", 1e-12), ("float", 1e-5)])
 def test_c_matches_casadi_for_every_function(name, precision, tol, golden_copy, rng):
@@ -104,6 +106,7 @@ def test_c_matches_casadi_for_every_function(name, precision, tol, golden_copy, 
         assert rel_err(got, want) < tol, fn
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["sincos", "wavy3"])
 def test_c_steppers_match_numpy_rk4_over_casadi_rhs(name, golden_copy, rng):
     d = golden_copy(name)
@@ -137,6 +140,7 @@ def test_non_finite_is_reported_with_row(golden_copy):
     assert info.value.row == 1
 
 
+@pytest.mark.slow
 def test_null_p_when_no_parameters(golden_copy):
     d = golden_copy("wavy3")
     lib = CLibrary(d)
@@ -171,6 +175,7 @@ def test_header_contract(golden_copy):
     assert "WAVY3_PARAM_NAMES" not in wavy and "gaussian_curvature" not in wavy
 
 
+@pytest.mark.slow
 def test_exported_symbols_carry_prefix(golden_copy):
     from geoswarm.runtime.build import build_host
 
@@ -185,6 +190,7 @@ def test_exported_symbols_carry_prefix(golden_copy):
     assert names and all(s.startswith("hyperbolic_") for s in names)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tool", ["make", "cmake"])
 def test_vendored_build_without_geoswarm(tool, golden_copy, tmp_path):
     if shutil.which(tool) is None:
@@ -221,6 +227,7 @@ _WRAP = [
 ]
 
 
+@pytest.mark.slow
 @settings(max_examples=5, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(st.tuples(st.sampled_from(_WRAP), st.sampled_from(_ATOMS), st.integers(-3, 3)), min_size=1, max_size=3))
 def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, terms):
@@ -240,6 +247,7 @@ def test_random_potentials_compile_strictly_and_match_casadi(tmp_path_factory, t
         assert np.max(np.abs(got - want)) <= 1e-11 * max(1.0, np.max(np.abs(want))), (text, fn)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 3, 5])
 def test_selftest_holds_for_any_odmd_size(golden_copy, n):
     """NAME_odmd.h invites users to redefine NAME_ODMD_N; the self-test must hold for every size, not only 2."""
@@ -265,6 +273,7 @@ def _metric_folder(tmp_path, g, coords, name, **kw):
     return d
 
 
+@pytest.mark.slow
 def test_cse_leftovers_are_pruned_so_schwarzschild_compiles_strictly(tmp_path):
     """SymPy's CSE leaves a temporary nothing uses when an expression holds both 1 − a/r and a/r − 1."""
     import sympy as sp
@@ -286,6 +295,7 @@ def test_cse_leftovers_are_pruned_so_schwarzschild_compiles_strictly(tmp_path):
     assert "unused" not in (d / "schw.c").read_text()
 
 
+@pytest.mark.slow
 def test_outside_the_real_domain_the_c_refuses_and_writes_nan(tmp_path):
     """sqrt(1 − x² − y²) at (0.9, 0.9): SymPy's simplified g00 = 1 + x²/(1 − x² − y²) = −0.31 would be finite."""
     d = tmp_path / "hemi"
@@ -302,6 +312,7 @@ def test_outside_the_real_domain_the_c_refuses_and_writes_nan(tmp_path):
     assert "#define HEMI_OUTSIDE 2" in (d / "hemi.h").read_text()
 
 
+@pytest.mark.slow
 def test_a_metric_outside_its_declared_signature_is_refused_in_c(tmp_path):
     import sympy as sp
 
@@ -318,6 +329,7 @@ def test_a_metric_outside_its_declared_signature_is_refused_in_c(tmp_path):
 _METRIC_ENTRIES = ["1 + x**2", "exp(y/3)", "2 + sin(x)*cos(y)", "1/(1 + y**2)", "cosh(x/4)", "(3 + x)**(1/2)"]
 
 
+@pytest.mark.slow
 @settings(max_examples=4, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(_METRIC_ENTRIES), st.sampled_from(_METRIC_ENTRIES), st.sampled_from(["0", "x*y/20", "sin(x)/5"]))
 def test_every_metric_geoswarm_accepts_builds(tmp_path_factory, a, b, c):
@@ -336,6 +348,7 @@ def test_every_metric_geoswarm_accepts_builds(tmp_path_factory, a, b, c):
     assert build_host(d)["selftest"]["failed"] == 0
 
 
+@pytest.mark.slow
 def test_kernel_equals_its_parts_and_the_header_gives_its_offsets(golden_copy, rng):
     """The fused kernel shares one CSE with every function: its slices equal each part's own C output."""
     for name in ("sincos", "wavy3"):
@@ -355,6 +368,7 @@ def test_kernel_equals_its_parts_and_the_header_gives_its_offsets(golden_copy, r
         assert at == got.shape[1] == man.functions["kernel"]
 
 
+@pytest.mark.slow
 def test_a_chosen_kernel_is_compiled_strictly_and_checks_finiteness_by_its_sum(tmp_path):
     """--kernel christoffel,gaussian_curvature: only those parts; a non-finite output still gives rc 1, and
     finite outputs whose sum overflows (1e308 + 1e308) are re-tested one by one and give 0."""

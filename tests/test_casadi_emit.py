@@ -16,6 +16,7 @@ def _setup(name):
     return folder, geo, [2.0] * len(geo.params)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GOLDEN)
 def test_casadi_matches_lambdify(name, rng):
     folder, geo, pv = _setup(name)

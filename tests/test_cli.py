@@ -16,6 +16,7 @@ def assert_one_line_error(proc, fragment):
     assert fragment in proc.stderr
 
 
+@pytest.mark.slow
 def test_generate_json_and_manifest(tmp_path):
     out = tmp_path / "sc"
     summary = cli_json(
@@ -48,6 +49,7 @@ def test_generate_json_and_manifest(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.slow
 def test_generate_refuses_existing_and_force_replaces(tmp_path):
     out = tmp_path / "e"
     args = ["generate", "(x**2+y**2)/a", "--coords", "x,y", "--param", "a=2", "--name", "ell", "--out", str(out)]
@@ -60,6 +62,7 @@ def test_generate_refuses_existing_and_force_replaces(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["params"] == {"a": 2}
 
 
+@pytest.mark.slow
 def test_force_never_replaces_a_foreign_folder(tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
@@ -69,6 +72,7 @@ def test_force_never_replaces_a_foreign_folder(tmp_path):
     assert (out / "thesis.tex").read_text() == "precious"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, fragment",
     [
@@ -93,6 +97,7 @@ def test_unwritable_out(tmp_path):
     assert_one_line_error(proc, "does not exist")
 
 
+@pytest.mark.slow
 def test_generate_from_file_metric(tmp_path):
     src = tmp_path / "sphere.py"
     src.write_text(
@@ -130,6 +135,7 @@ def test_version():
     assert proc.returncode == 0 and proc.stdout.strip() == f"geoswarm {__version__}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "argv, fragment",
     [
@@ -234,6 +240,7 @@ def _wait_for_sibling(parent, name, proc, timeout=60.0):
     return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143), ("SIGKILL", -9)])
 def test_a_signal_mid_generate_keeps_the_previous_output(tmp_path, sig, code):
     import signal
@@ -254,6 +261,7 @@ def test_a_signal_mid_generate_keeps_the_previous_output(tmp_path, sig, code):
         assert sorted(p.name for p in tmp_path.iterdir()) == ["w3"]
 
 
+@pytest.mark.slow
 def test_two_generates_to_one_folder_exactly_one_wins(tmp_path):
     out = tmp_path / "same"
     procs = [start_cli(*GEN, "--out", str(out)) for _ in range(2)]
@@ -266,6 +274,7 @@ def test_two_generates_to_one_folder_exactly_one_wins(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["same"]
 
 
+@pytest.mark.slow
 def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, golden_copy):
     folder = str(golden_copy("sincos"))
     base = ["simulate", folder, "--head=0,0,1,0", *lattice()]
@@ -288,6 +297,7 @@ def test_outputs_need_force_and_force_replaces_only_geoswarm_output(tmp_path, go
     assert "browser extension" in (ext / "manifest.json").read_text()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["simulate", "control", "figures"])
 def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
     folder = str(golden_copy("elliptic"))
@@ -309,6 +319,7 @@ def test_an_expression_may_start_with_a_minus(tmp_path):
     assert_one_line_error(proc, "unrecognized arguments: --nope")
 
 
+@pytest.mark.slow
 def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
     proc = run_cli(
         "simulate",
@@ -323,6 +334,7 @@ def test_json_never_prints_a_bare_nan(tmp_path, golden_copy):
     json.loads(proc.stdout, parse_constant=lambda c: pytest.fail(f"bare {c} in --json output"))
 
 
+@pytest.mark.slow
 def test_a_derived_constant_beyond_float_is_refused_before_writing(tmp_path):
     # 1e38 fits a float, but F_x = 256e38 x^255 does not: the float build would fail -Werror=overflow.
     proc = run_cli("generate", "1e38*x**256 + y", "--coords", "x,y", "--name", "big", "--out", str(tmp_path / "b"))
@@ -330,6 +342,7 @@ def test_a_derived_constant_beyond_float_is_refused_before_writing(tmp_path):
     assert not (tmp_path / "b").exists() and not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_figures_refuse_a_folder_of_the_users(tmp_path):
     mine = tmp_path / "mine"
     mine.mkdir()

@@ -26,6 +26,7 @@ def control(folder, head, followers=3, **kw):
     return run_control(load(folder), cfg, ControlConfig(**kw))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("head", [STRAIGHT, PRINTED])
 def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
     res = control(golden_copy("elliptic"), head, followers=5)
@@ -36,6 +37,7 @@ def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
     assert len(res["rows"]) == 5 * len(PREDICTORS)
 
 
+@pytest.mark.slow
 def test_near_linear_noise_fallback_against_the_paper(golden_copy):
     d = golden_copy("elliptic")
     ours, paper = [], []
@@ -50,6 +52,7 @@ def test_near_linear_noise_fallback_against_the_paper(golden_copy):
     assert max(paper) >= 10 * max(ours)
 
 
+@pytest.mark.slow
 def test_approximate_data_singular_window_is_handled(golden_copy):
     res = control(golden_copy("elliptic"), STRAIGHT, data="approximate", noise=0.0)
     f = first(res)
@@ -65,6 +68,7 @@ def test_no_switch_gives_the_papers_behaviour(golden_copy):
     assert a["odmd"]["one_step_mean_pct"] == pytest.approx(a["odmd_paper"]["one_step_mean_pct"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_control_cli_outputs(golden_copy, tmp_path):
     out = tmp_path / "ctl"
     s = cli_json(

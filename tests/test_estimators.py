@@ -31,6 +31,7 @@ def test_stencils_have_their_order():
     assert 3.5 < a2 / b2 < 4.5 and 14 < a4 / b4 < 18
 
 
+@pytest.mark.slow
 def test_jacobi_stencil_error_falls_by_four(golden_copy):
     d = golden_copy("sincos")
     a = run(d, T=4.0)["estimators"]["jacobi"]["median_pct"]
@@ -38,6 +39,7 @@ def test_jacobi_stencil_error_falls_by_four(golden_copy):
     assert 3.2 < a / b < 4.8
 
 
+@pytest.mark.slow
 def test_metric_is_second_order_and_metric4_faster(golden_copy):
     d = golden_copy("sincos")
     coarse = run(d, T=2.0, d=0.1, ts=0.02, followers=100, step=0.005)["estimators"]

@@ -1,6 +1,7 @@
 """The general path from g alone: block inverse, ∂Γ without differentiating g⁻¹, on Kerr–Newman."""
 
 import numpy as np
+import pytest
 import sympy as sp
 
 from geoswarm.codegen import Metric, derive
@@ -37,6 +38,7 @@ def test_blocks_and_the_block_inverse_of_kerr_newman():
     assert ginv[0, 1] == 0 and ginv[1, 3] == 0  # outside the blocks: exact zeros
 
 
+@pytest.mark.slow
 def test_kerr_is_ricci_flat_and_kerr_newman_has_zero_scalar_curvature():
     """Kerr (Q = 0) is a vacuum solution: R_bd = 0. Kerr–Newman is electrovac: its stress tensor is
     traceless, so S = 0 while R_bd ≠ 0."""

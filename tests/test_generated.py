@@ -3,6 +3,7 @@
 import difflib
 import json
 
+import pytest
 from conftest import GENERATED
 
 from geoswarm.codegen.golden import GOLDEN, PROVENANCE_KEYS, regenerate
@@ -47,12 +48,14 @@ def test_generated_is_current(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_regeneration_is_deterministic(tmp_path):
     regenerate(tmp_path / "a")
     regenerate(tmp_path / "b")
     assert _files(tmp_path / "a") == _files(tmp_path / "b")
 
 
+@pytest.mark.slow
 def test_version_bump_alone_rewrites_no_golden_content(tmp_path, monkeypatch):
     """A release that changes nothing generated only changes the provenance keys of the manifests."""
     import geoswarm.codegen.folder as folder

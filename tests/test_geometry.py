@@ -66,6 +66,7 @@ def test_signs_of_gaussian_curvature():
         assert sign * float(K.subs({x: 0.3, y: -0.7})) > 0
 
 
+@pytest.mark.slow
 def test_gauss_equation_n3(rng):
     pot = Potential.parse("sin(x)*cos(y) + z**2/4 + x*y*z/5", ["x", "y", "z"], name="w")
     geo = derive(pot, method="general")  # R from Christoffel derivatives, not from Gauss
@@ -153,6 +154,7 @@ def _random_potential(draw):
     return expr
 
 
+@pytest.mark.slow
 @settings(max_examples=10, deadline=None, derandomize=True)
 @given(st.data())
 def test_closed_and_general_agree_on_random_potentials(data):

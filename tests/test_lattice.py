@@ -12,6 +12,8 @@ from geoswarm.runtime import load
 from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distance
 from geoswarm.runtime.swarm.lattice import gdot
 
+pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
+
 HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 PAPER = ["elliptic", "hyperbolic", "sincos"]
 

@@ -56,6 +56,7 @@ def test_the_sincos_map_meets_its_targets(sincos_map):
     assert on_disk["status"] == "ok" and on_disk["config"]["passes"] == s["config"]["passes"] == 12
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, a", [("sincos", 2.0), ("elliptic", 4.0), ("hyperbolic", 4.0)])
 def test_the_planner_covers_random_rectangles(name, a, golden_copy, tmp_path):
     rng = np.random.default_rng(abs(hash(name)) % 2**32)
@@ -78,6 +79,7 @@ def test_the_mesh_anchor_recovers_the_paraboloid_K_on_a_fine_lattice():
     assert grid_faces(3, 4).shape == (12, 3)
 
 
+@pytest.mark.slow
 def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tmp_path):
     d = golden_copy("sincos")
     base = {"region": Region(-1, 1, -1, 1), "params": [2.0], **FAST}
@@ -99,6 +101,7 @@ def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tm
     assert zero["coverage"] == clean["coverage"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "flags, fragment",
     [
@@ -138,6 +141,7 @@ def test_a_map_refuses_a_folder_that_is_not_a_graph_surface(tmp_path, golden_cop
     assert proc.returncode == 2 and "needs a graph potential F(x, y)" in proc.stderr
 
 
+@pytest.mark.slow
 def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
     d = golden_copy("sincos")
     args = [
@@ -179,6 +183,7 @@ def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
         assert np.array_equal(a[key], b[key], equal_nan=True), key
 
 
+@pytest.mark.slow
 def test_a_tall_region_is_flown_along_y_and_mirrors_its_transpose(golden_copy, tmp_path):
     """The elliptic paraboloid is symmetric under x ↔ y: the tall region's map is the wide one's transpose."""
     d = golden_copy("elliptic")

@@ -85,6 +85,7 @@ class COdmd(ctypes.Structure):
     _fields_ = [("A", ctypes.c_double * 4), ("P", ctypes.c_double * 4), ("rho", ctypes.c_double)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rho", [1.0, 0.9, 0.5])
 def test_c_matches_python(golden_copy, rho):
     lib = CLibrary(golden_copy("sincos"))._lib
@@ -123,6 +124,7 @@ def _wls(X, Y, rho):
     return (Y * lam) @ X.T @ np.linalg.inv((X * lam) @ X.T)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n, rho", [(2, 0.5), (10, 0.9), (40, 0.9)])
 def test_forgetting_stays_on_the_weighted_least_squares_for_ten_thousand_updates(n, rho):
     """Before P was kept symmetric, A drifted to relative errors of 18 (n = 10, ρ = 0.9) and 480 (n = 2, ρ = 0.5)."""
@@ -170,6 +172,7 @@ def test_the_rest_of_the_odmd_interface():
         OnlineDMD(2).computemodes()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rho", [1.0, 0.9, 0.5])
 def test_the_batched_form_is_m_independent_models(rho):
     """BatchedOnlineDMD over m models equals m OnlineDMD models fed the same pairs, stays on each model's

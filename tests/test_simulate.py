@@ -10,6 +10,8 @@ from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.runtime.swarm import ESTIMATORS
 
+pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
+
 HEAD = "--head=0,0,cos(pi/18),sin(pi/18)"
 
 

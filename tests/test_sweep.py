@@ -17,6 +17,8 @@ from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
 from geoswarm.runtime.sweep.cell import _library, pack
 
+pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
+
 SPEC = """
 command = "simulate"
 folder = "{folder}"
@@ -43,7 +45,6 @@ def spec_file(tmp_path, text, name="spec.toml"):
     return path
 
 
-@pytest.mark.slow
 def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path):
     spec = spec_file(tmp_path, SPEC.format(folder=golden_copy("sincos")))
     serial = sweep(spec, tmp_path / "serial", workers=0, progress=False)
@@ -148,7 +149,6 @@ def _free_port():
         return s.getsockname()[1]
 
 
-@pytest.mark.slow
 def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
     """`dask scheduler` and two `dask worker` processes on 127.0.0.1, started in a folder with no checkout:
     the sweep ships the generated folder to them. One worker is SIGKILLed mid-sweep; Dask reruns its

@@ -14,6 +14,8 @@ from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.folder import write_generated
 from geoswarm.runtime.check import verify
 
+pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
+
 ROW_KEYS = {"name", "quantity", "max_abs", "max_rel", "tol", "pass"}
 NAMES = {
     "c_double_vs_casadi",
