@@ -1,7 +1,7 @@
 """`geoswarm bench`: the row shape of docs/cli.md and its ratio convention."""
 
-import subprocess
-import sys
+import pytest
+from conftest import run_cli
 
 from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, row
 from geoswarm.runtime.cli.report import format_rows
@@ -15,6 +15,7 @@ def test_row_ratio_is_peer_over_ours():
     assert row("codegen", "x", 1.0, "s", "diffgeom", None, "timeout").ratio is None
 
 
+@pytest.mark.slow
 def test_verify_section_rows():
     rows = bench_verify(repeats=1)
     assert [r.section for r in rows] == ["verify"] * 3
@@ -22,6 +23,7 @@ def test_verify_section_rows():
     assert "verify --points 1000" in format_rows([r.to_json() for r in rows])
 
 
+@pytest.mark.slow
 def test_dmd_section_rows():
     rows = bench_dmd(updates=200, sizes=(2, 100))
     cases = [r.case for r in rows]
@@ -34,12 +36,11 @@ def test_dmd_section_rows():
 
 
 def test_unknown_section_is_rejected():
-    proc = subprocess.run(
-        [sys.executable, "-m", "geoswarm.runtime.cli", "bench", "nope"], capture_output=True, text=True
-    )
+    proc = run_cli("bench", "nope")
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
+@pytest.mark.slow
 def test_c_section_rows():
     """Each paper potential gets a row per peer (CasADi VM, lambdify), with ratio = peer / ours."""
     rows = bench_c(points=2000, m4=False)
@@ -48,6 +49,7 @@ def test_c_section_rows():
     assert all(r.ratio == r.peer_value / r.value for r in rows if r.value and r.peer_value)
 
 
+@pytest.mark.slow
 def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
     """The kernel timer runs, the fused kernel is not slower than its parts one by one, and valgrind's count
     of the finiteness check is a real share of the kernel (0 < share < 50 %)."""
@@ -67,6 +69,7 @@ def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
     assert share is not None and 0 < share < 0.5
 
 
+@pytest.mark.slow
 def test_m4_counts_are_instructions():
     """Under -icount one SysTick tick is 40 instructions (25 MHz, 1 ns each): the nop block says so within
     1 % (the call around it), and every counted call ran and returned 0 on the emulated Cortex-M4."""

@@ -3,12 +3,10 @@
 import csv
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import lattice
+from conftest import cli_json, lattice, run_cli
 
 from geoswarm.runtime import load
 from geoswarm.runtime.control import PREDICTORS, ControlConfig, run_control
@@ -28,6 +26,7 @@ def control(folder, head, followers=3, **kw):
     return run_control(load(folder), cfg, ControlConfig(**kw))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("head", [STRAIGHT, PRINTED])
 def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
     res = control(golden_copy("elliptic"), head, followers=5)
@@ -38,6 +37,7 @@ def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
     assert len(res["rows"]) == 5 * len(PREDICTORS)
 
 
+@pytest.mark.slow
 def test_near_linear_noise_fallback_against_the_paper(golden_copy):
     d = golden_copy("elliptic")
     ours, paper = [], []
@@ -52,6 +52,7 @@ def test_near_linear_noise_fallback_against_the_paper(golden_copy):
     assert max(paper) >= 10 * max(ours)
 
 
+@pytest.mark.slow
 def test_approximate_data_singular_window_is_handled(golden_copy):
     res = control(golden_copy("elliptic"), STRAIGHT, data="approximate", noise=0.0)
     f = first(res)
@@ -67,32 +68,24 @@ def test_no_switch_gives_the_papers_behaviour(golden_copy):
     assert a["odmd"]["one_step_mean_pct"] == pytest.approx(a["odmd_paper"]["one_step_mean_pct"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_control_cli_outputs(golden_copy, tmp_path):
     out = tmp_path / "ctl"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "control",
-            str(golden_copy("elliptic")),
-            "--head=-5,0,cos(6/pi),sin(6/pi)",
-            *lattice("4", "0.1", "0.1", "5"),
-            "--param",
-            "a=20",
-            "--noise",
-            "1e-4",
-            "--seed",
-            "3",
-            "--out",
-            str(out),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    s = cli_json(
+        "control",
+        str(golden_copy("elliptic")),
+        "--head=-5,0,cos(6/pi),sin(6/pi)",
+        *lattice("4", "0.1", "0.1", "5"),
+        "--param",
+        "a=20",
+        "--noise",
+        "1e-4",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+        "--json",
     )
-    assert proc.returncode == 0, proc.stderr
-    s = json.loads(proc.stdout)
     assert s == json.loads((out / "summary.json").read_text()) and s["status"] == "ok"
     assert set(s["predictors"]) == set(PREDICTORS) == set(s["formation"])
     for p in s["predictors"].values():
@@ -111,22 +104,15 @@ def test_control_cli_outputs(golden_copy, tmp_path):
 
 
 def test_control_bad_input(golden_copy, tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "control",
-            str(golden_copy("elliptic")),
-            "--head=0,0,1,0",
-            *lattice("4", "0.1", "0.1", "0.3"),
-            "--param",
-            "a=20",
-            "--out",
-            str(tmp_path / "c"),
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_cli(
+        "control",
+        str(golden_copy("elliptic")),
+        "--head=0,0,1,0",
+        *lattice("4", "0.1", "0.1", "0.3"),
+        "--param",
+        "a=20",
+        "--out",
+        str(tmp_path / "c"),
     )
     assert proc.returncode == 2 and "k = 3 needs at least" in proc.stderr and "Traceback" not in proc.stderr
     assert "--T / ts gives 4 communication times" in proc.stderr, proc.stderr

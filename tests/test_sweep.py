@@ -9,12 +9,15 @@ import time
 
 import pyarrow.dataset as ds
 import pytest
+from conftest import run_cli
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
 from geoswarm.runtime.sweep.cell import _library, pack
+
+pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
 
 SPEC = """
 command = "simulate"
@@ -105,21 +108,7 @@ def test_spec_errors_are_one_line_naming_the_key_before_any_run(golden_copy, tmp
     path = spec_file(tmp_path, text)
     with pytest.raises(SpecError, match=fragment):
         list(Spec.read(path).cells())
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "geoswarm.runtime.cli",
-            "sweep",
-            str(path),
-            "--out",
-            str(tmp_path / "o"),
-            "--workers",
-            "0",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    proc = run_cli("sweep", str(path), "--out", str(tmp_path / "o"), "--workers", "0")
     assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
