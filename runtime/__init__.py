@@ -12,6 +12,8 @@ from typing import Any
 
 _EXPORTS = {
     "load": "geoswarm.runtime.backends",
+    "open_folder": "geoswarm.runtime.folder",
+    "Folder": "geoswarm.runtime.folder",
     "CLibrary": "geoswarm.runtime.backends",
     "CasadiLibrary": "geoswarm.runtime.backends",
     "OnlineDMD": "geoswarm.runtime.control",

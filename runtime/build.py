@@ -13,7 +13,7 @@ from typing import Any
 
 from geoswarm.codegen.atomic import atomic_output
 from geoswarm.codegen.errors import BuildError, InputError
-from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.folder import Folder, open_folder
 
 HOST_FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 M4_FLAGS = [
@@ -118,15 +118,8 @@ def _host_record(precision: str, artifacts: list[Path], cached: bool) -> dict[st
     }
 
 
-def _checked_name(folder: Path, allow_modified: bool) -> str:
-    """The folder's name, after refusing a folder whose files differ from its manifest (before any compile)."""
-    manifest = Manifest.read(folder)
-    manifest.check_files(folder, allow_modified)
-    return manifest.name
-
-
 def build_host(
-    folder: str | Path,
+    folder: str | Path | Folder,
     precision: str = "double",
     run_selftest: bool = True,
     force: bool = False,
@@ -135,10 +128,11 @@ def build_host(
     """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``.
 
     Builds libNAME.a, libNAME.so and NAME_selftest, cached by the content of
-    the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record.
+    the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record. A path is opened
+    with :func:`~geoswarm.runtime.folder.open_folder` (``allow_modified``); a handle is taken as it is.
     """
-    folder = Path(folder)
-    name = _checked_name(folder, allow_modified)
+    handle = open_folder(folder, allow_modified)
+    folder, name = handle.path, handle.name
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
     cc = os.environ.get("CC") or _tool("cc", "gcc")
@@ -179,7 +173,7 @@ def sizes(obj: Path) -> dict[str, int]:
 
 
 def build_m4(
-    folder: str | Path, precision: str = "float", run: bool = False, allow_modified: bool = False
+    folder: str | Path | Folder, precision: str = "float", run: bool = False, allow_modified: bool = False
 ) -> dict[str, Any]:
     """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
 
@@ -187,8 +181,8 @@ def build_m4(
     vector table whose reset handler enables the FPU; ``run=True`` executes it
     under ``qemu-system-arm -M mps2-an386``.
     """
-    folder = Path(folder)
-    name = _checked_name(folder, allow_modified)
+    handle = open_folder(folder, allow_modified)
+    folder, name = handle.path, handle.name
     gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
     flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
     dest = folder / "build" / f"cortex-m4-{precision}"
@@ -232,29 +226,31 @@ def run_qemu(elf: Path, timeout: float = 120) -> dict[str, Any]:
 
 
 def build(
-    folder: str | Path,
+    folder: str | Path | Folder,
     target: str = "host",
     precision: str = "double",
     run: bool = False,
     allow_modified: bool = False,
 ) -> dict[str, Any]:
     """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md."""
+    if target not in ("host", "cortex-m4"):
+        raise InputError(f"target must be host or cortex-m4 (got {target!r})", param="target")
+    handle = open_folder(folder, allow_modified)
     if target == "host":
-        return build_host(folder, precision, run_selftest=True, force=True, allow_modified=allow_modified)
-    if target == "cortex-m4":
-        return build_m4(folder, precision, run=run, allow_modified=allow_modified)
-    raise InputError(f"target must be host or cortex-m4 (got {target!r})", param="target")
+        return build_host(handle, precision, run_selftest=True, force=True)
+    return build_m4(handle, precision, run=run)
 
 
-def host_library(folder: str | Path, precision: str = "double", allow_modified: bool = False) -> Path:
+def host_library(folder: str | Path | Folder, precision: str = "double") -> Path:
     """Path of the host shared library the runtime loads, building it on demand.
 
     A current ``geoswarm build`` (``build/host-<precision>/``) is reused; otherwise only
     ``libNAME.so`` is compiled, into ``build/lib-<precision>/`` (one compiler call instead of three:
     the first ``simulate`` of a folder and every sweep worker wait for it), cached by the same stamp.
+    A path is opened (and its files checked) first; a handle is taken as it was opened.
     """
-    folder = Path(folder)
-    name = _checked_name(folder, allow_modified)
+    handle = open_folder(folder)
+    folder, name = handle.path, handle.name
     flags = _host_flags(name, precision)
     stamp = _stamp(folder, name, flags)
     for dest in (folder / "build" / f"host-{precision}", folder / "build" / f"lib-{precision}"):

@@ -20,7 +20,7 @@ PRINTED = (-5.0, 0.0, math.cos(6 / math.pi), math.sin(6 / math.pi))
 
 
 def first(result):
-    return {r["predictor"]: r for r in result["rows"] if r["follower"] == 1}
+    return {r.predictor: r.to_json() for r in result.first()}
 
 
 def control(folder, head, followers=3, **kw):
@@ -31,11 +31,11 @@ def control(folder, head, followers=3, **kw):
 @pytest.mark.parametrize("head", [STRAIGHT, PRINTED])
 def test_formation_bounded_and_odmd_beats_constant_velocity(head, golden_copy):
     res = control(golden_copy("elliptic"), head, followers=5)
-    for r in (r for r in res["rows"] if r["predictor"] == "odmd"):
-        assert r["nan_count"] == 0 and r["formation_max"] < 1e-3  # 1 % of d over T = 10
+    for r in (r for r in res.rows if r.predictor == "odmd"):
+        assert r.nan_count == 0 and r.formation_max < 1e-3  # 1 % of d over T = 10
     f = first(res)
     assert f["odmd"]["one_step_mean_pct"] < f["constant_velocity"]["one_step_mean_pct"] / 5
-    assert len(res["rows"]) == 5 * len(PREDICTORS)
+    assert len(res.rows) == 5 * len(PREDICTORS)
 
 
 def test_near_linear_noise_fallback_against_the_paper(golden_copy):
@@ -56,8 +56,8 @@ def test_approximate_data_singular_window_is_handled(golden_copy):
     res = control(golden_copy("elliptic"), STRAIGHT, data="approximate", noise=0.0)
     f = first(res)
     assert f["odmd"]["nan_count"] == 0 and f["odmd"]["one_step_max_pct"] is not None
-    assert "regularised start" in res["notes"]["odmd"]
-    assert f["odmd_paper"]["nan_count"] > 0 and "linearly independent snapshots" in res["notes"]["odmd_paper"]
+    assert "regularised start" in res.notes["odmd"]
+    assert f["odmd_paper"]["nan_count"] > 0 and "linearly independent snapshots" in res.notes["odmd_paper"]
 
 
 def test_no_switch_gives_the_papers_behaviour(golden_copy):
@@ -145,6 +145,6 @@ def test_a_clean_first_window_breaks_the_papers_predictor_and_not_geoswarms(gold
     noisy = measurements(V, ControlConfig(noise=1e-4, seed=2))
     clean = measurements(V, ControlConfig(noise=1e-4, seed=2, noise_window="clean"))
     assert np.array_equal(clean[:4], V[:4]) and np.array_equal(clean[4:], noisy[4:])
-    rows = run_control(lib, cfg, ControlConfig(noise=1e-4, seed=0, noise_window="clean"))["rows"]
-    ten = {r["predictor"]: r["open_loop10_max_pct"] for r in rows if r["follower"] == 1}
+    rows = run_control(lib, cfg, ControlConfig(noise=1e-4, seed=0, noise_window="clean")).rows
+    ten = {r.predictor: r.open_loop10_max_pct for r in rows if r.follower == 1}
     assert ten["odmd_paper"] > 1e6 and ten["odmd"] < 2

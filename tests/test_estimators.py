@@ -13,10 +13,15 @@ HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))
 
 
+def record(r):
+    """A SwarmResult as its JSON record, with the arrays and the roots beside it."""
+    return {**r.to_json(), "arrays": r.arrays, "roots": r.roots}
+
+
 def run(folder, **kw):
     base = {"head": HEAD, "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, "params": [2.0]}
     base.update(kw)
-    return run_swarm(folder, SwarmConfig(**base))
+    return record(run_swarm(load(folder), SwarmConfig(**base)))
 
 
 def test_stencils_have_their_order():
@@ -93,9 +98,10 @@ def test_naive_chart_estimator_is_worse(golden_copy):
 
 def test_c_and_casadi_give_same_estimates(golden_copy):
     d = golden_copy("elliptic")
-    a = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]))
-    b = run_swarm(d, SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]), lib=load(d, "casadi"))
-    assert np.allclose(a["arrays"]["x"], b["arrays"]["x"], atol=1e-10, rtol=0)
+    a = run_swarm(load(d), SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]))
+    b = run_swarm(load(d, "casadi"), SwarmConfig(head=HEAD, followers=10, d=0.1, ts=0.1, T=1.0, params=[2.0]))
+    assert np.allclose(a.arrays["x"], b.arrays["x"], atol=1e-10, rtol=0)
+    assert a.estimators["metric"].n_kept == b.estimators["metric"].n_kept
 
 
 def test_metric4_keeps_the_edge_stencils_without_conjugate_points(golden_copy):

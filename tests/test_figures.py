@@ -81,7 +81,7 @@ def test_the_grid_of_figs_3_and_4_gives_the_same_csv_on_two_local_workers(tmp_pa
         row = next(
             r for r in csv.DictReader(fh) if r["potential"] == "hyperbolic" and r["a"] == "10" and r["ts"] == "0.5"
         )
-    folder, lib = libs["hyperbolic"]
+    _folder, lib = libs["hyperbolic"]
     cfg = SwarmConfig(head=PAPER_HEAD, followers=100, d=0.1, ts=0.5, T=10.0, params=[10.0])
-    direct = run_swarm(folder, cfg, lib=lib)["estimators"][row["estimator"]]
-    assert math.isclose(float(row["median_pct"]), direct["median_pct"], rel_tol=0, abs_tol=0)
+    direct = run_swarm(lib, cfg).estimators[row["estimator"]]
+    assert math.isclose(float(row["median_pct"]), direct.median_pct, rel_tol=0, abs_tol=0)

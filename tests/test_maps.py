@@ -26,7 +26,7 @@ def sincos_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("maps") / "sincos"
     cfg = MapConfig(region=Region(-4, 4, -4, 4), followers=20, d=0.1, ts=0.1, params=[2.0])
     summary = curvature_map(GENERATED / "sincos", cfg, out, workers=2, progress=False)
-    return out, summary
+    return out, summary.to_json()
 
 
 def test_the_exact_grid_is_the_generated_K_and_the_closed_form(sincos_map, golden_copy):
@@ -66,7 +66,7 @@ def test_the_planner_covers_random_rectangles(name, a, golden_copy, tmp_path):
         x0, y0 = rng.uniform(-4, 1, size=2)
         w, h = rng.uniform(1.5, 3.0, size=2)
         cfg = MapConfig(region=Region(x0, x0 + w, y0, y0 + h), params=[a], **FAST)
-        s = curvature_map(golden_copy(name), cfg, tmp_path / f"m{k}", progress=False)
+        s = curvature_map(golden_copy(name), cfg, tmp_path / f"m{k}", progress=False).to_json()
         assert s["coverage"] >= 0.95, (x0, y0, w, h, s["coverage"])
 
 
@@ -84,10 +84,10 @@ def test_the_mesh_anchor_recovers_the_paraboloid_K_on_a_fine_lattice():
 def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tmp_path):
     d = golden_copy("sincos")
     base = {"region": Region(-1, 1, -1, 1), "params": [2.0], **FAST}
-    clean = curvature_map(d, MapConfig(**base), tmp_path / "clean", progress=False)
-    zero = curvature_map(d, MapConfig(**base, noise_pos=0.0, seed=7), tmp_path / "zero", progress=False)
+    clean = curvature_map(d, MapConfig(**base), tmp_path / "clean", progress=False).to_json()
+    zero = curvature_map(d, MapConfig(**base, noise_pos=0.0, seed=7), tmp_path / "zero", progress=False).to_json()
     noisy = [
-        curvature_map(d, MapConfig(**base, noise_pos=1e-5, seed=s), tmp_path / f"n{i}", progress=False)
+        curvature_map(d, MapConfig(**base, noise_pos=1e-5, seed=s), tmp_path / f"n{i}", progress=False).to_json()
         for i, s in enumerate((1, 1, 2))
     ]
     z = {k: np.load(tmp_path / k / "map.npz") for k in ("clean", "zero", "n0", "n1", "n2")}

@@ -14,7 +14,7 @@ from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
-from geoswarm.runtime.sweep.cell import _library, pack
+from geoswarm.runtime.buildcache import library, pack
 
 SPEC = """
 command = "simulate"
@@ -46,7 +46,7 @@ def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path)
     spec = spec_file(tmp_path, SPEC.format(folder=golden_copy("sincos")))
     serial = sweep(spec, tmp_path / "serial", workers=0, progress=False)
     local = sweep(spec, tmp_path / "local", workers=2, progress=False)
-    assert serial["runs"] == local["runs"] == 4 and serial["failed"] == 0
+    assert serial.runs == local.runs == 4 and serial.failed == 0
     rows = table(tmp_path / "serial")
     assert rows == table(tmp_path / "local")
     assert {(r["a"], r["d"]) for r in rows} == {(1.5, 0.1), (1.5, 0.2), (2.5, 0.1), (2.5, 0.2)}
@@ -73,7 +73,7 @@ ts = 0.1
 T = 0.5
 """
     result = sweep(spec_file(tmp_path, text), tmp_path / "out", workers=0, progress=False)
-    assert result["status"] == "ok" and result["runs"] == 2 and result["failed"] == 1
+    assert result.status == "ok" and result.runs == 2 and result.failed == 1
     rows = {r["followers"]: r for r in table(tmp_path / "out")}
     assert rows[4]["status"] == "ok" and rows[40]["status"] == "failed"
     assert "non-finite" in rows[40]["error"] and "\n" not in rows[40]["error"]
@@ -131,7 +131,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_keys(golden_copy, tm
     spec = spec_file(tmp_path, text)
     sweep(spec, tmp_path / "whole", workers=0, progress=False)
     code = (
-        "import sys, geoswarm.runtime.sweep.engine as e\n"
+        "import sys, geoswarm.runtime.sweep.table as e\n"
         "e.PART_ROWS = 1\n"  # a part per run, so the test sees the sweep advance
         "from geoswarm.runtime.cli import main\n"
         f"sys.exit(main(['sweep', {str(spec)!r}, '--out', {str(tmp_path / 'cut')!r}, '--workers', '0']))\n"
@@ -146,7 +146,7 @@ def test_an_interrupted_sweep_resumes_with_only_the_missing_keys(golden_copy, tm
     kept = table(tmp_path / "cut") if (tmp_path / "cut" / "results.parquet").exists() else []
     assert 0 < len(kept) < 12
     resumed = sweep(spec, tmp_path / "cut", workers=0, resume=True, progress=False)
-    assert resumed["runs"] == 12 - len(kept)
+    assert resumed.runs == 12 - len(kept)
     assert table(tmp_path / "cut") == table(tmp_path / "whole")
     with pytest.raises(Exception, match="--resume"):
         sweep(spec, tmp_path / "cut", workers=0, progress=False)
@@ -188,7 +188,7 @@ def test_a_real_cluster_survives_a_killed_worker(golden_copy, tmp_path):
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
         code = (
-            "import sys, geoswarm.runtime.sweep.engine as e\n"
+            "import sys, geoswarm.runtime.sweep.table as e\n"
             "e.PART_ROWS = 1\n"
             "from geoswarm.runtime.cli import main\n"
             f"out = {str(tmp_path / 'remote')!r}\n"
@@ -214,15 +214,15 @@ def test_the_build_cache_is_keyed_by_content_and_a_tampered_copy_is_replaced(gol
     monkeypatch.setenv("GEOSWARM_CACHE", str(tmp_path / "cache"))
     folder = golden_copy("sincos")
     blob, digest = pack(folder), Manifest.read(folder).digest
-    lib = _library.__wrapped__(blob, digest)
+    lib = library.__wrapped__(blob, digest)
     root = tmp_path / "cache" / "sweep" / digest[:32] / "sincos"
     assert lib.folder == root and (root / "build" / "lib-double" / "libsincos.so").is_file()
     built = (root / "build" / "lib-double" / "libsincos.so").stat().st_mtime_ns
-    assert _library.__wrapped__(blob, digest).folder == root  # a second load builds nothing
+    assert library.__wrapped__(blob, digest).folder == root  # a second load builds nothing
     assert (root / "build" / "lib-double" / "libsincos.so").stat().st_mtime_ns == built
     source = (root / "sincos.c").read_bytes()
     (root / "sincos.c").write_bytes(source + b"int injected;\n")
-    lib = _library.__wrapped__(blob, digest)
+    lib = library.__wrapped__(blob, digest)
     assert (root / "sincos.c").read_bytes() == source and lib.call("gaussian_curvature", [[0.1, 0.2]], [2.0]).shape == (
         1,
         1,

@@ -8,11 +8,13 @@ import numpy as np
 
 from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.folder import Folder
 
 
 class Backend(Protocol):
     """A generated folder behind one batched interface; neither backend loops over agents in Python."""
 
+    handle: Folder
     manifest: Manifest
     name: str
     dim: int

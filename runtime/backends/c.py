@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from geoswarm.codegen.errors import InputError, ManifestError, NonFiniteError
-from geoswarm.codegen.manifest import Manifest
 from geoswarm.codegen.names import ABI_VERSION
 from geoswarm.runtime.build import host_library
+from geoswarm.runtime.folder import Folder, open_folder
 
 from .base import check_rows, extra_inputs, state_width
 
@@ -32,15 +32,16 @@ class CLibrary:
     advances states with ``NAME_geodesic_rk4_n``.
     """
 
-    def __init__(self, folder: str | Path, precision: str = "double", allow_modified: bool = False) -> None:
+    def __init__(self, folder: str | Path | Folder, precision: str = "double", allow_modified: bool = False) -> None:
         if precision not in ("double", "float"):
             raise InputError(f"precision must be double or float (got {precision!r})", param="precision")
-        self.folder = Path(folder)
-        self.manifest = Manifest.read(folder)
+        self.handle = open_folder(folder, allow_modified)
+        self.folder: Path = self.handle.path
+        self.manifest = self.handle.manifest
         self.name, self.dim = self.manifest.name, self.manifest.dim
         self.nparam = len(self.manifest.runtime_params)
         self.dtype = np.float64 if precision == "double" else np.float32
-        self._lib = ctypes.CDLL(str(host_library(folder, precision, allow_modified=allow_modified)))
+        self._lib = ctypes.CDLL(str(host_library(self.handle, precision)))
         self._real = ctypes.c_double if precision == "double" else ctypes.c_float
         self._fns: dict[str, Any] = {}
         self.lengths = self._declared_lengths(np.dtype(self.dtype).itemsize)

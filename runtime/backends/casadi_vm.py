@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError, NonFiniteError
-from geoswarm.codegen.manifest import Manifest
+from geoswarm.codegen.errors import InputError, ManifestError, NonFiniteError
+from geoswarm.runtime.folder import Folder, open_folder
 
 from .base import check_rows, extra_inputs, state_width
 
@@ -16,15 +16,14 @@ from .base import check_rows, extra_inputs, state_width
 class CasadiLibrary:
     """The CasADi functions of a folder, evaluated over rows with ``Function.map`` (cached per row count)."""
 
-    def __init__(self, folder: str | Path, allow_modified: bool = False) -> None:
-        self.folder = Path(folder)
-        self.manifest = Manifest.read(folder)
+    def __init__(self, folder: str | Path | Folder, allow_modified: bool = False) -> None:
+        self.handle = open_folder(folder, allow_modified)
+        self.folder: Path = self.handle.path
+        self.manifest = self.handle.manifest
         self.name, self.dim = self.manifest.name, self.manifest.dim
         self.nparam = len(self.manifest.runtime_params)
         self.dtype = np.float64
-        from geoswarm.codegen.folder import load_casadi  # CasADi loads only for this backend
-
-        self._funcs = load_casadi(folder, allow_modified=allow_modified)
+        self._funcs = _load_functions(self.handle)
         self.lengths = {fn: int(f.size1_out(0)) for fn, f in self._funcs.items()}  # what the functions say
         self._maps: dict[tuple[str, int], Any] = {}
 
@@ -82,3 +81,17 @@ class CasadiLibrary:
         if check:
             self._check(name, out)
         return out
+
+
+def _load_functions(handle: Folder) -> dict[str, Any]:
+    """Every ``casadi/<fn>.casadi`` the manifest names, with plain ``casadi.Function.load`` (the handle checked
+    the files already, so this is :func:`geoswarm.codegen.folder.load_casadi` without its second check)."""
+    import casadi as ca  # CasADi loads only for this backend
+
+    out = {}
+    for name in handle.manifest.functions:
+        path = handle.path / "casadi" / f"{name}.casadi"
+        if not path.is_file():
+            raise ManifestError(f"{handle.path} is missing casadi/{path.name}, which its manifest lists")
+        out[name] = ca.Function.load(str(path))
+    return out

@@ -17,7 +17,7 @@ def bench_map() -> list[Row]:
     cfg = MapConfig(region=Region(-4, 4, -4, 4), followers=20, d=0.1, ts=0.1, params=[2.0])
     with golden_copy("sincos") as folder, tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        s = curvature_map(folder, cfg, Path(tmp) / "map", workers=2, progress=False)
+        s = curvature_map(folder, cfg, Path(tmp) / "map", workers=2, progress=False).to_json()
         wall = time.perf_counter() - t0
     est, mesh = s["estimators"]["metric4"]["median_scaled_pct"], s["mesh"]["median_scaled_pct"]
     return [

@@ -135,12 +135,12 @@ def _bench_large(folder: Path, lib: Any, followers: int = 2000, T: float = 50.0)
     lib.step = timed_step
     try:
         t0 = time.perf_counter()
-        run_swarm(folder, cfg, lib=lib)
+        run_swarm(lib, cfg)
         wall = time.perf_counter() - t0
     finally:
         lib.step = step
     tracemalloc.start()
-    run_swarm(folder, cfg, lib=lib)
+    run_swarm(lib, cfg)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     n = (cfg.steps + 1) * (followers + 1)
@@ -163,7 +163,7 @@ def _bench_swarm(folder: Path, lib: Any, repeats: int, step: float) -> list[Row]
     head = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
     cfg = SwarmConfig(head=head, followers=100, d=0.1, ts=0.1, T=10.0, step=step, params=[2.0])
     ref = build_lattice(lib, SwarmConfig(**{**cfg.__dict__, "reference": True}))
-    ours = median_time(lambda: run_swarm(folder, cfg, lib=lib), repeats)
+    ours = median_time(lambda: run_swarm(lib, cfg), repeats)
     lat = build_lattice(lib, cfg)
     acc = float(np.max(np.abs(lat.x - ref.x)))
     geom = derive(lib.manifest.source())

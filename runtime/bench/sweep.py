@@ -68,7 +68,7 @@ def _steady(spec: Path, warm: Path, out: Path) -> float:
     import dask
     from distributed import LocalCluster
 
-    from geoswarm.runtime.sweep.engine import CLUSTER_CONFIG
+    from geoswarm.runtime.engine import CLUSTER_CONFIG
 
     with (
         dask.config.set(CLUSTER_CONFIG),

@@ -36,6 +36,7 @@ from geoswarm.codegen.names import POINT_QUANTITIES
 from geoswarm.codegen.potential import Metric, Potential
 from geoswarm.runtime.backends import CLibrary
 from geoswarm.runtime.backends.source import source_function
+from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.progress import bar as progress_bar
 
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
@@ -288,7 +289,7 @@ def _check_sample(lib: CLibrary, sample: Sample, p: list[float], box: float | No
 
 
 def verify(
-    folder: str | Path,
+    folder: str | Path | Folder,
     points: int = 1000,
     seed: int = 0,
     box: float | None = None,
@@ -298,9 +299,9 @@ def verify(
 ) -> dict[str, Any]:
     """Run every check of docs/cli.md (``verify``) on ``folder``; returns ``{"pass", "checks"}``.
 
-    ``progress`` shows a bar over the five groups of checks on stderr.
+    ``progress`` shows a bar over the five groups of checks on stderr. ``folder`` is a path (opened here,
+    refused when modified unless ``allow_modified``) or a handle of :func:`~geoswarm.runtime.folder.open_folder`.
     """
-    folder = Path(folder)
     if points < 1:
         raise InputError(f"points must be at least 1 (got {points})", param="points")
     if box is not None and not 0 < box <= MAX_COORD:
@@ -309,13 +310,13 @@ def verify(
             "left for the steps the checks take",
             param="box",
         )
-    manifest = Manifest.read(folder)
-    manifest.check_files(folder, allow_modified)  # once; the loads below then take the folder as checked
+    handle = open_folder(folder, allow_modified)  # once; the loads below then take the folder as checked
+    folder, manifest = handle.path, handle.manifest
     p = manifest.param_values(params)
     source = manifest.source()
     sample = Sample(manifest, points, seed, box)
     funcs = load_casadi(folder, allow_modified=True)
-    lib = CLibrary(folder, "double", allow_modified=True)
+    lib = CLibrary(handle, "double")
     _check_sample(lib, sample, p, box)
     floor = floors(lib, sample.x, p)
     ell = length_scale(source, p, sample.x[: min(points, 200)])

@@ -11,13 +11,21 @@ import argparse
 import signal
 import sys
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
 from .inputs import map_config, param_floats, source_from_args, swarm_config
+from .output import FORMATS
 from .parser import expression_arguments, make_parser
+
+if TYPE_CHECKING:  # the commands' modules load only when their command runs
+    from geoswarm.runtime.control import ControlSummary
+    from geoswarm.runtime.figures import FiguresIndex
+    from geoswarm.runtime.folder import Folder
+    from geoswarm.runtime.maps import MapSummary
+    from geoswarm.runtime.swarm import SimulateSummary
+    from geoswarm.runtime.sweep import SweepSummary
 
 
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
@@ -50,25 +58,44 @@ def cmd_verify(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
-def _finished(summary: dict[str, Any], out: str) -> dict[str, Any]:
-    if summary["status"] != "ok":
-        raise InputError(f"{summary['error']} (partial results in {out}/summary.json)")
+R = TypeVar("R", bound="_Summary")
+
+
+class _Summary(Protocol):
+    @property
+    def status(self) -> str: ...
+
+    @property
+    def error(self) -> str | None: ...
+
+
+def _finished(summary: R, out: str) -> R:
+    if summary.status != "ok":
+        raise InputError(f"{summary.error} (partial results in {out}/summary.json)")
     return summary
 
 
-def _run_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The options every run command passes on: backend, --force and --allow-modified."""
-    return {"backend": args.backend, "force": args.force, "allow_modified": args.allow_modified}
+def _opened(args: argparse.Namespace) -> Folder:
+    """The run's folder, opened once: the trust decision of --allow-modified is made here."""
+    from geoswarm.runtime.folder import open_folder
+
+    return open_folder(args.dir, allow_modified=getattr(args, "allow_modified", False))
 
 
-def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     from geoswarm.runtime.swarm import simulate
 
-    opts = {**_run_options(args), "plot": not args.no_plot, "compress": args.npz == "compressed"}
-    return _finished(simulate(args.dir, swarm_config(args), args.out, **opts), args.out)
+    cfg = swarm_config(args)
+    opts = {
+        "backend": args.backend,
+        "force": args.force,
+        "plot": not args.no_plot,
+        "compress": args.npz == "compressed",
+    }
+    return _finished(simulate(_opened(args), cfg, args.out, **opts), args.out)
 
 
-def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_control(args: argparse.Namespace) -> ControlSummary:
     from geoswarm.runtime.control import ControlConfig, control
 
     cc = ControlConfig(
@@ -80,10 +107,12 @@ def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
         switch=not args.no_switch,
         noise_window=args.noise_window,
     )
-    return _finished(control(args.dir, swarm_config(args), cc, args.out, **_run_options(args)), args.out)
+    cfg = swarm_config(args)
+    summary = control(_opened(args), cfg, cc, args.out, backend=args.backend, force=args.force)
+    return _finished(summary, args.out)
 
 
-def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_figures(args: argparse.Namespace) -> FiguresIndex:
     from geoswarm.runtime.figures import make_figures
 
     return make_figures(
@@ -97,7 +126,7 @@ def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     return run_bench(args.section, progress=not args.json)
 
 
-def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
     from geoswarm.runtime.sweep import sweep
 
     return sweep(
@@ -105,12 +134,12 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
-def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_map(args: argparse.Namespace) -> MapSummary:
     from geoswarm.runtime.maps import curvature_map
 
     cfg = map_config(args)
     summary = curvature_map(
-        args.dir,
+        _opened(args),
         cfg,
         args.out,
         workers=args.workers,
@@ -142,30 +171,15 @@ def print_human(command: str, result: dict[str, Any]) -> None:
         from geoswarm.runtime.check import format_table
 
         print(format_table(result))
-    elif command == "simulate":
-        from geoswarm.runtime.swarm import format_summary
-
-        print(format_summary(result))
-    elif command == "control":
-        from geoswarm.runtime.control import format_control
-
-        print(format_control(result))
-    elif command == "figures":
-        for fig in result["figures"]:
-            print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
     elif command == "bench":
         from geoswarm.runtime.bench import format_rows
 
         print(format_rows(result["rows"]))
-    elif command == "map":
-        from geoswarm.runtime.maps.map import format_map
-
-        print(format_map(result))
-    elif command == "sweep":
-        print(f"{result['runs']} runs ({result['failed']} failed) in {result['wall_s']:.1f} s: {result['table']}")
+    elif command in FORMATS:
+        print(FORMATS[command](result))
 
 
-COMMANDS: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
+COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
     "generate": cmd_generate,
     "build": cmd_build,
     "verify": cmd_verify,
@@ -194,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = COMMANDS[args.command](args)
+        record = result.to_json() if hasattr(result, "to_json") else result
     except GeoswarmError as exc:
         print(f"geoswarm {args.command}: error: {exc.for_cli()}", file=sys.stderr)
         return 2
@@ -206,10 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         from geoswarm.runtime.rundir import dumps
 
-        sys.stdout.write(dumps(result))
+        sys.stdout.write(dumps(record))
     else:
-        print_human(args.command, result)
-    if result.get("error"):
-        print(f"geoswarm {args.command}: error: {result['error']}", file=sys.stderr)
+        print_human(args.command, record)
+    if record.get("error"):
+        print(f"geoswarm {args.command}: error: {record['error']}", file=sys.stderr)
         return 1
-    return 1 if result.get("pass") is False else 0
+    return 1 if record.get("pass") is False else 0

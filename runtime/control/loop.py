@@ -17,12 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend, load
+from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distances, run_record
 
 from .predictors import PREDICTORS, ControlConfig, make_predictor
+from .results import FOLLOWER_FIELDS, ControlResult, ControlSummary, FollowerRow, PredictorRun
 
 HORIZON = 10
 
@@ -40,7 +41,7 @@ def measurements(V: np.ndarray, cc: ControlConfig) -> np.ndarray:
     return M
 
 
-def run_predictor(name: str, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> dict[str, Any]:
+def run_predictor(name: str, V: np.ndarray, M: np.ndarray, cc: ControlConfig) -> PredictorRun:
     """One predictor on every follower at once (a batched model per follower): one-step and 10-step
     predictions, shape (J + 1, N, 2), and the fallback record (J + 1, N)."""
     J, N = V.shape[0] - 1, V.shape[1] - 1
@@ -55,59 +56,71 @@ def run_predictor(name: str, V: np.ndarray, M: np.ndarray, cc: ControlConfig) ->
         if t + HORIZON <= J:
             ten[t + HORIZON] = pred.predict(HORIZON)
         pred.update(M[t + 1, 1:])
-    return {"one": one, "ten": ten, "fallback": fb, "note": pred.note}
+    return PredictorRun(one=one, ten=ten, fallback=fb, note=pred.note)
 
 
 def _pct(pred: np.ndarray, ideal: np.ndarray) -> np.ndarray:
-    return 100 * np.linalg.norm(pred - ideal, axis=-1) / np.linalg.norm(ideal, axis=-1)
+    return np.asarray(100 * np.linalg.norm(pred - ideal, axis=-1) / np.linalg.norm(ideal, axis=-1))
 
 
-def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> dict[str, Any]:
+def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> ControlResult:
     """Run every predictor on every follower; returns per-follower metrics and the first follower's series."""
     cfg.validate()
     cc.validate(cfg)
+    return _run(lib, cfg, cc)
+
+
+def _run(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> ControlResult:
+    """:func:`run_control` on configs that were validated already."""
     lat = build_lattice(lib, cfg)
-    J, N = cfg.steps, cfg.followers
+    J = cfg.steps
     sl = slice(PAD, PAD + J + 1)
     V, X = lat.jac[sl], lat.x[sl]  # ideal chart velocity of every agent is its Jacobi vector S = dx/dt
     M = measurements(V, cc)
-    rows: list[dict[str, Any]] = []
+    rows: list[FollowerRow] = []
     series: dict[str, np.ndarray] = {}
     notes: dict[str, str] = {}
     for name in PREDICTORS:
         result = run_predictor(name, V, M, cc)
-        one, ten = result["one"], result["ten"]  # [t, follower-1, 2]
-        # Moving on the prediction over [t, t+1] displaces the agent by t_s·(ŷ − v) from its lattice site.
-        moved = X[:, 1:] + cfg.ts * (one - V[:, 1:])
-        steps = np.arange(cc.k + 1, J + 1)
-        prev = np.concatenate([X[:, :1], moved[:, :-1]], axis=1)  # the head (agent 0) moves exactly
-        a, b = prev[steps].reshape(-1, 2), moved[steps].reshape(-1, 2)
-        ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
-        dist = np.full(a.shape[0], np.nan)
-        if ok.any():
-            dist[ok] = geodesic_distances(lib, a[ok], b[ok], cfg.params)
-        form = np.abs(dist - cfg.d).reshape(len(steps), N)
-        e1 = _pct(one[steps], V[steps][:, 1:])
-        e10 = _pct(ten[cc.k + HORIZON :], V[cc.k + HORIZON :, 1:])
-        for f in range(N):
-            fb = result["fallback"][steps, f]
-            rows.append(
-                {
-                    "follower": f + 1,
-                    "predictor": name,
-                    "one_step_mean_pct": _nanstat(np.mean, e1[:, f]),
-                    "one_step_max_pct": _nanstat(np.max, e1[:, f]),
-                    "open_loop10_max_pct": _nanstat(np.max, e10[:, f]),
-                    "fallback_fraction": float(fb.mean()),
-                    "nan_count": int((~np.isfinite(one[steps, f]).all(axis=1)).sum()),
-                    "formation_max": _nanstat(np.max, form[:, f]),
-                    "formation_rms": _nanstat(lambda v: np.sqrt(np.mean(v**2)), form[:, f]),
-                }
-            )
-        series[name] = one[:, 0]
-        if result["note"]:
-            notes[name] = result["note"]
-    return {"rows": rows, "ideal": V[:, 1], "t": lat.t[sl], "series": series, "notes": notes}
+        rows += _follower_rows(lib, cfg, cc, name, result, V, X)
+        series[name] = result.one[:, 0]
+        if result.note:
+            notes[name] = result.note
+    return ControlResult(rows=tuple(rows), ideal=V[:, 1], t=lat.t[sl], series=series, notes=notes)
+
+
+def _follower_rows(
+    lib: Backend, cfg: SwarmConfig, cc: ControlConfig, name: str, result: PredictorRun, V: np.ndarray, X: np.ndarray
+) -> list[FollowerRow]:
+    """Each follower's prediction errors and formation error under one predictor."""
+    J, N = cfg.steps, cfg.followers
+    one, ten = result.one, result.ten  # [t, follower-1, 2]
+    # Moving on the prediction over [t, t+1] displaces the agent by t_s·(ŷ − v) from its lattice site.
+    moved = X[:, 1:] + cfg.ts * (one - V[:, 1:])
+    steps = np.arange(cc.k + 1, J + 1)
+    prev = np.concatenate([X[:, :1], moved[:, :-1]], axis=1)  # the head (agent 0) moves exactly
+    a, b = prev[steps].reshape(-1, 2), moved[steps].reshape(-1, 2)
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    dist = np.full(a.shape[0], np.nan)
+    if ok.any():
+        dist[ok] = geodesic_distances(lib, a[ok], b[ok], cfg.params)
+    form = np.abs(dist - cfg.d).reshape(len(steps), N)
+    e1 = _pct(one[steps], V[steps][:, 1:])
+    e10 = _pct(ten[cc.k + HORIZON :], V[cc.k + HORIZON :, 1:])
+    return [
+        FollowerRow(
+            follower=f + 1,
+            predictor=name,
+            one_step_mean_pct=_nanstat(np.mean, e1[:, f]),
+            one_step_max_pct=_nanstat(np.max, e1[:, f]),
+            open_loop10_max_pct=_nanstat(np.max, e10[:, f]),
+            fallback_fraction=float(result.fallback[steps, f].mean()),
+            nan_count=int((~np.isfinite(one[steps, f]).all(axis=1)).sum()),
+            formation_max=_nanstat(np.max, form[:, f]),
+            formation_rms=_nanstat(lambda v: np.sqrt(np.mean(v**2)), form[:, f]),
+        )
+        for f in range(N)
+    ]
 
 
 def _nanstat(f: Callable[[np.ndarray], Any], v: np.ndarray) -> float | None:
@@ -115,85 +128,51 @@ def _nanstat(f: Callable[[np.ndarray], Any], v: np.ndarray) -> float | None:
     return float(f(v)) if v.size else None
 
 
-FOLLOWER_FIELDS = [
-    "follower",
-    "predictor",
-    "one_step_mean_pct",
-    "one_step_max_pct",
-    "open_loop10_max_pct",
-    "fallback_fraction",
-    "nan_count",
-    "formation_max",
-    "formation_rms",
-]
-
-
 def control(
-    folder: str | Path,
+    folder: str | Path | Folder,
     cfg: SwarmConfig,
     cc: ControlConfig,
     out: str | Path,
     backend: str = "c",
     force: bool = False,
-    allow_modified: bool = False,
-) -> dict[str, Any]:
+) -> ControlSummary:
     """``geoswarm control``: write summary.json (first follower), followers.csv (all) and velocity.png.
 
-    An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
+    ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
+    when modified). An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
     """
-    manifest = Manifest.read(folder)
+    handle = open_folder(folder)
     cfg.validate()
     cc.validate(cfg)
     check_run_target(out, force)
-    summary: dict[str, Any] = {
-        "status": "failed",
-        "config": {**run_record(folder, cfg, backend, manifest), **asdict(cc)},
-        "predictors": {},
-        "formation": {},
-    }
+    config = {**run_record(handle.path, cfg, backend, handle.manifest), **asdict(cc)}
+    record = ControlSummary(config).to_json()
+    done: list[ControlResult] = []
 
     def body(tmp: Path) -> None:
-        result = run_control(load(folder, backend, allow_modified=allow_modified), cfg, cc)
-        first = [r for r in result["rows"] if r["follower"] == 1]
-        for r in first:
-            summary["predictors"][r["predictor"]] = {k: r[k] for k in FOLLOWER_FIELDS[2:7]}
-            summary["formation"][r["predictor"]] = {"max": r["formation_max"], "rms": r["formation_rms"]}
-        if result["notes"]:
-            summary["notes"] = result["notes"]
+        result = _run(load(handle, backend), cfg, cc)
+        done.append(result)
+        record.update(ControlSummary(config, result.first(), result.notes).to_json())
         with (tmp / "followers.csv").open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=FOLLOWER_FIELDS)
             w.writeheader()
-            w.writerows(result["rows"])
+            w.writerows(r.to_json() for r in result.rows)
         from geoswarm.runtime.plots import velocity_figure
 
         velocity_figure(
-            result["t"],
-            result["ideal"],
-            {k: result["series"][k] for k in ("odmd", "odmd_paper", "constant_velocity")},
+            result.t,
+            result.ideal,
+            {k: result.series[k] for k in ("odmd", "odmd_paper", "constant_velocity")},
             tmp / "velocity.png",
-            f"first follower, {manifest.name}, data = {cc.data}, noise = {cc.noise:g}",
+            f"first follower, {handle.name}, data = {cc.data}, noise = {cc.noise:g}",
         )
 
-    return write_run(out, summary, body, force)
-
-
-def format_control(summary: dict[str, Any]) -> str:
-    """The first follower's numbers per predictor, as a table."""
-
-    def fmt(v: float | None) -> str:
-        return f"{v:10.3g}" if v is not None else f"{'-':>10}"
-
-    lines = [
-        f"{'predictor':22} {'1-step mean%':>12} {'1-step max%':>11} {'10-step max%':>12} {'fallback':>8} "
-        f"{'NaN':>4} {'form. max':>10} {'form. rms':>10}"
-    ]
-    for name, p in summary["predictors"].items():
-        f = summary["formation"][name]
-        lines.append(
-            f"{name:22} {fmt(p['one_step_mean_pct']):>12} {fmt(p['one_step_max_pct']):>11} "
-            f"{fmt(p['open_loop10_max_pct']):>12} {p['fallback_fraction']:8.2f} {p['nan_count']:4d} "
-            f"{fmt(f['max'])} {fmt(f['rms'])}"
-        )
-    for name, note in summary.get("notes", {}).items():
-        lines.append(f"note: {name}: {note}")
-    return "\n".join(lines)
+    write_run(out, record, body, force)
+    r = done[0] if done else None
+    return ControlSummary(
+        config,
+        first=r.first() if r else (),
+        notes=r.notes if r else {},
+        status=record["status"],
+        error=record.get("error"),
+    )

@@ -11,6 +11,7 @@ import csv
 import json
 import math
 import shutil
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from geoswarm.runtime.control import ControlConfig, run_control
 from geoswarm.runtime.plots import conjugate_figure, dmd_figure, error_bars, formation_figure, striction_figure
 from geoswarm.runtime.progress import bar as progress_bar
 from geoswarm.runtime.rundir import dumps
-from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+from geoswarm.runtime.swarm import EstimatorStats, SwarmConfig, SwarmResult, run_swarm
 
 PAPER_HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))  # as printed; π/4 was likely meant
@@ -42,6 +43,7 @@ ERROR_FIELDS = [
     "max_pct",
     "n_kept",
 ]
+STATS = ERROR_FIELDS[6:]  # the statistics of each estimator a row of Figs. 3–4 gives
 
 
 Libs = dict[str, tuple[Path, Backend]]
@@ -58,10 +60,10 @@ def _golden(work: Path) -> Libs:
     return libs
 
 
-def _run(libs: Libs, name: str, **kw: Any) -> dict[str, Any]:
-    folder, lib = libs[name]
+def _run(libs: Libs, name: str, **kw: Any) -> SwarmResult:
+    _folder, lib = libs[name]
     base: dict[str, Any] = {"head": PAPER_HEAD, "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, **kw}
-    return run_swarm(folder, SwarmConfig(**base), lib=lib)
+    return run_swarm(lib, SwarmConfig(**base))
 
 
 def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
@@ -71,7 +73,9 @@ def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> Non
         w.writerows(rows)
 
 
-def _error_rows(name: str, a: float, d: float, ts: float, side: str, stats: dict[str, Any]) -> list[dict[str, Any]]:
+def _error_rows(
+    name: str, a: float, d: float, ts: float, side: str, stats: dict[str, EstimatorStats]
+) -> list[dict[str, Any]]:
     return [
         {
             "potential": name,
@@ -80,7 +84,7 @@ def _error_rows(name: str, a: float, d: float, ts: float, side: str, stats: dict
             "ts": ts,
             "side": side,
             "estimator": est,
-            **{k: st[k] for k in ("mean_pct", "median_pct", "p90_pct", "max_pct", "n_kept")},
+            **{k: getattr(st, k) for k in STATS},
         }
         for est, st in stats.items()
     ]
@@ -90,7 +94,7 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     bar.set_postfix_str("fig1 formation")
     r = _run(libs, "sincos", T=20.0, params=[2.0])
     bar.update()
-    arr = r["arrays"]
+    arr = r.arrays
     rows = [
         {
             "t": float(arr["t"][j]),
@@ -112,16 +116,13 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
 
 
-STATS = ("mean_pct", "median_pct", "p90_pct", "max_pct", "n_kept")
-
-
 def fig34(
     libs: Libs, out: Path, bar: Any, which: str, workers: int = 0, scheduler: str | None = None
 ) -> dict[str, str]:
     """Figs. 3–4: the grid of potentials × a × (t_s or d) on the sweep engine (serial by default), the rows
     put back in the grid's order, so the CSV is the same however the runs were spread."""
-    from geoswarm.runtime.swarm import ESTIMATORS
-    from geoswarm.runtime.sweep import Spec, execute
+    from geoswarm.runtime.engine import Run, execute
+    from geoswarm.runtime.sweep import COMMANDS, SimulateRow, Spec
 
     grid: dict[str, Any] = {"a": [float(a) for a in A_VALUES]}
     grid.update({"ts": [0.1, 0.5]} if which == "ts" else {"d": [0.05, 0.1, 0.2]})
@@ -130,20 +131,27 @@ def fig34(
         {"command": "simulate", "folder": [str(libs[n][0]) for n in POTENTIALS], "grid": grid, "fixed": fixed}
     )
     cells = list(spec.cells())
-    results: dict[int, dict[str, Any]] = {}
-    with execute(spec, cells, workers, scheduler) as runs:
-        for cell, row in runs:
-            if row["status"] != "ok":
-                raise SimulationError(f"fig{3 if which == 'ts' else 4}: {row['error']}")
-            results[cell.index] = row
+    simulate = COMMANDS["simulate"]
+    loaded = {Path(f).name: libs[Path(f).name][1] for f in spec.folders}
+    runs = [
+        Run(lib.handle, simulate.config(lib.manifest, c.params), c)
+        for c in cells
+        for lib in [loaded[Path(c.folder).name]]
+    ]
+    results: dict[int, SimulateRow] = {}
+    with execute(runs, simulate.task, workers, scheduler, libs=list(loaded.values())) as done:
+        for run, outcome in done:
+            cell = run.tag
+            if outcome.value is None:
+                raise SimulationError(f"fig{3 if which == 'ts' else 4}: {outcome.error}")
+            results[cell.index] = outcome.value
             bar.set_postfix_str(f"fig{3 if which == 'ts' else 4} {Path(cell.folder).name} a={cell.params['a']:g}")
             bar.update()
     rows = []
     for cell in cells:
-        p, row = cell.params, results[cell.index]
-        stats = {e: {k: row[f"{e}_{k}"] for k in STATS} for e in ESTIMATORS}
+        p = cell.params
         a = int(p["a"]) if float(p["a"]).is_integer() else p["a"]
-        rows += _error_rows(Path(cell.folder).name, a, p["d"], p["ts"], "left", stats)
+        rows += _error_rows(Path(cell.folder).name, a, p["d"], p["ts"], "left", results[cell.index].estimators)
     stem = "fig3_error_ts" if which == "ts" else "fig4_error_d"
     _write_csv(out / f"{stem}.csv", ERROR_FIELDS, rows)
     group = "ts" if which == "ts" else "d"
@@ -160,16 +168,16 @@ def fig5(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     bar.set_postfix_str("fig5 conjugate points")
     r = _run(libs, "sincos", head=CONJ_HEAD, side="right", params=[2.0])
     bar.update()
-    rows = [{"geodesic": int(j), "t": int(j) * 0.1, "s_root": s} for j, roots in r["roots"].items() for s in roots]
+    rows = [{"geodesic": int(j), "t": int(j) * 0.1, "s_root": s} for j, roots in r.roots.items() for s in roots]
     _write_csv(out / "fig5_conjugate.csv", ["geodesic", "t", "s_root"], rows)
     conjugate_figure(
-        r,
+        {"arrays": r.arrays, "roots": r.roots},
         0.1,
         out / "fig5_conjugate.png",
         "Fig. 5: conjugate points on sin(x/a)+cos(y/a), a = 2, head [−5, −2, cos(4/π), sin(4/π)] as "
         f"printed,\nfollowers on the RIGHT (--side right; on the left no geodesic reaches one at d = 0.1): "
-        f"{r['conjugate']['geodesics_with_zero']} of 101 orthogonal geodesics have a zero of J, "
-        f"first at s = {r['conjugate']['min_s']:.2f}",
+        f"{r.conjugate.geodesics_with_zero} of 101 orthogonal geodesics have a zero of J, "
+        f"first at s = {r.conjugate.min_s:.2f}",
     )
     return {"name": "fig5_conjugate", "png": str(out / "fig5_conjugate.png"), "csv": str(out / "fig5_conjugate.csv")}
 
@@ -178,7 +186,7 @@ def fig6(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     bar.set_postfix_str("fig6 striction curve")
     r = _run(libs, "hyperbolic", head=STRICTION_HEAD, params=[20.0])
     bar.update()
-    arr = r["arrays"]
+    arr = r.arrays
     i = 50
     names = ["jacobi", "metric", "ambient", "chart_vector"]
     rows = [
@@ -208,8 +216,8 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
         bar.set_postfix_str(f"fig7 DMD {label}")
         runs = {data: run_control(lib, cfg, ControlConfig(data=data)) for data in ("original", "approximate")}
         bar.update()
-        t, ideal = runs["original"]["t"], runs["original"]["ideal"]
-        series = {f"DMD, {data} data": runs[data]["series"]["odmd"] for data in runs}
+        t, ideal = runs["original"].t, runs["original"].ideal
+        series = {f"DMD, {data} data": runs[data].series["odmd"] for data in runs}
         panels.append((label, t, ideal, series))
         for j in range(len(t)):
             rows.append(
@@ -218,7 +226,7 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
                     "t": float(t[j]),
                     "ideal_v1": ideal[j, 0],
                     "ideal_v2": ideal[j, 1],
-                    **{f"{d}_v{c + 1}": float(runs[d]["series"]["odmd"][j, c]) for d in runs for c in (0, 1)},
+                    **{f"{d}_v{c + 1}": float(runs[d].series["odmd"][j, c]) for d in runs for c in (0, 1)},
                 }
             )
     fields = ["head", "t", "ideal_v1", "ideal_v2", "original_v1", "original_v2", "approximate_v1", "approximate_v2"]
@@ -235,7 +243,7 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     }
 
 
-def fig8(libs: dict[str, Any], out: Path, bar: Any, workers: int, scheduler: str | None) -> dict[str, str]:
+def fig8(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -> dict[str, str]:
     """Fig. 8 (geoswarm's, not the paper's): the curvature map of sincos, a = 2, on x, y ∈ [−4, 4] from the
     planned passes (20 followers a side, d = t_s = 0.1), against the mesh angle defect (docs/maps.md)."""
     from geoswarm.runtime.maps import MapConfig, Region, curvature_map
@@ -245,8 +253,10 @@ def fig8(libs: dict[str, Any], out: Path, bar: Any, workers: int, scheduler: str
     work = out / ".work" / "fig8"
     summary = curvature_map(libs["sincos"][0], cfg, work, workers=workers, scheduler=scheduler, progress=False)
     shutil.copyfile(work / "map.png", out / "fig8_curvature_map.png")
-    methods = {**summary["estimators"], "mesh": summary["mesh"]}
-    rows = [{"method": name, **{k: st[k] for k in MAP_FIELDS[1:]}} for name, st in methods.items()]
+    if summary.errors is None:
+        raise SimulationError(f"fig8: {summary.error}")
+    methods = {**summary.errors.estimators, "mesh": summary.errors.mesh}
+    rows = [{"method": name, **{k: getattr(st, k) for k in MAP_FIELDS[1:]}} for name, st in methods.items()]
     _write_csv(out / "fig8_curvature_map.csv", MAP_FIELDS, rows)
     bar.update()
     return {
@@ -267,10 +277,21 @@ def is_figures_folder(path: Path) -> bool:
         return False
 
 
+@dataclass(frozen=True)
+class FiguresIndex:
+    """The figures written, each ``{"name", "png", "csv"}`` (paths in the output folder)."""
+
+    figures: tuple[dict[str, str], ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """``figures.json`` and the ``figures --json`` record: ``{"figures": [...]}``."""
+        return {"figures": [dict(f) for f in self.figures]}
+
+
 def make_figures(
     out: str | Path, progress: bool = True, force: bool = False, workers: int = 0, scheduler: str | None = None
-) -> dict[str, Any]:
-    """Regenerate every figure into ``out``; returns ``{"figures": [{"name", "png", "csv"}]}``. The grid of
+) -> FiguresIndex:
+    """Regenerate every figure into ``out``; returns the index of the figures. The grid of
     Figs. 3–4 runs on the sweep engine (``workers`` local processes, 0 = in this process, or ``scheduler``).
 
     The working copies of the generated folders live inside the temporary
@@ -296,5 +317,6 @@ def make_figures(
         ]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
         shutil.rmtree(work)
-        (tmp / INDEX).write_text(dumps({"figures": figs}), encoding="utf-8")
-    return {"figures": figs}
+        index = FiguresIndex(tuple(figs))
+        (tmp / INDEX).write_text(dumps(index.to_json()), encoding="utf-8")
+    return index

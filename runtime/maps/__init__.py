@@ -2,5 +2,6 @@
 
 from .map import MapConfig, curvature_map
 from .region import Region
+from .results import MapErrors, MapSummary, MethodError
 
-__all__ = ["MapConfig", "Region", "curvature_map"]
+__all__ = ["MapConfig", "MapErrors", "MapSummary", "MethodError", "Region", "curvature_map"]

@@ -4,7 +4,7 @@ exact K of the generated code and the mesh angle defect of the same agent positi
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -12,12 +12,15 @@ import numpy as np
 
 from geoswarm.codegen.errors import InputError, SimulationError, check_positive
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime.backends import Backend
+from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig
 
-from .passes import run_pass
+from .passes import PassConfig, PassResult, run_pass
 from .reconstruct import METHODS, reconstruct_passes, scaled_error
 from .region import Region, crossing_time, plan_passes
+from .results import MapErrors, MapSummary, MethodError
 
 MAX_GRID = 2000
 
@@ -69,7 +72,7 @@ def check_folder(manifest: Manifest) -> None:
         raise InputError(f"a curvature map needs a graph potential F(x, y); {manifest.name} is not one")
 
 
-def plan(lib: Any, cfg: MapConfig) -> list[SwarmConfig]:
+def plan(lib: Backend, cfg: MapConfig) -> list[SwarmConfig]:
     """The passes as swarm runs, each checked as ``simulate`` would check it (docs/maps.md)."""
     metric = lambda X: lib.call("metric", X, cfg.params)  # noqa: E731
     heads = plan_passes(cfg.region, cfg.followers, cfg.d, cfg.passes, metric)
@@ -96,125 +99,106 @@ def plan(lib: Any, cfg: MapConfig) -> list[SwarmConfig]:
 
 
 def run_passes(
-    folder: Path,
+    lib: Backend,
     runs: list[SwarmConfig],
     methods: list[str],
     workers: int | None,
     scheduler: str | None,
     progress: bool,
-) -> list[dict[str, Any]]:
-    """Every pass on the sweep engine (serially, on local workers or a cluster); a failed pass fails the map."""
+) -> list[PassResult]:
+    """Every pass on the engine (in this process on ``lib``, on local workers or a cluster); a failed pass
+    fails the map."""
+    from geoswarm.runtime.engine import execute, runs_of
     from geoswarm.runtime.progress import bar
-    from geoswarm.runtime.sweep import Cell, Spec, execute
 
-    spec = Spec("map", (str(folder),), {}, {})
-    cells = [Cell(i, str(folder), {**asdict(r), "methods": methods}, f"pass-{i}") for i, r in enumerate(runs)]
-    results: dict[int, dict[str, Any]] = {}
+    items = list(runs_of(lib.handle, [PassConfig(r, tuple(methods)) for r in runs]))
+    results: dict[int, PassResult] = {}
     with (
-        execute(spec, cells, workers, scheduler, task=run_pass) as done,
-        bar(len(cells), "map", progress, "pass") as pb,
+        execute(items, run_pass, workers, scheduler, libs=[lib]) as done,
+        bar(len(items), "map", progress, "pass") as pb,
     ):
-        for cell, row in done:
-            if row["status"] != "ok":
-                head = ", ".join(f"{v:g}" for v in cell.params["head"])
-                raise SimulationError(f"pass {cell.index} (head {head}, {cell.params['side']}): {row['error']}")
-            results[cell.index] = row
+        for run, outcome in done:
+            if outcome.value is None:
+                head = ", ".join(f"{v:g}" for v in run.config.run.head)
+                raise SimulationError(f"pass {run.tag} (head {head}, {run.config.run.side}): {outcome.error}")
+            results[run.tag] = outcome.value
             pb.update()
-    return [results[i] for i in range(len(cells))]
+    return [results[i] for i in range(len(items))]
 
 
-def per_pass(results: list[dict[str, Any]], name: str) -> list[tuple[np.ndarray, np.ndarray]]:
+def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """Each pass's points and values of one method (an estimator, or ``mesh``)."""
-    return [(r["x"], r[f"k_{name}"]) for r in results]
+    return [(r.x, r.k[name]) for r in results]
 
 
-def assemble(lib: Any, cfg: MapConfig, results: list[dict[str, Any]], summary: dict[str, Any]) -> dict[str, Any]:
-    """The grid: exact K from the generated code, each method's reconstruction, its errors into ``summary``."""
+def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[dict[str, np.ndarray], MapErrors]:
+    """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), and
+    each method's errors against K."""
     gx, gy = cfg.region.grid(cfg.grid)
     X, Y = np.meshgrid(gx, gy)
     K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
     kmax = float(np.max(np.abs(K)))
     radius = 1.5 * max(cfg.d, cfg.ts)
-    arrays: dict[str, Any] = {"x": gx, "y": gy, "K": K}
+    arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
+    errors: dict[str, MethodError] = {}
     for name in [*cfg.methods(), "mesh"]:
         parts = per_pass(results, name)
         arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
         points = sum(int(np.isfinite(v).sum()) for _, v in parts)
-        stats = {**scaled_error(arrays[f"K_{name}"], K, kmax), "points": points}
-        if name == "mesh":
-            summary["mesh"] = stats
-        else:
-            summary["estimators"][name] = stats
+        errors[name] = MethodError(**scaled_error(arrays[f"K_{name}"], K, kmax), points=points)
     arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
-    summary["coverage"] = summary["estimators"][cfg.estimator]["coverage"]
-    summary["max_abs_K"] = kmax
-    return arrays
+    mesh = errors.pop("mesh")
+    return arrays, MapErrors(errors, mesh, errors[cfg.estimator].coverage, kmax)
 
 
 def curvature_map(
-    folder: str | Path,
+    folder: str | Path | Folder,
     cfg: MapConfig,
     out: str | Path,
     workers: int | None = 0,
     scheduler: str | None = None,
     progress: bool = True,
     force: bool = False,
-) -> dict[str, Any]:
+) -> MapSummary:
     """Write ``out/map.npz``, ``out/map.png`` and ``out/summary.json`` (docs/maps.md); returns the summary.
 
-    The scaled error of every method is ``100·|κ̂ − K| / max_region |K|`` over its covered cells (K changes
-    sign, so an error relative to K is undefined at its zeros), K from the generated code on the same grid.
+    ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
+    when modified). The scaled error of every method is ``100·|κ̂ − K| / max_region |K|`` over its covered
+    cells (K changes sign, so an error relative to K is undefined at its zeros), K from the generated code
+    on the same grid.
     """
     from geoswarm.runtime.backends import load
 
-    folder = Path(folder)
-    manifest = Manifest.read(folder)
+    handle = open_folder(folder)
+    manifest = handle.manifest
     check_folder(manifest)
     cfg.validate()
     check_run_target(out, force)
-    lib = load(folder)
+    lib = load(handle)
     runs = plan(lib, cfg)
-    record = {
+    config = {
         **asdict(cfg),
         "region": cfg.region.record(),
-        "folder": folder.name,
+        "folder": handle.path.name,
         "passes": len(runs),
         "T": runs[0].T,
         "potential": manifest.expression,
     }
-    summary: dict[str, Any] = {
-        "status": "failed",
-        "config": record,
-        "coverage": None,
-        "estimators": {},
-        "mesh": None,
-        "wall_s": None,
-    }
+    record = MapSummary(config).to_json()
+    done: list[MapSummary] = []
 
     def body(tmp: Path) -> None:
         t0 = time.perf_counter()
-        results = run_passes(folder, runs, cfg.methods(), workers, scheduler, progress)
-        arrays = assemble(lib, cfg, results, summary)
-        summary["wall_s"] = time.perf_counter() - t0
-        np.savez_compressed(tmp / "map.npz", **arrays)
+        results = run_passes(lib, runs, cfg.methods(), workers, scheduler, progress)
+        arrays, errors = assemble(lib, cfg, results)
+        done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0))
+        record.update(done[0].to_json())
+        saved: dict[str, Any] = arrays
+        np.savez_compressed(tmp / "map.npz", **saved)
         from .plot import map_figure
 
-        map_figure(arrays, cfg.estimator, tmp / "map.png", f"{manifest.name}: {manifest.expression}", summary)
+        map_figure(arrays, cfg.estimator, tmp / "map.png", f"{manifest.name}: {manifest.expression}", errors)
 
-    return write_run(out, summary, body, force)
-
-
-def format_map(summary: dict[str, Any]) -> str:
-    """The map's errors as a table (what ``geoswarm map`` prints)."""
-    lines = [
-        f"coverage {100 * summary['coverage']:.1f} % of {summary['config']['grid']}² cells, "
-        f"{summary['config']['passes']} passes"
-    ]
-    lines.append(f"{'method':14} {'median %':>10} {'p90 %':>10} {'coverage':>9}  (scaled error |κ̂ − K| / max|K|)")
-    rows = {**summary["estimators"], "mesh": summary["mesh"]}
-    for name, st in rows.items():
-        lines.append(
-            f"{name:14} {st['median_scaled_pct']:10.4g} {st['p90_scaled_pct']:10.4g} {100 * st['coverage']:8.1f}%"
-        )
-    lines.append(f"wall time {summary['wall_s']:.2f} s")
-    return "\n".join(lines)
+    write_run(out, record, body, force)
+    made = done[0] if done else MapSummary(config)
+    return replace(made, status=record["status"], error=record.get("error"))

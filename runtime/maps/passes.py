@@ -3,17 +3,35 @@ measured positions (docs/maps.md)."""
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from geoswarm.codegen.errors import InputError
+from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig, run_swarm
 from geoswarm.runtime.swarm.config import PAD
 from geoswarm.runtime.swarm.estimators import position_noise, usable
 
 SWARM_KEYS = ("head", "followers", "d", "ts", "T", "side", "step", "params", "noise_pos", "noise_seed")
+
+
+@dataclass(frozen=True)
+class PassConfig:
+    """One pass as it travels to a worker: its swarm run and the methods (estimators) to keep."""
+
+    run: SwarmConfig
+    methods: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class PassResult:
+    """One pass on its lattice [time, agent]: ``x``, the measured positions, and ``k``, per method (each
+    estimator asked for, and ``mesh``), κ̂ where rules (i)–(ii) keep it and NaN elsewhere."""
+
+    x: np.ndarray
+    k: dict[str, np.ndarray]
 
 
 def grid_faces(times: int, agents: int) -> np.ndarray:
@@ -36,22 +54,20 @@ def mesh_curvature(points: np.ndarray) -> np.ndarray:
         return (mesh.vertex_defects / area).reshape(times, agents)
 
 
-def run_pass(lib: Any, params: dict[str, Any]) -> dict[str, Any]:
-    """One pass on its lattice [time, agent]: ``x``, the measured positions; ``k_<method>`` for each of
-    ``params["methods"]``, κ̂ where rules (i)–(ii) keep it and NaN elsewhere (nothing here knows the exact K);
-    and ``k_mesh``, the angle defect at the interior vertices that the same rules keep."""
-    cfg = SwarmConfig(**{k: params[k] for k in SWARM_KEYS if k in params})
-    cfg.head = tuple(cfg.head)
-    result = run_swarm(lib.folder, cfg, lib=lib, mask=False)
-    arrays = result["arrays"]
+def run_pass(lib: Backend, pc: PassConfig) -> PassResult:
+    """One pass on its lattice: the estimates of each of ``pc.methods`` that rules (i)–(ii) keep (nothing here
+    knows the exact K), and the angle defect at the interior vertices that the same rules keep."""
+    cfg = pc.run
+    result = run_swarm(lib, cfg, mask=False)
+    arrays = result.arrays
     noise = position_noise(arrays["x"].shape, PAD, cfg.noise_pos, cfg.noise_seed)  # the estimators' noise
     x, J = arrays["x"] + noise[..., :2], arrays["J"]
-    out: dict[str, Any] = {}
-    for name in params["methods"]:
+    k: dict[str, np.ndarray] = {}
+    for name in pc.methods:
         if name not in ESTIMATORS:
             raise InputError(f"estimator must be one of {', '.join(ESTIMATORS)} (got {name!r})", param="estimator")
         kappa = arrays[f"kappa_{name}"]
-        out[f"k_{name}"] = np.where(usable(J, name) & np.isfinite(kappa), kappa, np.nan)
+        k[name] = np.where(usable(J, name) & np.isfinite(kappa), kappa, np.nan)
     F = potential_function(lib.manifest, cfg.params, lib)
     if F is None:
         raise InputError("a curvature map needs a graph potential F (its mesh is the surface (x, F(x)))")
@@ -60,6 +76,5 @@ def run_pass(lib: Any, params: dict[str, Any]) -> dict[str, Any]:
     km = mesh_curvature(lifted)
     keep = usable(J, "metric") & np.isfinite(km)
     keep[0], keep[-1] = False, False  # the first and last times are the mesh's boundary
-    out["k_mesh"] = np.where(keep, km, np.nan)
-    out["x"] = x
-    return out
+    k["mesh"] = np.where(keep, km, np.nan)
+    return PassResult(x=x, k=k)

@@ -3,25 +3,26 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from .results import MapErrors
 
-def map_figure(arrays: dict[str, np.ndarray], estimator: str, path: Path, title: str, summary: dict[str, Any]) -> None:
+
+def map_figure(arrays: dict[str, np.ndarray], estimator: str, path: Path, title: str, errors: MapErrors) -> None:
     """Four panels over the region; uncovered cells are blank; the error panel is κ̂ − K on the same scale."""
     from matplotlib.figure import Figure
 
     x, y, K = arrays["x"], arrays["y"], arrays["K"]
     kmax = float(np.max(np.abs(K)))
     extent = (x[0] - (x[1] - x[0]) / 2, x[-1] + (x[1] - x[0]) / 2, y[0] - (y[1] - y[0]) / 2, y[-1] + (y[1] - y[0]) / 2)
-    est, mesh = summary["estimators"][estimator], summary["mesh"]
+    est, mesh = errors.estimators[estimator], errors.mesh
     error = arrays[f"K_{estimator}"] - K
     gain = _gain(error, kmax)
     panels = [
         ("exact K\n(generated code)", K),
-        (f"swarm, {estimator}\nmedian error {est['median_scaled_pct']:.2g} % of max|K|", arrays[f"K_{estimator}"]),
-        (f"mesh angle defect\nmedian error {mesh['median_scaled_pct']:.2g} % of max|K|", arrays["K_mesh"]),
+        (f"swarm, {estimator}\nmedian error {est.median_scaled_pct:.2g} % of max|K|", arrays[f"K_{estimator}"]),
+        (f"mesh angle defect\nmedian error {mesh.median_scaled_pct:.2g} % of max|K|", arrays["K_mesh"]),
         (f"({estimator} − exact) × {gain:g}\n(blank: not covered)", gain * error),
     ]
     fig = Figure(figsize=(15, 4.4))
@@ -33,7 +34,7 @@ def map_figure(arrays: dict[str, np.ndarray], estimator: str, path: Path, title:
         ax.set_xlabel("x")
     axes[0].set_ylabel("y")
     fig.colorbar(im, ax=list(axes), shrink=0.85, label="K")
-    fig.suptitle(f"{title}   coverage {100 * summary['coverage']:.1f} %", fontsize=11)
+    fig.suptitle(f"{title}   coverage {100 * errors.coverage:.1f} %", fontsize=11)
     fig.savefig(path, dpi=90)
 
 

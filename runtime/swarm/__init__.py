@@ -1,20 +1,24 @@
 """The swarm of paper section III: lattice, curvature estimators, and the ``simulate`` run."""
 
 from .config import PAD, SwarmConfig, run_record
-from .estimators import ESTIMATORS, estimates, statistics
+from .estimators import ESTIMATORS, EstimatorStats, estimates, statistics
 from .lattice import Brackets, Lattice, build_lattice, conjugate_points, geodesic_distance, geodesic_distances
-from .simulate import format_summary, run_swarm, simulate
+from .results import Conjugate, SimulateSummary, SwarmResult
+from .simulate import run_swarm, simulate
 
 __all__ = [
     "ESTIMATORS",
     "PAD",
     "Brackets",
+    "Conjugate",
+    "EstimatorStats",
     "Lattice",
+    "SimulateSummary",
     "SwarmConfig",
+    "SwarmResult",
     "build_lattice",
     "conjugate_points",
     "estimates",
-    "format_summary",
     "geodesic_distance",
     "geodesic_distances",
     "run_record",

@@ -21,6 +21,7 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -195,6 +196,24 @@ def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
     return nonpos[:, far]
 
 
+@dataclass(frozen=True)
+class EstimatorStats:
+    """One estimator's relative error |κ − K| / |K| in % over its kept points (None when it kept none),
+    ``scaled_mean_pct`` the mean of 100 |κ − K| / max|K|, and the points kept and lost to conjugate points."""
+
+    mean_pct: float | None
+    median_pct: float | None
+    p90_pct: float | None
+    max_pct: float | None
+    scaled_mean_pct: float | None
+    n_kept: int
+    n_lost_conjugate: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The estimator's record in ``summary.json`` (docs/swarm.md)."""
+        return asdict(self)
+
+
 STAT_BLOCK = 2**16  # agent-steps per block of rows in the masks of :func:`statistics`
 
 
@@ -211,7 +230,7 @@ def _rule_i(J: np.ndarray) -> np.ndarray:
 
 def statistics(
     kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray
-) -> tuple[dict[str, dict[str, Any]], dict[str, np.ndarray]]:
+) -> tuple[dict[str, EstimatorStats], dict[str, np.ndarray]]:
     """Exclusion rule (i)–(iii) of docs/swarm.md and the statistics; returns (stats, kept masks).
 
     ``metric_signed`` applies rule (ii) as docs/swarm.md states it: only stencils that
@@ -240,7 +259,7 @@ def statistics(
             usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
             masks[name][sl] = candidates & usable & np.isfinite(kap[sl])
             lost[name] += int((candidates & ~usable).sum())
-    stats = {}
+    stats: dict[str, EstimatorStats] = {}
     for name, kap in kappa.items():
         keep = masks[name]
         err = kap[keep]  # one kept-size array at a time, worked in place: |κ − K|, then 100 |κ − K| / |K|
@@ -250,14 +269,14 @@ def statistics(
         scaled = stat(np.mean, (100 * err) / kmax) if kmax > 0 else None
         err *= 100
         err /= np.abs(K[keep])
-        stats[name] = {
-            "mean_pct": stat(np.mean, err),
-            "median_pct": stat(np.median, err),
-            "p90_pct": stat(lambda a: np.percentile(a, 90), err),
-            "max_pct": stat(np.max, err),
-            "scaled_mean_pct": scaled,
-            "n_kept": int(keep.sum()),
-            "n_lost_conjugate": lost[name],
-        }
+        stats[name] = EstimatorStats(
+            mean_pct=stat(np.mean, err),
+            median_pct=stat(np.median, err),
+            p90_pct=stat(lambda a: np.percentile(a, 90), err),
+            max_pct=stat(np.max, err),
+            scaled_mean_pct=scaled,
+            n_kept=int(keep.sum()),
+            n_lost_conjugate=lost[name],
+        )
         del err
     return stats, masks

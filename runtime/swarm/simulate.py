@@ -18,11 +18,13 @@ from geoswarm.codegen.errors import InputError, NonFiniteError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.backends.source import potential_function
+from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
 from .estimators import ESTIMATORS, estimates, position_noise, statistics
 from .lattice import Brackets, build_lattice, conjugate_points, head
+from .results import Conjugate, SimulateSummary, SwarmResult
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
 
@@ -36,15 +38,8 @@ def _check_surface(manifest: Manifest) -> None:
         )
 
 
-def run_swarm(
-    folder: str | Path,
-    cfg: SwarmConfig,
-    backend: str = "c",
-    lib: Backend | None = None,
-    allow_modified: bool = False,
-    mask: bool = True,
-) -> dict[str, Any]:
-    """Simulate and estimate; returns the summary (without writing) plus ``arrays`` for agents.npz.
+def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
+    """Simulate and estimate on the loaded folder ``lib``; returns the statistics and the arrays of agents.npz.
 
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
@@ -53,10 +48,14 @@ def run_swarm(
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
     """
-    manifest = lib.manifest if lib is not None else Manifest.read(folder)
-    _check_surface(manifest)
     cfg.validate()
-    lib = lib or load(folder, backend, allow_modified=allow_modified)
+    return _run(lib, cfg, mask)
+
+
+def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
+    """:func:`run_swarm` on a config that was validated already."""
+    manifest = lib.manifest
+    _check_surface(manifest)
     t0 = time.perf_counter()
     heads = head(lib, cfg)
     J, N = cfg.steps, cfg.followers
@@ -89,74 +88,52 @@ def run_swarm(
         kappa[k][~masks.pop(k)] = np.nan
     arrays = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
     arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})
-    return {
-        "status": "ok",
-        "estimators": stats,
-        "conjugate": {"geodesics_with_zero": conj["geodesics_with_zero"], "min_s": conj["min_s"]},
-        "roots": conj["roots"],
-        "wall_s": wall,
-        "arrays": arrays,
-    }
+    conjugate = Conjugate(conj["geodesics_with_zero"], conj["min_s"])
+    return SwarmResult(estimators=stats, conjugate=conjugate, roots=conj["roots"], wall_s=wall, arrays=arrays)
 
 
 def simulate(
-    folder: str | Path,
+    folder: str | Path | Folder,
     cfg: SwarmConfig,
     out: str | Path,
     backend: str = "c",
     plot: bool = True,
     force: bool = False,
-    allow_modified: bool = False,
     compress: bool = True,
-) -> dict[str, Any]:
+) -> SimulateSummary:
     """Run and write ``out/summary.json``, ``out/agents.npz`` (``compress``ed or plain) and ``out/formation.png``
     (unless not ``plot``); returns the summary.
 
-    Every parameter and the output folder are checked before the filesystem is
+    ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
+    when modified). Every parameter and the output folder are checked before the filesystem is
     touched; an existing ``out`` is replaced only with ``force``.
     """
-    manifest = Manifest.read(folder)
+    handle = open_folder(folder)
+    manifest = handle.manifest
     cfg.validate()
     check_run_target(out, force)
-    summary: dict[str, Any] = {
-        "status": "failed",
-        "config": run_record(folder, cfg, backend, manifest),
-        "estimators": {},
-        "conjugate": None,
-        "wall_s": None,
-    }
+    config = run_record(handle.path, cfg, backend, manifest)
+    record = SimulateSummary(config).to_json()
+    done: list[SwarmResult] = []
 
     def body(tmp: Path) -> None:
-        result = run_swarm(folder, cfg, backend, allow_modified=allow_modified)
-        arrays = result.pop("arrays")
-        for key in ("roots", "status"):
-            result.pop(key)
-        summary.update(result)
+        result = _run(load(handle, backend), cfg)
+        done.append(result)
+        record.update({k: v for k, v in result.to_json().items() if k != "status"})
+        arrays: dict[str, Any] = result.arrays
         (np.savez_compressed if compress else np.savez)(tmp / "agents.npz", **arrays)
         if plot:
             from geoswarm.runtime.plots import formation_figure
 
-            formation_figure(arrays, tmp / "formation.png", title=f"{manifest.name}: {summary['config']['potential']}")
+            formation_figure(result.arrays, tmp / "formation.png", title=f"{manifest.name}: {config['potential']}")
 
-    return write_run(out, summary, body, force)
-
-
-def format_summary(summary: dict[str, Any]) -> str:
-    """Estimator statistics as a table, then the conjugate-point line."""
-    lines = [f"{'estimator':14} {'mean %':>9} {'median %':>9} {'p90 %':>9} {'max %':>9} {'kept':>6} {'lost@conj':>9}"]
-
-    def fmt(v: float | None) -> str:
-        return f"{v:9.3g}" if v is not None else f"{'-':>9}"
-
-    for name, st in summary["estimators"].items():
-        lines.append(
-            f"{name:14} {fmt(st['mean_pct'])} {fmt(st['median_pct'])} {fmt(st['p90_pct'])} "
-            f"{fmt(st['max_pct'])} {st['n_kept']:6d} {st['n_lost_conjugate']:9d}"
-        )
-    c = summary["conjugate"]
-    lines.append(
-        f"conjugate points: {c['geodesics_with_zero']} orthogonal geodesics with a zero of J"
-        + (f", first at s = {c['min_s']:.4f}" if c["min_s"] is not None else "")
+    write_run(out, record, body, force)
+    r = done[0] if done else None
+    return SimulateSummary(
+        config,
+        estimators=r.estimators if r else {},
+        conjugate=r.conjugate if r else None,
+        wall_s=r.wall_s if r else None,
+        status=record["status"],
+        error=record.get("error"),
     )
-    lines.append(f"wall time {summary['wall_s']:.3f} s")
-    return "\n".join(lines)

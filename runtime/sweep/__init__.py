@@ -1,6 +1,7 @@
-"""Sweeps on Dask distributed: a spec's grid of simulate or control runs, a resumable Parquet table."""
+"""Sweeps on the engine: a spec's grid of simulate or control runs, a resumable Parquet table."""
 
-from .engine import execute, sweep
+from .commands import COMMANDS, Command, ControlRow, SimulateRow
+from .run import SweepSummary, sweep
 from .spec import Cell, Spec, SpecError
 
-__all__ = ["Cell", "Spec", "SpecError", "execute", "sweep"]
+__all__ = ["COMMANDS", "Cell", "Command", "ControlRow", "SimulateRow", "Spec", "SpecError", "SweepSummary", "sweep"]

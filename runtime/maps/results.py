@@ -1,0 +1,63 @@
+"""What a curvature map returns: each method's scaled error (:class:`MethodError`), the grid's errors
+(:class:`MapErrors`, what :func:`~.map.assemble` computes) and the ``summary.json`` of ``geoswarm map``
+(:class:`MapSummary`); ``to_json()`` gives the documented records (docs/maps.md)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class MethodError:
+    """One method's map against the exact K: the fraction of cells it covers, the median and 90th percentile
+    of ``100·|κ̂ − K| / max|K|`` over them (None when it covers none), and the points it pooled."""
+
+    coverage: float
+    median_scaled_pct: float | None
+    p90_scaled_pct: float | None
+    points: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The method's record in ``summary.json``."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class MapErrors:
+    """The errors of every estimator's map and of the mesh angle defect, the coverage of the chosen
+    estimator, and max|K| over the grid (the scale of every error)."""
+
+    estimators: dict[str, MethodError]
+    mesh: MethodError
+    coverage: float
+    max_abs_K: float
+
+
+@dataclass(frozen=True)
+class MapSummary:
+    """``summary.json`` of a map: the config block, and the errors and wall time once the map is made
+    (``status`` failed, with the one-line ``error``, when it was not)."""
+
+    config: dict[str, Any]
+    errors: MapErrors | None = None
+    wall_s: float | None = None
+    status: str = "failed"
+    error: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """Exactly the ``summary.json`` record (keys in the documented order)."""
+        e = self.errors
+        rec: dict[str, Any] = {
+            "status": self.status,
+            "config": self.config,
+            "coverage": e.coverage if e else None,
+            "estimators": {k: v.to_json() for k, v in e.estimators.items()} if e else {},
+            "mesh": e.mesh.to_json() if e else None,
+            "wall_s": self.wall_s,
+        }
+        if e is not None:
+            rec["max_abs_K"] = e.max_abs_K
+        if self.error is not None:
+            rec["error"] = self.error
+        return rec
