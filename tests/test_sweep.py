@@ -13,8 +13,8 @@ import pytest
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.runtime.sweep import Spec, SpecError, sweep
 from geoswarm.runtime.buildcache import library, pack
+from geoswarm.runtime.sweep import Spec, SpecError, sweep
 
 SPEC = """
 command = "simulate"
