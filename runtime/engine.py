@@ -12,6 +12,7 @@ exception: the other runs go on.
 
 from __future__ import annotations
 
+import importlib
 import os
 import time
 import uuid
@@ -148,8 +149,7 @@ def _distributed(
 ) -> Iterator[tuple[Run[C], Outcome[R]]]:
     """Keep two tasks per worker in flight (memory stays flat); yield each run as its task finishes. Each
     folder is packed and scattered to every worker the first time one of its runs is submitted."""
-    from distributed import as_completed
-
+    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
     shipped: dict[Path, tuple[Any, str]] = {}
     todo = _Peekable(runs)
     pending: dict[Any, list[Run[C]]] = {}
@@ -173,7 +173,7 @@ def _distributed(
         pending[fut] = batch
         return fut
 
-    seq = as_completed([submit() for _ in range(2 * workers) if todo])
+    seq = dist.as_completed([submit() for _ in range(2 * workers) if todo])
     for fut in seq:
         batch, results = pending.pop(fut), fut.result()
         chunker.observe(results)
@@ -218,10 +218,11 @@ def execute(
 
 
 def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
-    from distributed import Client, LocalCluster
-
+    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
     if scheduler is not None:
-        return Client(scheduler, timeout="20s"), None
+        return dist.Client(scheduler, timeout="20s"), None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None)
-    return Client(cluster), cluster
+    cluster = dist.LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
+    return dist.Client(cluster), cluster

@@ -51,7 +51,7 @@ def mesh_curvature(points: np.ndarray) -> np.ndarray:
     mesh = trimesh.Trimesh(points.reshape(-1, 3), grid_faces(times, agents), process=False)
     area = mesh.faces_sparse @ mesh.area_faces / 3.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        return (mesh.vertex_defects / area).reshape(times, agents)
+        return np.asarray(mesh.vertex_defects / area).reshape(times, agents)
 
 
 def run_pass(lib: Backend, pc: PassConfig) -> PassResult:

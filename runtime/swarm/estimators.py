@@ -21,6 +21,7 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -66,7 +67,7 @@ def usable(J: np.ndarray, name: str) -> np.ndarray:
     J inside the estimator's stencil (nor before it, for the paper's estimators). What a map may pool."""
     width = WIDTH.get(name, 1)
     ok = _rule_i(J) & _same_sign(J, width)
-    return ok if name == "metric_signed" else ok & ~_past_zero(J, width)
+    return np.asarray(ok if name == "metric_signed" else ok & ~_past_zero(J, width))
 
 
 def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
@@ -103,14 +104,20 @@ def _signed_speeds(
 ) -> dict[str, np.ndarray]:
     """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
     n, T = lat.x.shape[-1], lat.x.shape[0]
-    central = lambda a: (a[PAD + 1 : T - PAD + 1] - a[PAD - 1 : T - PAD - 1]) / (2 * ts)  # noqa: E731
+
+    def central(a: np.ndarray) -> np.ndarray:
+        return np.asarray((a[PAD + 1 : T - PAD + 1] - a[PAD - 1 : T - PAD - 1]) / (2 * ts))
+
     xs = lat.x
     v2 = central(xs)
     v4 = (-xs[PAD + 2 :] + 8 * xs[PAD + 1 : -1] - 8 * xs[PAD - 1 : -3] + xs[PAD - 2 : -4]) / (12 * ts)
     vls = sum(c * xs[q : T - 2 * PAD + q] for q, c in enumerate(SG_SLOPE5)) / ts
     x, e = xs[PAD : T - PAD], lat.e[PAD : T - PAD]
     g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)  # one metric evaluation for all
-    dot = lambda a, b: np.einsum("...i,...ij,...j->...", a, g, b)  # noqa: E731
+
+    def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.asarray(np.einsum("...i,...ij,...j->...", a, g, b))
+
     speed2, speed4 = np.sqrt(np.maximum(dot(v2, v2), 0)), np.sqrt(np.maximum(dot(v4, v4), 0))
     speed_ls = np.sqrt(np.maximum(dot(vls, vls), 0))
     sign, sign4 = np.sign(dot(v2, e)), np.sign(dot(v4, e))
@@ -223,7 +230,7 @@ def _row_blocks(J: np.ndarray) -> list[slice]:
 
 
 def _rule_i(J: np.ndarray) -> np.ndarray:
-    ok = np.abs(J) >= J_MIN
+    ok = np.asarray(np.abs(J) >= J_MIN)
     ok[:, 0] = ok[:, -1] = False
     return ok
 
@@ -265,7 +272,10 @@ def statistics(
         err = kap[keep]  # one kept-size array at a time, worked in place: |κ − K|, then 100 |κ − K| / |K|
         err -= K[keep]
         np.abs(err, out=err)
-        stat = lambda f, a: float(f(a)) if a.size else None  # noqa: E731
+
+        def stat(f: Callable[[np.ndarray], Any], a: np.ndarray) -> float | None:
+            return float(f(a)) if a.size else None
+
         scaled = stat(np.mean, (100 * err) / kmax) if kmax > 0 else None
         err *= 100
         err /= np.abs(K[keep])
