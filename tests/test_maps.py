@@ -186,10 +186,10 @@ def test_a_tall_region_is_flown_along_y_and_mirrors_its_transpose(golden_copy, t
     d = golden_copy("elliptic")
     wide = curvature_map(
         d, MapConfig(region=Region(-3, 3, -1, 1), params=[4.0], **FAST), tmp_path / "w", progress=False
-    )
+    ).to_json()
     tall = curvature_map(
         d, MapConfig(region=Region(-1, 1, -3, 3), params=[4.0], **FAST), tmp_path / "t", progress=False
-    )
+    ).to_json()
     assert tall["config"]["passes"] == wide["config"]["passes"] == 4
     a, b = np.load(tmp_path / "w" / "map.npz"), np.load(tmp_path / "t" / "map.npz")
     assert np.allclose(a["K_metric4"], b["K_metric4"].T, atol=1e-12, equal_nan=True)
