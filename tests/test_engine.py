@@ -23,9 +23,8 @@ def test_a_serial_run_calls_the_task_on_the_given_library(golden_copy):
         out = {run.tag: outcome for run, outcome in done}
     assert out[0].value == (id(lib), 1) and out[2].value == (id(lib), 2)
     assert out[1] == Outcome(None, "failed", "negative", out[1].wall_s)  # a failed run is an outcome, one line
-    with pytest.raises(Exception, match="workers must be at least 0"):
-        with execute([], probe, workers=-1):
-            pass
+    with pytest.raises(Exception, match="workers must be at least 0"), execute([], probe, workers=-1):
+        pass
 
 
 def test_the_registry_gives_columns_from_the_row_types_and_runs_a_typed_config(golden_copy):
