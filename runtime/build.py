@@ -123,15 +123,15 @@ def build_host(
     precision: str = "double",
     run_selftest: bool = True,
     force: bool = False,
-    allow_modified: bool = False,
 ) -> dict[str, Any]:
     """``cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic`` → ``build/host-<precision>/``.
 
     Builds libNAME.a, libNAME.so and NAME_selftest, cached by the content of
     the sources and flags; ``force`` rebuilds. Returns the ``build --json`` record. A path is opened
-    with :func:`~geoswarm.runtime.folder.open_folder` (``allow_modified``); a handle is taken as it is.
+    with :func:`~geoswarm.runtime.folder.open_folder` (and refused when modified); a handle is taken as it
+    was opened.
     """
-    handle = open_folder(folder, allow_modified)
+    handle = open_folder(folder)
     folder, name = handle.path, handle.name
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
@@ -172,16 +172,14 @@ def sizes(obj: Path) -> dict[str, int]:
     return {"text": text, "data": data, "bss": bss}
 
 
-def build_m4(
-    folder: str | Path | Folder, precision: str = "float", run: bool = False, allow_modified: bool = False
-) -> dict[str, Any]:
+def build_m4(folder: str | Path | Folder, precision: str = "float", run: bool = False) -> dict[str, Any]:
     """Cross-compile for Cortex-M4F → ``build/cortex-m4-<precision>/``: NAME.o, libNAME.a, NAME_selftest.elf.
 
     The self-test links newlib's ``rdimon.specs`` (semihosting) with a minimal
     vector table whose reset handler enables the FPU; ``run=True`` executes it
-    under ``qemu-system-arm -M mps2-an386``.
+    under ``qemu-system-arm -M mps2-an386``. A path is opened (and refused when modified) first.
     """
-    handle = open_folder(folder, allow_modified)
+    handle = open_folder(folder)
     folder, name = handle.path, handle.name
     gcc = _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
     flags = M4_FLAGS + ([f"-D{name.upper()}_REAL_FLOAT"] if precision == "float" else [])
@@ -232,7 +230,8 @@ def build(
     run: bool = False,
     allow_modified: bool = False,
 ) -> dict[str, Any]:
-    """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md."""
+    """Dispatch ``geoswarm build``: returns the ``build --json`` record of docs/cli.md. A path is opened here
+    (refused when modified unless ``allow_modified``); a handle is taken as it was opened."""
     if target not in ("host", "cortex-m4"):
         raise InputError(f"target must be host or cortex-m4 (got {target!r})", param="target")
     handle = open_folder(folder, allow_modified)

@@ -16,8 +16,8 @@ from .base import check_rows, extra_inputs, state_width
 class CasadiLibrary:
     """The CasADi functions of a folder, evaluated over rows with ``Function.map`` (cached per row count)."""
 
-    def __init__(self, folder: str | Path | Folder, allow_modified: bool = False) -> None:
-        self.handle = open_folder(folder, allow_modified)
+    def __init__(self, folder: str | Path | Folder) -> None:
+        self.handle = open_folder(folder)
         self.folder: Path = self.handle.path
         self.manifest = self.handle.manifest
         self.name, self.dim = self.manifest.name, self.manifest.dim
