@@ -86,13 +86,9 @@ def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     from geoswarm.runtime.swarm import simulate
 
     cfg = swarm_config(args)
-    opts = {
-        "backend": args.backend,
-        "force": args.force,
-        "plot": not args.no_plot,
-        "compress": args.npz == "compressed",
-    }
-    return _finished(simulate(_opened(args), cfg, args.out, **opts), args.out)
+    compress = args.npz == "compressed"
+    summary = simulate(_opened(args), cfg, args.out, args.backend, not args.no_plot, args.force, compress)
+    return _finished(summary, args.out)
 
 
 def cmd_control(args: argparse.Namespace) -> ControlSummary:
