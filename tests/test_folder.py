@@ -78,3 +78,15 @@ def test_the_trust_decision_is_made_once_on_the_handle(golden_copy):
     assert load(handle, "casadi").handle is handle
     with pytest.raises(ManifestError, match="was modified"):
         load(d)  # a path is opened (and checked) by load itself
+
+
+def test_a_serial_sweep_runs_in_process_with_one_compile(golden_copy, tmp_path, counts):
+    from geoswarm.runtime.sweep import sweep
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        f'command = "simulate"\nfolder = "{golden_copy("sincos")}"\n[grid]\nd = [0.1, 0.2]\n'
+        "[fixed]\nhead = [0, 0, 1, 0]\nfollowers = 5\nts = 0.1\nT = 1\n"
+    )
+    assert sweep(spec, tmp_path / "out", workers=0, progress=False).runs == 2
+    assert counts["compile"] == 1 and counts["tar"] == 0 and counts["hash"] == 1
