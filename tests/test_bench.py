@@ -4,7 +4,7 @@ import pytest
 from conftest import run_cli
 
 from geoswarm.runtime.bench import bench_c, bench_dmd, bench_verify, row
-from geoswarm.runtime.cli.report import format_rows
+from geoswarm.runtime.cli.output import format_rows
 
 KEYS = {"section", "case", "value", "unit", "peer", "peer_value", "ratio", "note"}
 

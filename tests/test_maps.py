@@ -21,7 +21,7 @@ def sincos_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("maps") / "sincos"
     cfg = MapConfig(region=Region(-4, 4, -4, 4), followers=20, d=0.1, ts=0.1, params=[2.0])
     summary = curvature_map(GENERATED / "sincos", cfg, out, workers=2, progress=False)
-    return out, summary
+    return out, summary.to_json()
 
 
 @pytest.mark.slow
@@ -64,7 +64,7 @@ def test_the_planner_covers_random_rectangles(name, a, golden_copy, tmp_path):
         x0, y0 = rng.uniform(-4, 1, size=2)
         w, h = rng.uniform(1.5, 3.0, size=2)
         cfg = MapConfig(region=Region(x0, x0 + w, y0, y0 + h), params=[a], **FAST)
-        s = curvature_map(golden_copy(name), cfg, tmp_path / f"m{k}", progress=False)
+        s = curvature_map(golden_copy(name), cfg, tmp_path / f"m{k}", progress=False).to_json()
         assert s["coverage"] >= 0.95, (x0, y0, w, h, s["coverage"])
 
 
@@ -83,10 +83,10 @@ def test_the_mesh_anchor_recovers_the_paraboloid_K_on_a_fine_lattice():
 def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tmp_path):
     d = golden_copy("sincos")
     base = {"region": Region(-1, 1, -1, 1), "params": [2.0], **FAST}
-    clean = curvature_map(d, MapConfig(**base), tmp_path / "clean", progress=False)
-    zero = curvature_map(d, MapConfig(**base, noise_pos=0.0, seed=7), tmp_path / "zero", progress=False)
+    clean = curvature_map(d, MapConfig(**base), tmp_path / "clean", progress=False).to_json()
+    zero = curvature_map(d, MapConfig(**base, noise_pos=0.0, seed=7), tmp_path / "zero", progress=False).to_json()
     noisy = [
-        curvature_map(d, MapConfig(**base, noise_pos=1e-5, seed=s), tmp_path / f"n{i}", progress=False)
+        curvature_map(d, MapConfig(**base, noise_pos=1e-5, seed=s), tmp_path / f"n{i}", progress=False).to_json()
         for i, s in enumerate((1, 1, 2))
     ]
     z = {k: np.load(tmp_path / k / "map.npz") for k in ("clean", "zero", "n0", "n1", "n2")}
@@ -189,10 +189,10 @@ def test_a_tall_region_is_flown_along_y_and_mirrors_its_transpose(golden_copy, t
     d = golden_copy("elliptic")
     wide = curvature_map(
         d, MapConfig(region=Region(-3, 3, -1, 1), params=[4.0], **FAST), tmp_path / "w", progress=False
-    )
+    ).to_json()
     tall = curvature_map(
         d, MapConfig(region=Region(-1, 1, -3, 3), params=[4.0], **FAST), tmp_path / "t", progress=False
-    )
+    ).to_json()
     assert tall["config"]["passes"] == wide["config"]["passes"] == 4
     a, b = np.load(tmp_path / "w" / "map.npz"), np.load(tmp_path / "t" / "map.npz")
     assert np.allclose(a["K_metric4"], b["K_metric4"].T, atol=1e-12, equal_nan=True)

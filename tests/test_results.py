@@ -7,7 +7,7 @@ import pytest
 from geoswarm.runtime.bench import BenchResult, row
 from geoswarm.runtime.build import BuildRecord, SelftestRecord
 from geoswarm.runtime.check import VerifyResult, check, skipped
-from geoswarm.runtime.cli.report import format_build, format_rows, format_table
+from geoswarm.runtime.cli.output import format_build, format_rows, format_table
 
 
 def test_verify_record_keys_order_and_verdict():

@@ -11,18 +11,24 @@ import argparse
 import signal
 import sys
 from collections.abc import Callable
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import map_config, param_floats, source_from_args, swarm_config
+from .inputs import control_config, map_config, param_floats, source_from_args, swarm_config
+from .output import FORMATS
 from .parser import expression_arguments, make_parser
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the commands' modules load only when their command runs
     from geoswarm.runtime.bench import BenchResult
     from geoswarm.runtime.build import BuildRecord
     from geoswarm.runtime.check import VerifyResult
+    from geoswarm.runtime.control import ControlSummary
+    from geoswarm.runtime.figures import FiguresIndex
+    from geoswarm.runtime.folder import Folder
+    from geoswarm.runtime.maps import MapSummary
+    from geoswarm.runtime.swarm import SimulateSummary
+    from geoswarm.runtime.sweep import SweepSummary
 
 
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
@@ -57,40 +63,49 @@ def cmd_verify(args: argparse.Namespace) -> VerifyResult:
     )
 
 
-def _finished(summary: dict[str, Any], out: str) -> dict[str, Any]:
-    if summary["status"] != "ok":
-        raise InputError(f"{summary['error']} (partial results in {out}/summary.json)")
+R = TypeVar("R", bound="_Summary")
+
+
+class _Summary(Protocol):
+    @property
+    def status(self) -> str: ...
+
+    @property
+    def error(self) -> str | None: ...
+
+
+def _finished(summary: R, out: str) -> R:
+    if summary.status != "ok":
+        raise InputError(f"{summary.error} (partial results in {out}/summary.json)")
     return summary
 
 
-def _run_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The options every run command passes on: backend, --force and --allow-modified."""
-    return {"backend": args.backend, "force": args.force, "allow_modified": args.allow_modified}
+def _opened(args: argparse.Namespace) -> Folder:
+    """The run's folder, opened once: the trust decision of --allow-modified is made here."""
+    from geoswarm.runtime.folder import open_folder
+
+    return open_folder(args.dir, allow_modified=getattr(args, "allow_modified", False))
 
 
-def cmd_simulate(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     from geoswarm.runtime.swarm import simulate
 
-    opts = {**_run_options(args), "plot": not args.no_plot, "compress": args.npz == "compressed"}
-    return _finished(simulate(args.dir, swarm_config(args), args.out, **opts), args.out)
+    cfg = swarm_config(args)
+    compress = args.npz == "compressed"
+    summary = simulate(_opened(args), cfg, args.out, args.backend, not args.no_plot, args.force, compress)
+    return _finished(summary, args.out)
 
 
-def cmd_control(args: argparse.Namespace) -> dict[str, Any]:
-    from geoswarm.runtime.control import ControlConfig, control
+def cmd_control(args: argparse.Namespace) -> ControlSummary:
+    from geoswarm.runtime.control import control
 
-    cc = ControlConfig(
-        k=args.k,
-        data=args.data,
-        rho=args.rho,
-        noise=args.noise,
-        seed=args.seed,
-        switch=not args.no_switch,
-        noise_window=args.noise_window,
-    )
-    return _finished(control(args.dir, swarm_config(args), cc, args.out, **_run_options(args)), args.out)
+    cc = control_config(args)
+    cfg = swarm_config(args)
+    summary = control(_opened(args), cfg, cc, args.out, backend=args.backend, force=args.force)
+    return _finished(summary, args.out)
 
 
-def cmd_figures(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_figures(args: argparse.Namespace) -> FiguresIndex:
     from geoswarm.runtime.figures import make_figures
 
     return make_figures(
@@ -104,7 +119,7 @@ def cmd_bench(args: argparse.Namespace) -> BenchResult:
     return run_bench(args.section, progress=not args.json)
 
 
-def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
     from geoswarm.runtime.sweep import sweep
 
     return sweep(
@@ -112,12 +127,12 @@ def cmd_sweep(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
-def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
+def cmd_map(args: argparse.Namespace) -> MapSummary:
     from geoswarm.runtime.maps import curvature_map
 
     cfg = map_config(args)
     summary = curvature_map(
-        args.dir,
+        _opened(args),
         cfg,
         args.out,
         workers=args.workers,
@@ -128,43 +143,9 @@ def cmd_map(args: argparse.Namespace) -> dict[str, Any]:
     return _finished(summary, args.out)
 
 
-def _print_build(record: dict[str, Any]) -> None:
-    from .report import format_build
-
-    print(format_build(record))
-
-
 def print_human(command: str, result: dict[str, Any]) -> None:
     """What a person reads after each command (``--json`` prints the record instead)."""
-    if command == "generate":
-        print(f"wrote {result['out']} ({len(result['files'])} files)")
-    elif command == "build":
-        _print_build(result)
-    elif command == "verify":
-        from .report import format_table
-
-        print(format_table(result))
-    elif command == "simulate":
-        from geoswarm.runtime.swarm import format_summary
-
-        print(format_summary(result))
-    elif command == "control":
-        from geoswarm.runtime.control import format_control
-
-        print(format_control(result))
-    elif command == "figures":
-        for fig in result["figures"]:
-            print(f"{fig['name']}: {fig['png']} ({Path(fig['csv']).name})")
-    elif command == "bench":
-        from .report import format_rows
-
-        print(format_rows(result["rows"]))
-    elif command == "map":
-        from geoswarm.runtime.maps.map import format_map
-
-        print(format_map(result))
-    elif command == "sweep":
-        print(f"{result['runs']} runs ({result['failed']} failed) in {result['wall_s']:.1f} s: {result['table']}")
+    print(FORMATS[command](result))
 
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
@@ -196,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = COMMANDS[args.command](args)
+        record = result.to_json() if hasattr(result, "to_json") else result
     except GeoswarmError as exc:
         print(f"geoswarm {args.command}: error: {exc.for_cli()}", file=sys.stderr)
         return 2
@@ -205,7 +187,6 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print(f"geoswarm {args.command}: terminated", file=sys.stderr)
         return 143
-    record = result.to_json() if hasattr(result, "to_json") else result
     if args.json:
         from geoswarm.runtime.rundir import dumps
 

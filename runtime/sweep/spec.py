@@ -170,7 +170,7 @@ def _runtime_params(folders: tuple[str, ...]) -> list[str]:
     return params
 
 
-def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, Any]:
+def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, ControlConfig | None]:
     """The SwarmConfig and, for ``control``, the ControlConfig (else None) of one cell, with the folder's
     parameter values."""
     classes = _classes(command)
