@@ -114,13 +114,17 @@ def write_generated(
     return {"name": source.name, "out": str(out), "files": ["manifest.json", *sorted(rel)]}
 
 
-def load_casadi(folder: str | Path, allow_modified: bool = False) -> dict[str, ca.Function]:
+def load_casadi(
+    folder: str | Path, allow_modified: bool = False, manifest: Manifest | None = None
+) -> dict[str, ca.Function]:
     """Load every ``casadi/<fn>.casadi`` named in the manifest with plain ``casadi.Function.load``.
 
-    The folder's files are checked against the manifest's sha256 first, unless ``allow_modified``.
+    The folder's files are checked against the manifest's sha256 first, unless ``allow_modified``; a caller
+    that already read and checked the folder (the runtime's folder handle) passes its ``manifest``.
     """
-    manifest = Manifest.read(folder)
-    manifest.check_files(folder, allow_modified)
+    if manifest is None:
+        manifest = Manifest.read(folder)
+        manifest.check_files(folder, allow_modified)
     out = {}
     for name in manifest.functions:
         path = Path(folder) / "casadi" / f"{name}.casadi"

@@ -49,13 +49,22 @@ def test_simulate_reads_the_manifest_once_and_hashes_once(golden_copy, tmp_path,
     assert counts["compile"] == 1  # the second run reuses the build
 
 
-def test_the_simulate_command_reads_the_manifest_at_most_twice(golden_copy, tmp_path, counts, capsys):
-    """The handle's one read, and the one that turns the flags into the folder's parameter values."""
+def test_the_simulate_command_reads_the_manifest_once(golden_copy, tmp_path, counts, capsys):
+    """The CLI opens the handle once; the flags become the folder's parameter values from its manifest."""
     d = golden_copy("sincos")
     flags = ["--head=0,0,1,0", "--followers", "5", "--d", "0.1", "--ts", "0.1", "--T", "1", "--no-plot"]
     assert main(["simulate", str(d), *flags, "--out", str(tmp_path / "r"), "--json"]) == 0
     capsys.readouterr()
-    assert counts["read"] <= 2 and counts["hash"] == 1 and counts["compile"] <= 1 and counts["tar"] == 0
+    assert counts == {"read": 1, "hash": 1, "compile": 1, "tar": 0}
+
+
+@pytest.mark.slow
+def test_verify_reads_the_manifest_once(golden_copy, counts, capsys):
+    """verify read the manifest 8 times and hashed the files 5 times before the handle; now once each, and
+    one compile per precision it checks (double and float)."""
+    assert main(["verify", str(golden_copy("sincos")), "--points", "20", "--json"]) == 0
+    capsys.readouterr()
+    assert counts == {"read": 1, "hash": 1, "compile": 2, "tar": 0}
 
 
 def test_a_serial_map_runs_on_the_loaded_library(golden_copy, tmp_path, counts):

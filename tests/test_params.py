@@ -164,14 +164,14 @@ def test_an_error_names_the_flag_the_declaration_gives():
 
 def _round_trip(command, folder, argv, tmp_path):
     args = make_parser().parse_args([command, str(folder), *argv, "--out", str(tmp_path / "o")])
-    cfg = swarm_config(args)
+    from geoswarm.codegen.manifest import Manifest
+
+    cfg = swarm_config(args, Manifest.read(folder))
     cc = control_config(args) if command == "control" else None
     values = {**dataclasses.asdict(cfg), **(dataclasses.asdict(cc) if cc else {})}
     fixed = {k: list(v) if k == "head" else v for k, v in values.items() if k in command_keys(command)}
     fixed["a"] = cfg.params[0]
     cell = next(Spec.of({"command": command, "folder": str(folder), "fixed": fixed}).cells())
-    from geoswarm.codegen.manifest import Manifest
-
     return (cfg, cc), configs(command, Manifest.read(folder), cell.params)
 
 

@@ -111,14 +111,14 @@ def _casadi_eval(
 
 
 def code_rows(
-    folder: Path, manifest: Manifest, sample: Sample, p: list[float], funcs: dict[str, Any], floor: dict[str, float]
+    handle: Folder, manifest: Manifest, sample: Sample, p: list[float], funcs: dict[str, Any], floor: dict[str, float]
 ) -> list[Row]:
     """Every C function, double and float builds, against its CasADi function on the same sample."""
     rows = []
     names = [fn for fn in SAMPLE_FNS if fn in manifest.functions]
-    dlib = CLibrary(folder, "double", allow_modified=True)  # verify() checked the files
+    dlib = CLibrary(handle, "double")  # the handle carries verify()'s trust decision
     for precision in ("double", "float"):
-        lib = dlib if precision == "double" else CLibrary(folder, "float", allow_modified=True)
+        lib = dlib if precision == "double" else CLibrary(handle, "float")
         for fn in names:
             X, extra = sample.inputs(fn)
             tol = 1e-10
@@ -315,14 +315,14 @@ def verify(
     p = manifest.param_values(params)
     source = manifest.source()
     sample = Sample(manifest, points, seed, box)
-    funcs = load_casadi(folder, allow_modified=True)
+    funcs = load_casadi(folder, manifest=manifest)
     lib = CLibrary(handle, "double")
     _check_sample(lib, sample, p, box)
     floor = floors(lib, sample.x, p)
     ell = length_scale(source, p, sample.x[: min(points, 200)])
     fd_x = sample.x[: min(points, 200)]
     groups: list[tuple[str, Callable[[], list[Row]]]] = [
-        ("C vs CasADi", lambda: code_rows(folder, manifest, sample, p, funcs, floor)),
+        ("C vs CasADi", lambda: code_rows(handle, manifest, sample, p, funcs, floor)),
         (
             "CasADi vs SymPy",
             lambda: sympy_rows(derive(source, kernel=manifest.kernel or None), sample, p, funcs, floor),

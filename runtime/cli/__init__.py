@@ -90,9 +90,10 @@ def _opened(args: argparse.Namespace) -> Folder:
 def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     from geoswarm.runtime.swarm import simulate
 
-    cfg = swarm_config(args)
+    handle = _opened(args)
+    cfg = swarm_config(args, handle.manifest)
     compress = args.npz == "compressed"
-    summary = simulate(_opened(args), cfg, args.out, args.backend, not args.no_plot, args.force, compress)
+    summary = simulate(handle, cfg, args.out, args.backend, not args.no_plot, args.force, compress)
     return _finished(summary, args.out)
 
 
@@ -100,8 +101,9 @@ def cmd_control(args: argparse.Namespace) -> ControlSummary:
     from geoswarm.runtime.control import control
 
     cc = control_config(args)
-    cfg = swarm_config(args)
-    summary = control(_opened(args), cfg, cc, args.out, backend=args.backend, force=args.force)
+    handle = _opened(args)
+    cfg = swarm_config(args, handle.manifest)
+    summary = control(handle, cfg, cc, args.out, backend=args.backend, force=args.force)
     return _finished(summary, args.out)
 
 
@@ -130,9 +132,10 @@ def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
 def cmd_map(args: argparse.Namespace) -> MapSummary:
     from geoswarm.runtime.maps import curvature_map
 
-    cfg = map_config(args)
+    handle = _opened(args)
+    cfg = map_config(args, handle.manifest)
     summary = curvature_map(
-        _opened(args),
+        handle,
         cfg,
         args.out,
         workers=args.workers,

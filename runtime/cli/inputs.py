@@ -17,6 +17,7 @@ from geoswarm.codegen.names import check_name
 if TYPE_CHECKING:  # SymPy loads only for generate (and for a number that is not a plain decimal)
     import sympy as sp
 
+    from geoswarm.codegen.manifest import Manifest
     from geoswarm.codegen.potential import Metric, Potential
     from geoswarm.runtime.control import ControlConfig
     from geoswarm.runtime.maps import MapConfig
@@ -128,16 +129,15 @@ def source_from_args(args: argparse.Namespace) -> Potential | Metric:
     raise InputError(f"--from: {args.from_} is a {type(obj).__name__}, not a SymPy expression, Potential or Metric")
 
 
-def swarm_config(args: argparse.Namespace) -> SwarmConfig:
+def swarm_config(args: argparse.Namespace, manifest: Manifest) -> SwarmConfig:
     """The SwarmConfig of ``simulate``/``control`` flags (the fields the command declares flags for; head
-    components go through the whitelist parser), validated, an error naming the flag."""
-    from geoswarm.codegen.manifest import Manifest
+    components go through the whitelist parser) for the opened folder's ``manifest``, validated, an error
+    naming the flag."""
     from geoswarm.runtime.params import for_cli, from_args
     from geoswarm.runtime.swarm import SwarmConfig
 
     from .parser import CONTROL_SWARM_EXCLUDE
 
-    manifest = Manifest.read(args.dir)
     exclude = CONTROL_SWARM_EXCLUDE if args.command == "control" else ()
     cfg: SwarmConfig = from_args(
         SwarmConfig, args, exclude=exclude, params=manifest.param_values(param_floats(args.param))
@@ -158,15 +158,13 @@ def control_config(args: argparse.Namespace) -> ControlConfig:
     return cc
 
 
-def map_config(args: argparse.Namespace) -> MapConfig:
-    """The MapConfig of ``map`` flags; the folder is checked to be a graph surface before the region is read
-    (a region names the folder's coordinates)."""
-    from geoswarm.codegen.manifest import Manifest
+def map_config(args: argparse.Namespace, manifest: Manifest) -> MapConfig:
+    """The MapConfig of ``map`` flags for the opened folder's ``manifest``; the folder is checked to be a graph
+    surface before the region is read (a region names the folder's coordinates)."""
     from geoswarm.runtime.maps import MapConfig, Region
     from geoswarm.runtime.maps.map import check_folder
     from geoswarm.runtime.params import from_args
 
-    manifest = Manifest.read(args.dir)
     check_folder(manifest)
     cfg: MapConfig = from_args(
         MapConfig,
