@@ -150,3 +150,24 @@ def test_position_noise_does_not_depend_on_the_blocks(golden_copy, monkeypatch):
         assert np.array_equal(whole[key], blocks[key], equal_nan=True), key
     a = position_noise((3, 4), 5, 1.0, 9)
     assert a.shape == (3, 4, 3) and np.array_equal(a[1:], position_noise((2, 4), 6, 1.0, 9))
+
+
+def test_noise_height_scales_the_height_alone():
+    """--noise-height H: the same draws, the chart x, y scaled by S and the height by H (H = S by default)."""
+    both = position_noise((4, 5), 2, 1e-3, 7)
+    assert np.array_equal(both, position_noise((4, 5), 2, 1e-3, 7, 1e-3))
+    height_only = position_noise((4, 5), 2, 0.0, 7, 2e-3)
+    assert np.all(height_only[..., :2] == 0) and np.allclose(height_only[..., 2], 2 * both[..., 2])
+    assert np.all(position_noise((4, 5), 2, 0.0, 7, 0.0) == 0)
+
+
+def test_height_noise_alone_leaves_the_chart_estimators_exact(golden_copy):
+    """Noise on the height alone: the metric-known estimators read exact chart positions (the same κ as with no
+    noise); ambient reads the height, so it changes."""
+    lib = load(golden_copy("sincos"))
+    base = {"head": (0.0, 0.0, 1.0, 0.2), "followers": 6, "d": 0.1, "ts": 0.1, "T": 1.0, "params": [2.0]}
+    clean = run_swarm(lib, SwarmConfig(**base))
+    noisy = run_swarm(lib, SwarmConfig(**base, noise_pos=0.0, noise_height=1e-4, noise_seed=3))
+    for name in ("metric", "metric4", "chart"):
+        assert np.array_equal(clean.arrays[f"kappa_{name}"], noisy.arrays[f"kappa_{name}"], equal_nan=True)
+    assert not np.array_equal(clean.arrays["kappa_ambient"], noisy.arrays["kappa_ambient"], equal_nan=True)

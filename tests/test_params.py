@@ -169,7 +169,9 @@ def _round_trip(command, folder, argv, tmp_path):
     cfg = swarm_config(args, Manifest.read(folder))
     cc = control_config(args) if command == "control" else None
     values = {**dataclasses.asdict(cfg), **(dataclasses.asdict(cc) if cc else {})}
-    fixed = {k: list(v) if k == "head" else v for k, v in values.items() if k in command_keys(command)}
+    fixed = {
+        k: list(v) if k == "head" else v for k, v in values.items() if k in command_keys(command) and v is not None
+    }
     fixed["a"] = cfg.params[0]
     cell = next(Spec.of({"command": command, "folder": str(folder), "fixed": fixed}).cells())
     return (cfg, cc), configs(command, Manifest.read(folder), cell.params)

@@ -48,6 +48,7 @@ class MapConfig:
         help=f"the swarm's estimator: {', '.join(ESTIMATORS)}",
     )
     noise_pos: float = same(SwarmConfig, "noise_pos")
+    noise_height: float | None = same(SwarmConfig, "noise_height")
     seed: int = param(
         0,
         kind="int",

@@ -49,6 +49,7 @@ def plan(lib: Backend, cfg: MapConfig) -> list[SwarmConfig]:
             step=cfg.step,
             params=list(cfg.params),
             noise_pos=cfg.noise_pos,
+            noise_height=cfg.noise_height,
             noise_seed=cfg.seed * 100_003 + index,
         )
         run.validate()

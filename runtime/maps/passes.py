@@ -61,7 +61,7 @@ def run_pass(lib: Backend, pc: PassConfig) -> PassResult:
     cfg = pc.run
     result = run_swarm(lib, cfg, mask=False)
     arrays = result.arrays
-    noise = position_noise(arrays["x"].shape, PAD, cfg.noise_pos, cfg.noise_seed)  # the estimators' noise
+    noise = position_noise(arrays["x"].shape, PAD, cfg.noise_pos, cfg.noise_seed, cfg.sigma_height)  # as seen
     x, J = arrays["x"] + noise[..., :2], arrays["J"]
     k: dict[str, np.ndarray] = {}
     for name in pc.methods:

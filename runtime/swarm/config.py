@@ -23,9 +23,10 @@ MAX_SUBSTEPS = 10**6
 @dataclass
 class SwarmConfig:
     """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step;
-    ``noise_pos``: the std of i.i.d. Gaussian noise on every measured position (chart units), seeded by
-    ``noise_seed`` (the agents move exactly; only what the estimators see is noisy). Each field declares its
-    flag, help, kind and bounds (geoswarm.runtime.params)."""
+    ``noise_pos``: the std of i.i.d. Gaussian noise on every measured position (chart x, y and the height;
+    chart units), ``noise_height`` the height's alone (``None``: ``noise_pos``), seeded by ``noise_seed`` (the
+    agents move exactly; only what the estimators see is noisy). Each field declares its flag, help, kind and
+    bounds (geoswarm.runtime.params)."""
 
     head: tuple[float, ...] = param(
         kind="vector",
@@ -58,7 +59,26 @@ class SwarmConfig:
         minimum=0,
         help="std of i.i.d. Gaussian noise on measured positions (chart units; >= 0)",
     )
+    noise_height: float | None = param(
+        None,
+        kind="float",
+        flag="--noise-height",
+        minimum=0,
+        optional=True,
+        help="std of Gaussian noise on the measured height (or field value) alone (chart units; >= 0; "
+        "default: --noise-pos)",
+    )
     noise_seed: int = param(0, kind="int", flag="--seed", minimum=0, help="seed of the position noise")
+
+    @property
+    def sigma_height(self) -> float:
+        """The std of the measured height's noise: ``noise_height``, else ``noise_pos`` (docs/swarm.md)."""
+        return self.noise_pos if self.noise_height is None else self.noise_height
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the estimators see noisy positions or heights at all."""
+        return bool(self.noise_pos or self.sigma_height)
 
     def validate(self) -> None:
         """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""

@@ -51,15 +51,21 @@ EDGE4 = np.array([10.0, -15.0, -4.0, 14.0, -6.0, 1.0]) / 12.0
 CENTRE4 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
 
 
-def position_noise(shape: tuple[int, ...], k0: int, sigma: float, seed: int) -> np.ndarray:
-    """i.i.d. N(0, σ²) on each of the three coordinates (chart x, y and the height) of every measured position,
-    shape [k, agent, 3] for padded times k0, k0+1, …. Padded time k has its own generator ``(seed, k)``, so a
-    time shared by two blocks of a run reads the same noise in both, and the noise does not depend on the
-    blocks."""
+def position_noise(
+    shape: tuple[int, ...], k0: int, sigma: float, seed: int, sigma_height: float | None = None
+) -> np.ndarray:
+    """Independent N(0, σ²) on the chart x and y and N(0, σ_h²) on the height (σ_h = σ unless given) of every
+    measured position, shape [k, agent, 3] for padded times k0, k0+1, …. Padded time k has its own generator
+    ``(seed, k)``, so a time shared by two blocks of a run reads the same noise in both, and the noise does not
+    depend on the blocks; σ_h only scales the height's draws (the same draws whatever it is)."""
     times, agents = shape[:2]
-    if sigma == 0:
+    sigma_h = sigma if sigma_height is None else sigma_height
+    if sigma == 0 and sigma_h == 0:
         return np.zeros((times, agents, 3))
-    return sigma * np.stack([np.random.default_rng([seed, k0 + k]).standard_normal((agents, 3)) for k in range(times)])
+    draws = np.stack([np.random.default_rng([seed, k0 + k]).standard_normal((agents, 3)) for k in range(times)])
+    if sigma_h == sigma:
+        return sigma * draws
+    return draws * np.array([sigma, sigma, sigma_h])
 
 
 def usable(J: np.ndarray, name: str) -> np.ndarray:

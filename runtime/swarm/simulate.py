@@ -74,7 +74,7 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
         except NonFiniteError as exc:
             j, i = divmod(exc.row, N + 1)
             raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
-        noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed) if cfg.noise_pos else None
+        noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed, cfg.sigma_height) if cfg.noisy else None
         seen = replace(lat, x=lat.x + noise[..., :2]) if noise is not None else lat
         height = noise[..., 2] if noise is not None else None
         for k, v in estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height).items():
