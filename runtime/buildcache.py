@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import fcntl
 import io
-import os
 import shutil
 import tarfile
 import tempfile
@@ -14,17 +13,14 @@ from pathlib import Path
 
 from geoswarm.codegen.errors import GeoswarmError, ManifestError
 from geoswarm.runtime.backends import CasadiLibrary, CLibrary, load
+from geoswarm.runtime.stamp import cache_root
 
 
 def cache_dir() -> Path:
-    """Where workers unpack and build folders: ``$GEOSWARM_CACHE``, else ``$XDG_CACHE_HOME/geoswarm``
-    (``~/.cache/geoswarm``), each with a ``sweep/`` inside; per user, never shared between users."""
-    env = os.environ.get("GEOSWARM_CACHE")
-    if env:
-        return Path(env) / "sweep"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache" if "HOME" in os.environ else Path(tempfile.gettempdir())
-    return base / "geoswarm" / "sweep"
+    """Where workers unpack and build folders: the ``sweep/`` of the user cache
+    (:func:`~geoswarm.runtime.stamp.cache_root`: ``$GEOSWARM_CACHE``, else ``$XDG_CACHE_HOME/geoswarm``,
+    ``~/.cache/geoswarm``); per user, never shared between users."""
+    return cache_root() / "sweep"
 
 
 def pack(folder: str | Path) -> bytes:
@@ -44,7 +40,8 @@ def library(blob: bytes, digest: str) -> CLibrary | CasadiLibrary:
     """The folder of ``blob``, unpacked and built once per host into the cache, keyed by the manifest digest
     (no shared filesystem is assumed; a lock file makes the other workers of the host wait for the one
     build, and a later sweep of the same folder builds nothing). A cached copy is untrusted like any folder:
-    one that no longer matches its manifest or ``digest`` is replaced from the blob."""
+    one that no longer matches its manifest or ``digest`` is replaced from the blob, and its library is
+    loaded only while it matches its build stamp (one that does not is rebuilt, docs/trust.md)."""
     cache = cache_dir()
     cache.mkdir(parents=True, exist_ok=True, mode=0o700)
     root = cache / digest[:32]

@@ -1,7 +1,8 @@
 """The C backend: the compiled library of a generated folder, called through its batched ``_n`` functions (ctypes).
 
 A folder is untrusted input: its files are checked against the manifest's
-sha256 before the library is built, and the loaded library's own declaration
+sha256 before the library is built, the library against its build stamp before it is loaded (from a
+private copy of the very bytes checked, docs/trust.md), and the loaded library's own declaration
 (ABI version, ``sizeof(NAME_real)``, dimension, parameter count, every
 output length) must agree with the manifest. Buffers are sized from the
 library's declaration, and every input's shape is checked before a pointer
@@ -18,8 +19,9 @@ import numpy as np
 
 from geoswarm.codegen.errors import InputError, ManifestError, NonFiniteError
 from geoswarm.codegen.names import ABI_VERSION
-from geoswarm.runtime.build import host_library
+from geoswarm.runtime.build import built_library
 from geoswarm.runtime.folder import Folder, open_folder
+from geoswarm.runtime.stamp import private_copy
 
 from .base import check_rows, extra_inputs, state_width
 
@@ -41,7 +43,8 @@ class CLibrary:
         self.name, self.dim = self.manifest.name, self.manifest.dim
         self.nparam = len(self.manifest.runtime_params)
         self.dtype = np.float64 if precision == "double" else np.float32
-        self._lib = ctypes.CDLL(str(host_library(self.handle, precision)))
+        with private_copy(built_library(self.handle, precision)) as so:
+            self._lib = ctypes.CDLL(str(so))  # mapped now: the copy may go when the block ends
         self._real = ctypes.c_double if precision == "double" else ctypes.c_float
         self._fns: dict[str, Any] = {}
         self.lengths = self._declared_lengths(np.dtype(self.dtype).itemsize)

@@ -109,6 +109,7 @@ def format_rows(rows: list[dict[str, Any]]) -> str:
 def format_build(record: dict[str, Any]) -> str:
     """The artifacts of a build, the object's section sizes and the self-test counts, one per line."""
     lines = [f"built {record['target']} {record['precision']}:"]
+    lines += [f"  ({record['note']})"] if record.get("note") else []
     lines += [f"  {a}" for a in record["artifacts"]]
     if record.get("sizes"):
         s = record["sizes"]
