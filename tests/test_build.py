@@ -1,14 +1,20 @@
 """`geoswarm build`: host libraries, Cortex-M4 objects, and the self-test on an emulated Cortex-M4F."""
 
+import hashlib
+import json
+import os
 import re
+import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
-from conftest import GOLDEN, cli_json, need_tool, run_cli
+from conftest import CLI, GENERATED, GOLDEN, cli_json, lattice, need_tool, run_cli
 
-from geoswarm.codegen.errors import ManifestError
+from geoswarm.codegen.errors import BuildError, ManifestError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.build import build, build_host, host_library
+from geoswarm.runtime.stamp import Artifact, private_copy
 from geoswarm.runtime.toolchain import CORTEX_M4
 
 M4 = [*CORTEX_M4.cpu_flags, *CORTEX_M4.opt_flags, *CORTEX_M4.section_flags]  # the library build without -std, warnings
@@ -167,3 +173,182 @@ def test_cortex_m4_double_selftest_passes_on_a_short_wavelength(tmp_path):
     write_generated(Potential.parse("sin(x/a)+cos(y/a)", ["x", "y"], {"a": 0.5}, name="p"), d)
     st = build(d, "cortex-m4", "double", run=True).to_json()["selftest"]
     assert st["failed"] == 0 and st["exit_code"] == 0, st["output"]
+
+
+# Issue 20, item 3: build products are inputs too. Each test tampers with a real build and loads, runs or
+# sweeps the folder again with the real compiler.
+
+K_ELLIPTIC = 1.0  # z = (x² + y²)/a at the origin with a = 2: K = det(Hess z) / (1 + |∇z|²)² = 1
+IMPOSTOR_K = -1.0  # (x² − y²)/a, the impostor's potential, generated under the name elliptic
+
+
+@pytest.fixture(scope="module")
+def impostor(tmp_path_factory):
+    """``libelliptic.so`` of another potential: the same name and API, so ctypes loads it without a complaint."""
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    d = tmp_path_factory.mktemp("impostor") / "elliptic"
+    write_generated(Potential.parse("(x**2-y**2)/a", ["x", "y"], {"a": None}, name="elliptic", defaults={"a": 2}), d)
+    so = host_library(d)
+    assert _k(d) == IMPOSTOR_K
+    return so.read_bytes()
+
+
+def _k(folder) -> float:
+    from geoswarm.runtime import load
+
+    return float(load(folder).call("gaussian_curvature", [[0.0, 0.0]], [2.0])[0, 0])
+
+
+def _stamp(dest):
+    return json.loads((dest / "stamp").read_text())
+
+
+def test_the_stamp_lists_every_artifact(golden_copy):
+    d = golden_copy("elliptic")
+    rec = build_host(d, run_selftest=False)
+    dest = d / "build" / "host-double"
+    stamp = _stamp(dest)
+    products = {"libelliptic.a", "libelliptic.so", "elliptic_selftest", "elliptic.o", "elliptic_odmd.o"}
+    assert set(stamp["artifacts"]) == products == {p.name for p in dest.iterdir()} - {"stamp"}
+    assert {Path(a).name for a in rec.artifacts} <= products
+    for name, digest in stamp["artifacts"].items():
+        assert hashlib.sha256((dest / name).read_bytes()).hexdigest() == digest
+    want = {"elliptic.c", "elliptic.h", "elliptic_odmd.c", "elliptic_odmd.h", "elliptic_selftest.c"}
+    assert set(stamp["inputs"]) == want and stamp["flags"] and stamp["format"] == 2
+    lib = host_library(d)
+    assert lib.parent == dest  # a current full build is reused
+    (dest / "stamp").write_text(stamp["key"])  # a stamp of the old format (the key alone) reads as stale
+    assert build_host(d, run_selftest=False).cached is False
+
+
+def test_another_potentials_library_copied_over_is_rebuilt(golden_copy, impostor):
+    """What the issue saw: the copy loaded, reporting the other potential's K with exit 0."""
+    d = golden_copy("elliptic")
+    assert _k(d) == K_ELLIPTIC
+    so = host_library(d)
+    so.write_bytes(impostor)
+    assert _k(d) == K_ELLIPTIC  # the next load saw the mismatch and rebuilt from the checked sources
+    assert hashlib.sha256(so.read_bytes()).hexdigest() == _stamp(so.parent)["artifacts"]["libelliptic.so"]
+    build_host(d, run_selftest=False)
+    full = d / "build" / "host-double" / "libelliptic.so"
+    full.write_bytes(impostor)
+    assert _k(d) == K_ELLIPTIC and host_library(d) == so  # the full build no longer counts; lib-double does
+    half = impostor[: len(impostor) // 2]
+    so.write_bytes(half)  # a half-written copy
+    assert _k(d) == K_ELLIPTIC
+
+
+def test_a_swapped_library_does_not_change_what_simulate_reports(golden_copy, tmp_path, impostor):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.swarm import SwarmConfig, simulate
+
+    d = golden_copy("elliptic")
+    cfg = SwarmConfig(head=(0.1, 0.0, 1.0, 0.0), followers=5, d=0.1, ts=0.1, T=1.0, params=[2.0])
+    before = simulate(open_folder(d), cfg, tmp_path / "before", plot=False).to_json()
+    host_library(d).write_bytes(impostor)
+    after = simulate(open_folder(d), cfg, tmp_path / "after", plot=False).to_json()
+    assert before["status"] == after["status"] == "ok"
+    assert after["estimators"] == before["estimators"] and after["conjugate"] == before["conjugate"]
+
+
+def test_a_tampered_selftest_binary_is_rebuilt_and_checked_bytes_are_what_runs(golden_copy):
+    d = golden_copy("elliptic")
+    first = build_host(d)
+    exe = d / "build" / "host-double" / "elliptic_selftest"
+    exe.write_text('#!/bin/sh\necho "999 passed, 0 failed"\n')
+    again = build_host(d)
+    assert again.cached is False and again.selftest is not None and first.selftest is not None
+    assert again.selftest.passed == first.selftest.passed != 999 and again.selftest.failed == 0
+    digest = _stamp(exe.parent)["artifacts"]["elliptic_selftest"]
+    with private_copy(Artifact(exe, digest)) as copy:
+        assert copy.read_bytes() == exe.read_bytes() and copy.parent != exe.parent
+        assert oct(copy.parent.stat().st_mode & 0o777) == "0o700"
+    exe.write_bytes(exe.read_bytes() + b"\0")  # changed between the check and the use
+    with pytest.raises(BuildError, match="changed after it was checked against its build stamp"):
+        private_copy(Artifact(exe, digest)).__enter__()
+
+
+def test_a_tampered_sweep_cache_is_rebuilt(golden_copy, tmp_path, monkeypatch, impostor):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.buildcache import cache_dir, library, pack
+
+    monkeypatch.setenv("GEOSWARM_CACHE", str(tmp_path / "cache"))
+    d = golden_copy("elliptic")
+    blob, digest = pack(d), open_folder(d).manifest.digest
+    library.cache_clear()
+    try:
+        assert float(library(blob, digest).call("gaussian_curvature", [[0.0, 0.0]], [2.0])[0, 0]) == K_ELLIPTIC
+        cached = cache_dir() / digest[:32] / "elliptic" / "build" / "lib-double" / "libelliptic.so"
+        cached.write_bytes(impostor)
+        library.cache_clear()  # a later sweep on this host: a new process
+        assert float(library(blob, digest).call("gaussian_curvature", [[0.0, 0.0]], [2.0])[0, 0]) == K_ELLIPTIC
+        assert hashlib.sha256(cached.read_bytes()).hexdigest() == _stamp(cached.parent)["artifacts"][cached.name]
+    finally:
+        library.cache_clear()
+
+
+def _unprivileged() -> list[str]:
+    """The prefix that makes a child honour file modes: root ignores ``chmod a-w`` unless it drops
+    CAP_DAC_OVERRIDE (as ``setpriv`` does for the command it runs)."""
+    if os.geteuid() != 0:
+        return []
+    if shutil.which("setpriv") is None:
+        pytest.skip("running as root without setpriv: a read-only folder cannot be made")
+    return ["setpriv", "--bounding-set", "-dac_override,-dac_read_search"]
+
+
+@pytest.fixture
+def read_only(golden_copy):
+    """A golden copy with every write bit removed (``chmod -R a-w``), restored afterwards."""
+    made = []
+
+    def make(name):
+        d = golden_copy(name)
+        for p in [d, *d.rglob("*")]:
+            made.append((p, p.stat().st_mode))
+            p.chmod(p.stat().st_mode & ~0o222)
+        return d
+
+    yield make
+    for p, mode in reversed(made):
+        p.chmod(mode)
+
+
+@pytest.mark.slow
+def test_a_read_only_folder_builds_into_the_user_cache(read_only, tmp_path):
+    prefix, cache = _unprivileged(), tmp_path / "cache"
+    env = {**os.environ, "GEOSWARM_CACHE": str(cache)}
+    d = read_only("sincos")
+
+    def cli(*args):
+        return subprocess.run([*prefix, *CLI, *map(str, args)], capture_output=True, text=True, env=env)
+
+    flags = ["--head=0,0,1,0", *lattice(), "--no-plot", "--json"]
+    proc = cli("simulate", d, *flags, "--out", tmp_path / "ro")
+    assert proc.returncode == 0, proc.stderr
+    assert not (d / "build").exists()
+    [home] = (cache / "build").iterdir()
+    assert home.name.startswith("sincos-") and (home / "lib-double" / "libsincos.so").is_file()
+    rw = tmp_path / "rw-src"
+    shutil.copytree(GENERATED / "sincos", rw, ignore=shutil.ignore_patterns("build"))
+    control = cli("simulate", rw, *flags, "--out", tmp_path / "rw")  # the same folder, writable
+    assert control.returncode == 0, control.stderr
+    a, b = json.loads(proc.stdout), json.loads(control.stdout)
+    assert a["estimators"] == b["estimators"] and a["status"] == "ok"
+    rec = cli("build", d, "--json")
+    assert rec.returncode == 0, rec.stderr
+    built = json.loads(rec.stdout)
+    assert built["note"] == f"{d} is not writable: built in {home}" and built["selftest"]["failed"] == 0
+    assert all(Path(a).is_relative_to(home / "host-double") for a in built["artifacts"])
+    assert f"is not writable: built in {home}" in cli("build", d).stdout
+    (tmp_path / "locked").mkdir(mode=0o500)
+    refused = subprocess.run(
+        [*prefix, *CLI, "build", str(d)],
+        capture_output=True,
+        text=True,
+        env={**env, "GEOSWARM_CACHE": str(tmp_path / "locked" / "c")},
+    )
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert "set GEOSWARM_CACHE to a writable folder" in refused.stderr
