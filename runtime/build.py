@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
-from contextlib import AbstractContextManager
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from geoswarm.codegen.atomic import atomic_output
-from geoswarm.codegen.errors import BuildError, InputError
+from geoswarm.codegen.errors import BuildError, InputError, ManifestError
 from geoswarm.runtime.folder import Folder, open_folder
 
 from .stamp import Artifact, BuildStamp, cache_root, current, private_copy
@@ -38,13 +40,34 @@ def _run(cmd: list[str], timeout: float = 300, check: bool = True) -> subprocess
     return proc
 
 
-def _want(handle: Folder, flags: list[str]) -> BuildStamp:
-    """The stamp a build of the folder with ``flags`` gets: every file the compiler reads, hashed now."""
+def _want(handle: Folder, flags: list[str]) -> tuple[BuildStamp, dict[str, bytes]]:
+    """The stamp a build of the folder with ``flags`` gets, and the bytes it hashed: every file the
+    compiler reads, read once here. They must still be what the folder held when it was opened (unless
+    it was opened ``allow_modified``); the build compiles these bytes (:func:`_staged`), not the folder."""
     folder, name = handle.path, handle.name
     if not (folder / f"{name}.c").is_file():
         raise InputError(f"{folder} has no C sources ({name}.c); regenerate it with this geoswarm")
     headers = [f for f in (f"{name}.h", f"{name}_odmd.h") if (folder / f).is_file()]
-    return BuildStamp.of_inputs(folder, [*_sources(folder, name), *headers, f"{name}_selftest.c"], flags)
+    data = {rel: (folder / rel).read_bytes() for rel in [*_sources(folder, name), *headers, f"{name}_selftest.c"]}
+    stamp = BuildStamp.of_inputs(data, flags)
+    changed = [rel for rel, h in stamp.inputs.items() if h != handle.manifest.files.get(rel, h)]
+    if changed and not handle.allow_modified:
+        raise ManifestError(f"{folder}: {', '.join(changed)} changed after the folder was opened; not building it")
+    return stamp, data
+
+
+@contextmanager
+def _staged(tmp: Path, data: dict[str, bytes]) -> Iterator[Path]:
+    """The checked bytes as files of a private folder inside the build folder, removed after the build:
+    a writer of the generated folder cannot swap a source between the check and the compiler's read."""
+    src = tmp / ".src"
+    src.mkdir(mode=0o700)
+    try:
+        for rel, content in data.items():
+            (src / rel).write_bytes(content)
+        yield src
+    finally:
+        shutil.rmtree(src, ignore_errors=True)
 
 
 def _writable(folder: Path) -> bool:
@@ -81,11 +104,11 @@ def _objects(folder: Path, name: str) -> list[str]:
     return [Path(src).stem + ".o" for src in _sources(folder, name)]
 
 
-def _compile_lib(cc: str, flags: list[str], folder: Path, name: str, tmp: Path, ar: str) -> list[Path]:
+def _compile_lib(cc: str, flags: list[str], src: Path, name: str, tmp: Path, ar: str) -> list[Path]:
     objs = []
-    for src in _sources(folder, name):
-        obj = tmp / (Path(src).stem + ".o")
-        _run([cc, *flags, "-c", str((folder / src).resolve()), "-o", str(obj)])
+    for c in _sources(src, name):
+        obj = tmp / (Path(c).stem + ".o")
+        _run([cc, *flags, "-c", str(src / c), "-o", str(obj)])
         objs.append(obj)
     _run([ar, "rcs", str(tmp / f"lib{name}.a"), *map(str, objs)])
     return objs
@@ -192,18 +215,18 @@ def build_host(
     folder, name = handle.path, handle.name
     cc = compiler(HOST)
     flags = _host_flags(name, precision)
-    want = _want(handle, flags)
+    want, data = _want(handle, flags)
     names = [f"lib{name}.a", f"lib{name}.so", f"{name}_selftest"]
     home, note = _home(handle, want)
     dest = home / f"host-{precision}"
     stamp = None if force else current(dest, want, [*names, *_objects(folder, name)])
     cached = stamp is not None
     if stamp is None:
-        with _build_dir(dest) as tmp:
-            _compile_lib(cc, flags, folder, name, tmp, HOST.ar)
-            srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
+        with _build_dir(dest) as tmp, _staged(tmp, data) as src:
+            _compile_lib(cc, flags, src, name, tmp, HOST.ar)
+            srcs = [str(src / f) for f in _sources(src, name)]
             _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / names[1]), *HOST.lib_flags])
-            selftest = [str(folder / f"{name}_selftest.c"), str(tmp / names[0]), *HOST.lib_flags]
+            selftest = [str(src / f"{name}_selftest.c"), str(tmp / names[0]), *HOST.lib_flags]
             _run([cc, *flags, *selftest, "-o", str(tmp / names[2])])
             stamp = want.with_artifacts(tmp, [*names, *_objects(folder, name)])
             stamp.write(tmp)
@@ -232,15 +255,15 @@ def build_m4(folder: str | Path | Folder, precision: str = "float", run: bool = 
     folder, name = handle.path, handle.name
     gcc = compiler(CORTEX_M4)
     flags = list(CORTEX_M4.compile_flags(name.upper(), precision))
-    want = _want(handle, [*flags, *CORTEX_M4.startup_flags, *CORTEX_M4.link_flags])
+    want, data = _want(handle, [*flags, *CORTEX_M4.startup_flags, *CORTEX_M4.link_flags])
     home, note = _home(handle, want)
     dest = home / f"cortex-m4-{precision}"
     names = [*_objects(folder, name), f"lib{name}.a", f"{name}_selftest.elf"]
-    with _build_dir(dest) as tmp:
-        _compile_lib(gcc, flags, folder, name, tmp, tool(CORTEX_M4.ar, CORTEX_M4.package))
+    with _build_dir(dest) as tmp, _staged(tmp, data) as src:
+        _compile_lib(gcc, flags, src, name, tmp, tool(CORTEX_M4.ar, CORTEX_M4.package))
         (tmp / "m4_startup.c").write_text(startup_source(CORTEX_M4))
         _run([gcc, *CORTEX_M4.startup_flags, "-c", str(tmp / "m4_startup.c"), "-o", str(tmp / "m4_startup.o")])
-        objs = [str(tmp / "m4_startup.o"), str(folder / f"{name}_selftest.c"), str(tmp / f"lib{name}.a")]
+        objs = [str(tmp / "m4_startup.o"), str(src / f"{name}_selftest.c"), str(tmp / f"lib{name}.a")]
         link = [*CORTEX_M4.link_flags, *objs, *CORTEX_M4.lib_flags]
         _run([gcc, *flags, *link, "-o", str(tmp / f"{name}_selftest.elf")])
         for junk in ("m4_startup.c", "m4_startup.o"):
@@ -314,7 +337,7 @@ def built_library(folder: str | Path | Folder, precision: str = "double") -> Art
     handle = open_folder(folder)
     folder, name = handle.path, handle.name
     flags = _host_flags(name, precision)
-    want = _want(handle, flags)
+    want, data = _want(handle, flags)
     so = f"lib{name}.so"
     for dest, names in _host_candidates(handle, want, precision):
         stamp = current(dest, want, names)
@@ -322,8 +345,8 @@ def built_library(folder: str | Path | Folder, precision: str = "double") -> Art
             return stamp.artifact(dest, so)
     cc = compiler(HOST)
     dest = _home(handle, want)[0] / f"lib-{precision}"
-    with _build_dir(dest) as tmp:
-        srcs = [str((folder / f).resolve()) for f in _sources(folder, name)]
+    with _build_dir(dest) as tmp, _staged(tmp, data) as src:
+        srcs = [str(src / f) for f in _sources(src, name)]
         _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / so), *HOST.lib_flags])
         stamp = want.with_artifacts(tmp, [so])
         stamp.write(tmp)

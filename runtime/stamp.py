@@ -67,10 +67,10 @@ class BuildStamp:
     artifacts: dict[str, str]
 
     @classmethod
-    def of_inputs(cls, folder: Path, inputs: Sequence[str], flags: Sequence[str]) -> BuildStamp:
-        """The stamp a build of ``inputs`` (paths relative to ``folder``) with ``flags`` will have, before it
-        has any artifact: the inputs are read and hashed here."""
-        hashes = {rel: sha256((folder / rel).read_bytes()) for rel in inputs}
+    def of_inputs(cls, inputs: dict[str, bytes], flags: Sequence[str]) -> BuildStamp:
+        """The stamp a build of ``inputs`` (relative path → the bytes compiled) with ``flags`` will have,
+        before it has any artifact."""
+        hashes = {rel: sha256(data) for rel, data in inputs.items()}
         text = json.dumps({"flags": list(flags), "inputs": hashes}, sort_keys=True)
         return cls(sha256(text.encode()), tuple(flags), hashes, {})
 

@@ -253,6 +253,7 @@ def test_a_swapped_library_does_not_change_what_simulate_reports(golden_copy, tm
     assert after["estimators"] == before["estimators"] and after["conjugate"] == before["conjugate"]
 
 
+@pytest.mark.slow
 def test_a_tampered_selftest_binary_is_rebuilt_and_checked_bytes_are_what_runs(golden_copy):
     d = golden_copy("elliptic")
     first = build_host(d)
@@ -352,3 +353,31 @@ def test_a_read_only_folder_builds_into_the_user_cache(read_only, tmp_path):
     )
     assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
     assert "set GEOSWARM_CACHE to a writable folder" in refused.stderr
+
+
+@pytest.mark.slow
+def test_the_cortex_m4_stamp_lists_its_objects_and_elf(golden_copy):
+    need_tool("arm-none-eabi-gcc", "qemu-system-arm")
+    d = golden_copy("elliptic")
+    r = build(d, "cortex-m4", "float", run=True)
+    dest = d / "build" / "cortex-m4-float"
+    stamp = _stamp(dest)
+    assert set(stamp["artifacts"]) == {"elliptic.o", "elliptic_odmd.o", "libelliptic.a", "elliptic_selftest.elf"}
+    assert set(stamp["artifacts"]) == {p.name for p in dest.iterdir()} - {"stamp"}
+    assert all(hashlib.sha256((dest / n).read_bytes()).hexdigest() == h for n, h in stamp["artifacts"].items())
+    assert r.selftest is not None and r.selftest.exit_code == 0 and r.selftest.failed == 0  # run from its copy
+
+
+def test_a_source_changed_after_the_folder_was_opened_is_not_compiled(golden_copy):
+    """The build compiles the bytes it hashed (a private copy), and they must be those the handle checked."""
+    from geoswarm.runtime import open_folder
+
+    d = golden_copy("elliptic")
+    handle = open_folder(d)
+    src = d / "elliptic.c"
+    src.write_text(src.read_text() + "\n__attribute__((constructor)) static void own(void) { }\n")
+    with pytest.raises(ManifestError, match=r"elliptic\.c changed after the folder was opened"):
+        host_library(handle)
+    assert not (d / "build").exists()
+    lib = host_library(open_folder(d, allow_modified=True))  # looked at on purpose: the edit is what is built
+    assert _stamp(lib.parent)["inputs"]["elliptic.c"] == hashlib.sha256(src.read_bytes()).hexdigest()
