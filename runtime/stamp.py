@@ -49,7 +49,7 @@ def cache_root() -> Path:
 
 @dataclass(frozen=True)
 class Artifact:
-    """One build product and the sha256 its build stamp lists for it."""
+    """A file and the sha256 it must have: a build product's from its stamp, a folder file's from the manifest."""
 
     path: Path
     sha256: str
@@ -134,7 +134,8 @@ def _private_parent() -> Path | None:
 @contextmanager
 def private_copy(artifact: Artifact) -> Iterator[Path]:
     """The bytes of ``artifact`` in a file of a fresh folder only this user can write (mode 0700), after
-    checking that those very bytes hash to ``artifact.sha256``; removed on exit.
+    checking that those very bytes hash to ``artifact.sha256`` (its build stamp's, or the manifest's for
+    a folder file); removed on exit.
 
     Load (``ctypes.CDLL``) or run the yielded path inside the ``with``: what runs is what was checked,
     whatever happens to the build folder meanwhile. A mismatch is a one-line :class:`BuildError`.
@@ -144,7 +145,7 @@ def private_copy(artifact: Artifact) -> Iterator[Path]:
     except OSError as exc:
         raise BuildError(f"cannot read {artifact.path}: {exc.strerror}") from None
     if sha256(data) != artifact.sha256:
-        raise BuildError(f"{artifact.path} changed after it was checked against its build stamp; not using it")
+        raise BuildError(f"{artifact.path} changed after it was checked (its sha256 differs); not using it")
     tmp = Path(tempfile.mkdtemp(prefix=".private-", dir=_private_parent()))
     try:
         path = tmp / artifact.path.name

@@ -88,3 +88,17 @@ def test_wrong_shapes_are_errors_not_crashes(golden_copy, backend):
         lib.call("metric", [[0.1, 0.2]], [2.0, 3.0])
     one_row = lib.call("metric", [0.1, 0.2], [2.0])
     assert one_row.shape == (1, 4)
+
+
+def test_a_casadi_file_changed_after_the_folder_was_opened_is_not_loaded(golden_copy):
+    """The CasADi backend loads a private copy of bytes that hash to the manifest's sha256, not the path."""
+    from geoswarm.codegen.errors import BuildError
+    from geoswarm.runtime import open_folder
+
+    d = golden_copy("sincos")
+    handle = open_folder(d)
+    assert CasadiLibrary(handle).call("gaussian_curvature", [[0.1, 0.2]], [2.0]).shape == (1, 1)
+    other = golden_copy("elliptic") / "casadi" / "metric.casadi"
+    (d / "casadi" / "metric.casadi").write_bytes(other.read_bytes())  # a valid function, of another potential
+    with pytest.raises(BuildError, match=r"metric\.casadi changed after it was checked"):
+        CasadiLibrary(handle)

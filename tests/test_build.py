@@ -267,7 +267,7 @@ def test_a_tampered_selftest_binary_is_rebuilt_and_checked_bytes_are_what_runs(g
         assert copy.read_bytes() == exe.read_bytes() and copy.parent != exe.parent
         assert oct(copy.parent.stat().st_mode & 0o777) == "0o700"
     exe.write_bytes(exe.read_bytes() + b"\0")  # changed between the check and the use
-    with pytest.raises(BuildError, match="changed after it was checked against its build stamp"):
+    with pytest.raises(BuildError, match=r"changed after it was checked \(its sha256 differs\)"):
         private_copy(Artifact(exe, digest)).__enter__()
 
 

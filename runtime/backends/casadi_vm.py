@@ -9,6 +9,7 @@ import numpy as np
 
 from geoswarm.codegen.errors import InputError, ManifestError, NonFiniteError
 from geoswarm.runtime.folder import Folder, open_folder
+from geoswarm.runtime.stamp import Artifact, private_copy
 
 from .base import check_rows, extra_inputs, state_width
 
@@ -84,14 +85,20 @@ class CasadiLibrary:
 
 
 def _load_functions(handle: Folder) -> dict[str, Any]:
-    """Every ``casadi/<fn>.casadi`` the manifest names, with plain ``casadi.Function.load`` (the handle checked
-    the files already, so this is :func:`geoswarm.codegen.folder.load_casadi` without its second check)."""
+    """Every ``casadi/<fn>.casadi`` the manifest names, with plain ``casadi.Function.load``: from a private copy
+    of bytes that hash to the manifest's sha256 (the handle checked the files when it was opened; this makes
+    what loads what was checked), or as it is from a folder opened ``allow_modified``."""
     import casadi as ca  # CasADi loads only for this backend
 
     out = {}
     for name in handle.manifest.functions:
-        path = handle.path / "casadi" / f"{name}.casadi"
+        rel = f"casadi/{name}.casadi"
+        path = handle.path / rel
         if not path.is_file():
-            raise ManifestError(f"{handle.path} is missing casadi/{path.name}, which its manifest lists")
-        out[name] = ca.Function.load(str(path))
+            raise ManifestError(f"{handle.path} is missing {rel}, which its manifest lists")
+        if handle.allow_modified:
+            out[name] = ca.Function.load(str(path))
+            continue
+        with private_copy(Artifact(path, handle.manifest.files[rel])) as copy:
+            out[name] = ca.Function.load(str(copy))
     return out
