@@ -19,7 +19,9 @@ class Folder:
     """A generated folder whose manifest is read and validated and whose files were checked once.
 
     ``allow_modified`` records the trust decision: True when the folder was accepted whatever its files
-    hold (``--allow-modified``), False when every file matched the manifest's sha256 when it was opened.
+    hold (``--allow-modified``), False when every file matched the manifest's sha256 when it was opened
+    (and then a build compiles only bytes that still match it). It covers the folder's files, never its
+    build products: those are rebuilt when they do not match their stamp (docs/trust.md).
     """
 
     path: Path
