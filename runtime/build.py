@@ -345,9 +345,15 @@ def built_library(folder: str | Path | Folder, precision: str = "double") -> Art
             return stamp.artifact(dest, so)
     cc = compiler(HOST)
     dest = _home(handle, want)[0] / f"lib-{precision}"
-    with _build_dir(dest) as tmp, _staged(tmp, data) as src:
-        srcs = [str(src / f) for f in _sources(src, name)]
-        _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / so), *HOST.lib_flags])
-        stamp = want.with_artifacts(tmp, [so])
-        stamp.write(tmp)
+    try:
+        with _build_dir(dest) as tmp, _staged(tmp, data) as src:
+            srcs = [str(src / f) for f in _sources(src, name)]
+            _run([cc, *flags, *HOST.shared_flags, *srcs, "-o", str(tmp / so), *HOST.lib_flags])
+            stamp = want.with_artifacts(tmp, [so])
+            stamp.write(tmp)
+    except InputError:
+        won = current(dest, want, [so])  # another process built it first (two runs of a fresh folder)
+        if won is None:
+            raise
+        stamp = won
     return stamp.artifact(dest, so)
