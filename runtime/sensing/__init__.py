@@ -1,0 +1,17 @@
+"""Sensing under noise: curvature from measured samples with its own error bar (docs/sensing.md).
+
+Pure NumPy/SciPy on arrays; nothing here knows the field, the swarm or the generated code."""
+
+from .calibration import calibration, relative_error, scaled_error
+from .jet import DEGREES, MODELS, JetEstimate, choose, jet_curvature
+
+__all__ = [
+    "DEGREES",
+    "MODELS",
+    "JetEstimate",
+    "calibration",
+    "choose",
+    "jet_curvature",
+    "relative_error",
+    "scaled_error",
+]

@@ -1,0 +1,133 @@
+"""Jets fitted once per centre and evaluated at many query points: the centre's ball, frame and least-squares
+jets of degree D and D + 2, with what the first-order variance needs (G⁻¹ and Σ V_i a_i a_iᵀ), so that each
+query costs a few small matrix products instead of a pass over its own ball (docs/sensing.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fit
+
+
+@dataclass(frozen=True)
+class CentreFit:
+    """Per centre [c]: the ball's origin, frame E (columns e_u, e_v, e_w) and radius R; the jets' coefficients
+    (scaled coordinates) of degree D and D + 2 (``hi``), their inverse Gram matrices, and MV = Σ V_i a_i a_iᵀ
+    over the degree-(D + 2) monomials (V_i: the first-order residual variance of sample i)."""
+
+    origin: np.ndarray
+    E: np.ndarray
+    R: float
+    degree: int
+    coef: np.ndarray
+    coef_hi: np.ndarray
+    Ginv: np.ndarray
+    Ginv_hi: np.ndarray
+    MV: np.ndarray
+
+
+def _gram(M: np.ndarray, degree: int) -> np.ndarray:
+    a, b = fit.terms(degree)
+    return M[:, a[:, None] + a[None, :], b[:, None] + b[None, :]]
+
+
+def _inverse(G: np.ndarray) -> np.ndarray:
+    """Batched G⁻¹ after Jacobi scaling; NaN for a singular G (samples on a curve)."""
+    s = 1.0 / np.sqrt(np.maximum(np.einsum("qii->qi", G), 1e-300))
+    Gs = G * s[:, :, None] * s[:, None, :]
+    eye = np.broadcast_to(np.eye(G.shape[1]), G.shape)
+    try:
+        inv = np.linalg.solve(Gs, eye)
+    except np.linalg.LinAlgError:
+        inv = np.full(G.shape, np.nan)
+        for i in range(len(G)):
+            try:
+                inv[i] = np.linalg.solve(Gs[i], eye[i])
+            except np.linalg.LinAlgError:
+                pass
+    return inv * s[:, :, None] * s[:, None, :]
+
+
+def fit_centres(
+    pts: np.ndarray,
+    valid: np.ndarray,
+    origin: np.ndarray,
+    R: float,
+    degrees: tuple[int, ...],
+    noise: tuple[float, float, str],
+) -> list[CentreFit]:
+    """The jets of each degree D and D + 2 on each centre's ball (neighbours [c, k, 3], ``valid`` [c, k]),
+    from one frame and one set of moments. The residual variances V_i take the gradient of the lowest jet."""
+    top = max(degrees) + 2
+    b = fit.ball(pts, valid, origin, R, 2 * top)
+    M, Z = fit.moments(b, 2 * top, top)
+    r = {}
+    coefs = {}
+    for D in sorted({*degrees, *(d + 2 for d in degrees)}):
+        a, bb = fit.terms(D)
+        Ginv = _inverse(_gram(M, D))
+        r[D] = Ginv
+        coefs[D] = np.einsum("cij,cj->ci", Ginv, Z[:, a, bb])
+    zeros = np.zeros(len(origin))
+    low = min(degrees)  # the least noisy gradient: at high noise, a noisy m_i would inflate V_i
+    V = fit.residual_variance(b, fit.Jet(low, coefs[low], zeros, zeros, zeros), *noise)
+    MVg = (b.pu * V[:, None, :]) @ np.swapaxes(b.pv, 1, 2)
+    return [
+        CentreFit(origin, b.E, R, D, coefs[D], coefs[D + 2], r[D], r[D + 2], _gram(MVg, D + 2)) for D in degrees
+    ]
+
+
+def _surface_uv(
+    cf: CentreFit, c: np.ndarray, local: np.ndarray, chart: bool, steps: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled (u, v) of each query in its centre's frame: the projection of a 3-D query on the tangent
+    plane, or for a chart query the fitted surface point with the query's (x, y) (Newton on the chart
+    residual (origin + R(u e_u + v e_v) + h e_w)_xy − q)."""
+    if not chart:
+        return local[:, 0] / cf.R, local[:, 1] / cf.R
+    E, coef, target = cf.E[c], cf.coef[c], local
+    eu, ev, ew = E[:, :2, 0], E[:, :2, 1], E[:, :2, 2]
+    u0, v0 = np.moveaxis(np.linalg.solve(cf.R * E[:, :2, :2], target[..., None])[..., 0], 1, 0)
+    a, bb = fit.terms(cf.degree)
+    for _ in range(steps):
+        h = np.einsum("qp,qp->q", u0[:, None] ** a * v0[:, None] ** bb, coef)
+        rows = fit.derivative_rows(cf.degree, u0, v0, cf.R)
+        hu, hv = (np.einsum("qp,qp->q", rows[:, j], coef) * cf.R for j in (0, 1))
+        f = cf.R * (u0[:, None] * eu + v0[:, None] * ev) + h[:, None] * ew - target
+        jac = np.stack([cf.R * eu + hu[:, None] * ew, cf.R * ev + hv[:, None] * ew], axis=2)
+        step = np.linalg.solve(jac, -f[..., None])[..., 0]
+        u0, v0 = u0 + step[:, 0], v0 + step[:, 1]
+    return u0, v0
+
+
+def _k_and_t(
+    coef: np.ndarray, Ginv: np.ndarray, degree: int, u0: np.ndarray, v0: np.ndarray, R: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """K = (h_uu h_vv − h_uv²)/(1 + h_u² + h_v²)² at (u0, v0) and t = G⁻¹∇K, so that ∂K/∂w_i = t·a_i."""
+    d = fit.derivative_rows(degree, u0, v0, R)
+    hu, hv, huu, huv, hvv = np.einsum("qjp,qp->jq", d, coef)
+    W = 1.0 + hu**2 + hv**2
+    K = (huu * hvv - huv**2) / W**2
+    dK = np.stack([-4 * K * hu / W, -4 * K * hv / W, hvv / W**2, -2 * huv / W**2, huu / W**2], axis=1)
+    return K, np.einsum("qij,qj->qi", Ginv, np.einsum("qj,qjp->qp", dK, d))
+
+
+def evaluate(cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool) -> tuple[np.ndarray, ...]:
+    """K, the bias estimate K_D − K_{D+2}, Var K_D and Var(K_D − K_{D+2}) at the queries ``at`` [q, 3] (or
+    [q, 2] chart points), query j on centre ``c[j]``."""
+    if chart:
+        local = at - cf.origin[c, :2]
+    else:
+        local = np.einsum("qi,qij->qj", at - cf.origin[c], cf.E[c])
+    u0, v0 = _surface_uv(cf, c, local, chart)
+    K, t = _k_and_t(cf.coef[c], cf.Ginv[c], cf.degree, u0, v0, cf.R)
+    K_hi, t_hi = _k_and_t(cf.coef_hi[c], cf.Ginv_hi[c], cf.degree + 2, u0, v0, cf.R)
+    MV = cf.MV[c]
+    p = t.shape[1]
+    var = np.einsum("qi,qij,qj->q", t, MV[:, :p, :p], t)
+    diff = -t_hi
+    diff[:, :p] += t
+    var_bias = np.einsum("qi,qij,qj->q", diff, MV, diff)
+    return K, K - K_hi, var, var_bias

@@ -1,0 +1,228 @@
+"""``jet``: Gaussian curvature from measured samples by osculating jets (Cazals & Pouget; CGAL's
+``Monge_via_jet_fitting``), with its own error bar (docs/sensing.md).
+
+A pure function of the measured samples: nothing here knows the field, the swarm or the generated code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from geoswarm.codegen.errors import InputError
+
+from . import fit, select
+from .centres import evaluate
+from .centres import fit_centres as centres_fit
+from .neighbours import Neighbours
+
+MODELS = ("ambient", "surface")
+DEGREES = (2, 3, 4)
+BIAS_STEP = 2  # the bias of a degree-D jet from the jet of degree D + 2 (see bias_and_variance)
+ROUNDOFF = 16.0
+SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of height noise per sample (docs/sensing.md)
+
+
+@dataclass(frozen=True)
+class JetEstimate:
+    """K at each query point [Q] with its error bar E = √(bias² + std²) and its parts, the radius and degree of
+    the jet and the samples in its ball; NaN (``n_samples`` still counted) where a ball holds too few samples
+    for the jet and its bias jet."""
+
+    K: np.ndarray
+    E: np.ndarray
+    bias: np.ndarray
+    std: np.ndarray
+    radius: np.ndarray
+    degree: np.ndarray
+    n_samples: np.ndarray
+
+
+@dataclass(frozen=True)
+class FixedFit:
+    """One (R, D) on every query: K, the signed bias estimate K_D − K_{D+2}, the variance of K_D, the variance
+    of that bias estimate (its noise), and the samples per ball."""
+
+    K: np.ndarray
+    bias: np.ndarray
+    var: np.ndarray
+    var_bias: np.ndarray
+    n: np.ndarray
+
+
+def group(at: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """Queries binned by (x, y) into square cells of side ``size``: the mean query of each cell (the centre
+    whose jet serves the cell) and each query's cell. ``size`` 0: every query is its own centre."""
+    if size <= 0:
+        return at, np.arange(len(at))
+    _, which = np.unique(np.floor(at[:, :2] / size).astype(np.int64), axis=0, return_inverse=True)
+    which = which.ravel()
+    n = np.bincount(which)
+    centres = np.column_stack([np.bincount(which, weights=at[:, j]) / n for j in range(at.shape[1])])
+    return centres, which
+
+
+def fixed_fit(
+    nb: Neighbours,
+    at: np.ndarray,
+    R: float,
+    D: int,
+    noise: tuple[float, float, str],
+    floor: float,
+    share: float = 0.0,
+) -> FixedFit:
+    """K and its error parts at one radius and degree at every query ``at``: jets fitted on the balls of the
+    cell centres (:func:`group`, cells of side share·R) and evaluated at each query of the cell. ``floor``
+    is the round-off noise added in quadrature to the declared noise."""
+    Q = len(at)
+    out = np.full((4, Q), np.nan)
+    n = np.zeros(Q, dtype=int)
+    sigma_pos, sigma_height, model = noise
+    noisy = (float(np.hypot(sigma_pos, floor)), float(np.hypot(sigma_height, floor)), model)
+    centres, which = group(at, share * R)
+    order = np.argsort(which, kind="stable")
+    bounds = np.searchsorted(which[order], np.arange(len(centres) + 1))
+    for rows, pts, valid, origin in nb.chunks(centres, R):
+        cnt = valid.sum(axis=1)
+        queries = order[bounds[rows[0]] : bounds[rows[-1] + 1]]
+        local = which[queries] - rows[0]
+        n[queries] = cnt[local]
+        ok = cnt >= fit.n_terms(D + BIAS_STEP)
+        if not ok.any():
+            continue
+        slot = np.cumsum(ok) - 1
+        use = ok[local]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
+            res = evaluate(cf, slot[local[use]], at[queries[use]], nb.chart)
+        out[:, queries[use]] = np.stack(res)
+    K, bias, var, var_bias = out
+    return FixedFit(K, bias, var, var_bias, n)
+
+
+def _probe(nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], noise: tuple[float, float, str]) -> list[FixedFit]:
+    """Every degree's K and error parts at the probe points ``at``, each on its own ball of radius R."""
+    out = np.full((len(degrees), 4, len(at)), np.nan)
+    n = np.zeros(len(at), dtype=int)
+    for rows, pts, valid, origin in nb.chunks(at, R):
+        cnt = valid.sum(axis=1)
+        n[rows] = cnt
+        ok = cnt >= fit.n_terms(max(degrees) + BIAS_STEP)
+        if ok.any():
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                fits = centres_fit(pts[ok], valid[ok], origin[ok], R, degrees, noise)
+                for j, cf in enumerate(fits):
+                    out[j][:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart))
+    return [FixedFit(*out[j], n) for j in range(len(degrees))]
+
+
+def choose(
+    nb: Neighbours,
+    at: np.ndarray,
+    noise: tuple[float, float, str],
+    floor: float,
+    radius: float | None = None,
+    degree: int | None = None,
+) -> select.Choice:
+    """The (R, D) of least predicted bias² + variance on the probe points (select.predicted_mse), over the
+    ladder of radii (ascending, stopped two steps past the best) and DEGREES; a given ``radius`` or
+    ``degree`` is kept and only the other one chosen."""
+    h = select.spacing(nb.samples, nb.chart)
+    degrees = DEGREES if degree is None else (degree,)
+    radii = np.array([radius]) if radius is not None else select.LADDER * h
+    probes = at[select.probes(len(at))]
+    noisy = (float(np.hypot(noise[0], floor)), float(np.hypot(noise[1], floor)), noise[2])
+    mse = np.full((len(radii), len(degrees)), np.nan)
+    for i, R in enumerate(radii):
+        use = [j for j, D in enumerate(degrees) if radius is not None or select.usable(R, h, D, len(nb.samples))]
+        if not use:
+            continue
+        fits = _probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
+        for j, f in zip(use, fits, strict=True):
+            mse[i, j] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
+        seen = np.isfinite(mse[: i + 1]).any(axis=0)
+        if seen.all() and i >= max(np.nanargmin(mse[: i + 1, j]) for j in range(len(degrees))) + 2:
+            break
+    if not np.isfinite(mse).any():
+        i, j = len(radii) - 1, 0
+    else:
+        i, j = np.unravel_index(np.nanargmin(mse), mse.shape)
+    return select.Choice(float(radii[i]), int(degrees[j]), radii, degrees, mse)
+
+
+def _check(samples: np.ndarray, at: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str) -> None:
+    """Refuse inputs no jet can use, in one line each."""
+    if samples.ndim != 2 or samples.shape[1] != 3:
+        raise InputError(f"samples must be an (M, 3) array of measured points (got shape {samples.shape})")
+    if at.ndim != 2 or at.shape[1] not in (2, 3):
+        raise InputError(f"at must be a (Q, 3) or (Q, 2) array of query points (got shape {at.shape})")
+    if not (np.all(np.isfinite(samples)) and np.all(np.isfinite(at))):
+        raise InputError("samples and query points must be finite")
+    for name, s in zip(("sigma_pos", "sigma_height"), sigmas, strict=True):
+        if not (np.isfinite(s) and s >= 0):
+            raise InputError(f"{name} must be a finite number >= 0 (got {s})", param=name)
+    if radius is not None and not (np.isfinite(radius) and radius > 0):
+        raise InputError(f"jet radius must be a finite number > 0 (got {radius})", param="jet_radius")
+    if degree is not None and degree not in DEGREES:
+        raise InputError(f"jet degree must be one of {', '.join(map(str, DEGREES))} (got {degree})", param="jet_degree")
+    if model not in MODELS:
+        raise InputError(f"noise model must be one of {', '.join(MODELS)} (got {model!r})", param="noise_model")
+
+
+def jet_curvature(
+    samples: np.ndarray,
+    at: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+    share: float = 0.25,
+) -> JetEstimate:
+    """K at every query point ``at`` ([Q, 3] measured points, or [Q, 2] chart points: K of the fitted surface
+    above them) from the measured ``samples`` [M, 3] (x, y, height) within the jet's radius, with its error
+    bar. The noise: std ``sigma_pos`` on x and y, ``sigma_height`` (default: sigma_pos) on the height;
+    ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
+    perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
+    are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
+    samples, queries within a cell of side share·R share the jet of the cell's centre (0: every query fits its
+    own ball). Raises InputError on unusable input."""
+    samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(samples, at, (sigma_pos, H), radius, degree, model)
+    nb = Neighbours(samples, chart=at.shape[1] == 2)
+    floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
+    noise = (float(sigma_pos), float(H), model)
+    R, D = radius, degree
+    if R is None or D is None:
+        c = choose(nb, at, noise, floor, radius, degree)
+        R, D = c.radius, c.degree
+    if np.pi * (R / select.spacing(samples, nb.chart)) ** 2 <= SHARE_ABOVE:
+        share = 0.0  # a small ball is cheap: every query keeps its own
+    f = fixed_fit(nb, at, R, D, noise, floor, share)
+    bias2 = bias_squared(f)
+    Q = len(at)
+    return JetEstimate(
+        K=f.K,
+        E=np.sqrt(bias2 + f.var),
+        bias=np.sqrt(bias2),
+        std=np.sqrt(f.var),
+        radius=np.full(Q, float(R)),
+        degree=np.full(Q, int(D)),
+        n_samples=f.n,
+    )
+
+
+def bias_squared(f: FixedFit) -> np.ndarray:
+    """The bias² that enters E: the squared bias estimate K_D − K_{D+2}, shrunk by its own noise,
+    b̂²·b̂²/(b̂² + Var b̂) (all of it when the estimate stands clear of its noise, little when it does not)."""
+    b2 = f.bias**2
+    import os
+    mode = os.environ.get("JETB", "shrink")
+    if mode == "raw":
+        return b2
+    if mode == "deb":
+        return np.maximum(b2 - f.var_bias, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(b2 > 0, b2 * b2 / (b2 + f.var_bias), 0.0)
