@@ -215,14 +215,7 @@ def jet_curvature(
 
 
 def bias_squared(f: FixedFit) -> np.ndarray:
-    """The bias² that enters E: the squared bias estimate K_D − K_{D+2}, shrunk by its own noise,
-    b̂²·b̂²/(b̂² + Var b̂) (all of it when the estimate stands clear of its noise, little when it does not)."""
-    b2 = f.bias**2
-    import os
-    mode = os.environ.get("JETB", "shrink")
-    if mode == "raw":
-        return b2
-    if mode == "deb":
-        return np.maximum(b2 - f.var_bias, 0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(b2 > 0, b2 * b2 / (b2 + f.var_bias), 0.0)
+    """The bias² that enters E: the squared bias estimate (K_D − K_{D+2})², its own noise Var b̂ included (on
+    average it adds Var b̂): a conservative bar where the bias hides in the noise, which a noise-corrected or
+    shrunk bias would under-cover (docs/sensing.md, the calibration tables)."""
+    return np.where(np.isfinite(f.bias), f.bias**2, np.nan)

@@ -55,6 +55,7 @@ def probes(n_queries: int) -> np.ndarray:
 
 def usable(R: float, h: float, degree: int, n_samples: int) -> bool:
     """Whether a ball of radius R of a regular sampling at spacing h holds twice the terms of the bias jet
-    (degree + 2), and no more samples than four times the whole set (beyond, every ball is the whole set)."""
+    (degree + 2), and no more than a quarter of all samples (a ball wider than that is mostly the edge of the
+    sampled patch, where the bias estimate is weakest)."""
     area = np.pi * (R / h) ** 2
-    return bool(2 * n_terms(degree + 2) <= area <= 4 * max(n_samples, 1))
+    return bool(2 * n_terms(degree + 2) <= area <= n_samples / 4)
