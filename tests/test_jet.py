@@ -4,6 +4,7 @@ bar on potentials drawn at random."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -120,7 +121,7 @@ def test_is_a_pure_function_of_the_samples() -> None:
 
 
 def sincos_grid(h: float = 0.1, half: float = 2.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    F, K = anchor.sincos()
+    _, K = anchor.sincos()
     x, y = grid_points(h, half)
     return x, y, K(x, y)
 
@@ -170,7 +171,7 @@ def test_selection_widens_or_lowers_with_noise() -> None:
         pts = anchor.measured(F, x, y, s, s, "ambient", rng)
         c = choose(Neighbours(pts, chart=False), pts, (s, s, "ambient"), 1e-14)
         picks.append((c.radius, c.degree))
-    for (r0, d0), (r1, d1) in zip(picks, picks[1:], strict=False):
+    for (r0, d0), (r1, d1) in itertools.pairwise(picks):
         assert r1 > r0 or d1 < d0, picks
 
 
@@ -185,7 +186,7 @@ def test_fixed_fit_parts_are_consistent() -> None:
     assert np.allclose(f.K, est.K, rtol=1e-6, equal_nan=True)
 
 
-def trig_field(p: list[float]):  # noqa: ANN201
+def trig_field(p: list[float]) -> tuple[anchor.Field, anchor.Field]:
     """F = Σ_k a_k sin(w_k·x + φ_k) + q₁x² + q₂xy + q₃y², with its exact K."""
     waves = [(p[4 * k], p[4 * k + 1], p[4 * k + 2], p[4 * k + 3]) for k in range(3)]
     q1, q2, q3 = p[12:15]

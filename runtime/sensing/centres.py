@@ -4,6 +4,7 @@ query costs a few small matrix products instead of a pass over its own ball (doc
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,10 +44,8 @@ def _inverse(G: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError:
         inv = np.full(G.shape, np.nan)
         for i in range(len(G)):
-            try:
+            with contextlib.suppress(np.linalg.LinAlgError):
                 inv[i] = np.linalg.solve(Gs[i], eye[i])
-            except np.linalg.LinAlgError:
-                pass
     return inv * s[:, :, None] * s[:, None, :]
 
 
@@ -70,13 +69,10 @@ def fit_centres(
         Ginv = _inverse(_gram(M, D))
         r[D] = Ginv
         coefs[D] = np.einsum("cij,cj->ci", Ginv, Z[:, a, bb])
-    zeros = np.zeros(len(origin))
     low = min(degrees)  # the least noisy gradient: at high noise, a noisy m_i would inflate V_i
-    V = fit.residual_variance(b, fit.Jet(low, coefs[low], zeros, zeros, zeros), *noise)
+    V = fit.residual_variance(b, coefs[low], low, *noise)
     MVg = (b.pu * V[:, None, :]) @ np.swapaxes(b.pv, 1, 2)
-    return [
-        CentreFit(origin, b.E, R, D, coefs[D], coefs[D + 2], r[D], r[D + 2], _gram(MVg, D + 2)) for D in degrees
-    ]
+    return [CentreFit(origin, b.E, R, D, coefs[D], coefs[D + 2], r[D], r[D + 2], _gram(MVg, D + 2)) for D in degrees]
 
 
 def _surface_uv(
@@ -114,13 +110,13 @@ def _k_and_t(
     return K, np.einsum("qij,qj->qi", Ginv, np.einsum("qj,qjp->qp", dK, d))
 
 
-def evaluate(cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool) -> tuple[np.ndarray, ...]:
+def evaluate(
+    cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool, noise: tuple[float, float, str]
+) -> tuple[np.ndarray, ...]:
     """K, the bias estimate K_D − K_{D+2}, Var K_D and Var(K_D − K_{D+2}) at the queries ``at`` [q, 3] (or
-    [q, 2] chart points), query j on centre ``c[j]``."""
-    if chart:
-        local = at - cf.origin[c, :2]
-    else:
-        local = np.einsum("qi,qij->qj", at - cf.origin[c], cf.E[c])
+    [q, 2] chart points, exact), query j on centre ``c[j]``; Var K_D includes the measured query's own
+    displacement (:func:`_displacement_variance`)."""
+    local = at - cf.origin[c, :2] if chart else np.einsum("qi,qij->qj", at - cf.origin[c], cf.E[c])
     u0, v0 = _surface_uv(cf, c, local, chart)
     K, t = _k_and_t(cf.coef[c], cf.Ginv[c], cf.degree, u0, v0, cf.R)
     K_hi, t_hi = _k_and_t(cf.coef_hi[c], cf.Ginv_hi[c], cf.degree + 2, u0, v0, cf.R)
@@ -130,4 +126,34 @@ def evaluate(cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool) -> tuple
     diff = -t_hi
     diff[:, :p] += t
     var_bias = np.einsum("qi,qij,qj->q", diff, MV, diff)
+    if not chart:
+        var = var + _displacement_variance(cf, c, u0, v0, noise)
     return K, K - K_hi, var, var_bias
+
+
+def _displacement_variance(
+    cf: CentreFit, c: np.ndarray, u0: np.ndarray, v0: np.ndarray, noise: tuple[float, float, str]
+) -> np.ndarray:
+    """|∇K|²-weighted variance of where a measured query point sits along the surface: K is read at the
+    measured point, the truth at the true one, so the point's own tangential noise adds K_u²s_u² + K_v²s_v²
+    (K_u to leading order, (h_uuu h_vv + h_uu h_uvv − 2 h_uv h_uuv)/W², from the degree-(D + 2) jet). The
+    only first-order error of on-surface (chart) noise with an exact height."""
+    coef = cf.coef_hi[c]
+    D = cf.degree + 2
+    h = np.einsum("qjp,qp->jq", fit.derivative_rows(D, u0, v0, cf.R), coef)
+    t = np.einsum("qjp,qp->jq", fit.derivative_rows(D, u0, v0, cf.R, fit.THIRD), coef)
+    _, _, huu, huv, hvv = h
+    W2 = (1.0 + h[0] ** 2 + h[1] ** 2) ** 2
+    Ku = (t[0] * hvv + huu * t[2] - 2 * huv * t[1]) / W2
+    Kv = (t[1] * hvv + huu * t[3] - 2 * huv * t[2]) / W2
+    S, H, model = noise
+    E = cf.E[c]
+    out = np.zeros(len(c))
+    for Kd, e in ((Ku, E[:, :, 0]), (Kv, E[:, :, 1])):
+        if model == "surface":  # a chart step (δx, δy) moves the point by (δx, δy, ∇F·δ), ∇F = −n_xy / n_z
+            grad = -E[:, :2, 2] / E[:, 2:3, 2]
+            s2 = S**2 * np.sum((e[:, :2] + grad * e[:, 2:3]) ** 2, axis=1) + H**2 * e[:, 2] ** 2
+        else:
+            s2 = S**2 * (e[:, 0] ** 2 + e[:, 1] ** 2) + H**2 * e[:, 2] ** 2
+        out += Kd**2 * s2
+    return out

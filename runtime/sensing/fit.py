@@ -1,5 +1,6 @@
-"""Batched osculating-jet fits on padded balls of samples (docs/sensing.md): the PCA frame, the moments of the
-sample cloud, the least-squares jets of degree D and D + 2, K at the point, and its first-order variance.
+"""The pieces of a batched osculating-jet fit on padded balls of samples (docs/sensing.md): the PCA frame, the
+powers and moments of the tangent coordinates, polynomials at the samples, the derivative rows at a point, and
+the first-order variance of each sample's residual.
 
 Every array here has a leading query axis ``q`` and, per query, ``k`` padded neighbour slots (``valid`` marks
 the real ones); all work is batched matrix products over that axis, no Python loop over points.
@@ -86,39 +87,15 @@ def grid_of(coef: np.ndarray, degree: int) -> np.ndarray:
     return C
 
 
-@dataclass(frozen=True)
-class Jet:
-    """A degree-D least-squares jet per query: coefficients (scaled coordinates), K at the evaluation point,
-    the gradient (h_u, h_v) there, and t = G⁻¹∇K (so ∂K/∂w_i = t·a_i)."""
-
-    degree: int
-    coef: np.ndarray
-    K: np.ndarray
-    grad: np.ndarray
-    t: np.ndarray
+FIRST_SECOND = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+THIRD = ((3, 0), (2, 1), (1, 2), (0, 3))
 
 
-def solve(G: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Batched G x = r (r [q, p, m]) after Jacobi scaling; a singular system (samples on a curve) gives NaN
-    for that query."""
-    s = 1.0 / np.sqrt(np.maximum(np.einsum("qii->qi", G), 1e-300))
-    Gs = G * s[:, :, None] * s[:, None, :]
-    rs = r * s[..., None]
-    try:
-        x = np.linalg.solve(Gs, rs)
-    except np.linalg.LinAlgError:
-        x = np.full(r.shape, np.nan)
-        for i in range(len(Gs)):
-            try:
-                x[i] = np.linalg.solve(Gs[i], rs[i])
-            except np.linalg.LinAlgError:
-                pass
-    return x * s[..., None]
-
-
-def derivative_rows(degree: int, u0: np.ndarray, v0: np.ndarray, R: float) -> np.ndarray:
-    """Rows d [q, 5, p] with (h_u, h_v, h_uu, h_uv, h_vv) = d·c at the scaled point (u0, v0), in the
-    unscaled units of the frame."""
+def derivative_rows(
+    degree: int, u0: np.ndarray, v0: np.ndarray, R: float, orders: tuple[tuple[int, int], ...] = FIRST_SECOND
+) -> np.ndarray:
+    """Rows d [q, n, p] with ∂^(i+j) h/∂u^i ∂v^j = d·c at the scaled point (u0, v0), in the unscaled units of
+    the frame, for (i, j) in ``orders`` (default h_u, h_v, h_uu, h_uv, h_vv)."""
     a, b = terms(degree)
 
     pu0 = u0[:, None] ** np.arange(degree + 1) if np.any(u0) else np.eye(1, degree + 1)
@@ -131,25 +108,8 @@ def derivative_rows(degree: int, u0: np.ndarray, v0: np.ndarray, R: float) -> np
         ea, eb = np.maximum(a - da, 0), np.maximum(b - db, 0)
         return falling(a, da) * falling(b, db) * pu0[:, ea] * pv0[:, eb] / R ** (da + db)
 
-    rows = np.stack([mono(1, 0), mono(0, 1), mono(2, 0), mono(1, 1), mono(0, 2)], axis=1)
+    rows = np.stack([mono(i, j) for i, j in orders], axis=1)
     return np.broadcast_to(rows, (len(u0), *rows.shape[1:]))
-
-
-def jet(b: Ball, M: np.ndarray, Z: np.ndarray, degree: int, u0: np.ndarray, v0: np.ndarray) -> Jet:
-    """The degree-``degree`` fit from the moment grids M[a, b] = Σ u^a v^b and Z[a, b] = Σ w u^a v^b, with K
-    = (h_uu h_vv − h_uv²)/(1 + h_u² + h_v²)² at (u0, v0) and its gradient in the coefficients. One solve
-    serves both: the coefficients G⁻¹r and G⁻¹d for the five derivative rows d (G is symmetric)."""
-    a, bb = terms(degree)
-    G = M[:, a[:, None] + a[None, :], bb[:, None] + bb[None, :]]
-    d = derivative_rows(degree, u0, v0, b.R)
-    X = solve(G, np.concatenate([Z[:, a, bb][..., None], np.swapaxes(d, 1, 2)], axis=2))
-    coef = X[..., 0]
-    hu, hv, huu, huv, hvv = np.einsum("qjp,qp->jq", d, coef)
-    W = 1.0 + hu**2 + hv**2
-    K = (huu * hvv - huv**2) / W**2
-    dK = np.stack([-4 * K * hu / W, -4 * K * hv / W, hvv / W**2, -2 * huv / W**2, huu / W**2], axis=1)
-    t = np.einsum("qpj,qj->qp", X[..., 1:], dK)
-    return Jet(degree, coef, K, np.stack([hu, hv], axis=1), t)
 
 
 def moments(b: Ball, power: int, zpower: int) -> tuple[np.ndarray, np.ndarray]:
@@ -159,13 +119,15 @@ def moments(b: Ball, power: int, zpower: int) -> tuple[np.ndarray, np.ndarray]:
     return M, Z
 
 
-def residual_variance(b: Ball, J: Jet, sigma_pos: float, sigma_height: float, model: str) -> np.ndarray:
+def residual_variance(
+    b: Ball, coef: np.ndarray, degree: int, sigma_pos: float, sigma_height: float, model: str
+) -> np.ndarray:
     """First-order variance of each sample's residual w_i − h(u_i, v_i) [q, k]: the noise δ projected on
     m = e_w − h_u e_u − h_v e_v (the fitted surface's unnormalised normal at the sample). ``ambient``: δ has
     std S on x, y and H on the height, Var = S²(m_x² + m_y²) + H² m_z²; ``surface``: the chart noise moves a
     sample along the surface (no first-order residual), Var = H² m_z²."""
-    D = J.degree
-    C = grid_of(J.coef, D)
+    D = degree
+    C = grid_of(coef, D)
     a = np.arange(1, D + 1)
     Cu = C[:, 1:, :] * a[None, :, None] / b.R
     Cv = C[:, :, 1:] * a[None, None, :] / b.R

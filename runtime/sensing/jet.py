@@ -19,9 +19,11 @@ from .neighbours import Neighbours
 
 MODELS = ("ambient", "surface")
 DEGREES = (2, 3, 4)
-BIAS_STEP = 2  # the bias of a degree-D jet from the jet of degree D + 2 (see bias_and_variance)
-ROUNDOFF = 16.0
-SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of height noise per sample (docs/sensing.md)
+# The bias of a degree-D jet from the jet of degree D + 2: on a ball symmetric about the point, the odd terms
+# of degree D + 1 barely bias the even second derivatives, and a D + 1 jet would miss the even D + 2 terms.
+BIAS_STEP = 2
+ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
+SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this
 
 
 @dataclass(frozen=True)
@@ -95,13 +97,15 @@ def fixed_fit(
         use = ok[local]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
-            res = evaluate(cf, slot[local[use]], at[queries[use]], nb.chart)
+            res = evaluate(cf, slot[local[use]], at[queries[use]], nb.chart, noisy)
         out[:, queries[use]] = np.stack(res)
     K, bias, var, var_bias = out
     return FixedFit(K, bias, var, var_bias, n)
 
 
-def _probe(nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], noise: tuple[float, float, str]) -> list[FixedFit]:
+def _probe(
+    nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], noise: tuple[float, float, str]
+) -> list[FixedFit]:
     """Every degree's K and error parts at the probe points ``at``, each on its own ball of radius R."""
     out = np.full((len(degrees), 4, len(at)), np.nan)
     n = np.zeros(len(at), dtype=int)
@@ -113,8 +117,8 @@ def _probe(nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], n
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 fits = centres_fit(pts[ok], valid[ok], origin[ok], R, degrees, noise)
                 for j, cf in enumerate(fits):
-                    out[j][:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart))
-    return [FixedFit(*out[j], n) for j in range(len(degrees))]
+                    out[j][:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart, noise))
+    return [FixedFit(out[j, 0], out[j, 1], out[j, 2], out[j, 3], n) for j in range(len(degrees))]
 
 
 def choose(
@@ -144,14 +148,18 @@ def choose(
         seen = np.isfinite(mse[: i + 1]).any(axis=0)
         if seen.all() and i >= max(np.nanargmin(mse[: i + 1, j]) for j in range(len(degrees))) + 2:
             break
-    if not np.isfinite(mse).any():
-        i, j = len(radii) - 1, 0
-    else:
-        i, j = np.unravel_index(np.nanargmin(mse), mse.shape)
-    return select.Choice(float(radii[i]), int(degrees[j]), radii, degrees, mse)
+    best = (len(radii) - 1, 0) if not np.isfinite(mse).any() else np.unravel_index(np.nanargmin(mse), mse.shape)
+    return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse)
 
 
-def _check(samples: np.ndarray, at: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str) -> None:
+def _check(
+    samples: np.ndarray,
+    at: np.ndarray,
+    sigmas: tuple[float, float],
+    radius: float | None,
+    degree: int | None,
+    model: str,
+) -> None:
     """Refuse inputs no jet can use, in one line each."""
     if samples.ndim != 2 or samples.shape[1] != 3:
         raise InputError(f"samples must be an (M, 3) array of measured points (got shape {samples.shape})")
