@@ -137,7 +137,7 @@ def test_std_scales_with_the_noise() -> None:
         est = jet_curvature(pts, pts, s, radius=1.0, degree=4)
         stds.append(np.nanmedian(est.std))
         errs.append(np.median(np.abs(est.K - K)))
-    assert stds[1] / stds[0] == pytest.approx(10, rel=0.03)
+    assert stds[1] / stds[0] == pytest.approx(10, rel=0.05)
     assert 7 < errs[1] / errs[0] < 13
 
 

@@ -136,10 +136,10 @@ def _displacement_variance(
 ) -> np.ndarray:
     """|∇K|²-weighted variance of where a measured query point sits along the surface: K is read at the
     measured point, the truth at the true one, so the point's own tangential noise adds K_u²s_u² + K_v²s_v²
-    (K_u to leading order, (h_uuu h_vv + h_uu h_uvv − 2 h_uv h_uuv)/W², from the degree-(D + 2) jet). The
+    (K_u to leading order, (h_uuu h_vv + h_uu h_uvv − 2 h_uv h_uuv)/W²). The
     only first-order error of on-surface (chart) noise with an exact height."""
-    coef = cf.coef_hi[c]
-    D = cf.degree + 2
+    # the jet of degree D when it has third derivatives (less noisy), else the one of degree D + 2
+    coef, D = (cf.coef[c], cf.degree) if cf.degree >= 3 else (cf.coef_hi[c], cf.degree + 2)
     h = np.einsum("qjp,qp->jq", fit.derivative_rows(D, u0, v0, cf.R), coef)
     t = np.einsum("qjp,qp->jq", fit.derivative_rows(D, u0, v0, cf.R, fit.THIRD), coef)
     _, _, huu, huv, hvv = h

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from .fit import n_terms
 
-LADDER = 2.0 ** (np.arange(3, 11) / 2)  # radii in units of the sample spacing: 2.8 … 32, steps of √2
+LADDER = 2.0 ** (np.arange(3, 13) / 2)  # radii in units of the sample spacing: 2.8 … 64, steps of √2
 PROBES = 64  # query points the choice is made on
 TRIM = 0.8  # the predicted MSE is averaged over the 80 % of probes with the smallest variance (not the edges)
 
@@ -27,12 +27,16 @@ class Choice:
 
 
 def spacing(samples: np.ndarray, chart: bool) -> float:
-    """The median distance from a sample to its nearest neighbour (in (x, y) for chart queries), from at most
-    2000 evenly strided samples."""
+    """The mean spacing 1/√ρ of the samples (in (x, y) for chart queries), ρ the median number of samples per
+    unit area in discs of ten nearest-neighbour distances around at most 2000 evenly strided samples: pooled
+    passes that overlap have close pairs, and the nearest distance alone would read them as a fine sampling."""
     pts = samples[:, :2] if chart else samples
     probe = pts[:: max(1, len(pts) // 2000)]
-    d = cKDTree(pts).query(probe, k=2)[0][:, 1]
-    return float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+    tree = cKDTree(pts)
+    d = tree.query(probe, k=2)[0][:, 1]
+    r0 = 10 * float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+    rho = float(np.median(tree.query_ball_point(probe, r0, return_length=True))) / (np.pi * r0**2)
+    return 1.0 / np.sqrt(rho) if rho > 0 else r0
 
 
 def predicted_mse(K: np.ndarray, bias: np.ndarray, var: np.ndarray, var_bias: np.ndarray) -> float:
