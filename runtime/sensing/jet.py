@@ -23,7 +23,8 @@ DEGREES = (2, 3, 4)
 # of degree D + 1 barely bias the even second derivatives, and a D + 1 jet would miss the even D + 2 terms.
 BIAS_STEP = 2
 ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
-SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this
+SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this,
+SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's)
 
 
 @dataclass(frozen=True)
@@ -194,8 +195,8 @@ def jet_curvature(
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
     are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples, queries within a cell of side share·R share the jet of the cell's centre (0: every query fits its
-    own ball). Raises InputError on unusable input."""
+    samples and D ≥ 3, queries within a cell of side share·R share the jets of the cell's centre (0: every
+    query fits its own ball). Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
@@ -206,8 +207,8 @@ def jet_curvature(
     if R is None or D is None:
         c = choose(nb, at, noise, floor, radius, degree)
         R, D = c.radius, c.degree
-    if np.pi * (R / select.spacing(samples, nb.chart)) ** 2 <= SHARE_ABOVE:
-        share = 0.0  # a small ball is cheap: every query keeps its own
+    if D < SHARE_DEGREE or np.pi * (R / select.spacing(samples, nb.chart)) ** 2 <= SHARE_ABOVE:
+        share = 0.0  # a small ball is cheap, and a quadric's K is one number: every query keeps its own ball
     f = fixed_fit(nb, at, R, D, noise, floor, share)
     bias2 = bias_squared(f)
     Q = len(at)
