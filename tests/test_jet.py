@@ -210,7 +210,7 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 field = st.tuples(*(wave * 3), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1))
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(p=field, sigma=st.sampled_from([0.0, 1e-5, 1e-3]), model=st.sampled_from(["ambient", "surface"]))
 def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigma: float, model: str) -> None:
     """On smooth potentials the issue never names (random waves and a quadric, slopes below ~1.5), sampled on

@@ -24,7 +24,8 @@ DEGREES = (2, 3, 4)
 BIAS_STEP = 2
 ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
 SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this,
-SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's)
+SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's),
+SHARE_BIAS = 0.02  # and only when the chosen (R, D)'s predicted bias² is below 2 % of its variance
 
 
 @dataclass(frozen=True)
@@ -139,18 +140,21 @@ def choose(
     probes = at[select.probes(len(at))]
     noisy = (float(np.hypot(noise[0], floor)), float(np.hypot(noise[1], floor)), noise[2])
     mse = np.full((len(radii), len(degrees)), np.nan)
+    parts = np.full((len(radii), len(degrees), 2), np.nan)
     for i, R in enumerate(radii):
         use = [j for j, D in enumerate(degrees) if radius is not None or select.usable(R, h, D, len(nb.samples))]
         if not use:
             continue
         fits = _probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
         for j, f in zip(use, fits, strict=True):
-            mse[i, j] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
+            parts[i, j] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
+            mse[i, j] = parts[i, j].sum()
         seen = np.isfinite(mse[: i + 1]).any(axis=0)
         if seen.all() and i >= max(np.nanargmin(mse[: i + 1, j]) for j in range(len(degrees))) + 2:
             break
     best = (len(radii) - 1, 0) if not np.isfinite(mse).any() else np.unravel_index(np.nanargmin(mse), mse.shape)
-    return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse)
+    b2, var = parts[best[0], best[1]]
+    return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
 def _check(
@@ -195,7 +199,7 @@ def jet_curvature(
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
     are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples and D ≥ 3, queries within a cell of side share·R share the jets of the cell's centre (0: every
+    samples, D ≥ 3 and the noise, not the bias, leads the predicted error, queries within a cell of side share·R share the jets of the cell's centre (0: every
     query fits its own ball). Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
@@ -204,11 +208,14 @@ def jet_curvature(
     floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)
     R, D = radius, degree
+    bias_led = False
     if R is None or D is None:
         c = choose(nb, at, noise, floor, radius, degree)
         R, D = c.radius, c.degree
-    if D < SHARE_DEGREE or np.pi * (R / select.spacing(samples, nb.chart)) ** 2 <= SHARE_ABOVE:
-        share = 0.0  # a small ball is cheap, and a quadric's K is one number: every query keeps its own ball
+        bias_led = not c.bias2 <= SHARE_BIAS * c.var  # off-centre jets are more biased: share only under noise
+    big = np.pi * (R / select.spacing(samples, nb.chart)) ** 2 > SHARE_ABOVE
+    if D < SHARE_DEGREE or not big or bias_led:
+        share = 0.0  # cheap, or a quadric's K is one number, or bias-led: every query keeps its own ball
     f = fixed_fit(nb, at, R, D, noise, floor, share)
     bias2 = bias_squared(f)
     Q = len(at)

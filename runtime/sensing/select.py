@@ -17,13 +17,16 @@ TRIM = 0.8  # the predicted MSE is averaged over the 80 % of probes with the sma
 
 @dataclass(frozen=True)
 class Choice:
-    """The chosen radius and degree, and every candidate's predicted MSE (NaN where it has too few samples)."""
+    """The chosen radius and degree, every candidate's predicted MSE (NaN where it has too few samples), and
+    the chosen one's predicted bias² (``bias2``) and variance (``var``)."""
 
     radius: float
     degree: int
     radii: np.ndarray
     degrees: tuple[int, ...]
     mse: np.ndarray
+    bias2: float = float("nan")
+    var: float = float("nan")
 
 
 def spacing(samples: np.ndarray, chart: bool) -> float:
@@ -39,17 +42,17 @@ def spacing(samples: np.ndarray, chart: bool) -> float:
     return 1.0 / np.sqrt(rho) if rho > 0 else r0
 
 
-def predicted_mse(K: np.ndarray, bias: np.ndarray, var: np.ndarray, var_bias: np.ndarray) -> float:
-    """Mean predicted bias² + variance over the probes, the mean bias² unbiased for its own noise (the mean of
+def predicted_mse(K: np.ndarray, bias: np.ndarray, var: np.ndarray, var_bias: np.ndarray) -> tuple[float, float]:
+    """Mean predicted bias² and variance over the probes (their sum is the MSE), the mean bias² unbiased for its own noise (the mean of
     b̂² − Var b̂, floored at 0, so that a noise-dominated bias estimate does not pass for bias), over the TRIM
     share of probes with the smallest variance (edge points, with half a ball, would otherwise decide for the
     interior)."""
     ok = np.isfinite(K) & np.isfinite(var) & np.isfinite(bias)
     if ok.sum() < max(4, 0.5 * len(K)):
-        return float("nan")
+        return float("nan"), float("nan")
     keep = var[ok] <= np.quantile(var[ok], TRIM)
     b2 = max(float(np.mean((bias[ok] ** 2 - var_bias[ok])[keep])), 0.0)
-    return b2 + float(np.mean(var[ok][keep]))
+    return b2, float(np.mean(var[ok][keep]))
 
 
 def probes(n_queries: int) -> np.ndarray:
