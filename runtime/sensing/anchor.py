@@ -84,9 +84,10 @@ def measure(
     seed: int = 0,
     radius: float | None = None,
     degree: int | None = None,
+    share: float = 0.25,
 ) -> list[Row]:
     """For each σ: noise of std σ on x, y (and ``height``·σ on the height when given, else σ), the jet at every
-    measured point, against the exact K at the true point."""
+    measured point, against the exact K at the true point (``share``: see :func:`jet_curvature`)."""
     rng = np.random.default_rng(seed)
     K_true = K(x, y)
     rows = []
@@ -94,7 +95,7 @@ def measure(
         H = s if height is None else height * s
         pts = measured(F, x, y, s, H, model, rng)
         t0 = time.process_time()
-        est = jet_curvature(pts, pts, s, H, radius=radius, degree=degree, model=model)
+        est = jet_curvature(pts, pts, s, H, radius=radius, degree=degree, model=model, share=share)
         dt = time.process_time() - t0
         rel = relative_error(est, K_true)
         rows.append(

@@ -199,8 +199,9 @@ def jet_curvature(
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
     are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples, D ≥ 3 and the noise, not the bias, leads the predicted error, queries within a cell of side share·R share the jets of the cell's centre (0: every
-    query fits its own ball). Raises InputError on unusable input."""
+    samples, D ≥ 3 and the noise, not the bias, leads the predicted error, the queries within a cell of side
+    share·R share the jets of the cell's centre (0: every query fits its own ball). Raises InputError on
+    unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)

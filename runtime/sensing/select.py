@@ -43,10 +43,10 @@ def spacing(samples: np.ndarray, chart: bool) -> float:
 
 
 def predicted_mse(K: np.ndarray, bias: np.ndarray, var: np.ndarray, var_bias: np.ndarray) -> tuple[float, float]:
-    """Mean predicted bias² and variance over the probes (their sum is the MSE), the mean bias² unbiased for its own noise (the mean of
-    b̂² − Var b̂, floored at 0, so that a noise-dominated bias estimate does not pass for bias), over the TRIM
-    share of probes with the smallest variance (edge points, with half a ball, would otherwise decide for the
-    interior)."""
+    """Mean predicted bias² and variance over the probes (their sum is the MSE). The mean bias² is unbiased
+    for its own noise (the mean of b̂² − Var b̂, floored at 0, so that a noise-dominated bias estimate does
+    not pass for bias); both are averaged over the TRIM share of probes with the smallest variance (edge
+    points, with half a ball, would otherwise decide for the interior)."""
     ok = np.isfinite(K) & np.isfinite(var) & np.isfinite(bias)
     if ok.sum() < max(4, 0.5 * len(K)):
         return float("nan"), float("nan")
