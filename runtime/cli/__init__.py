@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # the commands' modules load only when their command runs
     from geoswarm.runtime.build import BuildRecord
     from geoswarm.runtime.check import VerifyResult
     from geoswarm.runtime.control import ControlSummary
+    from geoswarm.runtime.design import DesignResult
     from geoswarm.runtime.figures import FiguresIndex
     from geoswarm.runtime.folder import Folder
     from geoswarm.runtime.maps import MapSummary
@@ -146,6 +147,22 @@ def cmd_map(args: argparse.Namespace) -> MapSummary:
     return _finished(summary, args.out)
 
 
+def cmd_design(args: argparse.Namespace) -> DesignResult:
+    from geoswarm.runtime.design import DesignConfig, design
+    from geoswarm.runtime.params import for_cli, from_args
+
+    handle = _opened(args)
+    params = handle.manifest.param_values(param_floats(args.param))
+    paper = {} if args.head is not None else {"head": None}  # no --head: the paper's (None is no vector text)
+    cfg: DesignConfig = from_args(DesignConfig, args, region=args.region, params=params, **paper)
+    try:
+        return design(
+            handle, cfg, check=args.check, workers=args.workers, scheduler=args.scheduler, progress=not args.json
+        )
+    except InputError as exc:
+        raise for_cli(exc, DesignConfig) from None
+
+
 def print_human(command: str, result: dict[str, Any]) -> None:
     """What a person reads after each command (``--json`` prints the record instead)."""
     print(FORMATS[command](result))
@@ -161,6 +178,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
     "bench": cmd_bench,
     "sweep": cmd_sweep,
     "map": cmd_map,
+    "design": cmd_design,
 }
 
 

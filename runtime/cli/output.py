@@ -128,6 +128,27 @@ def format_bench(result: dict[str, Any]) -> str:
     return format_rows(result["rows"])
 
 
+def format_design(result: dict[str, Any]) -> str:
+    """A design record: the recommended formation, its prediction and, with --check, the measurement."""
+    rec, noise, jet = result["recommended"], result["noise"], result["jet"]
+    passes = f", {rec['passes']} passes per edge ({rec['runs']} runs)" if "passes" in rec else ""
+    lines = [
+        f"noise: S = {noise['pos']:g} on chart x, y, H = {noise['height']:g} on the height ({noise['model']} model); "
+        f"target median |K_est - K|/|K| <= {result['target_pct']:g} %",
+        f"recommended: {rec['followers']} followers, d = {rec['d']:g}, t_s = {rec['ts']:g}{passes}, T = {rec['T']:g}",
+        f"communications: {result['communications']} (agents x communication times; "
+        f"{result['candidates_weighed']} candidates weighed)",
+        f"jet: R = {jet['radius']:.3g}, D = {jet['degree']}",
+        f"predicted median error: {result['predicted_median_pct']:.3g} %",
+    ]
+    if "measured_median_pct" in result:
+        lines.append(
+            f"measured median error:  {result['measured_median_pct']:.3g} % (measured / predicted "
+            f"{_fmt(result['ratio'])}; calibration {100 * result['calibration']:.1f} % within 2E)"
+        )
+    return "\n".join(lines)
+
+
 FORMATS = {
     "generate": format_generate,
     "build": format_build,
@@ -138,4 +159,5 @@ FORMATS = {
     "map": format_map,
     "sweep": format_sweep,
     "figures": format_figures,
+    "design": format_design,
 }

@@ -19,6 +19,7 @@ COMMAND_OPTIONS = {
     "simulate": (*RUN_OPTIONS, "--no-plot", "--npz"),
     "control": RUN_OPTIONS,
     "map": ("--workers", "--scheduler", "--out", "--force"),
+    "design": ("--check", "--workers", "--scheduler"),
 }
 # control's --seed is its velocity noise (ControlConfig.seed): control takes no position noise
 CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_seed")
@@ -105,6 +106,20 @@ def _map_flags(m: argparse.ArgumentParser) -> None:
     m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
 
 
+def _design_flags(p: argparse.ArgumentParser) -> None:
+    """``geoswarm design`` (docs/design.md): every DesignConfig flag, then ``--check`` and where it runs."""
+    from geoswarm.runtime.design import DesignConfig
+
+    p.add_argument("dir", help="the generated folder (a graph potential F(x, y))")
+    add_arguments(p, DesignConfig)
+    p.add_argument(
+        "--check", action="store_true", help="run the recommendation with the declared noise and print the measured error"
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(0), default=0, help="--check on N local Dask workers (default 0: here)")
+    where.add_argument("--scheduler", help="--check on a running Dask scheduler, e.g. tcp://host:8786")
+
+
 def _generate_flags(g: argparse.ArgumentParser) -> None:
     g.add_argument("expr", nargs="?", help="the potential F, e.g. 'sin(x/a) + cos(y/a)'")
     g.add_argument("--coords", help="comma-separated coordinate names, e.g. x,y")
@@ -158,6 +173,9 @@ def make_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
     sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh", fill=_map_flags)
+    sub.add_parser(
+        "design", help="the fewest agent-communications that sense K to a target error under noise", fill=_design_flags
+    )
     be = sub.add_parser("bench", help="benchmarks against the baselines an expert would use")
     be.add_argument(
         "section",
@@ -176,6 +194,7 @@ def make_parser() -> argparse.ArgumentParser:
             "verify",
             "swarm",
             "dmd",
+            "sensing",
         ],
     )
     for p in sub.choices.values():
