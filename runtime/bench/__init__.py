@@ -11,6 +11,7 @@ from .m4 import bench_m4
 from .maps import bench_map
 from .metrics import bench_metrics
 from .runtime import bench_dmd, bench_swarm, bench_verify
+from .sensing import bench_sensing
 from .sweep import bench_sweep
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
@@ -25,6 +26,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "verify": bench_verify,
     "swarm": bench_swarm,
     "dmd": bench_dmd,
+    "sensing": bench_sensing,
 }
 
 __all__ = [
@@ -39,6 +41,7 @@ __all__ = [
     "bench_m4",
     "bench_map",
     "bench_metrics",
+    "bench_sensing",
     "bench_swarm",
     "bench_sweep",
     "bench_verify",
