@@ -121,7 +121,7 @@ def test_the_measured_noise_is_simulates():
 
 def test_the_json_record():
     m = Measurement(0.3, 0.95, 1.2, 4, 900)
-    r = DesignResult(Candidate(20, 0.1, 0.2), 10.0, 1, 0.25, 1071, 0.5, 1e-4, 1e-4, 1.2, 4, 6, m)
+    r = DesignResult(Candidate(20, 0.1, 0.2), 10.0, 1, 0.25, 1071, 0.5, 1e-4, 1e-4, 1.2, 4, 0.0, 6, m)
     out = r.to_json()
     assert out["recommended"] == {"followers": 20, "d": 0.1, "ts": 0.2, "T": 10.0, "runs": 1}
     assert out["predicted_median_pct"] == 0.25 and out["measured_median_pct"] == 0.3

@@ -29,17 +29,22 @@ K_FRACTION = 0.01  # points with |K| below 1 % of max|K| carry no relative error
 MAX_QUERIES = 1000  # the prediction's queries, strided over the lattice: the median needs no more
 GRID = 40  # a region's chart queries: the centres of GRID × GRID cells
 BISECTIONS = 80
+SHARE = 0.25  # the jet's cell side for shared centre jets, in radii (its default)
 
 
 @dataclass(frozen=True)
 class Layout:
     """What a candidate runs: its swarm runs (one, or a map's passes), the region whose cells are queried
-    (None: the run's own measured points are), and the declared noise (chart S, height H)."""
+    (None: the run's own measured points are), the declared noise (chart S, height H), and the jet's radius,
+    degree and centre sharing (None: the jet chooses R and D itself)."""
 
     runs: tuple[SwarmConfig, ...]
     sigma_pos: float
     sigma_height: float
     region: Region | None = None
+    radius: float | None = None
+    degree: int | None = None
+    share: float = SHARE
 
     @property
     def communications(self) -> int:
@@ -49,13 +54,14 @@ class Layout:
 
 @dataclass(frozen=True)
 class Prediction:
-    """The predicted median relative error (%) of a candidate, the jet's radius and degree, and the points
-    it is taken over."""
+    """The predicted median relative error (%) of a candidate, the jet's radius, degree and centre sharing
+    it is predicted for (what ``--check`` runs), and the points it is taken over."""
 
     median_pct: float
     radius: float
     degree: int
     points: int
+    share: float = SHARE
 
 
 @dataclass(frozen=True)
@@ -153,9 +159,10 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
     fit, std from the least-squares covariance with the declared σ and the sampling, and the predicted median
     relative error :func:`median_error` over the kept queries (at most MAX_QUERIES of a run's points).
 
-    R and D are chosen as the jet would choose them on every kept query: on the same probe rows
-    (``select.probes`` of all of them), so the prediction and the measurement weigh the same points; the
-    jets are shared between neighbouring queries exactly when the jet would share them (noise-led)."""
+    R and D are chosen as the jet would choose them on every kept query (on the same probe rows,
+    ``select.probes`` of all of them) but from the noise-free samples, where the bias estimate carries no
+    noise; the jets are shared between neighbouring queries only when the jet would share them (noise-led).
+    The prediction is for that jet: ``--check`` runs it with the same R, D and sharing."""
     samples, at, K = _points(lib, layout, noisy=False)
     ok = kept(K)
     at, K = at[ok], K[ok]
@@ -169,14 +176,14 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
     trim = var[fine] <= np.quantile(var[fine], select.TRIM) if fine.any() else fine[fine]
     noise_led = bool(fine.any()) and np.mean(b2[fine][trim]) <= SHARE_BIAS * np.mean(var[fine][trim])
     pick = _stride(len(at)) if layout.region is None else slice(None)
-    share = 0.25 if noise_led else 0.0
+    share = SHARE if noise_led else 0.0
     est = jet_curvature(samples, at[pick], S, H, radius=R, degree=D, model=MODEL, share=share)
-    return Prediction(100 * median_error(est.bias, est.std, K[pick]), R, D, len(K[pick]))
+    return Prediction(100 * median_error(est.bias, est.std, K[pick]), R, D, len(K[pick]), share)
 
 
 def measure(lib: Backend, layout: Layout) -> Measurement:
-    """The jet on the layout's measured samples (the declared noise, the runs' seeds) at every kept query:
-    the median relative error (a query without an estimate counts as an infinite error) and the
+    """The jet (the layout's R, D and sharing, or its own choice) on the layout's measured samples (the
+    declared noise, the runs' seeds) at every kept query: the median relative error (a query without an estimate counts as an infinite error) and the
     calibration."""
     samples, at, K = _points(lib, layout, noisy=True)
     ok = kept(K)
@@ -191,5 +198,6 @@ def measure(lib: Backend, layout: Layout) -> Measurement:
 def _jet(samples: np.ndarray, at: np.ndarray, layout: Layout) -> JetEstimate:
     if not len(at):
         raise InputError("no point of the run has |K| >= 1 % of max|K|: nothing to design for")
-    return jet_curvature(samples, at, layout.sigma_pos, layout.sigma_height, model=MODEL)
+    S, H = layout.sigma_pos, layout.sigma_height
+    return jet_curvature(samples, at, S, H, layout.radius, layout.degree, MODEL, layout.share)
 

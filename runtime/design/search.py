@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import groupby
 from pathlib import Path
 from typing import Any
@@ -34,8 +34,8 @@ class Weighed:
 @dataclass(frozen=True)
 class DesignResult:
     """What ``design`` recommends: the candidate, the T and number of runs it implies, its predicted median
-    error and communications, the noise and target it was designed for, the jet's radius and degree, how
-    many candidates were weighed, and with ``check`` the measurement."""
+    error and communications, the noise and target it was designed for, the jet's radius, degree and centre
+    sharing (part of the recommendation: ``--check`` runs that jet), how many candidates were weighed, and with ``check`` the measurement."""
 
     recommended: Candidate
     T: float
@@ -47,6 +47,7 @@ class DesignResult:
     noise_height: float
     radius: float
     degree: int
+    share: float
     weighed: int
     measured: Measurement | None = None
 
@@ -60,7 +61,7 @@ class DesignResult:
             "communications": self.communications,
             "target_pct": self.target_pct,
             "noise": {"pos": self.noise_pos, "height": self.noise_height, "model": MODEL},
-            "jet": {"radius": self.radius, "degree": self.degree},
+            "jet": {"radius": self.radius, "degree": self.degree, "share": self.share},
             "candidates_weighed": self.weighed,
         }
         if self.measured is not None:
@@ -172,7 +173,8 @@ def design(
     layouts = _layouts(lib, cfg, region)
     items = [(c, lay.communications) for c, lay in layouts.items()]
     best, weighed = search(items, lambda c: predict(lib, layouts[c]), cfg.target_pct, progress)
-    chosen = layouts[best.candidate]
+    p = best.prediction
+    chosen = replace(layouts[best.candidate], radius=p.radius, degree=p.degree, share=p.share)
     measured = None
     if check:
         with execute([Run(handle, chosen)], measure, workers, scheduler, libs=[lib]) as done:
@@ -180,7 +182,6 @@ def design(
         if outcome.value is None:
             raise InputError(f"design --check: {outcome.error}")
         measured = outcome.value
-    p = best.prediction
     return DesignResult(
         recommended=best.candidate,
         T=chosen.runs[0].T,
@@ -192,6 +193,7 @@ def design(
         noise_height=cfg.sigma_height,
         radius=p.radius,
         degree=p.degree,
+        share=p.share,
         weighed=weighed,
         measured=measured,
     )
