@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli_json, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 from scipy.stats import norm
 
-from conftest import cli_json, run_cli
 from geoswarm.codegen.errors import InputError
 from geoswarm.runtime.cli.parser import COMMAND_OPTIONS, make_parser
 from geoswarm.runtime.design import (

@@ -153,7 +153,7 @@ def cmd_design(args: argparse.Namespace) -> DesignResult:
 
     handle = _opened(args)
     params = handle.manifest.param_values(param_floats(args.param))
-    paper = {} if args.head is not None else {"head": None}  # no --head: the paper's (None is no vector text)
+    paper: dict[str, Any] = {} if args.head is not None else {"head": None}  # no --head: the paper's (None is no vector text)
     cfg: DesignConfig = from_args(DesignConfig, args, region=args.region, params=params, **paper)
     try:
         return design(

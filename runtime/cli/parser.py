@@ -113,7 +113,9 @@ def _design_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("dir", help="the generated folder (a graph potential F(x, y))")
     add_arguments(p, DesignConfig)
     p.add_argument(
-        "--check", action="store_true", help="run the recommendation with the declared noise and print the measured error"
+        "--check",
+        action="store_true",
+        help="run the recommendation with the declared noise and print the measured error",
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=count(0), default=0, help="--check on N local Dask workers (default 0: here)")

@@ -102,5 +102,9 @@ def candidates(region: bool) -> list[Candidate]:
     if not region:
         return [Candidate(n, d, ts) for n in FOLLOWERS for d in SPACINGS for ts in PERIODS]
     return [
-        Candidate(n, d, ts, p) for n in REGION_FOLLOWERS for d in REGION_SPACINGS for ts in REGION_PERIODS for p in PASSES
+        Candidate(n, d, ts, p)
+        for n in REGION_FOLLOWERS
+        for d in REGION_SPACINGS
+        for ts in REGION_PERIODS
+        for p in PASSES
     ]

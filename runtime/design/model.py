@@ -183,8 +183,8 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
 
 def measure(lib: Backend, layout: Layout) -> Measurement:
     """The jet (the layout's R, D and sharing, or its own choice) on the layout's measured samples (the
-    declared noise, the runs' seeds) at every kept query: the median relative error (a query without an estimate counts as an infinite error) and the
-    calibration."""
+    declared noise, the runs' seeds) at every kept query: the median relative error (a query without an
+    estimate counts as an infinite error) and the calibration."""
     samples, at, K = _points(lib, layout, noisy=True)
     ok = kept(K)
     est = _jet(samples, at[ok], layout)
@@ -200,4 +200,3 @@ def _jet(samples: np.ndarray, at: np.ndarray, layout: Layout) -> JetEstimate:
         raise InputError("no point of the run has |K| >= 1 % of max|K|: nothing to design for")
     S, H = layout.sigma_pos, layout.sigma_height
     return jet_curvature(samples, at, S, H, layout.radius, layout.degree, MODEL, layout.share)
-

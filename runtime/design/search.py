@@ -35,7 +35,8 @@ class Weighed:
 class DesignResult:
     """What ``design`` recommends: the candidate, the T and number of runs it implies, its predicted median
     error and communications, the noise and target it was designed for, the jet's radius, degree and centre
-    sharing (part of the recommendation: ``--check`` runs that jet), how many candidates were weighed, and with ``check`` the measurement."""
+    sharing (part of the recommendation: ``--check`` runs that jet), how many candidates were weighed, and
+    with ``check`` the measurement."""
 
     recommended: Candidate
     T: float
