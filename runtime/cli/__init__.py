@@ -153,7 +153,8 @@ def cmd_design(args: argparse.Namespace) -> DesignResult:
 
     handle = _opened(args)
     params = handle.manifest.param_values(param_floats(args.param))
-    paper: dict[str, Any] = {} if args.head is not None else {"head": None}  # no --head: the paper's (None is no vector text)
+    # no --head: None, the paper's head (from_args reads a vector from its text only)
+    paper: dict[str, Any] = {} if args.head is not None else {"head": None}
     cfg: DesignConfig = from_args(DesignConfig, args, region=args.region, params=params, **paper)
     try:
         return design(
