@@ -196,23 +196,23 @@ def test_an_unreachable_target_names_the_best_achievable():
         design(SINCOS, cfg, progress=False)
 
 
-smooth = st.tuples(
-    st.sampled_from(["sin", "cos"]),
-    st.floats(0.3, 0.8),
-    st.floats(-0.3, 0.3),
-    st.floats(0.05, 0.25),
-)
-
-
 @pytest.mark.slow
 @settings(max_examples=2, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
-@given(wave=smooth, sigma=st.sampled_from([1e-4, 1e-3]))
-def test_check_holds_on_potentials_that_appear_nowhere_else(tmp_path_factory, wave, sigma):
-    """F = fn(k·x) + c·x·y + q·y² for drawn smooth terms: --check within 1.5x of its prediction."""
-    fn, k, c, q = wave
+@given(seed=st.integers(0, 2**32 - 1))
+def test_check_holds_on_potentials_that_appear_nowhere_else(tmp_path_factory, seed):
+    """F = fn(k·x + φ) + c·x·y + q·y² with terms drawn from the seed (so even hypothesis's first, simplest
+    draw is no degenerate potential): --check within 1.5x of its prediction."""
+    rng = np.random.default_rng(seed)
+    fn = ("sin", "cos")[rng.integers(2)]
+    k, phi, c, q = rng.uniform(0.3, 0.8), rng.uniform(-1, 1), rng.uniform(-0.3, 0.3), rng.uniform(0.05, 0.25)
+    sigma = (1e-4, 1e-3)[rng.integers(2)]
     folder = tmp_path_factory.mktemp("drawn") / "f"
-    expr = f"{fn}({k:.3f}*x) + {c:.3f}*x*y + {q:.3f}*y**2"
+    expr = f"{fn}({k:.3f}*x + {phi:.3f}) + {c:.3f}*x*y + {q:.3f}*y**2"
     assert run_cli("generate", expr, "--coords", "x,y", "--name", "f", "--out", folder).returncode == 0
     target = 1.0 if sigma == 1e-4 else 3.0
     r = design(folder, DesignConfig(target_pct=target, noise_pos=sigma), check=True, progress=False).to_json()
+    print(
+        f"drawn {expr}, sigma {sigma:g}: predicted {r['predicted_median_pct']:.3g} %, measured "
+        f"{r['measured_median_pct']:.3g} %"
+    )
     assert _within(r), (expr, r)
