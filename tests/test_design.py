@@ -16,6 +16,7 @@ from scipy.optimize import brentq
 from scipy.stats import norm
 
 from geoswarm.codegen.errors import InputError
+from geoswarm.runtime.cli import main
 from geoswarm.runtime.cli.parser import COMMAND_OPTIONS, make_parser
 from geoswarm.runtime.design import (
     Candidate,
@@ -154,16 +155,17 @@ def test_the_flags_are_the_declared_fields_and_the_options():
         (["--target-pct", "1", "--region", "x=1:0,y=0:1"], "--region x: the low bound must be below the high one"),
     ],
 )
-def test_refusals_are_one_line(args, message):
-    proc = run_cli("design", SINCOS, *args)
-    assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.startswith(f"geoswarm design: error: {message}") and proc.stderr.count("\n") == 1
+def test_refusals_are_one_line(args, message, capsys):
+    assert main(["design", str(SINCOS), *args]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.startswith(f"geoswarm design: error: {message}") and err.count("\n") == 1
 
 
-def test_a_folder_without_a_graph_potential_is_refused():
-    proc = run_cli("design", ROOT / "generated" / "wavy3", "--target-pct", "1")
-    assert proc.returncode == 2
-    assert proc.stderr == "geoswarm design: error: design needs a graph potential F(x, y); wavy3 is not one\n"
+def test_a_folder_without_a_graph_potential_is_refused(capsys):
+    assert main(["design", str(ROOT / "generated" / "wavy3"), "--target-pct", "1"]) == 2
+    assert (
+        capsys.readouterr().err == "geoswarm design: error: design needs a graph potential F(x, y); wavy3 is not one\n"
+    )
 
 
 def _within(r: dict) -> bool:
@@ -216,3 +218,13 @@ def test_check_holds_on_potentials_that_appear_nowhere_else(tmp_path_factory, se
         f"{r['measured_median_pct']:.3g} %"
     )
     assert _within(r), (expr, r)
+
+
+def test_bench_sensing_is_a_section():
+    from geoswarm.runtime.bench import SECTIONS
+
+    parser = make_parser()
+    action = next(a for a in parser._actions if a.choices and "bench" in a.choices)
+    bench = action.choices["bench"]
+    section = next(a for a in bench._actions if a.dest == "section")
+    assert "sensing" in SECTIONS and "sensing" in section.choices
