@@ -25,7 +25,7 @@ BIAS_STEP = 2
 ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
 SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this,
 SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's),
-SHARE_BIAS = 0.02  # and only when the chosen (R, D)'s predicted bias² is below 2 % of its variance
+SHARE_BIAS = 0.02  # in cells half as wide when the chosen (R, D)'s predicted bias² exceeds 2 % of its variance
 
 
 @dataclass(frozen=True)
@@ -199,8 +199,8 @@ def jet_curvature(
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
     are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples, D ≥ 3 and the noise, not the bias, leads the predicted error, the queries within a cell of side
-    share·R share the jets of the cell's centre (0: every query fits its own ball). Raises InputError on
+    samples and D ≥ 3, the queries within a cell of side share·R (half that where the bias is a visible part
+    of the predicted error) share the jets of the cell's centre (0: every query fits its own ball). Raises InputError on
     unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
@@ -213,10 +213,12 @@ def jet_curvature(
     if R is None or D is None:
         c = choose(nb, at, noise, floor, radius, degree)
         R, D = c.radius, c.degree
-        bias_led = not c.bias2 <= SHARE_BIAS * c.var  # off-centre jets are more biased: share only under noise
+        bias_led = not c.bias2 <= SHARE_BIAS * c.var  # off-centre jets are more biased: finer cells
     big = np.pi * (R / select.spacing(samples, nb.chart)) ** 2 > SHARE_ABOVE
-    if D < SHARE_DEGREE or not big or bias_led:
-        share = 0.0  # cheap, or a quadric's K is one number, or bias-led: every query keeps its own ball
+    if D < SHARE_DEGREE or not big:
+        share = 0.0  # cheap, or a quadric's K is one number: every query keeps its own ball
+    elif bias_led:
+        share = share / 2
     f = fixed_fit(nb, at, R, D, noise, floor, share)
     bias2 = bias_squared(f)
     Q = len(at)
