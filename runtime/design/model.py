@@ -161,7 +161,8 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
 
     R and D are chosen as the jet would choose them on every kept query (on the same probe rows,
     ``select.probes`` of all of them) but from the noise-free samples, where the bias estimate carries no
-    noise; the jets are shared between neighbouring queries only when the jet would share them (noise-led).
+    noise; neighbouring queries share centre jets as the jet shares them (in cells half as wide where the
+    bias is a visible part of the predicted error).
     The prediction is for that jet: ``--check`` runs it with the same R, D and sharing."""
     samples, at, K = _points(lib, layout, noisy=False)
     ok = kept(K)
@@ -176,7 +177,7 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
     trim = var[fine] <= np.quantile(var[fine], select.TRIM) if fine.any() else fine[fine]
     noise_led = bool(fine.any()) and np.mean(b2[fine][trim]) <= SHARE_BIAS * np.mean(var[fine][trim])
     pick = _stride(len(at)) if layout.region is None else slice(None)
-    share = SHARE if noise_led else 0.0
+    share = SHARE if noise_led else SHARE / 2  # as the jet shares: finer cells where the bias shows
     est = jet_curvature(samples, at[pick], S, H, radius=R, degree=D, model=MODEL, share=share)
     return Prediction(100 * median_error(est.bias, est.std, K[pick]), R, D, len(K[pick]), share)
 
