@@ -13,9 +13,13 @@ exception: the other runs go on.
 from __future__ import annotations
 
 import importlib
+import logging
 import os
+import socket
 import time
+import urllib.parse
 import uuid
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -43,6 +47,12 @@ CLUSTER_CONFIG = {
     "distributed.admin.low-level-log-length": 10,
     "distributed.diagnostics.computations.max-history": 10,
 }
+SCHEMES = ("tcp", "tls", "ws", "wss")
+DEFAULT_PORT = 8786
+CONNECT_SECONDS = 10.0
+DASHBOARD_ENV = "GEOSWARM_DASHBOARD"  # an address (":8787") turns a LocalCluster's dashboard on
+# Dask's own variable for the level of its loggers: when the user sets it, the engine leaves the logs alone.
+LOG_ENV = "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED"
 
 
 @dataclass(frozen=True)
@@ -182,6 +192,100 @@ def _distributed(
             seq.add(submit())
 
 
+@dataclass(frozen=True)
+class Address:
+    """A scheduler's address as parsed from ``--scheduler``: scheme, host and port."""
+
+    scheme: str
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"{self.scheme}://{host}:{self.port}"
+
+
+def parse_scheduler(text: str) -> Address:
+    """``tcp://host:port`` (no scheme: tcp; no port: 8786) as an :class:`Address`; anything else is a
+    one-line InputError naming ``scheduler``."""
+    hint = "; give SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    raw = text.strip()
+    url = urllib.parse.urlsplit(raw if "://" in raw else f"tcp://{raw}")
+    if url.scheme not in SCHEMES:
+        raise InputError(
+            f"scheduler {text!r}: unknown scheme {url.scheme!r} (one of {', '.join(SCHEMES)}){hint}", param="scheduler"
+        )
+    if url.path not in ("", "/") or url.query or url.fragment or url.username or url.password:
+        raise InputError(f"scheduler {text!r}: not an address{hint}", param="scheduler")
+    try:
+        port = url.port
+    except ValueError:
+        port = -1
+    if not url.hostname or port == -1:
+        what = "no host" if not url.hostname else "the port must be an integer from 1 to 65535"
+        raise InputError(f"scheduler {text!r}: {what}{hint}", param="scheduler")
+    if port == 0:
+        raise InputError(f"scheduler {text!r}: the port must be an integer from 1 to 65535{hint}", param="scheduler")
+    return Address(url.scheme, url.hostname, port or DEFAULT_PORT)
+
+
+def connect(address: Address, timeout: float = CONNECT_SECONDS) -> Any:
+    """A Dask Client of the scheduler at ``address`` within ``timeout`` seconds: a closed port, an unknown
+    host or a listener that is no Dask scheduler is one InputError line, never a traceback or a hang."""
+    _probe(address, timeout)
+    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
+    try:
+        return dist.Client(str(address), timeout=f"{timeout}s")
+    except (OSError, TimeoutError) as exc:
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise InputError(
+            f"scheduler {address}: no Dask scheduler answered within {timeout:g} s ({first})", param="scheduler"
+        ) from None
+
+
+def _probe(address: Address, timeout: float) -> None:
+    """A plain connection first: a closed port or an unknown host is refused at once (Dask would retry until
+    the timeout). A Dask scheduler speaks first on tcp (its handshake); a listener that stays silent is
+    something else, on which Dask's handshake would wait for ever."""
+    try:
+        with socket.create_connection((address.host, address.port), timeout=timeout) as sock:
+            if address.scheme == "tcp":
+                sock.settimeout(timeout)
+                if not sock.recv(1):
+                    raise InputError(
+                        f"scheduler {address}: the listener closed the connection; not a Dask scheduler",
+                        param="scheduler",
+                    )
+    except TimeoutError:
+        raise InputError(
+            f"scheduler {address}: no Dask scheduler answered within {timeout:g} s", param="scheduler"
+        ) from None
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise InputError(f"scheduler {address}: cannot connect ({reason})", param="scheduler") from None
+
+
+@contextmanager
+def quiet_dask() -> Iterator[None]:
+    """Dask's log lines and warnings off while the engine runs (also in the workers it starts, which read the
+    level from the environment when they import distributed), unless the user set Dask's own level."""
+    if os.environ.get(LOG_ENV):
+        yield
+        return
+    os.environ[LOG_ENV] = "critical"
+    importlib.import_module("distributed")  # it sets its loggers' levels when first imported
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", module=r"(distributed|dask|tornado)(\.|$)")
+            yield
+    finally:
+        del os.environ[LOG_ENV]
+        logger.setLevel(level)
+
+
 @contextmanager
 def execute(
     runs: Iterable[Run[C]],
@@ -190,39 +294,61 @@ def execute(
     scheduler: str | None = None,
     count: int | None = None,
     libs: Sequence[Backend] = (),
+    connect_timeout: float = CONNECT_SECONDS,
 ) -> Iterator[Iterator[tuple[Run[C], Outcome[R]]]]:
     """``with execute(runs, task, workers) as done:`` yields (run, outcome) as runs finish, serially
-    (``workers=0``), on a LocalCluster (``workers=N``, None: one per core), or on the cluster at
-    ``scheduler``; the cluster is closed on the way out. ``runs`` may be lazy, with ``count`` how many it
+    (``workers=0``), on a LocalCluster (``workers=N``, capped at the usable cores; None: one per core), or on
+    the cluster at ``scheduler`` (``tcp://host:port``, reached within ``connect_timeout`` seconds or refused
+    in one line); the cluster is closed on the way out. ``runs`` may be lazy, with ``count`` how many it
     holds (a list: its length). ``task`` must be a module-level function (it travels to the workers by
     name). ``libs``: libraries the caller loaded already, which a serial run uses instead of loading its
     folder again."""
     if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
-    if scheduler is None and workers == 0:
+    address = parse_scheduler(scheduler) if scheduler is not None else None
+    if address is None and workers == 0:
         yield _serial(runs, task, {lib.handle.path: lib for lib in libs})
         return
-    import dask
-    import distributed  # noqa: F401  (its defaults are loaded before the engine's settings go on top)
+    with quiet_dask():
+        import dask
+        import distributed  # noqa: F401  (its defaults are loaded before the engine's settings go on top)
 
-    with dask.config.set(CLUSTER_CONFIG):
-        client, cluster = _client(workers, scheduler)
-        try:
-            n = len(client.scheduler_info()["workers"]) or 1
-            total = len(runs) if count is None and isinstance(runs, Sized) else (count or 0)
-            yield _distributed(runs, total, task, client, n)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        with dask.config.set(CLUSTER_CONFIG):
+            client, cluster = _client(workers, address, connect_timeout)
+            try:
+                n = len(client.scheduler_info()["workers"]) or 1
+                total = len(runs) if count is None and isinstance(runs, Sized) else (count or 0)
+                yield _distributed(runs, total, task, client, n)
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
 
 
-def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # no affinity on this platform (macOS)
+        return os.cpu_count() or 1
+
+
+def local_workers(workers: int | None) -> int:
+    """How many LocalCluster processes ``workers`` starts: one per usable core when None, and never more than
+    the cores (more processes than cores only share them, and ``--workers 100000`` would fork-bomb)."""
+    cores = usable_cores()
+    return cores if not workers else min(workers, cores)
+
+
+def _client(workers: int | None, address: Address | None, timeout: float) -> tuple[Any, Any]:
     dist: Any = importlib.import_module("distributed")  # untyped: called through Any
-    if scheduler is not None:
-        return dist.Client(scheduler, timeout="20s"), None
-    n = workers or os.cpu_count() or 1
+    if address is not None:
+        return connect(address, timeout), None
     cluster = dist.LocalCluster(
-        n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=local_workers(workers),
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=os.environ.get(DASHBOARD_ENV) or None,
     )
     return dist.Client(cluster), cluster

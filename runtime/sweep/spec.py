@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 from geoswarm.codegen.manifest import Manifest
-from geoswarm.runtime.params import declaration, required_keys, spec_keys, spec_value
+from geoswarm.runtime.params import declaration, flags, required_keys, spec_keys, spec_value
 
 if TYPE_CHECKING:
     from geoswarm.runtime.control import ControlConfig
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
 TOP = ("command", "folder", "grid", "fixed")
 COMMANDS = ("simulate", "control")
 MAX_CELLS = 10**6
+INT64 = (-(2**63), 2**63 - 1)  # the table's integer columns
 
 
 class SpecError(InputError):
@@ -58,8 +60,20 @@ def command_keys(command: str) -> tuple[str, ...]:
     return spec_keys(*_classes(command))
 
 
+def _finite(key: str, value: Any) -> None:
+    """Refuse what the CLI's number parser refuses and the table cannot hold: ``nan``, ``inf`` (TOML has
+    both) and integers beyond 64 bits (which would also overflow a float)."""
+    items = value if isinstance(value, list) else [value]
+    for v in items:
+        if isinstance(v, float) and not math.isfinite(v):
+            raise SpecError(f"{key}: {v} is not a finite number")
+        if isinstance(v, int) and not isinstance(v, bool) and not INT64[0] <= v <= INT64[1]:
+            raise SpecError(f"{key}: {v} does not fit in a 64-bit integer")
+
+
 def _value(key: str, name: str, value: Any, classes: tuple[type, ...]) -> Any:
     """A spec value as the command takes it (numbers and expression strings, a head of four)."""
+    _finite(key, value)
     try:
         return spec_value(declaration(name, *classes), key, value)
     except InputError as exc:
@@ -104,24 +118,23 @@ class Spec:
         for name, table in (("grid", grid), ("fixed", fixed)):
             if not isinstance(table, dict):
                 raise SpecError(f"{name}: must be a table")
-        params = _runtime_params(resolved)
+        per_folder = _runtime_params(resolved)
+        params = [p for names in per_folder.values() for p in names]
+        params = list(dict.fromkeys(params))
         classes = _classes(command)
         keys = spec_keys(*classes) + tuple(params)
         both = [k for k in grid if k in fixed]
         if both:
             raise SpecError(f"grid.{both[0]}: also in [fixed]; give a key in one table")
+        for name, table in (("grid", grid), ("fixed", fixed)):
+            for k in table:
+                _check_key(f"{name}.{k}", k, command, keys, per_folder)
         out_grid: dict[str, list[Any]] = {}
         for k, values in grid.items():
-            if k not in keys:
-                raise SpecError(f"grid.{k}: unknown key for {command} (keys: {', '.join(keys)})")
             if not isinstance(values, list) or not values:
                 raise SpecError(f"grid.{k}: must be a non-empty list")
             out_grid[k] = [_value(f"grid.{k}", k, v, classes) for v in values]
-        out_fixed = {}
-        for k, v in fixed.items():
-            if k not in keys:
-                raise SpecError(f"fixed.{k}: unknown key for {command} (keys: {', '.join(keys)})")
-            out_fixed[k] = _value(f"fixed.{k}", k, v, classes)
+        out_fixed = {k: _value(f"fixed.{k}", k, v, classes) for k, v in fixed.items()}
         missing = [k for k in required_keys(*classes) if k not in out_grid and k not in out_fixed]
         if missing:
             raise SpecError(f"{missing[0]}: required, in [grid] or [fixed]")
@@ -159,15 +172,46 @@ def _product_size(grid: dict[str, list[Any]]) -> int:
     return size
 
 
-def _runtime_params(folders: tuple[str, ...]) -> list[str]:
-    params: list[str] = []
+def _runtime_params(folders: tuple[str, ...]) -> dict[str, list[str]]:
+    """Each folder's runtime parameters, by folder."""
+    out: dict[str, list[str]] = {}
     for f in folders:
         try:
-            manifest = Manifest.read(f)
+            out[f] = Manifest.read(f).runtime_params
         except GeoswarmError as exc:
             raise SpecError(f"folder: {exc}") from None
-        params += [p for p in manifest.runtime_params if p not in params]
-    return params
+    return out
+
+
+def _check_key(label: str, key: str, command: str, keys: tuple[str, ...], per_folder: dict[str, list[str]]) -> None:
+    """Refuse a key that would label rows without doing what it says: one the command does not take (the
+    other command's key, or none), a runtime parameter some folders lack (its value would do nothing for
+    those), or one that is both a folder's runtime parameter and a run parameter or flag (it would set
+    both)."""
+    if key not in keys:
+        other = next(c for c in COMMANDS if c != command)
+        if key in command_keys(other):
+            raise SpecError(f"{label}: a {other} key; {command} does not take it")
+        raise SpecError(f"{label}: unknown key for {command} (keys: {', '.join(keys)})")
+    having = [f for f, names in per_folder.items() if key in names]
+    if not having:
+        return
+    lacking = [f for f in per_folder if f not in having]
+    if lacking:
+        raise SpecError(
+            f"{label}: a runtime parameter of {Path(having[0]).name} but not of {Path(lacking[0]).name}, where it "
+            "would do nothing; sweep those folders in separate specs"
+        )
+    classes = _classes(command)
+    run_flags = {
+        flag.lstrip("-").replace("-", "_"): (name, flag) for cls in classes for name, flag in flags(cls).items()
+    }
+    if key in spec_keys(*classes) or key in run_flags:
+        name, flag = run_flags.get(key, (key, "--" + key.replace("_", "-")))
+        raise SpecError(
+            f"{label}: both a runtime parameter of {Path(having[0]).name} and the run parameter {name} ({flag}); "
+            "one key cannot set both: rename the folder's parameter"
+        )
 
 
 def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[SwarmConfig, ControlConfig | None]:
@@ -185,7 +229,9 @@ def configs(command: str, manifest: Manifest, params: dict[str, Any]) -> tuple[S
 
 
 def check_cell(command: str, manifest: Manifest, params: dict[str, Any], grid_keys: list[str]) -> None:
-    """Refuse a cell the command would refuse, naming the key (``grid.d`` or ``fixed.d``)."""
+    """Refuse a cell the command would refuse, naming the key (``grid.d`` or ``fixed.d``). A fixed key whose
+    value is fine on its own but not with this cell's grid values (``ts`` beyond ``T``) is named with them:
+    the grid is what made the cell bad."""
     try:
         cfg, cc = configs(command, manifest, params)
         cfg.validate()
@@ -193,5 +239,12 @@ def check_cell(command: str, manifest: Manifest, params: dict[str, Any], grid_ke
             cc.validate(cfg)
     except InputError as exc:
         name = getattr(exc, "param", None) or ""
-        table = "grid" if name in grid_keys else "fixed"
-        raise SpecError(f"{table}.{name}: {exc}" if name else str(exc)) from None
+        if name in grid_keys:
+            raise SpecError(f"grid.{name}: {exc}") from None
+        cell = ", ".join(f"{k} = {params[k]}" for k in grid_keys)
+        p = declaration(name, *_classes(command))
+        alone = name in params and p is not None and not p.accepts(params[name])
+        if alone or not cell:
+            raise SpecError(f"fixed.{name}: {exc}" if name in params else str(exc)) from None
+        where = f"fixed.{name} with grid {cell}" if name in params else f"grid {cell}"
+        raise SpecError(f"{where}: {exc}") from None
