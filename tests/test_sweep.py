@@ -9,7 +9,7 @@ import time
 
 import pyarrow.dataset as ds
 import pytest
-from conftest import run_cli
+from conftest import cli_json, run_cli, start_cli
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -217,3 +217,268 @@ def test_the_build_cache_is_keyed_by_content_and_a_tampered_copy_is_replaced(gol
         1,
     )
     assert not [p for p in (tmp_path / "cache" / "sweep").iterdir() if p.name.startswith(".")]
+
+
+# --- integrity: one writer, digests, resume's refusals, damaged parts (issue 20) ---
+
+
+def cells_spec(tmp_path, folder, name="spec.toml", grid="a = [1.5, 2.5]\nd = [0.1, 0.2]\n", fixed=""):
+    text = (
+        f'command = "simulate"\nfolder = "{folder}"\n[grid]\n{grid}[fixed]\n'
+        f'head = [0, 0, "cos(pi/18)", "sin(pi/18)"]\nfollowers = 12\nts = 0.1\nT = 1\n{fixed}'
+    )
+    return spec_file(tmp_path, text, name)
+
+
+def one_line_refusal(proc, *fragments):
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    return lines[0]
+
+
+HOLDER = """
+import sys, time
+from pathlib import Path
+from geoswarm.runtime.sweep.lock import hold
+out = Path(sys.argv[1])
+out.mkdir(exist_ok=True)
+with hold(out):
+    print("held", flush=True)
+    time.sleep(float(sys.argv[2]))
+"""
+
+
+def test_one_writer_per_sweep_folder_a_real_second_process_is_refused_naming_the_holder(golden_copy, tmp_path):
+    """A process holds the folder's flock; a sweep --resume into it exits 2 naming the holder's PID and host,
+    and leaves the folder as it was. Once the holder is SIGKILLed the kernel has released the lock."""
+    spec = cells_spec(tmp_path, golden_copy("sincos"))
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out), "60"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        proc = run_cli("sweep", spec, "--out", out, "--workers", "0", "--resume", timeout=120)
+        one_line_refusal(proc, "is in use by another sweep", f"pid {holder.pid} on ")
+        assert sorted(p.name for p in out.iterdir()) == [".sweep.lock"]
+    finally:
+        holder.kill()
+        holder.wait(30)
+    record = cli_json("sweep", spec, "--out", out, "--workers", "0", "--resume", "--json", timeout=120)
+    assert record["runs"] == 4 and len(table(out)) == 4
+
+
+def test_two_resumes_at_once_never_write_a_row_twice(golden_copy, tmp_path):
+    """Two `sweep --resume` started together into one fresh folder (as two `make demo`s): one runs, the other
+    is refused while it holds the folder, or finds nothing left; never every row twice."""
+    spec = cells_spec(tmp_path, golden_copy("sincos"))
+    out = tmp_path / "out"
+    procs = [start_cli("sweep", spec, "--out", out, "--workers", "0", "--resume", "--json") for _ in range(2)]
+    results = [(p.wait(180), p.communicate()) for p in procs]
+    for code, (_, err) in results:
+        assert code == 0 or (code == 2 and "is in use by another sweep" in err), err
+    rows = table(out)
+    assert len(rows) == 4 and len({r["key"] for r in rows}) == 4
+
+
+def test_sweep_json_records_the_digests_and_the_rows_their_folder(golden_copy, tmp_path):
+    folder = golden_copy("sincos")
+    spec = cells_spec(tmp_path, folder)
+    sweep(spec, tmp_path / "out", workers=0, progress=False)
+    record = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    digest = Manifest.read(folder).digest
+    assert record["folder_digests"] == {str(folder): digest} and len(record["spec_digest"]) == 64
+    assert {r["folder_digest"] for r in table(tmp_path / "out")} == {digest}
+
+
+def test_resume_refuses_a_changed_spec_or_a_regenerated_folder(golden_copy, tmp_path):
+    """A resume after the folder was regenerated with another potential at the same path would mix two
+    potentials under one name: refused, like a changed grid; the table is untouched."""
+    import shutil
+
+    from conftest import GENERATED
+
+    folder = golden_copy("sincos")
+    spec = cells_spec(tmp_path, folder)
+    out = tmp_path / "out"
+    sweep(spec, out, workers=0, progress=False)
+    before = table(out)
+    other = cells_spec(tmp_path, folder, "other.toml", grid="a = [1.5, 2.0]\nd = [0.1, 0.2]\n")
+    one_line_refusal(
+        run_cli("sweep", other, "--out", out, "--workers", "0", "--resume"),
+        "holds a different sweep (its grid differ); --resume needs the same spec",
+    )
+    shutil.rmtree(folder)
+    shutil.copytree(GENERATED / "elliptic", folder, ignore=shutil.ignore_patterns("build"))
+    one_line_refusal(
+        run_cli("sweep", spec, "--out", out, "--workers", "0", "--resume"),
+        f"folder {folder} changed since the sweep began",
+        "mix two folders' rows",
+    )
+    assert table(out) == before
+
+
+def test_a_damaged_part_is_set_aside_never_deleted_and_its_runs_redone(golden_copy, tmp_path, monkeypatch, capsys):
+    import geoswarm.runtime.sweep.table as tbl
+
+    monkeypatch.setattr(tbl, "PART_ROWS", 1)  # a part per run
+    spec = cells_spec(tmp_path, golden_copy("sincos"))
+    out = tmp_path / "out"
+    sweep(spec, out, workers=0, progress=False)
+    whole = table(out)
+    parts = sorted((out / "results.parquet").glob("part-*.parquet"))
+    assert len(parts) == 4
+    damaged = parts[1].read_bytes()[:100]
+    parts[1].write_bytes(damaged)
+    capsys.readouterr()
+    resumed = sweep(spec, out, workers=0, resume=True, progress=False)
+    moved = out / "damaged" / f"{parts[1].name}.damaged-1"
+    assert resumed.runs == 1 and resumed.set_aside == (str(moved),)
+    assert resumed.to_json()["set_aside"] == [str(moved)]
+    assert moved.read_bytes() == damaged  # renamed, never deleted
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{parts[1]} is damaged" in err[0] and "its runs are redone" in err[0]
+    assert table(out) == whole
+    again = sweep(spec, out, workers=0, resume=True, progress=False)
+    assert again.runs == 0 and again.set_aside == () and "set_aside" not in again.to_json()
+
+
+def test_a_refused_sweep_leaves_no_folder_and_the_rerun_is_not_refused(golden_copy, tmp_path):
+    """An unreachable scheduler (a closed port on 127.0.0.1) is refused after the folder was claimed: no
+    sweep.json, no folder; the same sweep then runs."""
+    spec = cells_spec(tmp_path, golden_copy("sincos"))
+    out = tmp_path / "out"
+    port = _free_port()
+    proc = run_cli("sweep", spec, "--out", out, "--scheduler", f"tcp://127.0.0.1:{port}", "--resume")
+    one_line_refusal(proc, f"--scheduler tcp://127.0.0.1:{port}: cannot connect")
+    assert not out.exists()
+    proc = run_cli("sweep", spec, "--out", out, "--scheduler", "http://127.0.0.1:1")
+    one_line_refusal(proc, "--scheduler 'http://127.0.0.1:1': unknown scheme 'http'")
+    assert cli_json("sweep", spec, "--out", out, "--workers", "0", "--json")["runs"] == 4
+
+
+def test_make_demo_fresh_then_again_on_local_workers_with_a_quiet_stderr(tmp_path):
+    """`make demo`'s sweep line, on a fresh folder and a second time: both exit 0 with nothing on stderr (no
+    Dask log line, no warning), the second runs nothing."""
+    from conftest import ROOT
+
+    out = tmp_path / "sweep"
+    first = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
+    assert first.returncode == 0 and first.stderr == "", first.stderr
+    second = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
+    assert second.returncode == 0 and second.stderr == "", second.stderr
+    assert len(table(out)) == 6
+
+
+# --- values that do nothing, or two things ---
+
+
+@pytest.fixture(scope="module")
+def odd_folders(tmp_path_factory):
+    """Folders whose runtime parameter is named like a run parameter (d) or a table column (status)."""
+    base = tmp_path_factory.mktemp("odd")
+    out = {}
+    for name in ("d", "status"):
+        folder = base / f"p{name}"
+        write_generated(
+            Potential.parse(
+                f"sin(x/{name}) + cos(y/{name})", ["x", "y"], params={name: None}, name=f"p{name}", defaults={name: 2}
+            ),
+            folder,
+        )
+        out[name] = folder
+    return out
+
+
+def test_a_runtime_parameter_named_like_a_run_parameter_or_a_column_is_refused_before_any_run(odd_folders, tmp_path):
+    spec = cells_spec(tmp_path, odd_folders["d"], grid="noise_pos = [0.0]\n", fixed="d = 0.1\n")
+    one_line_refusal(
+        run_cli("sweep", spec, "--out", tmp_path / "o", "--workers", "0"),
+        "fixed.d: both a runtime parameter of pd and the run parameter d (--d)",
+    )
+    spec = cells_spec(tmp_path, odd_folders["status"], grid="status = [1.5, 2.5]\nd = [0.1]\n")
+    one_line_refusal(
+        run_cli("sweep", spec, "--out", tmp_path / "o", "--workers", "0"),
+        "grid.status: the name of one of the table's own columns",
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_keys_that_would_do_nothing_are_refused_with_the_reason(golden_copy, tmp_path):
+    text = (
+        f'command = "simulate"\nfolder = ["{golden_copy("sincos")}", "{golden_copy("wavy3")}"]\n'
+        "[grid]\na = [1.5, 2]\n[fixed]\nhead = [0, 0, 1, 0]\nfollowers = 5\nd = 0.1\nts = 0.1\nT = 1\n"
+    )
+    with pytest.raises(SpecError, match=r"grid\.a: a runtime parameter of sincos but not of wavy3, where it would do"):
+        Spec.read(spec_file(tmp_path, text))
+    spec = cells_spec(tmp_path, golden_copy("sincos"), fixed="k = 3\n")
+    one_line_refusal(
+        run_cli("sweep", spec, "--out", tmp_path / "o", "--workers", "0"),
+        "fixed.k: a control key; simulate does not take it",
+    )
+
+
+@pytest.mark.parametrize(
+    "grid, fixed, fragment",
+    [
+        ("a = [1.5, nan]\n", "", "grid.a: nan is not a finite number"),
+        ("a = [1.5]\nd = [inf]\n", "", "grid.d: inf is not a finite number"),
+        ("a = [1.5]\n", "noise_pos = 1e400\n", "fixed.noise_pos: inf is not a finite number"),
+        ("a = [1.5]\nfollowers = [99999999999999999999]\n", "", "does not fit in a 64-bit integer"),
+        ("a = [1.5]\n", "noise_seed = -9223372036854775809\n", "fixed.noise_seed: -9223372036854775809 does not fit"),
+    ],
+)
+def test_nan_inf_and_overflowing_integers_are_refused_as_the_cli_refuses_them(
+    golden_copy, tmp_path, grid, fixed, fragment
+):
+    text = cells_spec(tmp_path, golden_copy("sincos"), grid=grid, fixed=fixed).read_text()
+    text = text.replace("followers = 12\n", "") if "followers" in grid else text
+    path = spec_file(tmp_path, text)
+    one_line_refusal(run_cli("sweep", path, "--out", tmp_path / "o", "--workers", "0"), fragment)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_bad_grid_value_is_not_blamed_on_a_fixed_key(golden_copy, tmp_path):
+    """ts = 5 beyond the fixed T = 1: the message names the grid value that made the cell bad."""
+    spec = cells_spec(tmp_path, golden_copy("sincos"), grid="a = [1.5]\nd = [0.1]\nts = [0.1, 5]\n")
+    text = spec.read_text().replace("ts = 0.1\n", "")
+    with pytest.raises(SpecError, match=r"^fixed\.T with grid a = 1.5, d = 0.1, ts = 5.0: T must be at least ts"):
+        list(Spec.read(spec_file(tmp_path, text)).cells())
+
+
+def test_a_modified_folder_is_one_line_without_allow_modified(golden_copy, tmp_path):
+    folder = golden_copy("sincos")
+    (folder / "sincos.c").write_text((folder / "sincos.c").read_text() + "int injected;\n")
+    proc = run_cli("sweep", cells_spec(tmp_path, folder), "--out", tmp_path / "o", "--workers", "0")
+    line = one_line_refusal(proc, "was modified after it was generated", "a sweep runs only unmodified folders")
+    assert "--allow-modified" not in line and not (tmp_path / "o").exists()
+
+
+def test_checking_a_large_spec_shows_a_bar_only_when_it_takes_long(golden_copy, tmp_path, monkeypatch):
+    import contextlib
+
+    import geoswarm.runtime.progress as progress
+    import geoswarm.runtime.sweep.run as run
+
+    bars = []
+
+    class Bar:
+        def __init__(self, total, desc, enabled, unit):
+            self.total, self.desc, self.n = total, desc, 0
+            bars.append(self)
+
+        def update(self, n=1):
+            self.n += n
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(progress, "bar", Bar)
+    values = ", ".join(str(1.5 + i / 1000) for i in range(600))
+    spec = Spec.read(cells_spec(tmp_path, golden_copy("sincos"), grid=f"a = [{values}]\nd = [0.1]\n"))
+    run._check_cells(spec, progress=True)
+    assert bars == []  # fast: no bar
+    monkeypatch.setattr(run, "CHECK_QUIET_S", 0.0)
+    with contextlib.suppress(Exception):
+        run._check_cells(spec, progress=True)
+    assert [(b.desc, b.total, b.n) for b in bars] == [("checking", 600, 600)]
