@@ -1,10 +1,24 @@
 """The engine on its own: typed runs in, outcomes out; serially it calls the task on the loaded library."""
 
+import os
+import socket
+import threading
+import time
+
 import pytest
 
-from geoswarm.codegen.errors import SimulationError
+from geoswarm.codegen.errors import InputError, SimulationError
 from geoswarm.runtime import load, open_folder
-from geoswarm.runtime.engine import Outcome, Run, execute, runs_of
+from geoswarm.runtime.engine import (
+    Address,
+    Outcome,
+    Run,
+    execute,
+    local_workers,
+    parse_scheduler,
+    runs_of,
+    usable_cores,
+)
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig
 from geoswarm.runtime.sweep import COMMANDS, SimulateRow
 
@@ -43,3 +57,116 @@ def test_the_registry_gives_columns_from_the_row_types_and_runs_a_typed_config(g
         ((run, outcome),) = list(done)
     assert run.tag == "x" and isinstance(outcome.value, SimulateRow)
     assert set(COMMANDS["simulate"].values(outcome.value)) == set(columns)
+
+
+# --- the engine's edges (issue 20): --scheduler parsed and reached within a timeout, the worker cap ---
+
+
+@pytest.mark.parametrize(
+    "text, address",
+    [
+        ("tcp://127.0.0.1:8786", Address("tcp", "127.0.0.1", 8786)),
+        ("127.0.0.1:9000", Address("tcp", "127.0.0.1", 9000)),
+        ("tls://host.example", Address("tls", "host.example", 8786)),
+        ("tcp://[::1]:9", Address("tcp", "::1", 9)),
+    ],
+)
+def test_a_scheduler_address_is_parsed_into_scheme_host_and_port(text, address):
+    assert parse_scheduler(text) == address
+    assert str(parse_scheduler(str(address))) == str(address)
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("", "no host"),
+        ("http://127.0.0.1:8786", "unknown scheme 'http'"),
+        ("tcp://:8786", "no host"),
+        ("tcp://127.0.0.1:99999", "the port must be an integer from 1 to 65535"),
+        ("tcp://127.0.0.1:port", "the port must be an integer from 1 to 65535"),
+        ("127.0.0.1:0", "the port must be an integer from 1 to 65535"),
+        ("tcp://127.0.0.1:8786/path?x=1", "not an address"),
+    ],
+)
+def test_a_bad_scheduler_address_is_one_line_naming_the_flag(text, fragment):
+    with pytest.raises(InputError, match=fragment) as info:
+        parse_scheduler(text)
+    assert info.value.for_cli().startswith("--scheduler ") and "\n" not in str(info.value)
+
+
+def _closed_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_an_unreachable_scheduler_is_refused_at_once(golden_copy):
+    """A closed port on 127.0.0.1: refused in one line without waiting for Dask's retries."""
+    handle = open_folder(golden_copy("sincos"))
+    port = _closed_port()
+    t0 = time.monotonic()
+    refused = rf"scheduler tcp://127.0.0.1:{port}: cannot connect \(Connection refused\)"
+    with (
+        pytest.raises(InputError, match=refused),
+        execute(list(runs_of(handle, [1])), probe, scheduler=f"127.0.0.1:{port}"),
+    ):
+        pass
+    assert time.monotonic() - t0 < 5
+
+
+@pytest.mark.slow
+def test_a_listener_that_is_no_scheduler_is_refused_within_the_timeout(golden_copy):
+    """A plain socket server on 127.0.0.1 that accepts and never speaks (Dask's handshake would wait for it
+    for ever): refused after the connect timeout. The server closes itself."""
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(5)
+    port = server.getsockname()[1]
+    accepted = []
+
+    def serve():
+        try:
+            while len(accepted) < 4:
+                accepted.append(server.accept()[0])
+        except OSError:
+            pass
+        finally:
+            time.sleep(0.1)
+            for conn in accepted:
+                conn.close()
+            server.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    handle = open_folder(golden_copy("sincos"))
+    silent = rf"tcp://127.0.0.1:{port}: no Dask scheduler answered within 1 s"
+    t0 = time.monotonic()
+    try:
+        runs = list(runs_of(handle, [1]))
+        with (
+            pytest.raises(InputError, match=silent),
+            execute(runs, probe, scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=1),
+        ):
+            pass
+        elapsed = time.monotonic() - t0
+    finally:
+        thread.join(10)  # the server closes itself within 5 s of its last accept
+    assert elapsed < 10 and accepted
+
+
+def test_local_workers_are_capped_at_the_usable_cores():
+    cores = usable_cores()
+    assert local_workers(None) == cores and local_workers(0) == cores
+    assert local_workers(100000) == cores and local_workers(1) == 1
+
+
+def pid_of(lib, config):
+    """A task: the worker process it ran in."""
+    return os.getpid()
+
+
+@pytest.mark.slow
+def test_a_hundred_thousand_workers_start_no_more_processes_than_cores(golden_copy):
+    handle = open_folder(golden_copy("sincos"))
+    with execute(list(runs_of(handle, range(8))), pid_of, workers=100000) as done:
+        pids = {outcome.value for _, outcome in done}
+    assert 1 <= len(pids) <= usable_cores() and os.getpid() not in pids
