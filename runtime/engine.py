@@ -236,7 +236,7 @@ def connect(address: Address, timeout: float = CONNECT_SECONDS) -> Any:
     dist: Any = importlib.import_module("distributed")  # untyped: called through Any
     try:
         return dist.Client(str(address), timeout=f"{timeout}s")
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError) as exc:  # ValueError: a tls address without certificates
         first = (str(exc).splitlines() or [type(exc).__name__])[0]
         raise InputError(
             f"scheduler {address}: no Dask scheduler answered within {timeout:g} s ({first})", param="scheduler"

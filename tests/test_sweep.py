@@ -482,3 +482,11 @@ def test_checking_a_large_spec_shows_a_bar_only_when_it_takes_long(golden_copy, 
     with contextlib.suppress(Exception):
         run._check_cells(spec, progress=True)
     assert [(b.desc, b.total, b.n) for b in bars] == [("checking", 600, 600)]
+
+
+def test_a_control_spec_refuses_the_estimators_noise_keys(golden_copy, tmp_path):
+    """Control never reads noise_pos, noise_height or noise_seed: a key for one would label rows with a value
+    that did nothing."""
+    text = cells_spec(tmp_path, golden_copy("sincos"), fixed="noise_pos = 0.01\n").read_text()
+    with pytest.raises(SpecError, match=r"^fixed\.noise_pos: control does not use it"):
+        Spec.read(spec_file(tmp_path, text.replace('"simulate"', '"control"')))

@@ -46,7 +46,10 @@ def hold(out: Path, cleanup: bool = False, marker: str = "sweep.json") -> Iterat
     # ``marker`` is the sweep's record (table.MARKER), passed in: this module sits below the table's.
     path = out / LOCK
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except FileNotFoundError:  # a sweep that made the folder was refused and removed it meanwhile
+            raise InputError(f"out {out} was removed while this sweep started; run it again", param="out") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

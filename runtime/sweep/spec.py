@@ -6,6 +6,7 @@ line naming the key. The keys, their types and their bounds are the run configs'
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -28,6 +29,9 @@ TOP = ("command", "folder", "grid", "fixed")
 COMMANDS = ("simulate", "control")
 MAX_CELLS = 10**6
 INT64 = (-(2**63), 2**63 - 1)  # the table's integer columns
+# SwarmConfig fields a command's run never reads: the estimators' measurement noise does nothing in control
+# (whose noise is its own ``noise`` and ``seed``), so a key for it would label rows with a value that did nothing.
+UNUSED = {"control": ("noise_pos", "noise_height", "noise_seed")}
 
 
 class SpecError(InputError):
@@ -122,7 +126,7 @@ class Spec:
         params = [p for names in per_folder.values() for p in names]
         params = list(dict.fromkeys(params))
         classes = _classes(command)
-        keys = spec_keys(*classes) + tuple(params)
+        keys = command_keys(command) + tuple(params)
         both = [k for k in grid if k in fixed]
         if both:
             raise SpecError(f"grid.{both[0]}: also in [fixed]; give a key in one table")
@@ -135,6 +139,7 @@ class Spec:
                 raise SpecError(f"grid.{k}: must be a non-empty list")
             out_grid[k] = [_value(f"grid.{k}", k, v, classes) for v in values]
         out_fixed = {k: _value(f"fixed.{k}", k, v, classes) for k, v in fixed.items()}
+        _check_unused(command, out_grid, out_fixed)
         missing = [k for k in required_keys(*classes) if k not in out_grid and k not in out_fixed]
         if missing:
             raise SpecError(f"{missing[0]}: required, in [grid] or [fixed]")
@@ -181,6 +186,21 @@ def _runtime_params(folders: tuple[str, ...]) -> dict[str, list[str]]:
         except GeoswarmError as exc:
             raise SpecError(f"folder: {exc}") from None
     return out
+
+
+def _check_unused(command: str, grid: dict[str, list[Any]], fixed: dict[str, Any]) -> None:
+    """Refuse a value other than its default for a key the command's run never reads (``UNUSED``); the default
+    is what the run does anyway, so it may stay (a spec written from a command's flags has it)."""
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    defaults = {f.name: f.default for f in dataclasses.fields(SwarmConfig)}
+    for key in UNUSED.get(command, ()):
+        for table, values in (("grid", grid.get(key, [])), ("fixed", [fixed[key]] if key in fixed else [])):
+            if any(v != defaults[key] for v in values):
+                raise SpecError(
+                    f"{table}.{key}: {command} does not use it (the estimators' measurement noise; "
+                    "control's is noise and seed)"
+                )
 
 
 def _check_key(label: str, key: str, command: str, keys: tuple[str, ...], per_folder: dict[str, list[str]]) -> None:
