@@ -22,7 +22,7 @@ COMMAND_OPTIONS = {
     "design": ("--check", "--workers", "--scheduler"),
 }
 # control's --seed is its velocity noise (ControlConfig.seed): control takes no position noise
-CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_seed")
+CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_height", "noise_seed")
 
 
 class Parser(argparse.ArgumentParser):
