@@ -22,7 +22,7 @@ from .c_templates import render, static_c
 from .geometry import FunctionSpec, Geometry, state_symbols
 from .names import ABI_VERSION, FORMAT_VERSION
 from .potential import Potential
-from .references import selftest_cases
+from .references import DRIFT_STEPS, selftest_cases
 from .toolchain import HOST
 
 __all__ = ["ABI_VERSION", "FORMAT_VERSION", "CFunction", "StaticC", "print_functions", "render_c"]
@@ -240,6 +240,7 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         "math_funcs": MATH_FUNCS,
         "param_values": [repr(v) for v in param_values],
         "cases": selftest_cases(geom, param_values),
+        "drift_steps": DRIFT_STEPS,
         "geodesic_len": 2 * geom.dim,
         "jacobi_len": 4 * geom.dim,
         "static": StaticC.of(prefix, geom.source.signature[1]),

@@ -17,17 +17,26 @@ size of F or g instead of a 30-digit ``evalf`` of the whole derived tree.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 from itertools import combinations_with_replacement
 from typing import Any
 
 import mpmath
+import numpy as np
 import sympy as sp
 
 from .geometry import Geometry
-from .potential import Potential
+from .potential import Metric, Potential
+from .probe import evaluate, probe_points, real_finite
 
 DPS = 30
 FRACTIONS = (0.3, 0.71)  # where in the domain box the self-test points sit (0.13 apart per coordinate)
+MIN_LENGTH = 1e-3  # the shortest length scale the self-test's steps follow
+# The speed-drift check's coarse step in units of the time to cross one length scale: the drift is then
+# ~(1/40)⁴ relative, far above double rounding and deep in RK4's O(h⁴) regime (halving h cuts it ~16-fold).
+STEP_FRACTION = 1 / 40
+DRIFT_STEPS = 25  # coarse steps of the speed-drift check (the fine run takes twice as many of half the step)
 
 
 def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[Any, Any, Any]:
@@ -79,51 +88,104 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
     return g, dg, ddg
 
 
+def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """S (and K) at ``point``, and for each the sum of the absolute values of the terms it adds up: the size
+    its rounding error is relative to (S of a flat metric is 0, its terms are not)."""
+    n = geom.dim
+    g, dg, ddg = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
+    gi = mpmath.matrix(g) ** -1
+    low = [[[(dg[a][c][b] + dg[a][b][c] - dg[b][c][a]) / 2 for c in range(n)] for b in range(n)] for a in range(n)]
+    up = [[[sum(gi[e, a] * low[a][b][c] for a in range(n)) for c in range(n)] for b in range(n)] for e in range(n)]
+
+    def R(a: int, b: int, c: int, d: int, size: bool = False) -> Any:
+        second = [ddg[a][d][b][c], ddg[b][c][a][d], -ddg[b][d][a][c], -ddg[a][c][b][d]]
+        # g_ef Γ^e_bc = Γ_f,bc: n products instead of n²
+        quad = [t for f in range(n) for t in (low[f][b][c] * up[f][a][d], -low[f][b][d] * up[f][a][c])]
+        if size:
+            return sum(abs(t) for t in second) / 2 + sum(abs(t) for t in quad)
+        return sum(second) / 2 + sum(quad)
+
+    quads = [(a, b, c, d) for a in range(n) for b in range(n) for c in range(n) for d in range(n) if a != b and c != d]
+    values = {"scalar_curvature": sum(gi[a, c] * gi[b, d] * R(a, b, c, d) for a, b, c, d in quads)}
+    sizes = {"scalar_curvature": sum(abs(gi[a, c] * gi[b, d]) * R(a, b, c, d, True) for a, b, c, d in quads)}
+    if n == 2:
+        det = mpmath.det(mpmath.matrix(g))
+        values["gaussian_curvature"] = R(0, 1, 0, 1) / det
+        sizes["gaussian_curvature"] = R(0, 1, 0, 1, True) / abs(det)
+    return values, sizes
+
+
+def _real(val: Any) -> float | None:
+    z = complex(val)
+    return z.real if math.isfinite(z.real) and abs(z.imag) < 1e-30 else None
+
+
 def curvature_at(geom: Geometry, point: list[float], params: list[float]) -> dict[str, float]:
     """Scalar curvature S (and K for n = 2) at ``point`` by the numeric contraction of the module docstring;
     non-finite or complex values (a point outside the source's domain) are left out."""
-    n = geom.dim
     with mpmath.workdps(DPS):
-        g, dg, ddg = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
-        gi = mpmath.matrix(g) ** -1
-        low = [[[(dg[a][c][b] + dg[a][b][c] - dg[b][c][a]) / 2 for c in range(n)] for b in range(n)] for a in range(n)]
-        up = [[[sum(gi[e, a] * low[a][b][c] for a in range(n)) for c in range(n)] for b in range(n)] for e in range(n)]
-
-        def R(a: int, b: int, c: int, d: int) -> Any:
-            second = (ddg[a][d][b][c] + ddg[b][c][a][d] - ddg[b][d][a][c] - ddg[a][c][b][d]) / 2
-            # g_ef Γ^e_bc = Γ_f,bc: n products instead of n²
-            return second + sum(low[f][b][c] * up[f][a][d] - low[f][b][d] * up[f][a][c] for f in range(n))
-
-        S = sum(
-            gi[a, c] * gi[b, d] * R(a, b, c, d)
-            for a in range(n)
-            for b in range(n)
-            for c in range(n)
-            for d in range(n)
-            if a != b and c != d
-        )
-        out = {"scalar_curvature": S}
-        if n == 2:
-            out["gaussian_curvature"] = R(0, 1, 0, 1) / mpmath.det(mpmath.matrix(g))
-    result = {}
-    for name, val in out.items():
-        z = complex(val)
-        if math.isfinite(z.real) and abs(z.imag) < 1e-30:
-            result[name] = z.real
-    return result
+        values, _ = _curvature(geom, point, params)
+    return {name: v for name, v in ((k, _real(val)) for k, val in values.items()) if v is not None}
 
 
-def selftest_cases(geom: Geometry, param_values: list[float]) -> list[dict[str, Any]]:
-    """The self-test's reference rows ``{"fn", "x", "ref"}`` at two points of the domain box."""
+def length_scale(source: Potential | Metric, params: list[float], runtime: Sequence[sp.Symbol]) -> float:
+    """The source's own length on the probe of its domain: rms|∇F| / rms|Hess F| (rms|g| / rms|∂g| for a
+    metric), clipped to [MIN_LENGTH, 1]; sin(20x) has about 1/20, a plane 1 (verify's measure, exactly)."""
+    x = source.coords
+    subs = dict(zip(runtime, map(sp.Float, params), strict=True))
+    if isinstance(source, Potential):
+        first = [sp.diff(source.F, xi) for xi in x]
+        second = [sp.diff(f, xj) for f in first for xj in x]
+    else:
+        first = list(source.g)
+        second = [sp.diff(e, xi) for e in first for xi in x]
+    vals = evaluate([e.xreplace(subs) for e in first + second], x, probe_points(source.domain, x))
+    vals = vals[real_finite(vals)].real
+    num = float(np.sqrt(np.mean(vals[:, : len(first)] ** 2))) if len(vals) else 0.0
+    den = float(np.sqrt(np.mean(vals[:, len(first) :] ** 2))) if len(vals) else 0.0
+    return float(np.clip(num / den, MIN_LENGTH, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
+
+
+def drift_step(geom: Geometry, point: list[float], params: list[float], ell: float) -> float:
+    """The coarse RK4 step of the speed-drift check at ``point``: STEP_FRACTION of the time the start velocity
+    e_0 needs to cross the length ``ell``, its chart speed bounded by sqrt(|g_00| / min|eig g|) (a graph's
+    chart speed never exceeds its metric speed, and for any g the bound holds at the start)."""
+    with mpmath.workdps(DPS):
+        g, _, _ = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
+        eig = [abs(e) for e in mpmath.eigsy(mpmath.matrix(g))[0]]
+        speed = max(1.0, math.sqrt(float(abs(g[0][0]) / min(eig))))
+    return STEP_FRACTION * ell / speed
+
+
+@dataclass(frozen=True)
+class SelftestCase:
+    """One reference row of the self-test, as the C literals it prints: the quantity ``fn``, the point ``x``,
+    the 30-digit value ``ref``, ``size`` (the sum of the absolute terms of ``ref``: its round-off floor's
+    scale) and ``h`` (the coarse step of the speed-drift check there)."""
+
+    fn: str
+    x: tuple[str, ...]
+    ref: str
+    size: str
+    h: str
+
+
+def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCase]:
+    """The self-test's reference rows at two points of the domain box."""
     box = [geom.source.domain[c.name] for c in geom.coords]
-    cases: list[dict[str, Any]] = []
+    ell = length_scale(geom.source, param_values, geom.params)
+    cases: list[SelftestCase] = []
     for frac in FRACTIONS:
         pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
         try:
-            values = curvature_at(geom, pt, param_values)
+            with mpmath.workdps(DPS):
+                values, sizes = _curvature(geom, pt, param_values)
+            h = drift_step(geom, pt, param_values, ell)
         except (ZeroDivisionError, ValueError, TypeError):
             continue  # a singular metric or a point the source is undefined at: no reference there
         for name in ("scalar_curvature", "gaussian_curvature"):
-            if name in values:
-                cases.append({"fn": name, "x": [repr(v) for v in pt], "ref": repr(values[name])})
+            value, size = _real(values.get(name, mpmath.nan)), _real(sizes.get(name, mpmath.nan))
+            if value is not None and size is not None:
+                x = tuple(repr(v) for v in pt)
+                cases.append(SelftestCase(name, x, repr(value), repr(size), repr(h)))
     return cases

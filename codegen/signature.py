@@ -8,7 +8,6 @@ Lorentzian one is ``(n − 1, 1)`` or ``(1, n − 1)`` (both sign conventions);
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -16,6 +15,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import InputError
+from .probe import evaluate, neighbours, probe_points, real_finite, where
 
 Signature = tuple[int, int]
 
@@ -36,14 +36,6 @@ def declared(signature: Any, n: int) -> Signature | str:
     raise InputError(f"signature must be 'riemannian', 'lorentzian' or (p, q) with p + q = {n} (got {signature!r})")
 
 
-def _grid(domain: Mapping[str, tuple[float, float]], coords: Sequence[sp.Symbol], per_axis: int) -> np.ndarray:
-    axes = []
-    for c in coords:
-        lo, hi = domain[c.name]
-        axes.append(lo + (hi - lo) * (np.arange(per_axis) + 0.5) / per_axis)
-    return np.array(list(itertools.product(*axes)))
-
-
 def inertia(g: np.ndarray) -> tuple[int, int, int]:
     """(positive, negative, zero) eigenvalue counts of a symmetric matrix, zero relative to its largest one."""
     ev = np.linalg.eigvalsh(g)
@@ -51,36 +43,56 @@ def inertia(g: np.ndarray) -> tuple[int, int, int]:
     return int(np.sum(ev > tol)), int(np.sum(ev < -tol)), int(np.sum(np.abs(ev) <= tol))
 
 
+def _classify(G: np.ndarray) -> tuple[int, int, int] | None:
+    """The inertia of one sampled g, or None where its components are not finite and real."""
+    return inertia(G.real) if real_finite(G.reshape(1, -1))[0] else None
+
+
+def _singular_is_open(
+    g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]], pt: np.ndarray
+) -> bool:
+    """True when g is singular (or undefined) at every random neighbour of ``pt`` too: an open part of the
+    domain, not a coordinate singularity of measure zero such as θ = 0 of a sphere chart."""
+    n = len(coords)
+    near = evaluate(list(g), coords, neighbours(pt, domain, coords)).reshape(-1, n, n)
+    return all(c is None or c[2] for c in map(_classify, near))
+
+
 def check_metric(
     g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]], signature: Signature | str
 ) -> Signature:
-    """Sample g (parameters already substituted) on a grid of the domain; return the signature it has there.
+    """Sample g (parameters already substituted) on the jittered probe of the domain; return its signature.
 
-    Refuses a metric that is singular, not finite anywhere, or whose signature
-    contradicts the declaration, naming the point.
+    Points where g is not finite and real are skipped (the C refuses them). A singular point is skipped when
+    g is regular at random neighbours (a set of measure zero: a coordinate singularity); refused are a g
+    singular on an open part of the domain, one not finite and real anywhere, and a regular point whose
+    signature contradicts the declaration, each naming the point.
     """
     n = len(coords)
-    f = sp.lambdify(coords, g, "numpy")
-    points = _grid(domain, coords, 6 if n <= 2 else 3)
+    points = probe_points(domain, coords)
+    values = evaluate(list(g), coords, points).reshape(-1, n, n)
     found: Signature | None = None
-    for pt in points:
-        with np.errstate(all="ignore"):
-            G = np.array(f(*pt), dtype=complex).reshape(n, n)
-        if not np.all(np.isfinite(G)) or np.max(np.abs(G.imag)) > 1e-12 * max(1.0, float(np.max(np.abs(G)))):
+    for pt, G in zip(points, values, strict=True):
+        kind = _classify(G)
+        if kind is None:
             continue  # outside the region where the components are real: the C refuses such points
-        pos, neg, zero = inertia(G.real)
-        where = ", ".join(f"{c.name}={v:g}" for c, v in zip(coords, pt, strict=True))
+        pos, neg, zero = kind
         if zero:
-            raise InputError(f"metric is singular at {where} (an eigenvalue of g is 0)")
+            if _singular_is_open(g, coords, domain, pt):
+                raise InputError(
+                    f"metric is singular at {where(coords, pt)} and around it (an eigenvalue of g is 0 on an open "
+                    "part of the domain, not only on a coordinate singularity)"
+                )
+            continue
         if found is None:
             found = (pos, neg)
         want = found if signature == "lorentzian" else signature
         if (pos, neg) != want or (signature == "lorentzian" and min(pos, neg) != 1):
             declared_text = "Lorentzian" if signature == "lorentzian" else f"{want}"
             raise InputError(
-                f"metric has signature ({pos}, {neg}) at {where}, but it is declared {declared_text}"
+                f"metric has signature ({pos}, {neg}) at {where(coords, pt)}, but it is declared {declared_text}"
                 " (pass signature=(p, q) to declare another one)"
             )
     if found is None:
-        raise InputError("metric is not finite and real anywhere on its domain; give a --domain where it is")
+        raise InputError("metric is not finite, real and regular anywhere on its domain; give a --domain where it is")
     return found

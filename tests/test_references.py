@@ -64,5 +64,5 @@ def test_cases_sit_in_the_domain_and_skip_points_where_the_source_is_not_real():
     )
     cases = selftest_cases(derive(hemi), [])
     for c in cases:
-        x, y = map(float, c["x"])
+        x, y = map(float, c.x)
         assert x * x + y * y < 1

@@ -11,29 +11,41 @@
 #include "sincos.h"
 #include "sincos_odmd.h"
 
+#include <float.h>
 #include <stdio.h>
 
 #ifdef SINCOS_REAL_FLOAT
 #define TOL 2e-4
+#define EPS FLT_EPSILON
 #else
 #define TOL 1e-10
+#define EPS DBL_EPSILON
 #endif
+/* Round-off floor: a value computed from terms whose absolute values add up to A is off by at most about
+ * (operations on its path) * EPS * A. ROUNDOFF is that operation count, generously (the terms' own
+ * evaluation, e.g. sin of a large argument, included); a check passes within its tolerance plus the floor,
+ * so a result that is already at rounding level (a flat curvature, a drift at round-off) never fails. */
+#define ROUNDOFF 32
+#define DRIFT_STEPS 25
 #define N SINCOS_DIM
 
 static int passed = 0, failed = 0;
 #define M SINCOS_ODMD_N
 
-static void check(const char *what, double got, double want)
+/* |got - want| <= TOL * (1 + |want|) + floor */
+static void check_floor(const char *what, double got, double want, double floor)
 {
     double err = got - want, scale = want < 0 ? 1 - want : 1 + want;
     if (err < 0) err = -err;
-    if (err <= TOL * scale) {
+    if (err <= TOL * scale + floor) {
         ++passed;
     } else {
         ++failed;
         printf("FAIL %s: got %.12e want %.12e\n", what, got, want);
     }
 }
+
+static void check(const char *what, double got, double want) { check_floor(what, got, want, 0); }
 
 int main(void)
 {
@@ -45,6 +57,10 @@ int main(void)
         {0.8399999999999999, 1.3599999999999999},
     };
     static const double refs[] = {-0.032546651237738505, -0.016273325618869253, 0.02319103934099614, 0.01159551967049807};
+    /* per case: the sum of |terms| of refs[c] (its round-off scale), and the drift check's coarse RK4 step,
+     * a fraction of the time the start velocity takes to cross the source's length scale */
+    static const double sizes[] = {0.04674824807125329, 0.023334530192464134, 0.0386234363767907, 0.018721616320796202};
+    static const double hs[] = {0.02270768558083157, 0.02270768558083157, 0.022742004796179, 0.022742004796179};
     static const int which[] = {0, 1, 0, 1};
     int c, i, j, k, l;
     for (c = 0; c < (int)(sizeof refs / sizeof refs[0]); ++c) {
@@ -56,9 +72,13 @@ int main(void)
         check("metric_inv rc", sincos_metric_inv(x, p, gi), 0);
         for (i = 0; i < N; ++i)
             for (j = 0; j < N; ++j) {
-                double s = 0;
-                for (k = 0; k < N; ++k) s += (double)g[i * N + k] * (double)gi[k * N + j];
-                check("g * g_inv = I", s, i == j);
+                double s = 0, size = 0, t;
+                for (k = 0; k < N; ++k) {
+                    t = (double)g[i * N + k] * (double)gi[k * N + j];
+                    s += t;
+                    size += t < 0 ? -t : t;
+                }
+                check_floor("g * g_inv = I", s, i == j, ROUNDOFF * EPS * size);
             }
         check("christoffel rc", sincos_christoffel(x, p, G), 0);
         for (i = 0; i < N; ++i)
@@ -75,28 +95,37 @@ int main(void)
         } else {
             check("scalar_curvature rc", sincos_scalar_curvature(x, p, val), 0);
         }
-        check(which[c] ? "gaussian_curvature vs sympy" : "scalar_curvature vs sympy", (double)val[0], refs[c]);
+        check_floor(which[c] ? "gaussian_curvature vs sympy" : "scalar_curvature vs sympy", (double)val[0], refs[c],
+                    ROUNDOFF * EPS * sizes[c]);
         printf("value %d %.9e\n", c, (double)val[0]);
         for (i = 0; i < N; ++i) { xs[i] = x[i]; xs[N + i] = x[i]; }
         check("scalar_curvature_n rc", sincos_scalar_curvature_n(2, xs, p, val_n), 0);
         check("scalar_curvature_n row 1", (double)val_n[1], (double)val_n[0]);
         /* Speed g(v, v) is conserved by the flow; RK4 drifts by O(h^4). Scale-free check: halving h must
-         * cut the drift at least 8-fold (16 in theory), unless it is already at rounding level. */
+         * cut the drift at least 8-fold (16 in theory), up to the round-off floor of DRIFT_STEPS steps and
+         * of g(v, v)'s sum. The step hs[c] follows the source's length scale, so the path stays resolved
+         * however fast F oscillates (a fixed step skips whole wavelengths of sin(20 x) and diverges). */
         v0 = g[0];  /* g(v, v) for v = e_0 */
         {
-            double drift[2];
+            double drift[2], size = v0 < 0 ? -(double)v0 : (double)v0;
             int r;
             for (r = 0; r < 2; ++r) {
-                sincos_real h = (sincos_real)(r == 0 ? 0.02 : 0.01);
+                sincos_real h = (sincos_real)(r == 0 ? hs[c] : hs[c] / 2);
                 for (i = 0; i < N; ++i) { state[i] = x[i]; state[N + i] = (sincos_real)(i == 0); }
-                check("geodesic_rk4_n rc", sincos_geodesic_rk4_n(1, state, p, h, r == 0 ? 25 : 50), 0);
+                check("geodesic_rk4_n rc", sincos_geodesic_rk4_n(1, state, p, h, DRIFT_STEPS << r), 0);
                 sincos_metric(state, p, g);
                 v1 = 0;
-                for (i = 0; i < N; ++i) for (j = 0; j < N; ++j) v1 += state[N + i] * state[N + j] * g[i * N + j];
+                for (i = 0; i < N; ++i)
+                    for (j = 0; j < N; ++j) {
+                        double t = (double)(state[N + i] * state[N + j] * g[i * N + j]);
+                        v1 += state[N + i] * state[N + j] * g[i * N + j];
+                        if (r == 1) size += t < 0 ? -t : t;
+                    }
                 drift[r] = (double)v1 - (double)v0;
                 if (drift[r] < 0) drift[r] = -drift[r];
             }
-            check("geodesic speed drift falls as h^4", drift[1] <= drift[0] / 8 || drift[1] <= TOL * (1 + (double)v0), 1);
+            check("geodesic speed drift falls as h^4",
+                  drift[1] <= drift[0] / 8 + ROUNDOFF * EPS * (2 * DRIFT_STEPS + N * N) * size, 1);
         }
     }
     {   /* online DMD: converges to a true A from noise-free y = A x within 2n updates */
