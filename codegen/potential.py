@@ -16,6 +16,7 @@ import sympy as sp
 from .errors import InputError, ParseError
 from .names import check_name
 from .parser import CONSTANTS, FUNCTIONS, MAX_EXPONENT, parse_expr
+from .probe import check_defined
 from .signature import check_metric, declared
 
 FLOAT_MAX = 3.4028234663852886e38
@@ -239,6 +240,11 @@ class Potential(_Input):
         super().__init__(coords, params, name, domain, defaults)
         self.expr = check_smooth(expr, set(self.coords) | set(self.params), "potential")
         self.F = self.expr.xreplace(self.baked)
+        # F and ∇F at the values the self-test and a paramless run use: the defaults, else 1
+        values = {s.name: self.defaults.get(s.name, 1) for s in self.runtime_params}
+        sample = {s: values[s.name] for s in self.runtime_params}
+        exprs = [e.xreplace(sample) for e in (self.F, *(sp.diff(self.F, c) for c in self.coords))]
+        check_defined(exprs, self.coords, self.domain, "potential", values)
 
     @property
     def signature(self) -> tuple[int, int]:
@@ -305,8 +311,9 @@ class Metric(_Input):
                     raise InputError(f"metric is not symmetric: g[{i},{j}] != g[{j},{i}]")
         self.expr_matrix = g
         self.g = g.xreplace(self.baked)
-        sample = {s: self.defaults.get(s.name, 1) for s in self.runtime_params}
-        self.signature = check_metric(self.g.xreplace(sample), self.coords, self.domain, wanted)
+        values = {s.name: self.defaults.get(s.name, 1) for s in self.runtime_params}
+        sample = {s: values[s.name] for s in self.runtime_params}
+        self.signature = check_metric(self.g.xreplace(sample), self.coords, self.domain, wanted, values)
 
     @property
     def riemannian(self) -> bool:

@@ -16,6 +16,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import sympy as sp
 
+from .errors import InputError
+
 SEED = 20  # fixed: one input always gets the same probe, and so the same verdict
 NEIGHBOURS = 4  # random neighbours a bad point is tested at
 NEIGHBOUR_RADIUS = 1e-3  # their distance, as a fraction of each axis's width
@@ -47,6 +49,8 @@ def neighbours(point: np.ndarray, domain: Mapping[str, tuple[float, float]], coo
 def evaluate(exprs: Sequence[sp.Expr], coords: Sequence[sp.Symbol], points: np.ndarray) -> np.ndarray:
     """``exprs`` at every row of ``points`` as complex values, shape (rows, len(exprs)); a value that cannot be
     computed (a division by zero, an overflow) is NaN."""
+    # a parameter value can make a part constant-infinite (x/a at a = 0): NaN, which lambdify can print
+    exprs = [sp.nan if sp.sympify(e).has(sp.zoo, sp.oo, -sp.oo, sp.nan) else e for e in exprs]
     f = sp.lambdify(coords, list(exprs), "numpy")
     with np.errstate(all="ignore"):
         values = f(*(points[:, i].astype(complex) for i in range(points.shape[1])))
@@ -66,3 +70,32 @@ def real_finite(values: np.ndarray) -> np.ndarray:
 def where(coords: Sequence[sp.Symbol], point: np.ndarray) -> str:
     """``x=0.3, y=-1.2``: a point as a message names it."""
     return ", ".join(f"{c.name}={v:.4g}" for c, v in zip(coords, point, strict=True))
+
+
+def check_defined(
+    exprs: Sequence[sp.Expr],
+    coords: Sequence[sp.Symbol],
+    domain: Mapping[str, tuple[float, float]],
+    what: str,
+    values: Mapping[str, float],
+) -> None:
+    """Refuse ``exprs`` (parameters substituted) when they are finite and real at no probe point of ``domain``:
+    defined nowhere on it, which no later stage can use. ``values`` are the parameter values substituted,
+    named in the message (a default that divides by zero)."""
+    points = probe_points(domain, coords)
+    if real_finite(evaluate(exprs, coords, points)).any():
+        return
+    raise InputError(
+        f"{what} is not finite and real anywhere on its domain{with_values(values)}: at none of the "
+        f"{len(points)} probe points (e.g. {where(coords, points[0])}); {fix_hint(values)}"
+    )
+
+
+def with_values(values: Mapping[str, float]) -> str:
+    """`` with a = 0, b = 1``: the parameter values a probe used, as a message names them."""
+    return f" with {', '.join(f'{k} = {v:g}' for k, v in values.items())}" if values else ""
+
+
+def fix_hint(values: Mapping[str, float]) -> str:
+    """What to change when the source is defined nowhere on the probe: the domain, or a parameter's default."""
+    return "give a --domain, or a --default, where it is" if values else "give a --domain where it is"

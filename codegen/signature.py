@@ -15,7 +15,7 @@ import numpy as np
 import sympy as sp
 
 from .errors import InputError
-from .probe import evaluate, neighbours, probe_points, real_finite, where
+from .probe import evaluate, fix_hint, neighbours, probe_points, real_finite, where, with_values
 
 Signature = tuple[int, int]
 
@@ -59,20 +59,25 @@ def _singular_is_open(
 
 
 def check_metric(
-    g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]], signature: Signature | str
+    g: sp.Matrix,
+    coords: Sequence[sp.Symbol],
+    domain: Mapping[str, tuple[float, float]],
+    signature: Signature | str,
+    values: Mapping[str, float] | None = None,
 ) -> Signature:
     """Sample g (parameters already substituted) on the jittered probe of the domain; return its signature.
 
     Points where g is not finite and real are skipped (the C refuses them). A singular point is skipped when
     g is regular at random neighbours (a set of measure zero: a coordinate singularity); refused are a g
     singular on an open part of the domain, one not finite and real anywhere, and a regular point whose
-    signature contradicts the declaration, each naming the point.
+    signature contradicts the declaration, each naming the point. ``values`` are the parameter values
+    substituted into g, named when g is defined nowhere (a default that divides by zero).
     """
     n = len(coords)
     points = probe_points(domain, coords)
-    values = evaluate(list(g), coords, points).reshape(-1, n, n)
+    sampled = evaluate(list(g), coords, points).reshape(-1, n, n)
     found: Signature | None = None
-    for pt, G in zip(points, values, strict=True):
+    for pt, G in zip(points, sampled, strict=True):
         kind = _classify(G)
         if kind is None:
             continue  # outside the region where the components are real: the C refuses such points
@@ -94,5 +99,8 @@ def check_metric(
                 " (pass signature=(p, q) to declare another one)"
             )
     if found is None:
-        raise InputError("metric is not finite, real and regular anywhere on its domain; give a --domain where it is")
+        raise InputError(
+            f"metric is not finite, real and regular anywhere on its domain{with_values(values or {})}: at none "
+            f"of the {len(points)} probe points; {fix_hint(values or {})}"
+        )
     return found

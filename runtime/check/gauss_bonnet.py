@@ -21,6 +21,7 @@ from geoswarm.codegen.errors import NonFiniteError
 from geoswarm.runtime.backends import Backend
 
 from .rows import Row, row
+from .tolerances import flow_unit
 
 if TYPE_CHECKING:
     from .verify import Sample
@@ -99,9 +100,11 @@ def gauss_bonnet_rows(
 ) -> list[Row]:
     """One ``gauss_bonnet`` row over ``count`` seeded triangles inside the sampling box.
 
-    Sides are ``0.2·box·ell`` (ell the source's own length scale), so a triangle stays small against the
-    wavelength of the surface and its third side is the short geodesic the shooting finds.
+    Sides are ``0.2·box·unit`` (:func:`.tolerances.flow_unit`: the source's own length scale, or its
+    curvature radius where that is shorter), so a triangle stays small against the wavelength and the
+    bending of the surface and its third side is the short geodesic the shooting finds.
     """
+    unit = flow_unit(lib, sample.x, p, ell)
     rng = np.random.default_rng(seed + 1)
     width = float(np.min(sample.hi - sample.lo))
     centre = (sample.lo + sample.hi) / 2
@@ -109,7 +112,7 @@ def gauss_bonnet_rows(
     for _ in range(count):
         A = centre + rng.uniform(-0.25, 0.25, 2) * (sample.hi - sample.lo)
         try:
-            e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * ell, p)
+            e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * unit, p)
         except NonFiniteError:  # a side left the region where the code is defined: a failed check, not a crash
             e, i = float("nan"), 0.0
         got.append(e)

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from geoswarm.codegen.potential import Metric, Potential
-from geoswarm.runtime.backends import CLibrary
+from geoswarm.runtime.backends import Backend, CLibrary
 from geoswarm.runtime.backends.source import source_function
 
 from .finite_diff import richardson_grad, richardson_hessian
@@ -89,6 +89,29 @@ def length_scale(source: Potential | Metric, p: list[float], X: np.ndarray) -> f
         first, second = ev(X), richardson_grad(ev, X, 1e-3)
     num, den = float(np.sqrt(np.mean(first**2))), float(np.sqrt(np.mean(second**2)))
     return float(np.clip(num / den, 0.02, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
+
+
+CURVATURE_RADII = 2.0  # the flow's unit of length is at most this many curvature radii, 1/sqrt(max|R|) ...
+CHRISTOFFEL_UNITS = 1.0  # ... and at most this many 1/max|Γ| (the chart turning rate of a unit-speed path)
+PATH_UNITS = 10.0  # a stepper path runs at most this many units
+
+
+def flow_unit(lib: Backend, X: np.ndarray, p: list[float], ell: float) -> float:
+    """The geodesic flow's unit of length: ``ell``, or CURVATURE_RADII / sqrt(max|R^e_bcd|) or
+    CHRISTOFFEL_UNITS / max|Γ^a_bc| on the sample when either is shorter.
+
+    Nearby geodesics part like exp(s / radius), and a path turns in the chart at the rate |Γ|: where the
+    surface bends on a shorter scale than F varies (the peaks of sin(20x)cos(20y): radius 1/400 against
+    ell = 1/20; the crests of cos(20x): |Γ| = 300), a step, path or triangle in units of ell lets the flow
+    multiply rounding by e^300, or a triangle's sides cross. The golden sources all have ell = 1 here.
+    """
+    unit = ell
+    for fn, factor, power in (("riemann", CURVATURE_RADII, 0.5), ("christoffel", CHRISTOFFEL_UNITS, 1.0)):
+        vals = lib.call(fn, X, p, check=False)
+        big = float(np.max(np.abs(vals[np.all(np.isfinite(vals), axis=1)]), initial=0.0))
+        if big > 0:
+            unit = min(unit, factor / big**power)
+    return unit
 
 
 def spread_floor(a: dict[str, np.ndarray], b: dict[str, np.ndarray], tols: dict[str, float]) -> dict[str, float]:

@@ -41,7 +41,18 @@ from geoswarm.runtime.progress import bar as progress_bar
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
 from .rows import Row, VerifyResult, check, skipped
-from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
+from .tolerances import (
+    FD_TOLS,
+    MAX_COORD,
+    PATH_UNITS,
+    STEP_H,
+    c_eval,
+    float_tol,
+    floors,
+    flow_unit,
+    length_scale,
+    spread_floor,
+)
 
 # Every function of the API, in its order (the point quantities from the one list of them).
 SAMPLE_FNS = (
@@ -233,20 +244,25 @@ def stepper_rows(
 ) -> list[Row]:
     """C steppers against DOP853 on the CasADi RHS, and speed conservation.
 
-    Paths start in the central half of the box and run ``L = min(1, box/5)`` of
-    arclength, so a graph's path (chart speed ≤ metric speed) stays inside it.
+    Paths start in the central half of the box and run ``L = min(1, box/5, PATH_UNITS·unit)`` of
+    arclength, so a graph's path (chart speed ≤ metric speed) stays inside it; ``unit`` is
+    :func:`.tolerances.flow_unit` (the length scale, or a few curvature radii where the surface bends
+    faster), so a path never crosses so many radii that the flow's own divergence amplifies rounding
+    beyond the tolerance (sin(20x)cos(20y): radius 1/400).
     """
     rows = []
     n = sample.n
     count = min(count, sample.x.shape[0])
     centre = (sample.lo + sample.hi) / 2
     X = centre + (sample.x[:count] - centre) / 2
-    length = min(1.0, 0.2 * float(np.min(sample.hi - sample.lo)))
+    unit = flow_unit(lib, sample.x, p, ell)
+    length = min(1.0, 0.2 * float(np.min(sample.hi - sample.lo)), PATH_UNITS * unit)
     g = lib.call("metric", X, p).reshape(-1, n, n)
     v = sample.vel[:count, :n]
     v = v / np.sqrt(np.abs(np.einsum("xi,xij,xj->x", v, g, v)))[:, None]  # unit |g(v, v)|
     jac0 = np.hstack([X, v, sample.vel[:count, n:]])
-    steps = int(np.ceil(1000 / ell))  # RK4 step 1e-3 of arclength in the source's own unit of length
+    # RK4 step 1e-3 of arclength in the unit (of a unit path: a path cut short by PATH_UNITS keeps its h)
+    steps = int(np.ceil(1000 * min(1.0, PATH_UNITS * unit) / unit))
     for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, : 2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
         got = lib.step(fn, S0, p, length / steps, steps=steps, check=False)
         f = funcs[rhs]
