@@ -88,9 +88,9 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
     return g, dg, ddg
 
 
-def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """S (and K) at ``point``, and for each the sum of the absolute values of the terms it adds up: the size
-    its rounding error is relative to (S of a flat metric is 0, its terms are not)."""
+def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple[dict[str, Any], dict[str, Any], Any]:
+    """S (and K) at ``point``, for each the sum of the absolute values of the terms it adds up (the size its
+    rounding error is relative to: S of a flat metric is 0, its terms are not), and g there."""
     n = geom.dim
     g, dg, ddg = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
     gi = mpmath.matrix(g) ** -1
@@ -112,7 +112,7 @@ def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple
         det = mpmath.det(mpmath.matrix(g))
         values["gaussian_curvature"] = R(0, 1, 0, 1) / det
         sizes["gaussian_curvature"] = R(0, 1, 0, 1, True) / abs(det)
-    return values, sizes
+    return values, sizes, g
 
 
 def _real(val: Any) -> float | None:
@@ -124,7 +124,7 @@ def curvature_at(geom: Geometry, point: list[float], params: list[float]) -> dic
     """Scalar curvature S (and K for n = 2) at ``point`` by the numeric contraction of the module docstring;
     non-finite or complex values (a point outside the source's domain) are left out."""
     with mpmath.workdps(DPS):
-        values, _ = _curvature(geom, point, params)
+        values, _, _ = _curvature(geom, point, params)
     return {name: v for name, v in ((k, _real(val)) for k, val in values.items()) if v is not None}
 
 
@@ -146,14 +146,13 @@ def length_scale(source: Potential | Metric, params: list[float], runtime: Seque
     return float(np.clip(num / den, MIN_LENGTH, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
 
 
-def drift_step(geom: Geometry, point: list[float], params: list[float], ell: float) -> float:
-    """The coarse RK4 step of the speed-drift check at ``point``: STEP_FRACTION of the time the start velocity
-    e_0 needs to cross the length ``ell``, its chart speed bounded by sqrt(|g_00| / min|eig g|) (a graph's
-    chart speed never exceeds its metric speed, and for any g the bound holds at the start)."""
-    with mpmath.workdps(DPS):
-        g, _, _ = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
-        eig = [abs(e) for e in mpmath.eigsy(mpmath.matrix(g))[0]]
-        speed = max(1.0, math.sqrt(float(abs(g[0][0]) / min(eig))))
+def drift_step(g: Any, ell: float) -> float:
+    """The coarse RK4 step of the speed-drift check where the metric is ``g`` (n×n nested lists):
+    STEP_FRACTION of the time the start velocity e_0 needs to cross the length ``ell``, its chart speed
+    bounded by sqrt(|g_00| / min|eig g|) (a graph's chart speed never exceeds its metric speed, and for any
+    g the bound holds at the start)."""
+    eig = [abs(e) for e in mpmath.eigsy(mpmath.matrix(g))[0]]
+    speed = max(1.0, math.sqrt(float(abs(g[0][0]) / min(eig))))
     return STEP_FRACTION * ell / speed
 
 
@@ -179,8 +178,8 @@ def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCa
         pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
         try:
             with mpmath.workdps(DPS):
-                values, sizes = _curvature(geom, pt, param_values)
-            h = drift_step(geom, pt, param_values, ell)
+                values, sizes, g = _curvature(geom, pt, param_values)
+                h = drift_step(g, ell)
         except (ZeroDivisionError, ValueError, TypeError):
             continue  # a singular metric or a point the source is undefined at: no reference there
         for name in ("scalar_curvature", "gaussian_curvature"):

@@ -2,6 +2,7 @@ import re
 
 import pytest
 import sympy as sp
+from conftest import run_cli
 
 from geoswarm.codegen import InputError, Metric, Potential
 
@@ -113,3 +114,36 @@ def test_names_that_shadow_a_c_header_are_refused(name):
 def test_a_string_is_not_an_expression():
     with pytest.raises(InputError, match="must be a SymPy expression, got str"):
         Potential("x**2+y**2", ["x", "y"])
+
+
+@pytest.mark.parametrize(
+    "text, params, defaults, fragment",
+    [
+        ("log(-1 - x**2) + y", {}, {}, "not finite and real anywhere on its domain: at none of the 36 probe points"),
+        ("sqrt(-2 - sin(x)) * y", {}, {}, "give a --domain where it is"),
+        ("x/a", {"a": None}, {"a": 0}, "anywhere on its domain with a = 0: "),
+        ("log(a - 1 - x**2) + y", {"a": None}, {}, "with a = 1: "),  # no default: the self-test's value 1
+    ],
+)
+def test_a_potential_defined_nowhere_on_its_domain_is_refused(text, params, defaults, fragment):
+    with pytest.raises(InputError, match=re.escape(fragment)):
+        Potential.parse(text, ["x", "y"], params, defaults=defaults)
+
+
+def test_a_potential_real_on_part_of_its_domain_or_for_its_default_is_accepted():
+    Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"])  # the unit disc of [-2, 2]²: verify refuses the box
+    Potential.parse("x/a", ["x", "y"], {"a": None}, defaults={"a": 2})
+    Potential.parse("log(a - 1 - x**2) + y", ["x", "y"], {"a": None}, defaults={"a": 3})
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["log(-1-x**2)+y"], "potential is not finite and real anywhere on its domain"),
+        (["x/a+y", "--param", "a", "--default", "a=0"], "with a = 0: "),
+    ],
+)
+def test_generate_refuses_a_potential_defined_nowhere_in_one_line(tmp_path, args, fragment):
+    proc = run_cli("generate", *args, "--coords", "x,y", "--name", "nowhere", "--out", tmp_path / "nowhere")
+    assert proc.returncode == 2 and fragment in proc.stderr and "--d" in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "nowhere").exists()

@@ -66,3 +66,26 @@ def test_cases_sit_in_the_domain_and_skip_points_where_the_source_is_not_real():
     for c in cases:
         x, y = map(float, c.x)
         assert x * x + y * y < 1
+
+
+def test_length_scale_follows_the_frequency_of_f():
+    from geoswarm.codegen.references import length_scale
+
+    slow = Potential.parse("sin(x)*cos(y)", ["x", "y"], name="s")
+    fast = Potential.parse("sin(20*x)*cos(20*y)", ["x", "y"], name="f")
+    assert length_scale(slow, [], ()) == 1.0  # clipped: rms|∇F| / rms|Hess F| = 1 exactly on average
+    assert length_scale(fast, [], ()) == pytest.approx(1 / 20, rel=0.15)
+    assert length_scale(Potential.parse("x + y", ["x", "y"], name="pl"), [], ()) == 1.0  # Hess F = 0
+
+
+def test_the_drift_step_resolves_the_source_and_the_sizes_bound_the_references():
+    """sin(20x)cos(20y) with the old fixed step 0.02 crossed a wavelength in a few steps and diverged; the
+    step now is 1/40 of the time to cross the length scale, at the chart speed the start velocity can reach."""
+    from geoswarm.codegen.references import STEP_FRACTION
+
+    for text, ell in (("sin(3*x)*cos(2*y)", 0.4), ("sin(20*x)*cos(20*y)", 0.05)):
+        cases = selftest_cases(derive(Potential.parse(text, ["x", "y"], name="c")), [])
+        assert len(cases) == 4
+        for c in cases:
+            h, size, ref = float(c.h), float(c.size), float(c.ref)
+            assert 0 < h <= STEP_FRACTION * ell * 1.2 and size >= abs(ref) > 0

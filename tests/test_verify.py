@@ -5,11 +5,11 @@ import re
 import shutil
 
 import pytest
-from conftest import GOLDEN, run_cli
+from conftest import GOLDEN, cli_json, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from geoswarm.codegen import Metric
+from geoswarm.codegen import InputError, Metric, Potential
 from geoswarm.codegen.errors import ManifestError
 from geoswarm.codegen.folder import write_generated
 from geoswarm.runtime.check import verify
@@ -242,3 +242,93 @@ def test_random_smooth_potentials_build_and_verify(tmp_path_factory, terms, a, l
     assert st is not None and st.failed == 0, text
     r = verify(d, points=150, seed=3)
     assert r.pass_, (text, a, lo, width, r.failed())
+
+
+@pytest.mark.parametrize("text", ["sin(3*x)*cos(2*y)", "sin(20*x)*cos(20*y)"])
+def test_fast_and_high_frequency_potentials_build_self_test_and_verify_clean(tmp_path, text):
+    """Once refused by correct code: the speed drift of sin(3x)cos(2y) fell only 5-fold at the fixed steps
+    0.02/0.01 (not yet in RK4's h⁴ regime), and sin(20x)cos(20y) crossed a wavelength in a few steps and
+    diverged (10 failures: geodesic_rk4_n rc and the drift, at every case)."""
+    d = tmp_path / "hf"
+    cli_json("generate", text, "--coords", "x,y", "--name", "hf", "--out", d, "--json")
+    for precision in ("double", "float"):
+        rec = cli_json("build", d, "--precision", precision, "--json")
+        assert rec["selftest"]["failed"] == 0 and rec["selftest"]["passed"] > 200, rec
+    r = cli_json("verify", d, "--points", "300", "--json")
+    assert r["pass"], [c for c in r["checks"] if c["pass"] is False]
+
+
+def _term(kind: str, f1: str, f2: str, k1: int, k2: int, c: float, phase: float, i: int, j: int) -> str:
+    if kind == "trig":
+        return f"{c}*{f1}({k1}*x + {phase})" + ("" if f2 == "1" else f"*{f2}({k2}*y)")
+    if kind == "poly":
+        return f"{c}*x**{i}*y**{j}/8"
+    return f"{c}*exp(-(x**2 + y**2)/{k1})"
+
+
+_TERMS = st.builds(
+    _term,
+    st.sampled_from(["trig", "trig", "poly", "bump"]),
+    st.sampled_from(["sin", "cos"]),
+    st.sampled_from(["sin", "cos", "1"]),
+    st.integers(1, 20),
+    st.integers(1, 20),
+    st.sampled_from([-1.5, -0.7, 0.3, 1, 2]),
+    st.sampled_from([0, 0.5, 1.3]),
+    st.integers(0, 3),
+    st.integers(0, 3),
+)
+# A potential real nowhere on [-2, 2]²: the log or root of something below -1 everywhere.
+_NOWHERE = st.builds(lambda t, f: f.format(t), _TERMS, st.sampled_from(["log(-2 - ({})**2)", "sqrt(-1 - ({})**2)"]))
+_POTENTIALS = st.one_of(
+    st.lists(_TERMS, min_size=1, max_size=3).map(" + ".join),
+    st.tuples(_NOWHERE, _TERMS).map(" + ".join),
+)
+
+
+def _generate(text: str) -> Potential | None:
+    """The potential, or None when generate refuses it: then with a one-line reason, and only when it is one
+    of the potentials real nowhere (a trig/polynomial combination is always accepted)."""
+    try:
+        return Potential.parse(text, ["x", "y"], name="rp")
+    except InputError as exc:
+        assert "\n" not in str(exc) and "not finite and real anywhere on its domain" in str(exc), text
+        assert "log(-2" in text or "sqrt(-1" in text, (text, str(exc))
+        return None
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(_POTENTIALS)
+def test_random_potentials_are_generated_with_sound_self_test_inputs_or_refused(text):
+    """200 random smooth potentials, frequencies up to 20: generate accepts each (and its self-test's
+    references, round-off sizes and drift steps are finite and positive) or refuses it with a reason.
+    Building 200 C libraries would take ~15 minutes on a shared machine: the next test builds a few."""
+    from geoswarm.codegen import derive
+    from geoswarm.codegen.references import selftest_cases
+
+    pot = _generate(text)
+    if pot is None:
+        return
+    cases = selftest_cases(derive(pot), [])
+    assert cases, text
+    for c in cases:
+        assert float(c.h) > 0 and float(c.size) >= abs(float(c.ref)) and all(map(float, c.x)), text
+
+
+@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(_POTENTIALS)
+def test_random_potentials_build_self_test_and_verify_clean_or_are_refused(tmp_path_factory, text):
+    """The same potentials end to end: generate, build (host), self-test and verify clean, or refused at
+    generate. 6 examples (~6 s each: build 1.5 s, verify 3 s) keep it under a minute; the test above takes
+    all 200 through generate."""
+    from geoswarm.runtime.build import build_host
+
+    pot = _generate(text)
+    if pot is None:
+        return
+    d = tmp_path_factory.mktemp("rp") / "rp"
+    write_generated(pot, d)
+    st_ = build_host(d).selftest
+    assert st_ is not None and st_.failed == 0, text
+    r = verify(d, points=150, seed=3)
+    assert r.pass_, (text, r.failed())

@@ -12,10 +12,11 @@ Tolerances and why:
   roundoff O(eps·(ell/h)³) are both near 1e-9, so metric 1e-8, Christoffel
   1e-7, curvature 1e-6; the reference may be off by 10× its own spread.
 - closed forms (Hess F by two nested differences): 1e-7.
-- Gauss–Bonnet: the triangles' sides are RK4 geodesics (h = 1/800 of the
-  side) and the area integral is Gauss–Legendre × Simpson; 1e-9 + 1e-6·scale absolute.
-- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3·ell has error
-  O((h/ell)⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
+- Gauss–Bonnet: the triangles' sides (0.2·box·unit) are RK4 geodesics (h = 1/800
+  of the side) and the area integral is Gauss–Legendre × Simpson; 1e-9 + 1e-6·scale absolute.
+- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3·unit (the flow's
+  unit, tolerances.flow_unit: ell, or shorter where the surface bends faster) has
+  error O((h/unit)⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
 """
 
 from __future__ import annotations
