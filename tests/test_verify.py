@@ -332,3 +332,25 @@ def test_random_potentials_build_self_test_and_verify_clean_or_are_refused(tmp_p
     assert st_ is not None and st_.failed == 0, text
     r = verify(d, points=150, seed=3)
     assert r.pass_, (text, r.failed())
+
+
+def test_verify_samples_away_from_a_coordinate_singularity(tmp_path):
+    """S² on the default box [-2, 2]² holds the pole θ = 0: points near it (where sin²θ changes by more
+    than 2× within a tenth of g's length) are redrawn, and the Gauss–Bonnet vertices keep clear of it; the
+    finite differences there measured the pole (7e-5 against 1e-6) and a triangle across it had 96% error."""
+    import numpy as np
+    import sympy as sp
+
+    from geoswarm.runtime.backends import CLibrary
+    from geoswarm.runtime.check.singular import move_away, near_singular
+
+    th, ph = sp.symbols("theta phi", real=True)
+    write_generated(Metric(sp.diag(1, sp.sin(th) ** 2), [th, ph], name="s2"), tmp_path / "s2")
+    lib = CLibrary(tmp_path / "s2", "double")
+    x = np.column_stack([np.linspace(-2, 2, 41), np.zeros(41)])
+    near = near_singular(lib, x, [], 0.1)
+    assert near[20] and not near[0] and 3 <= near.sum() <= 9  # |θ| < ~0.3
+    moved = move_away(lib, x, np.array([-2.0, -2.0]), np.array([2.0, 2.0]), [], 0)
+    assert np.array_equal(moved[~near], x[~near]) and not near_singular(lib, moved, [], 0.1).any()
+    r = verify(tmp_path / "s2", points=300)
+    assert r.pass_, r.failed()

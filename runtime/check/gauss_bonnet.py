@@ -21,6 +21,7 @@ from geoswarm.codegen.errors import NonFiniteError
 from geoswarm.runtime.backends import Backend
 
 from .rows import Row, row
+from .singular import clear_vertex
 from .tolerances import flow_unit
 
 if TYPE_CHECKING:
@@ -102,17 +103,19 @@ def gauss_bonnet_rows(
 
     Sides are ``0.2·box·unit`` (:func:`.tolerances.flow_unit`: the source's own length scale, or its
     curvature radius where that is shorter), so a triangle stays small against the wavelength and the
-    bending of the surface and its third side is the short geodesic the shooting finds.
+    bending of the surface and its third side is the short geodesic the shooting finds. For a metric, a
+    vertex near a coordinate singularity is redrawn (:func:`.singular.clear_vertex`).
     """
-    unit = flow_unit(lib, sample.x, p, ell)
+    unit = flow_unit(lib, sample.x, list(p), ell)
     rng = np.random.default_rng(seed + 1)
     width = float(np.min(sample.hi - sample.lo))
     centre = (sample.lo + sample.hi) / 2
     got, want = [], []
     for _ in range(count):
         A = centre + rng.uniform(-0.25, 0.25, 2) * (sample.hi - sample.lo)
+        A, side = clear_vertex(lib, A, 0.2 * width * unit, rng, centre, sample.hi - sample.lo, list(p))
         try:
-            e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), 0.2 * width * unit, p)
+            e, i = triangle(lib, A, rng.uniform(0, 2 * np.pi), rng.uniform(0.9, 1.7), side, p)
         except NonFiniteError:  # a side left the region where the code is defined: a failed check, not a crash
             e, i = float("nan"), 0.0
         got.append(e)

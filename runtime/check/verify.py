@@ -42,6 +42,7 @@ from geoswarm.runtime.progress import bar as progress_bar
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
 from .rows import Row, VerifyResult, check, skipped
+from .singular import move_away
 from .tolerances import (
     FD_TOLS,
     MAX_COORD,
@@ -95,7 +96,7 @@ class Sample:
         else:
             lo = np.array([manifest.domain[c][0] for c in manifest.coords])
             hi = np.array([manifest.domain[c][1] for c in manifest.coords])
-        self.lo, self.hi, self.n = lo, hi, n
+        self.lo, self.hi, self.n, self.seed = lo, hi, n, seed
         self.x = rng.uniform(lo, hi, (points, n))
         self.vel = rng.uniform(-1, 1, (points, 3 * n))
         self.u, self.v = _planes(rng, points, n)
@@ -291,7 +292,8 @@ def stepper_rows(
 def _check_sample(lib: CLibrary, sample: Sample, p: list[float], box: float | None) -> None:
     """Refuse a sample where the generated code itself says the source is not defined (F not real, g singular or
     not of its signature, a parameter value that divides by zero): that is a bad box, domain or --param, not a
-    failed check."""
+    failed check. Points near a metric's coordinate singularity are first redrawn (:mod:`.singular`)."""
+    sample.x = move_away(lib, sample.x, sample.lo, sample.hi, p, sample.seed)
     got = lib.call("metric", sample.x, p, check=False)
     bad = ~np.all(np.isfinite(got), axis=1)
     if bad.any():
