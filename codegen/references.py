@@ -156,6 +156,15 @@ def drift_step(g: Any, ell: float) -> float:
     return STEP_FRACTION * ell / speed
 
 
+def _defined_at(geom: Geometry, point: list[float], params: list[float]) -> bool:
+    """True where the source is finite and real: F and ∇F for a graph (g = I + ∇F ∇Fᵀ can be real where F is
+    not), g for a metric."""
+    src, x = geom.source, geom.coords
+    exprs = [src.F, *(sp.diff(src.F, c) for c in x)] if isinstance(src, Potential) else list(src.g)
+    subs = dict(zip(geom.params, map(sp.Float, params), strict=True))
+    return bool(real_finite(evaluate([e.xreplace(subs) for e in exprs], x, np.array([point])))[0])
+
+
 @dataclass(frozen=True)
 class SelftestCase:
     """One reference row of the self-test, as the C literals it prints: the quantity ``fn``, the point ``x``,
@@ -179,7 +188,9 @@ def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCa
         try:
             with mpmath.workdps(DPS):
                 values, sizes, g = _curvature(geom, pt, param_values)
-                h = drift_step(g, ell)
+                if not _defined_at(geom, pt, param_values):
+                    continue  # F or g is not real there (the C says outside): no reference there
+                h = drift_step([[mpmath.re(v) for v in row] for row in g], ell)
         except (ZeroDivisionError, ValueError, TypeError):
             continue  # a singular metric or a point the source is undefined at: no reference there
         for name in ("scalar_curvature", "gaussian_curvature"):

@@ -51,11 +51,12 @@ def _classify(G: np.ndarray) -> tuple[int, int, int] | None:
 def _singular_is_open(
     g: sp.Matrix, coords: Sequence[sp.Symbol], domain: Mapping[str, tuple[float, float]], pt: np.ndarray
 ) -> bool:
-    """True when g is singular (or undefined) at every random neighbour of ``pt`` too: an open part of the
-    domain, not a coordinate singularity of measure zero such as θ = 0 of a sphere chart."""
+    """True when g is singular at random neighbours of ``pt`` too and regular at none: an open part of the
+    domain, not a coordinate singularity of measure zero such as θ = 0 of a sphere chart (nor the edge of
+    the region where g is real: neighbours where it is not are no evidence either way)."""
     n = len(coords)
-    near = evaluate(list(g), coords, neighbours(pt, domain, coords)).reshape(-1, n, n)
-    return all(c is None or c[2] for c in map(_classify, near))
+    kinds = [_classify(G) for G in evaluate(list(g), coords, neighbours(pt, domain, coords)).reshape(-1, n, n)]
+    return any(k is not None and k[2] for k in kinds) and not any(k is not None and not k[2] for k in kinds)
 
 
 def check_metric(

@@ -89,3 +89,10 @@ def test_the_drift_step_resolves_the_source_and_the_sizes_bound_the_references()
         for c in cases:
             h, size, ref = float(c.h), float(c.size), float(c.ref)
             assert 0 < h <= STEP_FRACTION * ell * 1.2 and size >= abs(ref) > 0
+
+
+def test_no_case_where_f_is_not_real_even_when_g_is():
+    """At (0.84, 1.36) sqrt(1 − x² − y²) is imaginary but g = I + ∇F ∇Fᵀ is real: the C says outside there,
+    so the self-test has no reference at that point."""
+    cases = selftest_cases(derive(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="hemi")), [])
+    assert cases and all(sum(float(v) ** 2 for v in c.x) < 1 for c in cases)
