@@ -136,6 +136,7 @@ def test_a_potential_real_on_part_of_its_domain_or_for_its_default_is_accepted()
     Potential.parse("log(a - 1 - x**2) + y", ["x", "y"], {"a": None}, defaults={"a": 3})
 
 
+@pytest.mark.slow  # a CLI process each (~3 s)
 @pytest.mark.parametrize(
     "args, fragment",
     [

@@ -161,9 +161,13 @@ int main(void)
         for (i = 0; i < M * M; ++i) check("odmd A converges", (double)dmd.A[i], (double)At[i]);
         hyperbolic_odmd_predict(&dmd, xs, ys);
         for (i = 0; i < M; ++i) {  /* any M = HYPERBOLIC_ODMD_N, not only the default 2 */
-            double s = 0;
-            for (j = 0; j < M; ++j) s += (double)dmd.A[i * M + j] * (double)xs[j];
-            check("odmd predict = A x", (double)ys[i], s);
+            double s = 0, size = 0, t;
+            for (j = 0; j < M; ++j) {
+                t = (double)dmd.A[i * M + j] * (double)xs[j];
+                s += t;
+                size += t < 0 ? -t : t;
+            }
+            check_floor("odmd predict = A x", (double)ys[i], s, ROUNDOFF * EPS * size);
         }
         check("odmd cond finite", (double)hyperbolic_odmd_cond(&dmd) >= 1 && (double)hyperbolic_odmd_cond(&dmd) < 1e30, 1);
         for (i = 0; i < M * (M + 1); ++i) X[i] = 0;
