@@ -214,6 +214,16 @@ class _Input:
         """Parameters given a value, which is substituted into the expressions before derivation."""
         return {s: v for s, v in self.params.items() if v is not None}
 
+    def _probe_values(self) -> dict[sp.Symbol, Any]:
+        """The runtime parameters' values for the checks at construction: the defaults, else 1 (what the
+        self-test and a run without --param use)."""
+        return {s: self.defaults.get(s.name, 1) for s in self.runtime_params}
+
+    def _named(self, sample: Mapping[sp.Symbol, Any]) -> dict[str, float]:
+        """Every parameter's value as a refusal names it: the baked ones and ``sample``'s, in declaration order."""
+        given = {**self.baked, **sample}
+        return {s.name: float(given[s]) for s in self.params}
+
     def _symbols(self) -> dict[str, sp.Symbol]:
         return {s.name: s for s in (*self.coords, *self.params)}
 
@@ -241,10 +251,9 @@ class Potential(_Input):
         self.expr = check_smooth(expr, set(self.coords) | set(self.params), "potential")
         self.F = self.expr.xreplace(self.baked)
         # F and ∇F at the values the self-test and a paramless run use: the defaults, else 1
-        values = {s.name: self.defaults.get(s.name, 1) for s in self.runtime_params}
-        sample = {s: values[s.name] for s in self.runtime_params}
+        sample = self._probe_values()
         exprs = [e.xreplace(sample) for e in (self.F, *(sp.diff(self.F, c) for c in self.coords))]
-        check_defined(exprs, self.coords, self.domain, "potential", values)
+        check_defined(exprs, self.coords, self.domain, "potential", self._named(sample))
 
     @property
     def signature(self) -> tuple[int, int]:
@@ -311,9 +320,8 @@ class Metric(_Input):
                     raise InputError(f"metric is not symmetric: g[{i},{j}] != g[{j},{i}]")
         self.expr_matrix = g
         self.g = g.xreplace(self.baked)
-        values = {s.name: self.defaults.get(s.name, 1) for s in self.runtime_params}
-        sample = {s: values[s.name] for s in self.runtime_params}
-        self.signature = check_metric(self.g.xreplace(sample), self.coords, self.domain, wanted, values)
+        sample = self._probe_values()
+        self.signature = check_metric(self.g.xreplace(sample), self.coords, self.domain, wanted, self._named(sample))
 
     @property
     def riemannian(self) -> bool:

@@ -98,4 +98,8 @@ def with_values(values: Mapping[str, float]) -> str:
 
 def fix_hint(values: Mapping[str, float]) -> str:
     """What to change when the source is defined nowhere on the probe: the domain, or a parameter's default."""
-    return "give a --domain, or a --default, where it is" if values else "give a --domain where it is"
+    return (
+        "give a --domain, or parameter values (--param, --default), where it is"
+        if values
+        else ("give a --domain where it is")
+    )

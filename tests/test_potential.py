@@ -148,3 +148,8 @@ def test_generate_refuses_a_potential_defined_nowhere_in_one_line(tmp_path, args
     proc = run_cli("generate", *args, "--coords", "x,y", "--name", "nowhere", "--out", tmp_path / "nowhere")
     assert proc.returncode == 2 and fragment in proc.stderr and "--d" in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "nowhere").exists()
+
+
+def test_a_baked_value_that_leaves_f_undefined_is_named():
+    with pytest.raises(InputError, match=r"with a = 0: .*\(--param, --default\)"):
+        Potential.parse("x/a + y", ["x", "y"], {"a": 0})

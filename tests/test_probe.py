@@ -43,5 +43,7 @@ def test_check_defined_refuses_only_what_is_defined_nowhere():
     check_defined([sp.sqrt(1 - x**2 - y**2)], [x, y], dom, "potential", {})  # real on part of the box
     with pytest.raises(InputError, match=r"potential is not finite and real anywhere on its domain: at none of"):
         check_defined([sp.log(-1 - x**2) + y], [x, y], dom, "potential", {})
-    with pytest.raises(InputError, match=r"with a = 0: .* give a --domain, or a --default, where it is"):
+    with pytest.raises(
+        InputError, match=r"with a = 0: .* give a --domain, or parameter values \(--param, --default\), where it is"
+    ):
         check_defined([x * sp.zoo], [x, y], dom, "potential", {"a": 0})
