@@ -102,30 +102,37 @@ int main(void)
         check("scalar_curvature_n rc", sincos_scalar_curvature_n(2, xs, p, val_n), 0);
         check("scalar_curvature_n row 1", (double)val_n[1], (double)val_n[0]);
         /* Speed g(v, v) is conserved by the flow; RK4 drifts by O(h^4). Scale-free check: halving h must
-         * cut the drift at least 8-fold (16 in theory), up to the round-off floor of DRIFT_STEPS steps and
-         * of g(v, v)'s sum. The step hs[c] follows the source's length scale, so the path stays resolved
-         * however fast F oscillates (a fixed step skips whole wavelengths of sin(20 x) and diverges). */
+         * cut the drift at least 8-fold (16 in theory), up to the round-off floor of the steps taken and of
+         * g(v, v)'s sum. The drift is the largest along the path, not the one at its end, which can pass
+         * near 0 (its h^4 coefficient changes sign along the path) and leave the ratio to the next order.
+         * The step hs[c] follows the source's length scale, so the path stays resolved however fast F
+         * oscillates (a fixed step skips whole wavelengths of sin(20 x) and diverges). */
         v0 = g[0];  /* g(v, v) for v = e_0 */
         {
-            double drift[2], size = v0 < 0 ? -(double)v0 : (double)v0;
-            int r;
+            double drift[2] = {0, 0}, size = 0;
+            int r, rc, step;
             for (r = 0; r < 2; ++r) {
                 sincos_real h = (sincos_real)(r == 0 ? hs[c] : hs[c] / 2);
                 for (i = 0; i < N; ++i) { state[i] = x[i]; state[N + i] = (sincos_real)(i == 0); }
-                check("geodesic_rk4_n rc", sincos_geodesic_rk4_n(1, state, p, h, DRIFT_STEPS << r), 0);
-                sincos_metric(state, p, g);
-                v1 = 0;
-                for (i = 0; i < N; ++i)
-                    for (j = 0; j < N; ++j) {
-                        double t = (double)(state[N + i] * state[N + j] * g[i * N + j]);
-                        v1 += state[N + i] * state[N + j] * g[i * N + j];
-                        if (r == 1) size += t < 0 ? -t : t;
-                    }
-                drift[r] = (double)v1 - (double)v0;
-                if (drift[r] < 0) drift[r] = -drift[r];
+                for (rc = 0, step = 0; step < DRIFT_STEPS << r && !rc; ++step) {
+                    double d, terms = 0;
+                    rc = sincos_geodesic_rk4_n(1, state, p, h, 1) | sincos_metric(state, p, g);
+                    v1 = 0;
+                    for (i = 0; i < N; ++i)
+                        for (j = 0; j < N; ++j) {
+                            double t = (double)(state[N + i] * state[N + j] * g[i * N + j]);
+                            v1 += state[N + i] * state[N + j] * g[i * N + j];
+                            terms += t < 0 ? -t : t;
+                        }
+                    d = (double)v1 - (double)v0;
+                    if (d < 0) d = -d;
+                    if (d > drift[r]) drift[r] = d;
+                    if (terms > size) size = terms;
+                }
+                check("geodesic_rk4_n rc", rc, 0);
             }
             check("geodesic speed drift falls as h^4",
-                  drift[1] <= drift[0] / 8 + ROUNDOFF * EPS * (2 * DRIFT_STEPS + N * N) * size, 1);
+                  drift[1] <= drift[0] / 8 + ROUNDOFF * EPS * (2 * DRIFT_STEPS + N * N) * (size + (v0 < 0 ? -v0 : v0)), 1);
         }
     }
     {   /* online DMD: converges to a true A from noise-free y = A x within 2n updates */
