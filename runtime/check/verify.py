@@ -12,10 +12,11 @@ Tolerances and why:
   roundoff O(eps·(ell/h)³) are both near 1e-9, so metric 1e-8, Christoffel
   1e-7, curvature 1e-6; the reference may be off by 10× its own spread.
 - closed forms (Hess F by two nested differences): 1e-7.
-- Gauss–Bonnet: the triangles' sides are RK4 geodesics (h = 1/800 of the
-  side) and the area integral is Gauss–Legendre × Simpson; 1e-9 + 1e-6·scale absolute.
-- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3·ell has error
-  O((h/ell)⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
+- Gauss–Bonnet: the triangles' sides (0.2·box·unit) are RK4 geodesics (h = 1/800
+  of the side) and the area integral is Gauss–Legendre × Simpson; 1e-9 + 1e-6·scale absolute.
+- steppers vs solve_ivp (DOP853, rtol 1e-12): RK4 with h = 1e-3·unit (the flow's
+  unit, tolerances.flow_unit: ell, or shorter where the surface bends faster) has
+  error O((h/unit)⁴) ≈ 1e-12; tolerance 1e-9. Speed conservation: 1e-10.
 """
 
 from __future__ import annotations
@@ -42,7 +43,19 @@ from geoswarm.runtime.progress import bar as progress_bar
 from .finite_diff import STEP, graph_metric, numeric_geometry, richardson_grad, richardson_hessian
 from .gauss_bonnet import gauss_bonnet_rows
 from .rows import Row, VerifyResult, check, skipped
-from .tolerances import FD_TOLS, MAX_COORD, STEP_H, c_eval, float_tol, floors, length_scale, spread_floor
+from .singular import move_away
+from .tolerances import (
+    FD_TOLS,
+    MAX_COORD,
+    PATH_UNITS,
+    STEP_H,
+    c_eval,
+    float_tol,
+    floors,
+    flow_unit,
+    length_scale,
+    spread_floor,
+)
 
 # Every function of the API, in its order (the point quantities from the one list of them).
 SAMPLE_FNS = (
@@ -84,7 +97,7 @@ class Sample:
         else:
             lo = np.array([manifest.domain[c][0] for c in manifest.coords])
             hi = np.array([manifest.domain[c][1] for c in manifest.coords])
-        self.lo, self.hi, self.n = lo, hi, n
+        self.lo, self.hi, self.n, self.seed = lo, hi, n, seed
         self.x = rng.uniform(lo, hi, (points, n))
         self.vel = rng.uniform(-1, 1, (points, 3 * n))
         self.u, self.v = _planes(rng, points, n)
@@ -234,20 +247,25 @@ def stepper_rows(
 ) -> list[Row]:
     """C steppers against DOP853 on the CasADi RHS, and speed conservation.
 
-    Paths start in the central half of the box and run ``L = min(1, box/5)`` of
-    arclength, so a graph's path (chart speed ≤ metric speed) stays inside it.
+    Paths start in the central half of the box and run ``L = min(1, box/5, PATH_UNITS·unit)`` of
+    arclength, so a graph's path (chart speed ≤ metric speed) stays inside it; ``unit`` is
+    :func:`.tolerances.flow_unit` (the length scale, or a few curvature radii where the surface bends
+    faster), so a path never crosses so many radii that the flow's own divergence amplifies rounding
+    beyond the tolerance (sin(20x)cos(20y): radius 1/400).
     """
     rows = []
     n = sample.n
     count = min(count, sample.x.shape[0])
     centre = (sample.lo + sample.hi) / 2
     X = centre + (sample.x[:count] - centre) / 2
-    length = min(1.0, 0.2 * float(np.min(sample.hi - sample.lo)))
+    unit = flow_unit(lib, sample.x, p, ell)
+    length = min(1.0, 0.2 * float(np.min(sample.hi - sample.lo)), PATH_UNITS * unit)
     g = lib.call("metric", X, p).reshape(-1, n, n)
     v = sample.vel[:count, :n]
     v = v / np.sqrt(np.abs(np.einsum("xi,xij,xj->x", v, g, v)))[:, None]  # unit |g(v, v)|
     jac0 = np.hstack([X, v, sample.vel[:count, n:]])
-    steps = int(np.ceil(1000 / ell))  # RK4 step 1e-3 of arclength in the source's own unit of length
+    # RK4 step 1e-3 of arclength in the unit (of a unit path: a path cut short by PATH_UNITS keeps its h)
+    steps = int(np.ceil(1000 * min(1.0, PATH_UNITS * unit) / unit))
     for fn, rhs, S0 in (("geodesic_rk4", "geodesic_rhs", jac0[:, : 2 * n]), ("jacobi_rk4", "jacobi_rhs", jac0)):
         got = lib.step(fn, S0, p, length / steps, steps=steps, check=False)
         f = funcs[rhs]
@@ -275,7 +293,8 @@ def stepper_rows(
 def _check_sample(lib: CLibrary, sample: Sample, p: list[float], box: float | None) -> None:
     """Refuse a sample where the generated code itself says the source is not defined (F not real, g singular or
     not of its signature, a parameter value that divides by zero): that is a bad box, domain or --param, not a
-    failed check."""
+    failed check. Points near a metric's coordinate singularity are first redrawn (:mod:`.singular`)."""
+    sample.x = move_away(lib, sample.x, sample.lo, sample.hi, p, sample.seed)
     got = lib.call("metric", sample.x, p, check=False)
     bad = ~np.all(np.isfinite(got), axis=1)
     if bad.any():
