@@ -23,7 +23,7 @@ from geoswarm.runtime.control import ControlConfig, run_control
 from geoswarm.runtime.plots import conjugate_figure, dmd_figure, error_bars, formation_figure, striction_figure
 from geoswarm.runtime.progress import bar as progress_bar
 from geoswarm.runtime.rundir import dumps
-from geoswarm.runtime.swarm import EstimatorStats, SwarmConfig, SwarmResult, run_swarm
+from geoswarm.runtime.swarm import STENCIL_ESTIMATORS, EstimatorStats, SwarmConfig, SwarmResult, run_swarm
 
 PAPER_HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))  # as printed; π/4 was likely meant
@@ -87,6 +87,7 @@ def _error_rows(
             **{k: getattr(st, k) for k in STATS},
         }
         for est, st in stats.items()
+        if est in STENCIL_ESTIMATORS  # Figs. 3–4 are the paper's estimators (jet is Fig. 9's)
     ]
 
 

@@ -1,7 +1,7 @@
 """The swarm of paper section III: lattice, curvature estimators, and the ``simulate`` run."""
 
 from .config import PAD, SwarmConfig, run_record
-from .estimators import ESTIMATORS, EstimatorStats, estimates, statistics
+from .estimators import ESTIMATORS, STENCIL_ESTIMATORS, WITH_ERROR_BAR, EstimatorStats, estimates, statistics
 from .lattice import Brackets, Lattice, build_lattice, conjugate_points, geodesic_distance, geodesic_distances
 from .results import Conjugate, SimulateSummary, SwarmResult
 from .simulate import run_swarm, simulate
@@ -9,6 +9,8 @@ from .simulate import run_swarm, simulate
 __all__ = [
     "ESTIMATORS",
     "PAD",
+    "STENCIL_ESTIMATORS",
+    "WITH_ERROR_BAR",
     "Brackets",
     "Conjugate",
     "EstimatorStats",

@@ -25,7 +25,8 @@ class SwarmConfig:
     """One run: head ``(x0, y0, vx, vy)``, N followers at spacing d, period t_s, duration T, side, RK4 step;
     ``noise_pos``: the std of i.i.d. Gaussian noise on every measured position (chart x, y and the height;
     chart units), ``noise_height`` the height's alone (``None``: ``noise_pos``), seeded by ``noise_seed`` (the
-    agents move exactly; only what the estimators see is noisy). Each field declares its flag, help, kind and
+    agents move exactly; only what the estimators see is noisy); ``jet_radius`` and ``jet_degree`` override the
+    ``jet`` estimator's choice of R and D (docs/swarm.md). Each field declares its flag, help, kind and
     bounds (geoswarm.runtime.params)."""
 
     head: tuple[float, ...] = param(
@@ -69,6 +70,23 @@ class SwarmConfig:
         "default: --noise-pos)",
     )
     noise_seed: int = param(0, kind="int", flag="--seed", minimum=0, help="seed of the position noise")
+    jet_radius: float | None = param(
+        None,
+        kind="float",
+        flag="--jet-radius",
+        positive=True,
+        optional=True,
+        help="radius R of the jet estimator's balls (chart units; > 0; default: chosen from the declared noise)",
+    )
+    jet_degree: int | None = param(
+        None,
+        kind="int",
+        flag="--jet-degree",
+        minimum=2,
+        maximum=4,
+        optional=True,
+        help="degree D of the jet estimator's polynomial (2 to 4; default: chosen from the declared noise)",
+    )
 
     @property
     def sigma_height(self) -> float:

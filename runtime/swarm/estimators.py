@@ -16,7 +16,9 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 - ``metric_lsq``: for noisy positions, least squares (Savitzky–Golay): the velocity is the slope of a
   parabola through t_{j−2..j+2}, σ'' the curvature of a parabola through 11 neighbours (near the ends
   of the formation, of a cubic through the first or last 11, at the agent); about 25× less noise
-  amplification than ``metric4``, for a bias of about 0.5 % of K at d = t_s = 0.1 (docs/swarm.md).
+  amplification than ``metric4``, for a bias of about 0.5 % of K at d = t_s = 0.1 (docs/swarm.md);
+- ``jet``: the field unknown: K of osculating jets fitted to the measured lattice points, pooled over agents
+  and times (geoswarm.runtime.sensing; swarm/sensed.py).
 """
 
 from __future__ import annotations
@@ -33,7 +35,9 @@ from geoswarm.runtime.backends.source import RowFunction
 from .config import PAD
 from .lattice import Lattice
 
-ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed", "metric_lsq")
+STENCIL_ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed", "metric_lsq")
+ESTIMATORS = (*STENCIL_ESTIMATORS, "jet")  # jet: the sampled surface's osculating jets (swarm/sensed.py)
+WITH_ERROR_BAR = ("metric_lsq", "metric4", "jet")  # the estimators that carry an error bar E (agents.npz E_<name>)
 LSQ_HALF = 5  # metric_lsq fits a parabola to σ over 2·5 + 1 agents
 WIDTH = {"metric4": 2, "metric_lsq": LSQ_HALF}  # the half-width of each estimator's stencil across agents
 J_MIN, K_FRACTION = 0.1, 0.01
@@ -108,7 +112,7 @@ def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
 def _signed_speeds(
     lib: Backend, lat: Lattice, ts: float, p: Any, F: RowFunction | None, height_noise: np.ndarray | None = None
 ) -> dict[str, np.ndarray]:
-    """σ per estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
+    """σ per stencil estimator at t_0..t_J, shape [j, agent] (chart_vector returns its velocities instead)."""
     n, T = lat.x.shape[-1], lat.x.shape[0]
 
     def central(a: np.ndarray) -> np.ndarray:
@@ -156,8 +160,8 @@ def estimates(
     F: RowFunction | None = None,
     height_noise: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """κ_est per estimator at t_0..t_J, shape [j, agent], NaN at agents 0 and N. ``height_noise`` [k, agent]
-    is added to the measured height F(x) of the ``ambient`` estimator."""
+    """κ_est per stencil estimator (all but ``jet``) at t_0..t_J, shape [j, agent], NaN at agents 0 and N.
+    ``height_noise`` [k, agent] is added to the measured height F(x) of the ``ambient`` estimator."""
     sig = _signed_speeds(lib, lat, ts, p, F, height_noise)
     out = {}
     for name, s in sig.items():
@@ -169,7 +173,7 @@ def estimates(
         else:
             order = {"metric4": 4, "metric_lsq": 0}.get(name, 2)
             out[name] = -second_difference(s, order) / (d**2 * s)
-    return {k: out[k] for k in ESTIMATORS}
+    return {k: out[k] for k in STENCIL_ESTIMATORS}
 
 
 def _same_sign(J: np.ndarray, width: int) -> np.ndarray:
@@ -212,7 +216,9 @@ def _past_zero(J: np.ndarray, width: int) -> np.ndarray:
 @dataclass(frozen=True)
 class EstimatorStats:
     """One estimator's relative error |κ − K| / |K| in % over its kept points (None when it kept none),
-    ``scaled_mean_pct`` the mean of 100 |κ − K| / max|K|, and the points kept and lost to conjugate points."""
+    ``scaled_mean_pct`` the mean of 100 |κ − K| / max|K|, and the points kept and lost to conjugate points;
+    for an estimator with an error bar E, its median over the kept points and ``calibration``, the share of
+    them with |κ − K| ≤ 2E (None for the others)."""
 
     mean_pct: float | None
     median_pct: float | None
@@ -221,6 +227,8 @@ class EstimatorStats:
     scaled_mean_pct: float | None
     n_kept: int
     n_lost_conjugate: int
+    error_bar_median: float | None = None
+    calibration: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The estimator's record in ``summary.json`` (docs/swarm.md)."""
@@ -242,7 +250,7 @@ def _rule_i(J: np.ndarray) -> np.ndarray:
 
 
 def statistics(
-    kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray
+    kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray, errors: dict[str, np.ndarray] | None = None
 ) -> tuple[dict[str, EstimatorStats], dict[str, np.ndarray]]:
     """Exclusion rule (i)–(iii) of docs/swarm.md and the statistics; returns (stats, kept masks).
 
@@ -251,7 +259,7 @@ def statistics(
     conjugate point of each orthogonal geodesic (the paper: the algorithm
     fails there), so they also lose every point beyond it.
     ``n_lost_conjugate`` counts points that pass (i) and (iii) but are lost to
-    a conjugate point. The masks are built in blocks of rows (the rules look along a geodesic only), so
+    a conjugate point. ``errors`` holds the error bars E of the estimators that have one. The masks are built in blocks of rows (the rules look along a geodesic only), so
     their temporaries stay small next to a long run's arrays.
     """
     blocks = _row_blocks(J)
@@ -283,6 +291,7 @@ def statistics(
             return float(f(a)) if a.size else None
 
         scaled = stat(np.mean, (100 * err) / kmax) if kmax > 0 else None
+        bar = _error_bar_stats(err, (errors or {}).get(name), keep)
         err *= 100
         err /= np.abs(K[keep])
         stats[name] = EstimatorStats(
@@ -293,6 +302,16 @@ def statistics(
             scaled_mean_pct=scaled,
             n_kept=int(keep.sum()),
             n_lost_conjugate=lost[name],
+            error_bar_median=bar[0],
+            calibration=bar[1],
         )
         del err
     return stats, masks
+
+
+def _error_bar_stats(err: np.ndarray, E: np.ndarray | None, keep: np.ndarray) -> tuple[float | None, float | None]:
+    """(median E, share with |κ − K| ≤ 2E) over the kept points; ``err`` holds their |κ − K|."""
+    if E is None or not err.size:
+        return None, None
+    e = E[keep]
+    return float(np.median(e)), float(np.mean(err <= 2 * e))

@@ -27,13 +27,15 @@ class Conjugate:
 class SwarmResult:
     """One run of the swarm: each estimator's statistics, the conjugate points (``roots``: the zeros of J
     along each orthogonal geodesic, keyed by its time index as text), the wall time, and the arrays of
-    agents.npz (``t``, ``x``, ``K``, ``J``, ``kappa_<estimator>``)."""
+    agents.npz (``t``, ``x``, ``K``, ``J``, ``kappa_<estimator>``, ``E_<estimator>`` for those with an error
+    bar); ``sim_s`` the part of the wall time before the ``jet`` estimator (not in the record)."""
 
     estimators: dict[str, EstimatorStats]
     conjugate: Conjugate
     roots: dict[str, list[float]]
     wall_s: float
     arrays: dict[str, np.ndarray] = field(repr=False)
+    sim_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The statistics as ``summary.json`` holds them (no arrays, no roots)."""

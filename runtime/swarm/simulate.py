@@ -22,9 +22,11 @@ from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
-from .estimators import ESTIMATORS, estimates, position_noise, statistics
+from .errorbars import stencil_error_bars
+from .estimators import ESTIMATORS, WITH_ERROR_BAR, estimates, position_noise, statistics
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
+from .sensed import jet_on_lattice, measured_points
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
 
@@ -38,21 +40,22 @@ def _check_surface(manifest: Manifest) -> None:
         )
 
 
-def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
+def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) -> SwarmResult:
     """Simulate and estimate on the loaded folder ``lib``; returns the statistics and the arrays of agents.npz.
 
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
-    a run holds its outputs (x, K, J and seven estimates, 88 B per agent-step) and one block.
+    a run holds its outputs (x, K, J, the estimates and their error bars) and one block; ``jet`` then pools
+    the measured points of the whole run (swarm/sensed.py; ``jet=False`` leaves it NaN, statistics None).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
     """
     cfg.validate()
-    return _run(lib, cfg, mask)
+    return _run(lib, cfg, mask, jet)
 
 
-def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
+def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) -> SwarmResult:
     """:func:`run_swarm` on a config that was validated already."""
     manifest = lib.manifest
     _check_surface(manifest)
@@ -62,7 +65,9 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
     X = np.empty((J + 1, N + 1, 2))
     K, Jt = np.empty((J + 1, N + 1)), np.empty((J + 1, N + 1))
     kappa = {k: np.empty((J + 1, N + 1)) for k in ESTIMATORS}
+    errors = {k: np.empty((J + 1, N + 1)) for k in WITH_ERROR_BAR}
     F = potential_function(manifest, cfg.params, lib)
+    points = np.empty((J + 1, N + 1, 3)) if F is not None and jet else None
     block = max(32, BLOCK_AGENT_STEPS // (N + 1))
     found = []
     for b0 in range(0, J + 1, block):
@@ -77,19 +82,38 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True) -> SwarmResult:
         noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed, cfg.sigma_height) if cfg.noisy else None
         seen = replace(lat, x=lat.x + noise[..., :2]) if noise is not None else lat
         height = noise[..., 2] if noise is not None else None
-        for k, v in estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height).items():
+        block_kappa = estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height)
+        for k, v in block_kappa.items():
             kappa[k][b0:b1] = v
+        bars = stencil_error_bars(lib, seen, cfg.ts, cfg.d, cfg.params, block_kappa, cfg.noise_pos)
+        for k, v in bars.items():
+            errors[k][b0:b1] = v
+        if points is not None and F is not None:
+            inner = noise[PAD:-PAD] if noise is not None else None
+            points[b0:b1] = measured_points(X[b0:b1], F, inner)
         found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
         del lat
-    stats, masks = statistics(kappa, K, Jt)
+    t_sim = time.perf_counter() - t0
+    if points is not None:
+        kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg)
+    else:
+        kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
+    del points
+    stats, masks = statistics(kappa, K, Jt, errors)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
-        kappa[k][~masks.pop(k)] = np.nan
+        lost = ~masks.pop(k)
+        kappa[k][lost] = np.nan
+        if k in errors:
+            errors[k][lost] = np.nan
     arrays = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
     arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})
+    arrays.update({f"E_{k}": errors[k] for k in WITH_ERROR_BAR})
     conjugate = Conjugate(conj["geodesics_with_zero"], conj["min_s"])
-    return SwarmResult(estimators=stats, conjugate=conjugate, roots=conj["roots"], wall_s=wall, arrays=arrays)
+    return SwarmResult(
+        estimators=stats, conjugate=conjugate, roots=conj["roots"], wall_s=wall, arrays=arrays, sim_s=t_sim
+    )
 
 
 def simulate(

@@ -1,0 +1,136 @@
+"""Error bars of the stencil estimators ``metric_lsq`` and ``metric4`` under the declared position noise
+(docs/swarm.md, "Error bars"): E = √(bias² + variance), each estimate a linear stencil in the measured speeds.
+
+``κ_i = −(Wσ)_i / (d² σ_i)`` with W the estimator's second difference across agents and
+``σ_k = s·|v_k|_g``, ``v_k = Σ_q c_q x_{k,q} / t_s`` its time stencil. Linearised in the noisy positions:
+``∂σ_k/∂x_{k,q} = (c_q/t_s)·g v_k / |v_k|_g`` (the metric's own change with the noisy position is not
+amplified by 1/t_s and is left out), so ``Var σ_k = S² (Σ_q c_q²/t_s²) ‖g v_k‖² / |v_k|_g²``; the speeds of
+different agents are independent, and
+``Var κ_i = Σ_k (∂κ_i/∂σ_k)² Var σ_k`` with ``∂κ_i/∂σ_k = −W_ik/(d² σ_i) − δ_ik κ_i/σ_i``.
+The bias is the stencil's truncation error: for ``metric_lsq`` the difference to the higher-order
+``metric4``, for ``metric4`` its next term across agents, δ⁶σ/(90 d² σ) (the 5-point second difference's
+h⁴f⁽⁶⁾/90). Each bias estimate is averaged over a window of the lattice (the bias is smooth, its estimate's
+noise is not), and its noise left after the average is subtracted from its square (floored at 0).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import uniform_filter
+
+from geoswarm.runtime.backends import Backend
+
+from .config import PAD
+from .estimators import SG_SLOPE5, second_difference
+from .lattice import Lattice
+
+TIME_STENCIL = {"metric_lsq": SG_SLOPE5, "metric4": np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / 12.0}
+ORDER = {"metric_lsq": 0, "metric4": 4}
+PROBE = 11  # columns of one residue class mod 11 never share a stencil row (supports span at most 11 agents)
+SMOOTH = (9, 9)  # times × agents over which a bias estimate is averaged
+DELTA6 = np.array([1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0])
+
+
+def _stencil_moments(V: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_k W_ik² V_k and W_ii of the second difference of :func:`second_difference` ``order`` across the last
+    axis, by probing with one residue class of agents at a time (no matrix is built)."""
+    n = V.shape[-1]
+    sq, diag = np.zeros(V.shape), np.zeros(n)
+    root = np.sqrt(V)
+    for r in range(min(PROBE, n)):
+        mask = (np.arange(n) % PROBE == r).astype(float)
+        sq += np.nan_to_num(second_difference(root * mask, order)) ** 2
+        diag[r::PROBE] = second_difference(mask, order)[r::PROBE]
+    return sq, diag
+
+
+def _speeds(lib: Backend, lat: Lattice, ts: float, p: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The signed speeds σ [j, agent] of the estimator and their variance per unit S²."""
+    xs = lat.x
+    T, n = xs.shape[0], xs.shape[-1]
+    c = TIME_STENCIL[name]
+    v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(c)) / ts
+    x, e = xs[PAD : T - PAD], lat.e[PAD : T - PAD]
+    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
+    gv = np.einsum("...ij,...j->...i", g, v)
+    speed2 = np.maximum(np.einsum("...i,...i->...", v, gv), 0)
+    sig = np.sign(np.einsum("...i,...i->...", gv, e)) * np.sqrt(speed2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.sum(c**2) / ts**2 * np.sum(gv * gv, axis=-1) / speed2
+    return sig, var
+
+
+def _variance(sig: np.ndarray, var_sig: np.ndarray, kappa: np.ndarray, d: float, order: int) -> np.ndarray:
+    """First-order Var κ from the speeds' variances (module docstring)."""
+    sq, diag = _stencil_moments(var_sig, order)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_ii = -diag / (d**2 * sig)
+        b = -kappa / sig
+        return np.asarray(sq / (d**4 * sig**2) + (2 * a_ii * b + b**2) * var_sig)
+
+
+def _smoothed_square(b: np.ndarray, var_b: np.ndarray) -> np.ndarray:
+    """The bias² from a pointwise estimate b of variance var_b: the window mean of b, squared, less the
+    variance that mean keeps (window mean of var_b over the window's points), floored at 0."""
+    ok = np.isfinite(b) & np.isfinite(var_b)
+    w = uniform_filter(ok.astype(float), SMOOTH, mode="nearest")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean = uniform_filter(np.where(ok, b, 0.0), SMOOTH, mode="nearest") / w
+        mvar = uniform_filter(np.where(ok, var_b, 0.0), SMOOTH, mode="nearest") / w
+    count = w * SMOOTH[0] * SMOOTH[1]
+    return np.where(ok, np.maximum(mean**2 - mvar / np.maximum(count, 1), 0.0), np.nan)
+
+
+def stencil_error_bars(
+    lib: Backend, lat: Lattice, ts: float, d: float, p: Any, kappa: dict[str, np.ndarray], sigma: float
+) -> dict[str, np.ndarray]:
+    """E [j, agent] of ``metric_lsq`` and ``metric4`` on the measured lattice ``lat`` (padded), from their
+    estimates ``kappa`` (of this lattice) and the declared chart noise ``sigma`` (module docstring)."""
+    parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    for name in ("metric_lsq", "metric4"):
+        sig, var_unit = _speeds(lib, lat, ts, p, name)
+        parts[name] = (sig, var_unit, _variance(sig, var_unit, kappa[name], d, ORDER[name]))
+    sig4, var4_unit, var4 = parts["metric4"]
+    out = {}
+    # metric_lsq: its bias is its difference to metric4, whose noise is (nearly) that of metric4.
+    _, _, var_lsq = parts["metric_lsq"]
+    b_lsq = _smoothed_square(kappa["metric_lsq"] - kappa["metric4"], sigma**2 * (var4 + var_lsq))
+    out["metric_lsq"] = np.sqrt(b_lsq + sigma**2 * var_lsq)
+    b4, var_b4 = _metric4_bias(lib, lat, ts, d, p, sig4, kappa["metric4"], var4_unit)
+    out["metric4"] = np.sqrt(_smoothed_square(b4, sigma**2 * var_b4) + sigma**2 * var4)
+    return out
+
+
+def _metric4_bias(
+    lib: Backend, lat: Lattice, ts: float, d: float, p: Any, sig: np.ndarray, kappa: np.ndarray, var_sig: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The next terms of metric4's stencils and the estimate's variance per unit S²: across agents
+    δ⁶σ/(90 d² σ); in time, the velocity's −t_s⁴ x⁽⁵⁾/30, x⁽⁵⁾ from the second time difference of the
+    third (x at t_{j±2}), carried to κ as a change of the speeds."""
+    N = sig.shape[-1]
+    d6 = np.full(sig.shape, np.nan)
+    if N >= 7:
+        win = np.lib.stride_tricks.sliding_window_view(sig, 7, axis=-1)
+        d6[:, 3 : N - 3] = win @ DELTA6
+        d6[:, :3], d6[:, N - 3 :] = d6[:, 3:4], d6[:, N - 4 : N - 3]
+    xs = lat.x
+    T, n = xs.shape[0], xs.shape[-1]
+    d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
+    d5 = np.zeros(d3.shape)
+    if len(d3) >= 3:
+        d5[1:-1] = d3[2:] - 2 * d3[1:-1] + d3[:-2]
+        d5[0], d5[-1] = d5[1], d5[-2]
+    x = xs[PAD : T - PAD]
+    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
+    v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(TIME_STENCIL["metric4"])) / ts
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dsig = np.einsum("...i,...ij,...j->...", v, g, -d5 / (30 * ts)) / sig  # g(v, δv)/σ
+        b_time = -second_difference(dsig, 4) / (d**2 * sig) - kappa * dsig / sig
+        b4 = d6 / (90 * d**2 * sig) + b_time
+        gvn = np.sum(np.einsum("...ij,...j->...i", g, v) ** 2, axis=-1) / sig**2
+        # d5 sums x at 7 times with coefficients of squared sum 21 (per unit S²)
+        var_time = gvn * 21.0 / (30 * ts) ** 2 * (kappa / sig) ** 2
+        var_b4 = np.sum(DELTA6**2) * var_sig / (90 * d**2 * sig) ** 2 + var_time
+    return b4, var_b4

@@ -1,0 +1,42 @@
+"""The ``jet`` estimator on a run: the measured lattice as a sampled surface (docs/swarm.md, "jet").
+
+Every agent at every communication time reads its position (x + n_x, y + n_y) and the field there,
+F(x, y) + n_z (F as the ``ambient`` estimator gets it). Those points, pooled over the whole run, are samples of
+the surface; ``jet`` reads K at each of them from the osculating jet of the samples around it. It is a pure
+function of the samples and the declared noise (geoswarm.runtime.sensing), no generated code called.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geoswarm.runtime.backends.source import RowFunction
+from geoswarm.runtime.sensing import jet_curvature
+
+from .config import SwarmConfig
+
+
+def measured_points(x: np.ndarray, F: RowFunction, noise: np.ndarray | None) -> np.ndarray:
+    """The measured 3-D points [j, agent, 3] of true chart positions ``x`` [j, agent, 2]: x + n_x, y + n_y and
+    F(x, y) + n_z, with ``noise`` [j, agent, 3] (None: exact)."""
+    height = F(x.reshape(-1, 2)).reshape(*x.shape[:-1], 1)
+    pts = np.concatenate([x, height], axis=-1)
+    return pts if noise is None else pts + noise
+
+
+def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
+    [j, agent, 3], told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height;
+    the ambient model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen)."""
+    flat = points.reshape(-1, 3)
+    est = jet_curvature(
+        flat,
+        flat,
+        sigma_pos=cfg.noise_pos,
+        sigma_height=cfg.sigma_height,
+        radius=cfg.jet_radius,
+        degree=cfg.jet_degree,
+        model="ambient",
+    )
+    shape = points.shape[:-1]
+    return est.K.reshape(shape), est.E.reshape(shape)
