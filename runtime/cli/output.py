@@ -12,12 +12,19 @@ def _cell(v: float | None, width: int) -> str:
 
 
 def format_summary(summary: dict[str, Any]) -> str:
-    """A simulate record: estimator statistics as a table, then the conjugate-point line and the wall time."""
-    lines = [f"{'estimator':14} {'mean %':>9} {'median %':>9} {'p90 %':>9} {'max %':>9} {'kept':>6} {'lost@conj':>9}"]
+    """A simulate record: estimator statistics as a table (with the median error bar E and the calibration,
+    the share of kept points within 2E, for the estimators that have one), then the conjugate-point line and
+    the wall time."""
+    lines = [
+        f"{'estimator':14} {'mean %':>9} {'median %':>9} {'p90 %':>9} {'max %':>9} {'kept':>6} {'lost@conj':>9} "
+        f"{'median E':>9} {'cal. %':>6}"
+    ]
     for name, st in summary["estimators"].items():
+        cal = st.get("calibration")
         lines.append(
             f"{name:14} {_cell(st['mean_pct'], 9)} {_cell(st['median_pct'], 9)} {_cell(st['p90_pct'], 9)} "
-            f"{_cell(st['max_pct'], 9)} {st['n_kept']:6d} {st['n_lost_conjugate']:9d}"
+            f"{_cell(st['max_pct'], 9)} {st['n_kept']:6d} {st['n_lost_conjugate']:9d} "
+            f"{_cell(st.get('error_bar_median'), 9)} {_cell(None if cal is None else 100 * cal, 6)}"
         )
     c = summary["conjugate"]
     lines.append(

@@ -23,13 +23,14 @@ from scipy.ndimage import uniform_filter
 from geoswarm.runtime.backends import Backend
 
 from .config import PAD
-from .estimators import SG_SLOPE5, second_difference
+from .estimators import LSQ_HALF, SG_SLOPE5, second_difference
 from .lattice import Lattice
 
 TIME_STENCIL = {"metric_lsq": SG_SLOPE5, "metric4": np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / 12.0}
 ORDER = {"metric_lsq": 0, "metric4": 4}
 PROBE = 11  # columns of one residue class mod 11 never share a stencil row (supports span at most 11 agents)
 SMOOTH = (9, 9)  # times × agents over which a bias estimate is averaged
+SG4_HALF = 10  # metric_lsq's bias: σ'''' from a quartic through 21 agents
 DELTA6 = np.array([1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0])
 
 
@@ -72,15 +73,15 @@ def _variance(sig: np.ndarray, var_sig: np.ndarray, kappa: np.ndarray, d: float,
 
 
 def _smoothed_square(b: np.ndarray, var_b: np.ndarray) -> np.ndarray:
-    """The bias² from a pointwise estimate b of variance var_b: the window mean of b, squared, less the
-    variance that mean keeps (window mean of var_b over the window's points), floored at 0."""
+    """The bias² from a pointwise estimate b of variance var_b: the window mean of b² less the window mean of
+    var_b (b² over-estimates the bias² by var_b on average), floored at 0. A mean of squares, not the square
+    of a mean: where the bias changes sign the bar keeps the size of the bias around the zero."""
     ok = np.isfinite(b) & np.isfinite(var_b)
     w = uniform_filter(ok.astype(float), SMOOTH, mode="nearest")
     with np.errstate(divide="ignore", invalid="ignore"):
-        mean = uniform_filter(np.where(ok, b, 0.0), SMOOTH, mode="nearest") / w
+        msq = uniform_filter(np.where(ok, b**2, 0.0), SMOOTH, mode="nearest") / w
         mvar = uniform_filter(np.where(ok, var_b, 0.0), SMOOTH, mode="nearest") / w
-    count = w * SMOOTH[0] * SMOOTH[1]
-    return np.where(ok, np.maximum(mean**2 - mvar / np.maximum(count, 1), 0.0), np.nan)
+    return np.where(ok, np.maximum(msq - mvar, 0.0), np.nan)
 
 
 def stencil_error_bars(
@@ -94,10 +95,9 @@ def stencil_error_bars(
         parts[name] = (sig, var_unit, _variance(sig, var_unit, kappa[name], d, ORDER[name]))
     sig4, var4_unit, var4 = parts["metric4"]
     out = {}
-    # metric_lsq: its bias is its difference to metric4, whose noise is (nearly) that of metric4.
-    _, _, var_lsq = parts["metric_lsq"]
-    b_lsq = _smoothed_square(kappa["metric_lsq"] - kappa["metric4"], sigma**2 * (var4 + var_lsq))
-    out["metric_lsq"] = np.sqrt(b_lsq + sigma**2 * var_lsq)
+    sig_ls, var_ls_unit, var_lsq = parts["metric_lsq"]
+    b_lsq, var_b_lsq = _lsq_bias(lib, lat, ts, d, p, sig_ls, kappa["metric_lsq"], var_ls_unit, var_lsq)
+    out["metric_lsq"] = np.sqrt(_smoothed_square(b_lsq, sigma**2 * var_b_lsq) + sigma**2 * var_lsq)
     b4, var_b4 = _metric4_bias(lib, lat, ts, d, p, sig4, kappa["metric4"], var4_unit)
     out["metric4"] = np.sqrt(_smoothed_square(b4, sigma**2 * var_b4) + sigma**2 * var4)
     return out
@@ -134,3 +134,72 @@ def _metric4_bias(
         var_time = gvn * 21.0 / (30 * ts) ** 2 * (kappa / sig) ** 2
         var_b4 = np.sum(DELTA6**2) * var_sig / (90 * d**2 * sig) ** 2 + var_time
     return b4, var_b4
+
+
+def _fourth_moments(n: int) -> np.ndarray:
+    """m4_i = Σ_k W_ik (k − i)⁴ / 24 of metric_lsq's second difference W over n agents: its truncation error
+    is m4_i·σ''''·d⁴ (exact for cubics). The edge rows see only the first or last 2m + 1 agents, so a short
+    row of agents gives them; the interior is one number."""
+    m = LSQ_HALF
+    small = min(n, 4 * m + 2)
+    k = np.arange(small, dtype=float)
+    rows = np.array([second_difference((k - i) ** 4, 0)[i] for i in range(small)]) / 24
+    out = np.full(n, rows[min(2 * m, small - 1)] if small > 2 * m else np.nan)
+    head = rows[: min(m, small)]
+    out[: len(head)] = head
+    out[n - len(head) :] = head[::-1]
+    return out
+
+
+def _sg_fourth(sig: np.ndarray) -> np.ndarray:
+    """σ''''·d⁴ across agents from the least-squares quartic through 2·SG4_HALF + 1 agents (the first or last
+    ones near the ends): the derivative itself is smooth, its plain 4th difference is not."""
+    n = sig.shape[-1]
+    M = min(SG4_HALF, (n - 1) // 2)
+    if M < 2:
+        return np.full(sig.shape, np.nan)
+    k = np.arange(-M, M + 1.0)
+    w = 24 * np.linalg.pinv(np.vander(k, 5, increasing=True))[4]
+    out = np.empty(sig.shape)
+    win = np.lib.stride_tricks.sliding_window_view(sig, 2 * M + 1, axis=-1)
+    out[..., M : n - M] = win @ w
+    out[..., :M] = out[..., M : M + 1]
+    out[..., n - M :] = out[..., n - M - 1 : n - M]
+    return out
+
+
+def _lsq_bias(
+    lib: Backend,
+    lat: Lattice,
+    ts: float,
+    d: float,
+    p: Any,
+    sig: np.ndarray,
+    kappa: np.ndarray,
+    var_sig: np.ndarray,
+    var_lsq: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """metric_lsq's truncation error and its estimate's variance per unit S²: across agents m4_i·σ''''d⁴/(d²σ)
+    (σ'''' from a wide quartic fit); in time, the 5-point slope's (Σ c_q q³/6)·t_s² x⁽³⁾ carried to κ as a
+    change of the speeds (x⁽³⁾ from x at t_{j±2})."""
+    n_agents = sig.shape[-1]
+    m4 = _fourth_moments(n_agents)
+    sg4 = _sg_fourth(sig)
+    xs = lat.x
+    T, n = xs.shape[0], xs.shape[-1]
+    c = TIME_STENCIL["metric_lsq"]
+    c3 = float(np.sum(c * (np.arange(5) - 2.0) ** 3) / 6)
+    d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
+    x = xs[PAD : T - PAD]
+    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
+    v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(c)) / ts
+    M = min(SG4_HALF, (n_agents - 1) // 2)
+    k = np.arange(-M, M + 1.0)
+    w4 = float(np.linalg.norm(24 * np.linalg.pinv(np.vander(k, 5, increasing=True))[4])) if M >= 2 else np.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dsig = np.einsum("...i,...ij,...j->...", v, g, c3 * d3 / ts) / sig
+        b_time = -second_difference(dsig, 0) / (d**2 * sig) - kappa * dsig / sig
+        b = m4 * sg4 / (d**2 * sig) + b_time
+        # d3's coefficients have squared sum 2.5: the time term is metric_lsq's own noise, scaled
+        var_b = var_lsq * (c3**2 * 2.5 / np.sum(c**2)) + (m4 * w4) ** 2 * var_sig / (d**2 * sig) ** 2
+    return b, var_b

@@ -37,6 +37,7 @@ from .lattice import Lattice
 
 STENCIL_ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed", "metric_lsq")
 ESTIMATORS = (*STENCIL_ESTIMATORS, "jet")  # jet: the sampled surface's osculating jets (swarm/sensed.py)
+LITERAL_RULE = ("metric_signed", "jet")  # rule (ii) as stated: only the stencils that contain a zero of J are lost
 WITH_ERROR_BAR = ("metric_lsq", "metric4", "jet")  # the estimators that carry an error bar E (agents.npz E_<name>)
 LSQ_HALF = 5  # metric_lsq fits a parabola to σ over 2·5 + 1 agents
 WIDTH = {"metric4": 2, "metric_lsq": LSQ_HALF}  # the half-width of each estimator's stencil across agents
@@ -77,7 +78,7 @@ def usable(J: np.ndarray, name: str) -> np.ndarray:
     J inside the estimator's stencil (nor before it, for the paper's estimators). What a map may pool."""
     width = WIDTH.get(name, 1)
     ok = _rule_i(J) & _same_sign(J, width)
-    return np.asarray(ok if name == "metric_signed" else ok & ~_past_zero(J, width))
+    return np.asarray(ok if name in LITERAL_RULE else ok & ~_past_zero(J, width))
 
 
 def second_difference(sig: np.ndarray, order: int = 2) -> np.ndarray:
@@ -259,8 +260,9 @@ def statistics(
     conjugate point of each orthogonal geodesic (the paper: the algorithm
     fails there), so they also lose every point beyond it.
     ``n_lost_conjugate`` counts points that pass (i) and (iii) but are lost to
-    a conjugate point. ``errors`` holds the error bars E of the estimators that have one. The masks are built in blocks of rows (the rules look along a geodesic only), so
-    their temporaries stay small next to a long run's arrays.
+    a conjugate point. ``jet`` (no stencil along the geodesic) applies the rules as ``metric_signed``.
+    ``errors`` holds the error bars E of the estimators that have one. The masks are built in blocks of
+    rows (the rules look along a geodesic only), so their temporaries stay small next to a long run's arrays.
     """
     blocks = _row_blocks(J)
     kmax = 0.0
@@ -277,7 +279,7 @@ def statistics(
         beyond = {w: _past_zero(Jb, w) for w in (1, *WIDTH.values())}
         for name, kap in kappa.items():
             width = WIDTH.get(name, 1)
-            usable = same[width] if name == "metric_signed" else same[width] & ~beyond[width]
+            usable = same[width] if name in LITERAL_RULE else same[width] & ~beyond[width]
             masks[name][sl] = candidates & usable & np.isfinite(kap[sl])
             lost[name] += int((candidates & ~usable).sum())
     stats: dict[str, EstimatorStats] = {}
