@@ -1,4 +1,5 @@
-"""``geoswarm figures --out DIR``: the paper's Figs. 1 and 3–7 (docs/cli.md) as PNG with their data as CSV.
+"""``geoswarm figures --out DIR``: the paper's Figs. 1 and 3–8 and Fig. 9 (error against noise; docs/cli.md) as
+PNG with their data as CSV.
 
 DIR is written atomically (a temporary sibling renamed into place) with an
 index ``figures.json``; an existing DIR is replaced only when it is empty or
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from geoswarm.codegen.atomic import atomic_output
 from geoswarm.codegen.errors import SimulationError
@@ -270,6 +273,26 @@ def fig8(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -
 MAP_FIELDS = ["method", "median_scaled_pct", "p90_scaled_pct", "coverage", "points"]
 
 
+def fig9(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -> dict[str, str]:
+    """Fig. 9: error against position noise on the paper case (sincos a = 2), both noise models."""
+    from .noise import FIELDS, noise_figure, noise_rows
+
+    bar.set_postfix_str("fig9 error against noise")
+    exact = _run(libs, "sincos", params=[2.0])
+    kept = np.isfinite(exact.arrays["kappa_metric_signed"])
+    K_median = float(np.median(np.abs(exact.arrays["K"][kept])))
+    fixed = {"head": list(PAPER_HEAD), "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, "a": 2.0}
+    rows = noise_rows(libs["sincos"][1], fixed, K_median, workers, scheduler)
+    bar.update()
+    _write_csv(out / "fig9_noise.csv", FIELDS, rows)
+    noise_figure(
+        rows,
+        out / "fig9_noise.png",
+        "Fig. 9: curvature error vs position noise σ, sin(x/a)+cos(y/a), a = 2, N = 100, d = t_s = 0.1, T = 10",
+    )
+    return {"name": "fig9_noise", "png": str(out / "fig9_noise.png"), "csv": str(out / "fig9_noise.csv")}
+
+
 def is_figures_folder(path: Path) -> bool:
     """True when ``path`` holds the ``figures.json`` index that ``geoswarm figures`` writes."""
     try:
@@ -299,7 +322,7 @@ def make_figures(
     output folder, so a killed run leaves nothing elsewhere.
     """
     out = Path(out)
-    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1
+    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1 + 1
     with (
         atomic_output(out, is_figures_folder, "a geoswarm figures folder", force=force) as tmp,
         progress_bar(total, "figures", progress) as bar,
@@ -315,6 +338,7 @@ def make_figures(
             fig6(libs, tmp, bar),
             fig7(libs, tmp, bar),
             fig8(libs, tmp, bar, workers, scheduler),
+            fig9(libs, tmp, bar, workers, scheduler),
         ]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
         shutil.rmtree(work)
