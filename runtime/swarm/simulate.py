@@ -29,6 +29,9 @@ from .results import Conjugate, SimulateSummary, SwarmResult
 from .sensed import jet_on_lattice, measured_points
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
+# jet pools the whole run and costs ~0.1–0.4 ms of CPU per point (docs/swarm.md, "Error against noise"): larger
+# runs (a benchmark's 10⁶ agent-steps) skip it, NaN and null statistics, rather than take minutes.
+JET_MAX_POINTS = 100_000
 
 
 def _check_surface(manifest: Manifest) -> None:
@@ -46,7 +49,8 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Tru
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
     a run holds its outputs (x, K, J, the estimates and their error bars) and one block; ``jet`` then pools
-    the measured points of the whole run (swarm/sensed.py; ``jet=False`` leaves it NaN, statistics None).
+    the measured points of the whole run (swarm/sensed.py; ``jet=False``, a folder without a potential or
+    a run of more than JET_MAX_POINTS agent-steps leave it NaN, its statistics None).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
@@ -67,7 +71,8 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
     kappa = {k: np.empty((J + 1, N + 1)) for k in ESTIMATORS}
     errors = {k: np.empty((J + 1, N + 1)) for k in WITH_ERROR_BAR}
     F = potential_function(manifest, cfg.params, lib)
-    points = np.empty((J + 1, N + 1, 3)) if F is not None and jet else None
+    jet = jet and F is not None and (J + 1) * (N + 1) <= JET_MAX_POINTS
+    points = np.empty((J + 1, N + 1, 3)) if jet else None
     block = max(32, BLOCK_AGENT_STEPS // (N + 1))
     found = []
     for b0 in range(0, J + 1, block):
