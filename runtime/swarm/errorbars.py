@@ -18,7 +18,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import uniform_filter
 
 from geoswarm.runtime.backends import Backend
 
@@ -72,15 +71,29 @@ def _variance(sig: np.ndarray, var_sig: np.ndarray, kappa: np.ndarray, d: float,
         return np.asarray(sq / (d**4 * sig**2) + (2 * a_ii * b + b**2) * var_sig)
 
 
+def _box_mean(a: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The mean over a window of ``size`` centred on each point, the edges repeated (SciPy's
+    uniform filter in mode "nearest", in NumPy: a run imports no SciPy for its error bars)."""
+    out = a
+    for axis, w in enumerate(size):
+        lo, hi = w // 2, w - 1 - w // 2
+        pad = [(0, 0)] * a.ndim
+        pad[axis] = (lo + 1, hi)
+        c = np.cumsum(np.pad(out, pad, mode="edge"), axis=axis)
+        n = out.shape[axis]
+        out = (np.take(c, np.arange(w, w + n), axis=axis) - np.take(c, np.arange(n), axis=axis)) / w
+    return out
+
+
 def _smoothed_square(b: np.ndarray, var_b: np.ndarray) -> np.ndarray:
     """The bias² from a pointwise estimate b of variance var_b: the window mean of b² less the window mean of
     var_b (b² over-estimates the bias² by var_b on average), floored at 0. A mean of squares, not the square
     of a mean: where the bias changes sign the bar keeps the size of the bias around the zero."""
     ok = np.isfinite(b) & np.isfinite(var_b)
-    w = uniform_filter(ok.astype(float), SMOOTH, mode="nearest")
+    w = _box_mean(ok.astype(float), SMOOTH)
     with np.errstate(divide="ignore", invalid="ignore"):
-        msq = uniform_filter(np.where(ok, b**2, 0.0), SMOOTH, mode="nearest") / w
-        mvar = uniform_filter(np.where(ok, var_b, 0.0), SMOOTH, mode="nearest") / w
+        msq = _box_mean(np.where(ok, b**2, 0.0), SMOOTH) / w
+        mvar = _box_mean(np.where(ok, var_b, 0.0), SMOOTH) / w
     return np.where(ok, np.maximum(msq - mvar, 0.0), np.nan)
 
 

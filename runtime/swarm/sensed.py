@@ -11,8 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from geoswarm.runtime.backends.source import RowFunction
-from geoswarm.runtime.sensing import jet_curvature
-
 from .config import SwarmConfig
 
 
@@ -28,6 +26,8 @@ def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np
     """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
     [j, agent, 3], told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height;
     the ambient model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen)."""
+    from geoswarm.runtime.sensing import jet_curvature  # SciPy's neighbour search: only when the jet runs
+
     flat = points.reshape(-1, 3)
     est = jet_curvature(
         flat,
