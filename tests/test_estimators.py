@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from geoswarm.runtime import load
 from geoswarm.runtime.swarm import SwarmConfig, run_swarm
@@ -171,3 +173,96 @@ def test_height_noise_alone_leaves_the_chart_estimators_exact(golden_copy):
     for name in ("metric", "metric4", "chart"):
         assert np.array_equal(clean.arrays[f"kappa_{name}"], noisy.arrays[f"kappa_{name}"], equal_nan=True)
     assert not np.array_equal(clean.arrays["kappa_ambient"], noisy.arrays["kappa_ambient"], equal_nan=True)
+
+
+class _Euclid:
+    """A backend of the flat plane: g = I (what the stencil error bars call)."""
+
+    def call(self, name, X, p):
+        assert name == "metric"
+        return np.broadcast_to(np.eye(2), (len(X), 2, 2)).copy()
+
+
+def _flat_lattice(c, psi, times=41, agents=61, d=0.1, ts=0.1):
+    """Agent i at time t on the plane: x = (c(s_i)·ψ(t), s_i), s_i = i·d, so σ = c(s)·ψ'(t) and the exact
+    κ = −c''(s)/c(s) (ψ' cancels); J and e as the estimators need them."""
+    from geoswarm.runtime.swarm import Lattice
+
+    t = (np.arange(times + 4) - 2) * ts
+    s = np.arange(agents) * d
+    X = np.stack(np.broadcast_arrays(c(s)[None, :] * psi(t)[:, None], s[None, :]), axis=-1)
+    e = np.zeros_like(X)
+    e[..., 0] = 1.0
+    J = np.ones(X.shape[:2])
+    z = np.zeros_like(X)
+    return Lattice(t=t, x=X, vel=z, jac=z, jac_d=z, e=e, J=J), s
+
+
+def _stencil_calibration(amp, freq, phase, sigma, seed=0):
+    from geoswarm.runtime.swarm.errorbars import stencil_error_bars
+    from geoswarm.runtime.swarm.estimators import estimates
+
+    def c(s):
+        return 1.0 + amp * np.sin(freq * s + phase)
+
+    def c2(s):
+        return -amp * freq**2 * np.sin(freq * s + phase)
+
+    lat, s = _flat_lattice(c, lambda t: t + 0.3 * np.sin(t))
+    if sigma:
+        rng = np.random.default_rng(seed)
+        lat.x = lat.x + sigma * rng.standard_normal(lat.x.shape)
+    kap = estimates(_Euclid(), lat, 0.1, 0.1, [])
+    E = stencil_error_bars(_Euclid(), lat, 0.1, 0.1, [], kap, sigma)
+    K = np.broadcast_to(-c2(s) / c(s), kap["metric4"].shape)
+    keep = np.abs(K) >= 0.01 * np.max(np.abs(K))
+    out = {}
+    for name in ("metric_lsq", "metric4"):
+        ok = keep & np.isfinite(kap[name]) & np.isfinite(E[name])
+        ok[:, [0, -1]] = False
+        out[name] = float(np.mean(np.abs(kap[name][ok] - K[ok]) <= 2 * E[name][ok]))
+    return out
+
+
+@settings(max_examples=8, deadline=None, derandomize=True)
+@given(
+    amp=st.floats(0.05, 0.3),
+    freq=st.floats(0.5, 2.0),
+    phase=st.floats(0.0, 6.28),
+    log_sigma=st.sampled_from([-6.0, -5.0, -4.0, -3.0]),
+)
+def test_stencil_error_bars_are_calibrated_on_drawn_smooth_fields(amp, freq, phase, log_sigma):
+    """Under noise the first-order variance and the truncation bias of metric_lsq and metric4 cover
+    |κ̂ − κ| with 2E at 90 % of the points or more (flat plane, drawn speed profiles c(s), κ = −c''/c), and
+    at no more than 99 % where the noise leads (metric4 at every σ here, metric_lsq at 1e-3; where the bias
+    leads, a bias estimate within a factor 2 covers every point)."""
+    cal = _stencil_calibration(amp, freq, phase, 10.0**log_sigma)
+    for name, share in cal.items():
+        noise_led = name == "metric4" or log_sigma >= -3
+        assert share >= 0.90 and (not noise_led or share <= 0.99), (name, share)
+
+
+def test_stencil_error_bars_cover_the_truncation_error_without_noise():
+    for amp, freq in ((0.1, 1.0), (0.3, 2.0)):
+        cal = _stencil_calibration(amp, freq, 0.4, 0.0)
+        assert min(cal.values()) >= 0.90, cal
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "sigma, height", [(0.0, None), (1e-5, None), (1e-3, None), (1e-4, 0.0)], ids=["0", "1e-5", "1e-3", "1e-4-on"]
+)
+def test_error_bars_are_calibrated_on_the_paper_case(golden_copy, sigma, height):
+    """The paper case: metric4, metric_lsq and jet cover |κ̂ − K| with 2E at 90 % of the kept points or more,
+    and at no more than 99.5 % under noise (docs/swarm.md, "Error against noise": jet sits at 98.5–99 %,
+    above the 98 % of the target window, at several σ); the jet meets the issue's targets off-surface."""
+    r = run(golden_copy("sincos"), noise_pos=sigma, noise_height=height)
+    est = r["estimators"]
+    for name in ("metric4", "metric_lsq", "jet"):
+        cal = est[name]["calibration"]
+        assert cal >= 0.90 and (sigma == 0 or cal <= 0.995), (name, cal)
+        assert est[name]["error_bar_median"] > 0
+        assert est[name]["n_kept"] == est["metric_signed"]["n_kept"]
+    target = {0.0: 0.01, 1e-4: 0.5, 1e-3: 3.0}.get(sigma) if height is None else None
+    if target is not None:
+        assert est["jet"]["median_pct"] <= target

@@ -18,6 +18,7 @@ NAMES = [
     "fig6_striction",
     "fig7_dmd_velocity",
     "fig8_curvature_map",
+    "fig9_noise",
 ]
 
 
@@ -50,6 +51,34 @@ def test_figures_cli(tmp_path):
     tracked = [r for r in s if r["metric"] != "nan"]
     assert len(tracked) >= 0.8 * len(s)
     assert all(abs(float(r["metric"]) - float(r["K"])) <= 1e-2 * abs(float(r["K"])) for r in tracked)
+    with open(tmp_path / "fig9_noise.csv") as fh:
+        noise = list(csv.DictReader(fh))
+    assert {r["model"] for r in noise} == {"off-surface", "on-surface"}
+    assert {float(r["sigma"]) for r in noise} == {0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2}
+    jet = {float(r["sigma"]): r for r in noise if r["estimator"] == "jet" and r["model"] == "off-surface"}
+    assert float(jet[1e-4]["median_pct"]) <= 0.5 and float(jet[1e-3]["median_pct"]) <= 3.0
+    assert all(float(r["calibration"]) >= 0.9 for r in noise if r["calibration"])
+    assert all(r["calibration"] == "" for r in noise if r["estimator"] == "metric")
+
+
+def test_fig9_draws_error_against_noise(tmp_path):
+    """Fig. 9 on its own from rows: one panel per noise model, the PNG written."""
+    from geoswarm.runtime.figures.noise import SHOWN, SIGMAS, noise_figure
+
+    rows = [
+        {
+            "model": m,
+            "sigma": s,
+            "estimator": n,
+            "median_pct": 1.0 + 1e4 * s,
+            "error_bar_pct": 2.0 + 1e4 * s if n == "jet" else None,
+        }
+        for m in ("off-surface", "on-surface")
+        for s in SIGMAS
+        for n in SHOWN
+    ]
+    noise_figure(rows, tmp_path / "f.png", "test")
+    assert (tmp_path / "f.png").stat().st_size > 20_000
 
 
 def test_the_grid_of_figs_3_and_4_gives_the_same_csv_on_two_local_workers(tmp_path):

@@ -8,7 +8,7 @@ from conftest import cli_json, lattice, run_cli
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
-from geoswarm.runtime.swarm import ESTIMATORS
+from geoswarm.runtime.swarm import ESTIMATORS, WITH_ERROR_BAR
 
 pytestmark = pytest.mark.slow  # each test here takes over a second; `make test-fast` leaves them out
 
@@ -31,6 +31,8 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
             "scaled_mean_pct",
             "n_kept",
             "n_lost_conjugate",
+            "error_bar_median",
+            "calibration",
         }
     assert summary["conjugate"] == {"geodesics_with_zero": 0, "min_s": None}
     assert summary["config"]["params"] == [2.0]  # from the manifest's defaults
@@ -40,6 +42,11 @@ def test_simulate_writes_summary_and_agents(golden_copy, tmp_path):
     for name in ESTIMATORS:
         k = z[f"kappa_{name}"]
         assert k.shape == (11, 11) and np.all(np.isnan(k[:, [0, 10]]))
+    for name in WITH_ERROR_BAR:
+        E, k = z[f"E_{name}"], z[f"kappa_{name}"]
+        assert E.shape == (11, 11) and np.array_equal(np.isnan(E), np.isnan(k)) and np.all(E[np.isfinite(E)] >= 0)
+        assert 0 <= summary["estimators"][name]["calibration"] <= 1
+    assert all(summary["estimators"][n]["calibration"] is None for n in ESTIMATORS if n not in WITH_ERROR_BAR)
     assert (out / "formation.png").stat().st_size > 10_000
     human = run_cli("simulate", str(d), HEAD, *lattice("10"), "--out", str(out), "--force")
     assert human.returncode == 0 and "metric_signed" in human.stdout and "conjugate points: 0" in human.stdout
@@ -188,8 +195,9 @@ def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
 
 
 def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_path):
-    """simulate with plain numbers imports neither SymPy nor SciPy (their imports cost more than a run), and
-    --no-plot --npz plain writes no figure and an uncompressed agents.npz with the same arrays."""
+    """simulate with plain numbers imports no SymPy (its import costs more than a run), and SciPy only for the
+    jet estimator's neighbour search (geoswarm.runtime.sensing); --no-plot --npz plain writes no figure and
+    an uncompressed agents.npz with the same arrays."""
     import json
     import subprocess
     import sys
@@ -202,7 +210,7 @@ def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_pa
         "import sys, runpy; sys.argv = ['geoswarm', *sys.argv[1:]]\n"
         "try:\n    runpy.run_module('geoswarm.runtime.cli', run_name='__main__')\n"
         "except SystemExit:\n    pass\n"
-        "print('LOADED', 'sympy' in sys.modules, 'scipy' in sys.modules)"
+        "print('LOADED', 'sympy' in sys.modules, 'scipy' in sys.modules, 'geoswarm.runtime.sensing' in sys.modules)"
     )
     args = [str(d), "--head=0,0,1,0", "--followers", "20", "--d", "0.1", "--ts", "0.1", "--T", "1"]
     proc = subprocess.run(
@@ -210,7 +218,7 @@ def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_pa
         capture_output=True,
         text=True,
     )
-    assert "LOADED False False" in proc.stdout, proc.stderr
+    assert "LOADED False True True" in proc.stdout, proc.stderr
     assert not (tmp_path / "r" / "formation.png").exists()
     with zipfile.ZipFile(tmp_path / "r" / "agents.npz") as z:
         assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
@@ -219,3 +227,15 @@ def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_pa
     a, b = np.load(tmp_path / "r" / "agents.npz"), np.load(tmp_path / "c" / "agents.npz")
     assert sorted(a) == sorted(b) and all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
     assert json.loads((tmp_path / "c" / "summary.json").read_text())["status"] == "ok"
+
+
+def test_jet_flags_reach_the_config_and_are_checked(golden_copy, tmp_path):
+    d = golden_copy("sincos")
+    out = tmp_path / "run"
+    args = [str(d), HEAD, *lattice("10"), "--no-plot"]
+    summary = cli_json("simulate", *args, "--jet-radius", "0.6", "--jet-degree", "3", "--out", str(out), "--json")
+    assert summary["config"]["jet_radius"] == 0.6 and summary["config"]["jet_degree"] == 3
+    assert summary["estimators"]["jet"]["n_kept"] > 0
+    for flag, value, fragment in (("--jet-radius", "0", "--jet-radius"), ("--jet-degree", "5", "--jet-degree")):
+        proc = run_cli("simulate", *args, flag, value, "--out", str(tmp_path / "bad"))
+        assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

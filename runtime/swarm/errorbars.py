@@ -157,7 +157,7 @@ def _fourth_moments(n: int) -> np.ndarray:
     small = min(n, 4 * m + 2)
     k = np.arange(small, dtype=float)
     rows = np.array([second_difference((k - i) ** 4, 0)[i] for i in range(small)]) / 24
-    out = np.full(n, rows[min(2 * m, small - 1)] if small > 2 * m else np.nan)
+    out = np.full(n, rows[m] if small > 2 * m else np.nan)  # row m: the interior stencil
     head = rows[: min(m, small)]
     out[: len(head)] = head
     out[n - len(head) :] = head[::-1]
@@ -176,9 +176,23 @@ def _sg_fourth(sig: np.ndarray) -> np.ndarray:
     out = np.empty(sig.shape)
     win = np.lib.stride_tricks.sliding_window_view(sig, 2 * M + 1, axis=-1)
     out[..., M : n - M] = win @ w
-    out[..., :M] = out[..., M : M + 1]
-    out[..., n - M :] = out[..., n - M - 1 : n - M]
+    edge = _edge_fourth(M)  # near the ends the 4th derivative still varies: a sextic through the first or last 2M + 1
+    out[..., :M] = sig[..., : 2 * M + 1] @ edge.T
+    out[..., n - M :] = (sig[..., n - 2 * M - 1 :][..., ::-1] @ edge.T)[..., ::-1]
     return out
+
+
+def _edge_fourth(M: int) -> np.ndarray:
+    """Weights [M, 2M + 1]: the 4th derivative at agents 0..M−1 of the least-squares polynomial of degree
+    min(6, 2M) through agents 0..2M (the 4th derivative is even, so the far end is the mirror)."""
+    deg = min(6, 2 * M)
+    u = np.arange(2 * M + 1.0) - M
+    P = np.linalg.pinv(np.vander(u, deg + 1, increasing=True))
+    rows = np.zeros((M, deg + 1))
+    for i in range(M):
+        for q in range(4, deg + 1):
+            rows[i, q] = q * (q - 1) * (q - 2) * (q - 3) * (i - M) ** (q - 4)
+    return np.asarray(rows @ P)
 
 
 def _lsq_bias(
