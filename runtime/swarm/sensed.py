@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from geoswarm.runtime.backends.source import RowFunction
+
 from .config import SwarmConfig
 
 
