@@ -20,10 +20,10 @@ def record(r):
     return {**r.to_json(), "arrays": r.arrays, "roots": r.roots}
 
 
-def run(folder, **kw):
+def run(folder, jet=False, **kw):
     base = {"head": HEAD, "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, "params": [2.0]}
     base.update(kw)
-    return record(run_swarm(load(folder), SwarmConfig(**base)))
+    return record(run_swarm(load(folder), SwarmConfig(**base), jet=jet))
 
 
 def test_stencils_have_their_order():
@@ -256,7 +256,7 @@ def test_error_bars_are_calibrated_on_the_paper_case(golden_copy, sigma, height)
     """The paper case: metric4, metric_lsq and jet cover |κ̂ − K| with 2E at 90 % of the kept points or more,
     and at no more than 99.5 % under noise (docs/swarm.md, "Error against noise": jet sits at 98.5–99 %,
     above the 98 % of the target window, at several σ); the jet meets the issue's targets off-surface."""
-    r = run(golden_copy("sincos"), noise_pos=sigma, noise_height=height)
+    r = run(golden_copy("sincos"), jet=True, noise_pos=sigma, noise_height=height)
     est = r["estimators"]
     for name in ("metric4", "metric_lsq", "jet"):
         cal = est[name]["calibration"]

@@ -120,6 +120,15 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
 
 
+def paper_row(lib: Backend, cfg: SwarmConfig) -> Any:
+    """A cell of Figs. 3–4 on a worker: the sweep's simulate row without the ``jet`` estimator (the figures
+    show the paper's estimators; the jet's cost would multiply the grid's time)."""
+    from geoswarm.runtime.sweep import SimulateRow
+
+    r = run_swarm(lib, cfg)
+    return SimulateRow(r.estimators, r.conjugate)
+
+
 def fig34(
     libs: Libs, out: Path, bar: Any, which: str, workers: int = 0, scheduler: str | None = None
 ) -> dict[str, str]:
@@ -143,7 +152,7 @@ def fig34(
         for lib in [loaded[Path(c.folder).name]]
     ]
     results: dict[int, SimulateRow] = {}
-    with execute(runs, simulate.task, workers, scheduler, libs=list(loaded.values())) as done:
+    with execute(runs, paper_row, workers, scheduler, libs=list(loaded.values())) as done:
         for run, outcome in done:
             cell = run.tag
             if outcome.value is None:

@@ -22,7 +22,7 @@ import numpy as np
 from geoswarm.runtime.backends import Backend
 
 from .config import PAD
-from .estimators import LSQ_HALF, SG_SLOPE5, second_difference
+from .estimators import CENTRE4, EDGE4, LSQ_HALF, SG_CURVE, SG_EDGE, SG_SLOPE5, second_difference
 from .lattice import Lattice
 
 TIME_STENCIL = {"metric_lsq": SG_SLOPE5, "metric4": np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / 12.0}
@@ -33,30 +33,62 @@ SG4_HALF = 10  # metric_lsq's bias: σ'''' from a quartic through 21 agents
 DELTA6 = np.array([1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0])
 
 
-def _stencil_moments(V: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """Σ_k W_ik² V_k and W_ii of the second difference of :func:`second_difference` ``order`` across the last
-    axis, by probing with one residue class of agents at a time (no matrix is built)."""
-    n = V.shape[-1]
-    sq, diag = np.zeros(V.shape), np.zeros(n)
-    root = np.sqrt(V)
+def _squared(V: np.ndarray, order: int) -> np.ndarray:
+    """Σ_k W_ik² V_k across the last axis for the second difference W of :func:`second_difference` ``order``
+    (0 or 4): the same stencils with their weights squared."""
+    out = np.full(V.shape, np.nan)
+    N = V.shape[-1] - 1
+    if order == 0:
+        m = LSQ_HALF
+        if 2 * m <= N:
+            win = np.lib.stride_tricks.sliding_window_view(V, 2 * m + 1, axis=-1)
+            out[..., m : N - m + 1] = win @ SG_CURVE**2
+            out[..., 1:m] = V[..., : 2 * m + 1] @ (SG_EDGE**2).T
+            out[..., N - m + 1 : N] = (V[..., N - 2 * m :][..., ::-1] @ (SG_EDGE**2).T)[..., ::-1]
+        return out
+    if N < 6:
+        return out
+    out[..., 2 : N - 1] = sum(
+        c**2 * V[..., 2 + off : N - 1 + off] for off, c in zip(range(-2, 3), CENTRE4, strict=True)
+    )
+    out[..., 1] = V[..., 0:6] @ EDGE4**2
+    out[..., N - 1] = V[..., N - 5 : N + 1][..., ::-1] @ EDGE4**2
+    return out
+
+
+def _diagonal(n: int, order: int) -> np.ndarray:
+    """W_ii of the second difference ``order`` over n agents, by probing with one residue class of agents
+    at a time (no matrix is built; a stencil spans at most PROBE agents)."""
+    diag = np.zeros(n)
     for r in range(min(PROBE, n)):
         mask = (np.arange(n) % PROBE == r).astype(float)
-        sq += np.nan_to_num(second_difference(root * mask, order)) ** 2
         diag[r::PROBE] = second_difference(mask, order)[r::PROBE]
-    return sq, diag
+    return diag
 
 
-def _speeds(lib: Backend, lat: Lattice, ts: float, p: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+def _metric(lib: Backend, lat: Lattice, p: Any) -> np.ndarray:
+    """g at the measured positions of t_0..t_J [j, agent, n, n]: one evaluation serves every term."""
+    xs = lat.x
+    x = xs[PAD : xs.shape[0] - PAD]
+    n = xs.shape[-1]
+    return np.asarray(lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n))
+
+
+def _gv(g: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """g v per point (g symmetric), as elementwise products: einsum is slow on 2 × 2 blocks."""
+    return np.asarray(np.sum(g * v[..., None, :], axis=-1))
+
+
+def _speeds(lat: Lattice, ts: float, g: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
     """The signed speeds σ [j, agent] of the estimator and their variance per unit S²."""
     xs = lat.x
-    T, n = xs.shape[0], xs.shape[-1]
+    T = xs.shape[0]
     c = TIME_STENCIL[name]
     v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(c)) / ts
-    x, e = xs[PAD : T - PAD], lat.e[PAD : T - PAD]
-    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
-    gv = np.einsum("...ij,...j->...i", g, v)
-    speed2 = np.maximum(np.einsum("...i,...i->...", v, gv), 0)
-    sig = np.sign(np.einsum("...i,...i->...", gv, e)) * np.sqrt(speed2)
+    e = lat.e[PAD : T - PAD]
+    gv = _gv(g, v)
+    speed2 = np.maximum(np.sum(v * gv, axis=-1), 0)
+    sig = np.sign(np.sum(gv * e, axis=-1)) * np.sqrt(speed2)
     with np.errstate(divide="ignore", invalid="ignore"):
         var = np.sum(c**2) / ts**2 * np.sum(gv * gv, axis=-1) / speed2
     return sig, var
@@ -64,7 +96,7 @@ def _speeds(lib: Backend, lat: Lattice, ts: float, p: Any, name: str) -> tuple[n
 
 def _variance(sig: np.ndarray, var_sig: np.ndarray, kappa: np.ndarray, d: float, order: int) -> np.ndarray:
     """First-order Var κ from the speeds' variances (module docstring)."""
-    sq, diag = _stencil_moments(var_sig, order)
+    sq, diag = _squared(var_sig, order), _diagonal(var_sig.shape[-1], order)
     with np.errstate(divide="ignore", invalid="ignore"):
         a_ii = -diag / (d**2 * sig)
         b = -kappa / sig
@@ -103,21 +135,22 @@ def stencil_error_bars(
     """E [j, agent] of ``metric_lsq`` and ``metric4`` on the measured lattice ``lat`` (padded), from their
     estimates ``kappa`` (of this lattice) and the declared chart noise ``sigma`` (module docstring)."""
     parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    g = _metric(lib, lat, p)
     for name in ("metric_lsq", "metric4"):
-        sig, var_unit = _speeds(lib, lat, ts, p, name)
+        sig, var_unit = _speeds(lat, ts, g, name)
         parts[name] = (sig, var_unit, _variance(sig, var_unit, kappa[name], d, ORDER[name]))
     sig4, var4_unit, var4 = parts["metric4"]
     out = {}
     sig_ls, var_ls_unit, var_lsq = parts["metric_lsq"]
-    b_lsq, var_b_lsq = _lsq_bias(lib, lat, ts, d, p, sig_ls, kappa["metric_lsq"], var_ls_unit, var_lsq)
+    b_lsq, var_b_lsq = _lsq_bias(lat, ts, d, g, sig_ls, kappa["metric_lsq"], var_ls_unit, var_lsq)
     out["metric_lsq"] = np.sqrt(_smoothed_square(b_lsq, sigma**2 * var_b_lsq) + sigma**2 * var_lsq)
-    b4, var_b4 = _metric4_bias(lib, lat, ts, d, p, sig4, kappa["metric4"], var4_unit)
+    b4, var_b4 = _metric4_bias(lat, ts, d, g, sig4, kappa["metric4"], var4_unit)
     out["metric4"] = np.sqrt(_smoothed_square(b4, sigma**2 * var_b4) + sigma**2 * var4)
     return out
 
 
 def _metric4_bias(
-    lib: Backend, lat: Lattice, ts: float, d: float, p: Any, sig: np.ndarray, kappa: np.ndarray, var_sig: np.ndarray
+    lat: Lattice, ts: float, d: float, g: np.ndarray, sig: np.ndarray, kappa: np.ndarray, var_sig: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The next terms of metric4's stencils and the estimate's variance per unit S²: across agents
     δ⁶σ/(90 d² σ); in time, the velocity's −t_s⁴ x⁽⁵⁾/30, x⁽⁵⁾ from the second time difference of the
@@ -129,20 +162,18 @@ def _metric4_bias(
         d6[:, 3 : N - 3] = win @ DELTA6
         d6[:, :3], d6[:, N - 3 :] = d6[:, 3:4], d6[:, N - 4 : N - 3]
     xs = lat.x
-    T, n = xs.shape[0], xs.shape[-1]
+    T = xs.shape[0]
     d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
     d5 = np.zeros(d3.shape)
     if len(d3) >= 3:
         d5[1:-1] = d3[2:] - 2 * d3[1:-1] + d3[:-2]
         d5[0], d5[-1] = d5[1], d5[-2]
-    x = xs[PAD : T - PAD]
-    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
     v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(TIME_STENCIL["metric4"])) / ts
     with np.errstate(divide="ignore", invalid="ignore"):
-        dsig = np.einsum("...i,...ij,...j->...", v, g, -d5 / (30 * ts)) / sig  # g(v, δv)/σ
+        dsig = np.sum(_gv(g, v) * (-d5 / (30 * ts)), axis=-1) / sig  # g(v, δv)/σ
         b_time = -second_difference(dsig, 4) / (d**2 * sig) - kappa * dsig / sig
         b4 = d6 / (90 * d**2 * sig) + b_time
-        gvn = np.sum(np.einsum("...ij,...j->...i", g, v) ** 2, axis=-1) / sig**2
+        gvn = np.sum(_gv(g, v) ** 2, axis=-1) / sig**2
         # d5 sums x at 7 times with coefficients of squared sum 21 (per unit S²)
         var_time = gvn * 21.0 / (30 * ts) ** 2 * (kappa / sig) ** 2
         var_b4 = np.sum(DELTA6**2) * var_sig / (90 * d**2 * sig) ** 2 + var_time
@@ -196,11 +227,10 @@ def _edge_fourth(M: int) -> np.ndarray:
 
 
 def _lsq_bias(
-    lib: Backend,
     lat: Lattice,
     ts: float,
     d: float,
-    p: Any,
+    g: np.ndarray,
     sig: np.ndarray,
     kappa: np.ndarray,
     var_sig: np.ndarray,
@@ -213,18 +243,16 @@ def _lsq_bias(
     m4 = _fourth_moments(n_agents)
     sg4 = _sg_fourth(sig)
     xs = lat.x
-    T, n = xs.shape[0], xs.shape[-1]
+    T = xs.shape[0]
     c = TIME_STENCIL["metric_lsq"]
     c3 = float(np.sum(c * (np.arange(5) - 2.0) ** 3) / 6)
     d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
-    x = xs[PAD : T - PAD]
-    g = lib.call("metric", x.reshape(-1, n), p).reshape(*x.shape[:2], n, n)
     v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(c)) / ts
     M = min(SG4_HALF, (n_agents - 1) // 2)
     k = np.arange(-M, M + 1.0)
     w4 = float(np.linalg.norm(24 * np.linalg.pinv(np.vander(k, 5, increasing=True))[4])) if M >= 2 else np.nan
     with np.errstate(divide="ignore", invalid="ignore"):
-        dsig = np.einsum("...i,...ij,...j->...", v, g, c3 * d3 / ts) / sig
+        dsig = np.sum(_gv(g, v) * (c3 * d3 / ts), axis=-1) / sig
         b_time = -second_difference(dsig, 0) / (d**2 * sig) - kappa * dsig / sig
         b = m4 * sg4 / (d**2 * sig) + b_time
         # d3's coefficients have squared sum 2.5: the time term is metric_lsq's own noise, scaled

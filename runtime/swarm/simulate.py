@@ -43,14 +43,16 @@ def _check_surface(manifest: Manifest) -> None:
         )
 
 
-def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) -> SwarmResult:
+def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = False) -> SwarmResult:
     """Simulate and estimate on the loaded folder ``lib``; returns the statistics and the arrays of agents.npz.
 
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
     a run holds its outputs (x, K, J, the estimates and their error bars) and one block; ``jet`` then pools
-    the measured points of the whole run (swarm/sensed.py; ``jet=False``, a folder without a potential or
-    a run of more than JET_MAX_POINTS agent-steps leave it NaN, its statistics None).
+    the measured points of the whole run when asked (``jet=True``, as ``simulate`` and a sweep's simulate
+    cells do; swarm/sensed.py): otherwise, on a folder without a potential or on a run of more than
+    JET_MAX_POINTS agent-steps it is NaN, its statistics None (a map's passes, the benchmarks and the
+    paper's Figs. 1–8 do not pay for it).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
@@ -146,7 +148,7 @@ def simulate(
     done: list[SwarmResult] = []
 
     def body(tmp: Path) -> None:
-        result = _run(load(handle, backend), cfg)
+        result = _run(load(handle, backend), cfg, jet=True)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays

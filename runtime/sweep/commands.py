@@ -72,8 +72,8 @@ class ControlRow:
 
 
 def simulate_row(lib: Backend, cfg: SwarmConfig) -> SimulateRow:
-    """A simulate cell on a worker."""
-    r = run_swarm(lib, cfg)
+    """A simulate cell on a worker (with the ``jet`` estimator, as ``geoswarm simulate``)."""
+    r = run_swarm(lib, cfg, jet=True)
     return SimulateRow(r.estimators, r.conjugate)
 
 
