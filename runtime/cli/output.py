@@ -116,6 +116,7 @@ def format_rows(rows: list[dict[str, Any]]) -> str:
 def format_build(record: dict[str, Any]) -> str:
     """The artifacts of a build, the object's section sizes and the self-test counts, one per line."""
     lines = [f"built {record['target']} {record['precision']}:"]
+    lines += [f"  ({record['note']})"] if record.get("note") else []
     lines += [f"  {a}" for a in record["artifacts"]]
     if record.get("sizes"):
         s = record["sizes"]
@@ -135,6 +136,27 @@ def format_bench(result: dict[str, Any]) -> str:
     return format_rows(result["rows"])
 
 
+def format_design(result: dict[str, Any]) -> str:
+    """A design record: the recommended formation, its prediction and, with --check, the measurement."""
+    rec, noise, jet = result["recommended"], result["noise"], result["jet"]
+    passes = f", {rec['passes']} passes per edge ({rec['runs']} runs)" if "passes" in rec else ""
+    lines = [
+        f"noise: S = {noise['pos']:g} on chart x, y, H = {noise['height']:g} on the height ({noise['model']} model); "
+        f"target median |K_est - K|/|K| <= {result['target_pct']:g} %",
+        f"recommended: {rec['followers']} followers, d = {rec['d']:g}, t_s = {rec['ts']:g}{passes}, T = {rec['T']:g}",
+        f"communications: {result['communications']} (agents x communication times; "
+        f"{result['candidates_weighed']} candidates weighed)",
+        f"jet: R = {jet['radius']:.3g}, D = {jet['degree']}",
+        f"predicted median error: {result['predicted_median_pct']:.3g} %",
+    ]
+    if "measured_median_pct" in result:
+        lines.append(
+            f"measured median error:  {result['measured_median_pct']:.3g} % (measured / predicted "
+            f"{_fmt(result['ratio'])}; calibration {100 * result['calibration']:.1f} % within 2E)"
+        )
+    return "\n".join(lines)
+
+
 FORMATS = {
     "generate": format_generate,
     "build": format_build,
@@ -145,4 +167,5 @@ FORMATS = {
     "map": format_map,
     "sweep": format_sweep,
     "figures": format_figures,
+    "design": format_design,
 }
