@@ -29,8 +29,9 @@ TOP = ("command", "folder", "grid", "fixed")
 COMMANDS = ("simulate", "control")
 MAX_CELLS = 10**6
 INT64 = (-(2**63), 2**63 - 1)  # the table's integer columns
-# SwarmConfig fields a command's run never reads: the estimators' measurement noise and the jet's R and D do nothing in control
-# (whose noise is its own ``noise`` and ``seed``), so a key for it would label rows with a value that did nothing.
+# SwarmConfig fields a command's run never reads: the estimators' measurement noise and the jet's R and D do
+# nothing in control (whose noise is its own ``noise`` and ``seed``), so a key for it would label rows with a
+# value that did nothing.
 UNUSED = {"control": ("noise_pos", "noise_height", "noise_seed", "jet_radius", "jet_degree")}
 
 
