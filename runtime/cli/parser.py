@@ -21,8 +21,8 @@ COMMAND_OPTIONS = {
     "map": ("--workers", "--scheduler", "--out", "--force"),
     "design": ("--check", "--workers", "--scheduler"),
 }
-# control's --seed is its velocity noise (ControlConfig.seed): control takes no position noise
-CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_height", "noise_seed")
+# control's --seed is its velocity noise (ControlConfig.seed): control takes no position noise, and no jet
+CONTROL_SWARM_EXCLUDE = ("noise_pos", "noise_height", "noise_seed", "jet_radius", "jet_degree")
 
 
 class Parser(argparse.ArgumentParser):

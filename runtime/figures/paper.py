@@ -1,4 +1,5 @@
-"""``geoswarm figures --out DIR``: the paper's Figs. 1 and 3–7 (docs/cli.md) as PNG with their data as CSV.
+"""``geoswarm figures --out DIR``: the paper's Figs. 1 and 3–8 and Fig. 9 (error against noise; docs/cli.md) as
+PNG with their data as CSV.
 
 DIR is written atomically (a temporary sibling renamed into place) with an
 index ``figures.json``; an existing DIR is replaced only when it is empty or
@@ -16,6 +17,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from geoswarm.codegen.atomic import atomic_output
 from geoswarm.codegen.errors import SimulationError
 from geoswarm.runtime.backends import Backend, load
@@ -23,7 +26,7 @@ from geoswarm.runtime.control import ControlConfig, run_control
 from geoswarm.runtime.plots import conjugate_figure, dmd_figure, error_bars, formation_figure, striction_figure
 from geoswarm.runtime.progress import bar as progress_bar
 from geoswarm.runtime.rundir import dumps
-from geoswarm.runtime.swarm import EstimatorStats, SwarmConfig, SwarmResult, run_swarm
+from geoswarm.runtime.swarm import STENCIL_ESTIMATORS, EstimatorStats, SwarmConfig, SwarmResult, run_swarm
 
 PAPER_HEAD = (0.0, 0.0, math.cos(math.pi / 18), math.sin(math.pi / 18))
 CONJ_HEAD = (-5.0, -2.0, math.cos(4 / math.pi), math.sin(4 / math.pi))  # as printed; π/4 was likely meant
@@ -87,6 +90,7 @@ def _error_rows(
             **{k: getattr(st, k) for k in STATS},
         }
         for est, st in stats.items()
+        if est in STENCIL_ESTIMATORS  # Figs. 3–4 are the paper's estimators (jet is Fig. 9's)
     ]
 
 
@@ -116,6 +120,15 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
 
 
+def paper_row(lib: Backend, cfg: SwarmConfig) -> Any:
+    """A cell of Figs. 3–4 on a worker: the sweep's simulate row without the ``jet`` estimator (the figures
+    show the paper's estimators; the jet's cost would multiply the grid's time)."""
+    from geoswarm.runtime.sweep import SimulateRow
+
+    r = run_swarm(lib, cfg)
+    return SimulateRow(r.estimators, r.conjugate)
+
+
 def fig34(
     libs: Libs, out: Path, bar: Any, which: str, workers: int = 0, scheduler: str | None = None
 ) -> dict[str, str]:
@@ -139,7 +152,7 @@ def fig34(
         for lib in [loaded[Path(c.folder).name]]
     ]
     results: dict[int, SimulateRow] = {}
-    with execute(runs, simulate.task, workers, scheduler, libs=list(loaded.values())) as done:
+    with execute(runs, paper_row, workers, scheduler, libs=list(loaded.values())) as done:
         for run, outcome in done:
             cell = run.tag
             if outcome.value is None:
@@ -269,6 +282,26 @@ def fig8(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -
 MAP_FIELDS = ["method", "median_scaled_pct", "p90_scaled_pct", "coverage", "points"]
 
 
+def fig9(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -> dict[str, str]:
+    """Fig. 9: error against position noise on the paper case (sincos a = 2), both noise models."""
+    from .noise import FIELDS, noise_figure, noise_rows
+
+    bar.set_postfix_str("fig9 error against noise")
+    exact = _run(libs, "sincos", params=[2.0])
+    kept = np.isfinite(exact.arrays["kappa_metric_signed"])
+    K_median = float(np.median(np.abs(exact.arrays["K"][kept])))
+    fixed = {"head": list(PAPER_HEAD), "followers": 100, "d": 0.1, "ts": 0.1, "T": 10.0, "a": 2.0}
+    rows = noise_rows(libs["sincos"][1], fixed, K_median, workers, scheduler)
+    bar.update()
+    _write_csv(out / "fig9_noise.csv", FIELDS, rows)
+    noise_figure(
+        rows,
+        out / "fig9_noise.png",
+        "Fig. 9: curvature error vs position noise σ, sin(x/a)+cos(y/a), a = 2, N = 100, d = t_s = 0.1, T = 10",
+    )
+    return {"name": "fig9_noise", "png": str(out / "fig9_noise.png"), "csv": str(out / "fig9_noise.csv")}
+
+
 def is_figures_folder(path: Path) -> bool:
     """True when ``path`` holds the ``figures.json`` index that ``geoswarm figures`` writes."""
     try:
@@ -298,7 +331,7 @@ def make_figures(
     output folder, so a killed run leaves nothing elsewhere.
     """
     out = Path(out)
-    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1
+    total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1 + 1
     with (
         atomic_output(out, is_figures_folder, "a geoswarm figures folder", force=force) as tmp,
         progress_bar(total, "figures", progress) as bar,
@@ -314,6 +347,7 @@ def make_figures(
             fig6(libs, tmp, bar),
             fig7(libs, tmp, bar),
             fig8(libs, tmp, bar, workers, scheduler),
+            fig9(libs, tmp, bar, workers, scheduler),
         ]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
         shutil.rmtree(work)
