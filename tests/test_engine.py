@@ -43,7 +43,8 @@ def test_a_serial_run_calls_the_task_on_the_given_library(golden_copy):
 
 def test_the_registry_gives_columns_from_the_row_types_and_runs_a_typed_config(golden_copy):
     columns = dict(COMMANDS["simulate"].columns())
-    assert len(columns) == 7 * len(ESTIMATORS) + 2
+    assert len(columns) == 9 * len(ESTIMATORS) + 2  # seven statistics, the median error bar, the calibration
+    assert columns["jet_calibration"] == "float64" and columns["metric4_error_bar_median"] == "float64"
     assert columns["metric_median_pct"] == "float64" and columns["metric_n_kept"] == "int64"
     assert columns["conjugate_geodesics_with_zero"] == "int64" and columns["conjugate_min_s"] == "float64"
     control = dict(COMMANDS["control"].columns())
