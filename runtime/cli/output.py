@@ -47,19 +47,37 @@ def format_control(summary: dict[str, Any]) -> str:
 
 
 def format_map(summary: dict[str, Any]) -> str:
-    """A map record: the coverage, each method's scaled error as a table, and the wall time."""
+    """A map record: the coverage, each method's scaled error (and, with an error bar, its median and
+    calibration) as a table, the jet's radius and degree, and the wall time."""
     lines = [
         f"coverage {100 * summary['coverage']:.1f} % of {summary['config']['grid']}² cells, "
         f"{summary['config']['passes']} passes"
     ]
-    lines.append(f"{'method':14} {'median %':>10} {'p90 %':>10} {'coverage':>9}  (scaled error |κ̂ − K| / max|K|)")
+    lines.append(
+        f"{'method':14} {'median %':>10} {'p90 %':>10} {'coverage':>9} {'E median %':>11} {'calib.':>7}"
+        "  (scaled error |κ̂ − K| / max|K|; calibration: share with |κ̂ − K| ≤ 2E)"
+    )
     rows = {**summary["estimators"], "mesh": summary["mesh"]}
     for name, st in rows.items():
+        bar = st.get("error_bar_median")
+        cal = st.get("calibration")
         lines.append(
-            f"{name:14} {st['median_scaled_pct']:10.4g} {st['p90_scaled_pct']:10.4g} {100 * st['coverage']:8.1f}%"
+            f"{name:14} {_g(st['median_scaled_pct'])} {_g(st['p90_scaled_pct'])} {100 * st['coverage']:8.1f}% "
+            f"{_g(bar, 11)} {'' if cal is None else f'{100 * cal:6.1f}%':>7}"
+        )
+    jet = summary.get("jet")
+    if jet:
+        lines.append(
+            f"jet: radius {jet['radius']:.3g}, degree {jet['degree']}, {jet['samples']} pooled samples "
+            f"({jet['model']} noise model), {jet['cpu_s']:.2f} s CPU"
         )
     lines.append(f"wall time {summary['wall_s']:.2f} s")
     return "\n".join(lines)
+
+
+def _g(value: float | None, width: int = 10) -> str:
+    """A number in ``width`` columns (4 significant digits), blank for None."""
+    return f"{'':>{width}}" if value is None else f"{value:{width}.4g}"
 
 
 def format_sweep(result: dict[str, Any]) -> str:

@@ -13,6 +13,7 @@ from .reconstruct import METHODS
 from .region import Region
 
 MAX_GRID = 2000
+JET = "jet"  # the map's own method: one jet per grid cell over the pooled measured samples of every pass
 
 
 @dataclass
@@ -67,6 +68,23 @@ class MapConfig:
         choices=METHODS,
         help="how the passes' points are reconstructed on the grid",
     )
+    jet_radius: float | None = param(
+        None,
+        kind="float",
+        flag="--jet-radius",
+        positive=True,
+        optional=True,
+        help="radius of the jet's ball (chart units; > 0; default: chosen from the noise)",
+    )
+    jet_degree: int | None = param(
+        None,
+        kind="int",
+        flag="--jet-degree",
+        minimum=2,
+        maximum=4,
+        optional=True,
+        help="degree of the jet's polynomial (2 to 4; default: chosen from the noise)",
+    )
     step: float = same(SwarmConfig, "step")
     params: list[float] = same(SwarmConfig, "params")
 
@@ -74,6 +92,16 @@ class MapConfig:
         """Refuse what no map can use, naming the parameter (the CLI names the flag)."""
         validate_fields(self)
 
+    @property
+    def sigma_height(self) -> float:
+        """The std of the measured height's noise: ``noise_height``, else ``noise_pos``."""
+        return self.noise_pos if self.noise_height is None else self.noise_height
+
     def methods(self) -> list[str]:
-        """The estimator, and ``ambient`` (positions only) beside it."""
-        return [self.estimator] + ([] if self.estimator == "ambient" else ["ambient"])
+        """The map's methods but the mesh: the estimator, ``ambient`` (positions only) and the pooled ``jet``."""
+        return list(dict.fromkeys([self.estimator, "ambient", JET]))
+
+    def pass_methods(self) -> list[str]:
+        """What each pass estimates on its own lattice: every method but the pooled ``jet``, which the map
+        computes from every pass's samples at once."""
+        return [m for m in self.methods() if m != JET]

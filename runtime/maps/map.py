@@ -17,8 +17,9 @@ from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import SwarmConfig
 
-from .config import MapConfig
+from .config import JET, MapConfig
 from .passes import PassConfig, PassResult, run_pass
+from .pooled import jet_map
 from .reconstruct import reconstruct_passes, scaled_error
 from .region import crossing_time, plan_passes
 from .results import MapErrors, MapSummary, MethodError
@@ -91,8 +92,8 @@ def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.
 
 
 def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[dict[str, np.ndarray], MapErrors]:
-    """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), and
-    each method's errors against K."""
+    """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), the
+    jet's K and error bar from every pass's samples pooled, and each method's errors against K."""
     gx, gy = cfg.region.grid(cfg.grid)
     X, Y = np.meshgrid(gx, gy)
     K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
@@ -100,14 +101,22 @@ def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[d
     radius = 1.5 * max(cfg.d, cfg.ts)
     arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
     errors: dict[str, MethodError] = {}
+    jet = jet_map(
+        [r.samples for r in results], gx, gy, (cfg.noise_pos, cfg.sigma_height), cfg.jet_radius, cfg.jet_degree
+    )
     for name in [*cfg.methods(), "mesh"]:
+        if name == JET:
+            arrays[f"K_{JET}"], arrays[f"E_{JET}"] = jet.K, jet.E
+            stats = scaled_error(jet.K, K, kmax, jet.E)
+            errors[name] = MethodError(**stats, points=jet.choice.samples)
+            continue
         parts = per_pass(results, name)
         arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
         points = sum(int(np.isfinite(v).sum()) for _, v in parts)
         errors[name] = MethodError(**scaled_error(arrays[f"K_{name}"], K, kmax), points=points)
     arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
     mesh = errors.pop("mesh")
-    return arrays, MapErrors(errors, mesh, errors[cfg.estimator].coverage, kmax)
+    return arrays, MapErrors(errors, mesh, errors[cfg.estimator].coverage, kmax, jet.choice)
 
 
 def curvature_map(
@@ -148,7 +157,7 @@ def curvature_map(
 
     def body(tmp: Path) -> None:
         t0 = time.perf_counter()
-        results = run_passes(lib, runs, cfg.methods(), workers, scheduler, progress)
+        results = run_passes(lib, runs, cfg.pass_methods(), workers, scheduler, progress)
         arrays, errors = assemble(lib, cfg, results)
         done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0))
         record.update(done[0].to_json())

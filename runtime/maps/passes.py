@@ -28,11 +28,14 @@ class PassConfig:
 
 @dataclass(frozen=True)
 class PassResult:
-    """One pass on its lattice [time, agent]: ``x``, the measured positions, and ``k``, per method (each
-    estimator asked for, and ``mesh``), κ̂ where rules (i)–(ii) keep it and NaN elsewhere."""
+    """One pass on its lattice [time, agent]: ``x``, the measured positions; ``k``, per method (each
+    estimator asked for, and ``mesh``), κ̂ where rules (i)–(ii) keep it and NaN elsewhere; ``samples``, the
+    measured points (x, y, measured height) [time, agent, 3] that the mesh triangulates and the map's jet
+    pools."""
 
     x: np.ndarray
     k: dict[str, np.ndarray]
+    samples: np.ndarray
 
 
 def grid_faces(times: int, agents: int) -> np.ndarray:
@@ -78,4 +81,4 @@ def run_pass(lib: Backend, pc: PassConfig) -> PassResult:
     keep = usable(J, "metric") & np.isfinite(km)
     keep[0], keep[-1] = False, False  # the first and last times are the mesh's boundary
     k["mesh"] = np.where(keep, km, np.nan)
-    return PassResult(x=x, k=k)
+    return PassResult(x=x, k=k, samples=lifted)

@@ -111,12 +111,23 @@ def _fill_gaps(
     return out
 
 
-def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float) -> dict[str, Any]:
-    """``100·|κ̂ − K| / max|K|`` over the covered cells: median, p90, and the coverage (covered / all cells)."""
+def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float, bar: np.ndarray | None = None) -> dict[str, Any]:
+    """``100·|κ̂ − K| / max|K|`` over the covered cells: median, p90, and the coverage (covered / all cells).
+    With an error bar ``bar`` (E per cell): its median on the same scale, ``100·E / max|K|``, and the
+    calibration, the share of covered cells with |κ̂ − K| ≤ 2E (None without a bar)."""
     covered = np.isfinite(estimate)
     err = 100 * np.abs(estimate[covered] - exact[covered]) / kmax
 
-    def stat(q: float) -> float | None:
-        return float(np.percentile(err, q)) if err.size else None
+    def stat(values: np.ndarray, q: float) -> float | None:
+        return float(np.percentile(values, q)) if values.size else None
 
-    return {"coverage": float(covered.mean()), "median_scaled_pct": stat(50), "p90_scaled_pct": stat(90)}
+    out: dict[str, Any] = {
+        "coverage": float(covered.mean()),
+        "median_scaled_pct": stat(err, 50),
+        "p90_scaled_pct": stat(err, 90),
+    }
+    if bar is not None:
+        E = 100 * bar[covered] / kmax
+        out["error_bar_median"] = stat(E, 50)
+        out["calibration"] = float(np.mean(err <= 2 * E)) if err.size else None
+    return out

@@ -11,12 +11,16 @@ from typing import Any
 @dataclass(frozen=True)
 class MethodError:
     """One method's map against the exact K: the fraction of cells it covers, the median and 90th percentile
-    of ``100·|κ̂ − K| / max|K|`` over them (None when it covers none), and the points it pooled."""
+    of ``100·|κ̂ − K| / max|K|`` over them (None when it covers none), and the points it pooled; for a method
+    with an error bar E (``jet``), the median of ``100·E / max|K|`` over the covered cells and the calibration,
+    the share of them with |κ̂ − K| ≤ 2E (None for a method without one)."""
 
     coverage: float
     median_scaled_pct: float | None
     p90_scaled_pct: float | None
     points: int
+    error_bar_median: float | None = None
+    calibration: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The method's record in ``summary.json``."""
@@ -24,14 +28,32 @@ class MethodError:
 
 
 @dataclass(frozen=True)
+class JetChoice:
+    """What the map's jet used: its radius (chart units) and degree, chosen from the noise unless given, the
+    measured samples it pooled over every pass, the library's noise model, and the CPU seconds of the call."""
+
+    radius: float
+    degree: int
+    samples: int
+    model: str
+    cpu_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The jet's record in ``summary.json``."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class MapErrors:
     """The errors of every estimator's map and of the mesh angle defect, the coverage of the chosen
-    estimator, and max|K| over the grid (the scale of every error)."""
+    estimator, max|K| over the grid (the scale of every error), and the jet's record (its radius, degree,
+    pooled samples, noise model and CPU time)."""
 
     estimators: dict[str, MethodError]
     mesh: MethodError
     coverage: float
     max_abs_K: float
+    jet: JetChoice | None = None
 
 
 @dataclass(frozen=True)
@@ -58,6 +80,8 @@ class MapSummary:
         }
         if e is not None:
             rec["max_abs_K"] = e.max_abs_K
+            if e.jet is not None:
+                rec["jet"] = e.jet.to_json()
         if self.error is not None:
             rec["error"] = self.error
         return rec
