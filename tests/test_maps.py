@@ -5,10 +5,17 @@ import json
 import numpy as np
 import pytest
 from conftest import run_cli
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
 
 from geoswarm.runtime.backends import load
+from geoswarm.runtime.folder import open_folder
 from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+from geoswarm.runtime.maps.map import plan, run_passes
 from geoswarm.runtime.maps.passes import grid_faces, mesh_curvature
+from geoswarm.runtime.maps.pooled import cells, jet_map, pool
+from geoswarm.runtime.maps.reconstruct import scaled_error
+from geoswarm.runtime.sensing import jet_curvature
 
 FAST = {"followers": 20, "d": 0.1, "ts": 0.1, "grid": 60}
 
@@ -178,7 +185,7 @@ def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
     curvature_map(d, cfg, tmp_path / "serial", progress=False)
     curvature_map(d, cfg, tmp_path / "local", workers=2, progress=False)
     a, b = np.load(tmp_path / "serial" / "map.npz"), np.load(tmp_path / "local" / "map.npz")
-    assert sorted(a.files) == ["K", "K_ambient", "K_mesh", "K_metric4", "covered", "x", "y"]
+    assert sorted(a.files) == ["E_jet", "K", "K_ambient", "K_jet", "K_mesh", "K_metric4", "covered", "x", "y"]
     for key in a.files:
         assert np.array_equal(a[key], b[key], equal_nan=True), key
 
@@ -197,3 +204,113 @@ def test_a_tall_region_is_flown_along_y_and_mirrors_its_transpose(golden_copy, t
     a, b = np.load(tmp_path / "w" / "map.npz"), np.load(tmp_path / "t" / "map.npz")
     assert np.allclose(a["K_metric4"], b["K_metric4"].T, atol=1e-12, equal_nan=True)
     assert tall["coverage"] >= 0.95
+
+
+SMALL = {"region": Region(-2, 2, -2, 2), "params": [2.0], "followers": 10, "d": 0.1, "ts": 0.1, "grid": 40}
+
+
+def small_map(d, tmp_path, name, **kw):
+    """A small sincos map (a = 2, [−2, 2]², 10 followers a side, a 40² grid): its summary and its arrays."""
+    s = curvature_map(d, MapConfig(**{**SMALL, **kw}), tmp_path / name, progress=False).to_json()
+    return s, np.load(tmp_path / name / "map.npz")
+
+
+@pytest.mark.slow
+def test_the_maps_jet_is_the_library_on_the_pooled_samples(golden_copy, tmp_path):
+    """The map's jet is a pure function of the samples: one library call on every pass's measured points,
+    pooled, at the grid cells as chart queries, with the declared noise (surface model)."""
+    d = golden_copy("sincos")
+    cfg = MapConfig(**SMALL, noise_pos=1e-4, noise_height=3e-5, seed=3)
+    s, z = small_map(d, tmp_path, "m", noise_pos=1e-4, noise_height=3e-5, seed=3)
+    lib = load(open_folder(d))
+    results = run_passes(lib, plan(lib, cfg), cfg.pass_methods(), 0, None, False)
+    pooled = pool([r.samples for r in results])
+    assert len(pooled) == s["estimators"]["jet"]["points"] == s["jet"]["samples"]
+    est = jet_curvature(pooled, cells(z["x"], z["y"]), 1e-4, 3e-5, model="surface")
+    shape = z["K"].shape
+    assert np.array_equal(z["K_jet"], est.K.reshape(shape), equal_nan=True)
+    assert np.array_equal(z["E_jet"], est.E.reshape(shape), equal_nan=True)
+    assert s["jet"]["radius"] == est.radius[0] and s["jet"]["degree"] == est.degree[0]
+    covered = np.isfinite(z["K_jet"])
+    assert covered.mean() >= 0.95 and np.all(np.isfinite(z["E_jet"][covered])) and np.all(z["E_jet"][covered] > 0)
+    assert np.all(np.isnan(z["E_jet"][~covered]))
+
+
+@pytest.mark.slow
+def test_doubling_the_passes_lowers_the_jet_error(golden_copy, tmp_path):
+    d = golden_copy("sincos")
+    one, _ = small_map(d, tmp_path, "p1", passes=1, noise_pos=1e-3, seed=1)
+    two, _ = small_map(d, tmp_path, "p2", passes=2, noise_pos=1e-3, seed=1)
+    assert two["jet"]["samples"] == 2 * one["jet"]["samples"]
+    assert two["estimators"]["jet"]["median_scaled_pct"] < one["estimators"]["jet"]["median_scaled_pct"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sigma", [1e-5, 1e-3, 1e-2])
+def test_the_jet_map_is_calibrated_on_sincos(sigma, golden_copy, tmp_path):
+    s, _ = small_map(golden_copy("sincos"), tmp_path, "m", noise_pos=sigma)
+    jet = s["estimators"]["jet"]
+    assert 0.90 <= jet["calibration"] <= 0.98, jet
+    assert jet["error_bar_median"] > 0 and s["estimators"]["metric4"]["calibration"] is None
+
+
+def smooth_field(p):
+    """F = a₁ sin(w₁·x + φ₁) + a₂ sin(w₂·x + φ₂) + q₁x² + q₃y², and its exact K."""
+
+    def parts(x, y):
+        F = p[8] * x * x + p[9] * y * y
+        Fx, Fy, Fxx, Fxy, Fyy = 2 * p[8] * x, 2 * p[9] * y, 2 * p[8] + 0 * x, 0 * x, 2 * p[9] + 0 * x
+        for a, wx, wy, ph in (p[0:4], p[4:8]):
+            arg = wx * x + wy * y + ph
+            sn, cs = np.sin(arg), np.cos(arg)
+            F, Fx, Fy = F + a * sn, Fx + a * wx * cs, Fy + a * wy * cs
+            Fxx, Fxy, Fyy = Fxx - a * wx * wx * sn, Fxy - a * wx * wy * sn, Fyy - a * wy * wy * sn
+        return F, (Fxx * Fyy - Fxy**2) / (1 + Fx**2 + Fy**2) ** 2
+
+    return (lambda x, y: parts(x, y)[0]), (lambda x, y: parts(x, y)[1])
+
+
+def pooled_passes(F, sigma, rng):
+    """Two overlapping lattices of spacing 0.1 over [−2, 2]² (two passes' worth, one turned by 0.3 rad), read
+    as a pass reads them: the chart point with noise σ, the height F there with noise σ."""
+    g = np.arange(-2.0, 2.0 + 1e-9, 0.1)
+    X, Y = np.meshgrid(g, g)
+    c, s = np.cos(0.3), np.sin(0.3)
+    chart = np.concatenate(
+        [
+            np.column_stack([X.ravel(), Y.ravel()]),
+            np.column_stack([c * X.ravel() - s * Y.ravel(), s * X.ravel() + c * Y.ravel()]),
+        ]
+    )
+    chart = chart + sigma * rng.standard_normal(chart.shape)
+    height = F(chart[:, 0], chart[:, 1]) + sigma * rng.standard_normal(len(chart))
+    return [np.column_stack([chart, height])]
+
+
+wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(0, 6.3)]
+
+
+@settings(
+    max_examples=6,
+    deadline=None,
+    derandomize=True,
+    phases=[Phase.explicit, Phase.generate],  # no shrinking: a draw costs a jet on 3362 samples
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(p=st.tuples(*wave, *wave, st.floats(-0.1, 0.1), st.floats(-0.1, 0.1)), sigma=st.sampled_from([1e-4, 1e-3, 1e-2]))
+def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
+    """The map's jet and its error bar on random smooth potentials (waves and a quadric), pooled lattices
+    read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 85 % of the covered cells of a
+    24² grid. No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
+    the bias estimate's own noise (docs/sensing.md)."""
+    F, K = smooth_field(p)
+    gx = gy = np.linspace(-1.5, 1.5, 24)
+    X, Y = np.meshgrid(gx, gy)
+    exact = K(X, Y)
+    kmax = float(np.max(np.abs(exact)))
+    if kmax < 1e-4:
+        return  # (nearly) flat: nothing to calibrate against
+    jm = jet_map(pooled_passes(F, sigma, np.random.default_rng(0)), gx, gy, (sigma, sigma))
+    stats = scaled_error(jm.K, exact, kmax, jm.E)
+    assert stats["coverage"] == 1.0 and np.all(np.isfinite(jm.E))
+    assert stats["calibration"] >= 0.85, (stats, jm.choice)
