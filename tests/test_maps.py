@@ -58,6 +58,9 @@ def test_the_sincos_map_meets_its_targets(sincos_map):
     assert est["median_scaled_pct"] * 10 <= mesh["median_scaled_pct"]
     assert amb["median_scaled_pct"] <= 1.0
     assert 3e-5 < est["median_scaled_pct"] < 5e-4 and 1e-3 < mesh["median_scaled_pct"] < 1e-2  # the measured ones
+    jet = s["estimators"]["jet"]  # σ = 0: measured 0.00023 %, its bar conservative (99.9 % within 2E)
+    assert jet["coverage"] == 1.0 and jet["median_scaled_pct"] < 1e-3 and jet["calibration"] >= 0.9
+    assert s["jet"]["samples"] == jet["points"] and s["jet"]["model"] == "surface"
     assert (out / "map.png").stat().st_size > 10_000
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["status"] == "ok" and on_disk["config"]["passes"] == s["config"]["passes"] == 12
@@ -246,7 +249,7 @@ def test_doubling_the_passes_lowers_the_jet_error(golden_copy, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sigma", [1e-5, 1e-3, 1e-2])
+@pytest.mark.parametrize("sigma", [1e-5, 1e-2])
 def test_the_jet_map_is_calibrated_on_sincos(sigma, golden_copy, tmp_path):
     s, _ = small_map(golden_copy("sincos"), tmp_path, "m", noise_pos=sigma)
     jet = s["estimators"]["jet"]

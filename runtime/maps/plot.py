@@ -52,8 +52,9 @@ def map_figure(arrays: dict[str, np.ndarray], estimator: str, path: Path, title:
         ax.set_title(label, fontsize=10)
     fig.colorbar(im, cax=fig.add_subplot(grid[0, 4]), label="K (errors × their factor)")
     norm = _log_norm(scaled, bar)
+    floor = float(norm.vmin or 0.0)  # zeros (an exact cell) show at the scale's foot, not blank
     for ax, (label, data) in zip(flat[6:], logs, strict=True):
-        shown = np.where(np.isfinite(data), np.maximum(data, norm.vmin), np.nan)
+        shown = np.where(np.isfinite(data), np.maximum(data, floor), np.nan)
         lo = ax.imshow(shown, origin="lower", extent=extent, cmap="viridis", norm=norm)
         ax.set_title(label, fontsize=10)
     fig.colorbar(lo, cax=fig.add_subplot(grid[1, 4]), label="% of max|K|")
