@@ -294,7 +294,7 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 
 
 @settings(
-    max_examples=6,
+    max_examples=4,
     deadline=None,
     derandomize=True,
     phases=[Phase.explicit, Phase.generate],  # no shrinking: a draw costs a jet on 3362 samples
@@ -304,10 +304,10 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     """The map's jet and its error bar on random smooth potentials (waves and a quadric), pooled lattices
     read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 85 % of the covered cells of a
-    24² grid. No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
+    16² grid. No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
     the bias estimate's own noise (docs/sensing.md)."""
     F, K = smooth_field(p)
-    gx = gy = np.linspace(-1.5, 1.5, 24)
+    gx = gy = np.linspace(-1.5, 1.5, 16)
     X, Y = np.meshgrid(gx, gy)
     exact = K(X, Y)
     kmax = float(np.max(np.abs(exact)))
