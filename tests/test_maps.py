@@ -123,6 +123,8 @@ def test_position_noise_is_seeded_and_zero_noise_changes_nothing(golden_copy, tm
         (["--region", "x=-1:1,y=0:1", "--grid", "3"], "--grid: must be at least 8"),
         (["--region", "x=-1:1,y=0:1", "--noise-pos", "-1"], "--noise-pos must be a finite number >= 0"),
         (["--region", "x=-1:1,y=0:1", "--T", "0"], "--T must be a positive finite number"),
+        (["--region", "x=-1:1,y=0:1", "--jet-degree", "5"], "--jet-degree must be between 2 and 4"),
+        (["--region", "x=-1:1,y=0:1", "--jet-radius", "0"], "--jet-radius must be a positive finite number"),
     ],
 )
 def test_bad_regions_and_flags_are_one_line_and_exit_2(flags, fragment, golden_copy, tmp_path):
