@@ -242,6 +242,13 @@ def test_the_maps_jet_is_the_library_on_the_pooled_samples(golden_copy, tmp_path
 
 
 @pytest.mark.slow
+def test_the_jet_radius_and_degree_can_be_fixed(golden_copy, tmp_path):
+    s, z = small_map(golden_copy("sincos"), tmp_path, "m", noise_pos=1e-4, jet_radius=0.8, jet_degree=3)
+    assert (s["jet"]["radius"], s["jet"]["degree"]) == (0.8, 3)
+    assert s["config"]["jet_radius"] == 0.8 and np.isfinite(z["K_jet"]).mean() >= 0.95
+
+
+@pytest.mark.slow
 def test_doubling_the_passes_lowers_the_jet_error(golden_copy, tmp_path):
     d = golden_copy("sincos")
     one, _ = small_map(d, tmp_path, "p1", passes=1, noise_pos=1e-3, seed=1)
