@@ -68,23 +68,12 @@ class MapConfig:
         choices=METHODS,
         help="how the passes' points are reconstructed on the grid",
     )
-    jet_radius: float | None = param(
-        None,
-        kind="float",
-        flag="--jet-radius",
-        positive=True,
-        optional=True,
-        help="radius of the jet's ball (chart units; > 0; default: chosen from the noise)",
+    jet_radius: float | None = same(
+        SwarmConfig,
+        "jet_radius",
+        help="radius of the map's jet ball over the pooled samples (chart units; > 0; default: chosen from the noise)",
     )
-    jet_degree: int | None = param(
-        None,
-        kind="int",
-        flag="--jet-degree",
-        minimum=2,
-        maximum=4,
-        optional=True,
-        help="degree of the jet's polynomial (2 to 4; default: chosen from the noise)",
-    )
+    jet_degree: int | None = same(SwarmConfig, "jet_degree")
     step: float = same(SwarmConfig, "step")
     params: list[float] = same(SwarmConfig, "params")
 
