@@ -16,10 +16,10 @@
 
 #ifdef WAVY3_REAL_FLOAT
 #define TOL 2e-4
-#define EPS FLT_EPSILON
+#define EPS ((double)FLT_EPSILON)
 #else
 #define TOL 1e-10
-#define EPS DBL_EPSILON
+#define EPS ((double)DBL_EPSILON)
 #endif
 /* Round-off floor: a value computed from terms whose absolute values add up to A is off by at most about
  * (operations on its path) * EPS * A. ROUNDOFF is that operation count, generously (the terms' own
@@ -70,11 +70,11 @@ int main(void)
         check("metric_inv rc", wavy3_metric_inv(x, p, gi), 0);
         for (i = 0; i < N; ++i)
             for (j = 0; j < N; ++j) {
-                double s = 0, size = 0, t;
+                double s = 0, size = 0, term;
                 for (k = 0; k < N; ++k) {
-                    t = (double)g[i * N + k] * (double)gi[k * N + j];
-                    s += t;
-                    size += t < 0 ? -t : t;
+                    term = (double)g[i * N + k] * (double)gi[k * N + j];
+                    s += term;
+                    size += term < 0 ? -term : term;
                 }
                 check_floor("g * g_inv = I", s, i == j, ROUNDOFF * EPS * size);
             }
@@ -129,7 +129,7 @@ int main(void)
                 check("geodesic_rk4_n rc", rc, 0);
             }
             check("geodesic speed drift falls as h^4",
-                  drift[1] <= drift[0] / 8 + ROUNDOFF * EPS * (2 * DRIFT_STEPS + N * N) * (size + (v0 < 0 ? -v0 : v0)), 1);
+                  drift[1] <= drift[0] / 8 + ROUNDOFF * EPS * (2 * DRIFT_STEPS + N * N) * (size + (double)(v0 < 0 ? -v0 : v0)), 1);
         }
     }
     {   /* online DMD: converges to a true A from noise-free y = A x within 2n updates */
@@ -165,11 +165,11 @@ int main(void)
         for (i = 0; i < M * M; ++i) check("odmd A converges", (double)dmd.A[i], (double)At[i]);
         wavy3_odmd_predict(&dmd, xs, ys);
         for (i = 0; i < M; ++i) {  /* any M = WAVY3_ODMD_N, not only the default 2 */
-            double s = 0, size = 0, t;
+            double s = 0, size = 0, term;
             for (j = 0; j < M; ++j) {
-                t = (double)dmd.A[i * M + j] * (double)xs[j];
-                s += t;
-                size += t < 0 ? -t : t;
+                term = (double)dmd.A[i * M + j] * (double)xs[j];
+                s += term;
+                size += term < 0 ? -term : term;
             }
             check_floor("odmd predict = A x", (double)ys[i], s, ROUNDOFF * EPS * size);
         }
