@@ -19,9 +19,16 @@ class GeoswarmError(Exception):
     def for_cli(self) -> str:
         """The message with the library parameter name replaced by its CLI flag (``d`` → ``--d``)."""
         text = str(self)
-        if self.param and text.startswith(self.param):
+        if self.param and names_param(text, self.param):
             return "--" + self.param.replace("_", "-") + text[len(self.param) :]
         return text
+
+
+def names_param(text: str, name: str) -> bool:
+    """Whether ``text`` opens with the word ``name`` (a value that merely starts with it, ``outputs_x`` for
+    ``out``, is no parameter name and stays as it is)."""
+    rest = text[len(name) : len(name) + 1]
+    return text.startswith(name) and not (rest.isalnum() or rest in ("_", "-", ".", "/"))
 
 
 class InputError(GeoswarmError, ValueError):

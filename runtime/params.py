@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import MISSING, dataclass
 from typing import Any
 
-from geoswarm.codegen.errors import GeoswarmError, InputError
+from geoswarm.codegen.errors import GeoswarmError, InputError, names_param
 from geoswarm.codegen.literal import real_value
 
 KEY = "geoswarm"  # the metadata key of a field's Param
@@ -265,7 +265,7 @@ def for_cli(exc: InputError, *classes: type) -> InputError:
             label = p.label or f.name
             if p.flag and exc.param == label and p.flag != "--" + label.replace("_", "-"):
                 text = str(exc)
-                return InputError(p.flag + text[len(label) :] if text.startswith(label) else text)
+                return InputError(p.flag + text[len(label) :] if names_param(text, label) else text)
     return exc
 
 

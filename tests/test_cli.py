@@ -351,3 +351,90 @@ def test_figures_refuse_a_folder_of_the_users(tmp_path):
         proc = run_cli("figures", "--out", str(mine), *extra)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert (mine / "fig1_formation.png").read_bytes() == b"my own figure"
+
+
+def _subparsers():
+    import argparse
+
+    from geoswarm.runtime.cli.parser import make_parser
+
+    ap = make_parser()
+    (sub,) = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]
+    return ap, {name: p.complete() for name, p in sub.choices.items()}
+
+
+def test_no_flag_is_abbreviated(golden_copy, tmp_path):
+    ap, subs = _subparsers()
+    assert not ap.allow_abbrev and not any(p.allow_abbrev for p in subs.values())
+    proc = run_cli(
+        "simulate", str(golden_copy("sincos")), "--head=0,0,1,0", *lattice("10", "0.1"), "--t", "0.5", "--out", "r"
+    )
+    assert_one_line_error(proc, "unrecognized arguments: --t 0.5")
+    assert not (tmp_path / "r").exists()
+
+
+UNITS = {"--d": "chart units", "--ts": "time units", "--T": "time units", "--step": "chart units"}
+
+
+def test_every_argument_has_help_with_units():
+    import argparse
+
+    _, subs = _subparsers()
+    for name, p in subs.items():
+        for action in p._actions:
+            assert action.help and action.help != argparse.SUPPRESS, (name, action.option_strings or action.dest)
+    for name in ("simulate", "control", "map"):
+        helps = {opt: a.help for a in subs[name]._actions for opt in a.option_strings}
+        for flag, unit in UNITS.items():
+            if flag in helps:
+                assert unit in helps[flag], (name, flag, helps[flag])
+    (precision,) = [a for a in subs["build"]._actions if "--precision" in a.option_strings]
+    assert "float on cortex-m4" in precision.help
+    assert run_cli("build", "--help").returncode == 0
+
+
+@pytest.mark.parametrize("param", ["out", "d", "T", "ts", "scheduler", "step"])
+def test_cli_error_text_keeps_a_value_that_starts_with_the_name(param):
+    from geoswarm.codegen.errors import InputError
+
+    flag = "--" + param
+    assert InputError(f"{param}s_x exists", param=param).for_cli() == f"{param}s_x exists"
+    assert InputError(f"{param}/x is a file", param=param).for_cli() == f"{param}/x is a file"
+    assert InputError(f"{param} {param}_x is a file", param=param).for_cli() == f"{flag} {param}_x is a file"
+    assert InputError(f"{param} must be positive", param=param).for_cli() == f"{flag} must be positive"
+
+
+def test_params_for_cli_keeps_a_value_that_starts_with_the_label():
+    from geoswarm.codegen.errors import InputError
+    from geoswarm.runtime.params import for_cli
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    exc = InputError("noise_seed must be at least 0", param="noise_seed")
+    assert str(for_cli(exc, SwarmConfig)) == "--seed must be at least 0"
+    exc = InputError("noise_seeds_x is odd", param="noise_seed")
+    assert str(for_cli(exc, SwarmConfig)) == "noise_seeds_x is odd"
+
+
+SPEC_FIXED = "[fixed]\nhead = [0, 0, 1, 0]\nfollowers = 3\nd = 0.1\nts = 0.1\nT = 1\n"
+
+
+@pytest.mark.parametrize("command", ["sweep", "generate"])
+def test_an_out_error_keeps_the_value(tmp_path, golden_copy, command):
+    (tmp_path / "outputs_x").write_text("not a folder")
+    (tmp_path / "spec.toml").write_text(f'command = "simulate"\nfolder = "{golden_copy("sincos")}"\n' + SPEC_FIXED)
+    argv = ["spec.toml"] if command == "sweep" else ["x*y", "--coords", "x,y", "--name", "q"]
+    proc = run_cli(command, *argv, "--out", "outputs_x", cwd=tmp_path)
+    assert_one_line_error(proc, "outputs_x")
+    assert "--outputs_x" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "target, given, used", [("host", None, "double"), ("cortex-m4", None, "float"), ("cortex-m4", "double", "double")]
+)
+def test_build_precision_follows_the_target(target, given, used):
+    from geoswarm.runtime.cli import make_parser
+    from geoswarm.runtime.cli.inputs import build_precision
+
+    argv = ["build", "d", "--target", target] + (["--precision", given] if given else [])
+    args = make_parser().parse_args(argv)
+    assert build_precision(args.target, args.precision) == used

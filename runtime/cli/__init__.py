@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import control_config, map_config, param_floats, source_from_args, swarm_config
+from .inputs import build_precision, control_config, map_config, param_floats, source_from_args, swarm_config
 from .output import FORMATS
 from .parser import expression_arguments, make_parser
 
@@ -43,7 +43,8 @@ def cmd_build(args: argparse.Namespace) -> BuildRecord:
 
     from geoswarm.runtime.build import build
 
-    result = build(args.dir, args.target, args.precision, run=args.run, allow_modified=args.allow_modified)
+    precision = build_precision(args.target, args.precision)
+    result = build(args.dir, args.target, precision, run=args.run, allow_modified=args.allow_modified)
     st = result.selftest
     if st is not None and (st.failed or st.exit_code):
         result = replace(result, error=f"self-test failed: {st.failed} failed")

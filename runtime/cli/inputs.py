@@ -173,3 +173,11 @@ def map_config(args: argparse.Namespace, manifest: Manifest) -> MapConfig:
         params=manifest.param_values(param_floats(args.param)),
     )
     return cfg
+
+
+def build_precision(target: str, precision: str | None) -> str:
+    """``build``'s C floating type: the one given, else float on a Cortex-M4 (its FPU, the M4F's, is single
+    precision: double would run in software) and double on the host."""
+    if precision is not None:
+        return precision
+    return "float" if target == "cortex-m4" else "double"

@@ -31,7 +31,8 @@ class Parser(argparse.ArgumentParser):
     configs of the command that runs are imported (``simulate`` loads no SciPy)."""
 
     def __init__(self, *args: Any, fill: Callable[[argparse.ArgumentParser], None] | None = None, **kw: Any) -> None:
-        super().__init__(*args, **kw)
+        # no abbreviations: ``--t 0.5`` would silently set ``--ts`` (every sub-parser is a Parser too)
+        super().__init__(*args, allow_abbrev=False, **kw)
         self._fill = fill
 
     def complete(self) -> Parser:
@@ -147,22 +148,31 @@ def make_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
     _generate_flags(sub.add_parser("generate", help="derive the geometry of a potential and emit CasADi and C"))
     b = sub.add_parser("build", help="compile a generated folder for the host or a Cortex-M4")
-    b.add_argument("dir")
-    b.add_argument("--target", choices=["host", "cortex-m4"], default="host")
-    b.add_argument("--precision", choices=["double", "float"], default="double")
+    b.add_argument("dir", help="the generated folder")
+    b.add_argument(
+        "--target",
+        choices=["host", "cortex-m4"],
+        default="host",
+        help="host shared library or Cortex-M4 (default host)",
+    )
+    b.add_argument(
+        "--precision",
+        choices=["double", "float"],
+        help="C floating type (default: double on host, float on cortex-m4, whose FPU is single precision)",
+    )
     b.add_argument("--run", action="store_true", help="cortex-m4: run the self-test under qemu-system-arm")
     b.add_argument("--allow-modified", action="store_true", help="build a folder whose files differ from its manifest")
     v = sub.add_parser("verify", help="check generated code against independent numeric paths (exit 1 on failure)")
-    v.add_argument("dir")
+    v.add_argument("dir", help="the generated folder")
     v.add_argument("--points", type=count(1), default=1000, help="random sample size (default 1000)")
-    v.add_argument("--seed", type=count(0), default=0)
+    v.add_argument("--seed", type=count(0), default=0, help="seed of the sample points (default 0)")
     v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
     v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
     sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder", fill=_simulate_flags)
     sub.add_parser("control", help="online-DMD formation control (paper section IV)", fill=_control_flags)
     f = sub.add_parser("figures", help="regenerate the paper's figures as PNG and CSV")
-    f.add_argument("--out", required=True)
+    f.add_argument("--out", required=True, help="the figures folder (PNG, CSV and figures.json inside)")
     f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
     fw = f.add_mutually_exclusive_group()
     fw.add_argument("--workers", type=count(0), default=0, help="Figs. 3-4 on N local Dask workers (default 0: here)")
@@ -198,6 +208,7 @@ def make_parser() -> argparse.ArgumentParser:
             "dmd",
             "sensing",
         ],
+        help="which benchmarks to run (default all)",
     )
     for p in sub.choices.values():
         p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
