@@ -32,7 +32,8 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args: Any, fill: Callable[[argparse.ArgumentParser], None] | None = None, **kw: Any) -> None:
         # no abbreviations: ``--t 0.5`` would silently set ``--ts`` (every sub-parser is a Parser too)
-        super().__init__(*args, allow_abbrev=False, **kw)
+        kw["allow_abbrev"] = False
+        super().__init__(*args, **kw)
         self._fill = fill
 
     def complete(self) -> Parser:
