@@ -72,6 +72,10 @@ def versions() -> dict[str, str]:
     }
 
 
+# The stages ``write_generated`` reports to its ``progress`` callback, in order (a progress bar's total).
+STAGES = ("deriving geometry", "building CasADi functions", "printing C", "writing the manifest")
+
+
 def write_generated(
     source: Potential | Metric,
     out: str | Path,
@@ -84,8 +88,8 @@ def write_generated(
 
     Returns ``{"name", "out", "files"}``. An existing ``out`` is replaced only
     with ``force`` and only when it is itself a generated folder; on any
-    failure it is left as it was. ``kernel`` chooses the point quantities of the fused ``kernel`` function
-    (default: all of them).
+    failure it is left as it was. ``progress`` is called with each of :data:`STAGES` as it starts. ``kernel``
+    chooses the point quantities of the fused ``kernel`` function (default: all of them).
     """
     out = Path(out)
     say = progress or (lambda msg: None)
@@ -108,6 +112,7 @@ def write_generated(
         for name, text in render_c(geom, header).items():
             (tmp / name).write_text(text, encoding="utf-8")
             rel.append(name)
+        say("writing the manifest")
         files = {r: _sha256(tmp / r) for r in sorted(rel)}
         lengths = {spec.name: spec.length for spec in geom.functions()}
         Manifest.for_source(source, lengths, files, command, versions(), kernel=parts).write(tmp)

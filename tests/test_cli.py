@@ -438,3 +438,61 @@ def test_build_precision_follows_the_target(target, given, used):
     argv = ["build", "d", "--target", target] + (["--precision", given] if given else [])
     args = make_parser().parse_args(argv)
     assert build_precision(args.target, args.precision) == used
+
+
+def _stderr_on_a_terminal(*argv, cwd):
+    """Run ``geoswarm ARGV`` with stderr on a pseudo-terminal (where progress bars show); returns (code, stderr)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import subprocess
+    import sys
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a new pty has 0 columns
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "geoswarm.runtime.cli", *map(str, argv)], cwd=cwd, stdout=subprocess.PIPE, stderr=slave
+    )
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    proc.communicate(timeout=120)
+    return proc.returncode, b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_generate_reports_its_stages(tmp_path):
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import STAGES, write_generated
+
+    seen = []
+    write_generated(Potential.parse("x*y", ["x", "y"], {}, name="q"), tmp_path / "q", progress=seen.append)
+    assert tuple(seen) == STAGES
+
+
+@pytest.mark.parametrize("json_flag", [False, True])
+def test_generate_and_control_show_progress_on_a_terminal_only(tmp_path, golden_copy, json_flag):
+    extra = ["--json"] if json_flag else []
+    code, err = _stderr_on_a_terminal(
+        "generate", "x*y", "--coords", "x,y", "--name", "q", "--out", "q", *extra, cwd=tmp_path
+    )
+    assert code == 0
+    assert ("generate: 4/4" in err) != json_flag, err
+    run = ["control", golden_copy("sincos"), "--head=0,0,1,0", *lattice("4", "0.1", "0.1", "1"), "--out", "r"]
+    code, err = _stderr_on_a_terminal(*run, "--no-switch", *extra, cwd=tmp_path)
+    assert code == 0, err
+    from geoswarm.runtime.control import PREDICTORS
+
+    assert (f"control: {len(PREDICTORS)}/{len(PREDICTORS)}" in err) != json_flag, err
+    # piped (not a terminal): nothing but errors on stderr
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "q2", "--out", "q2", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == ""

@@ -33,9 +33,12 @@ if TYPE_CHECKING:  # the commands' modules load only when their command runs
 
 
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
-    from geoswarm.codegen.folder import write_generated
+    from geoswarm.codegen.folder import STAGES, write_generated
+    from geoswarm.runtime.progress import stages
 
-    return write_generated(source_from_args(args), args.out, force=args.force, kernel=args.kernel)
+    source = source_from_args(args)
+    with stages(STAGES, "generate", enabled=not args.json) as progress:
+        return write_generated(source, args.out, force=args.force, progress=progress, kernel=args.kernel)
 
 
 def cmd_build(args: argparse.Namespace) -> BuildRecord:
@@ -105,7 +108,7 @@ def cmd_control(args: argparse.Namespace) -> ControlSummary:
     cc = control_config(args)
     handle = _opened(args)
     cfg = swarm_config(args, handle.manifest)
-    summary = control(handle, cfg, cc, args.out, backend=args.backend, force=args.force)
+    summary = control(handle, cfg, cc, args.out, backend=args.backend, force=args.force, progress=not args.json)
     return _finished(summary, args.out)
 
 

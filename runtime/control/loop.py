@@ -19,6 +19,7 @@ import numpy as np
 
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.folder import Folder, open_folder
+from geoswarm.runtime.progress import bar
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distances, run_record
 
@@ -70,8 +71,8 @@ def run_control(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> ControlRes
     return _run(lib, cfg, cc)
 
 
-def _run(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> ControlResult:
-    """:func:`run_control` on configs that were validated already."""
+def _run(lib: Backend, cfg: SwarmConfig, cc: ControlConfig, tick: Callable[[str], None] | None = None) -> ControlResult:
+    """:func:`run_control` on configs that were validated already; ``tick`` is called after each predictor."""
     lat = build_lattice(lib, cfg)
     J = cfg.steps
     sl = slice(PAD, PAD + J + 1)
@@ -86,6 +87,8 @@ def _run(lib: Backend, cfg: SwarmConfig, cc: ControlConfig) -> ControlResult:
         series[name] = result.one[:, 0]
         if result.note:
             notes[name] = result.note
+        if tick is not None:
+            tick(name)
     return ControlResult(rows=tuple(rows), ideal=V[:, 1], t=lat.t[sl], series=series, notes=notes)
 
 
@@ -135,8 +138,11 @@ def control(
     out: str | Path,
     backend: str = "c",
     force: bool = False,
+    progress: bool = False,
 ) -> ControlSummary:
     """``geoswarm control``: write summary.json (first follower), followers.csv (all) and velocity.png.
+
+    ``progress``: a bar on stderr over the predictors (runtime.progress: silent when stderr is no terminal).
 
     ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
     when modified). An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
@@ -150,7 +156,13 @@ def control(
     done: list[ControlResult] = []
 
     def body(tmp: Path) -> None:
-        result = _run(load(handle, backend), cfg, cc)
+        with bar(len(PREDICTORS), "control", progress, unit="predictor") as b:
+
+            def tick(name: str) -> None:
+                b.set_postfix_str(name)
+                b.update(1)
+
+            result = _run(load(handle, backend), cfg, cc, tick)
         done.append(result)
         record.update(ControlSummary(config, result.first(), result.notes).to_json())
         with (tmp / "followers.csv").open("w", newline="") as fh:
