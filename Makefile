@@ -10,7 +10,7 @@ DEMO := out/demo
 $(VENV)/.installed: pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,sweep,maps]'
 	touch $@
 
 venv: $(VENV)/.installed

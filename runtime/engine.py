@@ -12,7 +12,6 @@ exception: the other runs go on.
 
 from __future__ import annotations
 
-import importlib
 import logging
 import os
 import socket
@@ -27,6 +26,7 @@ from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
+from geoswarm.runtime import extras
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.folder import Folder
 
@@ -159,7 +159,7 @@ def _distributed(
 ) -> Iterator[tuple[Run[C], Outcome[R]]]:
     """Keep two tasks per worker in flight (memory stays flat); yield each run as its task finishes. Each
     folder is packed and scattered to every worker the first time one of its runs is submitted."""
-    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
+    dist: Any = extras.load("distributed")  # untyped: called through Any
     shipped: dict[Path, tuple[Any, str]] = {}
     todo = _Peekable(runs)
     pending: dict[Any, list[Run[C]]] = {}
@@ -233,7 +233,7 @@ def connect(address: Address, timeout: float = CONNECT_SECONDS) -> Any:
     """A Dask Client of the scheduler at ``address`` within ``timeout`` seconds: a closed port, an unknown
     host or a listener that is no Dask scheduler is one InputError line, never a traceback or a hang."""
     _probe(address, timeout)
-    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
+    dist: Any = extras.load("distributed")  # untyped: called through Any
     try:
         return dist.Client(str(address), timeout=f"{timeout}s")
     except (OSError, TimeoutError, ValueError) as exc:  # ValueError: a tls address without certificates
@@ -273,7 +273,7 @@ def quiet_dask() -> Iterator[None]:
         yield
         return
     os.environ[LOG_ENV] = "critical"
-    importlib.import_module("distributed")  # it sets its loggers' levels when first imported
+    extras.load("distributed")  # it sets its loggers' levels when first imported
     logger = logging.getLogger("distributed")
     level = logger.level
     logger.setLevel(logging.CRITICAL)
@@ -310,8 +310,8 @@ def execute(
         yield _serial(runs, task, {lib.handle.path: lib for lib in libs})
         return
     with quiet_dask():
-        import dask
-        import distributed  # noqa: F401  (its defaults are loaded before the engine's settings go on top)
+        dask = extras.load("dask")
+        extras.load("distributed")  # its defaults are loaded before the engine's settings go on top
 
         with dask.config.set(CLUSTER_CONFIG):
             client, cluster = _client(workers, address, connect_timeout)
@@ -341,7 +341,7 @@ def local_workers(workers: int | None) -> int:
 
 
 def _client(workers: int | None, address: Address | None, timeout: float) -> tuple[Any, Any]:
-    dist: Any = importlib.import_module("distributed")  # untyped: called through Any
+    dist: Any = extras.load("distributed")  # untyped: called through Any
     if address is not None:
         return connect(address, timeout), None
     cluster = dist.LocalCluster(

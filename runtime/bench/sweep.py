@@ -13,6 +13,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from geoswarm.runtime import extras
+
 from .core import Row, golden_copy, row
 
 MEMORY_RUNS = (200, 2000, 6000)
@@ -65,8 +67,8 @@ def _timed(spec: Path, out: Path, **kw: Any) -> float:
 
 def _steady(spec: Path, warm: Path, out: Path) -> float:
     """The sweep on 2 local workers that are already up and have built the folder (a running cluster)."""
-    import dask
-    from distributed import LocalCluster
+    dask = extras.load("dask")
+    LocalCluster = extras.load("distributed").LocalCluster
 
     from geoswarm.runtime.engine import CLUSTER_CONFIG
 
@@ -84,7 +86,7 @@ def bench_sweep(runs: int = 200) -> list[Row]:
     """``runs`` paper-size simulate runs serially and on 2 local workers, side by side: from a cold start
     (fresh build caches, the cluster started and closed inside the time) and in steady state (a warm cache
     serially; a running cluster whose workers have built the folder); then the client's memory."""
-    import pyarrow.dataset as ds
+    ds = extras.load("pyarrow.dataset")
 
     with golden_copy("sincos") as folder, tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)

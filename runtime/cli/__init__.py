@@ -113,7 +113,10 @@ def cmd_control(args: argparse.Namespace) -> ControlSummary:
 
 
 def cmd_figures(args: argparse.Namespace) -> FiguresIndex:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.figures import make_figures
+
+    require("maps")  # the figures draw a curvature map
 
     return make_figures(
         args.out, progress=not args.json, force=args.force, workers=args.workers, scheduler=args.scheduler
@@ -127,7 +130,10 @@ def cmd_bench(args: argparse.Namespace) -> BenchResult:
 
 
 def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.sweep import sweep
+
+    require("sweep")
 
     return sweep(
         args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, progress=not args.json
@@ -135,7 +141,10 @@ def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
 
 
 def cmd_map(args: argparse.Namespace) -> MapSummary:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.maps import curvature_map
+
+    require("maps")
 
     handle = _opened(args)
     cfg = map_config(args, handle.manifest)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from geoswarm.codegen.errors import InputError
+from geoswarm.runtime import extras
 from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.params import field_names
@@ -46,7 +47,7 @@ def grid_faces(times: int, agents: int) -> np.ndarray:
 def mesh_curvature(points: np.ndarray) -> np.ndarray:
     """Discrete Gaussian curvature at every vertex of the lattice surface ``points`` [time, agent, 3]: trimesh's
     angle defect 2π − Σθ over the barycentric area (a third of the incident triangles'), Meyer et al. 2003."""
-    import trimesh
+    trimesh = extras.load("trimesh")
 
     times, agents = points.shape[:2]
     mesh = trimesh.Trimesh(points.reshape(-1, 3), grid_faces(times, agents), process=False)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from geoswarm.runtime import extras
 from geoswarm.runtime.engine import Outcome
 
 from .commands import COMMANDS
@@ -43,7 +44,7 @@ def _param_type(value: Any) -> str:
 
 def schema(spec: Spec, cell: Cell) -> Any:
     """One schema for every part (the cell's parameters, the summary, status): parts read as one table."""
-    import pyarrow as pa
+    pa = extras.load("pyarrow")
 
     types = {"float64": pa.float64(), "int64": pa.int64(), "string": pa.string(), "bool": pa.bool_()}
     fields = [*HEAD, *((k, _param_type(v)) for k, v in cell.params.items())]
@@ -97,8 +98,8 @@ class Table:
         """The keys already in the table, and the parts set aside because they could not be read back whole
         with this sweep's columns (each is renamed into ``DIR/damaged/``, never deleted). One part is read
         at a time (at most 64 rows): memory stays flat."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        pa = extras.load("pyarrow")
+        pq = extras.load("pyarrow.parquet")
 
         keys: set[str] = set()
         aside: list[SetAside] = []
@@ -146,8 +147,8 @@ class Table:
 
     def flush(self) -> None:
         """Write the buffered rows as the next part (temporary name, then rename: a part is whole or absent)."""
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        pa = extras.load("pyarrow")
+        pq = extras.load("pyarrow.parquet")
 
         self.flushed = time.monotonic()
         if not self.rows:
