@@ -383,6 +383,8 @@ def test_every_argument_has_help_with_units():
     for name, p in subs.items():
         for action in p._actions:
             assert action.help and action.help != argparse.SUPPRESS, (name, action.option_strings or action.dest)
+            if action.default not in (None, False, argparse.SUPPRESS):  # a default is shown
+                assert "default" in action.help, (name, action.option_strings, action.help)
     for name in ("simulate", "control", "map"):
         helps = {opt: a.help for a in subs[name]._actions for opt in a.option_strings}
         for flag, unit in UNITS.items():

@@ -167,7 +167,7 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("dir", help="the generated folder")
     v.add_argument("--points", type=count(1), default=1000, help="random sample size (default 1000)")
     v.add_argument("--seed", type=count(0), default=0, help="seed of the sample points (default 0)")
-    v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain")
+    v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain (chart units)")
     v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
     v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
     sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder", fill=_simulate_flags)
