@@ -498,3 +498,14 @@ def test_generate_and_control_show_progress_on_a_terminal_only(tmp_path, golden_
     # piped (not a terminal): nothing but errors on stderr
     proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "q2", "--out", "q2", cwd=tmp_path)
     assert proc.returncode == 0 and proc.stderr == ""
+
+
+@pytest.mark.slow
+def test_a_cortex_m4_build_is_single_precision_unless_asked(golden_copy):
+    from conftest import need_tool
+
+    need_tool("arm-none-eabi-gcc")
+    d = golden_copy("sincos")
+    assert cli_json("build", d, "--target", "cortex-m4", "--json")["precision"] == "float"
+    assert cli_json("build", d, "--target", "cortex-m4", "--precision", "double", "--json")["precision"] == "double"
+    assert cli_json("build", d, "--json")["precision"] == "double"
