@@ -351,3 +351,161 @@ def test_figures_refuse_a_folder_of_the_users(tmp_path):
         proc = run_cli("figures", "--out", str(mine), *extra)
         assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert (mine / "fig1_formation.png").read_bytes() == b"my own figure"
+
+
+def _subparsers():
+    import argparse
+
+    from geoswarm.runtime.cli.parser import make_parser
+
+    ap = make_parser()
+    (sub,) = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]
+    return ap, {name: p.complete() for name, p in sub.choices.items()}
+
+
+def test_no_flag_is_abbreviated(golden_copy, tmp_path):
+    ap, subs = _subparsers()
+    assert not ap.allow_abbrev and not any(p.allow_abbrev for p in subs.values())
+    proc = run_cli(
+        "simulate", str(golden_copy("sincos")), "--head=0,0,1,0", *lattice("10", "0.1"), "--t", "0.5", "--out", "r"
+    )
+    assert_one_line_error(proc, "unrecognized arguments: --t 0.5")
+    assert not (tmp_path / "r").exists()
+
+
+UNITS = {"--d": "chart units", "--ts": "time units", "--T": "time units", "--step": "chart units"}
+
+
+def test_every_argument_has_help_with_units():
+    import argparse
+
+    _, subs = _subparsers()
+    for name, p in subs.items():
+        for action in p._actions:
+            assert action.help and action.help != argparse.SUPPRESS, (name, action.option_strings or action.dest)
+            if action.default not in (None, False, argparse.SUPPRESS):  # a default is shown
+                assert "default" in action.help, (name, action.option_strings, action.help)
+    for name in ("simulate", "control", "map"):
+        helps = {opt: a.help for a in subs[name]._actions for opt in a.option_strings}
+        for flag, unit in UNITS.items():
+            if flag in helps:
+                assert unit in helps[flag], (name, flag, helps[flag])
+    (precision,) = [a for a in subs["build"]._actions if "--precision" in a.option_strings]
+    assert "float on cortex-m4" in precision.help
+    assert run_cli("build", "--help").returncode == 0
+
+
+@pytest.mark.parametrize("param", ["out", "d", "T", "ts", "scheduler", "step"])
+def test_cli_error_text_keeps_a_value_that_starts_with_the_name(param):
+    from geoswarm.codegen.errors import InputError
+
+    flag = "--" + param
+    assert InputError(f"{param}s_x exists", param=param).for_cli() == f"{param}s_x exists"
+    assert InputError(f"{param}/x is a file", param=param).for_cli() == f"{param}/x is a file"
+    assert InputError(f"{param} {param}_x is a file", param=param).for_cli() == f"{flag} {param}_x is a file"
+    assert InputError(f"{param} must be positive", param=param).for_cli() == f"{flag} must be positive"
+
+
+def test_params_for_cli_keeps_a_value_that_starts_with_the_label():
+    from geoswarm.codegen.errors import InputError
+    from geoswarm.runtime.params import for_cli
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    exc = InputError("noise_seed must be at least 0", param="noise_seed")
+    assert str(for_cli(exc, SwarmConfig)) == "--seed must be at least 0"
+    exc = InputError("noise_seeds_x is odd", param="noise_seed")
+    assert str(for_cli(exc, SwarmConfig)) == "noise_seeds_x is odd"
+
+
+SPEC_FIXED = "[fixed]\nhead = [0, 0, 1, 0]\nfollowers = 3\nd = 0.1\nts = 0.1\nT = 1\n"
+
+
+@pytest.mark.parametrize("command", ["sweep", "generate"])
+def test_an_out_error_keeps_the_value(tmp_path, golden_copy, command):
+    (tmp_path / "outputs_x").write_text("not a folder")
+    (tmp_path / "spec.toml").write_text(f'command = "simulate"\nfolder = "{golden_copy("sincos")}"\n' + SPEC_FIXED)
+    argv = ["spec.toml"] if command == "sweep" else ["x*y", "--coords", "x,y", "--name", "q"]
+    proc = run_cli(command, *argv, "--out", "outputs_x", cwd=tmp_path)
+    assert_one_line_error(proc, "outputs_x")
+    assert "--outputs_x" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "target, given, used", [("host", None, "double"), ("cortex-m4", None, "float"), ("cortex-m4", "double", "double")]
+)
+def test_build_precision_follows_the_target(target, given, used):
+    from geoswarm.runtime.cli import make_parser
+    from geoswarm.runtime.cli.inputs import build_precision
+
+    argv = ["build", "d", "--target", target] + (["--precision", given] if given else [])
+    args = make_parser().parse_args(argv)
+    assert build_precision(args.target, args.precision) == used
+
+
+def _stderr_on_a_terminal(*argv, cwd):
+    """Run ``geoswarm ARGV`` with stderr on a pseudo-terminal (where progress bars show); returns (code, stderr)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import subprocess
+    import sys
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a new pty has 0 columns
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "geoswarm.runtime.cli", *map(str, argv)], cwd=cwd, stdout=subprocess.PIPE, stderr=slave
+    )
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    proc.communicate(timeout=120)
+    return proc.returncode, b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_generate_reports_its_stages(tmp_path):
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import STAGES, write_generated
+
+    seen = []
+    write_generated(Potential.parse("x*y", ["x", "y"], {}, name="q"), tmp_path / "q", progress=seen.append)
+    assert tuple(seen) == STAGES
+
+
+@pytest.mark.parametrize("json_flag", [False, True])
+def test_generate_and_control_show_progress_on_a_terminal_only(tmp_path, golden_copy, json_flag):
+    extra = ["--json"] if json_flag else []
+    code, err = _stderr_on_a_terminal(
+        "generate", "x*y", "--coords", "x,y", "--name", "q", "--out", "q", *extra, cwd=tmp_path
+    )
+    assert code == 0
+    assert ("generate: 4/4" in err) != json_flag, err
+    run = ["control", golden_copy("sincos"), "--head=0,0,1,0", *lattice("4", "0.1", "0.1", "1"), "--out", "r"]
+    code, err = _stderr_on_a_terminal(*run, "--no-switch", *extra, cwd=tmp_path)
+    assert code == 0, err
+    from geoswarm.runtime.control import PREDICTORS
+
+    assert (f"control: {len(PREDICTORS)}/{len(PREDICTORS)}" in err) != json_flag, err
+    # piped (not a terminal): nothing but errors on stderr
+    proc = run_cli("generate", "x*y", "--coords", "x,y", "--name", "q2", "--out", "q2", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == ""
+
+
+@pytest.mark.slow
+def test_a_cortex_m4_build_is_single_precision_unless_asked(golden_copy):
+    from conftest import need_tool
+
+    need_tool("arm-none-eabi-gcc")
+    d = golden_copy("sincos")
+    assert cli_json("build", d, "--target", "cortex-m4", "--json")["precision"] == "float"
+    assert cli_json("build", d, "--target", "cortex-m4", "--precision", "double", "--json")["precision"] == "double"
+    assert cli_json("build", d, "--json")["precision"] == "double"

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import control_config, map_config, param_floats, source_from_args, swarm_config
+from .inputs import build_precision, control_config, map_config, param_floats, source_from_args, swarm_config
 from .output import FORMATS
 from .parser import expression_arguments, make_parser
 
@@ -33,9 +33,12 @@ if TYPE_CHECKING:  # the commands' modules load only when their command runs
 
 
 def cmd_generate(args: argparse.Namespace) -> dict[str, Any]:
-    from geoswarm.codegen.folder import write_generated
+    from geoswarm.codegen.folder import STAGES, write_generated
+    from geoswarm.runtime.progress import stages
 
-    return write_generated(source_from_args(args), args.out, force=args.force, kernel=args.kernel)
+    source = source_from_args(args)
+    with stages(STAGES, "generate", enabled=not args.json) as progress:
+        return write_generated(source, args.out, force=args.force, progress=progress, kernel=args.kernel)
 
 
 def cmd_build(args: argparse.Namespace) -> BuildRecord:
@@ -43,7 +46,8 @@ def cmd_build(args: argparse.Namespace) -> BuildRecord:
 
     from geoswarm.runtime.build import build
 
-    result = build(args.dir, args.target, args.precision, run=args.run, allow_modified=args.allow_modified)
+    precision = build_precision(args.target, args.precision)
+    result = build(args.dir, args.target, precision, run=args.run, allow_modified=args.allow_modified)
     st = result.selftest
     if st is not None and (st.failed or st.exit_code):
         result = replace(result, error=f"self-test failed: {st.failed} failed")
@@ -104,12 +108,15 @@ def cmd_control(args: argparse.Namespace) -> ControlSummary:
     cc = control_config(args)
     handle = _opened(args)
     cfg = swarm_config(args, handle.manifest)
-    summary = control(handle, cfg, cc, args.out, backend=args.backend, force=args.force)
+    summary = control(handle, cfg, cc, args.out, backend=args.backend, force=args.force, progress=not args.json)
     return _finished(summary, args.out)
 
 
 def cmd_figures(args: argparse.Namespace) -> FiguresIndex:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.figures import make_figures
+
+    require("maps")  # the figures draw a curvature map
 
     return make_figures(
         args.out, progress=not args.json, force=args.force, workers=args.workers, scheduler=args.scheduler
@@ -123,7 +130,10 @@ def cmd_bench(args: argparse.Namespace) -> BenchResult:
 
 
 def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.sweep import sweep
+
+    require("sweep")
 
     return sweep(
         args.spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, progress=not args.json
@@ -131,7 +141,10 @@ def cmd_sweep(args: argparse.Namespace) -> SweepSummary:
 
 
 def cmd_map(args: argparse.Namespace) -> MapSummary:
+    from geoswarm.runtime.extras import require
     from geoswarm.runtime.maps import curvature_map
+
+    require("maps")
 
     handle = _opened(args)
     cfg = map_config(args, handle.manifest)
