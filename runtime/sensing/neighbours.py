@@ -1,5 +1,6 @@
-"""The balls of samples around centre points: every (centre, sample) pair within R from two cKDTrees at once
-(``sparse_distance_matrix``), laid out as padded rows for the batched fits."""
+"""The balls of samples around centre points: the count of samples within R of every centre, then each
+batch's neighbours by one k-nearest query capped at R (``distance_upper_bound``), laid out as padded rows
+for the batched fits, each batch padded to its own largest ball."""
 
 from __future__ import annotations
 
@@ -21,35 +22,37 @@ class Neighbours:
         self._tree = cKDTree(self.samples[:, :2] if chart else self.samples)
         self._pad = np.concatenate([self.samples, np.zeros((1, 3))])
 
-    def rows(self, centres: np.ndarray, R: float) -> tuple[np.ndarray, np.ndarray]:
-        """Padded neighbour indices [c, k] of each centre within R (index M where there is none) and the
-        count per centre."""
-        pairs = cKDTree(centres).sparse_distance_matrix(self._tree, R, output_type="ndarray")
-        q, j = pairs["i"].astype(np.int32), pairs["j"]
-        if len(q) > 1 and np.any(q[1:] < q[:-1]):
-            order = np.argsort(q, kind="stable")
-            q, j = q[order], j[order]
-        counts = np.bincount(q, minlength=len(centres))
-        k = max(1, int(counts.max(initial=1)))
-        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        idx = np.full((len(centres), k), len(self.samples))
-        idx[q, np.arange(len(q)) - start[q]] = j
-        return idx, counts
+    def counts(self, centres: np.ndarray, R: float) -> np.ndarray:
+        """The number of samples within R of each centre."""
+        return np.asarray(self._tree.query_ball_point(centres, R, return_length=True), dtype=int).reshape(-1)
+
+    def rows(self, centres: np.ndarray, R: float, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Padded neighbour indices [c, k] of each centre within R (index M where there is none, k the largest
+        count unless given) and the count per centre."""
+        counts = self.counts(centres, R)
+        k = max(1, int(counts.max(initial=1))) if k is None else k
+        _, idx = self._tree.query(centres, k=k, distance_upper_bound=R)
+        idx = np.asarray(idx).reshape(len(centres), k)
+        return idx, np.minimum(counts, (idx < len(self.samples)).sum(axis=1))
 
     def chunks(self, centres: np.ndarray, R: float) -> Iterator[tuple[np.ndarray, ...]]:
-        """Batches of (centre rows, neighbour points [c, k, 3], valid [c, k], origin [c, 3]) for radius R;
-        the origin is the centre itself, or for a chart centre its (x, y) at the mean height of its ball."""
-        idx, counts = self.rows(centres, R)
-        k = idx.shape[1]
-        step = max(1, PAIRS_PER_CHUNK // k)
-        for s in range(0, len(centres), step):
-            r = np.arange(s, min(s + step, len(centres)))
-            ix = idx[r]
+        """Batches of contiguous centre rows with (rows, neighbour points [c, k, 3], valid [c, k], origin
+        [c, 3]) for radius R; the origin is the centre itself, or for a chart centre its (x, y) at the mean
+        height of its ball."""
+        counts = np.maximum(self.counts(centres, R), 1)
+        s = 0
+        while s < len(centres):
+            # the longest run from s whose length × largest ball stays within the budget
+            top = np.maximum.accumulate(counts[s : s + PAIRS_PER_CHUNK])
+            e = s + max(1, int(np.searchsorted(top * np.arange(1, len(top) + 1), PAIRS_PER_CHUNK, side="right")))
+            r = np.arange(s, e)
+            ix, cnt = self.rows(centres[r], R, int(top[e - s - 1]))
             valid = ix < len(self.samples)
             pts = self._pad[ix]
             if self.chart:
-                z = pts[..., 2].sum(axis=1) / np.maximum(counts[r], 1)
+                z = pts[..., 2].sum(axis=1) / np.maximum(cnt, 1)
                 origin = np.column_stack([centres[r], z])
             else:
                 origin = centres[r]
             yield r, pts, valid, origin
+            s = e
