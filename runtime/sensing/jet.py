@@ -13,6 +13,7 @@ import numpy as np
 from geoswarm.codegen.errors import InputError
 
 from . import fit, select
+from . import share as sharing
 from .centres import evaluate
 from .centres import fit_centres as centres_fit
 from .neighbours import Neighbours
@@ -55,16 +56,7 @@ class FixedFit:
     n: np.ndarray
 
 
-def group(at: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
-    """Queries binned by (x, y) into square cells of side ``size``: the mean query of each cell (the centre
-    whose jet serves the cell) and each query's cell. ``size`` 0: every query is its own centre."""
-    if size <= 0:
-        return at, np.arange(len(at))
-    _, which = np.unique(np.floor(at[:, :2] / size).astype(np.int64), axis=0, return_inverse=True)
-    which = which.ravel()
-    n = np.bincount(which)
-    centres = np.column_stack([np.bincount(which, weights=at[:, j]) / n for j in range(at.shape[1])])
-    return centres, which
+EVAL_BLOCK = 4096  # (query, centre) pairs evaluated per batch: the gathered [n, 28, 28] matrices stay ~25 MB
 
 
 def fixed_fit(
@@ -77,32 +69,35 @@ def fixed_fit(
     share: float = 0.0,
 ) -> FixedFit:
     """K and its error parts at one radius and degree at every query ``at``: jets fitted on the balls of the
-    cell centres (:func:`group`, cells of side share·R) and evaluated at each query of the cell. ``floor``
-    is the round-off noise added in quadrature to the declared noise."""
-    Q = len(at)
-    out = np.full((4, Q), np.nan)
-    n = np.zeros(Q, dtype=int)
+    centres of a grid of cells of side share·R and blended bilinearly at each query from its four centres
+    (share.corners; 0: every query its own ball). ``floor`` is the round-off noise added in quadrature to the
+    declared noise."""
     sigma_pos, sigma_height, model = noise
     noisy = (float(np.hypot(sigma_pos, floor)), float(np.hypot(sigma_height, floor)), model)
-    centres, which = group(at, share * R)
-    order = np.argsort(which, kind="stable")
-    bounds = np.searchsorted(which[order], np.arange(len(centres) + 1))
+    centres, which, w = sharing.corners(at, share * R)
+    n_c = np.zeros(len(centres), dtype=int)
+    fits, kept = [], []
     for rows, pts, valid, origin in nb.chunks(centres, R):
         cnt = valid.sum(axis=1)
-        queries = order[bounds[rows[0]] : bounds[rows[-1] + 1]]
-        local = which[queries] - rows[0]
-        n[queries] = cnt[local]
+        n_c[rows] = cnt
         ok = cnt >= fit.n_terms(D + BIAS_STEP)
-        if not ok.any():
-            continue
-        slot = np.cumsum(ok) - 1
-        use = ok[local]
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
-            res = evaluate(cf, slot[local[use]], at[queries[use]], nb.chart, noisy)
-        out[:, queries[use]] = np.stack(res)
-    K, bias, var, var_bias = out
-    return FixedFit(K, bias, var, var_bias, n)
+        if ok.any():
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
+            fits.append(cf)
+            kept.append(rows[ok])
+    slot = np.full(len(centres), -1)
+    parts = np.full((4, *which.shape), np.nan)
+    if fits:
+        cf = sharing.concat(fits)
+        slot[np.concatenate(kept)] = np.arange(len(cf.coef))
+        q, m = np.nonzero(slot[which] >= 0)
+        for s in range(0, len(q), EVAL_BLOCK):
+            qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                parts[:, qi, mi] = np.stack(evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy))
+    K, bias, var, var_bias = sharing.blend(parts, w)
+    return FixedFit(K, bias, var, var_bias, n_c[which[np.arange(len(at)), np.argmax(w, axis=1)]])
 
 
 def _probe(
