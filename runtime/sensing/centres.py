@@ -109,14 +109,25 @@ def _k_and_t(
     return K, np.einsum("qij,qj->qi", Ginv, np.einsum("qj,qjp->qp", dK, d))
 
 
+def _k_only(coef: np.ndarray, degree: int, u0: np.ndarray, v0: np.ndarray, R: float) -> np.ndarray:
+    """K = (h_uu h_vv − h_uv²)/(1 + h_u² + h_v²)² at (u0, v0)."""
+    hu, hv, huu, huv, hvv = np.einsum("qjp,qp->jq", fit.derivative_rows(degree, u0, v0, R), coef)
+    return (huu * hvv - huv**2) / (1.0 + hu**2 + hv**2) ** 2
+
+
 def evaluate(
-    cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool, noise: tuple[float, float, str]
+    cf: CentreFit, c: np.ndarray, at: np.ndarray, chart: bool, noise: tuple[float, float, str], variance: bool = True
 ) -> tuple[np.ndarray, ...]:
     """K, the bias estimate K_D − K_{D+2}, Var K_D and Var(K_D − K_{D+2}) at the queries ``at`` [q, 3] (or
     [q, 2] chart points, exact), query j on centre ``c[j]``; Var K_D includes the measured query's own
-    displacement (:func:`_displacement_variance`)."""
+    displacement (:func:`_displacement_variance`). ``variance=False``: K and the bias estimate alone (the
+    variances NaN), without the gathered [q, p, p] matrices the variances need."""
     local = at - cf.origin[c, :2] if chart else np.einsum("qi,qij->qj", at - cf.origin[c], cf.E[c])
     u0, v0 = _surface_uv(cf, c, local, chart)
+    if not variance:
+        K = _k_only(cf.coef[c], cf.degree, u0, v0, cf.R)
+        nan = np.full(len(c), np.nan)
+        return K, K - _k_only(cf.coef_hi[c], cf.degree + 2, u0, v0, cf.R), nan, nan
     K, t = _k_and_t(cf.coef[c], cf.Ginv[c], cf.degree, u0, v0, cf.R)
     K_hi, t_hi = _k_and_t(cf.coef_hi[c], cf.Ginv_hi[c], cf.degree + 2, u0, v0, cf.R)
     MV = cf.MV[c]

@@ -91,11 +91,19 @@ def fixed_fit(
     if fits:
         cf = sharing.concat(fits)
         slot[np.concatenate(kept)] = np.arange(len(cf.coef))
-        q, m = np.nonzero(slot[which] >= 0)
-        for s in range(0, len(q), EVAL_BLOCK):
-            qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                parts[:, qi, mi] = np.stack(evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy))
+        live = slot[which] >= 0
+        # K and the bias estimate from every centre around a query, the variances (slowly varying, and the
+        # costly part) from its nearest live centre alone
+        near = np.argmax(np.where(live, w, -1.0), axis=1)
+        passes = [(False, np.nonzero(live))] if which.shape[1] > 1 else []
+        for variance, (q, m) in [*passes, (True, (np.arange(len(at)), near))]:
+            q, m = q[live[q, m]], m[live[q, m]]
+            for s in range(0, len(q), EVAL_BLOCK):
+                qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
+                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                    res = evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy, variance)
+                got = slice(2 if passes else 0, 4) if variance else slice(0, 2)
+                parts[got, qi, mi] = np.stack(res[got])
     K, bias, var, var_bias = sharing.blend(parts, w)
     return FixedFit(K, bias, var, var_bias, n_c[which[np.arange(len(at)), np.argmax(w, axis=1)]])
 

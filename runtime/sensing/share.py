@@ -46,11 +46,13 @@ def concat(fits: list[CentreFit]) -> CentreFit:
 
 
 def blend(parts: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The weighted mean over each query's centres of K, bias, Var K and Var b̂ (parts [4, Q, m]), over the
-    centres with a finite estimate (weights renormalised; NaN where none has one). The variances blend
-    linearly: Var(Σ w X) ≤ Σ w Var X, an upper bound that the strongly overlapping balls nearly reach."""
-    fine = np.all(np.isfinite(parts), axis=0)
+    """K and the bias estimate: the weighted mean over each query's centres (parts [4, Q, m]: K, bias, Var K,
+    Var b̂) with a finite estimate (weights renormalised; NaN where none has one). The variances are those of
+    the one centre that carries them (the nearest): Var(Σ w X) ≤ Σ w Var X, and over strongly overlapping
+    balls that bound is about the nearest centre's variance."""
+    fine = np.all(np.isfinite(parts[:2]), axis=0)
     we = np.where(fine, w, 0.0)
     tot = we.sum(axis=1)
-    out = np.einsum("jqm,qm->jq", np.where(fine, parts, 0.0), we) / np.where(tot > 0, tot, np.nan)
-    return out
+    K, bias = np.einsum("jqm,qm->jq", np.where(fine, parts[:2], 0.0), we) / np.where(tot > 0, tot, np.nan)
+    var, var_bias = np.fmax.reduce(parts[2:], axis=2)  # the one finite entry (NaN where there is none)
+    return np.stack([K, bias, np.where(tot > 0, var, np.nan), np.where(tot > 0, var_bias, np.nan)])
