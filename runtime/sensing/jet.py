@@ -24,8 +24,8 @@ DEGREES = (2, 3, 4)
 # of degree D + 1 barely bias the even second derivatives, and a D + 1 jet would miss the even D + 2 terms.
 BIAS_STEP = 2
 ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
-SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this,
-SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's),
+SHARE_CELLS = 2.0  # queries share centre jets only in cells at least two sample spacings wide (fewer centres
+SHARE_DEGREE = 3  # than queries), and only a jet whose K varies over the ball (a quadric's K is one number),
 SHARE_BIAS = 0.02  # in cells half as wide when the chosen (R, D)'s predicted bias² exceeds 2 % of its variance
 
 
@@ -133,11 +133,12 @@ def choose(
     floor: float,
     radius: float | None = None,
     degree: int | None = None,
+    h: float | None = None,
 ) -> select.Choice:
     """The (R, D) of least predicted bias² + variance on the probe points (select.predicted_mse), over the
     ladder of radii (ascending, stopped two steps past the best) and DEGREES; a given ``radius`` or
-    ``degree`` is kept and only the other one chosen."""
-    h = select.spacing(nb.samples, nb.chart)
+    ``degree`` is kept and only the other one chosen; ``h``: the sample spacing when already known."""
+    h = select.spacing(nb.samples, nb.chart) if h is None else h
     degrees = DEGREES if degree is None else (degree,)
     radii = np.array([radius]) if radius is not None else select.LADDER * h
     probes = at[select.probes(len(at))]
@@ -201,10 +202,10 @@ def jet_curvature(
     bar. The noise: std ``sigma_pos`` on x and y, ``sigma_height`` (default: sigma_pos) on the height;
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
-    are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples and D ≥ 3, the queries within a cell of side share·R (half that where the bias is a visible part
-    of the predicted error) share the jets of the cell's centre (0: every query fits its own ball). Raises InputError on
-    unusable input."""
+    are chosen from the noise (:func:`choose`) unless given. For D ≥ 3, when a cell of side share·R (half
+    that where the bias is a visible part of the predicted error) spans at least SHARE_CELLS sample spacings,
+    the jets are fitted at the centres of a grid of such cells and each query blends its four centres'
+    (0: every query fits its own ball). Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
@@ -212,16 +213,14 @@ def jet_curvature(
     floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)
     R, D = radius, degree
-    bias_led = False
+    h = select.spacing(samples, nb.chart)
     if R is None or D is None:
-        c = choose(nb, at, noise, floor, radius, degree)
+        c = choose(nb, at, noise, floor, radius, degree, h=h)
         R, D = c.radius, c.degree
-        bias_led = not c.bias2 <= SHARE_BIAS * c.var  # off-centre jets are more biased: finer cells
-    big = np.pi * (R / select.spacing(samples, nb.chart)) ** 2 > SHARE_ABOVE
-    if D < SHARE_DEGREE or not big:
-        share = 0.0  # cheap, or a quadric's K is one number: every query keeps its own ball
-    elif bias_led:
-        share = share / 2
+        if not c.bias2 <= SHARE_BIAS * c.var:
+            share = share / 2  # off-centre jets are more biased: finer cells
+    if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
+        share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
     f = fixed_fit(nb, at, R, D, noise, floor, share)
     bias2 = bias_squared(f)
     Q = len(at)
