@@ -226,3 +226,18 @@ def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigm
     assert cal >= 0.85, (cal, est.radius[0], est.degree[0])
     if sigma > 0:
         assert cal <= 0.995, (cal, est.radius[0], est.degree[0])
+
+
+@pytest.mark.slow
+def test_shared_jets_cost_no_accuracy() -> None:
+    """Queries that blend the jets of the four cell centres around them (bilinear weights cancel the part of
+    the off-centre bias linear in the offset) are about as accurate as queries with balls of their own."""
+    F, _ = anchor.sincos()
+    x, y, K = sincos_grid(half=2.5)
+    pts = anchor.measured(F, x, y, 1e-4, 1e-4, "ambient", np.random.default_rng(4))
+    shared = jet_curvature(pts, pts, 1e-4, radius=1.2, degree=4, share=0.25)
+    own = jet_curvature(pts, pts, 1e-4, radius=1.2, degree=4, share=0.0)
+    inner = (np.abs(x) < 1.2) & (np.abs(y) < 1.2)
+    e_shared, e_own = (np.median(np.abs(e.K - K)[inner]) for e in (shared, own))
+    assert e_shared <= 1.15 * e_own, (e_shared, e_own)
+    assert calibration(shared, K) >= 0.85
