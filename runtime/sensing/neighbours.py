@@ -27,13 +27,12 @@ class Neighbours:
         return np.asarray(self._tree.query_ball_point(centres, R, return_length=True), dtype=int).reshape(-1)
 
     def rows(self, centres: np.ndarray, R: float, k: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Padded neighbour indices [c, k] of each centre within R (index M where there is none, k the largest
-        count unless given) and the count per centre."""
-        counts = self.counts(centres, R)
-        k = max(1, int(counts.max(initial=1))) if k is None else k
+        """Padded neighbour indices [c, k] of each centre within R (index M where there is none; k at least
+        the largest count, found when not given) and the count per centre."""
+        k = max(1, int(self.counts(centres, R).max(initial=1))) if k is None else k
         _, idx = self._tree.query(centres, k=k, distance_upper_bound=R)
         idx = np.asarray(idx).reshape(len(centres), k)
-        return idx, np.minimum(counts, (idx < len(self.samples)).sum(axis=1))
+        return idx, (idx < len(self.samples)).sum(axis=1)
 
     def chunks(self, centres: np.ndarray, R: float) -> Iterator[tuple[np.ndarray, ...]]:
         """Batches of contiguous centre rows with (rows, neighbour points [c, k, 3], valid [c, k], origin
