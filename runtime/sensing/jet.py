@@ -75,6 +75,8 @@ def fixed_fit(
     sigma_pos, sigma_height, model = noise
     noisy = (float(np.hypot(sigma_pos, floor)), float(np.hypot(sigma_height, floor)), model)
     centres, which, w = sharing.corners(at, share * R)
+    if which.shape[1] == 1:
+        return _own_balls(nb, at, R, D, noisy)
     n_c = np.zeros(len(centres), dtype=int)
     fits, kept = [], []
     for rows, pts, valid, origin in nb.chunks(centres, R):
@@ -95,17 +97,32 @@ def fixed_fit(
         # K and the bias estimate from every centre around a query, the variances (slowly varying, and the
         # costly part) from its nearest live centre alone
         near = np.argmax(np.where(live, w, -1.0), axis=1)
-        passes = [(False, np.nonzero(live))] if which.shape[1] > 1 else []
-        for variance, (q, m) in [*passes, (True, (np.arange(len(at)), near))]:
+        for variance, (q, m) in ((False, np.nonzero(live)), (True, (np.arange(len(at)), near))):
             q, m = q[live[q, m]], m[live[q, m]]
             for s in range(0, len(q), EVAL_BLOCK):
                 qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
                 with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                     res = evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy, variance)
-                got = slice(2 if passes else 0, 4) if variance else slice(0, 2)
+                got = slice(2, 4) if variance else slice(0, 2)
                 parts[got, qi, mi] = np.stack(res[got])
     K, bias, var, var_bias = sharing.blend(parts, w)
     return FixedFit(K, bias, var, var_bias, n_c[which[np.arange(len(at)), np.argmax(w, axis=1)]])
+
+
+def _own_balls(nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[float, float, str]) -> FixedFit:
+    """:func:`fixed_fit` with every query on its own ball, evaluated batch by batch (nothing to gather across
+    batches)."""
+    out = np.full((4, len(at)), np.nan)
+    n = np.zeros(len(at), dtype=int)
+    for rows, pts, valid, origin in nb.chunks(at, R):
+        cnt = valid.sum(axis=1)
+        n[rows] = cnt
+        ok = cnt >= fit.n_terms(D + BIAS_STEP)
+        if ok.any():
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
+                out[:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart, noisy))
+    return FixedFit(*out, n)
 
 
 def _probe(
