@@ -122,7 +122,8 @@ def _own_balls(nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[fl
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
                 out[:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart, noisy))
-    return FixedFit(*out, n)
+    K, bias, var, var_bias = out
+    return FixedFit(K, bias, var, var_bias, n)
 
 
 def _probe(
