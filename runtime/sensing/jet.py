@@ -13,6 +13,7 @@ import numpy as np
 from geoswarm.codegen.errors import InputError
 
 from . import fit, select
+from . import share as sharing
 from .centres import evaluate
 from .centres import fit_centres as centres_fit
 from .neighbours import Neighbours
@@ -23,8 +24,8 @@ DEGREES = (2, 3, 4)
 # of degree D + 1 barely bias the even second derivatives, and a D + 1 jet would miss the even D + 2 terms.
 BIAS_STEP = 2
 ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on every coordinate (docs/sensing.md)
-SHARE_ABOVE = 256  # queries share their cell centre's jet only when a ball holds more samples than this,
-SHARE_DEGREE = 3  # and only a jet whose K varies over the ball (off its centre, a quadric's K is the centre's),
+SHARE_CELLS = 2.0  # queries share centre jets only in cells at least two sample spacings wide (fewer centres
+SHARE_DEGREE = 3  # than queries), and only a jet whose K varies over the ball (a quadric's K is one number),
 SHARE_BIAS = 0.02  # in cells half as wide when the chosen (R, D)'s predicted bias² exceeds 2 % of its variance
 
 
@@ -55,16 +56,7 @@ class FixedFit:
     n: np.ndarray
 
 
-def group(at: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
-    """Queries binned by (x, y) into square cells of side ``size``: the mean query of each cell (the centre
-    whose jet serves the cell) and each query's cell. ``size`` 0: every query is its own centre."""
-    if size <= 0:
-        return at, np.arange(len(at))
-    _, which = np.unique(np.floor(at[:, :2] / size).astype(np.int64), axis=0, return_inverse=True)
-    which = which.ravel()
-    n = np.bincount(which)
-    centres = np.column_stack([np.bincount(which, weights=at[:, j]) / n for j in range(at.shape[1])])
-    return centres, which
+EVAL_BLOCK = 4096  # (query, centre) pairs evaluated per batch: the gathered [n, 28, 28] matrices stay ~25 MB
 
 
 def fixed_fit(
@@ -77,30 +69,59 @@ def fixed_fit(
     share: float = 0.0,
 ) -> FixedFit:
     """K and its error parts at one radius and degree at every query ``at``: jets fitted on the balls of the
-    cell centres (:func:`group`, cells of side share·R) and evaluated at each query of the cell. ``floor``
-    is the round-off noise added in quadrature to the declared noise."""
-    Q = len(at)
-    out = np.full((4, Q), np.nan)
-    n = np.zeros(Q, dtype=int)
+    centres of a grid of cells of side share·R and blended bilinearly at each query from its four centres
+    (share.corners; 0: every query its own ball). ``floor`` is the round-off noise added in quadrature to the
+    declared noise."""
     sigma_pos, sigma_height, model = noise
     noisy = (float(np.hypot(sigma_pos, floor)), float(np.hypot(sigma_height, floor)), model)
-    centres, which = group(at, share * R)
-    order = np.argsort(which, kind="stable")
-    bounds = np.searchsorted(which[order], np.arange(len(centres) + 1))
+    centres, which, w = sharing.corners(at, share * R)
+    if which.shape[1] == 1:
+        return _own_balls(nb, at, R, D, noisy)
+    n_c = np.zeros(len(centres), dtype=int)
+    fits, kept = [], []
     for rows, pts, valid, origin in nb.chunks(centres, R):
         cnt = valid.sum(axis=1)
-        queries = order[bounds[rows[0]] : bounds[rows[-1] + 1]]
-        local = which[queries] - rows[0]
-        n[queries] = cnt[local]
+        n_c[rows] = cnt
         ok = cnt >= fit.n_terms(D + BIAS_STEP)
-        if not ok.any():
-            continue
-        slot = np.cumsum(ok) - 1
-        use = ok[local]
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
-            res = evaluate(cf, slot[local[use]], at[queries[use]], nb.chart, noisy)
-        out[:, queries[use]] = np.stack(res)
+        if ok.any():
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
+            fits.append(cf)
+            kept.append(rows[ok])
+    slot = np.full(len(centres), -1)
+    parts = np.full((4, *which.shape), np.nan)
+    if fits:
+        cf = sharing.concat(fits)
+        slot[np.concatenate(kept)] = np.arange(len(cf.coef))
+        live = slot[which] >= 0
+        # K and the bias estimate from every centre around a query, the variances (slowly varying, and the
+        # costly part) from its nearest live centre alone
+        near = np.argmax(np.where(live, w, -1.0), axis=1)
+        for variance, (q, m) in ((False, np.nonzero(live)), (True, (np.arange(len(at)), near))):
+            q, m = q[live[q, m]], m[live[q, m]]
+            for s in range(0, len(q), EVAL_BLOCK):
+                qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
+                with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                    res = evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy, variance)
+                got = slice(2, 4) if variance else slice(0, 2)
+                parts[got, qi, mi] = np.stack(res[got])
+    K, bias, var, var_bias = sharing.blend(parts, w)
+    return FixedFit(K, bias, var, var_bias, n_c[which[np.arange(len(at)), np.argmax(w, axis=1)]])
+
+
+def _own_balls(nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[float, float, str]) -> FixedFit:
+    """:func:`fixed_fit` with every query on its own ball, evaluated batch by batch (nothing to gather across
+    batches)."""
+    out = np.full((4, len(at)), np.nan)
+    n = np.zeros(len(at), dtype=int)
+    for rows, pts, valid, origin in nb.chunks(at, R):
+        cnt = valid.sum(axis=1)
+        n[rows] = cnt
+        ok = cnt >= fit.n_terms(D + BIAS_STEP)
+        if ok.any():
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
+                out[:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart, noisy))
     K, bias, var, var_bias = out
     return FixedFit(K, bias, var, var_bias, n)
 
@@ -130,11 +151,12 @@ def choose(
     floor: float,
     radius: float | None = None,
     degree: int | None = None,
+    h: float | None = None,
 ) -> select.Choice:
     """The (R, D) of least predicted bias² + variance on the probe points (select.predicted_mse), over the
     ladder of radii (ascending, stopped two steps past the best) and DEGREES; a given ``radius`` or
-    ``degree`` is kept and only the other one chosen."""
-    h = select.spacing(nb.samples, nb.chart)
+    ``degree`` is kept and only the other one chosen; ``h``: the sample spacing when already known."""
+    h = select.spacing(nb.samples, nb.chart) if h is None else h
     degrees = DEGREES if degree is None else (degree,)
     radii = np.array([radius]) if radius is not None else select.LADDER * h
     probes = at[select.probes(len(at))]
@@ -198,10 +220,10 @@ def jet_curvature(
     bar. The noise: std ``sigma_pos`` on x and y, ``sigma_height`` (default: sigma_pos) on the height;
     ``model="ambient"`` perturbs the three coordinates independently, ``"surface"`` reads the height at the
     perturbed chart point (a map's passes), so that chart noise slides a sample along the surface. R and D
-    are chosen from the noise (:func:`choose`) unless given. When a ball holds more than SHARE_ABOVE
-    samples and D ≥ 3, the queries within a cell of side share·R (half that where the bias is a visible part
-    of the predicted error) share the jets of the cell's centre (0: every query fits its own ball). Raises InputError on
-    unusable input."""
+    are chosen from the noise (:func:`choose`) unless given. For D ≥ 3, when a cell of side share·R (half
+    that where the bias is a visible part of the predicted error) spans at least SHARE_CELLS sample spacings,
+    the jets are fitted at the centres of a grid of such cells and each query blends its four centres'
+    (0: every query fits its own ball). Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
@@ -209,16 +231,14 @@ def jet_curvature(
     floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)
     R, D = radius, degree
-    bias_led = False
+    h = select.spacing(samples, nb.chart)
     if R is None or D is None:
-        c = choose(nb, at, noise, floor, radius, degree)
+        c = choose(nb, at, noise, floor, radius, degree, h=h)
         R, D = c.radius, c.degree
-        bias_led = not c.bias2 <= SHARE_BIAS * c.var  # off-centre jets are more biased: finer cells
-    big = np.pi * (R / select.spacing(samples, nb.chart)) ** 2 > SHARE_ABOVE
-    if D < SHARE_DEGREE or not big:
-        share = 0.0  # cheap, or a quadric's K is one number: every query keeps its own ball
-    elif bias_led:
-        share = share / 2
+        if not c.bias2 <= SHARE_BIAS * c.var:
+            share = share / 2  # off-centre jets are more biased: finer cells
+    if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
+        share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
     f = fixed_fit(nb, at, R, D, noise, floor, share)
     bias2 = bias_squared(f)
     Q = len(at)
