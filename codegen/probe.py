@@ -35,7 +35,7 @@ def probe_points(domain: Mapping[str, tuple[float, float]], coords: Sequence[sp.
     hi = np.array([domain[c.name][1] for c in coords])
     cells = np.array(list(itertools.product(range(k), repeat=n)), dtype=float)
     jitter = np.random.default_rng(SEED).uniform(0.05, 0.95, cells.shape)
-    return lo + (hi - lo) * (cells + jitter) / k
+    return np.asarray(lo + (hi - lo) * (cells + jitter) / k)
 
 
 def neighbours(point: np.ndarray, domain: Mapping[str, tuple[float, float]], coords: Sequence[sp.Symbol]) -> np.ndarray:
@@ -64,7 +64,7 @@ def real_finite(values: np.ndarray) -> np.ndarray:
         finite = np.all(np.isfinite(values), axis=1)
         big = np.maximum(1.0, np.max(np.abs(np.where(np.isfinite(values), values, 0)), axis=1))
         real = np.max(np.abs(np.where(np.isfinite(values), values.imag, 0)), axis=1) <= 1e-12 * big
-    return finite & real
+    return np.asarray(finite & real)
 
 
 def where(coords: Sequence[sp.Symbol], point: np.ndarray) -> str:

@@ -121,7 +121,7 @@ def _points(lib: Backend, layout: Layout, noisy: bool) -> tuple[np.ndarray, np.n
 def kept(K: np.ndarray) -> np.ndarray:
     """The points that carry a relative error: finite K with |K| ≥ 1 % of max|K|."""
     ok = np.isfinite(K)
-    return ok & (np.abs(K) >= K_FRACTION * np.max(np.abs(K[ok]), initial=0.0))
+    return np.asarray(ok & (np.abs(K) >= K_FRACTION * np.max(np.abs(K[ok]), initial=0.0)))
 
 
 def median_error(bias: np.ndarray, std: np.ndarray, K: np.ndarray) -> float:

@@ -14,7 +14,7 @@ def kept(estimate: JetEstimate, K_true: np.ndarray, mask: np.ndarray | None = No
     K_true = np.asarray(K_true, dtype=float)
     ok = np.isfinite(estimate.K) & np.isfinite(estimate.E) & np.isfinite(K_true)
     ok &= np.abs(K_true) >= K_FRACTION * np.max(np.abs(K_true[np.isfinite(K_true)]), initial=0.0)
-    return ok if mask is None else ok & mask
+    return np.asarray(ok if mask is None else ok & mask)
 
 
 def calibration(estimate: JetEstimate, K_true: np.ndarray, mask: np.ndarray | None = None) -> float:
@@ -30,7 +30,7 @@ def relative_error(estimate: JetEstimate, K_true: np.ndarray, mask: np.ndarray |
     """|κ̂ − K| / |K| at the kept points."""
     ok = kept(estimate, K_true, mask)
     K_true = np.asarray(K_true, dtype=float)
-    return np.abs(estimate.K[ok] - K_true[ok]) / np.abs(K_true[ok])
+    return np.asarray(np.abs(estimate.K[ok] - K_true[ok]) / np.abs(K_true[ok]))
 
 
 def scaled_error(estimate: JetEstimate, K_true: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -38,4 +38,4 @@ def scaled_error(estimate: JetEstimate, K_true: np.ndarray, mask: np.ndarray | N
     K_true = np.asarray(K_true, dtype=float)
     ok = np.isfinite(estimate.K) & np.isfinite(K_true)
     ok = ok if mask is None else ok & mask
-    return np.abs(estimate.K[ok] - K_true[ok]) / np.max(np.abs(K_true[np.isfinite(K_true)]), initial=0.0)
+    return np.asarray(np.abs(estimate.K[ok] - K_true[ok]) / np.max(np.abs(K_true[np.isfinite(K_true)]), initial=0.0))

@@ -45,7 +45,7 @@ def _inverse(G: np.ndarray) -> np.ndarray:
         for i in range(len(G)):
             with contextlib.suppress(np.linalg.LinAlgError):
                 inv[i] = np.linalg.inv(Gs[i])
-    return inv * s[:, :, None] * s[:, None, :]
+    return np.asarray(inv * s[:, :, None] * s[:, None, :])
 
 
 def fit_centres(
@@ -112,7 +112,7 @@ def _k_and_t(
 def _k_only(coef: np.ndarray, degree: int, u0: np.ndarray, v0: np.ndarray, R: float) -> np.ndarray:
     """K = (h_uu h_vv − h_uv²)/(1 + h_u² + h_v²)² at (u0, v0)."""
     hu, hv, huu, huv, hvv = np.einsum("qjp,qp->jq", fit.derivative_rows(degree, u0, v0, R), coef)
-    return (huu * hvv - huv**2) / (1.0 + hu**2 + hv**2) ** 2
+    return np.asarray((huu * hvv - huv**2) / (1.0 + hu**2 + hv**2) ** 2)
 
 
 def evaluate(

@@ -76,7 +76,7 @@ def ball(points: np.ndarray, valid: np.ndarray, origin: np.ndarray, R: float, po
 def poly_at_samples(b: Ball, C: np.ndarray) -> np.ndarray:
     """Σ C[a, b'] u^a v^b' at every sample [q, k], for coefficient grids C [q, A, B]."""
     A, B = C.shape[1:]
-    return np.einsum("qbk,qbk->qk", np.swapaxes(C, 1, 2) @ b.pu[:, :A], b.pv[:, :B])
+    return np.asarray(np.einsum("qbk,qbk->qk", np.swapaxes(C, 1, 2) @ b.pu[:, :A], b.pv[:, :B]))
 
 
 def grid_of(coef: np.ndarray, degree: int) -> np.ndarray:
@@ -106,7 +106,7 @@ def derivative_rows(
 
     def mono(da: int, db: int) -> np.ndarray:
         ea, eb = np.maximum(a - da, 0), np.maximum(b - db, 0)
-        return falling(a, da) * falling(b, db) * pu0[:, ea] * pv0[:, eb] / R ** (da + db)
+        return np.asarray(falling(a, da) * falling(b, db) * pu0[:, ea] * pv0[:, eb] / R ** (da + db))
 
     rows = np.stack([mono(i, j) for i, j in orders], axis=1)
     return np.broadcast_to(rows, (len(u0), *rows.shape[1:]))

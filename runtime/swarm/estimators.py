@@ -70,7 +70,7 @@ def position_noise(
     draws = np.stack([np.random.default_rng([seed, k0 + k]).standard_normal((agents, 3)) for k in range(times)])
     if sigma_h == sigma:
         return sigma * draws
-    return draws * np.array([sigma, sigma, sigma_h])
+    return np.asarray(draws * np.array([sigma, sigma, sigma_h]))
 
 
 def usable(J: np.ndarray, name: str) -> np.ndarray:
