@@ -205,6 +205,7 @@ def _stamp(dest):
     return json.loads((dest / "stamp").read_text())
 
 
+@pytest.mark.slow
 def test_the_stamp_lists_every_artifact(golden_copy):
     d = golden_copy("elliptic")
     rec = build_host(d, run_selftest=False)
@@ -223,6 +224,7 @@ def test_the_stamp_lists_every_artifact(golden_copy):
     assert build_host(d, run_selftest=False).cached is False
 
 
+@pytest.mark.slow
 def test_another_potentials_library_copied_over_is_rebuilt(golden_copy, impostor):
     """What the issue saw: the copy loaded, reporting the other potential's K with exit 0."""
     d = golden_copy("elliptic")

@@ -481,6 +481,7 @@ def test_generate_reports_its_stages(tmp_path):
     assert tuple(seen) == STAGES
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("json_flag", [False, True])
 def test_generate_and_control_show_progress_on_a_terminal_only(tmp_path, golden_copy, json_flag):
     extra = ["--json"] if json_flag else []
