@@ -37,7 +37,10 @@ def bench_jet_paper() -> list[Row]:
             cfg = DesignConfig(target_pct=target, noise_pos=sigma, params=[2.0])
             m = measure(lib, layout_of(lib, cfg, None, Candidate(100, 0.1, 0.1)))
             case = f"paper case jet, sigma = {sigma:g} (S = H)"
-            note = f"target <= {target:g} %: {_verdict(m.median_pct <= target)}; R = {m.radius:.3g}, D = {m.degree}"
+            note = (
+                f"target <= {target:g} %: {_verdict(m.median_pct <= target)}; median error bar E/|K| "
+                f"{m.error_bar_pct:.3g} %; R = {m.radius:.3g}, D = {m.degree}"
+            )
             rows.append(row("sensing", f"{case} median rel. error", m.median_pct, "%", note=note))
             lo, hi = CALIBRATION
             cal = f"target {100 * lo:.0f}-{100 * hi:.0f} %: {_verdict(lo <= m.calibration <= hi)}"

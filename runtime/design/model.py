@@ -67,13 +67,14 @@ class Prediction:
 @dataclass(frozen=True)
 class Measurement:
     """The measured median relative error (%) with the declared noise, the calibration (share of kept points
-    within 2E), the jet's radius and degree, and the points kept."""
+    within 2E), the jet's radius and degree, the points kept, and the median error bar 100·E/|K| (%)."""
 
     median_pct: float
     calibration: float
     radius: float
     degree: int
     points: int
+    error_bar_pct: float = float("nan")
 
 
 def surface(lib: Backend, params: list[float]) -> RowFunction:
@@ -193,7 +194,8 @@ def measure(lib: Backend, layout: Layout) -> Measurement:
     err = np.where(np.isfinite(est.K), np.abs(est.K - K) / np.abs(K), np.inf)
     fine = np.isfinite(est.K) & np.isfinite(est.E)
     cal = float(np.mean(np.abs(est.K[fine] - K[fine]) <= 2 * est.E[fine])) if fine.any() else float("nan")
-    return Measurement(100 * float(np.median(err)), cal, float(est.radius[0]), int(est.degree[0]), int(ok.sum()))
+    bar = 100 * float(np.median(est.E[fine] / np.abs(K[fine]))) if fine.any() else float("nan")
+    return Measurement(100 * float(np.median(err)), cal, float(est.radius[0]), int(est.degree[0]), int(ok.sum()), bar)
 
 
 def _jet(samples: np.ndarray, at: np.ndarray, layout: Layout) -> JetEstimate:
