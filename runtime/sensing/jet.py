@@ -240,7 +240,7 @@ def jet_curvature(
     if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
         share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
     f = fixed_fit(nb, at, R, D, noise, floor, share)
-    bias2 = bias_squared(f)
+    bias2 = bias_squared(f.bias, f.var_bias)
     Q = len(at)
     return JetEstimate(
         K=f.K,
@@ -253,8 +253,9 @@ def jet_curvature(
     )
 
 
-def bias_squared(f: FixedFit) -> np.ndarray:
+def bias_squared(bias: np.ndarray, var_bias: np.ndarray) -> np.ndarray:
     """The bias² that enters E: the squared bias estimate (K_D − K_{D+2})², its own noise Var b̂ included (on
     average it adds Var b̂): a conservative bar where the bias hides in the noise, which a noise-corrected or
     shrunk bias would under-cover (docs/sensing.md, the calibration tables)."""
-    return np.where(np.isfinite(f.bias), f.bias**2, np.nan)
+    del var_bias  # the conservative rule: b̂² alone (its noise is inside it)
+    return np.where(np.isfinite(bias), bias**2, np.nan)
