@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 GEOSWARM := $(VENV)/bin/geoswarm
 DEMO := out/demo
 
-.PHONY: demo test test-fast lint typecheck typecheck-strict generated clean venv
+.PHONY: demo test test-fast wheel-smoke lint typecheck typecheck-strict generated clean venv
 
 $(VENV)/.installed: pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -41,6 +41,12 @@ test: venv lint
 # under a minute on two cores, for the edit-test loop. `make test` still runs everything.
 test-fast: venv
 	$(PY) -m pytest -m "not slow"
+
+# The wheel, every command: build the wheel, install it with [sweep,maps] into a fresh venv in a temporary
+# folder outside the repo, and run each geoswarm command once from there (.ci/wheel; about 2 min). CI runs it
+# after `make test`.
+wheel-smoke: venv
+	PYTHON=$(CURDIR)/$(PY) .ci/wheel
 
 lint: venv
 	$(VENV)/bin/lint-imports
