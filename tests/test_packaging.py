@@ -5,6 +5,8 @@ its third-party dependencies are borrowed from the test's own environment by
 a ``.pth`` line, which adds that site-packages directory to ``sys.path``
 without running its ``.pth`` hooks, so the repo's editable install is not
 visible there. Every file geoswarm itself needs must therefore be in the wheel.
+Installing the wheel with its real dependencies and running every command from it is CI's wheel stage
+(.ci/wheel, ``make wheel-smoke``).
 """
 
 import os
@@ -18,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, need_tool, run_cli
+from packaging.requirements import Requirement
 
 pytestmark = pytest.mark.slow  # builds a wheel and a venv
 
@@ -74,17 +77,38 @@ def _run(env, *args):
     return run_cli(*args, cwd=env["work"], env=clean, timeout=600, exe=env["bin"] / "geoswarm")
 
 
-def test_wheel_ships_every_file_a_build_needs(wheel_env):
-    names = set(zipfile.ZipFile(wheel_env["wheel"]).namelist())
-    assert "geoswarm/templates/c/m4_startup.c" in names
-    assert {f"geoswarm/templates/c/{t}" for t in ("header.h.j2", "source.c.j2", "macros.j2")} <= names
-    assert "geoswarm/generated/sincos/manifest.json" in names and "geoswarm/generated/sincos/sincos.c" in names
-    assert any(n.endswith("licenses/LICENSE") for n in names)
-    assert {
-        "geoswarm/runtime/backends/c.py",
-        "geoswarm/runtime/swarm/lattice.py",
-        "geoswarm/codegen/golden.py",
-    } <= names
+def _metadata(wheel: Path) -> tuple[list[str], str]:
+    """The wheel's METADATA header lines and its entry_points.txt."""
+    zf = zipfile.ZipFile(wheel)
+    info = next(n.split("/")[0] for n in zf.namelist() if n.endswith(".dist-info/METADATA"))
+    header = zf.read(f"{info}/METADATA").decode().split("\n\n", 1)[0].splitlines()
+    return header, zf.read(f"{info}/entry_points.txt").decode()
+
+
+def test_wheel_declares_the_command_the_dependencies_and_the_extras_of_pyproject(wheel_env):
+    """What pip reads from the wheel is what pyproject.toml declares: the ``geoswarm`` console script, every
+    dependency, and every extra with its own, each as pyproject spells it; the version and the licence."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    header, entry_points = _metadata(wheel_env["wheel"])
+    assert "geoswarm = geoswarm.runtime.cli:main" in entry_points.splitlines()
+    requires = {line.removeprefix("Requires-Dist: ") for line in header if line.startswith("Requires-Dist: ")}
+    extras = {line.removeprefix("Provides-Extra: ") for line in header if line.startswith("Provides-Extra: ")}
+    assert extras == set(project["optional-dependencies"]) >= {"sweep", "maps"}
+
+    def spelled(req: Requirement) -> tuple[str, str, tuple[str, ...], str]:
+        return req.name, str(req.specifier), tuple(sorted(req.extras)), str(req.marker)
+
+    declared = {spelled(Requirement(r)) for r in requires}
+    wanted = {spelled(Requirement(d)) for d in project["dependencies"]}
+    for extra, deps in project["optional-dependencies"].items():
+        wanted |= {spelled(Requirement(f'{d}; extra == "{extra}"')) for d in deps}
+    assert declared == wanted
+    from geoswarm.codegen.version import __version__
+
+    assert f"Version: {__version__}" in header and "Name: geoswarm" in header
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in zipfile.ZipFile(wheel_env["wheel"]).namelist())
 
 
 def test_wheel_ships_every_package_and_data_file_of_the_tree(wheel_env):
