@@ -98,7 +98,7 @@ def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     handle = _opened(args)
     cfg = swarm_config(args, handle.manifest)
     compress = args.npz == "compressed"
-    summary = simulate(handle, cfg, args.out, args.backend, not args.no_plot, args.force, compress)
+    summary = simulate(handle, cfg, args.out, args.backend, not args.no_plot, args.force, compress, not args.json)
     return _finished(summary, args.out)
 
 

@@ -19,6 +19,7 @@ from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.backends.source import potential_function
 from geoswarm.runtime.folder import Folder, open_folder
+from geoswarm.runtime.progress import bar as progress_bar
 from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
@@ -61,8 +62,9 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     return _run(lib, cfg, mask, jet)
 
 
-def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) -> SwarmResult:
-    """:func:`run_swarm` on a config that was validated already."""
+def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, bar: Any = None) -> SwarmResult:
+    """:func:`run_swarm` on a config that was validated already; ``bar`` (a :func:`~geoswarm.runtime.progress.bar`
+    or None) counts the agent-steps of the lattice, then the jet's points."""
     manifest = lib.manifest
     _check_surface(manifest)
     t0 = time.perf_counter()
@@ -77,6 +79,9 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
     points = np.empty((J + 1, N + 1, 3)) if jet else None
     block = max(32, BLOCK_AGENT_STEPS // (N + 1))
     found = []
+    if bar is not None:
+        bar.reset(total=(J + 1) * (N + 1) * (2 if jet else 1))
+        bar.set_postfix_str("lattice")
     for b0 in range(0, J + 1, block):
         b1 = min(J + 1, b0 + block)
         lat = build_lattice(lib, cfg, heads, slice(b0, b1 + 2 * PAD))
@@ -100,9 +105,15 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
             points[b0:b1] = measured_points(X[b0:b1], F, inner)
         found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
         del lat
+        if bar is not None:
+            bar.update((b1 - b0) * (N + 1))
     t_sim = time.perf_counter() - t0
     if points is not None:
+        if bar is not None:
+            bar.set_postfix_str("jet estimate")
         kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg)
+        if bar is not None:
+            bar.update(points.shape[0] * points.shape[1])
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
     del points
@@ -131,9 +142,11 @@ def simulate(
     plot: bool = True,
     force: bool = False,
     compress: bool = True,
+    progress: bool = False,
 ) -> SimulateSummary:
     """Run and write ``out/summary.json``, ``out/agents.npz`` (``compress``ed or plain) and ``out/formation.png``
-    (unless not ``plot``); returns the summary.
+    (unless not ``plot``); returns the summary. ``progress``: a bar on stderr over the lattice's agent-steps,
+    then the jet estimate (runtime.progress: silent when stderr is no terminal).
 
     ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
     when modified). Every parameter and the output folder are checked before the filesystem is
@@ -148,7 +161,8 @@ def simulate(
     done: list[SwarmResult] = []
 
     def body(tmp: Path) -> None:
-        result = _run(load(handle, backend), cfg, jet=True)
+        with progress_bar(0, "simulate", progress, unit="agent-step") as b:
+            result = _run(load(handle, backend), cfg, jet=True, bar=b)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays
