@@ -103,7 +103,9 @@ def _map_flags(m: argparse.ArgumentParser) -> None:
     add_arguments(m, MapConfig)
     where = m.add_mutually_exclusive_group()
     where.add_argument("--workers", type=count(0), default=0, help="local Dask workers (default 0: here)")
-    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    where.add_argument(
+        "--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786 (default: none, local workers)"
+    )
     m.add_argument("--out", required=True, help="the map folder")
     m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
 
@@ -121,16 +123,38 @@ def _design_flags(p: argparse.ArgumentParser) -> None:
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=count(0), default=0, help="--check on N local Dask workers (default 0: here)")
-    where.add_argument("--scheduler", help="--check on a running Dask scheduler, e.g. tcp://host:8786")
+    where.add_argument(
+        "--scheduler", help="--check on a running Dask scheduler, e.g. tcp://host:8786 (default: none, local workers)"
+    )
 
 
 def _generate_flags(g: argparse.ArgumentParser) -> None:
     g.add_argument("expr", nargs="?", help="the potential F, e.g. 'sin(x/a) + cos(y/a)'")
-    g.add_argument("--coords", help="comma-separated coordinate names, e.g. x,y")
-    g.add_argument("--from", dest="from_", metavar="FILE.py:ATTR", help="a SymPy expression, Potential or Metric")
-    g.add_argument("--param", action="append", metavar="NAME[=VALUE]", help="runtime parameter, or baked value")
-    g.add_argument("--default", action="append", metavar="NAME=VALUE", help="default of a runtime parameter")
-    g.add_argument("--domain", action="append", metavar="NAME=LO:HI", help="sampling box of a coordinate")
+    g.add_argument("--coords", help="comma-separated coordinate names, e.g. x,y (default: none; EXPR needs them)")
+    g.add_argument(
+        "--from",
+        dest="from_",
+        metavar="FILE.py:ATTR",
+        help="a SymPy expression, Potential or Metric (default: none, EXPR instead)",
+    )
+    g.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME[=VALUE]",
+        help="runtime parameter, or baked value (repeatable; default: none)",
+    )
+    g.add_argument(
+        "--default",
+        action="append",
+        metavar="NAME=VALUE",
+        help="default of a runtime parameter (repeatable; default: none)",
+    )
+    g.add_argument(
+        "--domain",
+        action="append",
+        metavar="NAME=LO:HI",
+        help="sampling box of a coordinate (chart units; repeatable; default -2:2)",
+    )
     g.add_argument(
         "--kernel",
         type=lambda text: [q.strip() for q in text.split(",")],
@@ -167,8 +191,17 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("dir", help="the generated folder")
     v.add_argument("--points", type=count(1), default=1000, help="random sample size (default 1000)")
     v.add_argument("--seed", type=count(0), default=0, help="seed of the sample points (default 0)")
-    v.add_argument("--box", type=number, help="sample [-L, L]^n instead of the manifest's domain (chart units)")
-    v.add_argument("--param", action="append", metavar="NAME=VALUE", help="value of a runtime parameter")
+    v.add_argument(
+        "--box",
+        type=number,
+        help="sample [-L, L]^n instead of the manifest's domain (chart units; default: the domain)",
+    )
+    v.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="value of a runtime parameter (repeatable; default: the manifest's)",
+    )
     v.add_argument("--allow-modified", action="store_true", help="verify a folder whose files differ from its manifest")
     sub.add_parser("simulate", help="run the swarm of paper section III on a generated folder", fill=_simulate_flags)
     sub.add_parser("control", help="online-DMD formation control (paper section IV)", fill=_control_flags)
@@ -177,13 +210,17 @@ def make_parser() -> argparse.ArgumentParser:
     f.add_argument("--force", action="store_true", help="replace an existing figures folder (only one geoswarm wrote)")
     fw = f.add_mutually_exclusive_group()
     fw.add_argument("--workers", type=count(0), default=0, help="Figs. 3-4 on N local Dask workers (default 0: here)")
-    fw.add_argument("--scheduler", help="Figs. 3-4 on a running Dask cluster, e.g. tcp://host:8786")
+    fw.add_argument(
+        "--scheduler", help="Figs. 3-4 on a running Dask cluster, e.g. tcp://host:8786 (default: none, local workers)"
+    )
     sw = sub.add_parser("sweep", help="a grid of simulate or control runs on Dask, into a Parquet table")
     sw.add_argument("spec", help="SPEC.toml: command, folder(s), [grid] lists, [fixed] values")
     sw.add_argument("--out", required=True, help="the sweep folder (results.parquet inside)")
     where = sw.add_mutually_exclusive_group()
     where.add_argument("--workers", type=count(0), help="local worker processes (default: the cores; 0: serial)")
-    where.add_argument("--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    where.add_argument(
+        "--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786 (default: none, local workers)"
+    )
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
     sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh", fill=_map_flags)
     sub.add_parser(

@@ -41,7 +41,7 @@ class ControlConfig:
         flag="--rho",
         positive=True,
         maximum=1,
-        help="forgetting factor of the odmd predictor, in (0, 1]",
+        help="forgetting factor of the odmd predictor (dimensionless; in (0, 1])",
     )
     noise: float = param(
         0.0,

@@ -21,7 +21,7 @@ class MapConfig:
     """A map: the region, the passes (planned when None), the lattice of each pass, the estimator, the
     position noise, the grid and its reconstruction; ``T=None`` is the time a head needs to cross."""
 
-    region: Region = param(kind="text", flag="--region", help="the chart rectangle, e.g. x=-4:4,y=-4:4")
+    region: Region = param(kind="text", flag="--region", help="the chart rectangle, e.g. x=-4:4,y=-4:4 (chart units)")
     followers: int = same(SwarmConfig, "followers", help="followers N on each side of a head (at least 3)")
     d: float = same(SwarmConfig, "d")
     ts: float = same(SwarmConfig, "ts")

@@ -33,7 +33,8 @@ class SwarmConfig:
         kind="vector",
         flag="--head",
         components=("x0", "y0", "vx", "vy"),
-        help="start x0,y0 and chart velocity vx,vy of the head (write --head=-5,... for a negative first value)",
+        help="start x0,y0 (chart units) and chart velocity vx,vy (chart units per time unit) of the head "
+        "(write --head=-5,... for a negative first value)",
     )
     followers: int = param(kind="int", flag="--followers", minimum=3, help="number of followers N (at least 3)")
     d: float = param(
