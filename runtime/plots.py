@@ -3,6 +3,11 @@
 Only NumPy arrays in, PNG files out, through matplotlib's object API
 (``Figure`` with its own Agg canvas): no pyplot state, no global backend
 switch, safe in threads and in a user's own matplotlib session.
+
+Every figure is drawn at its printed size, PRINT_WIDTH wide (a two-column paper's text width), with its
+text at TICK_PT to TITLE_PT, and saved at DPI; :func:`save` sets those sizes on every axes, and
+tests/test_figures.py checks each figure at that size (no text under 6 pt, none crowding another or
+leaving the canvas, axes filling the canvas).
 """
 
 from __future__ import annotations
@@ -14,6 +19,58 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+
+PRINT_WIDTH = 7.2  # inches: the full text width of a two-column page
+DPI = 200  # 1440 px across
+TICK_PT, LABEL_PT, TITLE_PT = 7.0, 8.0, 8.0  # tick labels and legends; axis labels; panel titles
+SUPTITLE_PT = 9.0
+# Each predictor (or estimator) a line style and a marker, the markers of one offset from the next's: where curves
+# coincide (as online DMD's do with the ideal velocity) each still shows.
+STYLES = [("-", "o"), ("--", "x"), ("-.", "s"), (":", "^")]
+MARK_EVERY = 12
+
+
+def run_title(config: dict[str, Any], extra: str = "") -> str:
+    """The title of a run's figure from its summary's ``config`` block: the folder, the potential and its
+    parameter values, then the lattice (N, side, d, t_s, T, head), the position noise when there is any, and
+    ``extra``."""
+    values = ", ".join(f"{n} = {v:g}" for n, v in zip(config.get("param_names", []), config["params"], strict=False))
+    head = ", ".join(f"{v:.3g}" for v in config["head"])
+    noise = f", σ = {config['noise_pos']:g}" if config.get("noise_pos") else ""
+    return (
+        f"{config['folder']}: {config['potential']}" + (f", {values}" if values else "") + "\n"
+        f"N = {config['followers']} followers ({config['side']}), d = {config['d']:g}, t_s = {config['ts']:g}, "
+        f"T = {config['T']:g}, head [{head}]{noise}" + (f"\n{extra}" if extra else "")
+    )
+
+
+def print_figure(height: float, constrained: bool = True) -> Figure:
+    """A Figure PRINT_WIDTH × ``height`` inches at DPI, laid out by matplotlib's constrained layout unless
+    ``constrained`` is false (the caller then places the axes itself, which is cheaper)."""
+    return Figure(figsize=(PRINT_WIDTH, height), dpi=DPI, layout="constrained" if constrained else None)
+
+
+def save(fig: Figure, path: Path) -> Figure:
+    """Set the print sizes of every axes' ticks, labels and title (a title drawn smaller keeps its size),
+    write ``path`` at the figure's own size and DPI, and return the figure."""
+    for ax in fig.get_axes():
+        ax.tick_params(which="both", labelsize=TICK_PT)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.label.set_fontsize(LABEL_PT)
+            axis.get_offset_text().set_fontsize(TICK_PT)
+        for title in (ax.title, ax._left_title, ax._right_title):
+            title.set_fontsize(min(TITLE_PT, title.get_fontsize()))
+    fig.savefig(path)
+    return fig
+
+
+def legend_below(fig: Figure, axes: Any, ncol: int, **kw: Any) -> None:
+    """One legend under the figure for the labelled artists of ``axes`` (a label once), outside the panels."""
+    handles: dict[str, Any] = {}
+    for ax in np.ravel(axes):
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=ncol, fontsize=TICK_PT, **kw)
 
 
 def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = None, cbar: bool = True) -> Any:
@@ -40,45 +97,54 @@ def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = 
         cmap="coolwarm",
         vmin=-lim,
         vmax=lim,
-        s=4,
+        s=3,
         zorder=2,
         label="followers (colour: exact K)",
     )
-    ax.plot(x[:, 0, 0], x[:, 0, 1], "k-", lw=2, zorder=3, label="head geodesic h(t)")
-    ax.plot(x[0, 0, 0], x[0, 0, 1], "ko", ms=6, zorder=4)
-    ax.set_xlabel("x₁ (chart)")
-    ax.set_ylabel("x₂ (chart)")
+    ax.plot(x[:, 0, 0], x[:, 0, 1], "k-", lw=1.6, zorder=3, label="head geodesic h(t)")
+    ax.plot(x[0, 0, 0], x[0, 0, 1], "ko", ms=4, zorder=4)
+    ax.set_xlabel("x₁ (chart units)")
+    ax.set_ylabel("x₂ (chart units)")
     ax.set_aspect("equal", adjustable="datalim")
     if cbar:
-        ax.figure.colorbar(sc, ax=ax, label="Gaussian curvature K")
+        cb = ax.figure.colorbar(sc, ax=ax, label="Gaussian curvature K", shrink=0.9)
+        cb.ax.yaxis.label.set_fontsize(LABEL_PT)
     return sc
 
 
-def formation_figure(arrays: dict[str, np.ndarray], path: Path, title: str = "") -> None:
+def formation_figure(arrays: dict[str, np.ndarray], path: Path, title: str = "") -> Figure:
     """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K.
 
     Drawn on every ``simulate``, so it is kept cheap: fixed margins and legend place (``tight_layout`` and
     ``loc="best"`` measure every artist, which cost more than the run itself).
     """
-    fig = Figure(figsize=(8, 6.5))
-    fig.subplots_adjust(left=0.09, right=0.97, bottom=0.08, top=0.94)
+    fig = print_figure(5.6, constrained=False)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.9)
     ax = fig.subplots()
     _formation_axes(ax, arrays)
-    ax.set_title(title or "swarm formation", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.8)
-    fig.savefig(path, dpi=100)
+    ax.set_title(title or "swarm formation", fontsize=TITLE_PT)
+    ax.legend(loc="upper left", fontsize=TICK_PT, framealpha=0.8)
+    return save(fig, path)
 
 
-def error_bars(rows: list[dict[str, Any]], path: Path, group: str, title: str) -> None:
-    """Figs. 3–4: median percentage error with p90 whiskers and mean marker, per potential and estimator."""
+ERROR_GROUPS = {"ts": "communication period t_s (time units)", "d": "inter-agent distance d (chart units)"}
+
+
+def error_bars(
+    rows: list[dict[str, Any]], path: Path, group: str, title: str, panel_titles: dict[str, str] | None = None
+) -> Figure:
+    """Figs. 3–4: median percentage error with p90 whiskers and mean marker, per potential (a row each, titled
+    by ``panel_titles``) and estimator; the x axis gives ``group``'s value under each bar group and the
+    potential's a under each block of them."""
     potentials = sorted({r["potential"] for r in rows})
     estimators = ["metric", "metric4", "chart"]
     groups = sorted({(r["a"], r[group]) for r in rows})
-    panel = max(5.0, 0.55 * len(groups))
-    fig = Figure(figsize=(panel * len(potentials), 4.8))
-    axes = fig.subplots(1, len(potentials), squeeze=False)
+    fig = print_figure(2.5 * len(potentials) + 0.9)
+    axes = fig.subplots(len(potentials), 1, sharex=True, squeeze=False)[:, 0]
     width = 0.8 / len(estimators)
-    for ax, pot in zip(axes[0], potentials, strict=True):
+    pos0 = np.arange(len(groups))
+    blocks = {a: [k for k, g in enumerate(groups) if g[0] == a] for a in dict.fromkeys(g[0] for g in groups)}
+    for ax, pot in zip(axes, potentials, strict=True):
         for k, est in enumerate(estimators):
             sel = [
                 next(
@@ -87,32 +153,31 @@ def error_bars(rows: list[dict[str, Any]], path: Path, group: str, title: str) -
                 )
                 for g in groups
             ]
-            pos = np.arange(len(groups)) + (k - 1) * width
+            pos = pos0 + (k - 1) * width
             med = [r["median_pct"] if r and r["median_pct"] is not None else np.nan for r in sel]
             p90 = [r["p90_pct"] if r and r["p90_pct"] is not None else np.nan for r in sel]
             mean = [r["mean_pct"] if r and r["mean_pct"] is not None else np.nan for r in sel]
-            ax.bar(pos, med, width, label=f"{est} (median)", alpha=0.8)
-            ax.errorbar(pos, med, yerr=[np.zeros(len(med)), np.subtract(p90, med)], fmt="none", ecolor="k", lw=0.8)
-            ax.plot(pos, mean, "ks", ms=3)
-        ax.set_xticks(np.arange(len(groups)))
-        ax.set_xticklabels([f"a={a:g}\n{group}={v:g}" for a, v in groups], fontsize=7)
+            ax.bar(pos, med, width, label=f"{est} (bar: median)", alpha=0.8)
+            ax.errorbar(pos, med, yerr=[np.zeros(len(med)), np.subtract(p90, med)], fmt="none", ecolor="k", lw=0.6)
+            ax.plot(pos, mean, "ks", ms=2, label="mean" if k == 0 else None)
+        for ks in list(blocks.values())[1:]:
+            ax.axvline(ks[0] - 0.5, color="0.6", lw=0.6)
         ax.set_yscale("log")
         ax.set_ylabel("curvature error (%)")
-        ax.set_title(pot)
+        ax.set_title((panel_titles or {}).get(pot, pot), loc="left")
         ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(
-        handles,
-        labels,
-        loc="lower center",
-        ncol=len(estimators),
-        fontsize=9,
-        title="bar: median, whisker: p90, ■: mean (log scale)",
-        title_fontsize=8,
-    )
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    fig.savefig(path, dpi=110)
+    long = ERROR_GROUPS.get(group, group)
+    bottom = axes[-1]
+    bottom.set_xticks(pos0, [f"{v:g}" for _a, v in groups], minor=True)
+    bottom.set_xticks([float(np.mean(ks)) for ks in blocks.values()], [f"a = {a:g}" for a in blocks])
+    for ax in axes:
+        ax.tick_params(axis="x", which="major", length=0, pad=16)
+    bottom.xaxis.remove_overlapping_locs = False  # a block's middle value sits under its "a = …" label
+    bottom.set_xlim(-0.5, len(groups) - 0.5)
+    bottom.set_xlabel(f"{long}, grouped by the potential's a")
+    legend_below(fig, axes[:1], ncol=4, title="whisker: p90 (log scale)", title_fontsize=TICK_PT)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)
 
 
 def _root_points(arrays: dict[str, np.ndarray], roots: dict[str, list[float]], d: float) -> np.ndarray:
@@ -126,94 +191,121 @@ def _root_points(arrays: dict[str, np.ndarray], roots: dict[str, list[float]], d
     return np.array(pts).reshape(-1, 2)
 
 
-def conjugate_figure(result: dict[str, Any], d: float, path: Path, title: str) -> None:
-    """Formation with the zeros of J marked, an enlargement around the first one, and J(s) per geodesic."""
+def conjugate_figure(result: dict[str, Any], d: float, path: Path, title: str) -> Figure:
+    """Formation with the zeros of J marked and an enlargement around the first one (top), J(s) per geodesic
+    (bottom)."""
     arrays, roots = result["arrays"], result["roots"]
     pts = _root_points(arrays, roots, d)
-    fig = Figure(figsize=(18, 6))
-    ax, ins, axj = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.25, 1, 1]})
+    fig = print_figure(7.4)
+    ax, ins, axj = fig.subplot_mosaic([["f", "i"], ["j", "j"]], height_ratios=[1.5, 1]).values()
     _formation_axes(ax, arrays)
     _formation_axes(ins, arrays, every=1, cbar=False)
     if len(pts):
         for a_ in (ax, ins):
-            a_.plot(pts[:, 0], pts[:, 1], "x", color="magenta", ms=7, mew=2, label="conjugate point (J = 0)", zorder=5)
+            a_.plot(
+                pts[:, 0], pts[:, 1], "x", color="magenta", ms=5, mew=1.5, label="conjugate point (J = 0)", zorder=5
+            )
         c, r = pts.mean(axis=0), max(0.5, float(np.ptp(pts, axis=0).max()) * 0.75)
         ins.set_xlim(c[0] - r, c[0] + r)
         ins.set_ylim(c[1] - r, c[1] + r)
         ins.set_aspect("equal", adjustable="box")
-        ax.add_patch(Rectangle((c[0] - r, c[1] - r), 2 * r, 2 * r, fill=False, ec="magenta", lw=1.5))
-    ins.set_title("enlargement of the magenta box (every communication time)", fontsize=10)
-    ax.legend(loc="lower right", fontsize=8)
+        ax.add_patch(Rectangle((c[0] - r, c[1] - r), 2 * r, 2 * r, fill=False, ec="magenta", lw=1.2))
+    ins.set_title("enlargement of the magenta box\n(every communication time)")
+    ax.set_title("the formation")
     s = np.arange(arrays["J"].shape[1]) * d
     for j in roots:
         axj.plot(s, arrays["J"][int(j)], lw=0.8)
     if not roots:
         axj.plot(s, arrays["J"][0], lw=0.8)
     axj.axhline(0, color="k", lw=0.8)
-    axj.set_xlabel("arclength s along the orthogonal geodesic")
+    axj.set_xlabel("arclength s along the orthogonal geodesic (chart units)")
     axj.set_ylabel("Jacobi field J(s) = g(J, e)")
-    axj.set_title("J along the geodesics that reach a zero", fontsize=10)
+    axj.set_title("J along the geodesics that reach a zero")
     axj.grid(alpha=0.3)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    legend_below(fig, [ax], ncol=2)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)
 
 
-def striction_figure(arrays: dict[str, np.ndarray], agent: int, names: list[str], path: Path, title: str) -> None:
+def striction_figure(arrays: dict[str, np.ndarray], agent: int, names: list[str], path: Path, title: str) -> Figure:
     """Left: the formation; right: estimates of follower ``agent`` over time against the exact K."""
-    fig = Figure(figsize=(13, 5.5))
+    fig = print_figure(4.3)
     ax, axk = fig.subplots(1, 2)
     _formation_axes(ax, arrays)
-    ax.plot(arrays["x"][:, agent, 0], arrays["x"][:, agent, 1], color="orange", lw=2, label=f"follower {agent}")
-    ax.legend(loc="best", fontsize=8)
+    ax.plot(arrays["x"][:, agent, 0], arrays["x"][:, agent, 1], color="orange", lw=1.6, label=f"follower {agent}")
     t = arrays["t"]
     axk.plot(t, arrays["K"][:, agent], "k-", lw=3, alpha=0.4, label="exact K (generated code)")
-    styles = {"jacobi": "--", "metric": ":", "ambient": "-.", "chart_vector": "-"}
-    for n in names:
-        axk.plot(t, arrays[f"kappa_{n}"][:, agent], styles.get(n, "-"), lw=1.4, label=f"κ {n}")
-    axk.set_xlabel("time t")
+    styles = {"jacobi": ("--", "o"), "metric": (":", "x"), "ambient": ("-.", "s"), "chart_vector": ("-", "^")}
+    step = max(1, len(t) // MARK_EVERY)
+    for k, n in enumerate(names):
+        ls, marker = styles.get(n, ("-", "v"))
+        y = arrays[f"kappa_{n}"][:, agent]
+        axk.plot(
+            t,
+            y,
+            ls,
+            marker=marker,
+            markevery=(k * step // len(names), step),
+            ms=3.5,
+            mfc="none",
+            lw=1.1,
+            label=f"κ {n}",
+        )
+    axk.set_xlabel("time t (time units)")
     axk.set_ylabel(f"curvature at follower {agent}")
-    axk.set_title("chart_vector reads 0 on the striction curve; metric-based estimators track K", fontsize=10)
-    axk.legend(fontsize=8)
+    axk.set_title("chart_vector reads 0 on the striction curve;\nmetric-based estimators track K")
     axk.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.get_layout_engine().set(wspace=0.08)  # the colour bar's label clear of the next panel's
+    legend_below(fig, [ax, axk], ncol=3)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)
 
 
 def velocity_panel(
     axes: Any, t: np.ndarray, ideal: np.ndarray, series: dict[str, np.ndarray], label_prefix: str = ""
 ) -> None:
-    """Two stacked axes (v₁, v₂) of a follower's chart velocity: ideal lattice vs predictions."""
-    styles = ["--", ":", "-.", (0, (3, 1, 1, 1))]
+    """Two stacked axes (v₁, v₂) of a follower's chart velocity: ideal lattice (a wide grey band under the
+    rest) vs predictions (drawn over it, each with its own line style and markers)."""
+    step = max(1, len(t) // MARK_EVERY)
     for c, ax in enumerate(axes):
-        ax.plot(t, ideal[:, c], "k-", lw=3, alpha=0.35, label="ideal lattice velocity")
+        ax.plot(t, ideal[:, c], "-", color="0.55", lw=4, alpha=0.45, zorder=1, label="ideal lattice velocity")
         for k, (name, y) in enumerate(series.items()):
-            ax.plot(t, y[:, c], linestyle=styles[k % len(styles)], lw=1.3, label=f"{label_prefix}{name}")
-        ax.set_ylabel(f"v{'₁₂'[c]} (chart)")
+            ls, marker = STYLES[k % len(STYLES)]
+            ax.plot(
+                t,
+                y[:, c],
+                linestyle=ls,
+                marker=marker,
+                markevery=(k * step // max(1, len(series)), step),
+                ms=3.5,
+                mfc="none",
+                lw=1.0,
+                color=f"C{k}",
+                zorder=3 + k,
+                label=f"{label_prefix}{name}",
+            )
+        ax.set_ylabel(f"v{'₁₂'[c]} (chart units per time unit)")
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time t")
+    axes[-1].set_xlabel("time t (time units)")
 
 
-def velocity_figure(t: np.ndarray, ideal: np.ndarray, series: dict[str, np.ndarray], path: Path, title: str) -> None:
+def velocity_figure(t: np.ndarray, ideal: np.ndarray, series: dict[str, np.ndarray], path: Path, title: str) -> Figure:
     """Velocity of the first follower: ideal vs each predictor (one-step predictions)."""
-    fig = Figure(figsize=(9, 6))
+    fig = print_figure(5.0)
     axes = fig.subplots(2, 1, sharex=True)
     velocity_panel(axes, t, ideal, series)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    legend_below(fig, axes[:1], ncol=len(series) + 1)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)
 
 
-def dmd_figure(panels: list[Any], path: Path, title: str) -> None:
+def dmd_figure(panels: list[Any], path: Path, title: str) -> Figure:
     """Fig. 7: one column per head IC, rows v₁ and v₂: ideal vs DMD with original and approximate data."""
-    fig = Figure(figsize=(6.5 * len(panels), 6))
+    fig = print_figure(5.2)
     axes = fig.subplots(2, len(panels), sharex=True, squeeze=False)
     for col, (label, t, ideal, series) in enumerate(panels):
         velocity_panel(axes[:, col], t, ideal, series)
-        axes[0, col].set_title(f"head {label}", fontsize=10)
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        axes[0, col].set_title(f"head {label}")
+    legend_below(fig, axes[:1, 0], ncol=3)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)

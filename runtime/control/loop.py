@@ -169,14 +169,16 @@ def control(
             w = csv.DictWriter(fh, fieldnames=FOLLOWER_FIELDS)
             w.writeheader()
             w.writerows(r.to_json() for r in result.rows)
-        from geoswarm.runtime.plots import velocity_figure
+        from geoswarm.runtime.plots import run_title, velocity_figure
 
         velocity_figure(
             result.t,
             result.ideal,
             {k: result.series[k] for k in ("odmd", "odmd_paper", "constant_velocity")},
             tmp / "velocity.png",
-            f"first follower, {handle.name}, data = {cc.data}, noise = {cc.noise:g}",
+            run_title(
+                config, f"first follower; data = {cc.data}, k = {cc.k}, ρ = {cc.rho:g}, velocity noise {cc.noise:g}"
+            ),
         )
 
     write_run(out, record, body, force)

@@ -42,7 +42,8 @@ class DesignConfig:
         kind="text",
         flag="--region",
         optional=True,
-        help="design a map of this chart rectangle instead of one run, e.g. x=-4:4,y=-4:4 (chart units; default: one run)",
+        help="design a map of this chart rectangle instead of one run, e.g. x=-4:4,y=-4:4 "
+        "(chart units; default: one run)",
     )
     head: tuple[float, ...] | None = same(
         SwarmConfig,

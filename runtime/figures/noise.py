@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from geoswarm.codegen.errors import SimulationError
 from geoswarm.runtime.backends import Backend
+from geoswarm.runtime.plots import SUPTITLE_PT, legend_below, print_figure, save
 
 SIGMAS = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 MODELS = {"off-surface": None, "on-surface": 0.0}  # --noise-height: the height's noise (None: σ)
@@ -71,33 +72,37 @@ def noise_rows(
     return rows
 
 
-def noise_figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+MARKERS = ("o", "s", "^", "D", "v", "P")  # one per estimator of SHOWN: coinciding curves still show
+
+
+def noise_figure(rows: list[dict[str, Any]], path: Path, title: str) -> Figure:
     """Median relative error (solid) and the median error bar E / median |K| (dashed, same colour) against σ,
     log–log, one panel per noise model; σ = 0 drawn at ZERO_AT."""
     models = list(dict.fromkeys(r["model"] for r in rows))
-    fig = Figure(figsize=(6.0 * len(models), 5.0))
-    axes = fig.subplots(1, len(models), squeeze=False)[0]
+    fig = print_figure(4.2)
+    axes = fig.subplots(1, len(models), squeeze=False, sharey=True)[0]
     colours = {n: f"C{k}" for k, n in enumerate(SHOWN)}
     for ax, model in zip(axes, models, strict=True):
-        for name in SHOWN:
+        for k, name in enumerate(SHOWN):
             sel = [r for r in rows if r["estimator"] == name and (r["model"] == model or r["sigma"] == 0)]
             sel.sort(key=lambda r: r["sigma"])
             s = np.array([r["sigma"] or ZERO_AT for r in sel])
             med = np.array([np.nan if r["median_pct"] is None else r["median_pct"] for r in sel])
-            ax.plot(s, med, "o-", color=colours[name], lw=1.3, ms=3.5, label=name)
+            z = 2 + len(SHOWN) - k  # the first on top: metric and ambient coincide at small σ
+            ax.plot(
+                s, med, "-", marker=MARKERS[k], mfc="none", color=colours[name], lw=1.1, ms=3.5, zorder=z, label=name
+            )
             if any(r["error_bar_pct"] is not None for r in sel):
                 bar = np.array([np.nan if r["error_bar_pct"] is None else r["error_bar_pct"] for r in sel])
-                ax.plot(s, bar, "--", color=colours[name], lw=1.0, label=f"{name}: median E / median |K|")
+                ax.plot(s, bar, "--", color=colours[name], lw=0.9, label=f"{name}: median E / median |K|")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ticks = [ZERO_AT, *SIGMAS[1:]]
-        ax.set_xticks(ticks)
-        ax.set_xticklabels(["0", *(f"{v:g}" for v in SIGMAS[1:])])
+        ax.set_xticks(ticks, ["0", *(f"{v:g}" for v in SIGMAS[1:])])
         ax.set_xlabel("position noise σ (chart units)")
-        ax.set_ylabel("median relative error |κ̂ − K| / |K| (%)")
         ax.set_title(f"{model} noise" + (" (height exact)" if model == "on-surface" else " (x, y and height)"))
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7, loc="upper left")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    axes[0].set_ylabel("median relative error |κ̂ − K| / |K| (%)")
+    legend_below(fig, axes, ncol=4)
+    fig.suptitle(title, fontsize=SUPTITLE_PT)
+    return save(fig, path)

@@ -47,6 +47,25 @@ ERROR_FIELDS = [
     "n_kept",
 ]
 STATS = ERROR_FIELDS[6:]  # the statistics of each estimator a row of Figs. 3–4 gives
+_PAPER = "N = 100 followers (left), d = 0.1, t_s = 0.1"
+# Each figure's title names its parameters (Fig. 5's counts are the run's; Fig. 8's title is the map's).
+TITLES = {
+    "fig1": f"Fig. 1: swarm lattice on sin(x/a)+cos(y/a), a = 2\n{_PAPER}, T = 20, head [0, 0, cos(π/18), sin(π/18)]",
+    "fig3": "Fig. 3: curvature error vs communication period t_s\n"
+    "N = 100 followers (left), d = 0.1, T = 10, head [0, 0, cos(π/18), sin(π/18)]",
+    "fig4": "Fig. 4: curvature error vs inter-agent distance d\n"
+    "N = 100 followers (left), t_s = 0.1, T = 10, head [0, 0, cos(π/18), sin(π/18)]",
+    "fig5": "Fig. 5: conjugate points on sin(x/a)+cos(y/a), a = 2, N = 100 followers on the RIGHT (--side right),\n"
+    "d = t_s = 0.1, T = 10, head [−5, −2, cos(4/π), sin(4/π)] as printed (on the left no geodesic reaches one):\n"
+    "{geodesics} of 101 orthogonal geodesics have a zero of J, first at s = {min_s:.2f}",
+    "fig6": "Fig. 6: striction curve on the hyperbolic paraboloid (x²−y²)/a, a = 20\n"
+    f"{_PAPER}, T = 10, head [0, 0, cos(π/4), sin(π/4)] (along x₁ = x₂)",
+    "fig7": "Fig. 7: first follower's velocity under online-DMD control on (x²+y²)/a, a = 20\n"
+    "N = 3 followers (left), k = 3, ρ = 1, d = t_s = 0.1, T = 10, no noise",
+    "fig9": "Fig. 9: curvature error vs position noise σ on sin(x/a)+cos(y/a), a = 2\n"
+    f"{_PAPER}, T = 10, head [0, 0, cos(π/18), sin(π/18)], seed 0",
+}
+PANEL_TITLES = {name: f"{name}: {expr}" for name, expr in POTENTIALS.items()}
 
 
 Libs = dict[str, tuple[Path, Backend]]
@@ -114,8 +133,7 @@ def fig1(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     formation_figure(
         arr,
         out / "fig1_formation.png",
-        "Fig. 1: swarm lattice on sin(x/a)+cos(y/a), a = 2\n"
-        "T = 20, N = 100 followers, d = 0.1, t_s = 0.1, head [0, 0, cos(π/18), sin(π/18)]",
+        TITLES["fig1"],
     )
     return {"name": "fig1_formation", "png": str(out / "fig1_formation.png"), "csv": str(out / "fig1_formation.csv")}
 
@@ -168,12 +186,7 @@ def fig34(
     stem = "fig3_error_ts" if which == "ts" else "fig4_error_d"
     _write_csv(out / f"{stem}.csv", ERROR_FIELDS, rows)
     group = "ts" if which == "ts" else "d"
-    title = (
-        "Fig. 3: curvature error vs communication period t_s (d = 0.1)"
-        if which == "ts"
-        else "Fig. 4: curvature error vs inter-agent distance d (t_s = 0.1)"
-    )
-    error_bars(rows, out / f"{stem}.png", group, title)
+    error_bars(rows, out / f"{stem}.png", group, TITLES["fig3" if which == "ts" else "fig4"], PANEL_TITLES)
     return {"name": stem, "png": str(out / f"{stem}.png"), "csv": str(out / f"{stem}.csv")}
 
 
@@ -187,10 +200,7 @@ def fig5(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
         {"arrays": r.arrays, "roots": r.roots},
         0.1,
         out / "fig5_conjugate.png",
-        "Fig. 5: conjugate points on sin(x/a)+cos(y/a), a = 2, head [−5, −2, cos(4/π), sin(4/π)] as "
-        f"printed,\nfollowers on the RIGHT (--side right; on the left no geodesic reaches one at d = 0.1): "
-        f"{r.conjugate.geodesics_with_zero} of 101 orthogonal geodesics have a zero of J, "
-        f"first at s = {r.conjugate.min_s:.2f}",
+        TITLES["fig5"].format(geodesics=r.conjugate.geodesics_with_zero, min_s=r.conjugate.min_s),
     )
     return {"name": "fig5_conjugate", "png": str(out / "fig5_conjugate.png"), "csv": str(out / "fig5_conjugate.csv")}
 
@@ -212,7 +222,7 @@ def fig6(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
         i,
         names,
         out / "fig6_striction.png",
-        "Fig. 6: striction curve, hyperbolic paraboloid a = 20, head along x₁ = x₂",
+        TITLES["fig6"],
     )
     return {"name": "fig6_striction", "png": str(out / "fig6_striction.png"), "csv": str(out / "fig6_striction.csv")}
 
@@ -247,7 +257,7 @@ def fig7(libs: Libs, out: Path, bar: Any) -> dict[str, str]:
     dmd_figure(
         panels,
         out / "fig7_dmd_velocity.png",
-        "Fig. 7: first follower's velocity under online-DMD control, elliptic paraboloid a = 20, k = 3, t_s = d = 0.1",
+        TITLES["fig7"],
     )
     return {
         "name": "fig7_dmd_velocity",
@@ -297,7 +307,7 @@ def fig9(libs: Libs, out: Path, bar: Any, workers: int, scheduler: str | None) -
     noise_figure(
         rows,
         out / "fig9_noise.png",
-        "Fig. 9: curvature error vs position noise σ, sin(x/a)+cos(y/a), a = 2, N = 100, d = t_s = 0.1, T = 10",
+        TITLES["fig9"],
     )
     return {"name": "fig9_noise", "png": str(out / "fig9_noise.png"), "csv": str(out / "fig9_noise.csv")}
 

@@ -163,9 +163,10 @@ def curvature_map(
         record.update(done[0].to_json())
         saved: dict[str, Any] = arrays
         np.savez_compressed(tmp / "map.npz", **saved)
-        from .plot import map_figure
+        from .plot import map_figure, map_title
 
-        map_figure(arrays, cfg.estimator, tmp / "map.png", f"{manifest.name}: {manifest.expression}", errors)
+        title = map_title(manifest.name, manifest.expression or "", cfg, list(manifest.runtime_params))
+        map_figure(arrays, cfg.estimator, tmp / "map.png", title, errors)
 
     write_run(out, record, body, force)
     made = done[0] if done else MapSummary(config)

@@ -168,9 +168,9 @@ def simulate(
         arrays: dict[str, Any] = result.arrays
         (np.savez_compressed if compress else np.savez)(tmp / "agents.npz", **arrays)
         if plot:
-            from geoswarm.runtime.plots import formation_figure
+            from geoswarm.runtime.plots import formation_figure, run_title
 
-            formation_figure(result.arrays, tmp / "formation.png", title=f"{manifest.name}: {config['potential']}")
+            formation_figure(result.arrays, tmp / "formation.png", title=run_title(config))
 
     write_run(out, record, body, force)
     r = done[0] if done else None
