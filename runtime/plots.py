@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.patches import Rectangle
 
 PRINT_WIDTH = 7.2  # inches: the full text width of a two-column page
@@ -58,7 +59,7 @@ def save(fig: Figure, path: Path) -> Figure:
         for axis in (ax.xaxis, ax.yaxis):
             axis.label.set_fontsize(LABEL_PT)
             axis.get_offset_text().set_fontsize(TICK_PT)
-        for title in (ax.title, ax._left_title, ax._right_title):
+        for title in (ax.title, getattr(ax, "_left_title"), getattr(ax, "_right_title")):  # noqa: B009 (no public Text)
             title.set_fontsize(min(TITLE_PT, title.get_fontsize()))
     fig.savefig(path)
     return fig
@@ -255,7 +256,9 @@ def striction_figure(arrays: dict[str, np.ndarray], agent: int, names: list[str]
     axk.set_ylabel(f"curvature at follower {agent}")
     axk.set_title("chart_vector reads 0 on the striction curve;\nmetric-based estimators track K")
     axk.grid(alpha=0.3)
-    fig.get_layout_engine().set(wspace=0.08)  # the colour bar's label clear of the next panel's
+    engine = fig.get_layout_engine()
+    if isinstance(engine, ConstrainedLayoutEngine):
+        engine.set(wspace=0.08)  # the colour bar's label clear of the next panel's
     legend_below(fig, [ax, axk], ncol=3)
     fig.suptitle(title, fontsize=SUPTITLE_PT)
     return save(fig, path)
