@@ -242,6 +242,13 @@ def test_every_figure_reads_at_its_printed_size(name, tmp_path):
     fig = _figures()[name](tmp_path / "f.png")
     assert (tmp_path / "f.png").stat().st_size > 20_000
     assert layout_problems(fig) == []
+    if name == "fig7":  # each DMD line over the ideal band, with markers that show where they coincide
+        for ax in fig.axes:
+            ideal, *dmd = ax.get_lines()
+            assert dmd and all(line.get_zorder() > ideal.get_zorder() and line.get_marker() != "None" for line in dmd)
+    if name.startswith("fig8"):  # the signed errors each on a scale of their own, not K's
+        limits = [ax.get_images()[0].get_clim() for ax in fig.axes if ax.get_images()]
+        assert len(set(limits[:4])) == 1 and len(set(limits[:6])) == 3
 
 
 def test_the_print_check_catches_a_crowded_figure():
