@@ -84,3 +84,79 @@ def test_m4_counts_are_instructions():
     for fn in ("geodesic_rk4", "jacobi_rk4", "odmd_update", "casadi_geodesic_rk4"):
         assert 20 < got[fn] < 1e5, fn
     assert got["jacobi_rk4"] > got["geodesic_rk4"]  # twice the state, the variational terms on top
+
+
+# The checksum test of the kernel bench (issue 21): every timing program, ours and the peers', sums all of
+# its function's outputs over all points, so no output can be dropped unseen. A small potential, a real compiler.
+CHECK_CASE = ("chk", "x**2*y/4 + sin(x/a)", "x,y", "a", ("christoffel", "gaussian_curvature"))
+
+
+def _perturb_last(path, pattern):
+    """Add 1 to the formula of the last output assignment matching ``pattern`` (groups: target, formula)."""
+    import re
+
+    text = path.read_text()
+    m = list(re.finditer(pattern, text, re.M))[-1]
+    path.write_text(f"{text[: m.start()]}{m.group(1)}({m.group(2)}) + 1;{text[m.end() :]}")
+
+
+@pytest.fixture
+def chk_folder(tmp_path):
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    name, expr, coords, params, parts = CHECK_CASE
+    write_generated(Potential.parse(expr, coords.split(","), {params: None}, name=name), tmp_path / name, kernel=parts)
+    return tmp_path
+
+
+def _ours(tmp_path):
+    from geoswarm.runtime.bench.kernel import _our_timer, run_timer
+
+    name, *_, parts = CHECK_CASE
+    return run_timer(_our_timer(tmp_path / name, name, parts, tmp_path))
+
+
+def test_casadi_peer_checksum_sees_every_output(chk_folder):
+    """CasADi's C sums to geoswarm's checksum; +1 on its last output moves the checksum by the 1024 points;
+    p comes from the command line (another value, another checksum)."""
+    from geoswarm.runtime.bench.kernel import CASADI_C_KERNEL, casadi_timer, run_peer_values, run_timer
+
+    name, *_ = CHECK_CASE
+    ours = _ours(chk_folder)
+    sizes = run_peer_values(CASADI_C_KERNEL, [str(chk_folder / name / "casadi" / "kernel.casadi"), str(chk_folder)])
+    exe = casadi_timer(chk_folder, 2, [int(v) for v in sizes[1:]])
+    before = run_timer(exe)
+    assert before.checksum == pytest.approx(ours.checksum, rel=1e-12) and before.ns[0] > 0
+    assert run_timer(exe, "3").checksum != before.checksum
+    _perturb_last(chk_folder / "casadi" / "peer.c", r"(res\[0\]\[\d+\]=)([^;]+);")
+    after = run_timer(casadi_timer(chk_folder, 2, [int(v) for v in sizes[1:]]))
+    assert after.checksum - before.checksum == pytest.approx(1024, rel=1e-9)
+
+
+def test_our_checksum_sees_every_output(chk_folder):
+    """The same for geoswarm's own timing program: +1 on the kernel's last output is 1024 on the checksum."""
+    name, *_ = CHECK_CASE
+    before = _ours(chk_folder)
+    _perturb_last(chk_folder / name / f"{name}.c", r"^(\s+out\[\d+\] = )([^;]+);")
+    assert _ours(chk_folder).checksum - before.checksum == pytest.approx(1024, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_symforce_peer_checksum_sees_every_output(chk_folder):
+    """SymForce's fused C++ sums to geoswarm's checksum, and +1 on its last output moves it by 1024: the
+    inlined function's outputs are all kept (before issue 21 only o0(0) was, and p = 2 was a constant)."""
+    pytest.importorskip("symforce")
+    from geoswarm.runtime.bench.kernel import SYMFORCE_KERNEL, eigen_include, run_peer_values, run_timer, symforce_timer
+
+    if eigen_include() is None:
+        pytest.skip("no Eigen headers")
+    _, expr, coords, params, parts = CHECK_CASE
+    sizes = [
+        int(v) for v in run_peer_values(SYMFORCE_KERNEL, [expr, coords, params, ",".join(parts), str(chk_folder)])[1:]
+    ]
+    before = run_timer(symforce_timer(chk_folder, 2, 1, sizes))
+    assert before.checksum == pytest.approx(_ours(chk_folder).checksum, rel=1e-12)
+    _perturb_last(next((chk_folder / "symforce").rglob("peer_kernel.h")), r"^(\s+_o\d+\(\d+, 0\) = )(.+);$")
+    after = run_timer(symforce_timer(chk_folder, 2, 1, sizes))
+    assert after.checksum - before.checksum == pytest.approx(1024, rel=1e-9)

@@ -1,6 +1,7 @@
 """Shared parts of ``geoswarm bench``: the row of docs/cli.md, medians, and peers run with a time cap.
 
-Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm).
+Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm), and a row
+with a peer says in its note who is ahead and by how much ("geoswarm ahead 1.81×").
 Peers that may hang run in a subprocess with a 60 s cap and get
 ``peer_value: null, note: "timeout"``.
 """
@@ -62,6 +63,14 @@ class BenchResult:
         return {"rows": [r.to_json() for r in self.rows]}
 
 
+def verdict(ratio: float, ours: str = "geoswarm", peer: str = "peer") -> str:
+    """Who is ahead and by how much, from ``ratio = peer_value / value``: "geoswarm ahead 1.81×",
+    "peer ahead 1.20×", or "level (1.00×)" when the two agree to the two decimals shown."""
+    if f"{ratio:.2f}" == "1.00":
+        return "level (1.00×)"
+    return f"{ours} ahead {ratio:.2f}×" if ratio > 1 else f"{peer} ahead {1 / ratio:.2f}×"
+
+
 def row(
     section: str,
     case: str,
@@ -70,9 +79,13 @@ def row(
     peer: str | None = None,
     peer_value: float | None = None,
     note: str = "",
+    ahead: tuple[str, str] | None = ("geoswarm", "peer"),
 ) -> Row:
-    """One bench row; ``ratio = peer_value / value`` when both are known."""
+    """One bench row; ``ratio = peer_value / value`` when both are known, and then the note starts with
+    :func:`verdict` under the two sides' names ``ahead`` (None: a ratio that is no race, such as a share)."""
     ratio = (peer_value / value) if (peer_value is not None and value) else None
+    if ratio is not None and ratio > 0 and ahead is not None:
+        note = verdict(ratio, *ahead) + (f"; {note}" if note else "")
     return Row(section, case, value, unit, peer, peer_value, ratio, note)
 
 

@@ -9,9 +9,11 @@ import shutil
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from geoswarm.codegen.c_templates import render
+from geoswarm.codegen.toolchain import HOST
 
 from .core import Row, row, run_peer_values
 from .peers import CASADI_C_KERNEL, SYMFORCE_KERNEL
@@ -20,6 +22,37 @@ KERNEL_CASES = [
     ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", "", ("christoffel", "riemann", "scalar_curvature")),
     ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
 ]
+# Every timing program, geoswarm's and the peers', is compiled with these (the library's host optimisation;
+# NDEBUG as a release build of Eigen wants) and run with p on its command line, so none can fold p in.
+OPT_FLAGS = (*HOST.opt_flags, "-DNDEBUG")
+C_CMD = ("cc", "-std=gnu99")
+CXX_CMD = ("c++", "-std=gnu++14")
+PARAM = "2"
+
+
+@dataclass(frozen=True)
+class Timing:
+    """What a timing program prints: its best ns/point per timed loop, and the sum of every output of its
+    function over all the points (the checksum: change any output's formula and it changes)."""
+
+    ns: tuple[float, ...]
+    checksum: float
+
+
+def compile_timer(src: Path, exe: Path, includes: tuple[Path, ...] = (), first: Path | None = None) -> Path:
+    """Compile a timing program with :data:`OPT_FLAGS` (C++ for ``.cc``); ``first`` is ``-include``d, so the
+    function under test is in the timer's translation unit and can inline into its loop, as header-only
+    C++ does."""
+    cmd = [*(CXX_CMD if src.suffix == ".cc" else C_CMD), *OPT_FLAGS, *(f"-I{d}" for d in includes)]
+    cmd += ["-include", str(first)] if first is not None else []
+    subprocess.run([*cmd, str(src), "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    return exe
+
+
+def run_timer(exe: Path, param: str = PARAM) -> Timing:
+    """Run a timing program with the parameter value ``param`` on its command line."""
+    lines = subprocess.run([str(exe), param], check=True, capture_output=True, text=True).stdout.splitlines()
+    return Timing(tuple(float(v) for v in lines[0].split()), float(lines[1].split()[1]))
 
 
 def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> Path:
@@ -27,24 +60,70 @@ def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> P
     calls = " ".join(
         f"{name}_{q}(x + i * {name.upper()}_DIM, p, out + {name.upper()}_KERNEL_{q.upper()});" for q in parts
     )
-    src, exe = dest / "timer.c", dest / "geoswarm_timer"
+    src = dest / "timer.c"
     src.write_text(render("bench/kernel_timer.c.j2", prefix=name, macro=name.upper(), separate=calls))
-    # one translation unit, as SymForce's header-only C++ is: the call can inline into the loop
-    cmd = ["cc", "-std=gnu99", "-O2", f"-I{folder}", "-include", str(folder / f"{name}.c"), str(src), "-lm"]
-    subprocess.run([*cmd, "-o", str(exe)], check=True, capture_output=True)
-    return exe
+    return compile_timer(src, dest / "geoswarm_timer", (folder,), folder / f"{name}.c")
 
 
-def _alternate(programs: dict[str, Path], rounds: int = 5) -> dict[str, list[float]]:
+def eigen_include() -> Path | None:
+    """Eigen's headers for SymForce's C++: the system's, else the copy CasADi ships (always installed)."""
+    import casadi
+
+    dirs = [Path("/usr/include/eigen3"), Path("/usr/local/include/eigen3")]
+    dirs.append(Path(casadi.__file__).parent / "include" / "eigen3")
+    return next((d for d in dirs if (d / "Eigen").is_dir()), None)
+
+
+def symforce_timer(dest: Path, dim: int, npar: int, sizes: list[int]) -> Path:
+    """Render and compile the timing program of the SymForce function the peer script wrote into DEST."""
+    eigen = eigen_include()
+    if eigen is None:
+        raise RuntimeError("Eigen headers not found (apt-get install libeigen3-dev)")
+    names = [f"o{k}" for k in range(len(sizes))]
+    src = dest / "symforce_timer.cc"
+    src.write_text(
+        render(
+            "bench/symforce_timer.cc.j2",
+            header=next((dest / "symforce").rglob("peer_kernel.h")),
+            dim=dim,
+            npar=max(npar, 1),
+            outputs=[{"name": o, "size": s} for o, s in zip(names, sizes, strict=True)],
+            args=", ".join(f"&{o}" for o in names),
+            escape=", ".join(f'"r"(&{o})' for o in names),
+            sums=" + ".join(f"{o}.sum()" for o in names),
+        )
+    )
+    return compile_timer(src, dest / "symforce_timer", (eigen,))
+
+
+def casadi_timer(dest: Path, dim: int, sizes: list[int]) -> Path:
+    """Render and compile the timing program of the CasADi C the peer script wrote into DEST/casadi."""
+    nnz, sz_w, sz_iw, sz_arg, sz_res, npar = sizes
+    src = dest / "casadi_timer.c"
+    src.write_text(
+        render(
+            "bench/casadi_timer.c.j2",
+            dim=dim,
+            nnz=nnz,
+            sz_w=max(sz_w, 1),
+            sz_iw=max(sz_iw, 1),
+            sz_arg=max(sz_arg, 2),
+            sz_res=max(sz_res, 1),
+            npar=max(npar, 1),
+        )
+    )
+    return compile_timer(src, dest / "casadi_timer", (dest / "casadi",), dest / "casadi" / "peer.c")
+
+
+def _alternate(programs: dict[str, Path], rounds: int = 5) -> dict[str, Timing]:
     """Run the timing programs in turn, ``rounds`` times, keeping each one's best: interleaved, so a noisy
-    stretch of the machine slows all of them instead of one."""
-    best: dict[str, list[float]] = {}
+    stretch of the machine slows all of them instead of one. A program's checksum is the same every run."""
+    best: dict[str, Timing] = {}
     for _ in range(rounds):
         for key, exe in programs.items():
-            vals = [
-                float(v) for v in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
-            ]
-            best[key] = [min(a, b) for a, b in zip(best.get(key, vals), vals, strict=True)]
+            t = run_timer(exe)
+            ns = tuple(min(a, b) for a, b in zip(best[key].ns, t.ns, strict=True)) if key in best else t.ns
+            best[key] = Timing(ns, t.checksum)
     return best
 
 
@@ -91,8 +170,36 @@ def _peer(code: str, args: list[str]) -> tuple[list[float] | None, str]:
     return values, "" if values is not None else "timeout"
 
 
+def _build_peers(
+    name: str, expr: str, coords: str, params: str, parts: tuple[str, ...], tmp: Path
+) -> tuple[dict[str, Path], float | None, dict[str, str]]:
+    """Generate and compile SymForce's and CasADi's timing programs into TMP: (programs, SymForce's generation
+    seconds, a note per peer that could not be built)."""
+    dim, npar = len(coords.split(",")), len([q for q in params.split(",") if q])
+    programs: dict[str, Path] = {}
+    notes = {"symforce": "", "casadi": ""}
+    sf, notes["symforce"] = _peer(SYMFORCE_KERNEL, [expr, coords, params, ",".join(parts), str(tmp)])
+    ca, notes["casadi"] = _peer(CASADI_C_KERNEL, [str(tmp / name / "casadi" / "kernel.casadi"), str(tmp)])
+    try:
+        if sf:
+            programs["symforce"] = symforce_timer(tmp, dim, npar, [int(v) for v in sf[1:]])
+    except (RuntimeError, subprocess.CalledProcessError) as exc:
+        notes["symforce"] = str(exc) if isinstance(exc, RuntimeError) else f"c++ failed: {exc.stderr[-200:]}"
+    if ca:
+        programs["casadi"] = casadi_timer(tmp, dim, [int(v) for v in ca[1:]])
+    return programs, (sf[0] if sf else None), notes
+
+
+def agreement(ours: float, theirs: float) -> str:
+    """The peer's checksum against geoswarm's: the same maths over the same points sums to the same number."""
+    rel = abs(theirs - ours) / max(abs(ours), 1e-300)
+    return f"checksum agrees to {rel:.0e}" if rel <= 1e-9 else f"checksum differs: {theirs:.12g} vs ours {ours:.12g}"
+
+
 def bench_kernel() -> list[Row]:
-    """ns/point of the fused kernel beside SymForce's fused C++ and CasADi's C, and generation time."""
+    """ns/point of the fused kernel beside SymForce's fused C++ and CasADi's C, and generation time. Every
+    program keeps all its outputs alive, reads p at run time, is compiled with :data:`OPT_FLAGS` and prints
+    the checksum of its outputs, which the rows compare with geoswarm's."""
     from geoswarm.codegen import Potential
     from geoswarm.codegen.folder import write_generated
 
@@ -104,51 +211,54 @@ def bench_kernel() -> list[Row]:
             t0 = time.perf_counter()
             write_generated(pot, folder, kernel=parts)
             gen_s = time.perf_counter() - t0
-            programs = {"ours": _our_timer(folder, name, parts, dest)}
+            peers, sf_gen, notes = _build_peers(name, expr, coords, params, parts, dest)
             share = check_share(folder, name)
-            sf, sf_note = _peer(SYMFORCE_KERNEL, [expr, coords, params, ",".join(parts), tmp])
-            kernel_casadi = str(folder / "casadi" / "kernel.casadi")
-            ca_c, ca_note = _peer(CASADI_C_KERNEL, [kernel_casadi, str(pot.dim), "1", tmp])
-            programs.update({k: dest / f"{k}_timer" for k, v in (("symforce", sf), ("casadi", ca_c)) if v})
-            best = _alternate(programs)
-        fused, separate = best["ours"]
-
-        def peer(key: str) -> float | None:
-            return best[key][0] if key in best else None
-
-        case = f"{name} kernel {'+'.join(parts)}"
-        note = "best of 5 alternating runs x 15 x 20480 calls"
-        sf_ns = peer("symforce")
-        goal = (
-            f"{note}; goal >= 1.3x symforce: {'met' if sf_ns / fused >= 1.3 else 'missed'} "
-            "(the exact finiteness test costs 7-12 %; symforce has none)"
-            if sf_ns
-            else ""
-        )
-        rows += [
-            row("kernel", case, fused, "ns/point", "symforce fused C++", sf_ns, sf_note or goal),
-            row("kernel", case, fused, "ns/point", "casadi C (kernel.casadi)", peer("casadi"), ca_note or note),
-            row("kernel", case, fused, "ns/point", "geoswarm, the parts one by one", separate, note),
-            row(
-                "kernel",
-                f"{name} finiteness check share",
-                None if share is None else 100 * share,
-                "% instr",
-                note="valgrind not installed"
-                if share is None
-                else f"the summing and the test, by valgrind; goal <= 5 %: {'met' if share <= 0.05 else 'missed'}",
-            ),
-            row(
-                "kernel",
-                f"{name} generate (every file)",
-                gen_s,
-                "s",
-                "symforce codegen",
-                sf[0] if sf else None,
-                sf_note,
-            ),
-        ]
+            best = _alternate({"ours": _our_timer(folder, name, parts, dest), **peers})
+        rows += _kernel_rows(name, parts, best, notes, share, gen_s, sf_gen)
     return rows
+
+
+def _kernel_rows(
+    name: str,
+    parts: tuple[str, ...],
+    best: dict[str, Timing],
+    notes: dict[str, str],
+    share: float | None,
+    gen_s: float,
+    sf_gen: float | None,
+) -> list[Row]:
+    ours = best["ours"]
+    fused, separate = ours.ns
+    case = f"{name} kernel {'+'.join(parts)}"
+    how = f"best of 5 alternating runs x 15 x 20480 calls, {' '.join(OPT_FLAGS)}, p read at run time"
+
+    def peer(key: str) -> tuple[float | None, str]:
+        if key not in best:
+            return None, notes[key]
+        return best[key].ns[0], f"{how}; {agreement(ours.checksum, best[key].checksum)}"
+
+    sf_ns, sf_note = peer("symforce")
+    if sf_ns:
+        met = "met" if sf_ns / fused >= 1.3 else "missed"
+        sf_note += f"; goal >= 1.3x symforce: {met} (the exact finiteness test costs 7-12 %; symforce has none)"
+    check_note = (
+        "valgrind not installed"
+        if share is None
+        else f"the summing and the test, by valgrind; goal <= 5 %: {'met' if share <= 0.05 else 'missed'}"
+    )
+    return [
+        row("kernel", case, fused, "ns/point", "symforce fused C++", sf_ns, sf_note),
+        row("kernel", case, fused, "ns/point", "casadi C (kernel.casadi)", *peer("casadi")),
+        row("kernel", case, fused, "ns/point", "geoswarm, the parts one by one", separate, how, ("fused", "parts")),
+        row(
+            "kernel",
+            f"{name} finiteness check share",
+            None if share is None else 100 * share,
+            "% instr",
+            note=check_note,
+        ),
+        row("kernel", f"{name} generate (every file)", gen_s, "s", "symforce codegen", sf_gen, notes["symforce"]),
+    ]
 
 
 def cyclic(n: int) -> str:

@@ -1,20 +1,22 @@
-# ruff: noqa: E501  (the peer programs are text; their long lines are C++ and Python inside strings)
-"""Peer programs of ``geoswarm bench kernel``, run in their own process: SymForce and CasADi's C generator.
+# ruff: noqa: E501  (the peer programs are text; their long lines are Python inside strings)
+"""Peer generators of ``geoswarm bench kernel`` and ``bench generate``, run in their own process: SymForce and
+CasADi's C code generator.
 
-SymForce (the ``bench`` extra) derives the same graph closed forms with its
-own symbolic engine, generates its fused C++ function and times it with
-Eigen; CasADi's code generator emits C for the folder's saved
-``kernel.casadi``. Each builds its timing program into the folder given as
-its last argument and prints its code-generation seconds; the bench runs
-the programs itself, alternately with geoswarm's, so that machine noise
-hits all of them alike.
+Each script only generates its peer's code into the folder given as its last
+argument and prints, on its last line, its code-generation seconds and the
+output sizes its timing program needs. The timing programs
+(``templates/c/bench/symforce_timer.cc.j2``, ``casadi_timer.c.j2``) are
+rendered and compiled by :mod:`.kernel` with the same flags as geoswarm's own,
+so every program keeps all its outputs alive, reads p at run time and prints
+a checksum of all its outputs.
 """
 
 from __future__ import annotations
 
-# argv: expression (the benchmark's own fixed cases), coords, params, parts, output folder
+# argv: expression (the benchmark's own fixed cases), coords, params, parts, output folder.
+# Prints: generation seconds, then the length of each output vector (in the order of parts).
 SYMFORCE_KERNEL = r"""
-import pathlib, subprocess, sys, tempfile, time
+import pathlib, sys, time
 import symforce
 symforce.set_epsilon_to_symbol()
 import symforce.symbolic as sf
@@ -46,77 +48,20 @@ cg = codegen.Codegen(
     config=codegen.CppConfig(),
     name="peer_kernel",
 )
-tmp = pathlib.Path(tempfile.mkdtemp())
-cg.generate_function(output_dir=tmp, skip_directory_nesting=True)
-gen_s = time.perf_counter() - t0
-hdr = next(tmp.rglob("peer_kernel.h"))
-decl = "".join(f"Eigen::Matrix<double,{m.shape[0]},1> o{k};" for k, m in enumerate(mats))
-args = ", ".join(f"&o{k}" for k in range(len(mats)))
-sink = " + ".join(f"o{k}(0)" for k in range(len(mats)))
-timer = f'''
-#include <chrono>
-#include <cstdio>
-#include "{hdr}"
-int main() {{
-  const int N = 1024; static double xs[N * {n}];
-  for (int i = 0; i < N * {n}; ++i) xs[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
-  Eigen::Matrix<double,{n},1> x; Eigen::Matrix<double,{len(ps)},1> p; p.setConstant(2.0);
-  {decl}
-  double best = 1e30, s = 0;
-  for (int rep = 0; rep < 15; ++rep) {{
-    auto t0 = std::chrono::steady_clock::now();
-    for (int k = 0; k < 20; ++k) for (int i = 0; i < N; ++i) {{
-      for (int j = 0; j < {n}; ++j) x(j) = xs[i * {n} + j];
-      sym::PeerKernel<double>(x, p, {args}); s += {sink};
-    }}
-    double ns = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count() / (20.0 * N);
-    if (ns < best) best = ns;
-  }}
-  std::fprintf(stderr, "%g\\n", s); std::printf("%.3f\\n", best);
-}}
-'''
-(tmp / "timer.cc").write_text(timer)
-eigen = [d for d in ("/usr/include/eigen3", "/usr/local/include/eigen3") if pathlib.Path(d, "Eigen").is_dir()]
-if not eigen:
-    sys.exit("Eigen headers not found (apt-get install libeigen3-dev)")
-subprocess.run(["c++", "-std=c++14", "-O2", f"-I{eigen[0]}", str(tmp / "timer.cc"), "-o", str(dest / "symforce_timer")], check=True)
-print(gen_s)
+cg.generate_function(output_dir=dest / "symforce", skip_directory_nesting=True)
+print(time.perf_counter() - t0, *(m.shape[0] for m in mats))
 """
 
-# argv: kernel.casadi path, dim, nparam, output folder
+# argv: kernel.casadi path, output folder.
+# Prints: generation seconds, nnz of the output, sz_w, sz_iw, sz_arg, sz_res, nnz of the parameter input.
 CASADI_C_KERNEL = r"""
-import pathlib, subprocess, sys, tempfile, time
+import pathlib, sys, time
 import casadi as ca
-path, n, npar, dest = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), pathlib.Path(sys.argv[4])
-f = ca.Function.load(path)
-tmp = pathlib.Path(tempfile.mkdtemp())
+f, dest = ca.Function.load(sys.argv[1]), pathlib.Path(sys.argv[2])
 t0 = time.perf_counter()
+(dest / "casadi").mkdir(parents=True, exist_ok=True)
 cg = ca.CodeGenerator("peer.c", {"with_header": True})
 cg.add(f)
-cg.generate(str(tmp) + "/")
-gen_s = time.perf_counter() - t0
-timer = f'''
-#include <stdio.h>
-#include <time.h>
-#include "peer.h"
-#define NPTS 1024
-int main(void) {{
-  static casadi_real xs[NPTS * {n}], out[{f.nnz_out(0)}], w[{max(f.sz_w(), 1)}];
-  static casadi_int iw[{max(f.sz_iw(), 1)}];
-  casadi_real p[{max(npar, 1)}] = {{2}}; const casadi_real *arg[{max(f.sz_arg(), 2)}]; casadi_real *res[{max(f.sz_res(), 1)}];
-  struct timespec t0, t1; double best = 1e30, s = 0; int rep, k, i;
-  for (i = 0; i < NPTS * {n}; ++i) xs[i] = -2.0 + 4.0 * ((i * 7919) % 1000) / 1000.0;
-  arg[1] = p; res[0] = out;
-  for (rep = 0; rep < 15; ++rep) {{
-    clock_gettime(CLOCK_MONOTONIC, &t0);
-    for (k = 0; k < 20; ++k) for (i = 0; i < NPTS; ++i) {{ arg[0] = xs + i * {n}; kernel(arg, res, iw, w, 0); s += out[0]; }}
-    clock_gettime(CLOCK_MONOTONIC, &t1);
-    {{ double ns = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (20.0 * NPTS); if (ns < best) best = ns; }}
-  }}
-  fprintf(stderr, "%g\\n", s); printf("%.3f\\n", best); return 0;
-}}
-'''
-(tmp / "timer.c").write_text(timer)
-subprocess.run(["cc", "-std=gnu99", "-O2", f"-I{tmp}", "-include", str(tmp / "peer.c"), str(tmp / "timer.c"), "-lm", "-o", str(dest / "casadi_timer")], check=True)
-print(gen_s)
+cg.generate(str(dest / "casadi") + "/")
+print(time.perf_counter() - t0, f.nnz_out(0), f.sz_w(), f.sz_iw(), f.sz_arg(), f.sz_res(), f.nnz_in(1))
 """
