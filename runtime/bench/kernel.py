@@ -200,6 +200,8 @@ def bench_kernel() -> list[Row]:
     """ns/point of the fused kernel beside SymForce's fused C++ and CasADi's C, and generation time. Every
     program keeps all its outputs alive, reads p at run time, is compiled with :data:`OPT_FLAGS` and prints
     the checksum of its outputs, which the rows compare with geoswarm's."""
+    from sympy.core.cache import clear_cache
+
     from geoswarm.codegen import Potential
     from geoswarm.codegen.folder import write_generated
 
@@ -208,6 +210,7 @@ def bench_kernel() -> list[Row]:
         pot = Potential.parse(expr, coords.split(","), {p: None for p in params.split(",") if p}, name=name)
         with tempfile.TemporaryDirectory() as tmp:
             folder, dest = Path(tmp) / name, Path(tmp)
+            clear_cache()  # a cold SymPy cache, as SymForce's fresh process has
             t0 = time.perf_counter()
             write_generated(pot, folder, kernel=parts)
             gen_s = time.perf_counter() - t0

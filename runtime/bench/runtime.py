@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import statistics
 import subprocess
 import tempfile
 import time
@@ -277,10 +278,83 @@ def _c_odmd_ns(folder: Path, n: int) -> float:
 C_ODMD_MAX_N = 100  # 3·n² doubles of stack in NAME_odmd_init: 240 kB at 100, 24 MB at 1000
 
 
-def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 100, 1000)) -> list[Row]:
-    """Online-DMD update time per step for n = 2, 4, 100: Python and C, beside the odmd package."""
-    from geoswarm.runtime.build import build_m4
+def _python_dmd_rows(n: int, updates: int, peer: Any, rng: np.random.Generator) -> tuple[list[Row], float]:
+    """Rows of geoswarm's Python update at size n beside ``odmd`` (as installed: default BLAS threads) and
+    beside itself without the one-thread rule; returns them and geoswarm's seconds per update."""
     from geoswarm.runtime.control import OnlineDMD
+    from geoswarm.runtime.control.blas_threads import blas_switch
+    from geoswarm.runtime.control.odmd import SINGLE_THREAD_N
+
+    count = updates if n <= 100 else max(20, updates // 10)  # the peer takes ~20 ms an update at n = 1000
+    X, Y = rng.standard_normal((n, count + n + 1)), rng.standard_normal((n, count + n + 1))
+    cols = [(X[:, t].copy(), Y[:, t].copy()) for t in range(n + 1, X.shape[1])]
+    ours = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
+    raw = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
+    theirs = None
+    if peer is not None:
+        theirs = peer.OnlineDMD(n, 1.0)
+        theirs.initialize(X[:, : n + 1], Y[:, : n + 1])
+    switch = blas_switch()
+
+    def peer_one_thread() -> None:
+        before = switch.single() if switch else ()
+        try:
+            [theirs.update(x, y) for x, y in cols]
+        finally:
+            if switch:
+                switch.restore(before)
+
+    # interleaved rounds, so a noisy stretch of the machine slows every variant alike
+    times: dict[str, list[float]] = {"ours": [], "raw": [], "peer": [], "peer1": []}
+    for _ in range(3):
+        times["ours"].append(median_time(lambda: [ours.update(x, y) for x, y in cols], 1))
+        if n >= SINGLE_THREAD_N:  # the update as it was: BLAS on OpenBLAS's default threads (no checks)
+            times["raw"].append(median_time(lambda: [raw._update_blas(x, y) for x, y in cols], 1))
+        if theirs is not None:
+            times["peer"].append(median_time(lambda: [theirs.update(x, y) for x, y in cols], 1))
+            times["peer1"].append(median_time(peer_one_thread, 1))
+    ns = {k: statistics.median(v) / len(cols) * 1e9 for k, v in times.items() if v}
+    case = f"Python update n={n}"
+    rule = f"one BLAS thread from n = {SINGLE_THREAD_N}" + ("" if switch else " (no OpenBLAS found: not applied)")
+    if theirs is None:
+        rows = [row("dmd", case, ns["ours"], "ns/update", note="odmd not installed")]
+    else:
+        note = (
+            f"same data, weighting 1, odmd as installed (default BLAS threads); odmd on one thread {ns['peer1']:.0f} ns"
+        )
+        rows = [row("dmd", case, ns["ours"], "ns/update", "odmd.OnlineDMD.update", ns["peer"], f"{note}; {rule}")]
+    if "raw" in ns:
+        rows.append(
+            row(
+                "dmd",
+                case,
+                ns["ours"],
+                "ns/update",
+                "geoswarm on OpenBLAS's default threads",
+                ns["raw"],
+                "the same update without the one-thread rule",
+                ("one thread", "default threads"),
+            )
+        )
+    return rows, ns["ours"] * 1e-9
+
+
+def _c_dmd_row(folder: Path, n: int, py_s: float) -> Row:
+    """The generated C update at size n beside geoswarm's Python one (n <= C_ODMD_MAX_N)."""
+    case = f"C sincos_odmd_update n={n}"
+    if n > C_ODMD_MAX_N:
+        note = f"not run: odmd_init keeps 3·n² reals on the stack (no malloc), {24 * n * n / 1e6:.0f} MB"
+        return row("dmd", case, None, "ns/update", note=note)
+    c_ns = _c_odmd_ns(folder, n)
+    goal = "met" if c_ns <= 11e3 else "missed (SSE2 throughput; -march=native halves it)"
+    note = "C timing loop, -O2, best of 15" + (f"; goal <= 11 us: {goal}" if n == 100 else "")
+    return row("dmd", case, c_ns, "ns/update", "geoswarm Python OnlineDMD", py_s * 1e9, note, ("C", "Python"))
+
+
+def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 50, 100, 200, 300, 1000)) -> list[Row]:
+    """Online-DMD update time per step for each n: Python beside the odmd package (and beside itself on
+    OpenBLAS's default threads), and the C update for n <= 100."""
+    from geoswarm.runtime.build import build_m4
 
     folder = Path(str(resources.files("geoswarm.generated"))) / "sincos"
     try:
@@ -290,56 +364,8 @@ def bench_dmd(updates: int = 2000, sizes: tuple[int, ...] = (2, 4, 100, 1000)) -
     rows = []
     rng = np.random.default_rng(0)
     for n in sizes:
-        count = updates if n <= 100 else max(20, updates // 10)  # the peer takes ~20 ms an update at n = 1000
-        X, Y = rng.standard_normal((n, count + n + 1)), rng.standard_normal((n, count + n + 1))
-        ours = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
-        cols = [(X[:, t].copy(), Y[:, t].copy()) for t in range(n + 1, X.shape[1])]
-        py_s = median_time(lambda: [ours.update(x, y) for x, y in cols], 3) / len(cols)
-        if peer is not None:
-            theirs = peer.OnlineDMD(n, 1.0)
-            theirs.initialize(X[:, : n + 1], Y[:, : n + 1])
-            peer_s = median_time(lambda: [theirs.update(x, y) for x, y in cols], 3) / len(cols)
-            rows.append(
-                row(
-                    "dmd",
-                    f"Python update n={n}",
-                    py_s * 1e9,
-                    "ns/update",
-                    "odmd.OnlineDMD.update",
-                    peer_s * 1e9,
-                    "same data, weighting 1",
-                )
-            )
-        else:
-            rows.append(row("dmd", f"Python update n={n}", py_s * 1e9, "ns/update", note="odmd not installed"))
-        if n > C_ODMD_MAX_N:
-            rows.append(
-                row(
-                    "dmd",
-                    f"C sincos_odmd_update n={n}",
-                    None,
-                    "ns/update",
-                    note=f"not run: odmd_init keeps 3·n² reals on the stack (no malloc), {24 * n * n / 1e6:.0f} MB",
-                )
-            )
-            continue
-        c_ns = _c_odmd_ns(folder, n)
-        rows.append(
-            row(
-                "dmd",
-                f"C sincos_odmd_update n={n}",
-                c_ns,
-                "ns/update",
-                "geoswarm Python OnlineDMD",
-                py_s * 1e9,
-                "C timing loop, -O2, best of 15"
-                + (
-                    f"; goal <= 11 us: {'met' if c_ns <= 11e3 else 'missed (SSE2 throughput; -march=native halves it)'}"
-                    if n == 100
-                    else ""
-                ),
-            )
-        )
+        py_rows, py_s = _python_dmd_rows(n, updates, peer, rng)
+        rows += [*py_rows, _c_dmd_row(folder, n, py_s)]
     if shutil.which("arm-none-eabi-gcc"):
         for precision in ("float", "double"):
             with golden_copy("sincos") as dest:

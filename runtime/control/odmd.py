@@ -10,7 +10,9 @@ the difference every step, and A drifts away from the weighted least-squares
 solution. The update runs in place through BLAS: ``dsymv`` for P x and
 ``dsyr`` for the rank-1 change, both on the upper triangle only (so P is
 symmetric by construction), and ``dger`` for A; at every n this is faster
-than NumPy's outer products.
+than NumPy's outer products. From n = ``SINGLE_THREAD_N`` on, the update runs on one BLAS thread
+(:mod:`.blas_threads`): OpenBLAS would spread these calls over its threads, whose wake-up costs more than
+the O(n²) work they share.
 ``InputError`` is a ``ValueError``, as ``odmd`` raises.
 """
 
@@ -22,6 +24,13 @@ import numpy as np
 from scipy.linalg import blas
 
 from geoswarm.codegen.errors import InputError
+
+from .blas_threads import blas_switch
+
+# Below this n OpenBLAS keeps the update's BLAS-2 calls on one thread by itself (m·n under ~8000), so the
+# ~1 µs of switching is not spent; from it on, one thread is 2-10x faster than the default 2 on a busy
+# 2-core machine (docs/online_dmd.md).
+SINGLE_THREAD_N = 64
 
 
 class OnlineDMD:
@@ -97,7 +106,15 @@ class OnlineDMD:
         total = x.sum() + y.sum()
         if total != total or abs(total) == np.inf:  # cheap screen; the exact check only when it trips
             self._check(x, y)
-        self._update_blas(x, y)
+        switch = blas_switch() if self.n >= SINGLE_THREAD_N else None
+        if switch is None:
+            self._update_blas(x, y)
+        else:
+            before = switch.single()
+            try:
+                self._update_blas(x, y)
+            finally:
+                switch.restore(before)
         self.timestep += 1
         return self
 
