@@ -212,3 +212,29 @@ def test_the_batched_form_names_a_singular_window_and_refuses_bad_data():
     model = BatchedOnlineDMD(3, 2).initialize(X, X, ridge=[0.0, 1e-9, 1e-9])
     with pytest.raises(InputError, match="non-finite"):
         model.update(np.full((3, 2), np.nan), np.zeros((3, 2)))
+
+
+def test_one_blas_thread_from_single_thread_n():
+    """From n = SINGLE_THREAD_N the update runs on one OpenBLAS thread (and gives the count back after), with
+    the same A and P as the update on the default threads up to round-off; below it the count is left alone."""
+    from geoswarm.runtime.control.blas_threads import blas_switch
+    from geoswarm.runtime.control.odmd import SINGLE_THREAD_N
+
+    switch = blas_switch()
+    if switch is None:
+        pytest.skip("no OpenBLAS under scipy.linalg.blas")
+    get = switch.pairs[0][0]
+    rng = np.random.default_rng(3)
+    for n, want in ((SINGLE_THREAD_N - 1, get()), (SINGLE_THREAD_N + 16, 1)):
+        X, Y = rng.standard_normal((n, 3 * n)), rng.standard_normal((n, 3 * n))
+        ours = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
+        raw = OnlineDMD(n).initialize(X[:, : n + 1], Y[:, : n + 1])
+        seen, inner = [], ours._update_blas
+        ours._update_blas = lambda x, y, inner=inner, seen=seen: (seen.append(get()), inner(x, y))
+        before = get()
+        for t in range(n + 1, 3 * n):
+            ours.update(X[:, t], Y[:, t])
+            raw._update_blas(X[:, t], Y[:, t])
+        assert get() == before and set(seen) == {want}
+        np.testing.assert_allclose(ours.A, raw.A, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(ours.P, raw.P, rtol=1e-9, atol=1e-12 * np.abs(raw.P).max())
