@@ -6,11 +6,12 @@ from collections.abc import Callable
 
 from .codegen import bench_c, bench_codegen
 from .core import BenchResult, Row, row
+from .dmd import bench_dmd
 from .kernel import bench_generate, bench_kernel
 from .m4 import bench_m4
 from .maps import bench_map
 from .metrics import bench_metrics
-from .runtime import bench_dmd, bench_swarm, bench_verify
+from .runtime import bench_swarm, bench_verify
 from .sensing import bench_sensing
 from .sweep import bench_sweep
 

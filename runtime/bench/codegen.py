@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
@@ -11,7 +10,7 @@ import numpy as np
 
 from geoswarm.codegen.c_templates import render
 
-from .core import Row, golden_copy, median_time, row, run_peer
+from .core import OPT_FLAGS, Row, compile_timer, golden_copy, median_time, row, run_peer, run_timer
 
 CODEGEN_CASES = [
     ("elliptic", "(x**2+y**2)/a", "x,y", "a"),
@@ -79,16 +78,12 @@ def bench_codegen(repeats: int = 5) -> list[Row]:
 
 
 def _c_ns_per_point(folder: Path, name: str) -> float:
+    """The median ns/point of the folder's C christoffel + gaussian_curvature (its own translation unit)."""
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "timer.c"
         src.write_text(render("bench/c_timer.c.j2", prefix=name, macro=name.upper()))
-        exe = Path(tmp) / "timer"
-        subprocess.run(
-            ["cc", "-std=gnu99", "-O2", f"-I{folder}", str(src), str(folder / f"{name}.c"), "-lm", "-o", str(exe)],
-            check=True,
-            capture_output=True,
-        )
-        return float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout)
+        exe = compile_timer(src, Path(tmp) / "timer", (folder,), sources=(folder / f"{name}.c",))
+        return run_timer(exe).ns[0]
 
 
 def bench_c(points: int = 100_000, m4: bool = True) -> list[Row]:
@@ -110,6 +105,7 @@ def _c_rows(folder: Path, name: str, points: int) -> list[Row]:
 
     rng = np.random.default_rng(0)
     c_ns = _c_ns_per_point(folder, name)
+    c_flags = " ".join(OPT_FLAGS)
     funcs = load_casadi(folder)
     X = rng.uniform(-2, 2, (2, points))
     P = np.full((1, points), 2.0)
@@ -119,8 +115,8 @@ def _c_rows(folder: Path, name: str, points: int) -> list[Row]:
     lam = sp.lambdify((*geom.coords, *geom.params), [*sp.flatten(geom.christoffel), geom.gaussian_curvature], "numpy")
     lam_s = median_time(lambda: lam(X[0], X[1], P[0]), 5)
     peers = [
-        ("casadi VM (map)", ca_s, "C timing loop, best of 15 x 20480 calls"),
-        ("sympy.lambdify numpy", lam_s, f"vectorised over {points:g} points"),
+        ("casadi VM (map)", ca_s, f"medians: of 5 calls over {points:g} points, and of 15 x 20480 C calls ({c_flags})"),
+        ("sympy.lambdify numpy", lam_s, f"medians: of 5 calls vectorised over {points:g} points, and of the C loop"),
     ]
     return [
         row("c", f"{name} christoffel+gaussian_curvature", c_ns, "ns/point", peer, secs / points * 1e9, note)

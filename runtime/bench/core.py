@@ -21,7 +21,44 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from geoswarm.codegen.toolchain import HOST
+
 PEER_CAP_S = 60.0
+# Every timing program, geoswarm's and the peers', is compiled with these (the library's host optimisation;
+# NDEBUG as a release build of Eigen wants) and run with p on its command line, so none can fold p in.
+OPT_FLAGS = (*HOST.opt_flags, "-DNDEBUG")
+C_CMD = ("cc", "-std=gnu99")
+CXX_CMD = ("c++", "-std=gnu++14")
+PARAM = "2"
+
+
+@dataclass(frozen=True)
+class Timing:
+    """What a timing program prints: its ns/point per timed loop (the statistic its row names), and the sum
+    of every output of its function over all the points (the checksum: change any output's formula and it
+    changes)."""
+
+    ns: tuple[float, ...]
+    checksum: float
+
+
+def compile_timer(
+    src: Path, exe: Path, includes: tuple[Path, ...] = (), first: Path | None = None, sources: tuple[Path, ...] = ()
+) -> Path:
+    """Compile a timing program with :data:`OPT_FLAGS` (C++ for ``.cc``); ``first`` is ``-include``d, so the
+    function under test is in the timer's translation unit and can inline into its loop, as header-only
+    C++ does; ``sources`` are compiled beside it as translation units of their own."""
+    cmd = [*(CXX_CMD if src.suffix == ".cc" else C_CMD), *OPT_FLAGS, *(f"-I{d}" for d in includes)]
+    cmd += ["-include", str(first)] if first is not None else []
+    files = [str(src), *map(str, sources)]
+    subprocess.run([*cmd, *files, "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    return exe
+
+
+def run_timer(exe: Path, param: str = PARAM) -> Timing:
+    """Run a timing program with the parameter value ``param`` on its command line."""
+    lines = subprocess.run([str(exe), param], check=True, capture_output=True, text=True).stdout.splitlines()
+    return Timing(tuple(float(v) for v in lines[0].split()), float(lines[1].split()[1]))
 
 
 @dataclass(frozen=True)

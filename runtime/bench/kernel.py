@@ -9,50 +9,17 @@ import shutil
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from geoswarm.codegen.c_templates import render
-from geoswarm.codegen.toolchain import HOST
 
-from .core import Row, row, run_peer_values
+from .core import OPT_FLAGS, Row, Timing, compile_timer, row, run_peer_values, run_timer
 from .peers import CASADI_C_KERNEL, SYMFORCE_KERNEL
 
 KERNEL_CASES = [
     ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", "", ("christoffel", "riemann", "scalar_curvature")),
     ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
 ]
-# Every timing program, geoswarm's and the peers', is compiled with these (the library's host optimisation;
-# NDEBUG as a release build of Eigen wants) and run with p on its command line, so none can fold p in.
-OPT_FLAGS = (*HOST.opt_flags, "-DNDEBUG")
-C_CMD = ("cc", "-std=gnu99")
-CXX_CMD = ("c++", "-std=gnu++14")
-PARAM = "2"
-
-
-@dataclass(frozen=True)
-class Timing:
-    """What a timing program prints: its best ns/point per timed loop, and the sum of every output of its
-    function over all the points (the checksum: change any output's formula and it changes)."""
-
-    ns: tuple[float, ...]
-    checksum: float
-
-
-def compile_timer(src: Path, exe: Path, includes: tuple[Path, ...] = (), first: Path | None = None) -> Path:
-    """Compile a timing program with :data:`OPT_FLAGS` (C++ for ``.cc``); ``first`` is ``-include``d, so the
-    function under test is in the timer's translation unit and can inline into its loop, as header-only
-    C++ does."""
-    cmd = [*(CXX_CMD if src.suffix == ".cc" else C_CMD), *OPT_FLAGS, *(f"-I{d}" for d in includes)]
-    cmd += ["-include", str(first)] if first is not None else []
-    subprocess.run([*cmd, str(src), "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
-    return exe
-
-
-def run_timer(exe: Path, param: str = PARAM) -> Timing:
-    """Run a timing program with the parameter value ``param`` on its command line."""
-    lines = subprocess.run([str(exe), param], check=True, capture_output=True, text=True).stdout.splitlines()
-    return Timing(tuple(float(v) for v in lines[0].split()), float(lines[1].split()[1]))
 
 
 def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> Path:

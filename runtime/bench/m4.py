@@ -73,7 +73,18 @@ def bench_m4() -> list[Row]:
         for fn in ("geodesic_rk4", "jacobi_rk4", "odmd_update"):
             before = BEFORE[name][fn]
             change = f"before {before} ({100 * (got[fn] - before) / before:+.0f} %)"
-            rows.append(row("m4", f"{name} {fn} (float)", got[fn], "instr", "before this release", before, change))
+            rows.append(
+                row(
+                    "m4",
+                    f"{name} {fn} (float)",
+                    got[fn],
+                    "instr",
+                    "before this release",
+                    before,
+                    change,
+                    ("now", "before"),
+                )
+            )
             if f"casadi_{fn}" in got:
                 rows.append(
                     row("m4", f"{name} {fn} (float)", got[fn], "instr", "casadi C (float)", got[f"casadi_{fn}"])

@@ -36,5 +36,6 @@ def bench_map() -> list[Row]:
             "mesh",
             mesh,
             f"goal: metric4 <= 0.1 % and 10x below the mesh: {'met' if est <= 0.1 and 10 * est <= mesh else 'missed'}",
+            ("metric4", "mesh"),
         ),
     ]

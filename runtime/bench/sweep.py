@@ -131,6 +131,7 @@ def _rows(
             "serial",
             serial,
             goal(serial / steady),
+            ("2 workers", "serial"),
         ),
         row(
             "sweep",
@@ -140,6 +141,7 @@ def _rows(
             "serial",
             serial_cold,
             "cluster start, one build per host and close inside the time, and in the serial one its build",
+            ("2 workers", "serial"),
         ),
         row(
             "sweep",
@@ -156,6 +158,7 @@ def _rows(
             "one run",
             one * 1e3,
             f"{100 * overhead / one:.1f} % of a run; goal <= 10 %: {'met' if overhead <= 0.1 * one else 'missed'}",
+            None,
         ),
         row(
             "sweep",
@@ -179,4 +182,4 @@ def _memory_rows(mem: dict[int, int]) -> list[Row]:
     ]
     verdict = f"flat (at most 25 % over the smaller sweeps): {'met' if flat else 'missed'}"
     big_case = f"client peak heap, {big} small runs on 2 workers"
-    return [*rows, row("sweep", big_case, mem[big] / 1e6, "MB", f"{mid} runs", mem[mid] / 1e6, verdict)]
+    return [*rows, row("sweep", big_case, mem[big] / 1e6, "MB", f"{mid} runs", mem[mid] / 1e6, verdict, None)]
