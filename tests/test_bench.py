@@ -15,6 +15,15 @@ def test_row_ratio_is_peer_over_ours():
     assert row("codegen", "x", 1.0, "s", "diffgeom", None, "timeout").ratio is None
 
 
+def test_row_says_who_is_ahead():
+    """A row with a ratio starts its note with who is ahead and by how much, under the sides' names."""
+    assert row("kernel", "x", 21.2, "ns", "symforce", 38.5, "fair").note == "geoswarm ahead 1.82×; fair"
+    assert row("kernel", "x", 12.0, "ns", "casadi", 10.0).note == "peer ahead 1.20×"
+    assert row("kernel", "x", 10.0, "ns", "casadi", 10.02).note == "level (1.00×)"
+    assert row("dmd", "x", 1.0, "ns", "Python", 7.0, "", ("C", "Python")).note == "C ahead 7.00×"
+    assert row("sweep", "x", 1.0, "ms", "one run", 50.0, "share", None).note == "share"
+
+
 @pytest.mark.slow
 def test_verify_section_rows():
     rows = bench_verify(repeats=1)
@@ -25,10 +34,16 @@ def test_verify_section_rows():
 
 @pytest.mark.slow
 def test_dmd_section_rows():
+    from geoswarm.runtime.control.blas_threads import blas_switch
+
     rows = bench_dmd(updates=200, sizes=(2, 100))
     cases = [r.case for r in rows]
     assert "C sincos_odmd_update n=2" in cases and "Python update n=100" in cases
     assert all(set(r.to_json()) == KEYS for r in rows)
+    sides = ("geoswarm ahead", "peer ahead", "C ahead", "one thread ahead", "default threads ahead", "level")
+    assert all(r.note.startswith(sides) for r in rows if r.ratio)
+    if blas_switch() is not None:  # n = 100 also runs beside itself on OpenBLAS's default threads
+        assert "geoswarm on OpenBLAS's default threads" in [r.peer for r in rows if r.case == "Python update n=100"]
     c2 = next(r for r in rows if r.case == "C sincos_odmd_update n=2")
     # Speed is reported, never asserted: only that the row measured something and named its peer.
     assert c2.value and c2.value > 0 and c2.peer == "geoswarm Python OnlineDMD"
