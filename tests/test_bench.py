@@ -76,7 +76,7 @@ def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
 
     d = golden_copy("wavy3")
     exe = _our_timer(d, "wavy3", ("christoffel", "riemann", "scalar_curvature"), tmp_path)
-    fused, separate = _alternate({"ours": exe}, rounds=1)["ours"]
+    fused, separate = _alternate({"ours": exe}, rounds=1)["ours"].ns
     assert fused > 0 and separate > 0
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind not installed")
