@@ -2,12 +2,13 @@
 runs on, lowered and restored through OpenBLAS's own ``get_num_threads``/``set_num_threads``.
 
 OpenBLAS spreads a BLAS-2 call over all its threads once the matrix passes a
-few thousand elements (``dgemv`` and ``dger`` from m·n of about 8000). For the O(n²) online-DMD update
-the second thread's wake-up costs more than it saves: with the default 2
-threads on a busy 2-core machine the update is 2-10x slower at n = 100-300
-than on one (docs/online_dmd.md). A switch through ctypes costs about 1 µs;
-threadpoolctl's scoped limit costs about 25 µs, more than the update itself,
-and would be a new dependency.
+few thousand elements (``dger`` from m·n > 8192, ``dgemv`` from 9216). For
+the O(n²) online-DMD update the second thread's wake-up costs far more than it
+saves: with the default 2 threads on a busy 2-core machine the update took
+1.5-5 ms from n = 91 on, against 30-60 µs on one (docs/online_dmd.md). A
+switch (down and back) through ctypes costs 4-12 µs there; threadpoolctl's
+scoped limit costs about 25 µs plus the same switch, and would be a new
+dependency.
 
 The library is found once, in ``/proc/self/maps``: scipy's own copy in a wheel
 install (``scipy.libs``), else every OpenBLAS the process has loaded (a

@@ -27,10 +27,10 @@ from geoswarm.codegen.errors import InputError
 
 from .blas_threads import blas_switch
 
-# Below this n OpenBLAS keeps the update's BLAS-2 calls on one thread by itself (m·n under ~8000), so the
-# ~1 µs of switching is not spent; from it on, one thread is 2-10x faster than the default 2 on a busy
-# 2-core machine (docs/online_dmd.md).
-SINGLE_THREAD_N = 64
+# OpenBLAS threads dger from m·n > 8192 (n = 91) and dgemv from 9216: below, the update is single-threaded
+# by itself and the 4-12 µs of a switch would be lost; from n = 91 on the default 2 threads took 1.5-5 ms an
+# update on a busy 2-core machine, one thread 30-60 µs (docs/online_dmd.md).
+SINGLE_THREAD_N = 91
 
 
 class OnlineDMD:
