@@ -84,11 +84,13 @@ def casadi_timer(dest: Path, dim: int, sizes: list[int]) -> Path:
 
 def _alternate(programs: dict[str, Path], rounds: int = 5) -> dict[str, Timing]:
     """Run the timing programs in turn, ``rounds`` times, keeping each one's best: interleaved, so a noisy
-    stretch of the machine slows all of them instead of one. A program's checksum is the same every run."""
+    stretch of the machine slows all of them instead of one. A program's checksum must be the same every run."""
     best: dict[str, Timing] = {}
     for _ in range(rounds):
         for key, exe in programs.items():
             t = run_timer(exe)
+            if key in best and t.checksum != best[key].checksum:
+                raise RuntimeError(f"{key}: the checksum changed between runs ({best[key].checksum} != {t.checksum})")
             ns = tuple(min(a, b) for a, b in zip(best[key].ns, t.ns, strict=True)) if key in best else t.ns
             best[key] = Timing(ns, t.checksum)
     return best
