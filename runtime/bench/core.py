@@ -1,6 +1,7 @@
 """Shared parts of ``geoswarm bench``: the row of docs/cli.md, medians, and peers run with a time cap.
 
-Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm).
+Every row has ``ratio = peer_value / value`` (bigger is better for geoswarm), and a row
+with a peer says in its note who is ahead and by how much ("geoswarm ahead 1.81×").
 Peers that may hang run in a subprocess with a 60 s cap and get
 ``peer_value: null, note: "timeout"``.
 """
@@ -20,7 +21,44 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from geoswarm.codegen.toolchain import HOST
+
 PEER_CAP_S = 60.0
+# Every timing program, geoswarm's and the peers', is compiled with these (the library's host optimisation;
+# NDEBUG as a release build of Eigen wants) and run with p on its command line, so none can fold p in.
+OPT_FLAGS = (*HOST.opt_flags, "-DNDEBUG")
+C_CMD = ("cc", "-std=gnu99")
+CXX_CMD = ("c++", "-std=gnu++14")
+PARAM = "2"
+
+
+@dataclass(frozen=True)
+class Timing:
+    """What a timing program prints: its ns/point per timed loop (the statistic its row names), and the sum
+    of every output of its function over all the points (the checksum: change any output's formula and it
+    changes)."""
+
+    ns: tuple[float, ...]
+    checksum: float
+
+
+def compile_timer(
+    src: Path, exe: Path, includes: tuple[Path, ...] = (), first: Path | None = None, sources: tuple[Path, ...] = ()
+) -> Path:
+    """Compile a timing program with :data:`OPT_FLAGS` (C++ for ``.cc``); ``first`` is ``-include``d, so the
+    function under test is in the timer's translation unit and can inline into its loop, as header-only
+    C++ does; ``sources`` are compiled beside it as translation units of their own."""
+    cmd = [*(CXX_CMD if src.suffix == ".cc" else C_CMD), *OPT_FLAGS, *(f"-I{d}" for d in includes)]
+    cmd += ["-include", str(first)] if first is not None else []
+    files = [str(src), *map(str, sources)]
+    subprocess.run([*cmd, *files, "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
+    return exe
+
+
+def run_timer(exe: Path, param: str = PARAM) -> Timing:
+    """Run a timing program with the parameter value ``param`` on its command line."""
+    lines = subprocess.run([str(exe), param], check=True, capture_output=True, text=True).stdout.splitlines()
+    return Timing(tuple(float(v) for v in lines[0].split()), float(lines[1].split()[1]))
 
 
 @dataclass(frozen=True)
@@ -62,6 +100,14 @@ class BenchResult:
         return {"rows": [r.to_json() for r in self.rows]}
 
 
+def verdict(ratio: float, ours: str = "geoswarm", peer: str = "peer") -> str:
+    """Who is ahead and by how much, from ``ratio = peer_value / value``: "geoswarm ahead 1.81×",
+    "peer ahead 1.20×", or "level (1.00×)" when the two agree to the two decimals shown."""
+    if f"{ratio:.2f}" == "1.00":
+        return "level (1.00×)"
+    return f"{ours} ahead {ratio:.2f}×" if ratio > 1 else f"{peer} ahead {1 / ratio:.2f}×"
+
+
 def row(
     section: str,
     case: str,
@@ -70,9 +116,13 @@ def row(
     peer: str | None = None,
     peer_value: float | None = None,
     note: str = "",
+    ahead: tuple[str, str] | None = ("geoswarm", "peer"),
 ) -> Row:
-    """One bench row; ``ratio = peer_value / value`` when both are known."""
+    """One bench row; ``ratio = peer_value / value`` when both are known, and then the note starts with
+    :func:`verdict` under the two sides' names ``ahead`` (None: a ratio that is no race, such as a share)."""
     ratio = (peer_value / value) if (peer_value is not None and value) else None
+    if ratio is not None and ratio > 0 and ahead is not None:
+        note = verdict(ratio, *ahead) + (f"; {note}" if note else "")
     return Row(section, case, value, unit, peer, peer_value, ratio, note)
 
 
