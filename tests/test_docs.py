@@ -101,7 +101,8 @@ def test_a_synopsis_holds_a_placeholder():
     """``synopsis`` skips a block; only a usage form (a metavariable such as DIR, or [...]) may carry it."""
     for b in all_blocks():
         if "synopsis" in b.marks:
-            commands = [ln for ln in b.text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+            logical = b.text.replace("\\\n", " ").splitlines()  # a continued line is one command
+            commands = [ln for ln in logical if ln.strip() and not ln.lstrip().startswith("#")]
             bad = [ln for ln in commands if not PLACEHOLDER.search(ln.split(" #")[0])]
             assert not bad, f"{b.where}: a synopsis line without a placeholder would run as written: {bad}"
 

@@ -22,7 +22,7 @@ FAST = {"followers": 20, "d": 0.1, "ts": 0.1, "grid": 60}
 
 @pytest.fixture(scope="module")
 def sincos_map(tmp_path_factory):
-    """The README's map: sincos, a = 2, x, y in [-4, 4], 20 followers a side, on 2 local workers."""
+    """The map of docs/maps.md: sincos, a = 2, x, y in [-4, 4], 20 followers a side, on 2 local workers."""
     from conftest import GENERATED
 
     out = tmp_path_factory.mktemp("maps") / "sincos"
@@ -50,7 +50,7 @@ def test_the_exact_grid_is_the_generated_K_and_the_closed_form(sincos_map, golde
 
 @pytest.mark.slow
 def test_the_sincos_map_meets_its_targets(sincos_map):
-    """Targets of docs/maps.md; the measured values (README) are median 1.2e-4 % (metric4), 3.2e-3 % (mesh)."""
+    """Targets of docs/maps.md; the measured values (docs/maps.md) are median 1.2e-4 % (metric4), 3.2e-3 % (mesh)."""
     out, s = sincos_map
     est, amb, mesh = s["estimators"]["metric4"], s["estimators"]["ambient"], s["mesh"]
     assert s["coverage"] >= 0.95 and mesh["coverage"] >= 0.95

@@ -1,4 +1,4 @@
-"""``geoswarm bench map``: the README's sincos map on 2 local workers, end to end, and its errors."""
+"""``geoswarm bench map``: docs/maps.md's sincos map on 2 local workers, end to end, and its errors."""
 
 from __future__ import annotations
 

@@ -2,8 +2,7 @@
 
 A check compares a value with a reference; these functions say how close is
 close enough, from the problem itself rather than from a fixed number, so that
-correct code never fails and a wrong term still does (docs: README, "Verifying
-generated code").
+correct code never fails and a wrong term still does (docs/verify.md).
 """
 
 from __future__ import annotations
