@@ -27,6 +27,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,25 +176,36 @@ def script(b: Block) -> str:
     return "\n" * b.line + text
 
 
-def run_doc(doc: Path, work: Path) -> Failure | None:
-    """Run the runnable blocks of ``doc`` in order in ``work/checkout``; the first failure, or None."""
+@dataclass(frozen=True)
+class DocRun:
+    """What running a file's blocks gave: the first failure (None when every block ran) and each block's time."""
+
+    failure: Failure | None
+    seconds: tuple[tuple[str, float], ...]
+
+
+def run_doc(doc: Path, work: Path) -> DocRun:
+    """Run the runnable blocks of ``doc`` in order in ``work/checkout``, stopping at the first failure."""
     cwd = scratch_checkout(work / "checkout")
     scripts = work / "blocks"
     scripts.mkdir()
     env = {**os.environ, "PATH": f"{venv_bin()}{os.pathsep}{os.environ['PATH']}", "VIRTUAL_ENV": str(venv_bin().parent)}
     env.pop("PYTHONHOME", None)
+    seconds: list[tuple[str, float]] = []
     for b in filter(runnable, blocks(doc)):
         is_py = b.lang in PYTHON
         path = scripts / f"{doc.name}-{b.line}.{'py' if is_py else 'sh'}"
         path.write_text(script(b))
         argv = [str(venv_bin() / "python"), str(path)] if is_py else ["bash", "-euo", "pipefail", str(path)]
+        start = time.perf_counter()
         try:
             proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=BLOCK_TIMEOUT)
         except subprocess.TimeoutExpired as exc:
-            return Failure(b, None, str(exc.stdout or ""), str(exc.stderr or ""))
+            return DocRun(Failure(b, None, str(exc.stdout or ""), str(exc.stderr or "")), tuple(seconds))
+        seconds.append((b.where, time.perf_counter() - start))
         if proc.returncode != 0:
-            return Failure(b, proc.returncode, proc.stdout, proc.stderr)
-    return None
+            return DocRun(Failure(b, proc.returncode, proc.stdout, proc.stderr), tuple(seconds))
+    return DocRun(None, tuple(seconds))
 
 
 @pytest.fixture(scope="session")
@@ -205,7 +217,7 @@ def doc_runs(request, tmp_path_factory):
         if getattr(item, "originalname", "") == "test_doc_blocks_run" and hasattr(item, "callspec")
     ]
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        runs: dict[Path, Future[Failure | None]] = {
+        runs: dict[Path, Future[DocRun]] = {
             doc: pool.submit(run_doc, doc, tmp_path_factory.mktemp(f"doc-{doc.stem}")) for doc in selected
         }
         yield runs
@@ -222,5 +234,8 @@ def doc_runs(request, tmp_path_factory):
 def test_doc_blocks_run(doc, doc_runs):
     """The file's shell and Python blocks run as written, in order, in a scratch checkout."""
     assert (venv_bin() / "geoswarm").exists(), f"no geoswarm in {venv_bin()}: run the tests from .venv (make test)"
-    failure = doc_runs[doc].result()
-    assert failure is None, str(failure)
+    run = doc_runs[doc].result()
+    for where, s in run.seconds:  # shown with -rP: what each block costs
+        print(f"{where}: {s:.1f} s")
+    if run.failure is not None:
+        pytest.fail(str(run.failure), pytrace=False)
