@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -114,6 +115,17 @@ def test_a_setup_block_only_sets_up():
         if "setup" in b.marks:
             bad = [ln for ln in b.text.splitlines() if ln.strip() and not SETUP_LINE.fullmatch(ln.strip())]
             assert not bad, f"{b.where}: not a set-up line: {bad}"
+
+
+def test_toml_blocks_parse_and_match_the_file_they_name():
+    """A spec shown in the docs parses; one headed ``# path`` (a file of the checkout) says what that file says."""
+    for b in all_blocks():
+        if b.lang == "toml":
+            shown = tomllib.loads(b.text)
+            first = b.text.splitlines()[0]
+            named = ROOT / first[1:].strip() if first.startswith("# ") else None
+            if named is not None and named.is_file():
+                assert shown == tomllib.loads(named.read_text()), f"{b.where} differs from {named.relative_to(ROOT)}"
 
 
 def test_the_readme_is_a_front_page():
