@@ -43,7 +43,7 @@ MARKS = {"synopsis", "setup"}
 PLACEHOLDER = re.compile(r"\b[A-Z][A-Z0-9_]+\b|\[[^\]\n]*\]|…|\.\.\.")
 SETUP_LINE = re.compile(r"(make (demo|test|test-fast|venv)|(\.|source) \.venv/bin/activate)\s*(#.*)?")
 FENCE = re.compile(r"^( *)(`{3,}|~{3,})(.*)$")
-BLOCK_TIMEOUT = 300.0
+BLOCK_TIMEOUT = 900.0  # a safety net: the longest block takes about 30 s on an idle 2-core machine
 
 
 @dataclass(frozen=True)
@@ -213,7 +213,10 @@ def run_doc(doc: Path, work: Path) -> DocRun:
         try:
             proc = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=BLOCK_TIMEOUT)
         except subprocess.TimeoutExpired as exc:
-            return DocRun(Failure(b, None, str(exc.stdout or ""), str(exc.stderr or "")), tuple(seconds))
+            out, err = (
+                s.decode(errors="replace") if isinstance(s, bytes) else s or "" for s in (exc.stdout, exc.stderr)
+            )
+            return DocRun(Failure(b, None, out, err), tuple(seconds))
         seconds.append((b.where, time.perf_counter() - start))
         if proc.returncode != 0:
             return DocRun(Failure(b, proc.returncode, proc.stdout, proc.stderr), tuple(seconds))
@@ -228,6 +231,7 @@ def doc_runs(request, tmp_path_factory):
         for item in request.session.items
         if getattr(item, "originalname", "") == "test_doc_blocks_run" and hasattr(item, "callspec")
     ]
+    selected.sort(key=lambda doc: -sum(len(b.text.splitlines()) for b in blocks(doc) if runnable(b)))  # long first
     with ThreadPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
         runs: dict[Path, Future[DocRun]] = {
             doc: pool.submit(run_doc, doc, tmp_path_factory.mktemp(f"doc-{doc.stem}")) for doc in selected
