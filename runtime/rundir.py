@@ -53,17 +53,17 @@ def check_run_target(out: str | Path, force: bool = False) -> None:
 
 
 def write_run(
-    out: str | Path, summary: dict[str, Any], body: Callable[[Path], None], force: bool = False
+    out: str | Path, summary: dict[str, Any], body: Callable[[Path], str | None], force: bool = False
 ) -> dict[str, Any]:
     """Run ``body(tmp)`` in a temporary sibling of ``out``, record the status in ``summary.json``, rename it in place.
 
-    ``body`` fills ``summary`` and writes its files into ``tmp``. Returns ``summary``.
+    ``body`` fills ``summary`` and writes its files into ``tmp``; it may return the status of a run that
+    finished without an estimate (``no_estimate``), else ``ok`` is recorded. Returns ``summary``.
     An existing ``out`` is replaced only with ``force``, and only if it is a run folder.
     """
     with atomic_output(out, is_run_folder, "a geoswarm run folder", force=force) as tmp:
         try:
-            body(tmp)
-            summary["status"] = "ok"
+            summary["status"] = body(tmp) or "ok"
         except GeoswarmError as exc:
             summary["status"], summary["error"] = "failed", str(exc)
         (tmp / SUMMARY).write_text(dumps(summary), encoding="utf-8")

@@ -93,26 +93,26 @@ def test_bad_flags_leave_an_existing_run_intact(golden_copy, tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
+@pytest.mark.parametrize(
+    ("domain", "cause"),
+    [
+        ({"x": (-1, 1), "y": (-1, 1)}, "left the declared domain"),  # the head reaches y = 1 first
+        (None, "non-finite"),  # no --domain: the followers reach the rim, where F stops being real
+    ],
+)
+def test_leaving_the_domain_fails_with_agent_and_time(tmp_path, domain, cause):
     # A hemisphere of radius 2: the followers (left of a head heading +y) reach its rim at s = π < N·d.
     write_generated(
-        Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap", domain={"x": (-1, 1), "y": (-1, 1)}),
+        Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap", **({"domain": domain} if domain else {})),
         tmp_path / "cap",
     )
     out = tmp_path / "r"
-    proc = run_cli(
-        "simulate",
-        str(tmp_path / "cap"),
-        "--head=0,0,0,1",
-        *lattice("40"),
-        "--out",
-        str(out),
-    )
+    proc = run_cli("simulate", str(tmp_path / "cap"), "--head=0,0,0,1", *lattice("40"), "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-    assert "t = " in proc.stderr and "non-finite" in proc.stderr
+    assert "t = " in proc.stderr and "agent " in proc.stderr and cause in proc.stderr, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "failed" and "non-finite" in summary["error"] and summary["config"]["followers"] == 40
+    assert summary["status"] == "failed" and cause in summary["error"] and summary["config"]["followers"] == 40
 
 
 def test_missing_parameter_value(tmp_path):

@@ -80,7 +80,9 @@ class _Summary(Protocol):
 
 
 def _finished(summary: R, out: str) -> R:
-    if summary.status != "ok":
+    """The summary of a run that finished (``ok``, or ``no_estimate``: main() prints the reason); a failed run
+    is its one-line error."""
+    if summary.status not in ("ok", "no_estimate"):
         raise InputError(f"{summary.error} (partial results in {out}/summary.json)")
     return summary
 
@@ -231,4 +233,6 @@ def main(argv: list[str] | None = None) -> int:
     if record.get("error"):
         print(f"geoswarm {args.command}: error: {record['error']}", file=sys.stderr)
         return 1
+    if record.get("status") == "no_estimate":  # the run finished and wrote its results: not an error
+        print(f"geoswarm {args.command}: no estimate: {record.get('reason')}", file=sys.stderr)
     return 1 if record.get("pass") is False else 0

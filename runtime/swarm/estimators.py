@@ -317,3 +317,41 @@ def _error_bar_stats(err: np.ndarray, E: np.ndarray | None, keep: np.ndarray) ->
         return None, None
     e = E[keep]
     return float(np.median(e)), float(np.mean(err <= 2 * e))
+
+
+# The followers an estimator's stencil needs (fewer: it is not applicable to the run, not a run without estimate)
+MIN_FOLLOWERS = {"metric4": 6, "metric_lsq": 2 * LSQ_HALF}
+
+
+def applicable(name: str, followers: int) -> bool:
+    """Whether ``name``'s stencil fits a formation of ``followers`` (metric4 needs 6, metric_lsq 10)."""
+    return followers >= MIN_FOLLOWERS.get(name, 2)
+
+
+def no_estimate_reason(
+    stats: dict[str, EstimatorStats], kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray, computed: list[str]
+) -> str | None:
+    """Why estimators of ``computed`` (those the run evaluated, and whose stencil fits it) kept no point, in
+    one line, or None when each kept some: K ≡ 0 (a flat surface: no relative error exists; the line gives the
+    largest |κ| instead), every point past a conjugate point, or |J| < J_MIN or a non-finite estimate
+    everywhere."""
+    empty = [k for k in computed if stats[k].n_kept == 0]
+    if not empty:
+        return None
+    if not np.any(K):
+        rule = _rule_i(J)
+        largest = {k: float(np.max(np.abs(kappa[k][rule & np.isfinite(kappa[k])]), initial=0.0)) for k in computed}
+        name = max(largest, key=lambda k: largest[k])
+        return (
+            "K = 0 at every point of the run (a flat surface): the relative error is undefined; the largest "
+            f"|κ| estimated is {largest[name]:.2g} ({name})"
+        )
+    why = []
+    for name in empty:
+        if stats[name].n_lost_conjugate:
+            why.append(f"{name} (every point lies past a conjugate point)")
+        elif not np.any(_rule_i(J)):
+            why.append(f"{name} (|J| < {J_MIN:g} everywhere)")
+        else:
+            why.append(f"{name} (no finite estimate where |J| >= {J_MIN:g} and |K| >= {K_FRACTION:g} max |K|)")
+    return "no point kept by " + ", ".join(why)

@@ -17,6 +17,7 @@ from geoswarm.codegen.errors import NonFiniteError, SimulationError
 from geoswarm.runtime.backends import Backend
 
 from .config import PAD, SwarmConfig
+from .guards import Domain, check_start, check_states, nonfinite_at
 
 EPS = np.array([[0.0, -1.0], [1.0, 0.0]])
 
@@ -108,20 +109,34 @@ def head_states(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]
         back = _ivp(lib, "geodesic_rhs", s0, p, -np.arange(PAD + 1) * cfg.ts)[:, 0]
     else:
         fwd = _march(lib, "geodesic_rk4", s0, p, cfg.ts, J + PAD, cfg.step)[:, 0]
-        back = _march(lib, "geodesic_rk4", s0, p, -cfg.ts, PAD, cfg.step)[:, 0]
+        try:
+            back = _march(lib, "geodesic_rk4", s0, p, -cfg.ts, PAD, cfg.step)[:, 0]
+        except _MarchError as exc:  # backwards: station s is t = −s·ts
+            raise _MarchError(-exc.station, exc.row) from None
     states = np.vstack([back[:0:-1], fwd])
     return np.arange(-PAD, J + PAD + 1) * cfg.ts, states
 
 
 def head(lib: Backend, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`head_states`, its failure as one :class:`SimulationError` naming the time."""
+    """:func:`head_states`, checked (guards.py): a start outside the declared domain or where g is no metric is
+    an :class:`InputError` naming ``--head``; a head that goes non-finite, leaves the domain or loses unit
+    speed a :class:`SimulationError` naming the time."""
+    domain = Domain.of(lib.manifest)
+    check_start(lib, domain, np.array(cfg.head[:2], float), cfg.params)
     try:
-        return head_states(lib, cfg)
-    except (_MarchError, NonFiniteError) as exc:
-        when = f"at t = {exc.station * cfg.ts:g}" if isinstance(exc, _MarchError) else "in the reference solve"
+        t, H = head_states(lib, cfg)
+    except _MarchError as exc:
         raise SimulationError(
-            f"the head (agent 0) went non-finite {when}: it left the domain where F is finite"
+            f"the head (agent 0) went non-finite at t = {exc.station * cfg.ts:g}: it left the domain where F "
+            "is real and finite"
         ) from None
+    except NonFiniteError:
+        when = "in the reference solve (--reference)" if cfg.reference else "on its first step"
+        raise SimulationError(
+            f"the head (agent 0) went non-finite {when}: it left the domain where F is real and finite"
+        ) from None
+    check_states(lib, domain, H[:, None, :2], H[:, None, 2:], t, cfg.params, head=True)
+    return t, H
 
 
 def build_lattice(
@@ -153,20 +168,24 @@ def build_lattice(
             traj = _march(lib, "jacobi_rk4", S0, p, cfg.d, cfg.followers, cfg.step)
     except _MarchError as exc:
         raise SimulationError(
-            f"follower {exc.station} at t = {t[exc.row]:g} went non-finite: the orthogonal "
-            "geodesic left the domain where F is finite"
+            f"agent {exc.station} at t = {t[exc.row]:g} went non-finite: the orthogonal "
+            "geodesic left the domain where F is real and finite"
         ) from None
     except NonFiniteError as exc:
         raise SimulationError(
             f"the orthogonal geodesic at t = {t[exc.row]:g} went non-finite in the reference "
-            "solve: it left the domain where F is finite"
+            "solve (--reference): it left the domain where F is real and finite"
         ) from None
     traj = np.transpose(traj, (1, 0, 2))  # [k, agent, state]
+    shape = traj.shape[:2]
+    check_states(lib, Domain.of(lib.manifest), traj[..., :n], traj[..., n : 2 * n], t, p)
     flat = traj.reshape(-1, 4 * n)
     x, vel, jac, jac_d = (flat[:, i * n : (i + 1) * n] for i in range(4))
-    e = rotate(lib, x, vel, p, -side)
-    Jsc = gdot(lib, x, jac, e, p)
-    shape = traj.shape[:2]
+    try:
+        e = rotate(lib, x, vel, p, -side)
+        Jsc = gdot(lib, x, jac, e, p)
+    except NonFiniteError as exc:
+        raise nonfinite_at(exc, shape[1], t) from None
     bad = ~np.isfinite(Jsc.reshape(shape))
     if bad.any():
         k, i = np.argwhere(bad)[0]

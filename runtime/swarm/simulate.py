@@ -23,7 +23,16 @@ from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
 from .errorbars import stencil_error_bars
-from .estimators import ESTIMATORS, WITH_ERROR_BAR, estimates, position_noise, statistics
+from .estimators import (
+    ESTIMATORS,
+    WITH_ERROR_BAR,
+    applicable,
+    estimates,
+    no_estimate_reason,
+    position_noise,
+    statistics,
+)
+from .guards import Domain, check_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
 from .sensed import jet_on_lattice, measured_points
@@ -105,8 +114,11 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
         kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg)
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
+    skipped = {"ambient": F is None, "jet": points is None}  # not evaluated: NaN, not "no estimate"
     del points
     stats, masks = statistics(kappa, K, Jt, errors)
+    computed = [k for k in ESTIMATORS if not skipped.get(k) and applicable(k, N)]
+    reason = no_estimate_reason(stats, kappa, K, Jt, computed)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
@@ -119,7 +131,13 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
     arrays.update({f"E_{k}": errors[k] for k in WITH_ERROR_BAR})
     conjugate = Conjugate(conj["geodesics_with_zero"], conj["min_s"])
     return SwarmResult(
-        estimators=stats, conjugate=conjugate, roots=conj["roots"], wall_s=wall, arrays=arrays, sim_s=t_sim
+        estimators=stats,
+        conjugate=conjugate,
+        roots=conj["roots"],
+        wall_s=wall,
+        arrays=arrays,
+        sim_s=t_sim,
+        reason=reason,
     )
 
 
@@ -146,9 +164,12 @@ def simulate(
     config = run_record(handle.path, cfg, backend, manifest)
     record = SimulateSummary(config).to_json()
     done: list[SwarmResult] = []
+    lib = load(handle, backend)
+    _check_surface(manifest)  # then a head that starts where no run can is refused before anything is written
+    check_start(lib, Domain.of(manifest), np.array(cfg.head[:2], float), cfg.params)
 
-    def body(tmp: Path) -> None:
-        result = _run(load(handle, backend), cfg, jet=True)
+    def body(tmp: Path) -> str:
+        result = _run(lib, cfg, jet=True)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays
@@ -157,6 +178,7 @@ def simulate(
             from geoswarm.runtime.plots import formation_figure
 
             formation_figure(result.arrays, tmp / "formation.png", title=f"{manifest.name}: {config['potential']}")
+        return result.status
 
     write_run(out, record, body, force)
     r = done[0] if done else None
@@ -167,4 +189,5 @@ def simulate(
         wall_s=r.wall_s if r else None,
         status=record["status"],
         error=record.get("error"),
+        reason=r.reason if r else None,
     )
