@@ -16,6 +16,7 @@ from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import SwarmConfig
+from geoswarm.runtime.swarm.estimators import MIN_FOLLOWERS, applicable
 
 from .config import JET, MapConfig
 from .passes import PassConfig, PassResult, run_pass
@@ -119,6 +120,24 @@ def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[d
     return arrays, MapErrors(errors, mesh, errors[cfg.estimator].coverage, kmax, jet.choice)
 
 
+def no_estimate_reason(cfg: MapConfig, arrays: dict[str, np.ndarray], errors: MapErrors) -> str | None:
+    """Why the map has no estimate, in one line, or None: K ≡ 0 on the grid (a plane: no scaled error exists;
+    the line gives the largest |κ̂| of the chosen estimator instead), or the chosen estimator covers no cell."""
+    name = cfg.estimator
+    if errors.max_abs_K == 0:
+        values = np.abs(arrays[f"K_{name}"][np.isfinite(arrays[f"K_{name}"])])
+        largest = f"{float(values.max()):.2g}" if values.size else "none (it covers no cell)"
+        return (
+            "K = 0 on every cell of the grid (a flat surface): the scaled error |κ̂ − K| / max|K| is undefined; "
+            f"the largest |κ̂| of {name} is {largest}"
+        )
+    if errors.coverage == 0:
+        if not applicable(name, cfg.followers):
+            return f"{name} covers no cell: its stencil needs at least {MIN_FOLLOWERS[name]} followers (--followers)"
+        return f"{name} covers no cell of the grid: no pass kept a point of it"
+    return None
+
+
 def curvature_map(
     folder: str | Path | Folder,
     cfg: MapConfig,
@@ -155,18 +174,22 @@ def curvature_map(
     record = MapSummary(config).to_json()
     done: list[MapSummary] = []
 
-    def body(tmp: Path) -> None:
+    def body(tmp: Path) -> str | None:
         t0 = time.perf_counter()
         results = run_passes(lib, runs, cfg.pass_methods(), workers, scheduler, progress)
         arrays, errors = assemble(lib, cfg, results)
-        done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0))
+        reason = no_estimate_reason(cfg, arrays, errors)
+        status = "no_estimate" if reason else "ok"
+        done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0, status=status, reason=reason))
         record.update(done[0].to_json())
         saved: dict[str, Any] = arrays
         np.savez_compressed(tmp / "map.npz", **saved)
         from .plot import map_figure
 
-        map_figure(arrays, cfg.estimator, tmp / "map.png", f"{manifest.name}: {manifest.expression}", errors)
+        with np.errstate(divide="ignore", invalid="ignore"):  # K ≡ 0: the error panels have no scale (reason)
+            map_figure(arrays, cfg.estimator, tmp / "map.png", f"{manifest.name}: {manifest.expression}", errors)
+        return None if reason is None else status
 
     write_run(out, record, body, force)
     made = done[0] if done else MapSummary(config)
-    return replace(made, status=record["status"], error=record.get("error"))
+    return replace(made, status=record["status"], error=record.get("error"), reason=record.get("reason"))

@@ -116,7 +116,8 @@ def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float, bar: np.n
     With an error bar ``bar`` (E per cell): its median on the same scale, ``100·E / max|K|``, and the
     calibration, the share of covered cells with |κ̂ − K| ≤ 2E (None without a bar)."""
     covered = np.isfinite(estimate)
-    err = 100 * np.abs(estimate[covered] - exact[covered]) / kmax
+    # K ≡ 0 (a plane): no scale, so no scaled error (None, not NaN soup); the map's status says why
+    err = 100 * np.abs(estimate[covered] - exact[covered]) / kmax if kmax > 0 else np.empty(0)
 
     def stat(values: np.ndarray, q: float) -> float | None:
         return float(np.percentile(values, q)) if values.size else None
@@ -127,7 +128,7 @@ def scaled_error(estimate: np.ndarray, exact: np.ndarray, kmax: float, bar: np.n
         "p90_scaled_pct": stat(err, 90),
     }
     if bar is not None:
-        E = 100 * bar[covered] / kmax
+        E = 100 * bar[covered] / kmax if kmax > 0 else np.empty(0)
         out["error_bar_median"] = stat(E, 50)
         out["calibration"] = float(np.mean(err <= 2 * E)) if err.size else None
     return out

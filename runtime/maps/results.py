@@ -59,13 +59,15 @@ class MapErrors:
 @dataclass(frozen=True)
 class MapSummary:
     """``summary.json`` of a map: the config block, and the errors and wall time once the map is made
-    (``status`` failed, with the one-line ``error``, when it was not)."""
+    (``status`` failed, with the one-line ``error``, when it was not; ``no_estimate``, with the one-line
+    ``reason``, when K ≡ 0 on the grid or the chosen estimator covers no cell)."""
 
     config: dict[str, Any]
     errors: MapErrors | None = None
     wall_s: float | None = None
     status: str = "failed"
     error: str | None = None
+    reason: str | None = None  # why the map has no estimate (status ``no_estimate``)
 
     def to_json(self) -> dict[str, Any]:
         """Exactly the ``summary.json`` record (keys in the documented order)."""
@@ -82,6 +84,8 @@ class MapSummary:
             rec["max_abs_K"] = e.max_abs_K
             if e.jet is not None:
                 rec["jet"] = e.jet.to_json()
+        if self.reason is not None:
+            rec["reason"] = self.reason
         if self.error is not None:
             rec["error"] = self.error
         return rec

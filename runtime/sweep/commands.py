@@ -37,10 +37,12 @@ def _columns(record: type, prefix: str, skip: tuple[str, ...] = ()) -> list[Colu
 
 @dataclass(frozen=True)
 class SimulateRow:
-    """A simulate cell's results: each estimator's statistics and the conjugate points."""
+    """A simulate cell's results: each estimator's statistics and the conjugate points; ``reason`` why an
+    estimator kept no point (the row's status is then ``no_estimate``, the reason in its error column)."""
 
     estimators: dict[str, EstimatorStats]
     conjugate: Conjugate
+    reason: str | None = None
 
     @staticmethod
     def columns() -> list[Column]:
@@ -74,7 +76,7 @@ class ControlRow:
 def simulate_row(lib: Backend, cfg: SwarmConfig) -> SimulateRow:
     """A simulate cell on a worker (with the ``jet`` estimator, as ``geoswarm simulate``)."""
     r = run_swarm(lib, cfg, jet=True)
-    return SimulateRow(r.estimators, r.conjugate)
+    return SimulateRow(r.estimators, r.conjugate, r.reason)
 
 
 def control_row(lib: Backend, cfgs: tuple[SwarmConfig, ControlConfig]) -> ControlRow:

@@ -131,6 +131,9 @@ class Table:
         params = {k: float(v) if self.schema.field(k).type == "double" else v for k, v in params.items()}
         values = self.command.values(outcome.value) if outcome.value is not None else {}
         status = {"status": outcome.status, "error": outcome.error, "wall_s": outcome.wall_s}
+        reason = getattr(outcome.value, "reason", None)
+        if outcome.status == "ok" and reason:  # the run finished, but an estimator kept no point
+            status.update(status="no_estimate", error=reason)
         self.rows.append(
             {
                 "key": cell.key,
