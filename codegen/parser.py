@@ -9,6 +9,7 @@ directly from the tree.
 from __future__ import annotations
 
 import ast
+import re
 from collections.abc import Callable, Mapping
 
 import sympy as sp
@@ -154,6 +155,24 @@ def _describe(node: ast.AST) -> str:
     return names.get(type(node).__name__, f"syntax '{type(node).__name__}'")
 
 
+# Look-alikes a copy from a document brings: each is refused with what to type instead.
+_LOOKALIKES = {"\u2212": "-", "\u00d7": "*", "\u00b7": "*", "\u2013": "-"}
+
+
+def one_line(text: str) -> str:
+    """``text`` with its line breaks (and a shell's backslash continuations) read as spaces, so that an
+    expression pasted over several lines parses as one and every column refers to one line; a control
+    character or a look-alike of an operator (``−`` for ``-``) is refused naming its column."""
+    text = re.sub(r"\\[ \t]*\r?\n", " ", text)
+    text = re.sub(r"[\r\n\t\f\v]", " ", text)
+    for i, c in enumerate(text):
+        if c in _LOOKALIKES:
+            raise ParseError(f"{c!r} (U+{ord(c):04X}) is not an operator; write '{_LOOKALIKES[c]}' at column {i + 1}")
+        if not c.isprintable():
+            raise ParseError(f"a control character {c!r} is not allowed at column {i + 1}")
+    return text
+
+
 def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.Expr:
     """Parse untrusted ``text`` into a SymPy expression over ``symbols``.
 
@@ -165,6 +184,7 @@ def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.
         raise ParseError(f"expected expression text, got {type(text).__name__}")
     if len(text) > MAX_LENGTH:
         raise ParseError(f"expression is {len(text)} characters long; the limit is {MAX_LENGTH}")
+    text = one_line(text)
     if not text.strip():
         raise ParseError("empty expression")
     if "__" in text:

@@ -165,7 +165,13 @@ def _text_symbols(
     """Real symbols for coordinate and parameter names given as text, and the parser's name lookup."""
     if isinstance(coords, str) or not all(isinstance(c, str) for c in coords):
         raise InputError("coordinates must be a list of names")
-    csyms = [sp.Symbol(c.strip(), real=True) for c in coords]
+    names = [c.strip() for c in coords]
+    if "" in names:  # checked before the text is parsed: a bad list would be blamed on the expression
+        raise InputError(f"coordinate {names.index('') + 1} of {len(names)} has an empty name")
+    twice = next((c for i, c in enumerate(names) if c in names[:i]), None)
+    if twice is not None:
+        raise InputError(f"coordinate names must be distinct: {twice} is given twice")
+    csyms = [sp.Symbol(c, real=True) for c in names]
     psyms = {sp.Symbol(str(k), real=True): v for k, v in (params or {}).items()}
     return csyms, psyms, {s.name: s for s in (*csyms, *psyms)}
 

@@ -15,7 +15,15 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import build_precision, control_config, map_config, param_floats, source_from_args, swarm_config
+from .inputs import (
+    build_precision,
+    check_out,
+    control_config,
+    map_config,
+    param_floats,
+    source_from_args,
+    swarm_config,
+)
 from .output import FORMATS
 from .parser import expression_arguments, make_parser
 
@@ -213,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(expression_arguments(parser, sys.argv[1:] if argv is None else list(argv)))
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
+        check_out(getattr(args, "out", None))
         result = COMMANDS[args.command](args)
         record = result.to_json() if hasattr(result, "to_json") else result
     except GeoswarmError as exc:

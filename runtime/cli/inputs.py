@@ -7,12 +7,15 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.literal import real_value
 from geoswarm.codegen.names import check_name
+
+T = TypeVar("T")
 
 if TYPE_CHECKING:  # SymPy loads only for generate (and for a number that is not a plain decimal)
     import sympy as sp
@@ -45,16 +48,58 @@ def _assignments(items: list[str] | None, flag: str, need_value: bool) -> dict[s
     return out
 
 
+NOT_FINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+def _value_of(flag: str, name: str, text: str, read: Callable[[str], T]) -> T:
+    """``read(text)``, a refusal naming the flag and the assignment (``--param a=nan: ...``): a parameter's
+    value must be a finite real number."""
+    if text.strip().lower() in NOT_FINITE:
+        raise InputError(f"{flag} {name}={text.strip()}: a value must be a finite real number")
+    try:
+        return read(text)
+    except InputError as exc:
+        raise InputError(f"{flag} {name}={text.strip()}: {exc}") from None
+
+
 def parse_params(items: list[str] | None) -> dict[str, sp.Expr | None]:
+    """``--param a`` (runtime) / ``--param a=pi/2`` (baked, read by the whitelist parser)."""
     from geoswarm.codegen.parser import parse_number
 
-    """``--param a`` (runtime) / ``--param a=pi/2`` (baked, read by the whitelist parser)."""
-    return {k: None if v is None else parse_number(v) for k, v in _assignments(items, "--param", False).items()}
+    given = _assignments(items, "--param", False).items()
+    return {k: None if v is None else _value_of("--param", k, v, parse_number) for k, v in given}
 
 
 def param_floats(items: list[str] | None) -> dict[str, float]:
     """``--param a=2`` values for commands that run a folder (every value required)."""
-    return {k: real_value(v or "") for k, v in _assignments(items, "--param", True).items()}
+    return {k: _value_of("--param", k, v or "", real_value) for k, v in _assignments(items, "--param", True).items()}
+
+
+def parse_coords(text: str | None) -> list[str]:
+    """``--coords x,y``: the names, refused naming the flag when one is empty, given twice or no name."""
+    if not text or not text.strip():
+        raise InputError("--coords is empty: EXPR needs its coordinates, e.g. --coords x,y")
+    names = [c.strip() for c in text.split(",")]
+    for i, c in enumerate(names):
+        if not c:
+            raise InputError(f"--coords {text!r}: coordinate {i + 1} of {len(names)} is empty")
+        if not c.isidentifier():
+            raise InputError(f"--coords {text!r}: {c!r} is not a name")
+        if c in names[:i]:
+            raise InputError(f"--coords {text!r}: {c} is given twice")
+    if len(names) < 2:
+        raise InputError(f"--coords {text!r}: at least two coordinates are needed (a surface has x,y)")
+    return names
+
+
+def check_out(out: str | None) -> None:
+    """Refuse an ``--out`` that names no folder (empty) or names a file, before the command starts."""
+    if out is None:
+        return
+    if not out.strip():
+        raise InputError("--out is empty: give the folder to write, e.g. --out out/run")
+    if Path(out).exists() and not Path(out).is_dir():
+        raise InputError(f"--out {out} is a file, not a folder; choose another --out")
 
 
 def parse_domain(items: list[str] | None) -> dict[str, tuple[float, float]]:
@@ -95,16 +140,17 @@ def source_from_args(args: argparse.Namespace) -> Potential | Metric:
     from geoswarm.codegen.potential import Metric, Potential
 
     params, domain = parse_params(args.param), parse_domain(args.domain)
-    defaults = {k: parse_number(v or "") for k, v in _assignments(args.default, "--default", True).items()}
+    given = _assignments(args.default, "--default", True).items()
+    defaults = {k: _value_of("--default", k, v or "", parse_number) for k, v in given}
     if bool(args.from_) == bool(args.expr):
         raise InputError("give the potential either as EXPR (with --coords) or as --from FILE.py:ATTR")
     check_name(args.name)
     if args.expr:
-        if not args.coords:
-            raise InputError("EXPR needs --coords, e.g. --coords x,y")
-        return Potential.parse(
-            args.expr, args.coords.split(","), params, name=args.name, domain=domain, defaults=defaults
-        )
+        coords = parse_coords(args.coords)
+        both = next((k for k in params if k in coords), None)
+        if both is not None:
+            raise InputError(f"--param {both}: {both} is a coordinate (--coords), not a parameter")
+        return Potential.parse(args.expr, coords, params, name=args.name, domain=domain, defaults=defaults)
     obj = _load_from(args.from_)
     if isinstance(obj, (Potential, Metric)):
         by_name = {s.name: s for s in (*obj.coords, *obj.params)}
@@ -123,7 +169,7 @@ def source_from_args(args: argparse.Namespace) -> Potential | Metric:
         if not args.coords:
             raise InputError("--from with a bare expression needs --coords")
         symbols = {s.name: s for s in obj.free_symbols if isinstance(s, sp.Symbol)}
-        coords = [symbols.get(c, sp.Symbol(c)) for c in args.coords.split(",")]
+        coords = [symbols.get(c, sp.Symbol(c)) for c in parse_coords(args.coords)]
         psyms = {symbols.get(k, sp.Symbol(k)): v for k, v in params.items()}
         return Potential(obj, coords, psyms, name=args.name, domain=domain, defaults=defaults)
     raise InputError(f"--from: {args.from_} is a {type(obj).__name__}, not a SymPy expression, Potential or Metric")

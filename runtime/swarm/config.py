@@ -101,6 +101,11 @@ class SwarmConfig:
     def validate(self) -> None:
         """Refuse values no run can use; each message names the parameter (the CLI names the flag)."""
         validate_fields(self)
+        self.check_relations()
+
+    def check_relations(self) -> None:
+        """The checks :meth:`validate` makes beyond each field's own bounds (a sweep checks those once per
+        value, then these per cell): the head's direction, T against ts, and the run's cost."""
         if self.head[2] == 0 and self.head[3] == 0:
             raise InputError("head velocity is zero: the head needs a direction", param="head")
         if self.ts > self.T:

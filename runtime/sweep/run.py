@@ -76,7 +76,7 @@ def _check_cells(spec: Spec, progress: bool) -> Cell:
 
     t0, first, pb = time.monotonic(), None, None
     try:
-        for n, cell in enumerate(spec.cells(), 1):
+        for n, cell in enumerate(spec.cells(keyed=False), 1):
             first = first or cell
             if pb is None and n % 256 == 0 and time.monotonic() - t0 > CHECK_QUIET_S:
                 pb = bar(spec.count(), "checking", progress, unit="cell")

@@ -150,19 +150,31 @@ class Spec:
             raise SpecError(f"grid: {count} runs; the limit is {MAX_CELLS}")
         return spec
 
-    def cells(self) -> Iterator[Cell]:
+    def cells(self, keyed: bool = True) -> Iterator[Cell]:
         """Every cell, lazily, in a fixed order (folders, then the grid's keys as written), each checked as the
         command would check it; the first refusal is a :class:`SpecError` naming the key. A sweep walks it
-        once to check everything before any run, then again to run: no list of 10⁵ cells is held."""
+        once to check everything before any run (``keyed=False``: every key is empty), then again to run: no
+        list of 10⁵ cells is held."""
         names = list(self.grid)
         index = 0
         for folder in self.folders:
             manifest = Manifest.read(folder)
+            digest = manifest.digest  # once per folder: it hashes the whole manifest (1.5 ms)
+            # A runtime parameter's value was checked alone when the spec was read and takes part in no check
+            # of a combination: cells that differ only in those are checked once (a 10⁶-cell grid over a
+            # parameter and d checks as many cells as d has values).
+            runtime = set(manifest.runtime_params)
+            checked: set[tuple[Any, ...]] = set()
             for combo in itertools.product(*(self.grid[k] for k in names)):
                 params = {**self.fixed, **dict(zip(names, combo, strict=True))}
-                check_cell(self.command, manifest, params, names)
-                canon = json.dumps({"command": self.command, "params": params}, sort_keys=True)
-                key = hashlib.sha256((canon + manifest.digest).encode()).hexdigest()
+                rest = tuple(repr(v) for k, v in zip(names, combo, strict=True) if k not in runtime)
+                if rest not in checked:
+                    check_cell(self.command, manifest, params, names)
+                    checked.add(rest)
+                key = ""
+                if keyed:  # the check walk needs no keys: this JSON is most of its cost
+                    canon = json.dumps({"command": self.command, "params": params}, sort_keys=True)
+                    key = hashlib.sha256((canon + digest).encode()).hexdigest()
                 yield Cell(index, folder, params, key)
                 index += 1
 
@@ -255,17 +267,18 @@ def check_cell(command: str, manifest: Manifest, params: dict[str, Any], grid_ke
     the grid is what made the cell bad."""
     try:
         cfg, cc = configs(command, manifest, params)
-        cfg.validate()
+        cfg.check_relations()  # each value was checked alone when the spec was read
         if cc is not None:
             cc.validate(cfg)
     except InputError as exc:
         name = getattr(exc, "param", None) or ""
         if name in grid_keys:
             raise SpecError(f"grid.{name}: {exc}") from None
-        cell = ", ".join(f"{k} = {params[k]}" for k in grid_keys)
+        cell = ", ".join(f"{k} = {params[k]}" for k in grid_keys if k not in manifest.runtime_params)
         p = declaration(name, *_classes(command))
         alone = name in params and p is not None and not p.accepts(params[name])
         if alone or not cell:
             raise SpecError(f"fixed.{name}: {exc}" if name in params else str(exc)) from None
-        where = f"fixed.{name} with grid {cell}" if name in params else f"grid {cell}"
+        # the grid made the cell bad: it leads, the fixed key it meets follows
+        where = f"grid {cell} (with fixed.{name} = {params[name]})" if name in params else f"grid {cell}"
         raise SpecError(f"{where}: {exc}") from None
