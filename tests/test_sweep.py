@@ -443,7 +443,7 @@ def test_a_bad_grid_value_is_not_blamed_on_a_fixed_key(golden_copy, tmp_path):
     spec = cells_spec(tmp_path, golden_copy("sincos"), grid="a = [1.5]\nd = [0.1]\nts = [0.1, 5]\n")
     text = spec.read_text().replace("ts = 0.1\n", "")
     # the grid leads; the folder's parameter a takes part in no check of a combination and is left out
-    with pytest.raises(SpecError, match=r"^grid d = 0.1, ts = 5.0 \(with fixed\.T = 1\): T must be at least ts"):
+    with pytest.raises(SpecError, match=r"^grid d = 0.1, ts = 5.0 \(with fixed\.T = 1.0\): T must be at least ts"):
         list(Spec.read(spec_file(tmp_path, text)).cells())
 
 

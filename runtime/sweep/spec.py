@@ -267,7 +267,7 @@ def check_cell(command: str, manifest: Manifest, params: dict[str, Any], grid_ke
     the grid is what made the cell bad."""
     try:
         cfg, cc = configs(command, manifest, params)
-        cfg.check_relations()  # each value was checked alone when the spec was read
+        cfg.validate()
         if cc is not None:
             cc.validate(cfg)
     except InputError as exc:
