@@ -305,7 +305,7 @@ def test_unwritable_or_file_out_is_one_line(tmp_path, golden_copy, command):
     args = {"simulate": run_args, "control": [*run_args, "--param", "a=20"], "figures": []}[command]
     (tmp_path / "file").write_text("x")
     proc = run_cli(command, *args, "--out", str(tmp_path / "file"))
-    assert_one_line_error(proc, "already exists")
+    assert_one_line_error(proc, "is a file, not a folder")
     proc = run_cli(command, *args, "--out", str(tmp_path / "file" / "below"))
     assert_one_line_error(proc, "is not a folder")
     assert (tmp_path / "file").read_text() == "x"
@@ -510,3 +510,18 @@ def test_a_cortex_m4_build_is_single_precision_unless_asked(golden_copy):
     assert cli_json("build", d, "--target", "cortex-m4", "--json")["precision"] == "float"
     assert cli_json("build", d, "--target", "cortex-m4", "--precision", "double", "--json")["precision"] == "double"
     assert cli_json("build", d, "--json")["precision"] == "double"
+
+
+def test_a_map_of_a_plane_is_no_estimate_in_one_line(tmp_path):
+    """K ≡ 0: no scaled error exists; the map says so instead of printing NaN."""
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    write_generated(Potential.parse("x + 2*y", ["x", "y"], name="plane"), tmp_path / "plane")
+    region = ["--region", "x=-1:1,y=-1:1", "--followers", "8", "--d", "0.1", "--ts", "0.1", "--grid", "16"]
+    proc = run_cli("map", tmp_path / "plane", *region, "--out", tmp_path / "m")
+    assert proc.returncode == 0 and "Warning" not in proc.stderr and "nan" not in proc.stdout, proc.stderr
+    summary = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert summary["status"] == "no_estimate" and summary["reason"].startswith("K = 0 on every cell of the grid")
+    assert proc.stderr.strip() == f"geoswarm map: no estimate: {summary['reason']}"
+    assert all(e["median_scaled_pct"] is None for e in summary["estimators"].values())

@@ -239,3 +239,66 @@ def test_jet_flags_reach_the_config_and_are_checked(golden_copy, tmp_path):
     for flag, value, fragment in (("--jet-radius", "0", "--jet-radius"), ("--jet-degree", "5", "--jet-degree")):
         proc = run_cli("simulate", *args, flag, value, "--out", str(tmp_path / "bad"))
         assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def shapes(tmp_path_factory):
+    """A hemisphere of radius 1 without --domain, and a plane (K ≡ 0)."""
+    root = tmp_path_factory.mktemp("shapes")
+    write_generated(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="hemi"), root / "hemi")
+    write_generated(Potential.parse("x + 2*y", ["x", "y"], name="plane"), root / "plane")
+    return root
+
+
+def _simulate(capsys, folder, *flags):
+    from geoswarm.runtime.cli import main
+
+    rc = main(["simulate", str(folder), *flags, "--no-plot"])
+    return rc, capsys.readouterr().err
+
+
+def test_a_head_over_the_rim_of_a_hemisphere_fails_naming_agent_and_time(shapes, tmp_path, capsys):
+    """The chart's stepper turns back at the rim with every value finite: the lost unit speed shows it."""
+    rc, err = _simulate(capsys, shapes / "hemi", "--head=0,0,1,0", *lattice("5", T="3"), "--out", str(tmp_path / "r"))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "the head (agent 0) lost unit speed at t = " in err and "reference solve" not in err, err
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "failed"
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_a_head_that_starts_where_f_is_not_real_is_refused_before_any_file(shapes, tmp_path, capsys, reference):
+    flags = ["--head=2,0,1,0", *lattice("5"), "--out", str(tmp_path / "r"), *(["--reference"] if reference else [])]
+    rc, err = _simulate(capsys, shapes / "hemi", *flags)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--head starts at (2, 0), where g is not a metric" in err and "reference solve" not in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_reference_solve_is_blamed_only_when_asked_for(shapes, tmp_path, capsys):
+    flags = ["--head=0.5,0.3,1,0.4", *lattice("5", T="4")]
+    rc, err = _simulate(capsys, shapes / "hemi", *flags, "--out", str(tmp_path / "rk4"))
+    assert rc == 2 and "went non-finite at t = " in err and "reference solve" not in err, err
+    rc, err = _simulate(capsys, shapes / "hemi", *flags, "--reference", "--out", str(tmp_path / "ref"))
+    assert rc == 2 and "(--reference)" in err, err
+
+
+def test_a_plane_is_no_estimate_with_the_reason_and_its_absolute_error(shapes, tmp_path, capsys):
+    rc, err = _simulate(capsys, shapes / "plane", "--head=0,0,1,0.2", *lattice("12"), "--out", str(tmp_path / "r"))
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert rc == 0 and summary["status"] == "no_estimate" and "nan" not in (tmp_path / "r" / "summary.json").read_text()
+    assert summary["reason"].startswith("K = 0 at every point of the run (a flat surface)")
+    assert err.strip() == f"geoswarm simulate: no estimate: {summary['reason']}"
+    largest = float(summary["reason"].split("estimated is ")[1].split(" ")[0])
+    assert largest < 1e-9  # the metric estimators read the plane as flat
+
+
+def test_run_swarm_reports_no_estimate_and_ok(shapes, golden_copy):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.backends import load
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.2), followers=12, d=0.1, ts=0.1, T=1.0)
+    flat = run_swarm(load(open_folder(shapes / "plane")), cfg)
+    assert flat.status == "no_estimate" and flat.to_json()["reason"] == flat.reason
+    curved = run_swarm(load(open_folder(golden_copy("sincos"))), SwarmConfig(**{**cfg.__dict__, "params": [2.0]}))
+    assert curved.status == "ok" and curved.reason is None and "reason" not in curved.to_json()

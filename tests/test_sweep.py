@@ -491,3 +491,35 @@ def test_a_control_spec_refuses_the_estimators_noise_keys(golden_copy, tmp_path)
     text = cells_spec(tmp_path, golden_copy("sincos"), fixed="noise_pos = 0.01\n").read_text()
     with pytest.raises(SpecError, match=r"^fixed\.noise_pos: control does not use it"):
         Spec.read(spec_file(tmp_path, text.replace('"simulate"', '"control"')))
+
+
+def test_a_cell_without_estimate_is_a_no_estimate_row_with_the_reason(tmp_path):
+    folder = tmp_path / "plane"
+    write_generated(Potential.parse("x + 2*y", ["x", "y"], name="plane"), folder)
+    text = f"""
+command = "simulate"
+folder = "{folder}"
+[grid]
+followers = [12]
+[fixed]
+head = [0, 0, 1, 0]
+d = 0.1
+ts = 0.1
+T = 0.5
+"""
+    result = sweep(spec_file(tmp_path, text), tmp_path / "out", workers=0, progress=False)
+    assert result.status == "ok" and result.failed == 0
+    [row] = table(tmp_path / "out")
+    assert row["status"] == "no_estimate" and row["error"].startswith("K = 0 at every point of the run")
+
+
+@pytest.mark.slow
+def test_a_million_cell_spec_over_a_parameter_checks_in_seconds(golden_copy, tmp_path):
+    """Cells that differ only in the folder's runtime parameter are checked once; the bad d is found."""
+    a = ", ".join(str(1 + i / 1000) for i in range(1000))
+    d = ", ".join(str(0.01 + i / 1e4) for i in range(999)) + ", 2"
+    spec = cells_spec(tmp_path, golden_copy("sincos"), grid=f"d = [{d}]\na = [{a}]\n", fixed="step = 0.000001\n")
+    t0 = time.process_time()
+    with pytest.raises(SpecError, match=r"^grid d = 2.0 \(with fixed\.step = 1e-06\): step 1e-06 gives 2e\+06"):
+        list(Spec.read(spec).cells(keyed=False))
+    assert time.process_time() - t0 < 30  # about 4 s of CPU here

@@ -77,7 +77,9 @@ def param_floats(items: list[str] | None) -> dict[str, float]:
 
 def parse_coords(text: str | None) -> list[str]:
     """``--coords x,y``: the names, refused naming the flag when one is empty, given twice or no name."""
-    if not text or not text.strip():
+    if text is None:
+        raise InputError("EXPR needs --coords, e.g. --coords x,y")
+    if not text.strip():
         raise InputError("--coords is empty: EXPR needs its coordinates, e.g. --coords x,y")
     names = [c.strip() for c in text.split(",")]
     for i, c in enumerate(names):
