@@ -22,6 +22,7 @@ from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.progress import bar
 from geoswarm.runtime.rundir import check_run_target, write_run
 from geoswarm.runtime.swarm import PAD, SwarmConfig, build_lattice, geodesic_distances, run_record
+from geoswarm.runtime.swarm.guards import check_head_start
 
 from .predictors import PREDICTORS, ControlConfig, make_predictor
 from .results import FOLLOWER_FIELDS, ControlResult, ControlSummary, FollowerRow, PredictorRun
@@ -151,6 +152,8 @@ def control(
     cfg.validate()
     cc.validate(cfg)
     check_run_target(out, force)
+    lib = load(handle, backend)
+    check_head_start(lib, cfg.head, cfg.params)  # a head that starts where no run can: before anything is written
     config = {**run_record(handle.path, cfg, backend, handle.manifest), **asdict(cc)}
     record = ControlSummary(config).to_json()
     done: list[ControlResult] = []
@@ -162,7 +165,7 @@ def control(
                 b.set_postfix_str(name)
                 b.update(1)
 
-            result = _run(load(handle, backend), cfg, cc, tick)
+            result = _run(lib, cfg, cc, tick)
         done.append(result)
         record.update(ControlSummary(config, result.first(), result.notes).to_json())
         with (tmp / "followers.csv").open("w", newline="") as fh:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError, SimulationError
+from geoswarm.codegen.errors import InputError, NonFiniteError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.folder import Folder, open_folder
@@ -34,7 +34,19 @@ def check_folder(manifest: Manifest) -> None:
 
 def plan(lib: Backend, cfg: MapConfig) -> list[SwarmConfig]:
     """The passes as swarm runs, each checked as ``simulate`` would check it (docs/maps.md)."""
-    metric = lambda X: lib.call("metric", X, cfg.params)  # noqa: E731
+
+    def metric(X: np.ndarray) -> np.ndarray:
+        try:
+            return lib.call("metric", X, cfg.params)
+        except NonFiniteError as exc:  # the planner samples each pass's whole strip, beyond the region too
+            x, y, r = *X[exc.row], cfg.region
+            raise InputError(
+                f"region [{r.x0:g}, {r.x1:g}] × [{r.y0:g}, {r.y1:g}]: a pass's strip of {cfg.followers} followers "
+                f"at d = {cfg.d:g} reaches ({x:.3g}, {y:.3g}), where g is not finite (F is not real there); choose "
+                "a smaller region, fewer --followers or a smaller --d",
+                param="region",
+            ) from None
+
     heads = plan_passes(cfg.region, cfg.followers, cfg.d, cfg.passes, metric)
     T = cfg.T
     if T is None:

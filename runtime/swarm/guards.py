@@ -21,7 +21,7 @@ from geoswarm.runtime.backends import Backend
 # codegen.potential.DEFAULT_BOX (not imported: that loads SymPy). A coordinate left at it was given no
 # --domain: the box is then only where generate sampled, not a domain a run must stay in.
 DEFAULT_BOX = (-2.0, 2.0)
-SPEED_TOL = 1e-2  # |ẋ|_g of a unit-speed geodesic further than this from 1: RK4 at the default step stays at 1e-8
+SPEED_TOL = 1e-2  # a unit-speed geodesic further than this from 1 is lost (the paper cases stay within 1e-10)
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,13 @@ def check_start(lib: Backend, domain: Domain, x0: np.ndarray, p: Any) -> None:
         raise InputError(
             f"head starts at ({where}), where g is not a metric (F is not real or not finite there)", param="head"
         )
+
+
+def check_head_start(lib: Backend, head: tuple[float, ...], p: Any) -> None:
+    """:func:`check_start` for a run's ``head`` on a loaded surface, before anything is written (``simulate``,
+    ``control``); a folder that is no Riemannian surface is left to the run's own refusal."""
+    if lib.manifest.dim == 2 and lib.manifest.riemannian:
+        check_start(lib, Domain.of(lib.manifest), np.array(head[:2], float), p)
 
 
 def check_states(

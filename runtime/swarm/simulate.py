@@ -32,7 +32,7 @@ from .estimators import (
     position_noise,
     statistics,
 )
-from .guards import Domain, check_start
+from .guards import check_head_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
 from .sensed import jet_on_lattice, measured_points
@@ -165,8 +165,8 @@ def simulate(
     record = SimulateSummary(config).to_json()
     done: list[SwarmResult] = []
     lib = load(handle, backend)
-    _check_surface(manifest)  # then a head that starts where no run can is refused before anything is written
-    check_start(lib, Domain.of(manifest), np.array(cfg.head[:2], float), cfg.params)
+    _check_surface(manifest)
+    check_head_start(lib, cfg.head, cfg.params)  # a head that starts where no run can: before anything is written
 
     def body(tmp: Path) -> str:
         result = _run(lib, cfg, jet=True)
