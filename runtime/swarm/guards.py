@@ -71,8 +71,11 @@ def check_start(lib: Backend, domain: Domain, x0: np.ndarray, p: Any) -> None:
         raise InputError(f"head starts at ({where}), outside the declared domain: {domain.describe(x0)}", param="head")
     _, ok = metric_rows(lib, x0[None], p)
     if not ok[0]:
+        values = ", ".join(f"{k} = {v:g}" for k, v in zip(lib.manifest.runtime_params, p, strict=False))
         raise InputError(
-            f"head starts at ({where}), where g is not a metric (F is not real or not finite there)", param="head"
+            f"head starts at ({where}), where g is not a metric (F is not real or not finite there"
+            + (f" with {values})" if values else ")"),
+            param="head",
         )
 
 
