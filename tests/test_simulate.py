@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 from conftest import cli_json, lattice, run_cli
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as hst
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -247,6 +249,8 @@ def shapes(tmp_path_factory):
     root = tmp_path_factory.mktemp("shapes")
     write_generated(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="hemi"), root / "hemi")
     write_generated(Potential.parse("x + 2*y", ["x", "y"], name="plane"), root / "plane")
+    box = {"x": (-0.8, 0.8), "y": (-0.8, 0.8)}
+    write_generated(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="cap", domain=box), root / "cap")
     return root
 
 
@@ -302,3 +306,45 @@ def test_run_swarm_reports_no_estimate_and_ok(shapes, golden_copy):
     assert flat.status == "no_estimate" and flat.to_json()["reason"] == flat.reason
     curved = run_swarm(load(open_folder(golden_copy("sincos"))), SwarmConfig(**{**cfg.__dict__, "params": [2.0]}))
     assert curved.status == "ok" and curved.reason is None and "reason" not in curved.to_json()
+
+
+@given(
+    x0=hst.floats(-0.7, 0.7),
+    y0=hst.floats(-0.7, 0.7),
+    angle=hst.floats(0, 6.28),
+    T=hst.floats(0.3, 3),
+    followers=hst.integers(3, 15),
+    side=hst.sampled_from(["left", "right"]),
+)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_a_run_on_a_declared_domain_stays_in_it_or_fails_naming_agent_and_time(
+    shapes, x0, y0, angle, T, followers, side
+):
+    """Every run on a cap declared on [-0.8, 0.8]²: no agent outside the box, or one SimulationError line."""
+    from geoswarm.codegen.errors import SimulationError
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    lib = _cap_lib(shapes)
+    head = (x0, y0, float(np.cos(angle)), float(np.sin(angle)))
+    cfg = SwarmConfig(head=head, followers=followers, d=0.1, ts=0.1, T=max(T, 0.1), side=side)
+    try:
+        result = run_swarm(lib, cfg)
+    except SimulationError as exc:
+        text = str(exc)
+        assert "\n" not in text and "t = " in text and "agent " in text, text
+        return
+    x = result.arrays["x"]
+    assert np.all(np.abs(x) <= 0.8) and np.all(np.isfinite(result.arrays["K"]))
+    assert result.status in ("ok", "no_estimate")
+
+
+_LIBS: dict = {}  # the cap's library, loaded once for every example
+
+
+def _cap_lib(root):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.backends import load
+
+    if root not in _LIBS:
+        _LIBS[root] = load(open_folder(root / "cap"))
+    return _LIBS[root]
