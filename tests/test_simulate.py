@@ -348,3 +348,21 @@ def _cap_lib(root):
     if root not in _LIBS:
         _LIBS[root] = load(open_folder(root / "cap"))
     return _LIBS[root]
+
+
+def test_no_estimate_reasons_name_the_estimator_and_the_cause():
+    from geoswarm.runtime.swarm.estimators import EstimatorStats, applicable, no_estimate_reason
+
+    def stats(kept, lost=0):
+        return EstimatorStats(None, None, None, None, None, kept, lost)
+
+    J, K = np.ones((4, 8)), np.ones((4, 8))
+    kappa = {"metric": np.full((4, 8), 1.0), "jacobi": np.full((4, 8), 1.0)}
+    assert no_estimate_reason({"metric": stats(3), "jacobi": stats(3)}, kappa, K, J, ["metric", "jacobi"]) is None
+    lost = no_estimate_reason({"metric": stats(0, 5), "jacobi": stats(3)}, kappa, K, J, ["metric", "jacobi"])
+    assert lost == "no point kept by metric (every point lies past a conjugate point)"
+    small = no_estimate_reason({"metric": stats(0)}, kappa, K, 0.01 * J, ["metric"])
+    assert small == "no point kept by metric (|J| < 0.1 everywhere)"
+    flat = no_estimate_reason({"metric": stats(0)}, {"metric": np.full((4, 8), 3e-13)}, 0 * K, J, ["metric"])
+    assert flat.startswith("K = 0 at every point") and flat.endswith("is 3e-13 (metric)")
+    assert not applicable("metric4", 5) and applicable("metric4", 6) and not applicable("metric_lsq", 9)
