@@ -64,7 +64,10 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     paper's Figs. 1–8 do not pay for it).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
-    Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
+    Raises :class:`SimulationError` naming agent and time when the run goes non-finite, leaves the declared
+    domain, reaches a point where g is no metric or loses unit speed (swarm/guards.py), and an
+    :class:`InputError` naming ``head`` when the head starts there. ``reason`` in the result says why an
+    estimator kept no point (status ``no_estimate``).
     """
     cfg.validate()
     return _run(lib, cfg, mask, jet)
