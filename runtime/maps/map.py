@@ -39,7 +39,8 @@ def plan(lib: Backend, cfg: MapConfig) -> list[SwarmConfig]:
         try:
             return lib.call("metric", X, cfg.params)
         except NonFiniteError as exc:  # the planner samples each pass's whole strip, beyond the region too
-            x, y, r = *X[exc.row], cfg.region
+            x, y = (float(v) for v in X[exc.row])
+            r = cfg.region
             raise InputError(
                 f"region [{r.x0:g}, {r.x1:g}] × [{r.y0:g}, {r.y1:g}]: a pass's strip of {cfg.followers} followers "
                 f"at d = {cfg.d:g} reaches ({x:.3g}, {y:.3g}), where g is not finite (F is not real there); choose "
