@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 from conftest import cli_json, lattice, run_cli
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as hst
 
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
@@ -93,26 +95,26 @@ def test_bad_flags_leave_an_existing_run_intact(golden_copy, tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-def test_leaving_the_domain_fails_with_agent_and_time(tmp_path):
+@pytest.mark.parametrize(
+    ("domain", "cause"),
+    [
+        ({"x": (-1, 1), "y": (-1, 1)}, "left the declared domain"),  # the head reaches y = 1 first
+        (None, "non-finite"),  # no --domain: the followers reach the rim, where F stops being real
+    ],
+)
+def test_leaving_the_domain_fails_with_agent_and_time(tmp_path, domain, cause):
     # A hemisphere of radius 2: the followers (left of a head heading +y) reach its rim at s = π < N·d.
     write_generated(
-        Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap", domain={"x": (-1, 1), "y": (-1, 1)}),
+        Potential.parse("sqrt(4 - x**2 - y**2)", ["x", "y"], name="cap", **({"domain": domain} if domain else {})),
         tmp_path / "cap",
     )
     out = tmp_path / "r"
-    proc = run_cli(
-        "simulate",
-        str(tmp_path / "cap"),
-        "--head=0,0,0,1",
-        *lattice("40"),
-        "--out",
-        str(out),
-    )
+    proc = run_cli("simulate", str(tmp_path / "cap"), "--head=0,0,0,1", *lattice("40"), "--out", str(out))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
-    assert "t = " in proc.stderr and "non-finite" in proc.stderr
+    assert "t = " in proc.stderr and "agent " in proc.stderr and cause in proc.stderr, proc.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "failed" and "non-finite" in summary["error"] and summary["config"]["followers"] == 40
+    assert summary["status"] == "failed" and cause in summary["error"] and summary["config"]["followers"] == 40
 
 
 def test_missing_parameter_value(tmp_path):
@@ -239,3 +241,128 @@ def test_jet_flags_reach_the_config_and_are_checked(golden_copy, tmp_path):
     for flag, value, fragment in (("--jet-radius", "0", "--jet-radius"), ("--jet-degree", "5", "--jet-degree")):
         proc = run_cli("simulate", *args, flag, value, "--out", str(tmp_path / "bad"))
         assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def shapes(tmp_path_factory):
+    """A hemisphere of radius 1 without --domain, and a plane (K ≡ 0)."""
+    root = tmp_path_factory.mktemp("shapes")
+    write_generated(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="hemi"), root / "hemi")
+    write_generated(Potential.parse("x + 2*y", ["x", "y"], name="plane"), root / "plane")
+    box = {"x": (-0.8, 0.8), "y": (-0.8, 0.8)}
+    write_generated(Potential.parse("sqrt(1 - x**2 - y**2)", ["x", "y"], name="cap", domain=box), root / "cap")
+    return root
+
+
+def _simulate(capsys, folder, *flags):
+    from geoswarm.runtime.cli import main
+
+    rc = main(["simulate", str(folder), *flags, "--no-plot"])
+    return rc, capsys.readouterr().err
+
+
+def test_a_head_over_the_rim_of_a_hemisphere_fails_naming_agent_and_time(shapes, tmp_path, capsys):
+    """The chart's stepper turns back at the rim with every value finite: the lost unit speed shows it."""
+    rc, err = _simulate(capsys, shapes / "hemi", "--head=0,0,1,0", *lattice("5", T="3"), "--out", str(tmp_path / "r"))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "the head (agent 0) lost unit speed at t = " in err and "reference solve" not in err, err
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "failed"
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_a_head_that_starts_where_f_is_not_real_is_refused_before_any_file(shapes, tmp_path, capsys, reference):
+    flags = ["--head=2,0,1,0", *lattice("5"), "--out", str(tmp_path / "r"), *(["--reference"] if reference else [])]
+    rc, err = _simulate(capsys, shapes / "hemi", *flags)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--head starts at (2, 0), where g is not a metric" in err and "reference solve" not in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_reference_solve_is_blamed_only_when_asked_for(shapes, tmp_path, capsys):
+    flags = ["--head=0.5,0.3,1,0.4", *lattice("5", T="4")]
+    rc, err = _simulate(capsys, shapes / "hemi", *flags, "--out", str(tmp_path / "rk4"))
+    assert rc == 2 and "went non-finite at t = " in err and "reference solve" not in err, err
+    rc, err = _simulate(capsys, shapes / "hemi", *flags, "--reference", "--out", str(tmp_path / "ref"))
+    assert rc == 2 and "(--reference)" in err, err
+
+
+def test_a_plane_is_no_estimate_with_the_reason_and_its_absolute_error(shapes, tmp_path, capsys):
+    rc, err = _simulate(capsys, shapes / "plane", "--head=0,0,1,0.2", *lattice("12"), "--out", str(tmp_path / "r"))
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert rc == 0 and summary["status"] == "no_estimate" and "nan" not in (tmp_path / "r" / "summary.json").read_text()
+    assert summary["reason"].startswith("K = 0 at every point of the run (a flat surface)")
+    assert err.strip() == f"geoswarm simulate: no estimate: {summary['reason']}"
+    largest = float(summary["reason"].split("estimated is ")[1].split(" ")[0])
+    assert largest < 1e-9  # the metric estimators read the plane as flat
+
+
+def test_run_swarm_reports_no_estimate_and_ok(shapes, golden_copy):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.backends import load
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.2), followers=12, d=0.1, ts=0.1, T=1.0)
+    flat = run_swarm(load(open_folder(shapes / "plane")), cfg)
+    assert flat.status == "no_estimate" and flat.to_json()["reason"] == flat.reason
+    curved = run_swarm(load(open_folder(golden_copy("sincos"))), SwarmConfig(**{**cfg.__dict__, "params": [2.0]}))
+    assert curved.status == "ok" and curved.reason is None and "reason" not in curved.to_json()
+
+
+@given(
+    x0=hst.floats(-0.7, 0.7),
+    y0=hst.floats(-0.7, 0.7),
+    angle=hst.floats(0, 6.28),
+    T=hst.floats(0.3, 3),
+    followers=hst.integers(3, 15),
+    side=hst.sampled_from(["left", "right"]),
+)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_a_run_on_a_declared_domain_stays_in_it_or_fails_naming_agent_and_time(
+    shapes, x0, y0, angle, T, followers, side
+):
+    """Every run on a cap declared on [-0.8, 0.8]²: no agent outside the box, or one SimulationError line."""
+    from geoswarm.codegen.errors import SimulationError
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+
+    lib = _cap_lib(shapes)
+    head = (x0, y0, float(np.cos(angle)), float(np.sin(angle)))
+    cfg = SwarmConfig(head=head, followers=followers, d=0.1, ts=0.1, T=max(T, 0.1), side=side)
+    try:
+        result = run_swarm(lib, cfg)
+    except SimulationError as exc:
+        text = str(exc)
+        assert "\n" not in text and "t = " in text and "agent " in text, text
+        return
+    x = result.arrays["x"]
+    assert np.all(np.abs(x) <= 0.8) and np.all(np.isfinite(result.arrays["K"]))
+    assert result.status in ("ok", "no_estimate")
+
+
+_LIBS: dict = {}  # the cap's library, loaded once for every example
+
+
+def _cap_lib(root):
+    from geoswarm.runtime import open_folder
+    from geoswarm.runtime.backends import load
+
+    if root not in _LIBS:
+        _LIBS[root] = load(open_folder(root / "cap"))
+    return _LIBS[root]
+
+
+def test_no_estimate_reasons_name_the_estimator_and_the_cause():
+    from geoswarm.runtime.swarm.estimators import EstimatorStats, applicable, no_estimate_reason
+
+    def stats(kept, lost=0):
+        return EstimatorStats(None, None, None, None, None, kept, lost)
+
+    J, K = np.ones((4, 8)), np.ones((4, 8))
+    kappa = {"metric": np.full((4, 8), 1.0), "jacobi": np.full((4, 8), 1.0)}
+    assert no_estimate_reason({"metric": stats(3), "jacobi": stats(3)}, kappa, K, J, ["metric", "jacobi"]) is None
+    lost = no_estimate_reason({"metric": stats(0, 5), "jacobi": stats(3)}, kappa, K, J, ["metric", "jacobi"])
+    assert lost == "no point kept by metric (every point lies past a conjugate point)"
+    small = no_estimate_reason({"metric": stats(0)}, kappa, K, 0.01 * J, ["metric"])
+    assert small == "no point kept by metric (|J| < 0.1 everywhere)"
+    flat = no_estimate_reason({"metric": stats(0)}, {"metric": np.full((4, 8), 3e-13)}, 0 * K, J, ["metric"])
+    assert flat.startswith("K = 0 at every point") and flat.endswith("is 3e-13 (metric)")
+    assert not applicable("metric4", 5) and applicable("metric4", 6) and not applicable("metric_lsq", 9)

@@ -15,7 +15,15 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .inputs import build_precision, control_config, map_config, param_floats, source_from_args, swarm_config
+from .inputs import (
+    build_precision,
+    check_out,
+    control_config,
+    map_config,
+    param_floats,
+    source_from_args,
+    swarm_config,
+)
 from .output import FORMATS
 from .parser import expression_arguments, make_parser
 
@@ -80,7 +88,9 @@ class _Summary(Protocol):
 
 
 def _finished(summary: R, out: str) -> R:
-    if summary.status != "ok":
+    """The summary of a run that finished (``ok``, or ``no_estimate``: main() prints the reason); a failed run
+    is its one-line error."""
+    if summary.status not in ("ok", "no_estimate"):
         raise InputError(f"{summary.error} (partial results in {out}/summary.json)")
     return summary
 
@@ -211,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(expression_arguments(parser, sys.argv[1:] if argv is None else list(argv)))
     signal.signal(signal.SIGTERM, _on_sigterm)
     try:
+        check_out(getattr(args, "out", None))
         result = COMMANDS[args.command](args)
         record = result.to_json() if hasattr(result, "to_json") else result
     except GeoswarmError as exc:
@@ -231,4 +242,6 @@ def main(argv: list[str] | None = None) -> int:
     if record.get("error"):
         print(f"geoswarm {args.command}: error: {record['error']}", file=sys.stderr)
         return 1
+    if record.get("status") == "no_estimate":  # the run finished and wrote its results: not an error
+        print(f"geoswarm {args.command}: no estimate: {record.get('reason')}", file=sys.stderr)
     return 1 if record.get("pass") is False else 0

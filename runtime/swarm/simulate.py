@@ -24,7 +24,16 @@ from geoswarm.runtime.rundir import check_run_target, write_run
 
 from .config import PAD, SwarmConfig, run_record
 from .errorbars import stencil_error_bars
-from .estimators import ESTIMATORS, WITH_ERROR_BAR, estimates, position_noise, statistics
+from .estimators import (
+    ESTIMATORS,
+    WITH_ERROR_BAR,
+    applicable,
+    estimates,
+    no_estimate_reason,
+    position_noise,
+    statistics,
+)
+from .guards import check_head_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
 from .sensed import jet_on_lattice, measured_points
@@ -56,7 +65,10 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     paper's Figs. 1–8 do not pay for it).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
-    Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
+    Raises :class:`SimulationError` naming agent and time when the run goes non-finite, leaves the declared
+    domain, reaches a point where g is no metric or loses unit speed (swarm/guards.py), and an
+    :class:`InputError` naming ``head`` when the head starts there. ``reason`` in the result says why an
+    estimator kept no point (status ``no_estimate``).
     """
     cfg.validate()
     return _run(lib, cfg, mask, jet)
@@ -116,8 +128,11 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, ba
             bar.update(points.shape[0] * points.shape[1])
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
+    skipped = {"ambient": F is None, "jet": points is None}  # not evaluated: NaN, not "no estimate"
     del points
     stats, masks = statistics(kappa, K, Jt, errors)
+    computed = [k for k in ESTIMATORS if not skipped.get(k) and applicable(k, N)]
+    reason = no_estimate_reason(stats, kappa, K, Jt, computed)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
@@ -130,7 +145,13 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, ba
     arrays.update({f"E_{k}": errors[k] for k in WITH_ERROR_BAR})
     conjugate = Conjugate(conj["geodesics_with_zero"], conj["min_s"])
     return SwarmResult(
-        estimators=stats, conjugate=conjugate, roots=conj["roots"], wall_s=wall, arrays=arrays, sim_s=t_sim
+        estimators=stats,
+        conjugate=conjugate,
+        roots=conj["roots"],
+        wall_s=wall,
+        arrays=arrays,
+        sim_s=t_sim,
+        reason=reason,
     )
 
 
@@ -159,10 +180,13 @@ def simulate(
     config = run_record(handle.path, cfg, backend, manifest)
     record = SimulateSummary(config).to_json()
     done: list[SwarmResult] = []
+    lib = load(handle, backend)
+    _check_surface(manifest)
+    check_head_start(lib, cfg.head, cfg.params)  # a head that starts where no run can: before anything is written
 
-    def body(tmp: Path) -> None:
+    def body(tmp: Path) -> str:
         with progress_bar(0, "simulate", progress, unit="agent-step") as b:
-            result = _run(load(handle, backend), cfg, jet=True, bar=b)
+            result = _run(lib, cfg, jet=True, bar=b)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays
@@ -171,6 +195,7 @@ def simulate(
             from geoswarm.runtime.plots import formation_figure, run_title
 
             formation_figure(result.arrays, tmp / "formation.png", title=run_title(config))
+        return result.status
 
     write_run(out, record, body, force)
     r = done[0] if done else None
@@ -181,4 +206,5 @@ def simulate(
         wall_s=r.wall_s if r else None,
         status=record["status"],
         error=record.get("error"),
+        reason=r.reason if r else None,
     )
