@@ -25,19 +25,17 @@ def measured_points(x: np.ndarray, F: RowFunction, noise: np.ndarray | None) -> 
 
 def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
     """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
-    [j, agent, 3], told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height;
-    the ambient model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen)."""
-    from geoswarm.runtime.sensing import jet_curvature  # SciPy's neighbour search: only when the jet runs
+    [j, agent, 3]: the lattice jet (sensing/lattice_jet.py; polynomials in the agent index and the time),
+    told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height; the ambient
+    model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen)."""
+    from geoswarm.runtime.sensing.lattice_jet import lattice_jet  # the sensing library: only when the jet runs
 
-    flat = points.reshape(-1, 3)
-    est = jet_curvature(
-        flat,
-        flat,
+    est = lattice_jet(
+        points,
         sigma_pos=cfg.noise_pos,
         sigma_height=cfg.sigma_height,
         radius=cfg.jet_radius,
         degree=cfg.jet_degree,
         model="ambient",
     )
-    shape = points.shape[:-1]
-    return est.K.reshape(shape), est.E.reshape(shape)
+    return est.K, est.E

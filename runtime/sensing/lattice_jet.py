@@ -1,0 +1,305 @@
+"""``jet`` on a run's lattice: K from local polynomials in the lattice's own parameters (docs/sensing.md, "The
+jet on a run's lattice").
+
+A run's measured points form a lattice points[j, i] (communication time j, agent i) whose parameters every
+agent knows exactly. Each coordinate x, y and height is fitted, over a rectangular window of the lattice
+around each point, by a polynomial of total degree D in the window's scaled indices (u, v) ∈ [−1, 1]². On a
+window the basis is a product of discrete orthonormal polynomials per axis, so the least-squares coefficients
+are plain correlations, nested in D (the D + 2 fit for the bias shares the D fit's), and the covariance of
+every derivative estimate is an inner product of basis values. Windows are shifted, never clipped, at the
+lattice's edges. A pure function of the measured arrays and the declared noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from geoswarm.codegen.errors import InputError
+
+from . import select
+from .fit import EPS
+from .jet import BIAS_STEP, DEGREES, MODELS, ROUNDOFF, FixedFit, JetEstimate, bias_squared
+
+TOP = max(DEGREES) + BIAS_STEP  # the highest degree any candidate fits (its bias jet)
+MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 points per axis
+# (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv
+ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+BLOCK = 4096  # points evaluated per batch: the gathered windows [n, 3, TOP + 1, 2b + 1] stay ~25 MB
+
+
+@dataclass(frozen=True)
+class Axis:
+    """The discrete orthonormal polynomials P_0 … P_TOP on the 2·half + 1 points u = k / half of one window
+    axis: their values there [W, TOP + 1] and their monomial coefficients [TOP + 1 (power), TOP + 1]."""
+
+    half: int
+    values: np.ndarray
+    coef: np.ndarray
+
+    @classmethod
+    def of(cls, half: int) -> Axis:
+        """The basis of a window of half-width ``half`` (Gram–Schmidt of 1, u, u², … by QR: nested in degree)."""
+        u = np.arange(-half, half + 1) / half
+        q, r = np.linalg.qr(np.vander(u, TOP + 1, increasing=True))
+        return cls(half, q, np.linalg.inv(r))
+
+    def derivatives(self, offset: np.ndarray) -> np.ndarray:
+        """P_k^{(α)} at the scaled offsets [n] of the points from the window's centre: [n, 3 (α = 0, 1, 2), k]."""
+        powers = np.arange(TOP + 1)
+        out = np.empty((len(offset), 3, TOP + 1))
+        for alpha in range(3):
+            # d^α u^m / du^α = m (m−1) … (m−α+1) u^{m−α}
+            falling = np.prod([powers - t for t in range(alpha)], axis=0) if alpha else np.ones(TOP + 1)
+            mono = falling * np.where(powers >= alpha, offset[:, None] ** np.maximum(powers - alpha, 0), 0.0)
+            out[:, alpha] = mono @ self.coef
+        return out
+
+
+def placement(index: np.ndarray, half: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first lattice index of each point's window on an axis of n points (centred, shifted inwards at the
+    edges) and the point's scaled offset from the window's centre."""
+    start = np.clip(index - half, 0, n - 2 * half - 1)
+    return start, (index - start - half) / half
+
+
+def coefficients(points: np.ndarray, jj: np.ndarray, ii: np.ndarray, ax: tuple[Axis, Axis]) -> np.ndarray:
+    """The coefficients c_kl [n, 3, TOP + 1, TOP + 1] of every coordinate on the window of each point (j, i):
+    Σ P_k(u) Q_l(v) r over the window, one axis after the other (agents, then times)."""
+    a, b = ax[0].half, ax[1].half
+    nj, ni = points.shape[:2]
+    j0, _ = placement(jj, b, nj)
+    i0, _ = placement(ii, a, ni)
+    cols, which = np.unique(i0, return_inverse=True)
+    rows = np.arange(j0.min(), j0.max() + 2 * b + 1)
+    win = np.lib.stride_tricks.sliding_window_view(points[rows], 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
+    along = win @ ax[0].values  # [rows, cols, 3, k]
+    tall = np.lib.stride_tricks.sliding_window_view(along, 2 * b + 1, axis=0)  # [r', cols, 3, k, W]
+    out = np.empty((len(jj), 3, TOP + 1, TOP + 1))
+    for s in range(0, len(jj), BLOCK):
+        sl = slice(s, s + BLOCK)
+        out[sl] = tall[j0[sl] - rows[0], which[sl]] @ ax[1].values
+    return out
+
+
+def triangle(D: int) -> np.ndarray:
+    """The mask [TOP + 1, TOP + 1] of the terms P_k Q_l of total degree k + l ≤ D."""
+    k = np.arange(TOP + 1)
+    return np.asarray(k[:, None] + k[None, :] <= D, dtype=float)
+
+
+def derivatives(C: np.ndarray, P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarray:
+    """r_u, r_v, r_uu, r_uv, r_vv [n, 5, 3] of the degree-D fit, from the coefficients C [n, 3, k, l] and the
+    basis derivatives P, Q ([n, 3 (order), k]) at the points: P_α^T C Q_β per coordinate."""
+    CQ = (C * triangle(D)) @ np.swapaxes(Q, 1, 2)[:, None]  # [n, 3, k, β]
+    every = P[:, None] @ CQ  # [n, 3 (coordinate), α, β]
+    return np.stack([every[:, :, al, be] for al, be in ORDERS], axis=1)
+
+
+def gram(P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarray:
+    """The inner products [p, q, 5, 5] of the five derivative filters of ORDERS of the degree-D fit with each
+    other (the D + 2 fit's with the D fit's share the D fit's terms), for each class of offsets (P [p, 3, k] along the agents,
+    Q [q, 3, l] along the times): their covariance per coordinate under unit noise (the basis is
+    orthonormal)."""
+    Pm = P[:, [al for al, _ in ORDERS]]  # [p, 5, k]
+    Qm = Q[:, [be for _, be in ORDERS]]
+    PP = Pm[:, :, None, :] * Pm[:, None, :, :]  # [p, 5, 5, k]
+    QQ = Qm[:, :, None, :] * Qm[:, None, :, :]
+    return np.asarray(np.einsum("amok,kl,bmol->abmo", PP, triangle(D), QQ, optimize=True))
+
+
+def curvature(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K = (LN − M²)/(EG − F²) of the parametric surface from its derivatives d [n, 5, 3], and ∂K/∂d [n, 5, 3]."""
+    ru, rv, ruu, ruv, rvv = (d[:, m] for m in range(5))
+    W = np.cross(ru, rv)  # the unnormalised normal: L' = r_uu·W etc., K = (L'N' − M'²)/|W|⁴
+    w2 = np.einsum("nc,nc->n", W, W)
+    L, M, N = (np.einsum("nc,nc->n", r, W) for r in (ruu, ruv, rvv))
+    num = L * N - M * M
+    K = num / w2**2
+    g = (N[:, None] * ruu + L[:, None] * rvv - 2 * M[:, None] * ruv) / w2[:, None] ** 2
+    h = g - 4 * (num / w2**3)[:, None] * W
+    grad = np.stack(
+        [
+            np.cross(rv, h),
+            np.cross(h, ru),
+            (N / w2**2)[:, None] * W,
+            (-2 * M / w2**2)[:, None] * W,
+            (L / w2**2)[:, None] * W,
+        ],
+        axis=1,
+    )
+    return K, grad
+
+
+def _quad(G: np.ndarray, g: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Σ_mo G_mo g_m·cov·g_o per point: the variance of a linear function g of the derivative estimates."""
+    return np.asarray(np.sum(G * ((g @ cov) @ np.swapaxes(g, 1, 2)), axis=(1, 2)))
+
+
+def noise_covariance(d: np.ndarray, noise: tuple[float, float, str]) -> np.ndarray:
+    """The 3 × 3 covariance [n, 3, 3] of one measured point's noise: diag(S², S², H²) for ``ambient``; for
+    ``surface`` the height read at the perturbed chart point moves with it by ∇F, ∇F from the fitted r_u, r_v."""
+    S, H, model = noise
+    cov = np.zeros((len(d), 3, 3))
+    cov[:, [0, 1, 2], [0, 1, 2]] = (S * S, S * S, H * H)
+    if model == "surface":
+        chart = np.stack([d[:, 0, :2], d[:, 1, :2]], axis=1)  # [[x_u, y_u], [x_v, y_v]]
+        grad = np.linalg.solve(chart, np.stack([d[:, 0, 2], d[:, 1, 2]], axis=1)[..., None])[..., 0]
+        cov[:, 2, :2] = cov[:, :2, 2] = S * S * grad
+        cov[:, 2, 2] += S * S * np.einsum("nc,nc->n", grad, grad)
+    return cov
+
+
+def fixed(
+    points: np.ndarray,
+    jj: np.ndarray,
+    ii: np.ndarray,
+    halves: tuple[int, int],
+    degrees: tuple[int, ...],
+    noise: tuple[float, float, str],
+) -> list[FixedFit]:
+    """K, the signed bias estimate K_D − K_{D+2} and their variances at the points (j, i) for each degree of
+    ``degrees`` on windows of half-widths (agents, times) ``halves``; ``noise`` (S, H, model) already holds
+    the round-off floor. NaN where a window holds a NaN point."""
+    ax = (Axis.of(halves[0]), Axis.of(halves[1]))
+    C = coefficients(points, jj, ii, ax)
+    # the points fall in few classes of offsets per axis (0 inside, ±1 … ±half/half at the edges)
+    p, pc = np.unique(placement(ii, halves[0], points.shape[1])[1], return_inverse=True)
+    q, qc = np.unique(placement(jj, halves[1], points.shape[0])[1], return_inverse=True)
+    Pc, Qc = ax[0].derivatives(p), ax[1].derivatives(q)
+    P, Q = Pc[pc], Qc[qc]
+    n = np.full(len(jj), (2 * halves[0] + 1) * (2 * halves[1] + 1))
+    out = []
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for D in degrees:
+            d, d2 = derivatives(C, P, Q, D), derivatives(C, P, Q, D + BIAS_STEP)
+            (K, g), (K2, g2) = curvature(d), curvature(d2)
+            G, G2 = gram(Pc, Qc, D)[pc, qc], gram(Pc, Qc, D + BIAS_STEP)[pc, qc]
+            cov = noise_covariance(d, noise)
+            var = _quad(G, g, cov)
+            # Cov(d_D, d_{D+2}) = G_D (the D + 2 fit holds the D fit's terms), so Var(K_D − K_{D+2}) splits in two
+            var_bias = _quad(G, g - g2, cov) + _quad(G2 - G, g2, cov)
+            out.append(FixedFit(K, K - K2, var, var_bias, n))
+    return out
+
+
+def spacings(points: np.ndarray) -> tuple[float, float]:
+    """The median 3-D distance between neighbours along the agents (axis 1) and along the times (axis 0)."""
+    h = [float(np.nanmedian(np.linalg.norm(np.diff(points, axis=ax), axis=-1))) for ax in (1, 0)]
+    return h[0], h[1]
+
+
+def halves_of(R: float, h: tuple[float, float], shape: tuple[int, ...]) -> tuple[int, int] | None:
+    """The window half-widths (agents, times) of a radius R in chart units on lattice spacings h: R / h per
+    axis, at least MIN_HALF, at most what the lattice holds; None when the lattice is narrower than that."""
+    out = []
+    for hk, n in zip(h, (shape[1], shape[0]), strict=True):
+        top = (n - 1) // 2
+        if top < MIN_HALF:
+            return None
+        out.append(int(np.clip(round(R / hk) if hk > 0 else MIN_HALF, MIN_HALF, top)))
+    return out[0], out[1]
+
+
+def probes(shape: tuple[int, ...], halves: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The (j, i) of select.probes of the lattice points whose window is centred on them: the shifted windows
+    of the edge bands carry more bias and would decide for the interior, where most points are."""
+    a, b = halves
+    inner = (shape[0] - 2 * b, shape[1] - 2 * a)
+    jj, ii = np.divmod(select.probes(inner[0] * inner[1]), inner[1])
+    return jj + b, ii + a
+
+
+def choose(
+    points: np.ndarray, noise: tuple[float, float, str], radius: float | None = None, degree: int | None = None
+) -> select.Choice | None:
+    """The window (its radius) and degree of least predicted bias² + variance on the :func:`probes` of each
+    window (select.predicted_mse), over the radii select.LADDER × the mean lattice spacing (ascending,
+    stopped two steps past the best) and DEGREES; a given ``radius`` or ``degree`` is kept. None when the
+    lattice is too small for any window."""
+    h = spacings(points)
+    degrees = DEGREES if degree is None else (degree,)
+    radii = np.array([radius]) if radius is not None else select.LADDER * float(np.sqrt(h[0] * h[1]))
+    mse = np.full((len(radii), len(degrees)), np.nan)
+    parts = np.full((len(radii), len(degrees), 2), np.nan)
+    seen: set[tuple[int, int]] = set()
+    for k, R in enumerate(radii):
+        halves = halves_of(R, h, points.shape)
+        if halves is None:
+            return None
+        if halves in seen:
+            continue  # the window did not grow (capped by the lattice)
+        seen.add(halves)
+        jj, ii = probes(points.shape, halves)
+        for m, f in enumerate(fixed(points, jj, ii, halves, degrees, noise)):
+            parts[k, m] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
+            mse[k, m] = parts[k, m].sum()
+        if np.isfinite(mse[: k + 1]).any(axis=0).all():
+            if k >= max(np.nanargmin(mse[: k + 1, m]) for m in range(len(degrees))) + 2:
+                break
+    if not np.isfinite(mse).any():
+        best = (0, len(degrees) - 1)
+    else:
+        best = np.unravel_index(np.nanargmin(mse), mse.shape)
+    b2, var = parts[best[0], best[1]]
+    return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
+
+
+def _check(points: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str) -> None:
+    """Refuse inputs no lattice jet can use, in one line each."""
+    if points.ndim != 3 or points.shape[2] != 3:
+        raise InputError(f"points must be a (times, agents, 3) lattice of measured points (got shape {points.shape})")
+    for name, s in zip(("sigma_pos", "sigma_height"), sigmas, strict=True):
+        if not (np.isfinite(s) and s >= 0):
+            raise InputError(f"{name} must be a finite number >= 0 (got {s})", param=name)
+    if radius is not None and not (np.isfinite(radius) and radius > 0):
+        raise InputError(f"jet radius must be a finite number > 0 (got {radius})", param="jet_radius")
+    if degree is not None and degree not in DEGREES:
+        raise InputError(f"jet degree must be one of {', '.join(map(str, DEGREES))} (got {degree})", param="jet_degree")
+    if model not in MODELS:
+        raise InputError(f"noise model must be one of {', '.join(MODELS)} (got {model!r})", param="noise_model")
+
+
+def lattice_jet(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+) -> JetEstimate:
+    """K with its error bar E = √(bias² + std²) at every point of a run's measured lattice ``points``
+    [times, agents, 3] (x, y, height), each field shaped [times, agents]: the lattice jet (module docstring).
+    The noise: std ``sigma_pos`` on x and y, ``sigma_height`` (default sigma_pos) on the height, ``model`` as
+    jet_curvature's. The window's radius R (chart units; half-widths R / spacing per axis) and the degree D
+    are chosen from the noise (:func:`choose`) unless given. NaN where a window holds a NaN point, and
+    everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on unusable input."""
+    points = np.asarray(points, dtype=float)
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(points, (sigma_pos, H), radius, degree, model)
+    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
+    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
+    shape = points.shape[:2]
+    nan = np.full(shape, np.nan)
+    R, D = radius, degree
+    if R is None or D is None:
+        c = choose(points, noise, radius, degree)
+        if c is None:
+            return JetEstimate(nan, nan, nan, nan, nan, np.full(shape, D or 0), np.zeros(shape, dtype=int))
+        R, D = c.radius, c.degree
+    halves = halves_of(R, spacings(points), points.shape)
+    if halves is None:
+        return JetEstimate(nan, nan, nan, nan, np.full(shape, R), np.full(shape, D), np.zeros(shape, dtype=int))
+    jj, ii = (g.ravel() for g in np.indices(shape))
+    (f,) = fixed(points, jj, ii, halves, (D,), noise)
+    bias2 = bias_squared(f.bias, f.var_bias)
+    return JetEstimate(
+        K=f.K.reshape(shape),
+        E=np.sqrt(bias2 + f.var).reshape(shape),
+        bias=np.sqrt(bias2).reshape(shape),
+        std=np.sqrt(f.var).reshape(shape),
+        radius=np.full(shape, float(R)),
+        degree=np.full(shape, int(D)),
+        n_samples=f.n.reshape(shape),
+    )
