@@ -66,20 +66,21 @@ def placement(index: np.ndarray, half: int, n: int) -> tuple[np.ndarray, np.ndar
 
 def coefficients(points: np.ndarray, jj: np.ndarray, ii: np.ndarray, ax: tuple[Axis, Axis]) -> np.ndarray:
     """The coefficients c_kl [n, 3, TOP + 1, TOP + 1] of every coordinate on the window of each point (j, i):
-    Σ P_k(u) Q_l(v) r over the window, one axis after the other (agents, then times)."""
+    Σ P_k(u) Q_l(v) r over the window, one axis after the other (agents, then times), on every window
+    placement the points use when they use most of them (a whole lattice), else point by point (probes)."""
     a, b = ax[0].half, ax[1].half
-    nj, ni = points.shape[:2]
-    j0, _ = placement(jj, b, nj)
-    i0, _ = placement(ii, a, ni)
-    cols, which = np.unique(i0, return_inverse=True)
-    rows = np.arange(j0.min(), j0.max() + 2 * b + 1)
-    win = np.lib.stride_tricks.sliding_window_view(points[rows], 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
-    along = win @ ax[0].values  # [rows, cols, 3, k]
-    tall = np.lib.stride_tricks.sliding_window_view(along, 2 * b + 1, axis=0)  # [r', cols, 3, k, W]
+    j0, _ = placement(jj, b, points.shape[0])
+    i0, _ = placement(ii, a, points.shape[1])
+    (rows, jw), (cols, iw) = np.unique(j0, return_inverse=True), np.unique(i0, return_inverse=True)
+    span = np.arange(rows[0], rows[-1] + 2 * b + 1)
+    win = np.lib.stride_tricks.sliding_window_view(points[span], 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
+    tall = np.lib.stride_tricks.sliding_window_view(win @ ax[0].values, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
+    if len(rows) * len(cols) <= len(jj):
+        return np.asarray((tall[rows - span[0]] @ ax[1].values)[jw, iw])
     out = np.empty((len(jj), 3, TOP + 1, TOP + 1))
     for s in range(0, len(jj), BLOCK):
         sl = slice(s, s + BLOCK)
-        out[sl] = tall[j0[sl] - rows[0], which[sl]] @ ax[1].values
+        out[sl] = tall[j0[sl] - span[0], iw[sl]] @ ax[1].values
     return out
 
 
@@ -109,10 +110,22 @@ def gram(P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarray:
     return np.asarray(np.einsum("amok,kl,bmol->abmo", PP, triangle(D), QQ, optimize=True))
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of rows of 3-vectors (np.cross's axis handling costs more than the product at these sizes)."""
+    return np.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        axis=1,
+    )
+
+
 def curvature(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """K = (LN − M²)/(EG − F²) of the parametric surface from its derivatives d [n, 5, 3], and ∂K/∂d [n, 5, 3]."""
     ru, rv, ruu, ruv, rvv = (d[:, m] for m in range(5))
-    W = np.cross(ru, rv)  # the unnormalised normal: L' = r_uu·W etc., K = (L'N' − M'²)/|W|⁴
+    W = _cross(ru, rv)  # the unnormalised normal: L' = r_uu·W etc., K = (L'N' − M'²)/|W|⁴
     w2 = np.einsum("nc,nc->n", W, W)
     L, M, N = (np.einsum("nc,nc->n", r, W) for r in (ruu, ruv, rvv))
     num = L * N - M * M
@@ -121,8 +134,8 @@ def curvature(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     h = g - 4 * (num / w2**3)[:, None] * W
     grad = np.stack(
         [
-            np.cross(rv, h),
-            np.cross(h, ru),
+            _cross(rv, h),
+            _cross(h, ru),
             (N / w2**2)[:, None] * W,
             (-2 * M / w2**2)[:, None] * W,
             (L / w2**2)[:, None] * W,
@@ -246,7 +259,9 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
-def _check(points: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str) -> None:
+def _check(
+    points: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str
+) -> None:
     """Refuse inputs no lattice jet can use, in one line each."""
     if points.ndim != 3 or points.shape[2] != 3:
         raise InputError(f"points must be a (times, agents, 3) lattice of measured points (got shape {points.shape})")
