@@ -26,7 +26,8 @@ TOP = max(DEGREES) + BIAS_STEP  # the highest degree any candidate fits (its bia
 MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 points per axis
 # (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-BLOCK = 4096  # points evaluated per batch: the gathered windows [n, 3, TOP + 1, 2b + 1] stay ~25 MB
+WINDOW_VALUES = 2**21  # window values gathered per batch of probes (16 MB)
+BAND_POINTS = 2**15  # lattice points evaluated per band of rows: the per-point work arrays stay ~100 MB
 
 
 @dataclass(frozen=True)
@@ -66,21 +67,25 @@ def placement(index: np.ndarray, half: int, n: int) -> tuple[np.ndarray, np.ndar
 
 def coefficients(points: np.ndarray, jj: np.ndarray, ii: np.ndarray, ax: tuple[Axis, Axis]) -> np.ndarray:
     """The coefficients c_kl [n, 3, TOP + 1, TOP + 1] of every coordinate on the window of each point (j, i):
-    Σ P_k(u) Q_l(v) r over the window, one axis after the other (agents, then times), on every window
-    placement the points use when they use most of them (a whole lattice), else point by point (probes)."""
+    Σ P_k(u) Q_l(v) r over the window. On every window placement of a band of rows, one axis after the
+    other (agents, then times), when the points use most of them (a band of the lattice); else window by
+    window (probes)."""
     a, b = ax[0].half, ax[1].half
     j0, _ = placement(jj, b, points.shape[0])
     i0, _ = placement(ii, a, points.shape[1])
     (rows, jw), (cols, iw) = np.unique(j0, return_inverse=True), np.unique(i0, return_inverse=True)
-    span = np.arange(rows[0], rows[-1] + 2 * b + 1)
-    win = np.lib.stride_tricks.sliding_window_view(points[span], 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
-    tall = np.lib.stride_tricks.sliding_window_view(win @ ax[0].values, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
     if len(rows) * len(cols) <= len(jj):
-        return np.asarray((tall[rows - span[0]] @ ax[1].values)[jw, iw])
+        span = points[rows[0] : rows[-1] + 2 * b + 1]
+        win = np.lib.stride_tricks.sliding_window_view(span, 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
+        tall = np.lib.stride_tricks.sliding_window_view(win @ ax[0].values, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
+        return np.asarray((tall[rows - rows[0]] @ ax[1].values)[jw, iw])
+    windows = np.lib.stride_tricks.sliding_window_view(points, (2 * b + 1, 2 * a + 1), axis=(0, 1))
     out = np.empty((len(jj), 3, TOP + 1, TOP + 1))
-    for s in range(0, len(jj), BLOCK):
-        sl = slice(s, s + BLOCK)
-        out[sl] = tall[j0[sl] - span[0], iw[sl]] @ ax[1].values
+    step = max(1, WINDOW_VALUES // windows[0, 0].size)
+    for s in range(0, len(jj), step):
+        sl = slice(s, s + step)
+        along = windows[j0[sl], i0[sl]] @ ax[0].values  # [n, 3, Wb, k]
+        out[sl] = np.swapaxes(along, 2, 3) @ ax[1].values
     return out
 
 
@@ -259,6 +264,17 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
+def _bands(points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str]) -> FixedFit:
+    """:func:`fixed` at every lattice point (flattened, row-major), band of rows by band of rows."""
+    nj, ni = points.shape[:2]
+    per = max(1, BAND_POINTS // ni)
+    parts = []
+    for r0 in range(0, nj, per):
+        jj, ii = (g.ravel() for g in np.indices((min(per, nj - r0), ni)))
+        parts.extend(fixed(points, jj + r0, ii, halves, (D,), noise))
+    return FixedFit(*(np.concatenate([getattr(f, k) for f in parts]) for k in ("K", "bias", "var", "var_bias", "n")))
+
+
 def _check(
     points: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None, model: str
 ) -> None:
@@ -306,8 +322,7 @@ def lattice_jet(
     halves = halves_of(R, spacings(points), points.shape)
     if halves is None:
         return JetEstimate(nan, nan, nan, nan, np.full(shape, R), np.full(shape, D), np.zeros(shape, dtype=int))
-    jj, ii = (g.ravel() for g in np.indices(shape))
-    (f,) = fixed(points, jj, ii, halves, (D,), noise)
+    f = _bands(points, halves, D, noise)
     bias2 = bias_squared(f.bias, f.var_bias)
     return JetEstimate(
         K=f.K.reshape(shape),

@@ -29,9 +29,6 @@ from .results import Conjugate, SimulateSummary, SwarmResult
 from .sensed import jet_on_lattice, measured_points
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
-# jet pools the whole run and costs ~0.1–0.4 ms of CPU per point (docs/swarm.md, "Error against noise"): larger
-# runs (a benchmark's 10⁶ agent-steps) skip it, NaN and null statistics, rather than take minutes.
-JET_MAX_POINTS = 100_000
 
 
 def _check_surface(manifest: Manifest) -> None:
@@ -50,9 +47,8 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     dropped in blocks of communication times (each with the PAD times its stencils need on both sides):
     a run holds its outputs (x, K, J, the estimates and their error bars) and one block; ``jet`` then pools
     the measured points of the whole run when asked (``jet=True``, as ``simulate`` and a sweep's simulate
-    cells do; swarm/sensed.py): otherwise, on a folder without a potential or on a run of more than
-    JET_MAX_POINTS agent-steps it is NaN, its statistics None (a map's passes, the benchmarks and the
-    paper's Figs. 1–8 do not pay for it).
+    cells do; swarm/sensed.py): otherwise, or on a folder without a potential, it is NaN, its statistics
+    None (a map's passes, the benchmarks and the paper's Figs. 1–8 do not pay for it).
     With ``cfg.noise_pos`` the estimators see measured (noisy) positions, the exact K and J the true ones.
     ``mask=False`` leaves every estimate in ``arrays`` (a map selects its own points).
     Raises :class:`SimulationError` naming agent and time when the run goes non-finite.
@@ -73,7 +69,7 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True) ->
     kappa = {k: np.empty((J + 1, N + 1)) for k in ESTIMATORS}
     errors = {k: np.empty((J + 1, N + 1)) for k in WITH_ERROR_BAR}
     F = potential_function(manifest, cfg.params, lib)
-    jet = jet and F is not None and (J + 1) * (N + 1) <= JET_MAX_POINTS
+    jet = jet and F is not None
     points = np.empty((J + 1, N + 1, 3)) if jet else None
     block = max(32, BLOCK_AGENT_STEPS // (N + 1))
     found = []
