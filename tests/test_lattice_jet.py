@@ -1,0 +1,222 @@
+"""The lattice jet (geoswarm.runtime.sensing.lattice_jet, docs/sensing.md "The jet on a run's lattice"): exact
+on polynomial lattices, the closed form on smooth ones, agreement with the PCA jet, the variance against Monte
+Carlo, the calibration of E under noise, NaN handling, refusals and the pure-function property."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from geoswarm.codegen.errors import InputError
+from geoswarm.runtime.sensing import calibration, jet_curvature, relative_error
+from geoswarm.runtime.sensing.lattice_jet import MIN_HALF, choose, lattice_jet
+
+Field = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def chart(n: int = 61, h: float = 0.1, bend: float = 0.04) -> tuple[np.ndarray, np.ndarray]:
+    """Chart positions [j, i] of a lattice that is no grid: times j, agents i, both spacings h, bent."""
+    j, i = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    s, t = h * i - 1.5, h * j - 1.5
+    return t + bend * s * s + 0.02 * np.sin(t) * s, s + bend * s * t
+
+
+def quadric(c: tuple[float, float, float]) -> Field:
+    def F(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Fx, Fy = 2 * c[0] * x + c[1] * y, c[1] * x + 2 * c[2] * y
+        return c[0] * x * x + c[1] * x * y + c[2] * y * y, (4 * c[0] * c[2] - c[1] ** 2) / (1 + Fx**2 + Fy**2) ** 2
+
+    return F
+
+
+def waves(p: tuple[float, ...]) -> Field:
+    """Three plane waves and a quadric, and K = det Hess F / (1 + |∇F|²)² in closed form."""
+
+    def F(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q1, q2, q3 = p[12:15]
+        f = q1 * x * x + q2 * x * y + q3 * y * y
+        fx, fy = 2 * q1 * x + q2 * y, q2 * x + 2 * q3 * y
+        fxx, fxy, fyy = np.full_like(x, 2 * q1), np.full_like(x, q2), np.full_like(x, 2 * q3)
+        for a, wx, wy, ph in (p[0:4], p[4:8], p[8:12]):
+            arg = wx * x + wy * y + ph
+            s, c = np.sin(arg), np.cos(arg)
+            f, fx, fy = f + a * s, fx + a * wx * c, fy + a * wy * c
+            fxx, fxy, fyy = fxx - a * wx * wx * s, fxy - a * wx * wy * s, fyy - a * wy * wy * s
+        return f, (fxx * fyy - fxy**2) / (1 + fx**2 + fy**2) ** 2
+
+    return F
+
+
+def measured(F: Field, x: np.ndarray, y: np.ndarray, sigma: float, model: str, seed: int) -> np.ndarray:
+    """The lattice [j, i, 3] as read: N(0, σ²) on x, y and the height; the height at the true chart point
+    (ambient) or at the perturbed one (surface)."""
+    n = np.random.default_rng(seed).normal(size=(*x.shape, 3)) * sigma
+    if model == "surface":
+        xs, ys = x + n[..., 0], y + n[..., 1]
+        return np.stack([xs, ys, F(xs, ys)[0] + n[..., 2]], axis=-1)
+    return np.stack([x, y, F(x, y)[0]], axis=-1) + n
+
+
+def test_a_polynomial_lattice_is_exact_to_round_off() -> None:
+    """x, y quadratic in the lattice parameters and F a quadric: the height is a quartic in them, so the D = 4
+    fit is the surface itself at every point, edges included."""
+    j, i = np.meshgrid(np.arange(41), np.arange(41), indexing="ij")
+    s, t = 0.1 * i - 1.0, 0.1 * j - 1.0
+    x, y = t + 0.05 * s * s, s + 0.05 * s * t
+    F = quadric((0.3, -0.2, 0.5))
+    est = lattice_jet(measured(F, x, y, 0.0, "ambient", 0), 0.0, radius=0.6, degree=4)
+    K = F(x, y)[1]
+    assert np.max(np.abs(est.K - K) / np.abs(K)) < 1e-9
+
+
+@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    p=st.tuples(
+        *([st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(0, 6.3)] * 3),
+        *([st.floats(-0.3, 0.3)] * 3),
+    )
+)
+def test_exact_lattices_give_the_closed_form_within_the_bar(p: tuple[float, ...]) -> None:
+    """On smooth potentials drawn at random (waves and a quadric) on a bent lattice without noise, K matches
+    det Hess F / (1 + |∇F|²)² to 0.1 % (median) and within 2E at ≥ 90 % of the kept points."""
+    F = waves(p)
+    x, y = chart()
+    K = F(x, y)[1]
+    if np.abs(K).max() < 1e-4:
+        return  # (nearly) flat: no relative error to speak of
+    est = lattice_jet(measured(F, x, y, 0.0, "ambient", 0), 0.0)
+    assert np.median(relative_error(est, K)) < 1e-3
+    assert calibration(est, K) >= 0.90
+
+
+@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    p=st.tuples(
+        *([st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(0, 6.3)] * 3),
+        *([st.floats(-0.3, 0.3)] * 3),
+    ),
+    sigma=st.sampled_from([1e-5, 1e-4, 1e-3]),
+    model=st.sampled_from(["ambient", "surface"]),
+)
+def test_noisy_lattices_are_calibrated(p: tuple[float, ...], sigma: float, model: str) -> None:
+    """Under noise (either model) |κ̂ − K| ≤ 2E at 85–99.5 % of the kept points."""
+    F = waves(p)
+    x, y = chart()
+    K = F(x, y)[1]
+    if np.abs(K).max() < 1e-4:
+        return
+    est = lattice_jet(measured(F, x, y, sigma, model, 1), sigma, model=model)
+    cal = calibration(est, K)
+    assert 0.85 <= cal <= 0.995, (cal, est.radius[0, 0], est.degree[0, 0])
+
+
+def test_agrees_with_the_pca_jet_within_their_bars() -> None:
+    """The lattice jet and the PCA jet (jet_curvature) on the same noisy samples: the difference is within
+    2·√(E_lattice² + E_pca²) at ≥ 90 % of the points."""
+    F = waves((0.3, 0.8, 0.4, 1.0, -0.2, 0.3, 1.1, 2.0, 0.1, -0.9, 0.5, 4.0, 0.05, 0.0, -0.05))
+    x, y = chart(51)
+    pts = measured(F, x, y, 1e-4, "ambient", 2)
+    lat = lattice_jet(pts, 1e-4)
+    rows = pts.reshape(-1, 3)[::5]
+    pca = jet_curvature(pts.reshape(-1, 3), rows, 1e-4)
+    Kl, El = lat.K.ravel()[::5], lat.E.ravel()[::5]
+    ok = np.isfinite(Kl) & np.isfinite(pca.K)
+    assert ok.mean() > 0.95
+    within = np.abs(Kl - pca.K)[ok] <= 2 * np.hypot(El, pca.E)[ok]
+    assert within.mean() >= 0.90, within.mean()
+
+
+@pytest.mark.parametrize("model", ["ambient", "surface"])
+def test_std_matches_monte_carlo(model: str) -> None:
+    """At fixed R and D the predicted std (the filters' inner products through ∇K) matches the spread of K
+    over 40 noise seeds within 20 % (median over the points, and at the edges alone)."""
+    F = waves((0.3, 0.8, 0.4, 1.0, -0.2, 0.3, 1.1, 2.0, 0.1, -0.9, 0.5, 4.0, 0.05, 0.0, -0.05))
+    x, y = chart(41)
+    sigma = 1e-4
+    Ks = np.array(
+        [lattice_jet(measured(F, x, y, sigma, model, s), sigma, radius=0.8, degree=4, model=model).K for s in range(40)]
+    )
+    pred = lattice_jet(measured(F, x, y, 0.0, model, 0), sigma, radius=0.8, degree=4, model=model).std
+    ratio = pred / Ks.std(axis=0, ddof=1)
+    assert 0.8 <= np.median(ratio) <= 1.2, np.median(ratio)
+    assert 0.8 <= np.median(ratio[:, :3]) <= 1.2  # shifted windows: one axis's edge band
+    assert 0.8 <= np.median(ratio[:3, :3]) <= 1.2  # a corner
+
+
+def test_more_noise_widens_the_window_or_lowers_the_degree() -> None:
+    """The chosen (R, D): never a smaller window at the same degree as σ grows."""
+    F = waves((0.3, 0.8, 0.4, 1.0, -0.2, 0.3, 1.1, 2.0, 0.1, -0.9, 0.5, 4.0, 0.05, 0.0, -0.05))
+    x, y = chart()
+    got = []
+    for sigma in (0.0, 1e-5, 1e-3):
+        c = choose(measured(F, x, y, sigma, "ambient", 3), (sigma, sigma, "ambient"))
+        assert c is not None
+        got.append((c.degree, c.radius))
+    for (d0, r0), (d1, r1) in zip(got, got[1:], strict=False):
+        assert d1 < d0 or r1 >= r0, got
+
+
+def test_a_nan_point_spoils_only_the_windows_that_hold_it() -> None:
+    F = quadric((0.3, -0.2, 0.5))
+    x, y = chart(41)
+    pts = measured(F, x, y, 0.0, "ambient", 0)
+    pts[20, 20] = np.nan
+    est = lattice_jet(pts, 0.0, radius=0.3, degree=2)
+    assert np.all(np.isnan(est.K[18:23, 18:23]))  # half-widths ≥ MIN_HALF = 3: every window near it
+    assert np.isfinite(est.K[:10, :10]).all() and np.isfinite(est.K[-10:, -10:]).all()
+
+
+def test_a_lattice_too_small_for_any_window_gives_nan() -> None:
+    F = quadric((0.3, -0.2, 0.5))
+    x, y = chart(2 * MIN_HALF)
+    est = lattice_jet(measured(F, x, y, 0.0, "ambient", 0), 1e-4)
+    assert np.isnan(est.K).all() and est.K.shape == x.shape
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"points": np.zeros((5, 3))}, "(times, agents, 3)"),
+        ({"sigma_pos": -1.0}, "sigma_pos"),
+        ({"sigma_height": float("nan")}, "sigma_height"),
+        ({"radius": 0.0}, "radius"),
+        ({"degree": 5}, "degree"),
+        ({"model": "chart"}, "model"),
+    ],
+)
+def test_unusable_input_is_refused(kwargs: dict[str, object], fragment: str) -> None:
+    x, y = chart(21)
+    args: dict[str, object] = {"points": measured(quadric((0.1, 0, 0.1)), x, y, 0, "ambient", 0), "sigma_pos": 0.0}
+    args.update(kwargs)
+    with pytest.raises(InputError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        lattice_jet(**args)  # type: ignore[arg-type]
+
+
+PURE = """
+import json, sys
+import numpy as np
+from geoswarm.runtime.sensing.lattice_jet import lattice_jet
+j, i = np.meshgrid(np.arange(30), np.arange(30), indexing="ij")
+x, y = 0.1 * j, 0.1 * i + 0.01 * j * i * 0.01
+pts = np.stack([x, y, 0.2 * x**2 - 0.1 * y**2], axis=-1)
+est = lattice_jet(pts, 1e-4)
+maps = open("/proc/self/maps").read() if sys.platform.startswith("linux") else ""
+print(json.dumps({"modules": sorted(sys.modules), "generated": "/generated/" in maps, "K": est.K.ravel().tolist()}))
+"""
+
+
+def test_is_a_pure_function_of_the_measured_arrays() -> None:
+    """Importing and calling the lattice jet loads nothing of the generated code, its backends, the swarm,
+    CasADi or SymPy."""
+    out = json.loads(subprocess.run([sys.executable, "-c", PURE], capture_output=True, text=True, check=True).stdout)
+    banned = ("geoswarm.runtime.backends", "geoswarm.runtime.swarm", "geoswarm.runtime.maps", "casadi", "sympy")
+    assert not [m for m in out["modules"] if m.startswith(banned)]
+    assert not out["generated"]
+    assert np.all(np.isfinite(out["K"]))
