@@ -4,6 +4,7 @@ Carlo, the calibration of E under noise, NaN handling, refusals and the pure-fun
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -133,6 +134,7 @@ def test_agrees_with_the_pca_jet_within_their_bars() -> None:
     assert within.mean() >= 0.90, within.mean()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["ambient", "surface"])
 def test_std_matches_monte_carlo(model: str) -> None:
     """At fixed R and D the predicted std (the filters' inner products through ∇K) matches the spread of K
@@ -159,7 +161,7 @@ def test_more_noise_widens_the_window_or_lowers_the_degree() -> None:
         c = choose(measured(F, x, y, sigma, "ambient", 3), (sigma, sigma, "ambient"))
         assert c is not None
         got.append((c.degree, c.radius))
-    for (d0, r0), (d1, r1) in zip(got, got[1:], strict=False):
+    for (d0, r0), (d1, r1) in itertools.pairwise(got):
         assert d1 < d0 or r1 >= r0, got
 
 
@@ -212,6 +214,7 @@ print(json.dumps({"modules": sorted(sys.modules), "generated": "/generated/" in 
 """
 
 
+@pytest.mark.slow
 def test_is_a_pure_function_of_the_measured_arrays() -> None:
     """Importing and calling the lattice jet loads nothing of the generated code, its backends, the swarm,
     CasADi or SymPy."""

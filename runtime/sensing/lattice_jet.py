@@ -105,9 +105,9 @@ def derivatives(C: np.ndarray, P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarr
 
 def gram(P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarray:
     """The inner products [p, q, 5, 5] of the five derivative filters of ORDERS of the degree-D fit with each
-    other (the D + 2 fit's with the D fit's share the D fit's terms), for each class of offsets (P [p, 3, k] along the agents,
-    Q [q, 3, l] along the times): their covariance per coordinate under unit noise (the basis is
-    orthonormal)."""
+    other, for each class of offsets (P [p, 3, k] along the agents, Q [q, 3, l] along the times): their
+    covariance per coordinate under unit noise (the basis is orthonormal; the D + 2 fit's filters with the
+    D fit's share the D fit's terms)."""
     Pm = P[:, [al for al, _ in ORDERS]]  # [p, 5, k]
     Qm = Q[:, [be for _, be in ORDERS]]
     PP = Pm[:, :, None, :] * Pm[:, None, :, :]  # [p, 5, 5, k]
@@ -253,13 +253,11 @@ def choose(
         for m, f in enumerate(fixed(points, jj, ii, halves, degrees, noise)):
             parts[k, m] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
             mse[k, m] = parts[k, m].sum()
-        if np.isfinite(mse[: k + 1]).any(axis=0).all():
-            if k >= max(np.nanargmin(mse[: k + 1, m]) for m in range(len(degrees))) + 2:
-                break
-    if not np.isfinite(mse).any():
-        best = (0, len(degrees) - 1)
-    else:
-        best = np.unravel_index(np.nanargmin(mse), mse.shape)
+        seen_all = np.isfinite(mse[: k + 1]).any(axis=0).all()
+        if seen_all and k >= max(np.nanargmin(mse[: k + 1, m]) for m in range(len(degrees))) + 2:
+            break
+    finite = np.isfinite(mse).any()
+    best = np.unravel_index(np.nanargmin(mse), mse.shape) if finite else (0, len(degrees) - 1)
     b2, var = parts[best[0], best[1]]
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
