@@ -2,9 +2,10 @@
 noise-free samples, and what the jet measures on the same lattice with the declared noise added.
 
 Both sides read the lattice ``run_swarm`` builds (cheap at these sizes) and the surface z = F(x, y) of the
-generated ``potential``; noise follows ``simulate``: N(0, S²) on the chart x and y, the height read at the
-measured chart point, plus N(0, H²) (the jet's ``surface`` model; H = 0 is on-surface noise, H > 0
-off-surface).
+generated ``potential``; noise: N(0, S²) on the chart x and y, the height read at the measured chart point,
+plus N(0, H²) (the jet's ``surface`` model; H = 0 is on-surface noise, H > 0 off-surface). One run is the
+run's own jet, the lattice jet (sensing/lattice_jet.py); a region's passes are pooled for the PCA jet at the
+region's cells (jet_curvature), as ``map`` does.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from geoswarm.runtime.backends.source import RowFunction, potential_function
 from geoswarm.runtime.maps import Region
 from geoswarm.runtime.sensing import JetEstimate, jet_curvature, select
 from geoswarm.runtime.sensing.jet import SHARE_BIAS
+from geoswarm.runtime.sensing.lattice_jet import lattice_fit, lattice_jet
 from geoswarm.runtime.swarm import SwarmConfig, run_swarm
 from geoswarm.runtime.swarm.config import PAD
 from geoswarm.runtime.swarm.estimators import position_noise
@@ -164,7 +166,10 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
     ``select.probes`` of all of them) but from the noise-free samples, where the bias estimate carries no
     noise; neighbouring queries share centre jets as the jet shares them (in cells half as wide where the
     bias is a visible part of the predicted error).
-    The prediction is for that jet: ``--check`` runs it with the same R, D and sharing."""
+    The prediction is for that jet: ``--check`` runs it with the same R, D and sharing. One run: the
+    lattice jet's (:func:`_predict_run`)."""
+    if layout.region is None and len(layout.runs) == 1:
+        return _predict_run(lib, layout)
     samples, at, K = _points(lib, layout, noisy=False)
     ok = kept(K)
     at, K = at[ok], K[ok]
@@ -186,16 +191,48 @@ def predict(lib: Backend, layout: Layout) -> Prediction:
 def measure(lib: Backend, layout: Layout) -> Measurement:
     """The jet (the layout's R, D and sharing, or its own choice) on the layout's measured samples (the
     declared noise, the runs' seeds) at every kept query: the median relative error (a query without an
-    estimate counts as an infinite error) and the calibration."""
-    samples, at, K = _points(lib, layout, noisy=True)
-    ok = kept(K)
-    est = _jet(samples, at[ok], layout)
-    K = K[ok]
+    estimate counts as an infinite error) and the calibration. One run: the lattice jet on its lattice."""
+    if layout.region is None and len(layout.runs) == 1:
+        pts, K = _run_lattice(lib, layout.runs[0], noisy=True)
+        S, H = layout.sigma_pos, layout.sigma_height
+        est = lattice_jet(pts, S, H, layout.radius, layout.degree, MODEL)
+        ok = kept(K.ravel())
+        est = JetEstimate(*(np.ravel(getattr(est, f))[ok] for f in JetEstimate.__dataclass_fields__))
+        K = K.ravel()[ok]
+    else:
+        samples, at, K = _points(lib, layout, noisy=True)
+        ok = kept(K)
+        est = _jet(samples, at[ok], layout)
+        K = K[ok]
     err = np.where(np.isfinite(est.K), np.abs(est.K - K) / np.abs(K), np.inf)
     fine = np.isfinite(est.K) & np.isfinite(est.E)
     cal = float(np.mean(np.abs(est.K[fine] - K[fine]) <= 2 * est.E[fine])) if fine.any() else float("nan")
     bar = 100 * float(np.median(est.E[fine] / np.abs(K[fine]))) if fine.any() else float("nan")
     return Measurement(100 * float(np.median(err)), cal, float(est.radius[0]), int(est.degree[0]), int(ok.sum()), bar)
+
+
+def _run_lattice(lib: Backend, run: SwarmConfig, noisy: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A run's samples as its lattice [times, agents, 3] (measured with the run's noise, or exact) and K."""
+    F = surface(lib, run.params)
+    x, K = lattice(lib, run)
+    pts = measured(F, x, run) if noisy else np.column_stack([x, F(x)])
+    shape = (run.steps + 1, run.followers + 1)
+    return pts.reshape(*shape, 3), K.reshape(shape)
+
+
+def _predict_run(lib: Backend, layout: Layout) -> Prediction:
+    """:func:`predict` for one run: the lattice jet on the noise-free lattice with the declared noise chooses R
+    and D (its bias estimates carry no noise there) and gives each point's signed bias b̂ = K_D − K_{D+2}
+    and std; the median over the kept points as :func:`median_error`. Every point has its own window
+    (``share`` 0)."""
+    pts, K = _run_lattice(lib, layout.runs[0], noisy=False)
+    lf = lattice_fit(pts, layout.sigma_pos, layout.sigma_height, model=MODEL)
+    ok = kept(K.ravel())
+    if not ok.any():
+        raise InputError("no point of the run has |K| >= 1 % of max|K|: nothing to design for")
+    f = lf.fit
+    bias, std, Ks = f.bias.ravel()[ok], np.sqrt(f.var).ravel()[ok], K.ravel()[ok]
+    return Prediction(100 * median_error(bias, std, Ks), lf.radius, lf.degree, int(ok.sum()), 0.0)
 
 
 def _jet(samples: np.ndarray, at: np.ndarray, layout: Layout) -> JetEstimate:

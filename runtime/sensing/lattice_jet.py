@@ -290,6 +290,45 @@ def _check(
         raise InputError(f"noise model must be one of {', '.join(MODELS)} (got {model!r})", param="noise_model")
 
 
+@dataclass(frozen=True)
+class LatticeFit:
+    """The lattice jet's parts at every lattice point (each [times, agents]: K, the signed bias estimate
+    K_D − K_{D+2}, their variances, the window's points) and the radius R and degree D they were fitted at
+    (NaN and 0 when the lattice is too small for any window)."""
+
+    fit: FixedFit
+    radius: float
+    degree: int
+
+
+def lattice_fit(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+) -> LatticeFit:
+    """:func:`lattice_jet`'s parts before the error bar is formed (its arguments); ``design`` reads the signed
+    bias of noise-free lattices here."""
+    points = np.asarray(points, dtype=float)
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(points, (sigma_pos, H), radius, degree, model)
+    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
+    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
+    shape = points.shape[:2]
+    R, D = radius, degree
+    if R is None or D is None:
+        c = choose(points, noise, radius, degree)
+        R, D = (c.radius, c.degree) if c is not None else (radius, degree)
+    halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
+    if halves is None or D is None or R is None:
+        nan = np.full(shape, np.nan)
+        return LatticeFit(FixedFit(nan, nan, nan, nan, np.zeros(shape, dtype=int)), float(R or np.nan), int(D or 0))
+    f = _bands(points, halves, D, noise)
+    return LatticeFit(FixedFit(*(np.reshape(v, shape) for v in (f.K, f.bias, f.var, f.var_bias, f.n))), R, D)
+
+
 def lattice_jet(
     points: np.ndarray,
     sigma_pos: float,
@@ -302,32 +341,18 @@ def lattice_jet(
     [times, agents, 3] (x, y, height), each field shaped [times, agents]: the lattice jet (module docstring).
     The noise: std ``sigma_pos`` on x and y, ``sigma_height`` (default sigma_pos) on the height, ``model`` as
     jet_curvature's. The window's radius R (chart units; half-widths R / spacing per axis) and the degree D
-    are chosen from the noise (:func:`choose`) unless given. NaN where a window holds a NaN point, and
-    everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on unusable input."""
-    points = np.asarray(points, dtype=float)
-    H = sigma_pos if sigma_height is None else sigma_height
-    _check(points, (sigma_pos, H), radius, degree, model)
-    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
-    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
-    shape = points.shape[:2]
-    nan = np.full(shape, np.nan)
-    R, D = radius, degree
-    if R is None or D is None:
-        c = choose(points, noise, radius, degree)
-        if c is None:
-            return JetEstimate(nan, nan, nan, nan, nan, np.full(shape, D or 0), np.zeros(shape, dtype=int))
-        R, D = c.radius, c.degree
-    halves = halves_of(R, spacings(points), points.shape)
-    if halves is None:
-        return JetEstimate(nan, nan, nan, nan, np.full(shape, R), np.full(shape, D), np.zeros(shape, dtype=int))
-    f = _bands(points, halves, D, noise)
+    are chosen from the noise (:func:`choose`) unless given; bias² is jet.bias_squared's. NaN where a window
+    holds a NaN point, and everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on
+    unusable input."""
+    lf = lattice_fit(points, sigma_pos, sigma_height, radius, degree, model)
+    f = lf.fit
     bias2 = bias_squared(f.bias, f.var_bias)
     return JetEstimate(
-        K=f.K.reshape(shape),
-        E=np.sqrt(bias2 + f.var).reshape(shape),
-        bias=np.sqrt(bias2).reshape(shape),
-        std=np.sqrt(f.var).reshape(shape),
-        radius=np.full(shape, float(R)),
-        degree=np.full(shape, int(D)),
-        n_samples=f.n.reshape(shape),
+        K=f.K,
+        E=np.sqrt(bias2 + f.var),
+        bias=np.sqrt(bias2),
+        std=np.sqrt(f.var),
+        radius=np.full(f.K.shape, lf.radius),
+        degree=np.full(f.K.shape, lf.degree),
+        n_samples=f.n,
     )
