@@ -160,16 +160,22 @@ def _stride(n: int) -> slice:
 def predict(lib: Backend, layout: Layout) -> Prediction:
     """The jet's error model on the layout's noise-free samples: bias b̂ = K_D − K_{D+2} from the next-order
     fit, std from the least-squares covariance with the declared σ and the sampling, and the predicted median
-    relative error :func:`median_error` over the kept queries (at most MAX_QUERIES of a run's points).
+    relative error :func:`median_error` over the kept queries. One run: the lattice jet's
+    (:func:`_predict_run`); a region's passes: the pooled PCA jet's (:func:`predict_pooled`)."""
+    if layout.region is None and len(layout.runs) == 1:
+        return _predict_run(lib, layout)
+    return predict_pooled(lib, layout)
+
+
+def predict_pooled(lib: Backend, layout: Layout) -> Prediction:
+    """:func:`predict` for the PCA jet (jet_curvature) on the layout's pooled samples, at the region's cells
+    (or at most MAX_QUERIES of the runs' points, evenly strided).
 
     R and D are chosen as the jet would choose them on every kept query (on the same probe rows,
     ``select.probes`` of all of them) but from the noise-free samples, where the bias estimate carries no
     noise; neighbouring queries share centre jets as the jet shares them (in cells half as wide where the
     bias is a visible part of the predicted error).
-    The prediction is for that jet: ``--check`` runs it with the same R, D and sharing. One run: the
-    lattice jet's (:func:`_predict_run`)."""
-    if layout.region is None and len(layout.runs) == 1:
-        return _predict_run(lib, layout)
+    The prediction is for that jet: ``--check`` runs it with the same R, D and sharing."""
     samples, at, K = _points(lib, layout, noisy=False)
     ok = kept(K)
     at, K = at[ok], K[ok]

@@ -162,8 +162,9 @@ def noise_covariance(d: np.ndarray, noise: tuple[float, float, str]) -> np.ndarr
     cov = np.zeros((len(d), 3, 3))
     cov[:, [0, 1, 2], [0, 1, 2]] = (S * S, S * S, H * H)
     if model == "surface":
-        chart = np.stack([d[:, 0, :2], d[:, 1, :2]], axis=1)  # [[x_u, y_u], [x_v, y_v]]
-        grad = np.linalg.solve(chart, np.stack([d[:, 0, 2], d[:, 1, 2]], axis=1)[..., None])[..., 0]
+        (xu, yu, hu), (xv, yv, hv) = d[:, 0].T, d[:, 1].T
+        det = xu * yv - yu * xv  # ∇F from h_u = F_x x_u + F_y y_u, h_v likewise (Cramer: a fold gives NaN)
+        grad = np.stack([(hu * yv - hv * yu) / det, (xu * hv - xv * hu) / det], axis=1)
         cov[:, 2, :2] = cov[:, :2, 2] = S * S * grad
         cov[:, 2, 2] += S * S * np.einsum("nc,nc->n", grad, grad)
     return cov
