@@ -228,11 +228,11 @@ def _run_lattice(lib: Backend, run: SwarmConfig, noisy: bool) -> tuple[np.ndarra
 
 def _predict_run(lib: Backend, layout: Layout) -> Prediction:
     """:func:`predict` for one run: the lattice jet on the noise-free lattice with the declared noise chooses R
-    and D (its bias estimates carry no noise there) and gives each point's signed bias b̂ = K_D − K_{D+2}
+    and D (its bias estimates carry no noise there: ``exact``) and gives each point's signed bias b̂ = K_D − K_{D+2}
     and std; the median over the kept points as :func:`median_error`. Every point has its own window
     (``share`` 0)."""
     pts, K = _run_lattice(lib, layout.runs[0], noisy=False)
-    lf = lattice_fit(pts, layout.sigma_pos, layout.sigma_height, model=MODEL)
+    lf = lattice_fit(pts, layout.sigma_pos, layout.sigma_height, model=MODEL, exact=True)
     ok = kept(K.ravel())
     if not ok.any():
         raise InputError("no point of the run has |K| >= 1 % of max|K|: nothing to design for")

@@ -230,12 +230,27 @@ def probes(shape: tuple[int, ...], halves: tuple[int, int]) -> tuple[np.ndarray,
     return jj + b, ii + a
 
 
+def _relative(K: np.ndarray) -> np.ndarray:
+    """1 / |K̂| per probe, |K̂| floored at the probes' median: the choice weighs relative errors, as the
+    median relative error it is judged by (an absolute MSE is decided by the points of largest |K|, and a
+    relative one by those nearest K = 0)."""
+    mag = np.abs(K)
+    floor = float(np.nanmedian(mag)) if np.isfinite(mag).any() else 1.0
+    return np.asarray(1.0 / np.maximum(mag, floor if floor > 0 else 1.0))
+
+
 def choose(
-    points: np.ndarray, noise: tuple[float, float, str], radius: float | None = None, degree: int | None = None
+    points: np.ndarray,
+    noise: tuple[float, float, str],
+    radius: float | None = None,
+    degree: int | None = None,
+    exact: bool = False,
 ) -> select.Choice | None:
     """The window (its radius) and degree of least predicted bias² + variance on the :func:`probes` of each
     window (select.predicted_mse), over the radii select.LADDER × the mean lattice spacing (ascending,
-    stopped two steps past the best) and DEGREES; a given ``radius`` or ``degree`` is kept. None when the
+    stopped two steps past the best) and DEGREES, each probe's error relative to its |K̂| (:func:`_relative`);
+    a given ``radius`` or ``degree`` is kept. ``exact``: the points carry no noise (``design``'s model), so
+    the bias estimates carry none either and their declared variance is not subtracted. None when the
     lattice is too small for any window."""
     h = spacings(points)
     degrees = DEGREES if degree is None else (degree,)
@@ -252,7 +267,9 @@ def choose(
         seen.add(halves)
         jj, ii = probes(points.shape, halves)
         for m, f in enumerate(fixed(points, jj, ii, halves, degrees, noise)):
-            parts[k, m] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
+            scale = _relative(f.K)
+            var_bias = 0.0 * f.var_bias if exact else f.var_bias * scale**2
+            parts[k, m] = select.predicted_mse(f.K * scale, f.bias * scale, f.var * scale**2, var_bias)
             mse[k, m] = parts[k, m].sum()
         seen_all = np.isfinite(mse[: k + 1]).any(axis=0).all()
         if seen_all and k >= max(np.nanargmin(mse[: k + 1, m]) for m in range(len(degrees))) + 2:
@@ -309,9 +326,10 @@ def lattice_fit(
     radius: float | None = None,
     degree: int | None = None,
     model: str = "ambient",
+    exact: bool = False,
 ) -> LatticeFit:
-    """:func:`lattice_jet`'s parts before the error bar is formed (its arguments); ``design`` reads the signed
-    bias of noise-free lattices here."""
+    """:func:`lattice_jet`'s parts before the error bar is formed (its arguments; ``exact`` as
+    :func:`choose`'s); ``design`` reads the signed bias of noise-free lattices here."""
     points = np.asarray(points, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(points, (sigma_pos, H), radius, degree, model)
@@ -320,7 +338,7 @@ def lattice_fit(
     shape = points.shape[:2]
     R, D = radius, degree
     if R is None or D is None:
-        c = choose(points, noise, radius, degree)
+        c = choose(points, noise, radius, degree, exact)
         R, D = (c.radius, c.degree) if c is not None else (radius, degree)
     halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
     if halves is None or D is None or R is None:
