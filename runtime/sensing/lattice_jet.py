@@ -112,7 +112,8 @@ def gram(P: np.ndarray, Q: np.ndarray, D: int) -> np.ndarray:
     Qm = Q[:, [be for _, be in ORDERS]]
     PP = Pm[:, :, None, :] * Pm[:, None, :, :]  # [p, 5, 5, k]
     QQ = Qm[:, :, None, :] * Qm[:, None, :, :]
-    return np.asarray(np.einsum("amok,kl,bmol->abmo", PP, triangle(D), QQ, optimize=True))
+    QT = QQ @ triangle(D).T  # [q, 5, 5, k]: Σ_l over the terms k + l ≤ D
+    return np.asarray(np.einsum("amok,bmok->abmo", PP, QT))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -151,8 +152,17 @@ def curvature(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _quad(G: np.ndarray, g: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """Σ_mo G_mo g_m·cov·g_o per point: the variance of a linear function g of the derivative estimates."""
-    return np.asarray(np.sum(G * ((g @ cov) @ np.swapaxes(g, 1, 2)), axis=(1, 2)))
+    """Σ_mo G_mo g_m·cov·g_o per point: the variance of a linear function g of the derivative estimates;
+    ``cov`` [n, 3, 3], or [3] for a diagonal shared by every point."""
+    Gg = G @ g  # [n, 5, 3]
+    weighted = Gg * cov if cov.ndim == 1 else Gg @ cov
+    return np.asarray(np.sum(g * weighted, axis=(1, 2)))
+
+
+def _diagonal(noise: tuple[float, float, str]) -> np.ndarray:
+    """The ambient model's noise covariance, its diagonal (S², S², H²)."""
+    S, H, _ = noise
+    return np.array([S * S, S * S, H * H])
 
 
 def noise_covariance(d: np.ndarray, noise: tuple[float, float, str]) -> np.ndarray:
@@ -190,12 +200,18 @@ def fixed(
     P, Q = Pc[pc], Qc[qc]
     n = np.full(len(jj), (2 * halves[0] + 1) * (2 * halves[1] + 1))
     out = []
+    jets: dict[int, tuple[np.ndarray, ...]] = {}  # degree: K, ∂K/∂d, the Gram matrices, the derivatives
+
+    def jet(D: int) -> tuple[np.ndarray, ...]:
+        if D not in jets:  # D + 2 of one degree is D of another: fitted once
+            d = derivatives(C, P, Q, D)
+            jets[D] = (*curvature(d), gram(Pc, Qc, D)[pc, qc], d)
+        return jets[D]
+
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         for D in degrees:
-            d, d2 = derivatives(C, P, Q, D), derivatives(C, P, Q, D + BIAS_STEP)
-            (K, g), (K2, g2) = curvature(d), curvature(d2)
-            G, G2 = gram(Pc, Qc, D)[pc, qc], gram(Pc, Qc, D + BIAS_STEP)[pc, qc]
-            cov = noise_covariance(d, noise)
+            (K, g, G, d), (K2, g2, G2, _) = jet(D), jet(D + BIAS_STEP)
+            cov = noise_covariance(d, noise) if noise[2] == "surface" else _diagonal(noise)
             var = _quad(G, g, cov)
             # Cov(d_D, d_{D+2}) = G_D (the D + 2 fit holds the D fit's terms), so Var(K_D − K_{D+2}) splits in two
             var_bias = _quad(G, g - g2, cov) + _quad(G2 - G, g2, cov)
@@ -247,8 +263,8 @@ def choose(
     exact: bool = False,
 ) -> select.Choice | None:
     """The window (its radius) and degree of least predicted bias² + variance on the :func:`probes` of each
-    window (select.predicted_mse), over the radii select.LADDER × the mean lattice spacing (ascending,
-    stopped two steps past the best) and DEGREES, each probe's error relative to its |K̂| (:func:`_relative`);
+    window (select.predicted_mse), over the radii select.LADDER × the mean lattice spacing (ascending, each
+    degree of DEGREES walked two steps past its best), each probe's error relative to its |K̂| (:func:`_relative`);
     a given ``radius`` or ``degree`` is kept. ``exact``: the points carry no noise (``design``'s model), so
     the bias estimates carry none either and their declared variance is not subtracted. None when the
     lattice is too small for any window."""
@@ -264,16 +280,19 @@ def choose(
             return None
         if halves in seen:
             continue  # the window did not grow (capped by the lattice)
+        # a degree is walked two radii past its best, then left
+        alive = [
+            m for m in range(len(degrees)) if not (np.isfinite(mse[:k, m]).any() and k >= np.nanargmin(mse[:k, m]) + 3)
+        ]
+        if not alive:
+            break
         seen.add(halves)
         jj, ii = probes(points.shape, halves)
-        for m, f in enumerate(fixed(points, jj, ii, halves, degrees, noise)):
+        for m, f in zip(alive, fixed(points, jj, ii, halves, tuple(degrees[m] for m in alive), noise), strict=True):
             scale = _relative(f.K)
             var_bias = 0.0 * f.var_bias if exact else f.var_bias * scale**2
             parts[k, m] = select.predicted_mse(f.K * scale, f.bias * scale, f.var * scale**2, var_bias)
             mse[k, m] = parts[k, m].sum()
-        seen_all = np.isfinite(mse[: k + 1]).any(axis=0).all()
-        if seen_all and k >= max(np.nanargmin(mse[: k + 1, m]) for m in range(len(degrees))) + 2:
-            break
     finite = np.isfinite(mse).any()
     best = np.unravel_index(np.nanargmin(mse), mse.shape) if finite else (0, len(degrees) - 1)
     b2, var = parts[best[0], best[1]]
