@@ -177,7 +177,7 @@ def test_check_measures_within_1_5x_of_its_prediction_on_sincos():
     r = cli_json("design", SINCOS, "--noise-pos", "1e-4", "--target-pct", "0.5", "--check", "--json")
     assert set(r) >= {"recommended", "predicted_median_pct", "measured_median_pct", "communications"}
     assert r["predicted_median_pct"] <= 0.5 and _within(r), r
-    assert r["recommended"] == {"followers": 20, "d": 0.1, "ts": 0.05, "T": 10.0, "runs": 1}
+    assert r["recommended"] == {"followers": 10, "d": 0.1, "ts": 0.1, "T": 10.0, "runs": 1}
     assert r["jet"]["share"] == 0.0  # one run: the lattice jet, every point its own window
 
 
