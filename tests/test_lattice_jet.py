@@ -223,3 +223,38 @@ def test_is_a_pure_function_of_the_measured_arrays() -> None:
     assert not [m for m in out["modules"] if m.startswith(banned)]
     assert not out["generated"]
     assert np.all(np.isfinite(out["K"]))
+
+
+def test_the_radius_becomes_half_widths_by_each_axis_spacing() -> None:
+    """--jet-radius R in chart units: R / h half-widths per axis, h the 3-D spacings (a nearly flat quadric:
+    agents h ≈ 0.1, times h ≈ 0.2); a quadric over a grid is exact at D = 2."""
+    j, i = np.meshgrid(np.arange(41), np.arange(41), indexing="ij")
+    x, y = 0.1 * i, 0.2 * j
+    c1, c3 = 0.01, -0.005
+    pts = np.stack([x, y, c1 * x * x + c3 * y * y], axis=-1)
+    est = lattice_jet(pts, 0.0, radius=0.8, degree=2)
+    assert np.all(est.n_samples == (2 * 8 + 1) * (2 * 4 + 1))
+    K = 4 * c1 * c3 / (1 + (2 * c1 * x) ** 2 + (2 * c3 * y) ** 2) ** 2
+    assert np.allclose(est.K, K, rtol=1e-9)
+
+
+@pytest.mark.slow
+def test_a_runs_jet_is_the_lattice_jet_on_its_measured_points(golden_copy) -> None:
+    """run_swarm's kappa_jet and E_jet are lattice_jet on the run's measured lattice with its declared noise."""
+    from geoswarm.runtime.backends import load
+    from geoswarm.runtime.backends.source import potential_function
+    from geoswarm.runtime.swarm import SwarmConfig, run_swarm
+    from geoswarm.runtime.swarm.config import PAD
+    from geoswarm.runtime.swarm.estimators import position_noise
+    from geoswarm.runtime.swarm.sensed import measured_points
+
+    lib = load(golden_copy("sincos"))
+    cfg = SwarmConfig(head=(0, 0, 1, 0.2), followers=30, d=0.1, ts=0.1, T=4, params=[2.0], noise_pos=1e-4)
+    arrays = run_swarm(lib, cfg, mask=False, jet=True).arrays
+    x = arrays["x"]
+    noise = position_noise((x.shape[0] + 2 * PAD, x.shape[1]), 0, 1e-4, 0, 1e-4)[PAD:-PAD]
+    F = potential_function(lib.manifest, [2.0], lib)
+    assert F is not None
+    est = lattice_jet(measured_points(x, F, noise), 1e-4, 1e-4)
+    np.testing.assert_array_equal(arrays["kappa_jet"], est.K)
+    np.testing.assert_array_equal(arrays["E_jet"], est.E)
