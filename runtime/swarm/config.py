@@ -77,7 +77,7 @@ class SwarmConfig:
         flag="--jet-radius",
         positive=True,
         optional=True,
-        help="radius R of the jet estimator's balls (chart units; > 0; default: chosen from the declared noise)",
+        help="radius R of the jet estimator's window (chart units; > 0; default: chosen from the declared noise)",
     )
     jet_degree: int | None = param(
         None,
