@@ -39,3 +39,11 @@ def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np
         model="ambient",
     )
     return est.K, est.E
+
+
+def jet_fits(times: int, agents: int) -> bool:
+    """Whether a lattice of ``times`` × ``agents`` holds the lattice jet's least window (2·MIN_HALF + 1 points
+    per axis); on a narrower one the jet is NaN everywhere, which is not a run without estimates."""
+    from geoswarm.runtime.sensing.lattice_jet import MIN_HALF
+
+    return min(times, agents) >= 2 * MIN_HALF + 1

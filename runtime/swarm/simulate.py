@@ -36,7 +36,7 @@ from .estimators import (
 from .guards import check_head_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
-from .sensed import jet_on_lattice, measured_points
+from .sensed import jet_fits, jet_on_lattice, measured_points
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
 
@@ -124,7 +124,8 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, ba
             bar.update(points.shape[0] * points.shape[1])
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
-    skipped = {"ambient": F is None, "jet": points is None}  # not evaluated: NaN, not "no estimate"
+    # not evaluated, or a lattice narrower than the jet's least window: NaN, not "no estimate"
+    skipped = {"ambient": F is None, "jet": points is None or not jet_fits(J + 1, N + 1)}
     del points
     stats, masks = statistics(kappa, K, Jt, errors)
     computed = [k for k in ESTIMATORS if not skipped.get(k) and applicable(k, N)]
