@@ -1,9 +1,10 @@
-"""A finite real number from untrusted text, without loading SymPy for a plain decimal.
+"""A finite real number from untrusted text, without loading SymPy.
 
 ``2``, ``-0.25`` and ``1e-3`` are read by ``float`` directly; anything else
-(``pi/2``, ``cos(pi/18)``) goes through the whitelist parser, which loads
-SymPy. Both give the same double: the parser reads ``0.1`` as the exact
-rational 1/10, whose nearest double is ``float("0.1")``.
+(``pi/2``, ``cos(pi/18)``) by the float evaluator over the whitelisted tree
+(:mod:`geoswarm.codegen.floats`), or, when ``exact``, by the SymPy parser,
+whose value is the nearest double of the exact one (``generate`` reads its
+numbers so). The two agree to the last bit or two (docs/cli.md, "Numbers").
 """
 
 from __future__ import annotations
@@ -16,13 +17,18 @@ from .errors import ParseError
 DECIMAL = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
 
-def real_value(text: str) -> float:
-    """The finite real ``text`` denotes; :class:`ParseError` (one line) when it is none."""
+def real_value(text: str, exact: bool = False) -> float:
+    """The finite real ``text`` denotes, through SymPy only when ``exact``; :class:`ParseError` (one line)
+    when it is none."""
     if isinstance(text, str) and DECIMAL.match(text.strip()):
         value = float(text)
         if not math.isfinite(value):
             raise ParseError(f"'{text}' is not a finite real number")
         return value
-    from .parser import parse_float
+    if exact:
+        from .parser import parse_float
 
-    return parse_float(text)
+        return parse_float(text)
+    from .floats import evaluate
+
+    return evaluate(text)

@@ -2,21 +2,22 @@
 
 User expressions (CLI arguments, manifests) never reach ``eval``, ``exec`` or
 a bare ``sympify``: the text is parsed with :func:`ast.parse` in ``eval`` mode,
-every node is checked against a whitelist, and SymPy objects are built
-directly from the tree.
+every node is checked against the whitelist of :mod:`geoswarm.codegen.grammar`,
+and SymPy objects are built directly from the tree.
 """
 
 from __future__ import annotations
 
 import ast
+import math
 from collections.abc import Callable, Mapping
 
 import sympy as sp
 
 from .errors import ParseError
+from .grammar import CONSTANT_NAMES, FUNCTION_NAMES, MAX_EXPONENT, MAX_LENGTH, Walker, parse_tree
 
-MAX_LENGTH = 4096
-MAX_EXPONENT = 256
+__all__ = ["CONSTANTS", "FUNCTIONS", "MAX_EXPONENT", "MAX_LENGTH", "parse_expr", "parse_float", "parse_number"]
 
 FUNCTIONS: dict[str, type[sp.Function] | object] = {
     "sin": sp.sin,
@@ -33,6 +34,7 @@ FUNCTIONS: dict[str, type[sp.Function] | object] = {
     "atan": sp.atan,
 }
 CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
+assert tuple(FUNCTIONS) == FUNCTION_NAMES and tuple(CONSTANTS) == CONSTANT_NAMES
 
 _BINOPS: dict[type[ast.operator], Callable[[sp.Expr, sp.Expr], sp.Expr]] = {
     ast.Add: lambda a, b: a + b,
@@ -40,118 +42,44 @@ _BINOPS: dict[type[ast.operator], Callable[[sp.Expr, sp.Expr], sp.Expr]] = {
     ast.Mult: lambda a, b: a * b,
     ast.Div: lambda a, b: a / b,
 }
-_HINTS = {
-    ast.BitXor: "'^' is not a power; write '**'",
-    ast.FloorDiv: "'//' is not supported; write '/'",
-    ast.Mod: "'%' is not supported",
-}
 
 
-def _where(text: str, node: ast.AST) -> str:
-    col = getattr(node, "col_offset", None)
-    if col is None:
-        return ""
-    seg = ast.get_source_segment(text, node) or text[col : col + 20]
-    seg = seg if len(seg) <= 40 else seg[:37] + "..."
-    return f" at column {col + 1}: '{seg}'"
+class _Builder(Walker[sp.Expr]):
+    """The exact reading: integers and decimals as SymPy Rationals, operations SymPy's own."""
 
-
-class _Builder:
     def __init__(self, text: str, symbols: Mapping[str, sp.Symbol]):
-        self.text = text
+        super().__init__(text, symbols)
         self.symbols = dict(symbols)
 
-    def fail(self, why: str, node: ast.AST) -> ParseError:
-        return ParseError(f"{why}{_where(self.text, node)}")
+    def integer(self, value: int) -> sp.Expr:
+        return sp.Integer(value)
 
-    def build(self, node: ast.AST) -> sp.Expr:
-        method = getattr(self, "_" + type(node).__name__, None)
-        if method is None:
-            raise self.fail(f"{_describe(node)} is not allowed", node)
-        return method(node)
+    def decimal(self, text: str) -> sp.Expr:
+        return sp.Rational(text)  # exact rational of the shortest decimal repr: 0.1 stays 1/10
 
-    def _Expression(self, node: ast.Expression) -> sp.Expr:
-        return self.build(node.body)
+    def symbol(self, name: str) -> sp.Expr:
+        return self.symbols[name]
 
-    def _Constant(self, node: ast.Constant) -> sp.Expr:
-        value = node.value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            kind = "a complex number" if isinstance(value, complex) else f"a {type(value).__name__} literal"
-            raise self.fail(f"{kind} is not allowed", node)
-        if isinstance(value, int):
-            return sp.Integer(value)
-        if value != value or value in (float("inf"), float("-inf")):
-            raise self.fail("a non-finite number is not allowed", node)
-        # Exact rational of the shortest decimal repr: 0.1 stays 1/10.
-        return sp.Rational(repr(value))
+    def constant(self, name: str) -> sp.Expr:
+        return CONSTANTS[name]
 
-    def _Name(self, node: ast.Name) -> sp.Expr:
-        name = node.id
-        if "__" in name:
-            raise self.fail("names with '__' are not allowed", node)
-        if name in self.symbols:
-            return self.symbols[name]
-        if name in CONSTANTS:
-            return CONSTANTS[name]
-        if name in FUNCTIONS:
-            raise self.fail(f"function '{name}' must be called", node)
-        known = ", ".join(sorted(self.symbols)) or "none"
-        raise self.fail(f"unknown name '{name}' (coordinates and parameters: {known})", node)
+    def negative(self, value: sp.Expr) -> sp.Expr:
+        return -value
 
-    def _UnaryOp(self, node: ast.UnaryOp) -> sp.Expr:
-        operand = self.build(node.operand)
-        if isinstance(node.op, ast.USub):
-            return -operand
-        if isinstance(node.op, ast.UAdd):
-            return operand
-        raise self.fail(f"operator {type(node.op).__name__} is not allowed", node)
+    def arithmetic(self, op: type[ast.operator], left: sp.Expr, right: sp.Expr) -> sp.Expr:
+        return _BINOPS[op](left, right)
 
-    def _BinOp(self, node: ast.BinOp) -> sp.Expr:
-        op = type(node.op)
-        if op in _HINTS:
-            raise self.fail(_HINTS[op], node)
-        left, right = self.build(node.left), self.build(node.right)
-        if op is ast.Pow:
-            if right.is_Number and abs(right) > MAX_EXPONENT:
-                raise self.fail(f"exponent larger than {MAX_EXPONENT} is not allowed", node)
-            return left**right
-        if op in _BINOPS:
-            return _BINOPS[op](left, right)
-        raise self.fail(f"operator {op.__name__} is not allowed", node)
+    def exponent_too_large(self, exponent: sp.Expr) -> bool:
+        return bool(exponent.is_Number and abs(exponent) > MAX_EXPONENT)
 
-    def _Call(self, node: ast.Call) -> sp.Expr:
-        if not isinstance(node.func, ast.Name):
-            raise self.fail("only plain calls of whitelisted functions are allowed", node)
-        name = node.func.id
-        if name not in FUNCTIONS:
-            allowed = " ".join(FUNCTIONS)
-            raise self.fail(f"unknown function '{name}' (allowed: {allowed})", node)
-        if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
-            raise self.fail(f"'{name}' takes exactly one argument", node)
+    def power(self, base: sp.Expr, exponent: sp.Expr) -> sp.Expr:
+        return base**exponent
+
+    def call(self, name: str, argument: sp.Expr) -> sp.Expr:
         fn = FUNCTIONS[name]
         assert callable(fn)
-        return fn(self.build(node.args[0]))
-
-
-def _describe(node: ast.AST) -> str:
-    names = {
-        "Attribute": "attribute access",
-        "Lambda": "lambda",
-        "Subscript": "subscripting",
-        "Compare": "a comparison",
-        "BoolOp": "a boolean operator",
-        "IfExp": "a conditional",
-        "List": "a list",
-        "Tuple": "a tuple",
-        "Dict": "a dict",
-        "Set": "a set",
-        "JoinedStr": "a string",
-        "ListComp": "a comprehension",
-        "GeneratorExp": "a generator",
-        "NamedExpr": "an assignment",
-        "Starred": "unpacking",
-    }
-    return names.get(type(node).__name__, f"syntax '{type(node).__name__}'")
+        result: sp.Expr = fn(argument)
+        return result
 
 
 def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.Expr:
@@ -161,28 +89,8 @@ def parse_expr(text: str, symbols: Mapping[str, sp.Symbol] | None = None) -> sp.
     parentheses and calls of the functions in :data:`FUNCTIONS`. Everything
     else raises :class:`ParseError` naming the offending token and column.
     """
-    if not isinstance(text, str):
-        raise ParseError(f"expected expression text, got {type(text).__name__}")
-    if len(text) > MAX_LENGTH:
-        raise ParseError(f"expression is {len(text)} characters long; the limit is {MAX_LENGTH}")
-    if not text.strip():
-        raise ParseError("empty expression")
-    if "__" in text:
-        raise ParseError(f"'__' is not allowed at column {text.index('__') + 1}")
-    if ";" in text:
-        raise ParseError(f"';' is not allowed at column {text.index(';') + 1}")
-    try:
-        tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError as exc:
-        col = exc.offset or 0
-        raise ParseError(f"syntax error at column {col}: '{text.strip()[max(col - 1, 0) : col + 9]}'") from None
-    except (RecursionError, MemoryError, ValueError):
-        raise ParseError("expression is nested too deeply") from None
-    builder = _Builder(text.strip(), symbols or {})
-    try:
-        return builder.build(tree)
-    except RecursionError:
-        raise ParseError("expression is nested too deeply") from None
+    tree = parse_tree(text)
+    return _Builder(text.strip(), symbols or {}).walk(tree)
 
 
 def parse_number(text: str) -> sp.Expr:
@@ -194,5 +102,13 @@ def parse_number(text: str) -> sp.Expr:
 
 
 def parse_float(text: str) -> float:
-    """Parse an untrusted numeric text and return it as a Python float."""
-    return float(parse_number(text).evalf(20))
+    """Parse an untrusted numeric text and return it as a Python float (the nearest double of its exact
+    value); a value beyond the double range is refused like a non-finite one."""
+    value = parse_number(text)
+    try:
+        result = float(value.evalf(20))
+    except OverflowError:
+        result = math.inf
+    if not math.isfinite(result):
+        raise ParseError(f"'{text}' is not a finite real number")
+    return result

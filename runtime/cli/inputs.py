@@ -14,7 +14,7 @@ from geoswarm.codegen.errors import InputError
 from geoswarm.codegen.literal import real_value
 from geoswarm.codegen.names import check_name
 
-if TYPE_CHECKING:  # SymPy loads only for generate (and for a number that is not a plain decimal)
+if TYPE_CHECKING:  # SymPy loads only for generate
     import sympy as sp
 
     from geoswarm.codegen.manifest import Manifest
@@ -58,13 +58,13 @@ def param_floats(items: list[str] | None) -> dict[str, float]:
 
 
 def parse_domain(items: list[str] | None) -> dict[str, tuple[float, float]]:
-    """``--domain x=lo:hi`` per coordinate."""
+    """``--domain x=lo:hi`` per coordinate (``generate``'s: read exactly, by SymPy)."""
     out = {}
     for name, value in _assignments(items, "--domain", True).items():
         lo, colon, hi = (value or "").partition(":")
         if not colon:
             raise InputError(f"--domain {name}={value}: expected NAME=LO:HI")
-        out[name] = (real_value(lo), real_value(hi))
+        out[name] = (real_value(lo, exact=True), real_value(hi, exact=True))
     return out
 
 
