@@ -14,9 +14,10 @@ import functools
 import re
 from collections.abc import Mapping
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jinja2
+if TYPE_CHECKING:  # Jinja2 loads when a template is first rendered: a run that only loads a library needs none
+    import jinja2
 
 __all__ = ["PLACEHOLDER", "environment", "render", "static_c", "template_text"]
 
@@ -34,6 +35,8 @@ def template_text(*path: str) -> str:
 def environment() -> jinja2.Environment:
     """The one Jinja2 environment over ``templates/c/``: strict (an unknown name fails), blocks trimmed,
     no escaping (the output is C, not HTML); a template in a subfolder is named ``bench/x.c.j2``."""
+    import jinja2
+
     loader = jinja2.FunctionLoader(lambda name: template_text(*name.split("/")))
     return jinja2.Environment(
         loader=loader,
