@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import ast
 import math
+import operator
 from collections.abc import Callable
 from fractions import Fraction
+from typing import Any
 
 from .errors import ParseError
 from .grammar import MAX_EXPONENT, Walker, parse_tree
@@ -64,6 +66,14 @@ _DOMAIN: dict[str, Callable[[Fraction | float], bool]] = {
     "sqrt": lambda v: v >= 0,
     "asin": lambda v: -1 <= v <= 1,
     "acos": lambda v: -1 <= v <= 1,
+}
+
+
+_OPERATIONS: dict[type[ast.operator], Callable[[Any, Any], Fraction | float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
 }
 
 
@@ -111,16 +121,12 @@ class _Evaluator(Walker[Value]):
     def arithmetic(self, op: type[ast.operator], left: Value, right: Value) -> Value:
         if left is None or right is None:
             return None
-        if op is ast.Add:
-            result = left + right
-        elif op is ast.Sub:
-            result = left - right
-        elif op is ast.Mult:
-            result = left * right
-        elif right == 0:
+        if op is ast.Div and right == 0:
             return None  # SymPy's zoo (or nan for 0/0)
-        else:
-            result = left / right
+        try:
+            result = _OPERATIONS[op](left, right)
+        except OverflowError:  # a rational beyond the double range met a double
+            return None
         return result if isinstance(result, Fraction) else _finite(result)
 
     def exponent_too_large(self, exponent: Value) -> bool:
