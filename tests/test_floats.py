@@ -148,6 +148,7 @@ TOKENS = [*FUNCTION_NAMES, "pi", "E", "x", "foo", "(", ")", "+", "-", "*", "/", 
 TOKENS += ["2", "0", "0.5", "1e3", "1j", "'s'", "[0]", "__", ";", "<", "lambda:", "if", " ", "300", "sin(", "=", ":"]
 
 
+@pytest.mark.filterwarnings("ignore::SyntaxWarning")  # Python's tokenizer on '1e3if' (both readers see it)
 @given(st.lists(st.sampled_from(TOKENS), min_size=1, max_size=12).map("".join))
 @SETTINGS
 def test_the_text_refused_is_refused_with_the_same_line(text):
