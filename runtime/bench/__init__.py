@@ -12,6 +12,7 @@ from .maps import bench_map
 from .metrics import bench_metrics
 from .runtime import bench_dmd, bench_swarm, bench_verify
 from .sensing import bench_sensing
+from .startup import bench_startup
 from .sweep import bench_sweep
 
 SECTIONS: dict[str, Callable[[], list[Row]]] = {
@@ -27,6 +28,7 @@ SECTIONS: dict[str, Callable[[], list[Row]]] = {
     "swarm": bench_swarm,
     "dmd": bench_dmd,
     "sensing": bench_sensing,
+    "startup": bench_startup,
 }
 
 __all__ = [
@@ -42,6 +44,7 @@ __all__ = [
     "bench_map",
     "bench_metrics",
     "bench_sensing",
+    "bench_startup",
     "bench_swarm",
     "bench_sweep",
     "bench_verify",

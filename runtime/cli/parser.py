@@ -208,6 +208,7 @@ def make_parser() -> argparse.ArgumentParser:
             "swarm",
             "dmd",
             "sensing",
+            "startup",
         ],
         help="which benchmarks to run (default all)",
     )
