@@ -245,6 +245,7 @@ def make_parser() -> argparse.ArgumentParser:
             "swarm",
             "dmd",
             "sensing",
+            "startup",
         ],
         help="which benchmarks to run (default all)",
     )
