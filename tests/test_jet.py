@@ -241,3 +241,42 @@ def test_shared_jets_cost_no_accuracy() -> None:
     e_shared, e_own = (np.median(np.abs(e.K - K)[inner]) for e in (shared, own))
     assert e_shared <= 1.15 * e_own, (e_shared, e_own)
     assert calibration(shared, K) >= 0.85
+
+
+def test_progress_reports_the_fits_to_the_end() -> None:
+    """``progress(done, total)`` is called as the fits advance, never backwards, and ends at done == total,
+    on shared centre jets and on queries with balls of their own alike; the estimate is the same without it."""
+    F, _ = anchor.sincos()
+    x, y, _ = sincos_grid(half=1.5)
+    pts = anchor.measured(F, x, y, 1e-4, 1e-4, "ambient", np.random.default_rng(1))
+    for share in (0.25, 0.0):
+        calls: list[tuple[int, int]] = []
+        est = jet_curvature(
+            pts, pts, 1e-4, radius=0.6, degree=4, share=share, progress=lambda d, t: calls.append((d, t))
+        )
+        assert calls and calls[-1][0] == calls[-1][1]
+        assert all(b[0] >= a[0] and a[1] == b[1] for a, b in itertools.pairwise(calls))
+        plain = jet_curvature(pts, pts, 1e-4, radius=0.6, degree=4, share=share)
+        assert np.array_equal(est.K, plain.K, equal_nan=True)
+
+
+def test_bias_rule_holds_the_floor_under_the_error_model() -> None:
+    """The error model behind :func:`bias_squared`: err = b + n, b̂ = b + m, n ~ N(0, v) and m ~ N(0, w)
+    independent, w = 5v (a D + 2 jet's noise). Over true biases of 0–20 noise units the squared bias estimate
+    keeps the coverage at 2E within 0.8–1 (its dip, where the bias is 3–5 noise units, is what no rule of one
+    point's b̂ and w avoids); the noise-corrected b̂² − w and Wiener's b̂⁴/(b̂² + w) fall below 0.75."""
+    from geoswarm.runtime.sensing.jet import bias_squared
+
+    rng = np.random.default_rng(0)
+    n, m = rng.standard_normal(100_000), np.sqrt(5.0) * rng.standard_normal(100_000)
+    w = np.full(n.shape, 5.0)
+
+    def coverage(rule: object, z: float) -> float:
+        b2 = rule(z + m, w)  # type: ignore[operator]
+        return float(np.mean(np.abs(z + n) <= 2 * np.sqrt(b2 + 1.0)))
+
+    zs = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.0, 10.0, 20.0)
+    ours = [coverage(bias_squared, z) for z in zs]
+    assert min(ours) >= 0.8 and coverage(bias_squared, 0.0) <= 0.995, ours
+    for other in (lambda b, w: np.maximum(b**2 - w, 0), lambda b, w: b**4 / (b**2 + w)):
+        assert min(coverage(other, z) for z in zs) < 0.75

@@ -91,7 +91,9 @@ def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.
     return [(r.x, r.k[name]) for r in results]
 
 
-def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[dict[str, np.ndarray], MapErrors]:
+def assemble(
+    lib: Backend, cfg: MapConfig, results: list[PassResult], progress: bool = False
+) -> tuple[dict[str, np.ndarray], MapErrors]:
     """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), the
     jet's K and error bar from every pass's samples pooled, and each method's errors against K."""
     gx, gy = cfg.region.grid(cfg.grid)
@@ -102,7 +104,13 @@ def assemble(lib: Backend, cfg: MapConfig, results: list[PassResult]) -> tuple[d
     arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
     errors: dict[str, MethodError] = {}
     jet = jet_map(
-        [r.samples for r in results], gx, gy, (cfg.noise_pos, cfg.sigma_height), cfg.jet_radius, cfg.jet_degree
+        [r.samples for r in results],
+        gx,
+        gy,
+        (cfg.noise_pos, cfg.sigma_height),
+        cfg.jet_radius,
+        cfg.jet_degree,
+        progress=progress,
     )
     for name in [*cfg.methods(), "mesh"]:
         if name == JET:
@@ -158,7 +166,7 @@ def curvature_map(
     def body(tmp: Path) -> None:
         t0 = time.perf_counter()
         results = run_passes(lib, runs, cfg.pass_methods(), workers, scheduler, progress)
-        arrays, errors = assemble(lib, cfg, results)
+        arrays, errors = assemble(lib, cfg, results, progress)
         done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0))
         record.update(done[0].to_json())
         saved: dict[str, Any] = arrays

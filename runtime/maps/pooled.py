@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geoswarm.runtime.sensing import JetEstimate, jet_curvature
+from geoswarm.runtime.sensing import JetEstimate, Progress, jet_curvature
 
 from .results import JetChoice
 
@@ -47,10 +47,13 @@ def jet_call(
     sigma_height: float,
     radius: float | None = None,
     degree: int | None = None,
+    progress: Progress | None = None,
 ) -> JetEstimate:
     """The library call the map makes, and nothing more: K of the surface fitted to ``pooled`` above each
     chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height)."""
-    return jet_curvature(pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL)
+    return jet_curvature(
+        pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL, progress=progress
+    )
 
 
 def jet_map(
@@ -60,16 +63,25 @@ def jet_map(
     sigmas: tuple[float, float],
     radius: float | None = None,
     degree: int | None = None,
+    progress: bool = False,
 ) -> JetMap:
     """K and E at every cell of ``gx × gy`` from every pass's measured ``samples`` pooled (a pure function of
-    the samples: whatever pass a sample came from, it counts in every ball it falls in)."""
+    the samples: whatever pass a sample came from, it counts in every ball it falls in); ``progress``: a bar
+    over the jet's fits (silent off a terminal, as every bar)."""
     pooled = pool(samples)
     shape = (len(gy), len(gx))
     if len(pooled) == 0:
         nan = np.full(shape, np.nan)
         return JetMap(nan, nan.copy(), JetChoice(float("nan"), 0, 0, MODEL, 0.0))
+    from geoswarm.runtime.progress import bar  # tqdm only when a map is made
+
     t0 = time.process_time()
-    est = jet_call(pooled, cells(gx, gy), sigmas[0], sigmas[1], radius, degree)
+    with bar(100, "jet", progress, unit="%") as pb:
+
+        def tick(done: int, total: int) -> None:
+            pb.update(max(100 * done // max(total, 1) - pb.n, 0))
+
+        est = jet_call(pooled, cells(gx, gy), sigmas[0], sigmas[1], radius, degree, tick)
     cpu = time.process_time() - t0
     covered = np.isfinite(est.K) & np.isfinite(est.E)  # a cell is covered only with its error bar
     K, E = np.where(covered, est.K, np.nan), np.where(covered, est.E, np.nan)

@@ -3,12 +3,13 @@
 Pure NumPy/SciPy on arrays; nothing here knows the field, the swarm or the generated code."""
 
 from .calibration import calibration, relative_error, scaled_error
-from .jet import DEGREES, MODELS, JetEstimate, choose, jet_curvature
+from .jet import DEGREES, MODELS, JetEstimate, Progress, choose, jet_curvature
 
 __all__ = [
     "DEGREES",
     "MODELS",
     "JetEstimate",
+    "Progress",
     "calibration",
     "choose",
     "jet_curvature",

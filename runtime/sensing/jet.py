@@ -6,6 +6,7 @@ A pure function of the measured samples: nothing here knows the field, the swarm
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,8 @@ class FixedFit:
     n: np.ndarray
 
 
+Progress = Callable[[int, int], None]  # progress(done, total) as a jet's fits advance
+
 EVAL_BLOCK = 4096  # (query, centre) pairs evaluated per batch: the gathered [n, 28, 28] matrices stay ~25 MB
 
 
@@ -67,16 +70,19 @@ def fixed_fit(
     noise: tuple[float, float, str],
     floor: float,
     share: float = 0.0,
+    progress: Progress | None = None,
 ) -> FixedFit:
     """K and its error parts at one radius and degree at every query ``at``: jets fitted on the balls of the
     centres of a grid of cells of side share·R and blended bilinearly at each query from its four centres
     (share.corners; 0: every query its own ball). ``floor`` is the round-off noise added in quadrature to the
-    declared noise."""
+    declared noise; ``progress(done, total)`` is told of the balls fitted, then the queries evaluated."""
     sigma_pos, sigma_height, model = noise
     noisy = (float(np.hypot(sigma_pos, floor)), float(np.hypot(sigma_height, floor)), model)
     centres, which, w = sharing.corners(at, share * R)
+    tick = progress or (lambda done, total: None)
     if which.shape[1] == 1:
-        return _own_balls(nb, at, R, D, noisy)
+        return _own_balls(nb, at, R, D, noisy, tick)
+    total = len(centres) + 2 * len(at)
     n_c = np.zeros(len(centres), dtype=int)
     fits, kept = [], []
     for rows, pts, valid, origin in nb.chunks(centres, R):
@@ -88,6 +94,7 @@ def fixed_fit(
                 (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
             fits.append(cf)
             kept.append(rows[ok])
+        tick(int(rows[-1]) + 1, total)
     slot = np.full(len(centres), -1)
     parts = np.full((4, *which.shape), np.nan)
     if fits:
@@ -97,7 +104,7 @@ def fixed_fit(
         # K and the bias estimate from every centre around a query, the variances (slowly varying, and the
         # costly part) from its nearest live centre alone
         near = np.argmax(np.where(live, w, -1.0), axis=1)
-        for variance, (q, m) in ((False, np.nonzero(live)), (True, (np.arange(len(at)), near))):
+        for step, (variance, (q, m)) in enumerate(((False, np.nonzero(live)), (True, (np.arange(len(at)), near)))):
             q, m = q[live[q, m]], m[live[q, m]]
             for s in range(0, len(q), EVAL_BLOCK):
                 qi, mi = q[s : s + EVAL_BLOCK], m[s : s + EVAL_BLOCK]
@@ -105,11 +112,15 @@ def fixed_fit(
                     res = evaluate(cf, slot[which[qi, mi]], at[qi], nb.chart, noisy, variance)
                 got = slice(2, 4) if variance else slice(0, 2)
                 parts[got, qi, mi] = np.stack(res[got])
+                tick(len(centres) + int((step + (s + len(qi)) / len(q)) * len(at)), total)
+    tick(total, total)
     K, bias, var, var_bias = sharing.blend(parts, w)
     return FixedFit(K, bias, var, var_bias, n_c[which[np.arange(len(at)), np.argmax(w, axis=1)]])
 
 
-def _own_balls(nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[float, float, str]) -> FixedFit:
+def _own_balls(
+    nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[float, float, str], tick: Progress
+) -> FixedFit:
     """:func:`fixed_fit` with every query on its own ball, evaluated batch by batch (nothing to gather across
     batches)."""
     out = np.full((4, len(at)), np.nan)
@@ -122,6 +133,7 @@ def _own_balls(nb: Neighbours, at: np.ndarray, R: float, D: int, noisy: tuple[fl
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 (cf,) = centres_fit(pts[ok], valid[ok], origin[ok], R, (D,), noisy)
                 out[:, rows[ok]] = np.stack(evaluate(cf, np.arange(ok.sum()), at[rows[ok]], nb.chart, noisy))
+        tick(int(rows[-1]) + 1, len(at))
     K, bias, var, var_bias = out
     return FixedFit(K, bias, var, var_bias, n)
 
@@ -214,6 +226,7 @@ def jet_curvature(
     degree: int | None = None,
     model: str = "ambient",
     share: float = 0.25,
+    progress: Progress | None = None,
 ) -> JetEstimate:
     """K at every query point ``at`` ([Q, 3] measured points, or [Q, 2] chart points: K of the fitted surface
     above them) from the measured ``samples`` [M, 3] (x, y, height) within the jet's radius, with its error
@@ -223,7 +236,9 @@ def jet_curvature(
     are chosen from the noise (:func:`choose`) unless given. For D ≥ 3, when a cell of side share·R (half
     that where the bias is a visible part of the predicted error) spans at least SHARE_CELLS sample spacings,
     the jets are fitted at the centres of a grid of such cells and each query blends its four centres'
-    (0: every query fits its own ball). Raises InputError on unusable input."""
+    (0: every query fits its own ball). ``progress(done, total)``, when given, is called as the fits advance
+    (units: balls fitted, then queries evaluated; ``done == total`` at the end). Raises InputError on
+    unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
@@ -239,7 +254,7 @@ def jet_curvature(
             share = share / 2  # off-centre jets are more biased: finer cells
     if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
         share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
-    f = fixed_fit(nb, at, R, D, noise, floor, share)
+    f = fixed_fit(nb, at, R, D, noise, floor, share, progress)
     bias2 = bias_squared(f.bias, f.var_bias)
     Q = len(at)
     return JetEstimate(
@@ -254,8 +269,12 @@ def jet_curvature(
 
 
 def bias_squared(bias: np.ndarray, var_bias: np.ndarray) -> np.ndarray:
-    """The bias² that enters E: the squared bias estimate (K_D − K_{D+2})², its own noise Var b̂ included (on
-    average it adds Var b̂): a conservative bar where the bias hides in the noise, which a noise-corrected or
-    shrunk bias would under-cover (docs/sensing.md, the calibration tables)."""
-    del var_bias  # the conservative rule: b̂² alone (its noise is inside it)
-    return np.where(np.isfinite(bias), bias**2, np.nan)
+    """The bias² that enters E: the squared bias estimate b̂² = (K_D − K_{D+2})², its own noise Var b̂ inside
+    it. Among bars E² = f(b̂, Var b̂) + Var K_D of one point's own estimates this is on the frontier: with
+    err = b + n and b̂ = b + m (n and m uncorrelated for nested least-squares fits) and Var b̂ ≈ 3–8 Var K_D
+    (the D + 2 jet is the noisier), a smaller f (b̂² − Var b̂, Wiener's b̂⁴/(b̂² + Var b̂)) drops the coverage
+    at 2E below 90 % where the bias is 2–5 noise units, a larger one lifts it above 99 % where the bias is
+    0; pooling the bias over neighbouring points fails where it varies within the ball (docs/sensing.md,
+    "Calibration")."""
+    del var_bias  # kept in the signature: every jet passes its bias estimate's noise
+    return np.asarray(np.where(np.isfinite(bias), np.asarray(bias, dtype=float) ** 2, np.nan))
