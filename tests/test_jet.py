@@ -251,9 +251,11 @@ def test_progress_reports_the_fits_to_the_end() -> None:
     pts = anchor.measured(F, x, y, 1e-4, 1e-4, "ambient", np.random.default_rng(1))
     for share in (0.25, 0.0):
         calls: list[tuple[int, int]] = []
-        est = jet_curvature(
-            pts, pts, 1e-4, radius=0.6, degree=4, share=share, progress=lambda d, t: calls.append((d, t))
-        )
+
+        def record(done: int, total: int, calls: list[tuple[int, int]] = calls) -> None:
+            calls.append((done, total))
+
+        est = jet_curvature(pts, pts, 1e-4, radius=0.6, degree=4, share=share, progress=record)
         assert calls and calls[-1][0] == calls[-1][1]
         assert all(b[0] >= a[0] and a[1] == b[1] for a, b in itertools.pairwise(calls))
         plain = jet_curvature(pts, pts, 1e-4, radius=0.6, degree=4, share=share)
