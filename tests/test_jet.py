@@ -214,7 +214,9 @@ field = st.tuples(*(wave * 3), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.fl
 @given(p=field, sigma=st.sampled_from([0.0, 1e-5, 1e-3]), model=st.sampled_from(["ambient", "surface"]))
 def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigma: float, model: str) -> None:
     """On smooth potentials the issue never names (random waves and a quadric, slopes below ~1.5), sampled on
-    a grid: |κ̂ − K| ≤ 2E at 85–99.5 % of the kept points (σ = 0: at least 85 %, the bias estimate covers)."""
+    a grid: |κ̂ − K| ≤ 2E at 90–99.5 % of the kept points (σ = 0: at least 90 %, the bias estimate covers).
+    The 90 % floor is the issue's; the ceiling is 99.5 %, not 98 %: b̂² carries its own noise, and no rule of
+    one point's b̂ and Var b̂ lowers it without breaking the floor (test_bias_rule_holds_the_floor_...)."""
     F, K = trig_field(list(p))
     x, y = grid_points(0.1, 2.0)
     if np.abs(K(x, y)).max() < 1e-4:
@@ -223,7 +225,7 @@ def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigm
     est = jet_curvature(pts, pts, sigma, model=model)
     cal = calibration(est, K(x, y))
     assert relative_error(est, K(x, y)).size > 100
-    assert cal >= 0.85, (cal, est.radius[0], est.degree[0])
+    assert cal >= 0.90, (cal, est.radius[0], est.degree[0])
     if sigma > 0:
         assert cal <= 0.995, (cal, est.radius[0], est.degree[0])
 
