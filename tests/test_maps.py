@@ -314,8 +314,8 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 @given(p=st.tuples(*wave, *wave, st.floats(-0.1, 0.1), st.floats(-0.1, 0.1)), sigma=st.sampled_from([1e-4, 1e-3, 1e-2]))
 def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     """The map's jet and its error bar on random smooth potentials (waves and a quadric), pooled lattices
-    read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 85 % of the covered cells of a
-    16² grid. No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
+    read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 90 % (the issue's floor) of the
+    covered cells of a 16² grid; the jet's progress bar is on (silent off a terminal). No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
     the bias estimate's own noise (docs/sensing.md)."""
     F, K = smooth_field(p)
     gx = gy = np.linspace(-1.5, 1.5, 16)
@@ -324,7 +324,7 @@ def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     kmax = float(np.max(np.abs(exact)))
     if kmax < 1e-4:
         return  # (nearly) flat: nothing to calibrate against
-    jm = jet_map(pooled_passes(F, sigma, np.random.default_rng(0)), gx, gy, (sigma, sigma))
+    jm = jet_map(pooled_passes(F, sigma, np.random.default_rng(0)), gx, gy, (sigma, sigma), progress=True)
     stats = scaled_error(jm.K, exact, kmax, jm.E)
     assert stats["coverage"] == 1.0 and np.all(np.isfinite(jm.E))
-    assert stats["calibration"] >= 0.85, (stats, jm.choice)
+    assert stats["calibration"] >= 0.90, (stats, jm.choice)
