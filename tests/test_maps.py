@@ -262,8 +262,9 @@ def test_doubling_the_passes_lowers_the_jet_error(golden_copy, tmp_path):
 def test_the_jet_map_is_calibrated_on_sincos(sigma, golden_copy, tmp_path):
     s, _ = small_map(golden_copy("sincos"), tmp_path, "m", noise_pos=sigma)
     jet = s["estimators"]["jet"]
-    # The issue's ceiling is 98 %; the bar runs conservative at 98.4 % at 1e-2 (its bias estimate carries noise of
-    # its own: docs/sensing.md), a miss the closing note reports. Under 90 % would be an overconfident bar.
+    # The issue's ceiling is 98 %; the bar runs conservative at 98.4 % at 1e-2: b̂² carries its own noise, and every
+    # rule that lowers it was measured to break the 90 % floor somewhere (docs/sensing.md, "Calibration: the bias
+    # part of E"). Under 90 % would be an overconfident bar.
     assert 0.90 <= jet["calibration"] <= 0.99, jet
     assert jet["error_bar_median"] > 0 and s["estimators"]["metric4"]["calibration"] is None
 
