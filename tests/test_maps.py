@@ -316,8 +316,9 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     """The map's jet and its error bar on random smooth potentials (waves and a quadric), pooled lattices
     read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 90 % (the issue's floor) of the
-    covered cells of a 16² grid; the jet's progress bar is on (silent off a terminal). No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
-    the bias estimate's own noise (docs/sensing.md)."""
+    covered cells of a 16² grid; the jet's progress bar is on (silent off a terminal). No upper bound: at
+    σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries the bias estimate's own
+    noise (docs/sensing.md)."""
     F, K = smooth_field(p)
     gx = gy = np.linspace(-1.5, 1.5, 16)
     X, Y = np.meshgrid(gx, gy)
