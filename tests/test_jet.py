@@ -214,7 +214,9 @@ field = st.tuples(*(wave * 3), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.fl
 @given(p=field, sigma=st.sampled_from([0.0, 1e-5, 1e-3]), model=st.sampled_from(["ambient", "surface"]))
 def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigma: float, model: str) -> None:
     """On smooth potentials the issue never names (random waves and a quadric, slopes below ~1.5), sampled on
-    a grid: |κ̂ − K| ≤ 2E at 85–99.5 % of the kept points (σ = 0: at least 85 %, the bias estimate covers)."""
+    a grid: |κ̂ − K| ≤ 2E at 90–99.5 % of the kept points (σ = 0: at least 90 %, the bias estimate covers).
+    The 90 % floor is the issue's; the ceiling is 99.5 %, not 98 %: b̂² carries its own noise, and no rule of
+    one point's b̂ and Var b̂ lowers it without breaking the floor (test_bias_rule_holds_the_floor_...)."""
     F, K = trig_field(list(p))
     x, y = grid_points(0.1, 2.0)
     if np.abs(K(x, y)).max() < 1e-4:
@@ -223,7 +225,7 @@ def test_error_bar_is_calibrated_on_random_potentials(p: tuple[float, ...], sigm
     est = jet_curvature(pts, pts, sigma, model=model)
     cal = calibration(est, K(x, y))
     assert relative_error(est, K(x, y)).size > 100
-    assert cal >= 0.85, (cal, est.radius[0], est.degree[0])
+    assert cal >= 0.90, (cal, est.radius[0], est.degree[0])
     if sigma > 0:
         assert cal <= 0.995, (cal, est.radius[0], est.degree[0])
 
@@ -241,3 +243,44 @@ def test_shared_jets_cost_no_accuracy() -> None:
     e_shared, e_own = (np.median(np.abs(e.K - K)[inner]) for e in (shared, own))
     assert e_shared <= 1.15 * e_own, (e_shared, e_own)
     assert calibration(shared, K) >= 0.85
+
+
+def test_progress_reports_the_fits_to_the_end() -> None:
+    """``progress(done, total)`` is called as the fits advance, never backwards, and ends at done == total,
+    on shared centre jets and on queries with balls of their own alike; the estimate is the same without it."""
+    F, _ = anchor.sincos()
+    x, y, _ = sincos_grid(half=1.5)
+    pts = anchor.measured(F, x, y, 1e-4, 1e-4, "ambient", np.random.default_rng(1))
+    for share in (0.25, 0.0):
+        calls: list[tuple[int, int]] = []
+
+        def record(done: int, total: int, calls: list[tuple[int, int]] = calls) -> None:
+            calls.append((done, total))
+
+        est = jet_curvature(pts, pts, 1e-4, radius=0.6, degree=4, share=share, progress=record)
+        assert calls and calls[-1][0] == calls[-1][1]
+        assert all(b[0] >= a[0] and a[1] == b[1] for a, b in itertools.pairwise(calls))
+        plain = jet_curvature(pts, pts, 1e-4, radius=0.6, degree=4, share=share)
+        assert np.array_equal(est.K, plain.K, equal_nan=True)
+
+
+def test_bias_rule_holds_the_floor_under_the_error_model() -> None:
+    """The error model behind :func:`bias_squared`: err = b + n, b̂ = b + m, n ~ N(0, v) and m ~ N(0, w)
+    independent, w = 5v (a D + 2 jet's noise). Over true biases of 0–20 noise units the squared bias estimate
+    keeps the coverage at 2E within 0.8–1 (its dip, where the bias is 3–5 noise units, is what no rule of one
+    point's b̂ and w avoids); the noise-corrected b̂² − w and Wiener's b̂⁴/(b̂² + w) fall below 0.75."""
+    from geoswarm.runtime.sensing.jet import bias_squared
+
+    rng = np.random.default_rng(0)
+    n, m = rng.standard_normal(100_000), np.sqrt(5.0) * rng.standard_normal(100_000)
+    w = np.full(n.shape, 5.0)
+
+    def coverage(rule: object, z: float) -> float:
+        b2 = rule(z + m, w)  # type: ignore[operator]
+        return float(np.mean(np.abs(z + n) <= 2 * np.sqrt(b2 + 1.0)))
+
+    zs = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.0, 10.0, 20.0)
+    ours = [coverage(bias_squared, z) for z in zs]
+    assert min(ours) >= 0.8 and coverage(bias_squared, 0.0) <= 0.995, ours
+    for other in (lambda b, w: np.maximum(b**2 - w, 0), lambda b, w: b**4 / (b**2 + w)):
+        assert min(coverage(other, z) for z in zs) < 0.75

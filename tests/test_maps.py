@@ -262,8 +262,9 @@ def test_doubling_the_passes_lowers_the_jet_error(golden_copy, tmp_path):
 def test_the_jet_map_is_calibrated_on_sincos(sigma, golden_copy, tmp_path):
     s, _ = small_map(golden_copy("sincos"), tmp_path, "m", noise_pos=sigma)
     jet = s["estimators"]["jet"]
-    # The issue's ceiling is 98 %; the bar runs conservative at 98.4 % at 1e-2 (its bias estimate carries noise of
-    # its own: docs/sensing.md), a miss the closing note reports. Under 90 % would be an overconfident bar.
+    # The issue's ceiling is 98 %; the bar runs conservative at 98.4 % at 1e-2: b̂² carries its own noise, and every
+    # rule that lowers it was measured to break the 90 % floor somewhere (docs/sensing.md, "Calibration: the bias
+    # part of E"). Under 90 % would be an overconfident bar.
     assert 0.90 <= jet["calibration"] <= 0.99, jet
     assert jet["error_bar_median"] > 0 and s["estimators"]["metric4"]["calibration"] is None
 
@@ -314,9 +315,10 @@ wave = [st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.flo
 @given(p=st.tuples(*wave, *wave, st.floats(-0.1, 0.1), st.floats(-0.1, 0.1)), sigma=st.sampled_from([1e-4, 1e-3, 1e-2]))
 def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     """The map's jet and its error bar on random smooth potentials (waves and a quadric), pooled lattices
-    read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 85 % of the covered cells of a
-    16² grid. No upper bound: at σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries
-    the bias estimate's own noise (docs/sensing.md)."""
+    read as a pass reads them (off-surface noise): |κ̂ − K| ≤ 2E on at least 90 % (the issue's floor) of the
+    covered cells of a 16² grid; the jet's progress bar is on (silent off a terminal). No upper bound: at
+    σ = 1e-2 the bar is conservative there (99.5–100 % measured), since E carries the bias estimate's own
+    noise (docs/sensing.md)."""
     F, K = smooth_field(p)
     gx = gy = np.linspace(-1.5, 1.5, 16)
     X, Y = np.meshgrid(gx, gy)
@@ -324,7 +326,7 @@ def test_the_jet_map_is_calibrated_on_random_smooth_potentials(p, sigma):
     kmax = float(np.max(np.abs(exact)))
     if kmax < 1e-4:
         return  # (nearly) flat: nothing to calibrate against
-    jm = jet_map(pooled_passes(F, sigma, np.random.default_rng(0)), gx, gy, (sigma, sigma))
+    jm = jet_map(pooled_passes(F, sigma, np.random.default_rng(0)), gx, gy, (sigma, sigma), progress=True)
     stats = scaled_error(jm.K, exact, kmax, jm.E)
     assert stats["coverage"] == 1.0 and np.all(np.isfinite(jm.E))
-    assert stats["calibration"] >= 0.85, (stats, jm.choice)
+    assert stats["calibration"] >= 0.90, (stats, jm.choice)
