@@ -126,6 +126,15 @@ class _SharedCSE:
                     count += 1
         return lines, printed, min(count, SUMS)
 
+    def param_only(self, params: set[sp.Symbol]) -> set[sp.Basic]:
+        """The temporaries whose value depends on the parameters alone: a stepper computes them once per call,
+        not once per stage."""
+        fixed: set[sp.Basic] = set()
+        for sym, expr in self.temps:
+            if expr.free_symbols <= params | fixed:
+                fixed.add(sym)
+        return fixed
+
 
 def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     """Print every function of ``geom`` from one shared CSE (steppers refer to their right-hand side)."""
@@ -141,8 +150,13 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     for spec in specs:
         length_macro = f"{macro}_{spec.name.upper()}_LEN"
         if spec.rhs is not None:
-            body = _rk4_body(prefix, spec.rhs, spec.length)
-            funcs.append(CFunction(spec.name, spec.doc, (), (), (), body, by_len[spec.length], rhs=spec.rhs))
+            rhs_spec = next(s for s in specs if s.name == spec.rhs)
+            if guards or metric:  # a stage may leave the domain: the right-hand side's own checks decide
+                temps_, body = (), _rk4_body(prefix, spec.rhs, spec.length)
+                unused_: tuple[str, ...] = ()
+            else:
+                temps_, body, unused_ = _rk4_inline(cse, prefix, rhs_spec.outputs, set(geom.params), spec.length)
+            funcs.append(CFunction(spec.name, spec.doc, (), unused_, temps_, body, by_len[spec.length], rhs=spec.rhs))
             continue
         # A right-hand side is tested on its few outputs by a loop; the steppers call it without a test.
         assigns, printed, nsums = cse.assigns(spec.outputs, summed=spec.name not in rhs)
@@ -184,6 +198,34 @@ def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
     lines += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
     lines.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
     return tuple(lines)
+
+
+def _rk4_inline(
+    cse: _SharedCSE, prefix: str, outputs: tuple[sp.Expr, ...], params: set[sp.Symbol], length: int
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """One classical RK4 step with the right-hand side printed into each stage (a call per stage costs
+    more than the stage's arithmetic on a microcontroller, and ``-Os`` does not inline it): the temporaries
+    that depend on p alone come first, once per step, and each stage is a block that names its input ``x``
+    and its output ``out``, so it prints the right-hand side's own statements. Returns the hoisted
+    temporaries, the body and the unused arguments."""
+    assigns, printed, _ = cse.assigns(outputs, summed=False)
+    temps, used = cse.needed(printed)
+    fixed = cse.param_only(params)
+    hoisted = tuple(t for s, t in ((s, cse.printed[s]) for s, _ in cse.temps if s in used) if s in fixed)
+    staged = [t for t in temps if t not in hoisted]
+    real, idx = f"{prefix}_real", range(length)
+    lines: list[str] = []
+    for stage, (src, out) in enumerate((("state", "k1"), ("s", "k2"), ("s", "k3"), ("s", "k4")), start=1):
+        if stage > 1:
+            k, step = (f"k{stage - 1}", "h" if stage == 4 else "h2")
+            lines += [f"s[{i}] = state[{i}] + {step} * {k}[{i}];" for i in idx]
+        lines.append(f"{{ /* stage {stage} */")
+        lines += [f"    const {real} *const x = {src};", f"    {real} *const out = {out};"]
+        lines += [f"    {t}" for t in [*staged, *assigns]]
+        lines.append("}")
+    lines += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
+    lines.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
+    return hoisted, tuple(lines), () if used & params else ("p",)
 
 
 @dataclass(frozen=True)

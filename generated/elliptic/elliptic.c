@@ -598,23 +598,100 @@ int elliptic_geodesic_rk4(elliptic_real *state, const elliptic_real *p, elliptic
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
     int rc = 0;
+    /* The terms of the right-hand side that depend on p alone, once per step. */
+    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t26 = 2*t0;
     /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
-    rc |= elliptic_geodesic_rhs_eval(state, p, k1);
+    { /* stage 1 */
+        const elliptic_real *const x = state;
+        elliptic_real *const out = k1;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+    }
     s[0] = state[0] + h2 * k1[0];
     s[1] = state[1] + h2 * k1[1];
     s[2] = state[2] + h2 * k1[2];
     s[3] = state[3] + h2 * k1[3];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k2);
+    { /* stage 2 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k2;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+    }
     s[0] = state[0] + h2 * k2[0];
     s[1] = state[1] + h2 * k2[1];
     s[2] = state[2] + h2 * k2[2];
     s[3] = state[3] + h2 * k2[3];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k3);
+    { /* stage 3 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k3;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+    }
     s[0] = state[0] + h * k3[0];
     s[1] = state[1] + h * k3[1];
     s[2] = state[2] + h * k3[2];
     s[3] = state[3] + h * k3[3];
-    rc |= elliptic_geodesic_rhs_eval(s, p, k4);
+    { /* stage 4 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k4;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+    }
     state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
     state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
     state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
@@ -644,8 +721,40 @@ int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_r
     const elliptic_real h2 = h * ELLIPTIC_LIT(0.5);
     const elliptic_real h6 = h / 6;
     int rc = 0;
+    /* The terms of the right-hand side that depend on p alone, once per step. */
+    const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+    const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+    const elliptic_real t4 = 4*t3;
+    const elliptic_real t20 = 8*t3;
+    const elliptic_real t26 = 2*t0;
     /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
-    rc |= elliptic_jacobi_rhs_eval(state, p, k1);
+    { /* stage 1 */
+        const elliptic_real *const x = state;
+        elliptic_real *const out = k1;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+        const elliptic_real t23 = t20*x[0];
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        const elliptic_real t30 = 4*t0*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+        const elliptic_real t31 = x[4]*t23 + x[5]*t20*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t29 + 2*t0*t16*t27*t31*x[0] - t25*t30;
+        out[7] = -x[5]*t29 + 2*t0*t16*t27*t31*x[1] - t12*t30*x[1];
+    }
     s[0] = state[0] + h2 * k1[0];
     s[1] = state[1] + h2 * k1[1];
     s[2] = state[2] + h2 * k1[2];
@@ -654,7 +763,33 @@ int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_r
     s[5] = state[5] + h2 * k1[5];
     s[6] = state[6] + h2 * k1[6];
     s[7] = state[7] + h2 * k1[7];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k2);
+    { /* stage 2 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k2;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+        const elliptic_real t23 = t20*x[0];
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        const elliptic_real t30 = 4*t0*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+        const elliptic_real t31 = x[4]*t23 + x[5]*t20*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t29 + 2*t0*t16*t27*t31*x[0] - t25*t30;
+        out[7] = -x[5]*t29 + 2*t0*t16*t27*t31*x[1] - t12*t30*x[1];
+    }
     s[0] = state[0] + h2 * k2[0];
     s[1] = state[1] + h2 * k2[1];
     s[2] = state[2] + h2 * k2[2];
@@ -663,7 +798,33 @@ int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_r
     s[5] = state[5] + h2 * k2[5];
     s[6] = state[6] + h2 * k2[6];
     s[7] = state[7] + h2 * k2[7];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k3);
+    { /* stage 3 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k3;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+        const elliptic_real t23 = t20*x[0];
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        const elliptic_real t30 = 4*t0*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+        const elliptic_real t31 = x[4]*t23 + x[5]*t20*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t29 + 2*t0*t16*t27*t31*x[0] - t25*t30;
+        out[7] = -x[5]*t29 + 2*t0*t16*t27*t31*x[1] - t12*t30*x[1];
+    }
     s[0] = state[0] + h * k3[0];
     s[1] = state[1] + h * k3[1];
     s[2] = state[2] + h * k3[2];
@@ -672,7 +833,33 @@ int elliptic_jacobi_rk4(elliptic_real *state, const elliptic_real *p, elliptic_r
     s[5] = state[5] + h * k3[5];
     s[6] = state[6] + h * k3[6];
     s[7] = state[7] + h * k3[7];
-    rc |= elliptic_jacobi_rhs_eval(s, p, k4);
+    { /* stage 4 */
+        const elliptic_real *const x = s;
+        elliptic_real *const out = k4;
+        const elliptic_real t1 = (x[0]*x[0]);
+        const elliptic_real t2 = (x[1]*x[1]);
+        const elliptic_real t5 = t1*t4;
+        const elliptic_real t6 = t5 + 1;
+        const elliptic_real t9 = t2*t4;
+        const elliptic_real t11 = t6 + t9;
+        const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+        const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+        const elliptic_real t23 = t20*x[0];
+        const elliptic_real t25 = t12*x[0];
+        const elliptic_real t27 = t26*(x[2]*x[2]) + t26*(x[3]*x[3]);
+        const elliptic_real t28 = t26*t27;
+        const elliptic_real t29 = t12*t28;
+        const elliptic_real t30 = 4*t0*(x[6]*t26*x[2] + x[7]*t26*x[3]);
+        const elliptic_real t31 = x[4]*t23 + x[5]*t20*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t25*t28;
+        out[3] = -t29*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t29 + 2*t0*t16*t27*t31*x[0] - t25*t30;
+        out[7] = -x[5]*t29 + 2*t0*t16*t27*t31*x[1] - t12*t30*x[1];
+    }
     state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
     state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
     state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);

@@ -600,23 +600,100 @@ int hyperbolic_geodesic_rk4(hyperbolic_real *state, const hyperbolic_real *p, hy
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
     int rc = 0;
+    /* The terms of the right-hand side that depend on p alone, once per step. */
+    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t28 = 2*t0;
     /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
-    rc |= hyperbolic_geodesic_rhs_eval(state, p, k1);
+    { /* stage 1 */
+        const hyperbolic_real *const x = state;
+        hyperbolic_real *const out = k1;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+    }
     s[0] = state[0] + h2 * k1[0];
     s[1] = state[1] + h2 * k1[1];
     s[2] = state[2] + h2 * k1[2];
     s[3] = state[3] + h2 * k1[3];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k2);
+    { /* stage 2 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k2;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+    }
     s[0] = state[0] + h2 * k2[0];
     s[1] = state[1] + h2 * k2[1];
     s[2] = state[2] + h2 * k2[2];
     s[3] = state[3] + h2 * k2[3];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k3);
+    { /* stage 3 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k3;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+    }
     s[0] = state[0] + h * k3[0];
     s[1] = state[1] + h * k3[1];
     s[2] = state[2] + h * k3[2];
     s[3] = state[3] + h * k3[3];
-    rc |= hyperbolic_geodesic_rhs_eval(s, p, k4);
+    { /* stage 4 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k4;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+    }
     state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
     state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
     state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
@@ -646,8 +723,40 @@ int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hype
     const hyperbolic_real h2 = h * HYPERBOLIC_LIT(0.5);
     const hyperbolic_real h6 = h / 6;
     int rc = 0;
+    /* The terms of the right-hand side that depend on p alone, once per step. */
+    const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+    const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+    const hyperbolic_real t4 = 4*t3;
+    const hyperbolic_real t22 = 8*t3;
+    const hyperbolic_real t28 = 2*t0;
     /* Unrolled; the stages skip the right-hand side's test, since a non-finite stage reaches the state. */
-    rc |= hyperbolic_jacobi_rhs_eval(state, p, k1);
+    { /* stage 1 */
+        const hyperbolic_real *const x = state;
+        hyperbolic_real *const out = k1;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+        const hyperbolic_real t25 = t22*x[0];
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        const hyperbolic_real t32 = 4*t0*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+        const hyperbolic_real t33 = x[4]*t25 + x[5]*t22*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t31 + 2*t0*t18*t29*t33*x[0] - t27*t32;
+        out[7] = x[5]*t31 + t12*t32*x[1] - t18*t30*t33*x[1];
+    }
     s[0] = state[0] + h2 * k1[0];
     s[1] = state[1] + h2 * k1[1];
     s[2] = state[2] + h2 * k1[2];
@@ -656,7 +765,33 @@ int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hype
     s[5] = state[5] + h2 * k1[5];
     s[6] = state[6] + h2 * k1[6];
     s[7] = state[7] + h2 * k1[7];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k2);
+    { /* stage 2 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k2;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+        const hyperbolic_real t25 = t22*x[0];
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        const hyperbolic_real t32 = 4*t0*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+        const hyperbolic_real t33 = x[4]*t25 + x[5]*t22*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t31 + 2*t0*t18*t29*t33*x[0] - t27*t32;
+        out[7] = x[5]*t31 + t12*t32*x[1] - t18*t30*t33*x[1];
+    }
     s[0] = state[0] + h2 * k2[0];
     s[1] = state[1] + h2 * k2[1];
     s[2] = state[2] + h2 * k2[2];
@@ -665,7 +800,33 @@ int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hype
     s[5] = state[5] + h2 * k2[5];
     s[6] = state[6] + h2 * k2[6];
     s[7] = state[7] + h2 * k2[7];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k3);
+    { /* stage 3 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k3;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+        const hyperbolic_real t25 = t22*x[0];
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        const hyperbolic_real t32 = 4*t0*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+        const hyperbolic_real t33 = x[4]*t25 + x[5]*t22*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t31 + 2*t0*t18*t29*t33*x[0] - t27*t32;
+        out[7] = x[5]*t31 + t12*t32*x[1] - t18*t30*t33*x[1];
+    }
     s[0] = state[0] + h * k3[0];
     s[1] = state[1] + h * k3[1];
     s[2] = state[2] + h * k3[2];
@@ -674,7 +835,33 @@ int hyperbolic_jacobi_rk4(hyperbolic_real *state, const hyperbolic_real *p, hype
     s[5] = state[5] + h * k3[5];
     s[6] = state[6] + h * k3[6];
     s[7] = state[7] + h * k3[7];
-    rc |= hyperbolic_jacobi_rhs_eval(s, p, k4);
+    { /* stage 4 */
+        const hyperbolic_real *const x = s;
+        hyperbolic_real *const out = k4;
+        const hyperbolic_real t1 = (x[0]*x[0]);
+        const hyperbolic_real t2 = (x[1]*x[1]);
+        const hyperbolic_real t5 = t1*t4;
+        const hyperbolic_real t6 = t5 + 1;
+        const hyperbolic_real t9 = t2*t4;
+        const hyperbolic_real t11 = t6 + t9;
+        const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+        const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+        const hyperbolic_real t25 = t22*x[0];
+        const hyperbolic_real t27 = t12*x[0];
+        const hyperbolic_real t29 = t28*(x[2]*x[2]) - t28*(x[3]*x[3]);
+        const hyperbolic_real t30 = t28*t29;
+        const hyperbolic_real t31 = t12*t30;
+        const hyperbolic_real t32 = 4*t0*(x[6]*t28*x[2] - x[7]*t28*x[3]);
+        const hyperbolic_real t33 = x[4]*t25 + x[5]*t22*x[1];
+        out[0] = x[2];
+        out[1] = x[3];
+        out[2] = -t27*t30;
+        out[3] = t31*x[1];
+        out[4] = x[6];
+        out[5] = x[7];
+        out[6] = -x[4]*t31 + 2*t0*t18*t29*t33*x[0] - t27*t32;
+        out[7] = x[5]*t31 + t12*t32*x[1] - t18*t30*t33*x[1];
+    }
     state[0] += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]);
     state[1] += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]);
     state[2] += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2]);
