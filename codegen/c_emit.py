@@ -200,32 +200,54 @@ def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
     return tuple(lines)
 
 
+UNROLL_OPS = 64  # a stage of at most this many operations is printed four times, a longer one once in a loop
+
+
 def _rk4_inline(
     cse: _SharedCSE, prefix: str, outputs: tuple[sp.Expr, ...], params: set[sp.Symbol], length: int
 ) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
-    """One classical RK4 step with the right-hand side printed into each stage (a call per stage costs
-    more than the stage's arithmetic on a microcontroller, and ``-Os`` does not inline it): the temporaries
-    that depend on p alone come first, once per step, and each stage is a block that names its input ``x``
-    and its output ``out``, so it prints the right-hand side's own statements. Returns the hoisted
-    temporaries, the body and the unused arguments."""
+    """One classical RK4 step with the right-hand side printed into the step (``-Os`` does not inline a
+    call, and a call per stage costs more than a short stage's arithmetic on a microcontroller): the
+    temporaries that depend on p alone come first, once per step; each stage names its input ``x`` and
+    its output ``out``, so it prints the right-hand side's own statements. A short stage is unrolled four
+    times (its values stay in registers); a long one runs in a loop over the four stages, since four copies
+    would cost more flash than they save time. Returns the hoisted temporaries, the body, the unused
+    arguments."""
     assigns, printed, _ = cse.assigns(outputs, summed=False)
     temps, used = cse.needed(printed)
     fixed = cse.param_only(params)
-    hoisted = tuple(t for s, t in ((s, cse.printed[s]) for s, _ in cse.temps if s in used) if s in fixed)
-    staged = [t for t in temps if t not in hoisted]
-    real, idx = f"{prefix}_real", range(length)
-    lines: list[str] = []
-    for stage, (src, out) in enumerate((("state", "k1"), ("s", "k2"), ("s", "k3"), ("s", "k4")), start=1):
-        if stage > 1:
-            k, step = (f"k{stage - 1}", "h" if stage == 4 else "h2")
-            lines += [f"s[{i}] = state[{i}] + {step} * {k}[{i}];" for i in idx]
-        lines.append(f"{{ /* stage {stage} */")
-        lines += [f"    const {real} *const x = {src};", f"    {real} *const out = {out};"]
-        lines += [f"    {t}" for t in [*staged, *assigns]]
-        lines.append("}")
-    lines += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
-    lines.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
-    return hoisted, tuple(lines), () if used & params else ("p",)
+    hoisted = tuple(cse.printed[s] for s, _ in cse.temps if s in used and s in fixed)
+    ops = sum(sp.count_ops(e) for s, e in cse.temps if s in used and s not in fixed)
+    ops += sum(sp.count_ops(e) for e in printed)
+    stage = [t for t in temps if t not in hoisted] + assigns
+    body = _unrolled(prefix, stage, length) if ops <= UNROLL_OPS else _looped(prefix, stage, length)
+    idx = range(length)
+    body += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
+    body.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
+    return hoisted, tuple(body), () if used & params else ("p",)
+
+
+def _unrolled(prefix: str, stage: list[str], length: int) -> list[str]:
+    """The four stages one after the other, each a block."""
+    real, lines = f"{prefix}_real", []
+    for k, src in enumerate(("state", "s", "s", "s"), start=1):
+        if k > 1:
+            step = "h" if k == 4 else "h2"
+            lines += [f"s[{i}] = state[{i}] + {step} * k{k - 1}[{i}];" for i in range(length)]
+        lines += [f"{{ /* stage {k} */", f"    const {real} *const x = {src};", f"    {real} *const out = k{k};"]
+        lines += [f"    {t}" for t in stage] + ["}"]
+    return lines
+
+
+def _looped(prefix: str, stage: list[str], length: int) -> list[str]:
+    """The four stages as one loop: stage j reads ``s`` (``state`` first) and writes ``kj``."""
+    real = f"{prefix}_real"
+    lines = [f"{real} *const ks[4] = {{k1, k2, k3, k4}};", "int j;", "for (j = 0; j < 4; ++j) {"]
+    lines += [f"    const {real} *const x = j ? s : state;", f"    {real} *const out = ks[j];"]
+    lines += [f"    {t}" for t in stage]
+    lines += ["    if (j < 3) {", f"        const {real} step = j == 2 ? h : h2;"]
+    lines += [f"        s[{i}] = state[{i}] + step * out[{i}];" for i in range(length)]
+    return [*lines, "    }", "}"]
 
 
 @dataclass(frozen=True)
