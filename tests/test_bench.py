@@ -175,3 +175,30 @@ def test_symforce_peer_checksum_sees_every_output(chk_folder):
     _perturb_last(next((chk_folder / "symforce").rglob("peer_kernel.h")), r"^(\s+_o\d+\(\d+, 0\) = )(.+);$")
     after = run_timer(symforce_timer(chk_folder, 2, 1, sizes))
     assert after.checksum - before.checksum == pytest.approx(1024, rel=1e-9)
+
+
+def test_m4_cycle_weights():
+    """The Cortex-M4F weights of the cycle estimate: divisions and square roots 14, loads and stores 2,
+    multiple transfers 1 + one per register, conditional forms inside an IT block as their plain form."""
+    from geoswarm.runtime.bench.m4 import weight
+
+    assert weight("vdiv.f32", "s0, s1, s2") == weight("vsqrt.f32", "s0, s1") == 14
+    assert weight("ldr.w", "r3, [r0, #4]") == weight("vstr", "s0, [sp, #8]") == weight("ldrne", "r0, [r1]") == 2
+    assert weight("push", "{r4, r5, r6, lr}") == weight("vpush", "{s16-s19}") == 5
+    assert weight("beq.n", "8440 <f+0x10>") == weight("bl", "8000 <sinf>") == 2
+    assert weight("vmla.f32", "s0, s1, s2") == 3
+    assert weight("adds", "r0, #1") == weight("vmul.f32", "s0, s1, s2") == weight("vmovne", "s0, s1") == 1
+
+
+@pytest.mark.slow
+def test_m4_cycle_estimate_traces_every_call():
+    """Every counted call is found in qemu's trace, and weighs more cycles than it executes instructions."""
+    from conftest import need_tool
+
+    from geoswarm.runtime.bench.m4 import count, cycles
+
+    need_tool("arm-none-eabi-gcc", "qemu-system-arm", "arm-none-eabi-objdump")
+
+    cyc, got = cycles("elliptic"), count("elliptic")
+    for fn in ("geodesic_rk4", "jacobi_rk4", "odmd_update", "casadi_geodesic_rk4", "casadi_jacobi_rk4"):
+        assert got[fn] < cyc[fn] < 4 * got[fn], fn
