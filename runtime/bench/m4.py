@@ -154,7 +154,6 @@ def bench_m4() -> list[Row]:
                 rows.append(row("m4", case, got[fn], "instr", "casadi C (float)", got[f"casadi_{fn}"]))
                 rows.append(row("m4", case, got[fn], "instr", "casadi C (float, best flags)", best[f"casadi_{fn}"]))
             if fn in cyc:
-                rows.append(
-                    row("m4", case, cyc[fn], "cycles (est.)", "casadi C (float, best flags)", cyc.get(f"casadi_{fn}"))
-                )
+                peer = "casadi C (float, best flags)" if f"casadi_{fn}" in cyc else None
+                rows.append(row("m4", case, cyc[fn], "cycles (est.)", peer, cyc.get(f"casadi_{fn}")))
     return rows
