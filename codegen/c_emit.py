@@ -151,12 +151,9 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
         length_macro = f"{macro}_{spec.name.upper()}_LEN"
         if spec.rhs is not None:
             rhs_spec = next(s for s in specs if s.name == spec.rhs)
-            if guards or metric:  # a stage may leave the domain: the right-hand side's own checks decide
-                temps_, body = (), _rk4_body(prefix, spec.rhs, spec.length)
-                unused_: tuple[str, ...] = ()
-            else:
-                temps_, body, unused_ = _rk4_inline(cse, prefix, rhs_spec.outputs, set(geom.params), spec.length)
-            funcs.append(CFunction(spec.name, spec.doc, (), unused_, temps_, body, by_len[spec.length], rhs=spec.rhs))
+            funcs.append(
+                _stepper(spec, rhs_spec, cse, prefix, set(geom.params), by_len[spec.length], bool(guards or metric))
+            )
             continue
         # A right-hand side is tested on its few outputs by a loop; the steppers call it without a test.
         assigns, printed, nsums = cse.assigns(spec.outputs, summed=spec.name not in rhs)
@@ -184,6 +181,26 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
             )
         )
     return funcs
+
+
+def _stepper(
+    spec: FunctionSpec,
+    rhs: FunctionSpec,
+    cse: _SharedCSE,
+    prefix: str,
+    params: set[sp.Symbol],
+    length_macro: str,
+    checked: bool,
+) -> CFunction:
+    """An RK4 stepper of ``rhs``: its stages printed into it, or, when ``checked`` (the source has domain
+    guards or a metric whose signature each stage must check), a call of the right-hand side per stage."""
+    temps: tuple[str, ...] = ()
+    unused: tuple[str, ...] = ()
+    if checked:
+        body = _rk4_body(prefix, rhs.name, spec.length)
+    else:
+        temps, body, unused = _rk4_inline(cse, prefix, rhs.outputs, params, spec.length)
+    return CFunction(spec.name, spec.doc, (), unused, temps, body, length_macro, rhs=rhs.name)
 
 
 def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:

@@ -7,7 +7,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import GOLDEN, np_rk4, rel_err
+from conftest import GENERATED, GOLDEN, np_rk4, rel_err
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -405,3 +405,17 @@ def test_repeated_outputs_are_copies_and_only_distinct_ones_are_summed(golden_co
     assert summed.isdisjoint(k for k, _ in copies)
     assert len(summed) + len(copies) + len(constants) == 27
     assert len(summed) <= 18  # at most n²(n+1)/2 distinct Γ for n = 3, by the symmetry in b, c
+
+
+def test_steppers_print_their_stages_and_the_p_only_terms_once():
+    """A potential's RK4 step calls no right-hand side (``-Os`` would not inline it) and computes 1/a once per
+    step; a short stage is unrolled, a long one (sincos's Jacobi stage) is printed once, in a loop."""
+    src = (GENERATED / "sincos" / "sincos.c").read_text()
+
+    def body(fn):
+        return src[src.index(f"int sincos_{fn}(sincos_real *state") :].split("\n}\n")[0]
+
+    for fn in ("geodesic_rk4", "jacobi_rk4"):
+        text = body(fn)
+        assert "_rhs_eval(" not in text and text.count("(SINCOS_LIT(1.0)/(p[0]))") == 1, fn
+    assert body("geodesic_rk4").count("/* stage") == 4 and "for (j = 0; j < 4; ++j)" in body("jacobi_rk4")
