@@ -126,6 +126,15 @@ class _SharedCSE:
                     count += 1
         return lines, printed, min(count, SUMS)
 
+    def param_only(self, params: set[sp.Symbol]) -> set[sp.Basic]:
+        """The temporaries whose value depends on the parameters alone: a stepper computes them once per call,
+        not once per stage."""
+        fixed: set[sp.Basic] = set()
+        for sym, expr in self.temps:
+            if expr.free_symbols <= params | fixed:
+                fixed.add(sym)
+        return fixed
+
 
 def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     """Print every function of ``geom`` from one shared CSE (steppers refer to their right-hand side)."""
@@ -141,8 +150,10 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     for spec in specs:
         length_macro = f"{macro}_{spec.name.upper()}_LEN"
         if spec.rhs is not None:
-            body = _rk4_body(prefix, spec.rhs, spec.length)
-            funcs.append(CFunction(spec.name, spec.doc, (), (), (), body, by_len[spec.length], rhs=spec.rhs))
+            rhs_spec = next(s for s in specs if s.name == spec.rhs)
+            funcs.append(
+                _stepper(spec, rhs_spec, cse, prefix, set(geom.params), by_len[spec.length], bool(guards or metric))
+            )
             continue
         # A right-hand side is tested on its few outputs by a loop; the steppers call it without a test.
         assigns, printed, nsums = cse.assigns(spec.outputs, summed=spec.name not in rhs)
@@ -172,6 +183,26 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
     return funcs
 
 
+def _stepper(
+    spec: FunctionSpec,
+    rhs: FunctionSpec,
+    cse: _SharedCSE,
+    prefix: str,
+    params: set[sp.Symbol],
+    length_macro: str,
+    checked: bool,
+) -> CFunction:
+    """An RK4 stepper of ``rhs``: its stages printed into it, or, when ``checked`` (the source has domain
+    guards or a metric whose signature each stage must check), a call of the right-hand side per stage."""
+    temps: tuple[str, ...] = ()
+    unused: tuple[str, ...] = ()
+    if checked:
+        body = _rk4_body(prefix, rhs.name, spec.length)
+    else:
+        temps, body, unused = _rk4_inline(cse, prefix, rhs.outputs, params, spec.length)
+    return CFunction(spec.name, spec.doc, (), unused, temps, body, length_macro, rhs=rhs.name)
+
+
 def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
     """One classical RK4 step ``s + h/6 (k1 + 2k2 + 2k3 + k4)`` unrolled over the state (no loop counters on
     a microcontroller), the stages calling the untested right-hand side; the new state is tested once by its
@@ -184,6 +215,56 @@ def _rk4_body(prefix: str, rhs: str, length: int) -> tuple[str, ...]:
     lines += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
     lines.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
     return tuple(lines)
+
+
+UNROLL_OPS = 64  # a stage of at most this many operations is printed four times, a longer one once in a loop
+
+
+def _rk4_inline(
+    cse: _SharedCSE, prefix: str, outputs: tuple[sp.Expr, ...], params: set[sp.Symbol], length: int
+) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """One classical RK4 step with the right-hand side printed into the step (``-Os`` does not inline a
+    call, and a call per stage costs more than a short stage's arithmetic on a microcontroller): the
+    temporaries that depend on p alone come first, once per step; each stage names its input ``x`` and
+    its output ``out``, so it prints the right-hand side's own statements. A short stage is unrolled four
+    times (its values stay in registers); a long one runs in a loop over the four stages, since four copies
+    would cost more flash than they save time. Returns the hoisted temporaries, the body, the unused
+    arguments."""
+    assigns, printed, _ = cse.assigns(outputs, summed=False)
+    temps, used = cse.needed(printed)
+    fixed = cse.param_only(params)
+    hoisted = tuple(cse.printed[s] for s, _ in cse.temps if s in used and s in fixed)
+    ops = sum(sp.count_ops(e) for s, e in cse.temps if s in used and s not in fixed)
+    ops += sum(sp.count_ops(e) for e in printed)
+    stage = [t for t in temps if t not in hoisted] + assigns
+    body = _unrolled(prefix, stage, length) if ops <= UNROLL_OPS else _looped(prefix, stage, length)
+    idx = range(length)
+    body += [f"state[{i}] += h6 * (k1[{i}] + 2 * k2[{i}] + 2 * k3[{i}] + k4[{i}]);" for i in idx]
+    body.append(f"sum = {' + '.join(f'state[{i}]' for i in idx)};")
+    return hoisted, tuple(body), () if used & params else ("p",)
+
+
+def _unrolled(prefix: str, stage: list[str], length: int) -> list[str]:
+    """The four stages one after the other, each a block."""
+    real, lines = f"{prefix}_real", []
+    for k, src in enumerate(("state", "s", "s", "s"), start=1):
+        if k > 1:
+            step = "h" if k == 4 else "h2"
+            lines += [f"s[{i}] = state[{i}] + {step} * k{k - 1}[{i}];" for i in range(length)]
+        lines += [f"{{ /* stage {k} */", f"    const {real} *const x = {src};", f"    {real} *const out = k{k};"]
+        lines += [f"    {t}" for t in stage] + ["}"]
+    return lines
+
+
+def _looped(prefix: str, stage: list[str], length: int) -> list[str]:
+    """The four stages as one loop: stage j reads ``s`` (``state`` first) and writes ``kj``."""
+    real = f"{prefix}_real"
+    lines = [f"{real} *const ks[4] = {{k1, k2, k3, k4}};", "int j;", "for (j = 0; j < 4; ++j) {"]
+    lines += [f"    const {real} *const x = j ? s : state;", f"    {real} *const out = ks[j];"]
+    lines += [f"    {t}" for t in stage]
+    lines += ["    if (j < 3) {", f"        const {real} step = j == 2 ? h : h2;"]
+    lines += [f"        s[{i}] = state[{i}] + step * out[{i}];" for i in range(length)]
+    return [*lines, "    }", "}"]
 
 
 @dataclass(frozen=True)
