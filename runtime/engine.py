@@ -15,12 +15,14 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import sys
+import threading
 import time
 import urllib.parse
 import uuid
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
@@ -52,6 +54,13 @@ DEFAULT_PORT = 8786
 CONNECT_SECONDS = 10.0
 DASHBOARD_ENV = "GEOSWARM_DASHBOARD"  # an address (":8787") turns a LocalCluster's dashboard on
 # Dask's own variable for the level of its loggers: when the user sets it, the engine leaves the logs alone.
+# Local workers: threads of this process (the default: they share its loaded libraries and start at once)
+# or a LocalCluster of processes, which starts in 1.2-2.8 s on a 2-core machine and so pays only for more
+# work than CLUSTER_PAYS_S: at 2 workers, 1.6x serial needs serial >= start / (1 - 1/1.6) = 2.7 x start.
+KIND_ENV = "GEOSWARM_WORKERS_KIND"
+KINDS = ("threads", "processes")
+CLUSTER_START_S = 2.0
+CLUSTER_PAYS_S = 8.0
 LOG_ENV = "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED"
 
 
@@ -109,6 +118,46 @@ def _serial(runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend])
 
     for run in runs:
         yield run, attempt(task, lib_of(run.folder), run.config)
+
+
+def _threaded(
+    runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend], workers: int
+) -> Iterator[tuple[Run[C], Outcome[R]]]:
+    """The runs on ``workers`` threads of this process, on each folder's library loaded once and shared (the
+    C library's calls go through ctypes, which lets go of the GIL, as NumPy's kernels do). Two runs per
+    thread are in flight; each is yielded as it finishes."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    lock = threading.Lock()
+
+    def lib_of(folder: Folder) -> Callable[[], Backend]:
+        def get() -> Backend:
+            with lock:  # one load per folder, whichever thread asks first
+                if folder.path not in libs:
+                    libs[folder.path] = load(folder)
+                return libs[folder.path]
+
+        return get
+
+    todo = iter(runs)
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="geoswarm-run") as pool:
+        pending: dict[Any, Run[C]] = {}
+
+        def submit() -> bool:
+            run = next(todo, None)
+            if run is None:
+                return False
+            pending[pool.submit(attempt, task, lib_of(run.folder), run.config)] = run
+            return True
+
+        for _ in range(2 * workers):
+            if not submit():
+                break
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield pending.pop(fut), fut.result()
+                submit()
 
 
 class _Chunker:
@@ -286,6 +335,15 @@ def quiet_dask() -> Iterator[None]:
         logger.setLevel(level)
 
 
+def worker_kind(kind: str | None = None) -> str:
+    """What local workers are: ``kind`` if given, else ``$GEOSWARM_WORKERS_KIND``, else threads. Anything but
+    threads or processes is one InputError line."""
+    chosen = kind or os.environ.get(KIND_ENV) or "threads"
+    if chosen not in KINDS:
+        raise InputError(f"{KIND_ENV} must be one of {', '.join(KINDS)} (got {chosen!r})", param="workers")
+    return chosen
+
+
 @contextmanager
 def execute(
     runs: Iterable[Run[C]],
@@ -295,34 +353,83 @@ def execute(
     count: int | None = None,
     libs: Sequence[Backend] = (),
     connect_timeout: float = CONNECT_SECONDS,
+    kind: str | None = None,
 ) -> Iterator[Iterator[tuple[Run[C], Outcome[R]]]]:
     """``with execute(runs, task, workers) as done:`` yields (run, outcome) as runs finish, serially
-    (``workers=0``), on a LocalCluster (``workers=N``, capped at the usable cores; None: one per core), or on
+    (``workers=0``), on N local workers (``workers=N``, capped at the usable cores; None: one per core), or on
     the cluster at ``scheduler`` (``tcp://host:port``, reached within ``connect_timeout`` seconds or refused
-    in one line); the cluster is closed on the way out. ``runs`` may be lazy, with ``count`` how many it
-    holds (a list: its length). ``task`` must be a module-level function (it travels to the workers by
-    name). ``libs``: libraries the caller loaded already, which a serial run uses instead of loading its
-    folder again."""
+    in one line); a cluster is closed on the way out. Local workers are threads of this process (``kind``,
+    :func:`worker_kind`), or a LocalCluster of processes, which starts only when the runs pay for it: the
+    first run is timed here, and when the rest would take less than ``CLUSTER_PAYS_S`` serially they run
+    here too, with a note on stderr. ``runs`` may be lazy, with ``count`` how many it holds (a list: its
+    length). ``task`` must be a module-level function (it travels to the workers by name). ``libs``:
+    libraries the caller loaded already, which serial and threaded runs use instead of loading again."""
     if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
     address = parse_scheduler(scheduler) if scheduler is not None else None
+    loaded = {lib.handle.path: lib for lib in libs}
     if address is None and workers == 0:
-        yield _serial(runs, task, {lib.handle.path: lib for lib in libs})
+        yield _serial(runs, task, loaded)
         return
+    total = len(runs) if count is None and isinstance(runs, Sized) else count
+    if address is None and worker_kind(kind) == "threads":
+        yield _threaded(runs, task, loaded, local_workers(workers))
+        return
+    if address is not None:  # connected here: an unreachable scheduler is refused before any run
+        with _cluster(None, address, connect_timeout) as (client, n):
+            yield _distributed(runs, total or 0, task, client, n)
+        return
+    done = _local_cluster(runs, total, task, workers, loaded)
+    try:
+        yield done
+    finally:
+        done.close()  # a cluster started inside is closed here, also when the caller stops early
+
+
+@contextmanager
+def _cluster(workers: int | None, address: Address | None, timeout: float) -> Iterator[tuple[Any, int]]:
+    """A client of the cluster at ``address`` (or of a new LocalCluster of ``workers`` processes) and its
+    worker count, with Dask quiet and the engine's settings on; closed on the way out."""
     with quiet_dask():
         dask = extras.load("dask")
         extras.load("distributed")  # its defaults are loaded before the engine's settings go on top
-
         with dask.config.set(CLUSTER_CONFIG):
-            client, cluster = _client(workers, address, connect_timeout)
+            client, cluster = _client(workers, address, timeout)
             try:
-                n = len(client.scheduler_info()["workers"]) or 1
-                total = len(runs) if count is None and isinstance(runs, Sized) else (count or 0)
-                yield _distributed(runs, total, task, client, n)
+                yield client, len(client.scheduler_info()["workers"]) or 1
             finally:
                 client.close()
                 if cluster is not None:
                     cluster.close()
+
+
+def _local_cluster(
+    runs: Iterable[Run[C]], total: int | None, task: Task[C, R], workers: int | None, libs: dict[Path, Backend]
+) -> Iterator[tuple[Run[C], Outcome[R]]]:
+    """The runs on a LocalCluster of processes once the first run, timed here, says the rest pays for its
+    start; else every run stays here, with one note on stderr."""
+    todo = iter(runs)
+    first = next(todo, None)
+    if first is None:
+        return
+    if first.folder.path not in libs:  # its load (a build) is not the run's cost
+        with suppress(GeoswarmError):  # the run below then fails with the same error, as an outcome
+            libs[first.folder.path] = load(first.folder)
+    ran = next(_serial([first], task, libs))
+    yield ran
+    if total is not None and (total - 1) * ran[1].wall_s < CLUSTER_PAYS_S:
+        print(_serial_note(total, ran[1].wall_s), file=sys.stderr)
+        yield from _serial(todo, task, libs)
+        return
+    with _cluster(workers, None, CONNECT_SECONDS) as (client, n):
+        yield from _distributed(todo, 0 if total is None else total - 1, task, client, n)
+
+
+def _serial_note(total: int, one: float) -> str:
+    return (
+        f"geoswarm: {total} run(s) of about {one:.2g} s ({total * one:.1f} s in all) are too little work for a "
+        f"local cluster (its start costs {CLUSTER_START_S:g} s or more); running them here, serially"
+    )
 
 
 def usable_cores() -> int:

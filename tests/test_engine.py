@@ -9,6 +9,7 @@ import pytest
 
 from geoswarm.codegen.errors import InputError, SimulationError
 from geoswarm.runtime import load, open_folder
+from geoswarm.runtime import engine
 from geoswarm.runtime.engine import (
     Address,
     Outcome,
@@ -18,6 +19,7 @@ from geoswarm.runtime.engine import (
     parse_scheduler,
     runs_of,
     usable_cores,
+    worker_kind,
 )
 from geoswarm.runtime.swarm import ESTIMATORS, SwarmConfig
 from geoswarm.runtime.sweep import COMMANDS, SimulateRow
@@ -166,8 +168,43 @@ def pid_of(lib, config):
 
 
 @pytest.mark.slow
-def test_a_hundred_thousand_workers_start_no_more_processes_than_cores(golden_copy):
+def test_a_hundred_thousand_workers_start_no_more_processes_than_cores(golden_copy, monkeypatch):
+    """Processes, with the work made to pay for them: the first run is timed here, the others run on the
+    LocalCluster's processes, no more of them than cores."""
+    monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
     handle = open_folder(golden_copy("sincos"))
-    with execute(list(runs_of(handle, range(8))), pid_of, workers=100000) as done:
-        pids = {outcome.value for _, outcome in done}
-    assert 1 <= len(pids) <= usable_cores() and os.getpid() not in pids
+    with execute(list(runs_of(handle, range(8))), pid_of, workers=100000, kind="processes") as done:
+        pids = [outcome.value for _, outcome in done]
+    assert pids[0] == os.getpid()
+    assert 1 <= len(set(pids[1:])) <= usable_cores() and os.getpid() not in pids[1:]
+
+
+def test_threads_run_here_on_the_loaded_library_in_any_order_and_fail_alone(golden_copy):
+    handle = open_folder(golden_copy("sincos"))
+    lib = load(handle)
+    configs = [1, -1, *range(2, 20)]
+    with execute(list(runs_of(handle, configs)), probe, workers=2, libs=[lib], kind="threads") as done:
+        got = {run.tag: outcome for run, outcome in done}
+    assert sorted(got) == list(range(len(configs)))
+    assert got[1].status == "failed" and got[1].error == "negative" and got[1].value is None
+    assert all(got[i].value == (id(lib), configs[i]) for i in got if i != 1)
+
+
+def test_threads_are_the_default_kind_and_the_variable_is_checked(monkeypatch):
+    monkeypatch.delenv(engine.KIND_ENV, raising=False)
+    assert worker_kind() == "threads" and worker_kind("processes") == "processes"
+    monkeypatch.setenv(engine.KIND_ENV, "processes")
+    assert worker_kind() == "processes"
+    monkeypatch.setenv(engine.KIND_ENV, "fibres")
+    with pytest.raises(InputError, match="GEOSWARM_WORKERS_KIND must be one of threads, processes"):
+        worker_kind()
+
+
+def test_too_little_work_for_a_cluster_runs_here_with_one_note(golden_copy, capsys):
+    """Three runs of a probe take microseconds: no LocalCluster starts (every run is in this process)."""
+    handle = open_folder(golden_copy("sincos"))
+    with execute(list(runs_of(handle, range(3))), pid_of, workers=2, kind="processes") as done:
+        pids = [outcome.value for _, outcome in done]
+    assert pids == [os.getpid()] * 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "too little work for a local cluster" in err[0] and err[0].endswith("serially")
