@@ -8,6 +8,7 @@ from conftest import run_cli
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from geoswarm.runtime import engine
 from geoswarm.runtime.backends import load
 from geoswarm.runtime.folder import open_folder
 from geoswarm.runtime.maps import MapConfig, Region, curvature_map
@@ -184,7 +185,10 @@ def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path):
+@pytest.mark.parametrize("kind", ["threads", "processes"])
+def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path, monkeypatch, kind):
+    monkeypatch.setenv(engine.KIND_ENV, kind)
+    monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
     d = golden_copy("hyperbolic")
     cfg = MapConfig(region=Region(-1.5, 1.0, -1.0, 1.2), params=[4.0], noise_pos=1e-6, seed=5, **FAST)
     curvature_map(d, cfg, tmp_path / "serial", progress=False)

@@ -14,6 +14,7 @@ from conftest import cli_json, run_cli, start_cli
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime import engine
 from geoswarm.runtime.buildcache import library, pack
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
 
@@ -45,7 +46,11 @@ def spec_file(tmp_path, text, name="spec.toml"):
     return path
 
 
-def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path):
+@pytest.mark.parametrize("kind", ["threads", "processes"])
+def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path, monkeypatch, kind):
+    """Both kinds of local worker; processes are made to pay (else four short runs stay in this process)."""
+    monkeypatch.setenv(engine.KIND_ENV, kind)
+    monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
     spec = spec_file(tmp_path, SPEC.format(folder=golden_copy("sincos")))
     serial = sweep(spec, tmp_path / "serial", workers=0, progress=False)
     local = sweep(spec, tmp_path / "local", workers=2, progress=False)
