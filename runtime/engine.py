@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
-from geoswarm.runtime import extras
+from geoswarm.runtime import cluster, extras
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.folder import Folder
 
@@ -40,15 +40,8 @@ Task = Callable[[Backend, C], R]
 
 TASK_SECONDS = 0.5
 MAX_CHUNK = 16
-# Set while the engine runs (a LocalCluster's scheduler and workers take it over). The workers' statistical
-# profiler samples every task's stack every 10 ms: a cost on short runs, and nothing a sweep reads. The
-# scheduler of a LocalCluster lives in this process and keeps its last 1000 events per topic and messages
-# per comm (one per task): 10 keep the client's heap flat from a few hundred runs on.
-CLUSTER_CONFIG = {
-    "distributed.worker.profile.enabled": False,
-    "distributed.admin.low-level-log-length": 10,
-    "distributed.diagnostics.computations.max-history": 10,
-}
+# Set while the engine runs (a LocalCluster's scheduler and workers take it over; runtime/cluster.py says why).
+CLUSTER_CONFIG = cluster.CLUSTER_CONFIG
 SCHEMES = ("tcp", "tls", "ws", "wss")
 DEFAULT_PORT = 8786
 CONNECT_SECONDS = 10.0
@@ -358,14 +351,18 @@ def execute(
     """``with execute(runs, task, workers) as done:`` yields (run, outcome) as runs finish, serially
     (``workers=0``), on N local workers (``workers=N``, capped at the usable cores; None: one per core), or on
     the cluster at ``scheduler`` (``tcp://host:port``, reached within ``connect_timeout`` seconds or refused
-    in one line); a cluster is closed on the way out. Local workers are threads of this process (``kind``,
-    :func:`worker_kind`), or a LocalCluster of processes, which starts only when the runs pay for it: the
-    first run is timed here, and when the rest would take less than ``CLUSTER_PAYS_S`` serially they run
-    here too, with a note on stderr. ``runs`` may be lazy, with ``count`` how many it holds (a list: its
-    length). ``task`` must be a module-level function (it travels to the workers by name). ``libs``:
-    libraries the caller loaded already, which serial and threaded runs use instead of loading again."""
+    in one line; ``auto``: the one ``geoswarm cluster start`` runs, else local workers). Local workers are
+    threads of this process (``kind``, :func:`worker_kind`), or a LocalCluster of processes, started only
+    when the runs pay for it: the first run is timed here, and when the rest would take less than
+    ``CLUSTER_PAYS_S`` serially they run here too, with one note on stderr. A cluster started here is
+    closed on the way out. ``runs`` may be lazy, with ``count`` how many it holds (a list: its length).
+    ``task`` must be a module-level function (it travels to the workers by name). ``libs``: libraries the
+    caller loaded already, which serial and threaded runs use instead of loading again."""
     if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
+    if scheduler == cluster.AUTO:  # the running cluster of the scheduler file, else local workers
+        scheduler = cluster.running_address()
+        workers = None if scheduler is None and workers == 0 else workers
     address = parse_scheduler(scheduler) if scheduler is not None else None
     loaded = {lib.handle.path: lib for lib in libs}
     if address is None and workers == 0:

@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # the commands' modules load only when their command runs
     from geoswarm.runtime.bench import BenchResult
     from geoswarm.runtime.build import BuildRecord
     from geoswarm.runtime.check import VerifyResult
+    from geoswarm.runtime.cluster import ClusterState
     from geoswarm.runtime.control import ControlSummary
     from geoswarm.runtime.design import DesignResult
     from geoswarm.runtime.figures import FiguresIndex
@@ -192,6 +193,18 @@ def print_human(command: str, result: dict[str, Any]) -> None:
     print(FORMATS[command](result))
 
 
+def cmd_cluster(args: argparse.Namespace) -> ClusterState:
+    """``geoswarm cluster start|stop|status``: the LocalCluster kept running between commands."""
+    from geoswarm.runtime import cluster
+    from geoswarm.runtime.engine import local_workers
+
+    if args.action == "start":
+        return cluster.start(local_workers(args.workers), args.scheduler_file)
+    if args.workers is not None:
+        raise InputError(f"--workers is for cluster start, not {args.action}", param="workers")
+    return cluster.stop(args.scheduler_file) if args.action == "stop" else cluster.status(args.scheduler_file)
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
     "generate": cmd_generate,
     "build": cmd_build,
@@ -203,6 +216,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], Any]] = {
     "sweep": cmd_sweep,
     "map": cmd_map,
     "design": cmd_design,
+    "cluster": cmd_cluster,
 }
 
 

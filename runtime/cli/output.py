@@ -175,6 +175,12 @@ def format_design(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def format_cluster(record: dict[str, Any]) -> str:
+    """A cluster record: its status, and where it runs and is written down."""
+    where = f" at {record['address']} ({record['workers']} workers, pid {record['pid']})" if record["address"] else ""
+    return f"cluster {record['status']}{where}; scheduler file {record['scheduler_file']}"
+
+
 FORMATS = {
     "generate": format_generate,
     "build": format_build,
@@ -183,6 +189,7 @@ FORMATS = {
     "simulate": format_summary,
     "control": format_control,
     "map": format_map,
+    "cluster": format_cluster,
     "sweep": format_sweep,
     "figures": format_figures,
     "design": format_design,

@@ -222,6 +222,12 @@ def make_parser() -> argparse.ArgumentParser:
         "--scheduler", help="address of a running Dask scheduler, e.g. tcp://host:8786 (default: none, local workers)"
     )
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
+    cl = sub.add_parser("cluster", help="local Dask workers kept running between commands (--scheduler auto)")
+    cl.add_argument("action", choices=["start", "stop", "status"], help="start, stop or show the cluster")
+    cl.add_argument("--workers", type=count(1), help="worker processes to start (default: the cores)")
+    cl.add_argument(
+        "--scheduler-file", help="where the cluster's address is kept (default: the user's cache dir's scheduler.json)"
+    )
     sub.add_parser("map", help="a curvature map of a region from many passes, against the mesh", fill=_map_flags)
     sub.add_parser(
         "design", help="the fewest agent-communications that sense K to a target error under noise", fill=_design_flags
