@@ -21,7 +21,7 @@ import time
 import urllib.parse
 import uuid
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence, Sized
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
@@ -402,7 +402,7 @@ def _cluster(workers: int | None, address: Address | None, timeout: float) -> It
 
 def _local_cluster(
     runs: Iterable[Run[C]], total: int | None, task: Task[C, R], workers: int | None, libs: dict[Path, Backend]
-) -> Iterator[tuple[Run[C], Outcome[R]]]:
+) -> Generator[tuple[Run[C], Outcome[R]], None, None]:
     """The runs on a LocalCluster of processes once the first run, timed here, says the rest pays for its
     start; else every run stays here, with one note on stderr."""
     todo = iter(runs)

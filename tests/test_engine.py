@@ -8,8 +8,7 @@ import time
 import pytest
 
 from geoswarm.codegen.errors import InputError, SimulationError
-from geoswarm.runtime import load, open_folder
-from geoswarm.runtime import engine
+from geoswarm.runtime import engine, load, open_folder
 from geoswarm.runtime.engine import (
     Address,
     Outcome,
