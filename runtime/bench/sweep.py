@@ -1,5 +1,6 @@
-"""``geoswarm bench sweep``: the engine's speed-up on 2 local workers (running, and from a cold start),
-its overhead per run, and the client's memory at 200 and 2000 runs (it must stay flat)."""
+"""``geoswarm bench sweep``: the engine's speed-up on 2 local workers (threads and processes from a cold
+start, a running cluster), a 64-cell sweep on 2 workers against serial (never slower, goal 1.6x), its
+overhead per run, and the client's memory at 200, 2000 and 6000 runs (it must stay flat)."""
 
 from __future__ import annotations
 
@@ -41,6 +42,25 @@ def _spec(tmp: Path, folder: Path, runs: int, followers: int, T: float) -> Path:
     path = tmp / f"spec-{runs}-{followers}.toml"
     path.write_text(text)
     return path
+
+
+@contextmanager
+def _kind(kind: str, always: bool = False) -> Iterator[None]:
+    """Local workers of ``kind`` (threads or processes) while timed; ``always``: a LocalCluster of processes
+    starts whatever the work (the memory rows measure its client)."""
+    from geoswarm.runtime import engine
+
+    old, pays = os.environ.get(engine.KIND_ENV), engine.CLUSTER_PAYS_S
+    os.environ[engine.KIND_ENV] = kind
+    engine.CLUSTER_PAYS_S = 0.0 if always else pays
+    try:
+        yield
+    finally:
+        engine.CLUSTER_PAYS_S = pays
+        if old is None:
+            del os.environ[engine.KIND_ENV]
+        else:
+            os.environ[engine.KIND_ENV] = old
 
 
 @contextmanager
@@ -94,19 +114,57 @@ def bench_sweep(runs: int = 200) -> list[Row]:
         with _cache(t / "cache-serial"):
             serial_cold = _timed(spec, t / "serial", workers=0)
             serial = _timed(spec, t / "serial-warm", workers=0)
-        with _cache(t / "cache-local"):
+        with _cache(t / "cache-threads"), _kind("threads"):
+            threads_cold = _timed(spec, t / "threads", workers=2)
+        with _cache(t / "cache-local"), _kind("processes"):
             local_cold = _timed(spec, t / "local", workers=2)
             steady = _steady(spec, _spec(t, folder, 4, 100, 10.0), t)
+        small = _spec(t, folder, 64, 100, 10.0)
+        with _cache(t / "cache-64"):
+            cells = (_timed(small, t / "s64", workers=0), _timed(small, t / "w64", workers=2))
         runs_s = sum(ds.dataset(t / "serial-warm" / "results.parquet").to_table().column("wall_s").to_pylist())
         overhead = (serial - runs_s) / runs
         mem = {}
         for n in MEMORY_RUNS:
             small = _spec(t, folder, n, 10, 1.0)
             tracemalloc.start()
-            _timed(small, t / f"mem{n}", workers=2)
+            with _kind("processes", always=True):
+                _timed(small, t / f"mem{n}", workers=2)
             mem[n] = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
-    return _rows(runs, serial_cold, local_cold, serial, steady, overhead, runs_s / runs, mem)
+    rows = _rows(runs, serial_cold, local_cold, serial, steady, overhead, runs_s / runs, mem)
+    return [*_cold_rows(runs, serial_cold, threads_cold, cells), *rows]
+
+
+def _cold_rows(runs: int, serial_cold: float, threads_cold: float, cells: tuple[float, float]) -> list[Row]:
+    """From a cold start: ``runs`` runs on 2 threads, and a 64-cell sweep on 2 workers (the default kind),
+    each against serial; 2 workers must never be slower, and the goal is 1.6x."""
+
+    def goal(ratio: float) -> str:
+        return f"speed-up = ratio; never < 1, goal >= 1.6: {'met' if ratio >= 1.6 else 'missed'}"
+
+    return [
+        row(
+            "sweep",
+            f"{runs} paper-size runs, 2 local threads from a cold start",
+            threads_cold,
+            "s",
+            "serial",
+            serial_cold,
+            goal(serial_cold / threads_cold),
+            ("2 workers", "serial"),
+        ),
+        row(
+            "sweep",
+            "64-cell sweep, --workers 2 from a cold start",
+            cells[1],
+            "s",
+            "serial",
+            cells[0],
+            goal(cells[0] / cells[1]),
+            ("2 workers", "serial"),
+        ),
+    ]
 
 
 def _rows(
@@ -135,7 +193,7 @@ def _rows(
         ),
         row(
             "sweep",
-            f"{runs} paper-size runs, 2 local workers from a cold start",
+            f"{runs} paper-size runs, 2 local processes from a cold start",
             local_cold,
             "s",
             "serial",
