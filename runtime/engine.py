@@ -111,7 +111,7 @@ def _serial(runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend])
 
 def _threaded(
     runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend], workers: int
-) -> Iterator[tuple[Run[C], Outcome[R]]]:
+) -> Generator[tuple[Run[C], Outcome[R]], None, None]:
     """The runs on ``workers`` threads of this process, on each folder's library loaded once and shared (the
     C library's calls go through ctypes, which lets go of the GIL, as NumPy's kernels do). Two runs per
     thread are in flight; each is yielded as it finishes."""
@@ -129,24 +129,24 @@ def _threaded(
         return get
 
     todo = iter(runs)
-    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="geoswarm-run") as pool:
-        pending: dict[Any, Run[C]] = {}
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="geoswarm-run")
+    pending: dict[Any, Run[C]] = {}
 
-        def submit() -> bool:
-            run = next(todo, None)
-            if run is None:
-                return False
+    def submit() -> None:
+        run = next(todo, None)
+        if run is not None:
             pending[pool.submit(attempt, task, lib_of(run.folder), run.config)] = run
-            return True
 
+    try:
         for _ in range(2 * workers):
-            if not submit():
-                break
+            submit()
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
                 yield pending.pop(fut), fut.result()
                 submit()
+    finally:  # Ctrl-C or a caller that stops early: the queued runs are dropped, the running ones finish
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _Chunker:
@@ -293,17 +293,17 @@ def execute(
         return
     total = len(runs) if count is None and isinstance(runs, Sized) else count
     if address is None and worker_kind(kind) == "threads":
-        yield _threaded(runs, task, loaded, local_workers(workers))
-        return
-    if address is not None:  # connected here: an unreachable scheduler is refused before any run
+        done = _threaded(runs, task, loaded, local_workers(workers))
+    elif address is None:
+        done = _local_cluster(runs, total, task, workers, loaded)
+    else:  # connected here: an unreachable scheduler is refused before any run
         with _cluster(None, address, connect_timeout) as (client, n):
             yield _distributed(runs, total or 0, task, client, n)
         return
-    done = _local_cluster(runs, total, task, workers, loaded)
     try:
         yield done
     finally:
-        done.close()  # a cluster started inside is closed here, also when the caller stops early
+        done.close()  # the threads or a cluster started inside end here, also when the caller stops early
 
 
 @contextmanager

@@ -207,3 +207,11 @@ def test_too_little_work_for_a_cluster_runs_here_with_one_note(golden_copy, caps
     assert pids == [os.getpid()] * 3
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "too little work for a local cluster" in err[0] and err[0].endswith("serially")
+
+
+def test_a_caller_that_stops_early_leaves_no_thread_running(golden_copy):
+    handle = open_folder(golden_copy("sincos"))
+    lib = load(handle)
+    with execute(list(runs_of(handle, range(50))), probe, workers=2, libs=[lib], kind="threads") as done:
+        next(done)
+    assert not [t for t in threading.enumerate() if t.name.startswith("geoswarm-run")]
