@@ -38,6 +38,9 @@ CLUSTER_CONFIG = {
 }
 
 
+_noted: set[str] = set()
+
+
 @dataclass(frozen=True)
 class ClusterState:
     """What ``geoswarm cluster`` reports: ``status`` running, stopped, stale or none, the scheduler's
@@ -117,6 +120,9 @@ def running_address(path: str | Path | None = None) -> str | None:
     state = status(path)
     if state.status == "running":
         return state.address
+    if state.scheduler_file in _noted:  # once per process (figures runs the engine four times)
+        return None
+    _noted.add(state.scheduler_file)
     why = "no cluster is running" if state.status == "none" else f"the cluster in it (pid {state.pid}) is gone"
     print(f"geoswarm: --scheduler auto: {state.scheduler_file}: {why}; running on local workers", file=sys.stderr)
     return None
