@@ -43,9 +43,9 @@ MAX_CHUNK = 16
 CLUSTER_CONFIG = cluster.CLUSTER_CONFIG
 DASHBOARD_ENV = "GEOSWARM_DASHBOARD"  # an address (":8787") turns a LocalCluster's dashboard on
 # Dask's own variable for the level of its loggers: when the user sets it, the engine leaves the logs alone.
-# Local workers: threads of this process (the default: they share its loaded libraries and start at once)
-# or a LocalCluster of processes, which starts in 1.2-2.8 s on a 2-core machine and so pays only for more
-# work than CLUSTER_PAYS_S: at 2 workers, 1.6x serial needs serial >= start / (1 - 1/1.6) = 2.7 x start.
+# Local workers: a LocalCluster of processes (the default), which starts in 1.2-2.8 s on a 2-core machine and
+# so pays only for more work than CLUSTER_PAYS_S (at 2 workers, 1.6x serial needs serial >= start / (1 - 1/1.6)
+# = 2.7 x start), or threads of this process (they share its loaded libraries and start at once).
 KIND_ENV = "GEOSWARM_WORKERS_KIND"
 KINDS = ("threads", "processes")
 CLUSTER_START_S = 2.0
@@ -252,9 +252,10 @@ def quiet_dask() -> Iterator[None]:
 
 
 def worker_kind(kind: str | None = None) -> str:
-    """What local workers are: ``kind`` if given, else ``$GEOSWARM_WORKERS_KIND``, else threads. Anything but
+    """What local workers are: ``kind`` if given, else ``$GEOSWARM_WORKERS_KIND``, else processes (threads
+    gained nothing measurable on this project's runs, whose Python holds the GIL: docs/sweep.md). Anything but
     threads or processes is one InputError line."""
-    chosen = kind or os.environ.get(KIND_ENV) or "threads"
+    chosen = kind or os.environ.get(KIND_ENV) or "processes"
     if chosen not in KINDS:
         raise InputError(f"{KIND_ENV} must be one of {', '.join(KINDS)} (got {chosen!r})", param="workers")
     return chosen
@@ -274,9 +275,9 @@ def execute(
     """``with execute(runs, task, workers) as done:`` yields (run, outcome) as runs finish, serially
     (``workers=0``), on N local workers (``workers=N``, capped at the usable cores; None: one per core), or on
     the cluster at ``scheduler`` (``tcp://host:port``, reached within ``connect_timeout`` seconds or refused
-    in one line; ``auto``: the one ``geoswarm cluster start`` runs, else local workers). Local workers are
-    threads of this process (``kind``, :func:`worker_kind`), or a LocalCluster of processes, started only
-    when the runs pay for it: the first run is timed here, and when the rest would take less than
+    in one line; ``auto``: the one ``geoswarm cluster start`` runs, else local workers). Local workers are a
+    LocalCluster of processes (``kind``, :func:`worker_kind`), started only when the runs pay for it, or
+    threads of this process: the first run is timed here, and when the rest would take less than
     ``CLUSTER_PAYS_S`` serially they run here too, with one note on stderr. A cluster started here is
     closed on the way out. ``runs`` may be lazy, with ``count`` how many it holds (a list: its length).
     ``task`` must be a module-level function (it travels to the workers by name). ``libs``: libraries the

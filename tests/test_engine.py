@@ -189,11 +189,11 @@ def test_threads_run_here_on_the_loaded_library_in_any_order_and_fail_alone(gold
     assert all(got[i].value == (id(lib), configs[i]) for i in got if i != 1)
 
 
-def test_threads_are_the_default_kind_and_the_variable_is_checked(monkeypatch):
+def test_processes_are_the_default_kind_and_the_variable_is_checked(monkeypatch):
     monkeypatch.delenv(engine.KIND_ENV, raising=False)
-    assert worker_kind() == "threads" and worker_kind("processes") == "processes"
-    monkeypatch.setenv(engine.KIND_ENV, "processes")
-    assert worker_kind() == "processes"
+    assert worker_kind() == "processes" and worker_kind("threads") == "threads"
+    monkeypatch.setenv(engine.KIND_ENV, "threads")
+    assert worker_kind() == "threads"
     monkeypatch.setenv(engine.KIND_ENV, "fibres")
     with pytest.raises(InputError, match="GEOSWARM_WORKERS_KIND must be one of threads, processes"):
         worker_kind()

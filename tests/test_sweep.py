@@ -364,12 +364,14 @@ def test_a_refused_sweep_leaves_no_folder_and_the_rerun_is_not_refused(golden_co
 
 def test_make_demo_fresh_then_again_on_local_workers_with_a_quiet_stderr(tmp_path):
     """`make demo`'s sweep line, on a fresh folder and a second time: both exit 0 with nothing on stderr (no
-    Dask log line, no warning), the second runs nothing."""
+    Dask log line, no warning) but the engine's one note that six short runs stay in this process, and the
+    second runs nothing."""
     from conftest import ROOT
 
     out = tmp_path / "sweep"
     first = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
-    assert first.returncode == 0 and first.stderr == "", first.stderr
+    note = first.stderr.splitlines()
+    assert first.returncode == 0 and len(note) == 1 and "too little work for a local cluster" in note[0], note
     second = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
     assert second.returncode == 0 and second.stderr == "", second.stderr
     assert len(table(out)) == 6
