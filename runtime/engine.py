@@ -14,23 +14,24 @@ from __future__ import annotations
 
 import logging
 import os
-import socket
+import sys
+import threading
 import time
-import urllib.parse
 import uuid
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
-from contextlib import contextmanager
+from collections.abc import Callable, Generator, Iterable, Iterator, Sequence, Sized
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
-from geoswarm.runtime import extras
+from geoswarm.runtime import cluster, extras
 from geoswarm.runtime.backends import Backend, load
 from geoswarm.runtime.folder import Folder
 
 from .buildcache import library, pack
+from .scheduler import CONNECT_SECONDS, Address, connect, parse_scheduler
 
 C = TypeVar("C")
 R = TypeVar("R")
@@ -38,20 +39,17 @@ Task = Callable[[Backend, C], R]
 
 TASK_SECONDS = 0.5
 MAX_CHUNK = 16
-# Set while the engine runs (a LocalCluster's scheduler and workers take it over). The workers' statistical
-# profiler samples every task's stack every 10 ms: a cost on short runs, and nothing a sweep reads. The
-# scheduler of a LocalCluster lives in this process and keeps its last 1000 events per topic and messages
-# per comm (one per task): 10 keep the client's heap flat from a few hundred runs on.
-CLUSTER_CONFIG = {
-    "distributed.worker.profile.enabled": False,
-    "distributed.admin.low-level-log-length": 10,
-    "distributed.diagnostics.computations.max-history": 10,
-}
-SCHEMES = ("tcp", "tls", "ws", "wss")
-DEFAULT_PORT = 8786
-CONNECT_SECONDS = 10.0
+# Set while the engine runs (a LocalCluster's scheduler and workers take it over; runtime/cluster.py says why).
+CLUSTER_CONFIG = cluster.CLUSTER_CONFIG
 DASHBOARD_ENV = "GEOSWARM_DASHBOARD"  # an address (":8787") turns a LocalCluster's dashboard on
 # Dask's own variable for the level of its loggers: when the user sets it, the engine leaves the logs alone.
+# Local workers: a LocalCluster of processes (the default), which starts in 1.2-2.8 s on a 2-core machine and
+# so pays only for more work than CLUSTER_PAYS_S (at 2 workers, 1.6x serial needs serial >= start / (1 - 1/1.6)
+# = 2.7 x start), or threads of this process (they share its loaded libraries and start at once).
+KIND_ENV = "GEOSWARM_WORKERS_KIND"
+KINDS = ("threads", "processes")
+CLUSTER_START_S = 2.0
+CLUSTER_PAYS_S = 8.0
 LOG_ENV = "DASK_DISTRIBUTED__LOGGING__DISTRIBUTED"
 
 
@@ -109,6 +107,46 @@ def _serial(runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend])
 
     for run in runs:
         yield run, attempt(task, lib_of(run.folder), run.config)
+
+
+def _threaded(
+    runs: Iterable[Run[C]], task: Task[C, R], libs: dict[Path, Backend], workers: int
+) -> Generator[tuple[Run[C], Outcome[R]], None, None]:
+    """The runs on ``workers`` threads of this process, on each folder's library loaded once and shared (the
+    C library's calls go through ctypes, which lets go of the GIL, as NumPy's kernels do). Two runs per
+    thread are in flight; each is yielded as it finishes."""
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    lock = threading.Lock()
+
+    def lib_of(folder: Folder) -> Callable[[], Backend]:
+        def get() -> Backend:
+            with lock:  # one load per folder, whichever thread asks first
+                if folder.path not in libs:
+                    libs[folder.path] = load(folder)
+                return libs[folder.path]
+
+        return get
+
+    todo = iter(runs)
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="geoswarm-run")
+    pending: dict[Any, Run[C]] = {}
+
+    def submit() -> None:
+        run = next(todo, None)
+        if run is not None:
+            pending[pool.submit(attempt, task, lib_of(run.folder), run.config)] = run
+
+    try:
+        for _ in range(2 * workers):
+            submit()
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield pending.pop(fut), fut.result()
+                submit()
+    finally:  # Ctrl-C or a caller that stops early: the queued runs are dropped, the running ones finish
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _Chunker:
@@ -192,79 +230,6 @@ def _distributed(
             seq.add(submit())
 
 
-@dataclass(frozen=True)
-class Address:
-    """A scheduler's address as parsed from ``--scheduler``: scheme, host and port."""
-
-    scheme: str
-    host: str
-    port: int
-
-    def __str__(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"{self.scheme}://{host}:{self.port}"
-
-
-def parse_scheduler(text: str) -> Address:
-    """``tcp://host:port`` (no scheme: tcp; no port: 8786) as an :class:`Address`; anything else is a
-    one-line InputError naming ``scheduler``."""
-    hint = "; give SCHEME://HOST:PORT, e.g. tcp://127.0.0.1:8786"
-    raw = text.strip()
-    url = urllib.parse.urlsplit(raw if "://" in raw else f"tcp://{raw}")
-    if url.scheme not in SCHEMES:
-        raise InputError(
-            f"scheduler {text!r}: unknown scheme {url.scheme!r} (one of {', '.join(SCHEMES)}){hint}", param="scheduler"
-        )
-    if url.path not in ("", "/") or url.query or url.fragment or url.username or url.password:
-        raise InputError(f"scheduler {text!r}: not an address{hint}", param="scheduler")
-    try:
-        port = url.port
-    except ValueError:
-        port = -1
-    if not url.hostname or port == -1:
-        what = "no host" if not url.hostname else "the port must be an integer from 1 to 65535"
-        raise InputError(f"scheduler {text!r}: {what}{hint}", param="scheduler")
-    if port == 0:
-        raise InputError(f"scheduler {text!r}: the port must be an integer from 1 to 65535{hint}", param="scheduler")
-    return Address(url.scheme, url.hostname, port or DEFAULT_PORT)
-
-
-def connect(address: Address, timeout: float = CONNECT_SECONDS) -> Any:
-    """A Dask Client of the scheduler at ``address`` within ``timeout`` seconds: a closed port, an unknown
-    host or a listener that is no Dask scheduler is one InputError line, never a traceback or a hang."""
-    _probe(address, timeout)
-    dist: Any = extras.load("distributed")  # untyped: called through Any
-    try:
-        return dist.Client(str(address), timeout=f"{timeout}s")
-    except (OSError, TimeoutError, ValueError) as exc:  # ValueError: a tls address without certificates
-        first = (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise InputError(
-            f"scheduler {address}: no Dask scheduler answered within {timeout:g} s ({first})", param="scheduler"
-        ) from None
-
-
-def _probe(address: Address, timeout: float) -> None:
-    """A plain connection first: a closed port or an unknown host is refused at once (Dask would retry until
-    the timeout). A Dask scheduler speaks first on tcp (its handshake); a listener that stays silent is
-    something else, on which Dask's handshake would wait for ever."""
-    try:
-        with socket.create_connection((address.host, address.port), timeout=timeout) as sock:
-            if address.scheme == "tcp":
-                sock.settimeout(timeout)
-                if not sock.recv(1):
-                    raise InputError(
-                        f"scheduler {address}: the listener closed the connection; not a Dask scheduler",
-                        param="scheduler",
-                    )
-    except TimeoutError:
-        raise InputError(
-            f"scheduler {address}: no Dask scheduler answered within {timeout:g} s", param="scheduler"
-        ) from None
-    except OSError as exc:
-        reason = exc.strerror or str(exc) or type(exc).__name__
-        raise InputError(f"scheduler {address}: cannot connect ({reason})", param="scheduler") from None
-
-
 @contextmanager
 def quiet_dask() -> Iterator[None]:
     """Dask's log lines and warnings off while the engine runs (also in the workers it starts, which read the
@@ -286,6 +251,16 @@ def quiet_dask() -> Iterator[None]:
         logger.setLevel(level)
 
 
+def worker_kind(kind: str | None = None) -> str:
+    """What local workers are: ``kind`` if given, else ``$GEOSWARM_WORKERS_KIND``, else processes (threads
+    gained nothing measurable on this project's runs, whose Python holds the GIL: docs/sweep.md). Anything but
+    threads or processes is one InputError line."""
+    chosen = kind or os.environ.get(KIND_ENV) or "processes"
+    if chosen not in KINDS:
+        raise InputError(f"{KIND_ENV} must be one of {', '.join(KINDS)} (got {chosen!r})", param="workers")
+    return chosen
+
+
 @contextmanager
 def execute(
     runs: Iterable[Run[C]],
@@ -295,34 +270,87 @@ def execute(
     count: int | None = None,
     libs: Sequence[Backend] = (),
     connect_timeout: float = CONNECT_SECONDS,
+    kind: str | None = None,
 ) -> Iterator[Iterator[tuple[Run[C], Outcome[R]]]]:
     """``with execute(runs, task, workers) as done:`` yields (run, outcome) as runs finish, serially
-    (``workers=0``), on a LocalCluster (``workers=N``, capped at the usable cores; None: one per core), or on
+    (``workers=0``), on N local workers (``workers=N``, capped at the usable cores; None: one per core), or on
     the cluster at ``scheduler`` (``tcp://host:port``, reached within ``connect_timeout`` seconds or refused
-    in one line); the cluster is closed on the way out. ``runs`` may be lazy, with ``count`` how many it
-    holds (a list: its length). ``task`` must be a module-level function (it travels to the workers by
-    name). ``libs``: libraries the caller loaded already, which a serial run uses instead of loading its
-    folder again."""
+    in one line; ``auto``: the one ``geoswarm cluster start`` runs, else local workers). Local workers are a
+    LocalCluster of processes (``kind``, :func:`worker_kind`), started only when the runs pay for it, or
+    threads of this process: the first run is timed here, and when the rest would take less than
+    ``CLUSTER_PAYS_S`` serially they run here too, with one note on stderr. A cluster started here is
+    closed on the way out. ``runs`` may be lazy, with ``count`` how many it holds (a list: its length).
+    ``task`` must be a module-level function (it travels to the workers by name). ``libs``: libraries the
+    caller loaded already, which serial and threaded runs use instead of loading again."""
     if workers is not None and workers < 0:
         raise InputError(f"workers must be at least 0 (got {workers})", param="workers")
+    if scheduler == cluster.AUTO:  # the running cluster of the scheduler file, else local workers
+        scheduler = cluster.running_address()
+        workers = None if scheduler is None and workers == 0 else workers
     address = parse_scheduler(scheduler) if scheduler is not None else None
+    loaded = {lib.handle.path: lib for lib in libs}
     if address is None and workers == 0:
-        yield _serial(runs, task, {lib.handle.path: lib for lib in libs})
+        yield _serial(runs, task, loaded)
         return
+    total = len(runs) if count is None and isinstance(runs, Sized) else count
+    if address is None and worker_kind(kind) == "threads":
+        done = _threaded(runs, task, loaded, local_workers(workers))
+    elif address is None:
+        done = _local_cluster(runs, total, task, workers, loaded)
+    else:  # connected here: an unreachable scheduler is refused before any run
+        with _cluster(None, address, connect_timeout) as (client, n):
+            yield _distributed(runs, total or 0, task, client, n)
+        return
+    try:
+        yield done
+    finally:
+        done.close()  # the threads or a cluster started inside end here, also when the caller stops early
+
+
+@contextmanager
+def _cluster(workers: int | None, address: Address | None, timeout: float) -> Iterator[tuple[Any, int]]:
+    """A client of the cluster at ``address`` (or of a new LocalCluster of ``workers`` processes) and its
+    worker count, with Dask quiet and the engine's settings on; closed on the way out."""
     with quiet_dask():
         dask = extras.load("dask")
         extras.load("distributed")  # its defaults are loaded before the engine's settings go on top
-
         with dask.config.set(CLUSTER_CONFIG):
-            client, cluster = _client(workers, address, connect_timeout)
+            client, cluster = _client(workers, address, timeout)
             try:
-                n = len(client.scheduler_info()["workers"]) or 1
-                total = len(runs) if count is None and isinstance(runs, Sized) else (count or 0)
-                yield _distributed(runs, total, task, client, n)
+                yield client, len(client.scheduler_info()["workers"]) or 1
             finally:
                 client.close()
                 if cluster is not None:
                     cluster.close()
+
+
+def _local_cluster(
+    runs: Iterable[Run[C]], total: int | None, task: Task[C, R], workers: int | None, libs: dict[Path, Backend]
+) -> Generator[tuple[Run[C], Outcome[R]], None, None]:
+    """The runs on a LocalCluster of processes once the first run, timed here, says the rest pays for its
+    start; else every run stays here, with one note on stderr."""
+    todo = iter(runs)
+    first = next(todo, None)
+    if first is None:
+        return
+    if first.folder.path not in libs:  # its load (a build) is not the run's cost
+        with suppress(GeoswarmError):  # the run below then fails with the same error, as an outcome
+            libs[first.folder.path] = load(first.folder)
+    ran = next(_serial([first], task, libs))
+    yield ran
+    if total is not None and (total - 1) * ran[1].wall_s < CLUSTER_PAYS_S:
+        print(_serial_note(total, ran[1].wall_s), file=sys.stderr)
+        yield from _serial(todo, task, libs)
+        return
+    with _cluster(workers, None, CONNECT_SECONDS) as (client, n):
+        yield from _distributed(todo, 0 if total is None else total - 1, task, client, n)
+
+
+def _serial_note(total: int, one: float) -> str:
+    return (
+        f"geoswarm: {total} run(s) of about {one:.2g} s ({total * one:.1f} s in all) are too little work for a "
+        f"local cluster (its start costs {CLUSTER_START_S:g} s or more); running them here, serially"
+    )
 
 
 def usable_cores() -> int:

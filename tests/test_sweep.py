@@ -14,6 +14,7 @@ from conftest import cli_json, run_cli, start_cli
 from geoswarm.codegen import Potential
 from geoswarm.codegen.folder import write_generated
 from geoswarm.codegen.manifest import Manifest
+from geoswarm.runtime import engine
 from geoswarm.runtime.buildcache import library, pack
 from geoswarm.runtime.sweep import Spec, SpecError, sweep
 
@@ -45,7 +46,11 @@ def spec_file(tmp_path, text, name="spec.toml"):
     return path
 
 
-def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path):
+@pytest.mark.parametrize("kind", ["threads", "processes"])
+def test_serial_and_two_local_workers_give_the_same_table(golden_copy, tmp_path, monkeypatch, kind):
+    """Both kinds of local worker; processes are made to pay (else four short runs stay in this process)."""
+    monkeypatch.setenv(engine.KIND_ENV, kind)
+    monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
     spec = spec_file(tmp_path, SPEC.format(folder=golden_copy("sincos")))
     serial = sweep(spec, tmp_path / "serial", workers=0, progress=False)
     local = sweep(spec, tmp_path / "local", workers=2, progress=False)
@@ -359,12 +364,14 @@ def test_a_refused_sweep_leaves_no_folder_and_the_rerun_is_not_refused(golden_co
 
 def test_make_demo_fresh_then_again_on_local_workers_with_a_quiet_stderr(tmp_path):
     """`make demo`'s sweep line, on a fresh folder and a second time: both exit 0 with nothing on stderr (no
-    Dask log line, no warning), the second runs nothing."""
+    Dask log line, no warning) but the engine's one note that six short runs stay in this process, and the
+    second runs nothing."""
     from conftest import ROOT
 
     out = tmp_path / "sweep"
     first = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
-    assert first.returncode == 0 and first.stderr == "", first.stderr
+    note = first.stderr.splitlines()
+    assert first.returncode == 0 and len(note) == 1 and "too little work for a local cluster" in note[0], note
     second = run_cli("sweep", ROOT / "examples" / "sweep_sincos.toml", "--out", out, "--workers", "2", "--resume")
     assert second.returncode == 0 and second.stderr == "", second.stderr
     assert len(table(out)) == 6
