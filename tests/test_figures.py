@@ -66,10 +66,15 @@ def test_figures_cli(tmp_path):
 
 
 @pytest.mark.slow  # a LocalCluster
-def test_the_grid_of_figs_3_and_4_gives_the_same_csv_on_two_local_workers(tmp_path):
+def test_the_grid_of_figs_3_and_4_gives_the_same_csv_on_two_local_workers(tmp_path, monkeypatch):
     """Fig. 3 runs on the sweep engine: its CSV is byte for byte the same serially and on a LocalCluster of
-    two processes, and each row matches a direct run_swarm of its cell."""
+    two processes (the engine's too-little-work rule off, so that the cluster really runs), and each row
+    matches a direct run_swarm of its cell."""
     import math
+
+    from geoswarm.runtime import engine
+
+    monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
 
     from geoswarm.runtime.figures.paper import PAPER_HEAD, _golden, fig34
     from geoswarm.runtime.swarm import SwarmConfig, run_swarm
