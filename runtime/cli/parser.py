@@ -105,7 +105,8 @@ def _map_flags(m: argparse.ArgumentParser) -> None:
     where.add_argument("--workers", type=count(0), default=0, help="local Dask workers (default 0: here)")
     where.add_argument(
         "--scheduler",
-        help="address of a running Dask scheduler, e.g. tcp://host:8786 or auto (`geoswarm cluster start`; default: local workers)",
+        help="address of a running Dask scheduler, e.g. tcp://host:8786"
+        " or auto (`geoswarm cluster start`; default: local workers)",
     )
     m.add_argument("--out", required=True, help="the map folder")
     m.add_argument("--force", action="store_true", help="replace an existing map folder (only one geoswarm wrote)")
@@ -126,7 +127,8 @@ def _design_flags(p: argparse.ArgumentParser) -> None:
     where.add_argument("--workers", type=count(0), default=0, help="--check on N local Dask workers (default 0: here)")
     where.add_argument(
         "--scheduler",
-        help="--check on a running Dask scheduler, e.g. tcp://host:8786 or auto (`geoswarm cluster start`; default: local workers)",
+        help="--check on a running Dask scheduler, e.g. tcp://host:8786"
+        " or auto (`geoswarm cluster start`; default: local workers)",
     )
 
 
@@ -214,7 +216,8 @@ def make_parser() -> argparse.ArgumentParser:
     fw.add_argument("--workers", type=count(0), default=0, help="Figs. 3-4 on N local Dask workers (default 0: here)")
     fw.add_argument(
         "--scheduler",
-        help="Figs. 3-4 on a running Dask cluster, e.g. tcp://host:8786 or auto (`geoswarm cluster start`; default: local workers)",
+        help="Figs. 3-4 on a running Dask cluster, e.g. tcp://host:8786"
+        " or auto (`geoswarm cluster start`; default: local workers)",
     )
     sw = sub.add_parser("sweep", help="a grid of simulate or control runs on Dask, into a Parquet table")
     sw.add_argument("spec", help="SPEC.toml: command, folder(s), [grid] lists, [fixed] values")
@@ -223,7 +226,8 @@ def make_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=count(0), help="local worker processes (default: the cores; 0: serial)")
     where.add_argument(
         "--scheduler",
-        help="address of a running Dask scheduler, e.g. tcp://host:8786 or auto (`geoswarm cluster start`; default: local workers)",
+        help="address of a running Dask scheduler, e.g. tcp://host:8786"
+        " or auto (`geoswarm cluster start`; default: local workers)",
     )
     sw.add_argument("--resume", action="store_true", help="run only the cells the table does not have yet")
     cl = sub.add_parser("cluster", help="local Dask workers kept running between commands (--scheduler auto)")
