@@ -76,6 +76,8 @@ class Param:
         if self.kind == "vector":
             n = len(self.components)
             return f"{_WORDS.get(n, str(n))} finite numbers {','.join(self.components)}"
+        if self.kind == "assign":
+            return "finite numbers"
         lo, hi = self.minimum, self.maximum
         if self.kind == "int":
             if lo is not None and hi is not None:
@@ -89,6 +91,8 @@ class Param:
 
     def accepts(self, value: Any) -> bool:
         """Whether ``value`` is within the declaration (a None only when ``optional``)."""
+        if self.kind == "assign" and isinstance(value, (list, tuple)):  # the Python API: the values themselves
+            return all(_real(v) and math.isfinite(v) for v in value)
         if self.kind in ("assign", "text"):  # the command parses these (and refuses what it cannot read)
             return True
         if value is None:
@@ -114,6 +118,8 @@ class Param:
     def refusal(self, label: str, value: Any) -> InputError:
         """The one-line error for a value :meth:`accepts` refuses, naming ``label``."""
         got = "" if self.kind == "vector" else f" (got {value!r})" if self.kind == "str" else f" (got {value})"
+        if self.kind == "int" and _real(value) and not isinstance(value, int):
+            return InputError(f"{label} must be an integer{got}", param=label)
         return InputError(f"{label} must be {self.must()}{got}{self.why}", param=label)
 
     def help_text(self, default: Any) -> str:
@@ -178,8 +184,13 @@ def flags(cls: type, exclude: tuple[str, ...] = ()) -> dict[str, str]:
     return {f.name: p.flag for f, p in declared(cls) if p.flag and f.name not in exclude}
 
 
+NON_FINITE = ("nan", "inf", "infinity", "oo")  # spellings of a non-finite value: refused by name, not as names
+
+
 def number(text: str) -> float:
     """argparse ``type=``: a finite real number read by the whitelist parser (``pi/2``, ``1e-3``)."""
+    if text.strip().lstrip("+-").lower() in NON_FINITE:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite real number")
     try:
         return real_value(text)
     except GeoswarmError as exc:

@@ -1,6 +1,7 @@
 """Run parameters declared once (geoswarm.runtime.params): every run command's flags, the sweep keys and the
 bounds checks are the config declarations, and a config goes flags → config → spec keys → the same config."""
 
+import argparse
 import contextlib
 import dataclasses
 import io
@@ -210,3 +211,31 @@ def test_the_parser_imports_a_commands_configs_only_when_that_command_is_parsed(
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"params": [float("nan")]}, "params must be finite numbers"),
+        ({"params": [1.0, float("inf")]}, "params must be finite numbers"),
+        ({"followers": 2.5}, "followers must be an integer (got 2.5)"),
+    ],
+)
+def test_the_python_api_refuses_what_the_cli_refuses(change: dict, words: str) -> None:
+    """SwarmConfig.validate refuses non-finite runtime parameters and a fractional count, as --param and
+    --followers do (issue 20: the same validators in the CLI, specs and the Python API)."""
+    from geoswarm.codegen.errors import InputError
+    from geoswarm.runtime.swarm import SwarmConfig
+
+    cfg = SwarmConfig(**{"head": (0.0, 0.0, 1.0, 0.0), "followers": 10, "d": 0.1, "ts": 0.1, "T": 1.0, **change})
+    with pytest.raises(InputError, match=re.escape(words)):
+        cfg.validate()
+
+
+@pytest.mark.parametrize("text", ["nan", "-inf", "Infinity", "+NaN", "oo"])
+def test_a_non_finite_number_is_refused_by_name(text: str) -> None:
+    """--d nan and the like: one plain cause, not a complaint about an unknown name."""
+    from geoswarm.runtime.params import number
+
+    with pytest.raises(argparse.ArgumentTypeError, match=r"is not a finite real number$"):
+        number(text)
