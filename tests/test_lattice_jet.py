@@ -258,3 +258,26 @@ def test_a_runs_jet_is_the_lattice_jet_on_its_measured_points(golden_copy) -> No
     est = lattice_jet(measured_points(x, F, noise), 1e-4, 1e-4)
     np.testing.assert_array_equal(arrays["kappa_jet"], est.K)
     np.testing.assert_array_equal(arrays["E_jet"], est.E)
+
+
+@pytest.mark.parametrize("band_points", [200, 61 * 7, 2**15])
+def test_band_by_band_is_the_one_shot_call_bit_for_bit(monkeypatch, band_points: int) -> None:
+    """lattice_jet_rows (a run's jet: the window chosen once, then filtered band of rows by band of rows)
+    covers every row once, in order, with the one-shot lattice_jet's numbers exactly; the bands' size only
+    moves the work, not the numbers beyond round-off."""
+    from geoswarm.runtime.sensing import lattice_jet as lj
+
+    x, y = chart()
+    pts = measured(
+        waves((0.3, 1.1, 0.4, 0.2, 0.2, 0.3, 1.4, 1.0, 0.1, 0.9, 0.2, 0.5, 0.05, 0.02, -0.03)), x, y, 1e-3, "ambient", 3
+    )
+    default = lattice_jet(pts, 1e-3)
+    monkeypatch.setattr(lj, "BAND_POINTS", band_points)
+    whole = lattice_jet(pts, 1e-3)
+    got = list(lj.lattice_jet_rows(pts, 1e-3))
+    assert [r.start for r, _ in got] == list(range(0, pts.shape[0], max(1, band_points // pts.shape[1])))
+    assert got[-1][0].stop == pts.shape[0]
+    for field in ("K", "E", "bias", "std", "radius", "degree", "n_samples"):
+        joined = np.concatenate([getattr(e, field) for _, e in got])
+        np.testing.assert_array_equal(joined, getattr(whole, field))
+        np.testing.assert_allclose(joined, getattr(default, field), rtol=1e-9, atol=1e-12)

@@ -12,6 +12,7 @@ lattice's edges. A pure function of the measured arrays and the declared noise.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -299,15 +300,17 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
-def _bands(points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str]) -> FixedFit:
-    """:func:`fixed` at every lattice point (flattened, row-major), band of rows by band of rows."""
+def _bands(
+    points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str]
+) -> Iterator[tuple[int, FixedFit]]:
+    """:func:`fixed` at every lattice point, band of rows by band of rows: (the band's first row, its fit
+    flattened row-major). The bands do not depend on who reads them, so a blocked reader gets the very
+    numbers of the one-shot call."""
     nj, ni = points.shape[:2]
     per = max(1, BAND_POINTS // ni)
-    parts = []
     for r0 in range(0, nj, per):
         jj, ii = (g.ravel() for g in np.indices((min(per, nj - r0), ni)))
-        parts.extend(fixed(points, jj + r0, ii, halves, (D,), noise))
-    return FixedFit(*(np.concatenate([getattr(f, k) for f in parts]) for k in ("K", "bias", "var", "var_bias", "n")))
+        yield r0, fixed(points, jj + r0, ii, halves, (D,), noise)[0]
 
 
 def _check(
@@ -338,6 +341,46 @@ class LatticeFit:
     degree: int
 
 
+@dataclass(frozen=True)
+class Plan:
+    """The run-wide choices of a lattice jet: the window's half-widths (None: the lattice is too small),
+    the radius R and degree D, and the noise (S, H, model) with the round-off floor."""
+
+    halves: tuple[int, int] | None
+    radius: float | None
+    degree: int | None
+    noise: tuple[float, float, str]
+
+
+def plan(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+    exact: bool = False,
+) -> Plan:
+    """The window and degree of :func:`lattice_fit` on ``points`` (its arguments), chosen once for the whole
+    lattice (:func:`choose` unless both are given); raises InputError on unusable input."""
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(points, (sigma_pos, H), radius, degree, model)
+    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
+    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
+    R, D = radius, degree
+    if R is None or D is None:
+        c = choose(points, noise, radius, degree, exact)
+        R, D = (c.radius, c.degree) if c is not None else (radius, degree)
+    halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
+    return Plan(halves, R, D, noise)
+
+
+def _nowhere(shape: tuple[int, ...], R: float | None, D: int | None) -> LatticeFit:
+    """The fit of a lattice too small for any window: NaN everywhere."""
+    nan = np.full(shape, np.nan)
+    return LatticeFit(FixedFit(nan, nan, nan, nan, np.zeros(shape, dtype=int)), float(R or np.nan), int(D or 0))
+
+
 def lattice_fit(
     points: np.ndarray,
     sigma_pos: float,
@@ -350,21 +393,51 @@ def lattice_fit(
     """:func:`lattice_jet`'s parts before the error bar is formed (its arguments; ``exact`` as
     :func:`choose`'s); ``design`` reads the signed bias of noise-free lattices here."""
     points = np.asarray(points, dtype=float)
-    H = sigma_pos if sigma_height is None else sigma_height
-    _check(points, (sigma_pos, H), radius, degree, model)
-    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
-    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
-    shape = points.shape[:2]
-    R, D = radius, degree
-    if R is None or D is None:
-        c = choose(points, noise, radius, degree, exact)
-        R, D = (c.radius, c.degree) if c is not None else (radius, degree)
-    halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
-    if halves is None or D is None or R is None:
-        nan = np.full(shape, np.nan)
-        return LatticeFit(FixedFit(nan, nan, nan, nan, np.zeros(shape, dtype=int)), float(R or np.nan), int(D or 0))
-    f = _bands(points, halves, D, noise)
+    pl = plan(points, sigma_pos, sigma_height, radius, degree, model, exact)
+    R, D, shape = pl.radius, pl.degree, points.shape[:2]
+    if pl.halves is None or D is None or R is None:
+        return _nowhere(shape, R, D)
+    parts = [f for _, f in _bands(points, pl.halves, D, pl.noise)]
+    f = FixedFit(*(np.concatenate([getattr(f, k) for f in parts]) for k in ("K", "bias", "var", "var_bias", "n")))
     return LatticeFit(FixedFit(*(np.reshape(v, shape) for v in (f.K, f.bias, f.var, f.var_bias, f.n))), R, D)
+
+
+def _estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
+    """The error bar E = √(bias² + std²) and its parts from a fit (jet.bias_squared's bias²)."""
+    bias2 = bias_squared(f.bias, f.var_bias)
+    return JetEstimate(
+        K=f.K,
+        E=np.sqrt(bias2 + f.var),
+        bias=np.sqrt(bias2),
+        std=np.sqrt(f.var),
+        radius=np.full(f.K.shape, radius),
+        degree=np.full(f.K.shape, degree),
+        n_samples=f.n,
+    )
+
+
+def lattice_jet_rows(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+) -> Iterator[tuple[slice, JetEstimate]]:
+    """:func:`lattice_jet` band of rows by band of rows: (the rows, their estimate, each field [rows, agents]),
+    the window and degree chosen once for the whole lattice, so that the bands are the one-shot call's
+    numbers bit for bit while only a band's work is held (a run's jet writes K and E into its outputs)."""
+    points = np.asarray(points, dtype=float)
+    pl = plan(points, sigma_pos, sigma_height, radius, degree, model)
+    R, D, (nj, ni) = pl.radius, pl.degree, points.shape[:2]
+    if pl.halves is None or D is None or R is None:
+        lf = _nowhere((nj, ni), R, D)
+        yield slice(0, nj), _estimate(lf.fit, lf.radius, lf.degree)
+        return
+    for r0, f in _bands(points, pl.halves, D, pl.noise):
+        rows = len(f.K) // ni
+        shaped = FixedFit(*(np.reshape(v, (rows, ni)) for v in (f.K, f.bias, f.var, f.var_bias, f.n)))
+        yield slice(r0, r0 + rows), _estimate(shaped, R, D)
 
 
 def lattice_jet(
@@ -383,14 +456,4 @@ def lattice_jet(
     holds a NaN point, and everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on
     unusable input."""
     lf = lattice_fit(points, sigma_pos, sigma_height, radius, degree, model)
-    f = lf.fit
-    bias2 = bias_squared(f.bias, f.var_bias)
-    return JetEstimate(
-        K=f.K,
-        E=np.sqrt(bias2 + f.var),
-        bias=np.sqrt(bias2),
-        std=np.sqrt(f.var),
-        radius=np.full(f.K.shape, lf.radius),
-        degree=np.full(f.K.shape, lf.degree),
-        n_samples=f.n,
-    )
+    return _estimate(lf.fit, lf.radius, lf.degree)

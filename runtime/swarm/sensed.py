@@ -27,15 +27,19 @@ def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np
     """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
     [j, agent, 3]: the lattice jet (sensing/lattice_jet.py; polynomials in the agent index and the time),
     told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height; the ambient
-    model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen)."""
-    from geoswarm.runtime.sensing.lattice_jet import lattice_jet  # the sensing library: only when the jet runs
+    model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen). The window is chosen once for the
+    run and filtered band of rows by band of rows into K and E, so the jet holds a band's work, not the
+    lattice's (the numbers are the one-shot lattice_jet's, bit for bit)."""
+    from geoswarm.runtime.sensing.lattice_jet import lattice_jet_rows  # the sensing library: only when the jet runs
 
-    est = lattice_jet(
+    K, E = np.empty(points.shape[:2]), np.empty(points.shape[:2])
+    for rows, est in lattice_jet_rows(
         points,
         sigma_pos=cfg.noise_pos,
         sigma_height=cfg.sigma_height,
         radius=cfg.jet_radius,
         degree=cfg.jet_degree,
         model="ambient",
-    )
-    return est.K, est.E
+    ):
+        K[rows], E[rows] = est.K, est.E
+    return K, E
