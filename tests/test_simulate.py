@@ -366,3 +366,33 @@ def test_no_estimate_reasons_name_the_estimator_and_the_cause():
     flat = no_estimate_reason({"metric": stats(0)}, {"metric": np.full((4, 8), 3e-13)}, 0 * K, J, ["metric"])
     assert flat.startswith("K = 0 at every point") and flat.endswith("is 3e-13 (metric)")
     assert not applicable("metric4", 5) and applicable("metric4", 6) and not applicable("metric_lsq", 9)
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-3])
+def test_the_outputs_are_byte_identical_whatever_the_thread_count(golden_copy, tmp_path, monkeypatch, noise):
+    """Blocks of communication times stepped on 1, 2 or 3 threads (more blocks than threads, a last short
+    block) write the same agents.npz bytes and the same summary, timings aside; the npz is plain by default."""
+    import zipfile
+
+    import importlib
+
+    from geoswarm.runtime.swarm import SwarmConfig, simulate
+
+    sim_module = importlib.import_module("geoswarm.runtime.swarm.simulate")
+    monkeypatch.setattr(sim_module, "BLOCK_AGENT_STEPS", 1)  # 32 times a block: 101 times are 4 blocks
+    d = golden_copy("sincos")
+    cfg = SwarmConfig(
+        head=(0.0, 0.0, 0.98, 0.17), followers=12, d=0.1, ts=0.1, T=10.0, noise_pos=noise, noise_seed=3, params=[2.0]
+    )
+    runs = {}
+    for threads in (1, 2, 3):
+        out = tmp_path / f"t{threads}"
+        simulate(d, cfg, out, plot=False, threads=threads)
+        summary = json.loads((out / "summary.json").read_text())
+        for k in ("wall_s", "sim_s"):
+            summary.pop(k, None)
+        runs[threads] = ((out / "agents.npz").read_bytes(), summary)
+        with zipfile.ZipFile(out / "agents.npz") as z:
+            assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
+    assert runs[1][1]["status"] == "ok"
+    assert runs[1] == runs[2] == runs[3]

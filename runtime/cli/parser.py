@@ -79,8 +79,8 @@ def _simulate_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--npz",
         choices=["compressed", "plain"],
-        default="compressed",
-        help="agents.npz compressed (default, about 2x smaller) or plain (faster to write)",
+        default="plain",
+        help="agents.npz plain (default, fastest to write) or compressed (about 2x smaller, slower)",
     )
 
 

@@ -7,8 +7,10 @@ error next to what was computed.
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import replace
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +52,7 @@ def _check_surface(manifest: Manifest) -> None:
         )
 
 
-def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = False) -> SwarmResult:
+def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = False, threads: int = 1) -> SwarmResult:
     """Simulate and estimate on the loaded folder ``lib``; returns the statistics and the arrays of agents.npz.
 
     The orthogonal geodesics of different times are independent, so the lattice is built, estimated and
@@ -65,14 +67,106 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     domain, reaches a point where g is no metric or loses unit speed (swarm/guards.py), and an
     :class:`InputError` naming ``head`` when the head starts there. ``reason`` in the result says why an
     estimator kept no point (status ``no_estimate``).
+    ``threads`` blocks of communication times are stepped at once (the outputs do not depend on it).
     """
     cfg.validate()
-    return _run(lib, cfg, mask, jet)
+    return _run(lib, cfg, mask, jet, threads=threads)
 
 
-def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, bar: Any = None) -> SwarmResult:
+@dataclass(frozen=True)
+class _Outputs:
+    """The run's arrays [j, agent, …] that the blocks of communication times fill, each its own rows."""
+
+    X: np.ndarray
+    K: np.ndarray
+    J: np.ndarray
+    kappa: dict[str, np.ndarray]
+    errors: dict[str, np.ndarray]
+    points: np.ndarray | None
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask: a taskset or a container's cpuset), at least 1;
+    ``GEOSWARM_THREADS`` overrides it. The thread count never changes a run's numbers (:func:`_lattice_blocks`)."""
+    env = os.environ.get("GEOSWARM_THREADS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise InputError(f"GEOSWARM_THREADS must be a whole number of threads (got {env!r})") from None
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity masks on this platform
+        return max(1, os.cpu_count() or 1)
+
+
+def _block(
+    lib: Backend, cfg: SwarmConfig, heads: tuple[np.ndarray, np.ndarray], F: Any, out: _Outputs, b0: int, b1: int
+) -> Brackets:
+    """Build, estimate and drop the communication times b0 … b1 − 1 (with the PAD times their stencils need),
+    writing their rows of ``out``; returns their brackets. A pure function of the rows: blocks run in any
+    order, on any thread, with the same numbers."""
+    N = cfg.followers
+    lat = build_lattice(lib, cfg, heads, slice(b0, b1 + 2 * PAD))
+    X = out.X[b0:b1]
+    X[...], out.J[b0:b1] = lat.x[PAD:-PAD], lat.J[PAD:-PAD]
+    try:
+        out.K[b0:b1] = lib.call("gaussian_curvature", X.reshape(-1, 2), cfg.params).reshape(b1 - b0, N + 1)
+    except NonFiniteError as exc:
+        j, i = divmod(exc.row, N + 1)
+        raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
+    noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed, cfg.sigma_height) if cfg.noisy else None
+    seen = replace(lat, x=lat.x + noise[..., :2]) if noise is not None else lat
+    height = noise[..., 2] if noise is not None else None
+    block_kappa = estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height)
+    for k, v in block_kappa.items():
+        out.kappa[k][b0:b1] = v
+    bars = stencil_error_bars(lib, seen, cfg.ts, cfg.d, cfg.params, block_kappa, cfg.noise_pos)
+    for k, v in bars.items():
+        out.errors[k][b0:b1] = v
+    if out.points is not None and F is not None:
+        inner = noise[PAD:-PAD] if noise is not None else None
+        out.points[b0:b1] = measured_points(X, F, inner)
+    return Brackets.of(lat, PAD, b1 - b0, offset=b0)
+
+
+def _lattice_blocks(
+    lib: Backend,
+    cfg: SwarmConfig,
+    heads: tuple[np.ndarray, np.ndarray],
+    F: Any,
+    out: _Outputs,
+    threads: int,
+    bar: Any,
+) -> list[Brackets]:
+    """Every block of communication times (BLOCK_AGENT_STEPS agent-steps each, whatever the thread count) on
+    ``threads`` threads: the C steppers release the GIL, each block writes only its own rows, and the
+    brackets are joined in the blocks' order, so the outputs are byte-identical for any thread count; the
+    first failing block in time order raises, as it would alone. A run holds ``threads`` blocks at a time."""
+    J, N = cfg.steps, cfg.followers
+    block = max(32, BLOCK_AGENT_STEPS // (N + 1))
+    spans = [(b0, min(J + 1, b0 + block)) for b0 in range(0, J + 1, block)]
+    found = []
+    workers = max(1, min(threads, len(spans)))
+    pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+    try:
+        run = pool.map if pool is not None else map
+        for (b0, b1), br in zip(spans, run(lambda s: _block(lib, cfg, heads, F, out, *s), spans), strict=True):
+            found.append(br)
+            if bar is not None:
+                bar.update((b1 - b0) * (N + 1))
+    finally:
+        if pool is not None:  # a failed block cancels the blocks not started yet
+            pool.shutdown(wait=True, cancel_futures=True)
+    return found
+
+
+def _run(
+    lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, bar: Any = None, threads: int = 1
+) -> SwarmResult:
     """:func:`run_swarm` on a config that was validated already; ``bar`` (a :func:`~geoswarm.runtime.progress.bar`
-    or None) counts the agent-steps of the lattice, then the jet's points."""
+    or None) counts the agent-steps of the lattice, then the jet's points; ``threads`` steps that many blocks
+    of communication times at once (the numbers do not depend on it)."""
     manifest = lib.manifest
     _check_surface(manifest)
     t0 = time.perf_counter()
@@ -85,36 +179,8 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, ba
     F = potential_function(manifest, cfg.params, lib)
     jet = jet and F is not None
     points = np.empty((J + 1, N + 1, 3)) if jet else None
-    block = max(32, BLOCK_AGENT_STEPS // (N + 1))
-    found = []
-    if bar is not None:
-        bar.reset(total=(J + 1) * (N + 1) * (2 if jet else 1))
-        bar.set_postfix_str("lattice")
-    for b0 in range(0, J + 1, block):
-        b1 = min(J + 1, b0 + block)
-        lat = build_lattice(lib, cfg, heads, slice(b0, b1 + 2 * PAD))
-        X[b0:b1], Jt[b0:b1] = lat.x[PAD:-PAD], lat.J[PAD:-PAD]
-        try:
-            K[b0:b1] = lib.call("gaussian_curvature", X[b0:b1].reshape(-1, 2), cfg.params).reshape(b1 - b0, N + 1)
-        except NonFiniteError as exc:
-            j, i = divmod(exc.row, N + 1)
-            raise SimulationError(f"K is not finite at agent {i}, t = {(b0 + j) * cfg.ts:g}") from None
-        noise = position_noise(lat.x.shape, b0, cfg.noise_pos, cfg.noise_seed, cfg.sigma_height) if cfg.noisy else None
-        seen = replace(lat, x=lat.x + noise[..., :2]) if noise is not None else lat
-        height = noise[..., 2] if noise is not None else None
-        block_kappa = estimates(lib, seen, cfg.ts, cfg.d, cfg.params, F, height)
-        for k, v in block_kappa.items():
-            kappa[k][b0:b1] = v
-        bars = stencil_error_bars(lib, seen, cfg.ts, cfg.d, cfg.params, block_kappa, cfg.noise_pos)
-        for k, v in bars.items():
-            errors[k][b0:b1] = v
-        if points is not None and F is not None:
-            inner = noise[PAD:-PAD] if noise is not None else None
-            points[b0:b1] = measured_points(X[b0:b1], F, inner)
-        found.append(Brackets.of(lat, PAD, b1 - b0, offset=b0))
-        del lat
-        if bar is not None:
-            bar.update((b1 - b0) * (N + 1))
+    out = _Outputs(X, K, Jt, kappa, errors, points)
+    found = _lattice_blocks(lib, cfg, heads, F, out, threads, bar)
     t_sim = time.perf_counter() - t0
     if points is not None:
         if bar is not None:
@@ -125,7 +191,7 @@ def _run(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, ba
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
     skipped = {"ambient": F is None, "jet": points is None}  # not evaluated: NaN, not "no estimate"
-    del points
+    del points, out  # the measured points go before the statistics
     stats, masks = statistics(kappa, K, Jt, errors)
     computed = [k for k in ESTIMATORS if not skipped.get(k) and applicable(k, N)]
     reason = no_estimate_reason(stats, kappa, K, Jt, computed)
@@ -158,12 +224,15 @@ def simulate(
     backend: str = "c",
     plot: bool = True,
     force: bool = False,
-    compress: bool = True,
+    compress: bool = False,
     progress: bool = False,
+    threads: int | None = None,
 ) -> SimulateSummary:
     """Run and write ``out/summary.json``, ``out/agents.npz`` (``compress``ed or plain) and ``out/formation.png``
     (unless not ``plot``); returns the summary. ``progress``: a bar on stderr over the lattice's agent-steps,
-    then the jet estimate (runtime.progress: silent when stderr is no terminal).
+    then the jet estimate (runtime.progress: silent when stderr is no terminal). ``threads``: blocks of
+    communication times stepped at once (None: :func:`usable_cores`); the outputs are byte-identical whatever
+    it is. agents.npz is plain by default: zlib on 10⁷ agent-steps costs more than the run's stepping.
 
     ``folder`` is a handle of :func:`~geoswarm.runtime.folder.open_folder` (a path is opened here, refused
     when modified). Every parameter and the output folder are checked before the filesystem is
@@ -182,7 +251,7 @@ def simulate(
 
     def body(tmp: Path) -> str:
         with progress_bar(0, "simulate", progress, unit="agent-step") as b:
-            result = _run(lib, cfg, jet=True, bar=b)
+            result = _run(lib, cfg, jet=True, bar=b, threads=usable_cores() if threads is None else threads)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays
