@@ -263,7 +263,8 @@ def test_a_runs_jet_is_the_lattice_jet_on_its_measured_points(golden_copy) -> No
 @pytest.mark.parametrize("band_points", [200, 61 * 7, 2**15])
 def test_band_by_band_is_the_one_shot_call_bit_for_bit(monkeypatch, band_points: int) -> None:
     """lattice_jet_rows (a run's jet: the window chosen once, then filtered band of rows by band of rows)
-    covers every row once, in order, with the one-shot lattice_jet's numbers exactly; the bands' size only
+    covers every row once, in order, with the one-shot lattice_jet's numbers exactly, on any number of
+    threads; the bands' size only
     moves the work, not the numbers beyond round-off."""
     from geoswarm.runtime.sensing import lattice_jet as lj
 
@@ -275,6 +276,10 @@ def test_band_by_band_is_the_one_shot_call_bit_for_bit(monkeypatch, band_points:
     monkeypatch.setattr(lj, "BAND_POINTS", band_points)
     whole = lattice_jet(pts, 1e-3)
     got = list(lj.lattice_jet_rows(pts, 1e-3))
+    threaded = list(lj.lattice_jet_rows(pts, 1e-3, threads=3))
+    assert [r for r, _ in threaded] == [r for r, _ in got]
+    for (_, a), (_, b) in zip(got, threaded, strict=True):
+        assert all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in ("K", "E", "bias", "std"))
     assert [r.start for r, _ in got] == list(range(0, pts.shape[0], max(1, band_points // pts.shape[1])))
     assert got[-1][0].stop == pts.shape[0]
     for field in ("K", "E", "bias", "std", "radius", "degree", "n_samples"):

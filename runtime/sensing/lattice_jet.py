@@ -13,6 +13,7 @@ lattice's edges. A pure function of the measured arrays and the declared noise.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -301,16 +302,27 @@ def choose(
 
 
 def _bands(
-    points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str]
+    points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str], threads: int = 1
 ) -> Iterator[tuple[int, FixedFit]]:
-    """:func:`fixed` at every lattice point, band of rows by band of rows: (the band's first row, its fit
-    flattened row-major). The bands do not depend on who reads them, so a blocked reader gets the very
-    numbers of the one-shot call."""
+    """:func:`fixed` at every lattice point, band of rows by band of rows, in order: (the band's first row, its
+    fit flattened row-major). The bands do not depend on who reads them or on ``threads`` (bands computed at
+    once: NumPy releases the GIL in their array work), so every reader gets the one-shot call's numbers."""
     nj, ni = points.shape[:2]
     per = max(1, BAND_POINTS // ni)
-    for r0 in range(0, nj, per):
+
+    def band(r0: int) -> tuple[int, FixedFit]:
         jj, ii = (g.ravel() for g in np.indices((min(per, nj - r0), ni)))
-        yield r0, fixed(points, jj + r0, ii, halves, (D,), noise)[0]
+        return r0, fixed(points, jj + r0, ii, halves, (D,), noise)[0]
+
+    starts = range(0, nj, per)
+    if threads <= 1 or len(starts) == 1:
+        yield from map(band, starts)
+        return
+    pool = ThreadPoolExecutor(max_workers=min(threads, len(starts)))
+    try:
+        yield from pool.map(band, starts)
+    finally:  # a reader that stops early cancels the bands not started yet
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _check(
@@ -423,10 +435,12 @@ def lattice_jet_rows(
     radius: float | None = None,
     degree: int | None = None,
     model: str = "ambient",
+    threads: int = 1,
 ) -> Iterator[tuple[slice, JetEstimate]]:
     """:func:`lattice_jet` band of rows by band of rows: (the rows, their estimate, each field [rows, agents]),
     the window and degree chosen once for the whole lattice, so that the bands are the one-shot call's
-    numbers bit for bit while only a band's work is held (a run's jet writes K and E into its outputs)."""
+    numbers bit for bit while only a band's work is held (a run's jet writes K and E into its outputs);
+    ``threads`` bands are filtered at once (the numbers do not depend on it)."""
     points = np.asarray(points, dtype=float)
     pl = plan(points, sigma_pos, sigma_height, radius, degree, model)
     R, D, (nj, ni) = pl.radius, pl.degree, points.shape[:2]
@@ -434,7 +448,7 @@ def lattice_jet_rows(
         lf = _nowhere((nj, ni), R, D)
         yield slice(0, nj), _estimate(lf.fit, lf.radius, lf.degree)
         return
-    for r0, f in _bands(points, pl.halves, D, pl.noise):
+    for r0, f in _bands(points, pl.halves, D, pl.noise, threads):
         rows = len(f.K) // ni
         shaped = FixedFit(*(np.reshape(v, (rows, ni)) for v in (f.K, f.bias, f.var, f.var_bias, f.n)))
         yield slice(r0, r0 + rows), _estimate(shaped, R, D)

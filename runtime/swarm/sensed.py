@@ -23,13 +23,13 @@ def measured_points(x: np.ndarray, F: RowFunction, noise: np.ndarray | None) -> 
     return pts if noise is None else pts + noise
 
 
-def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
     [j, agent, 3]: the lattice jet (sensing/lattice_jet.py; polynomials in the agent index and the time),
     told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height; the ambient
     model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen). The window is chosen once for the
     run and filtered band of rows by band of rows into K and E, so the jet holds a band's work, not the
-    lattice's (the numbers are the one-shot lattice_jet's, bit for bit)."""
+    lattice's (the numbers are the one-shot lattice_jet's, bit for bit), ``threads`` bands at once."""
     from geoswarm.runtime.sensing.lattice_jet import lattice_jet_rows  # the sensing library: only when the jet runs
 
     K, E = np.empty(points.shape[:2]), np.empty(points.shape[:2])
@@ -40,6 +40,7 @@ def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig) -> tuple[np.ndarray, np
         radius=cfg.jet_radius,
         degree=cfg.jet_degree,
         model="ambient",
+        threads=threads,
     ):
         K[rows], E[rows] = est.K, est.E
     return K, E

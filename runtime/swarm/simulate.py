@@ -185,7 +185,7 @@ def _run(
     if points is not None:
         if bar is not None:
             bar.set_postfix_str("jet estimate")
-        kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg)
+        kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg, threads)
         if bar is not None:
             bar.update(points.shape[0] * points.shape[1])
     else:
