@@ -372,9 +372,8 @@ def test_no_estimate_reasons_name_the_estimator_and_the_cause():
 def test_the_outputs_are_byte_identical_whatever_the_thread_count(golden_copy, tmp_path, monkeypatch, noise):
     """Blocks of communication times stepped on 1, 2 or 3 threads (more blocks than threads, a last short
     block) write the same agents.npz bytes and the same summary, timings aside; the npz is plain by default."""
-    import zipfile
-
     import importlib
+    import zipfile
 
     from geoswarm.runtime.swarm import SwarmConfig, simulate
 
