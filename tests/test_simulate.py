@@ -395,3 +395,16 @@ def test_the_outputs_are_byte_identical_whatever_the_thread_count(golden_copy, t
             assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
     assert runs[1][1]["status"] == "ok"
     assert runs[1] == runs[2] == runs[3]
+
+
+def test_the_thread_count_is_the_usable_cores_unless_geoswarm_threads_says(monkeypatch):
+    from geoswarm.codegen.errors import InputError
+    from geoswarm.runtime.swarm.simulate import usable_cores
+
+    monkeypatch.delenv("GEOSWARM_THREADS", raising=False)
+    assert usable_cores() >= 1
+    monkeypatch.setenv("GEOSWARM_THREADS", "3")
+    assert usable_cores() == 3
+    monkeypatch.setenv("GEOSWARM_THREADS", "two")
+    with pytest.raises(InputError, match="GEOSWARM_THREADS"):
+        usable_cores()

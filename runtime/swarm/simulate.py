@@ -242,6 +242,7 @@ def simulate(
     manifest = handle.manifest
     cfg.validate()
     check_run_target(out, force)
+    workers = usable_cores() if threads is None else threads  # a bad GEOSWARM_THREADS: before any file
     config = run_record(handle.path, cfg, backend, manifest)
     record = SimulateSummary(config).to_json()
     done: list[SwarmResult] = []
@@ -251,7 +252,7 @@ def simulate(
 
     def body(tmp: Path) -> str:
         with progress_bar(0, "simulate", progress, unit="agent-step") as b:
-            result = _run(lib, cfg, jet=True, bar=b, threads=usable_cores() if threads is None else threads)
+            result = _run(lib, cfg, jet=True, bar=b, threads=workers)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
         arrays: dict[str, Any] = result.arrays
