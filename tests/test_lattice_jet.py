@@ -286,3 +286,18 @@ def test_band_by_band_is_the_one_shot_call_bit_for_bit(monkeypatch, band_points:
         joined = np.concatenate([getattr(e, field) for _, e in got])
         np.testing.assert_array_equal(joined, getattr(whole, field))
         np.testing.assert_allclose(joined, getattr(default, field), rtol=1e-9, atol=1e-12)
+
+
+def test_the_windows_gathered_in_chunks_give_the_same_numbers(monkeypatch) -> None:
+    """The band's windows are gathered a chunk of columns at a time (memory); any chunk gives the same bits."""
+    from geoswarm.runtime.sensing import lattice_jet as lj
+
+    x, y = chart()
+    pts = measured(
+        waves((0.3, 1.1, 0.4, 0.2, 0.2, 0.3, 1.4, 1.0, 0.1, 0.9, 0.2, 0.5, 0.05, 0.02, -0.03)), x, y, 1e-3, "ambient", 5
+    )
+    whole = lattice_jet(pts, 1e-3, radius=0.8, degree=3)
+    monkeypatch.setattr(lj, "WINDOW_VALUES", 1000)  # a few columns a chunk
+    chunked = lattice_jet(pts, 1e-3, radius=0.8, degree=3)
+    for field in ("K", "E", "bias", "std"):
+        np.testing.assert_array_equal(getattr(chunked, field), getattr(whole, field))

@@ -78,8 +78,12 @@ def coefficients(points: np.ndarray, jj: np.ndarray, ii: np.ndarray, ax: tuple[A
     (rows, jw), (cols, iw) = np.unique(j0, return_inverse=True), np.unique(i0, return_inverse=True)
     if len(rows) * len(cols) <= len(jj):
         span = points[rows[0] : rows[-1] + 2 * b + 1]
-        win = np.lib.stride_tricks.sliding_window_view(span, 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
-        tall = np.lib.stride_tricks.sliding_window_view(win @ ax[0].values, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
+        win = np.lib.stride_tricks.sliding_window_view(span, 2 * a + 1, axis=1)  # [r, every start, 3, W]: a view
+        # the windows gathered a chunk of columns at a time: the gathered copy of them all was most of a run's
+        # jet memory, and each window's product is the same one matrix product whatever the chunk
+        step = max(1, WINDOW_VALUES // win[:, :1].size)
+        along = np.concatenate([win[:, cols[c : c + step]] @ ax[0].values for c in range(0, len(cols), step)], axis=1)
+        tall = np.lib.stride_tricks.sliding_window_view(along, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
         return np.asarray((tall[rows - rows[0]] @ ax[1].values)[jw, iw])
     windows = np.lib.stride_tricks.sliding_window_view(points, (2 * b + 1, 2 * a + 1), axis=(0, 1))
     out = np.empty((len(jj), 3, TOP + 1, TOP + 1))
