@@ -289,7 +289,8 @@ def test_band_by_band_is_the_one_shot_call_bit_for_bit(monkeypatch, band_points:
 
 
 def test_the_windows_gathered_in_chunks_give_the_same_numbers(monkeypatch) -> None:
-    """The band's windows are gathered a chunk of columns at a time (memory); any chunk gives the same bits."""
+    """The band's windows are gathered a chunk of columns at a time, the spacings' differences a block of rows
+    at a time (memory); any chunk gives the same bits."""
     from geoswarm.runtime.sensing import lattice_jet as lj
 
     x, y = chart()
@@ -301,3 +302,7 @@ def test_the_windows_gathered_in_chunks_give_the_same_numbers(monkeypatch) -> No
     chunked = lattice_jet(pts, 1e-3, radius=0.8, degree=3)
     for field in ("K", "E", "bias", "std"):
         np.testing.assert_array_equal(getattr(chunked, field), getattr(whole, field))
+    assert lj.spacings(pts) == (
+        float(np.nanmedian(np.linalg.norm(np.diff(pts, axis=1), axis=-1))),
+        float(np.nanmedian(np.linalg.norm(np.diff(pts, axis=0), axis=-1))),
+    )  # the spacings' differences by blocks of rows too

@@ -227,7 +227,15 @@ def fixed(
 
 def spacings(points: np.ndarray) -> tuple[float, float]:
     """The median 3-D distance between neighbours along the agents (axis 1) and along the times (axis 0)."""
-    h = [float(np.nanmedian(np.linalg.norm(np.diff(points, axis=ax), axis=-1))) for ax in (1, 0)]
+    nj, ni = points.shape[:2]
+    per = max(1, WINDOW_VALUES // (3 * ni))  # the differences by blocks of rows: a run's lattice is 10⁷ points
+    h = []
+    for ax in (1, 0):
+        dist = np.empty((nj, ni - 1) if ax == 1 else (nj - 1, ni))
+        for r0 in range(0, len(dist), per):
+            r1 = min(len(dist), r0 + per)
+            dist[r0:r1] = np.linalg.norm(np.diff(points[r0 : r1 + (ax == 0)], axis=ax), axis=-1)
+        h.append(float(np.nanmedian(dist)))
     return h[0], h[1]
 
 
