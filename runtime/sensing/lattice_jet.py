@@ -29,7 +29,7 @@ MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 poin
 # (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
 WINDOW_VALUES = 2**21  # window values gathered per batch of probes (16 MB)
-BAND_POINTS = 2**13  # lattice points evaluated per band of rows (at least a row): ~30 MB of work per band and thread
+BAND_POINTS = 2**15  # lattice points evaluated per band of rows (its last bits depend on it: keep it)
 
 
 @dataclass(frozen=True)
