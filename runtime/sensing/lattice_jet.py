@@ -12,6 +12,8 @@ lattice's edges. A pure function of the measured arrays and the declared noise.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +29,7 @@ MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 poin
 # (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
 WINDOW_VALUES = 2**21  # window values gathered per batch of probes (16 MB)
-BAND_POINTS = 2**15  # lattice points evaluated per band of rows: the per-point work arrays stay ~100 MB
+BAND_POINTS = 2**15  # lattice points evaluated per band of rows (its last bits depend on it: keep it)
 
 
 @dataclass(frozen=True)
@@ -76,8 +78,12 @@ def coefficients(points: np.ndarray, jj: np.ndarray, ii: np.ndarray, ax: tuple[A
     (rows, jw), (cols, iw) = np.unique(j0, return_inverse=True), np.unique(i0, return_inverse=True)
     if len(rows) * len(cols) <= len(jj):
         span = points[rows[0] : rows[-1] + 2 * b + 1]
-        win = np.lib.stride_tricks.sliding_window_view(span, 2 * a + 1, axis=1)[:, cols]  # [r, c, 3, W]
-        tall = np.lib.stride_tricks.sliding_window_view(win @ ax[0].values, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
+        win = np.lib.stride_tricks.sliding_window_view(span, 2 * a + 1, axis=1)  # [r, every start, 3, W]: a view
+        # the windows gathered a chunk of columns at a time: the gathered copy of them all was most of a run's
+        # jet memory, and each window's product is the same one matrix product whatever the chunk
+        step = max(1, WINDOW_VALUES // win[:, :1].size)
+        along = np.concatenate([win[:, cols[c : c + step]] @ ax[0].values for c in range(0, len(cols), step)], axis=1)
+        tall = np.lib.stride_tricks.sliding_window_view(along, 2 * b + 1, axis=0)  # [r', c, 3, k, W]
         return np.asarray((tall[rows - rows[0]] @ ax[1].values)[jw, iw])
     windows = np.lib.stride_tricks.sliding_window_view(points, (2 * b + 1, 2 * a + 1), axis=(0, 1))
     out = np.empty((len(jj), 3, TOP + 1, TOP + 1))
@@ -221,7 +227,15 @@ def fixed(
 
 def spacings(points: np.ndarray) -> tuple[float, float]:
     """The median 3-D distance between neighbours along the agents (axis 1) and along the times (axis 0)."""
-    h = [float(np.nanmedian(np.linalg.norm(np.diff(points, axis=ax), axis=-1))) for ax in (1, 0)]
+    nj, ni = points.shape[:2]
+    per = max(1, WINDOW_VALUES // (3 * ni))  # the differences by blocks of rows: a run's lattice is 10⁷ points
+    h = []
+    for ax in (1, 0):
+        dist = np.empty((nj, ni - 1) if ax == 1 else (nj - 1, ni))
+        for r0 in range(0, len(dist), per):
+            r1 = min(len(dist), r0 + per)
+            dist[r0:r1] = np.linalg.norm(np.diff(points[r0 : r1 + (ax == 0)], axis=ax), axis=-1)
+        h.append(float(np.nanmedian(dist)))
     return h[0], h[1]
 
 
@@ -299,15 +313,28 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
-def _bands(points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str]) -> FixedFit:
-    """:func:`fixed` at every lattice point (flattened, row-major), band of rows by band of rows."""
+def _bands(
+    points: np.ndarray, halves: tuple[int, int], D: int, noise: tuple[float, float, str], threads: int = 1
+) -> Iterator[tuple[int, FixedFit]]:
+    """:func:`fixed` at every lattice point, band of rows by band of rows, in order: (the band's first row, its
+    fit flattened row-major). The bands do not depend on who reads them or on ``threads`` (bands computed at
+    once: NumPy releases the GIL in their array work), so every reader gets the one-shot call's numbers."""
     nj, ni = points.shape[:2]
     per = max(1, BAND_POINTS // ni)
-    parts = []
-    for r0 in range(0, nj, per):
+
+    def band(r0: int) -> tuple[int, FixedFit]:
         jj, ii = (g.ravel() for g in np.indices((min(per, nj - r0), ni)))
-        parts.extend(fixed(points, jj + r0, ii, halves, (D,), noise))
-    return FixedFit(*(np.concatenate([getattr(f, k) for f in parts]) for k in ("K", "bias", "var", "var_bias", "n")))
+        return r0, fixed(points, jj + r0, ii, halves, (D,), noise)[0]
+
+    starts = range(0, nj, per)
+    if threads <= 1 or len(starts) == 1:
+        yield from map(band, starts)
+        return
+    pool = ThreadPoolExecutor(max_workers=min(threads, len(starts)))
+    try:
+        yield from pool.map(band, starts)
+    finally:  # a reader that stops early cancels the bands not started yet
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _check(
@@ -338,6 +365,46 @@ class LatticeFit:
     degree: int
 
 
+@dataclass(frozen=True)
+class Plan:
+    """The run-wide choices of a lattice jet: the window's half-widths (None: the lattice is too small),
+    the radius R and degree D, and the noise (S, H, model) with the round-off floor."""
+
+    halves: tuple[int, int] | None
+    radius: float | None
+    degree: int | None
+    noise: tuple[float, float, str]
+
+
+def plan(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+    exact: bool = False,
+) -> Plan:
+    """The window and degree of :func:`lattice_fit` on ``points`` (its arguments), chosen once for the whole
+    lattice (:func:`choose` unless both are given); raises InputError on unusable input."""
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(points, (sigma_pos, H), radius, degree, model)
+    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
+    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
+    R, D = radius, degree
+    if R is None or D is None:
+        c = choose(points, noise, radius, degree, exact)
+        R, D = (c.radius, c.degree) if c is not None else (radius, degree)
+    halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
+    return Plan(halves, R, D, noise)
+
+
+def _nowhere(shape: tuple[int, ...], R: float | None, D: int | None) -> LatticeFit:
+    """The fit of a lattice too small for any window: NaN everywhere."""
+    nan = np.full(shape, np.nan)
+    return LatticeFit(FixedFit(nan, nan, nan, nan, np.zeros(shape, dtype=int)), float(R or np.nan), int(D or 0))
+
+
 def lattice_fit(
     points: np.ndarray,
     sigma_pos: float,
@@ -350,21 +417,53 @@ def lattice_fit(
     """:func:`lattice_jet`'s parts before the error bar is formed (its arguments; ``exact`` as
     :func:`choose`'s); ``design`` reads the signed bias of noise-free lattices here."""
     points = np.asarray(points, dtype=float)
-    H = sigma_pos if sigma_height is None else sigma_height
-    _check(points, (sigma_pos, H), radius, degree, model)
-    floor = ROUNDOFF * EPS * (1.0 + float(np.nanmax(np.abs(points), initial=0.0)))
-    noise = (float(np.hypot(sigma_pos, floor)), float(np.hypot(H, floor)), model)
-    shape = points.shape[:2]
-    R, D = radius, degree
-    if R is None or D is None:
-        c = choose(points, noise, radius, degree, exact)
-        R, D = (c.radius, c.degree) if c is not None else (radius, degree)
-    halves = None if R is None or D is None else halves_of(R, spacings(points), points.shape)
-    if halves is None or D is None or R is None:
-        nan = np.full(shape, np.nan)
-        return LatticeFit(FixedFit(nan, nan, nan, nan, np.zeros(shape, dtype=int)), float(R or np.nan), int(D or 0))
-    f = _bands(points, halves, D, noise)
+    pl = plan(points, sigma_pos, sigma_height, radius, degree, model, exact)
+    R, D, shape = pl.radius, pl.degree, points.shape[:2]
+    if pl.halves is None or D is None or R is None:
+        return _nowhere(shape, R, D)
+    parts = [f for _, f in _bands(points, pl.halves, D, pl.noise)]
+    f = FixedFit(*(np.concatenate([getattr(f, k) for f in parts]) for k in ("K", "bias", "var", "var_bias", "n")))
     return LatticeFit(FixedFit(*(np.reshape(v, shape) for v in (f.K, f.bias, f.var, f.var_bias, f.n))), R, D)
+
+
+def _estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
+    """The error bar E = √(bias² + std²) and its parts from a fit (jet.bias_squared's bias²)."""
+    bias2 = bias_squared(f.bias, f.var_bias)
+    return JetEstimate(
+        K=f.K,
+        E=np.sqrt(bias2 + f.var),
+        bias=np.sqrt(bias2),
+        std=np.sqrt(f.var),
+        radius=np.full(f.K.shape, radius),
+        degree=np.full(f.K.shape, degree),
+        n_samples=f.n,
+    )
+
+
+def lattice_jet_rows(
+    points: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+    threads: int = 1,
+) -> Iterator[tuple[slice, JetEstimate]]:
+    """:func:`lattice_jet` band of rows by band of rows: (the rows, their estimate, each field [rows, agents]),
+    the window and degree chosen once for the whole lattice, so that the bands are the one-shot call's
+    numbers bit for bit while only a band's work is held (a run's jet writes K and E into its outputs);
+    ``threads`` bands are filtered at once (the numbers do not depend on it)."""
+    points = np.asarray(points, dtype=float)
+    pl = plan(points, sigma_pos, sigma_height, radius, degree, model)
+    R, D, (nj, ni) = pl.radius, pl.degree, points.shape[:2]
+    if pl.halves is None or D is None or R is None:
+        lf = _nowhere((nj, ni), R, D)
+        yield slice(0, nj), _estimate(lf.fit, lf.radius, lf.degree)
+        return
+    for r0, f in _bands(points, pl.halves, D, pl.noise, threads):
+        rows = len(f.K) // ni
+        shaped = FixedFit(*(np.reshape(v, (rows, ni)) for v in (f.K, f.bias, f.var, f.var_bias, f.n)))
+        yield slice(r0, r0 + rows), _estimate(shaped, R, D)
 
 
 def lattice_jet(
@@ -383,14 +482,4 @@ def lattice_jet(
     holds a NaN point, and everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on
     unusable input."""
     lf = lattice_fit(points, sigma_pos, sigma_height, radius, degree, model)
-    f = lf.fit
-    bias2 = bias_squared(f.bias, f.var_bias)
-    return JetEstimate(
-        K=f.K,
-        E=np.sqrt(bias2 + f.var),
-        bias=np.sqrt(bias2),
-        std=np.sqrt(f.var),
-        radius=np.full(f.K.shape, lf.radius),
-        degree=np.full(f.K.shape, lf.degree),
-        n_samples=f.n,
-    )
+    return _estimate(lf.fit, lf.radius, lf.degree)
