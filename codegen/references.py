@@ -129,8 +129,9 @@ def curvature_at(geom: Geometry, point: list[float], params: list[float]) -> dic
 
 
 def length_scale(source: Potential | Metric, params: list[float], runtime: Sequence[sp.Symbol]) -> float:
-    """The source's own length on the probe of its domain: rms|∇F| / rms|Hess F| (rms|g| / rms|∂g| for a
-    metric), clipped to [MIN_LENGTH, 1]; sin(20x) has about 1/20, a plane 1 (verify's measure, exactly)."""
+    """The source's own length on the probe of its domain: the smaller of rms|∇F| / rms|Hess F| and
+    1 / rms|Hess F| (rms|g| / rms|∂g| for a metric), clipped to [MIN_LENGTH, 1]; sin(20x) has about 1/280
+    (the radius of its crests), a plane 1."""
     x = source.coords
     subs = dict(zip(runtime, map(sp.Float, params), strict=True))
     if isinstance(source, Potential):
@@ -143,7 +144,12 @@ def length_scale(source: Potential | Metric, params: list[float], runtime: Seque
     vals = vals[real_finite(vals)].real
     num = float(np.sqrt(np.mean(vals[:, : len(first)] ** 2))) if len(vals) else 0.0
     den = float(np.sqrt(np.mean(vals[:, len(first) :] ** 2))) if len(vals) else 0.0
-    return float(np.clip(num / den, MIN_LENGTH, 1.0)) if den > 0 and np.isfinite(num / den) else 1.0
+    if not (den > 0 and np.isfinite(num / den)):
+        return 1.0
+    # a graph also bends on 1/|Hess F| (its normal curvature where ∇F = 0): a steep sin(20x) has crests of
+    # radius 1/(A·400), far below its 1/20, and a step that misses them leaves the drift out of its h^4 range
+    bend = 1.0 / den if isinstance(source, Potential) else num / den
+    return float(np.clip(min(num / den, bend), MIN_LENGTH, 1.0))
 
 
 def drift_step(g: Any, ell: float) -> float:

@@ -74,8 +74,10 @@ def test_length_scale_follows_the_frequency_of_f():
     slow = Potential.parse("sin(x)*cos(y)", ["x", "y"], name="s")
     fast = Potential.parse("sin(20*x)*cos(20*y)", ["x", "y"], name="f")
     assert length_scale(slow, [], ()) == 1.0  # clipped: rms|∇F| / rms|Hess F| = 1 exactly on average
-    assert length_scale(fast, [], ()) == pytest.approx(1 / 20, rel=0.15)
+    assert length_scale(fast, [], ()) == pytest.approx(1 / 200, rel=0.15)  # 1 / rms|Hess F|: its crests' radius
     assert length_scale(Potential.parse("x + y", ["x", "y"], name="pl"), [], ()) == 1.0  # Hess F = 0
+    steep = Potential.parse("-1.5*sin(20*x + 0.5)", ["x", "y"], name="st")  # crests of radius 1/600
+    assert length_scale(steep, [], ()) == pytest.approx(2 * 2**0.5 / 600, rel=0.15)  # rms over four entries
 
 
 def test_the_drift_step_resolves_the_source_and_the_sizes_bound_the_references():

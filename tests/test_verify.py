@@ -244,7 +244,7 @@ def test_random_smooth_potentials_build_and_verify(tmp_path_factory, terms, a, l
     assert r.pass_, (text, a, lo, width, r.failed())
 
 
-@pytest.mark.parametrize("text", ["sin(3*x)*cos(2*y)", "sin(20*x)*cos(20*y)"])
+@pytest.mark.parametrize("text", ["sin(3*x)*cos(2*y)", "sin(20*x)*cos(20*y)", "-1.5*sin(20*x + 0.5)"])
 def test_fast_and_high_frequency_potentials_build_self_test_and_verify_clean(tmp_path, text):
     """Once refused by correct code: the speed drift of sin(3x)cos(2y) fell only 5-fold at the fixed steps
     0.02/0.01 (not yet in RK4's h⁴ regime), and sin(20x)cos(20y) crossed a wavelength in a few steps and
@@ -292,7 +292,9 @@ def _generate(text: str) -> Potential | None:
     try:
         return Potential.parse(text, ["x", "y"], name="rp")
     except InputError as exc:
-        assert "\n" not in str(exc) and "not finite and real anywhere on its domain" in str(exc), text
+        # real nowhere; or, where x**0*y**0 leaves no coordinate, a complex constant
+        reasons = ("not finite and real anywhere on its domain", "complex numbers are not supported")
+        assert "\n" not in str(exc) and any(r in str(exc) for r in reasons), (text, str(exc))
         assert "log(-2" in text or "sqrt(-1" in text, (text, str(exc))
         return None
 
