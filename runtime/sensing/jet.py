@@ -254,16 +254,20 @@ def jet_curvature(
             share = share / 2  # off-centre jets are more biased: finer cells
     if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
         share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
-    f = fixed_fit(nb, at, R, D, noise, floor, share, progress)
+    return estimate(fixed_fit(nb, at, R, D, noise, floor, share, progress), float(R), int(D))
+
+
+def estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
+    """The estimate of a fit, every jet's (this one's and the lattice jet's): E = √(bias² + std²) with bias²
+    from :func:`bias_squared`, the radius and degree repeated per point."""
     bias2 = bias_squared(f.bias, f.var_bias)
-    Q = len(at)
     return JetEstimate(
         K=f.K,
         E=np.sqrt(bias2 + f.var),
         bias=np.sqrt(bias2),
         std=np.sqrt(f.var),
-        radius=np.full(Q, float(R)),
-        degree=np.full(Q, int(D)),
+        radius=np.full(f.K.shape, radius),
+        degree=np.full(f.K.shape, degree),
         n_samples=f.n,
     )
 

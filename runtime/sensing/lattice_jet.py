@@ -22,7 +22,7 @@ from geoswarm.codegen.errors import InputError
 
 from . import select
 from .fit import EPS
-from .jet import BIAS_STEP, DEGREES, MODELS, ROUNDOFF, FixedFit, JetEstimate, bias_squared
+from .jet import BIAS_STEP, DEGREES, MODELS, ROUNDOFF, FixedFit, JetEstimate, estimate
 
 TOP = max(DEGREES) + BIAS_STEP  # the highest degree any candidate fits (its bias jet)
 MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 points per axis
@@ -426,20 +426,6 @@ def lattice_fit(
     return LatticeFit(FixedFit(*(np.reshape(v, shape) for v in (f.K, f.bias, f.var, f.var_bias, f.n))), R, D)
 
 
-def _estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
-    """The error bar E = √(bias² + std²) and its parts from a fit (jet.bias_squared's bias²)."""
-    bias2 = bias_squared(f.bias, f.var_bias)
-    return JetEstimate(
-        K=f.K,
-        E=np.sqrt(bias2 + f.var),
-        bias=np.sqrt(bias2),
-        std=np.sqrt(f.var),
-        radius=np.full(f.K.shape, radius),
-        degree=np.full(f.K.shape, degree),
-        n_samples=f.n,
-    )
-
-
 def lattice_jet_rows(
     points: np.ndarray,
     sigma_pos: float,
@@ -458,12 +444,12 @@ def lattice_jet_rows(
     R, D, (nj, ni) = pl.radius, pl.degree, points.shape[:2]
     if pl.halves is None or D is None or R is None:
         lf = _nowhere((nj, ni), R, D)
-        yield slice(0, nj), _estimate(lf.fit, lf.radius, lf.degree)
+        yield slice(0, nj), estimate(lf.fit, lf.radius, lf.degree)
         return
     for r0, f in _bands(points, pl.halves, D, pl.noise, threads):
         rows = len(f.K) // ni
         shaped = FixedFit(*(np.reshape(v, (rows, ni)) for v in (f.K, f.bias, f.var, f.var_bias, f.n)))
-        yield slice(r0, r0 + rows), _estimate(shaped, R, D)
+        yield slice(r0, r0 + rows), estimate(shaped, R, D)
 
 
 def lattice_jet(
@@ -482,4 +468,4 @@ def lattice_jet(
     holds a NaN point, and everywhere on a lattice narrower than 2·MIN_HALF + 1 points. Raises InputError on
     unusable input."""
     lf = lattice_fit(points, sigma_pos, sigma_height, radius, degree, model)
-    return _estimate(lf.fit, lf.radius, lf.degree)
+    return estimate(lf.fit, lf.radius, lf.degree)
