@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,7 +18,9 @@ from . import fit, select
 from . import share as sharing
 from .centres import evaluate
 from .centres import fit_centres as centres_fit
-from .neighbours import Neighbours
+
+if TYPE_CHECKING:  # the k-d tree's SciPy import stays off the lattice jet's path (a run's start-up)
+    from .neighbours import Neighbours
 
 MODELS = ("ambient", "surface")
 DEGREES = (2, 3, 4)
@@ -242,6 +245,8 @@ def jet_curvature(
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
+    from .neighbours import Neighbours
+
     nb = Neighbours(samples, chart=at.shape[1] == 2)
     floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)

@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .fit import n_terms
 
@@ -33,6 +32,8 @@ def spacing(samples: np.ndarray, chart: bool) -> float:
     """The mean spacing 1/√ρ of the samples (in (x, y) for chart queries), ρ the median number of samples per
     unit area in discs of ten nearest-neighbour distances around at most 2000 evenly strided samples: pooled
     passes that overlap have close pairs, and the nearest distance alone would read them as a fine sampling."""
+    from scipy.spatial import cKDTree  # SciPy's import costs more than a small run; the lattice jet never calls this
+
     pts = samples[:, :2] if chart else samples
     probe = pts[:: max(1, len(pts) // 2000)]
     tree = cKDTree(pts)
