@@ -12,9 +12,13 @@ leaving the canvas, axes filling the canvas).
 
 from __future__ import annotations
 
+import io
+import struct
+import zlib
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -61,8 +65,34 @@ def save(fig: Figure, path: Path) -> Figure:
             axis.get_offset_text().set_fontsize(TICK_PT)
         for title in (ax.title, getattr(ax, "_left_title"), getattr(ax, "_right_title")):  # noqa: B009 (no public Text)
             title.set_fontsize(min(TITLE_PT, title.get_fontsize()))
-    fig.savefig(path)
+    raw = io.BytesIO()
+    fig.savefig(raw, format="rgba")  # the very pixels savefig would write as PNG, laid out the same way
+    width, height = int(fig.bbox.width), int(fig.bbox.height)
+    write_png(path, np.frombuffer(raw.getbuffer(), np.uint8).reshape(height, width, 4), fig.dpi)
     return fig
+
+
+def write_png(path: Path, rgba: np.ndarray, dpi: float) -> None:
+    """Write an [h, w, 4] uint8 image as PNG, as RGB when it is opaque, unfiltered rows at zlib level 1:
+    the same pixels as matplotlib's PNG, written in a fifth of the time (its encoder filters every row and
+    compresses at level 6, which took longer than the run it draws), the file about as large."""
+    opaque = bool((rgba[..., 3] == 255).all())
+    pixels = rgba[..., :3] if opaque else rgba
+    rows = np.zeros((pixels.shape[0], pixels.shape[1] * pixels.shape[2] + 1), np.uint8)  # filter byte 0: none
+    rows[:, 1:] = pixels.reshape(pixels.shape[0], -1)
+    ppm = int(dpi / 0.0254 + 0.5)
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/".encode("latin-1")
+    chunks = [
+        (b"IHDR", struct.pack(">IIBBBBB", pixels.shape[1], pixels.shape[0], 8, 2 if opaque else 6, 0, 0, 0)),
+        (b"tEXt", b"Software\0" + software),
+        (b"pHYs", struct.pack(">IIB", ppm, ppm, 1)),
+        (b"IDAT", zlib.compress(rows.data, 1)),
+        (b"IEND", b""),
+    ]
+    with open(path, "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n")
+        for kind, data in chunks:
+            f.write(struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data)))
 
 
 def legend_below(fig: Figure, axes: Any, ncol: int, **kw: Any) -> None:
