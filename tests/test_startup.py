@@ -51,7 +51,8 @@ def test_simulate_without_its_figure_loads_no_sympy_casadi_matplotlib_or_jinja2(
     flags = [str(d), "--param", "a=2", HEAD, *lattice("10", T="2"), "--no-plot", "--out", str(tmp_path / "run")]
     got = loaded(tmp_path, "simulate", *flags)  # the first run of the folder: its library is built too
     assert not tops(got) & set(HEAVY)
-    assert not got & {"scipy.integrate", "scipy.optimize"}  # --reference and the conjugate roots only
+    # --reference and the conjugate roots only; the k-d tree is the scattered-sample jet's, not the lattice's
+    assert not got & {"scipy.integrate", "scipy.optimize", "scipy.spatial"}
 
 
 @pytest.mark.slow
@@ -61,3 +62,4 @@ def test_the_figure_is_drawn_without_pyplot(golden_copy, tmp_path):
     got = loaded(tmp_path, "simulate", *flags)
     assert "matplotlib.figure" in got and (tmp_path / "run" / "formation.png").is_file()
     assert "matplotlib.pyplot" not in got and not tops(got) & {"sympy", "casadi", "jinja2"}
+    assert "scipy.spatial" not in got
