@@ -1,4 +1,6 @@
-"""``geoswarm bench startup``: the paper case through the command line, against a bare NumPy and SciPy import.
+"""``geoswarm bench startup``: the paper case through the command line, each case beside the bare imports
+that are its floor (NumPy for a run without its figure, NumPy and matplotlib's Figure with Agg for one with
+it), and the targets of docs/cli.md ("Start-up") in the note.
 
 Each command runs in a fresh interpreter, as a user runs it; wall and CPU (user + sys) times are the medians
 of the repeats, and the run's own time (``wall_s`` of summary.json) is subtracted to give the start-up.
@@ -17,7 +19,11 @@ from pathlib import Path
 
 from .core import Row, golden_copy, row
 
-BASELINE = "python -c 'import numpy, scipy'"
+NUMPY = "import numpy"
+FIGURE = "import numpy, matplotlib.figure, matplotlib.backends.backend_agg"
+BASELINE = f"python -c '{NUMPY}'"
+FIGURE_BASELINE = f"python -c '{FIGURE}'"
+TARGETS = {"geoswarm --help": 0.1, "paper case --no-plot": 0.2, "paper case with its figure": 0.5}  # wall s
 PAPER = ["--param", "a=2", "--head=0,0,cos(pi/18),sin(pi/18)", "--followers", "100", "--d", "0.1", "--ts", "0.1"]
 PAPER += ["--T", "10"]
 
@@ -54,22 +60,31 @@ def _medians(argv: list[str], repeats: int, out: Path | None = None) -> tuple[fl
     return statistics.median(walls), statistics.median(cpus), run
 
 
+def _note(case: str, repeats: int, cpu: float) -> str:
+    target = f"; target {TARGETS[case]:g} s" if case in TARGETS else ""
+    return f"median of {repeats}; CPU {cpu:.3f} s{target}"
+
+
 def bench_startup(repeats: int = 7) -> list[Row]:
-    """``--help``, and the paper case with and without its figure, beside ``python -c 'import numpy, scipy'``
-    (the floor of any SciPy program): wall medians, with CPU, the run's own time and the start-up in the note."""
-    base_wall, base_cpu, _ = _medians([sys.executable, "-c", "import numpy, scipy"], repeats)
+    """``--help``, and the paper case with and without its figure, each beside the bare imports that are its
+    floor (``import numpy``; with the figure, matplotlib's Figure and Agg too): wall medians, with CPU, the
+    run's own time, the start-up and the target in the note."""
+    floors = {code: _medians([sys.executable, "-c", code], repeats) for code in (NUMPY, FIGURE)}
+    base_wall = floors[NUMPY][0]
     rows = []
     for case, args in (("geoswarm --help", ["--help"]), ("geoswarm simulate --help", ["simulate", "--help"])):
         wall, cpu, _ = _medians([*_geoswarm(), *args], repeats)
-        rows.append(row("startup", case, wall, "s", BASELINE, base_wall, f"median of {repeats}; CPU {cpu:.3f} s"))
+        rows.append(row("startup", case, wall, "s", BASELINE, base_wall, _note(case, repeats, cpu)))
     with golden_copy("sincos") as folder, tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         paper = [*_geoswarm(), "simulate", str(folder), *PAPER, "--force", "--out", str(out)]
         _timed([*paper, "--no-plot"])  # builds the library once, outside the timing
-        for case, extra in (("paper case --no-plot", ["--no-plot"]), ("paper case with its figure", [])):
+        cases = (("paper case --no-plot", ["--no-plot"], NUMPY), ("paper case with its figure", [], FIGURE))
+        for case, extra, floor in cases:
             wall, cpu, run = _medians([*paper, *extra], repeats, out)
             assert run is not None
-            note = f"median of {repeats}; CPU {cpu:.3f} s; run {run:.3f} s, start-up {wall - run:.3f} s"
-            rows.append(row("startup", case, wall, "s", BASELINE, base_wall, note))
-    rows.append(row("startup", BASELINE, base_wall, "s", note=f"median of {repeats}; CPU {base_cpu:.3f} s"))
+            note = f"{_note(case, repeats, cpu)}; run {run:.3f} s, start-up {wall - run:.3f} s"
+            rows.append(row("startup", case, wall, "s", f"python -c '{floor}'", floors[floor][0], note))
+    for code, (wall, cpu, _) in floors.items():
+        rows.append(row("startup", f"python -c '{code}'", wall, "s", note=f"median of {repeats}; CPU {cpu:.3f} s"))
     return rows
