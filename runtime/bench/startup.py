@@ -61,6 +61,7 @@ def _medians(argv: list[str], repeats: int, out: Path | None = None) -> tuple[fl
 
 
 def _note(case: str, repeats: int, cpu: float) -> str:
+    """A row's note: the repeats, the CPU median and the case's target (docs/cli.md, "Start-up")."""
     target = f"; target {TARGETS[case]:g} s" if case in TARGETS else ""
     return f"median of {repeats}; CPU {cpu:.3f} s{target}"
 
@@ -79,7 +80,10 @@ def bench_startup(repeats: int = 7) -> list[Row]:
         out = Path(tmp) / "run"
         paper = [*_geoswarm(), "simulate", str(folder), *PAPER, "--force", "--out", str(out)]
         _timed([*paper, "--no-plot"])  # builds the library once, outside the timing
-        cases = (("paper case --no-plot", ["--no-plot"], NUMPY), ("paper case with its figure", [], FIGURE))
+        cases: tuple[tuple[str, list[str], str], ...] = (
+            ("paper case --no-plot", ["--no-plot"], NUMPY),
+            ("paper case with its figure", [], FIGURE),
+        )
         for case, extra, floor in cases:
             wall, cpu, run = _medians([*paper, *extra], repeats, out)
             assert run is not None
