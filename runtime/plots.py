@@ -15,15 +15,16 @@ from __future__ import annotations
 import io
 import struct
 import zlib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
 import numpy as np
-from matplotlib.collections import LineCollection
-from matplotlib.figure import Figure
-from matplotlib.layout_engine import ConstrainedLayoutEngine
-from matplotlib.patches import Rectangle
+
+if TYPE_CHECKING:  # matplotlib loads with the first figure: a run whose figure a drawer process draws needs none
+    from matplotlib.figure import Figure
 
 PRINT_WIDTH = 7.2  # inches: the full text width of a two-column page
 DPI = 200  # 1440 px across
@@ -52,6 +53,8 @@ def run_title(config: dict[str, Any], extra: str = "") -> str:
 def print_figure(height: float, constrained: bool = True) -> Figure:
     """A Figure PRINT_WIDTH × ``height`` inches at DPI, laid out by matplotlib's constrained layout unless
     ``constrained`` is false (the caller then places the axes itself, which is cheaper)."""
+    from matplotlib.figure import Figure
+
     return Figure(figsize=(PRINT_WIDTH, height), dpi=DPI, layout="constrained" if constrained else None)
 
 
@@ -76,6 +79,8 @@ def write_png(path: Path, rgba: np.ndarray, dpi: float) -> None:
     """Write an [h, w, 4] uint8 image as PNG, as RGB when it is opaque, unfiltered rows at zlib level 1:
     the same pixels as matplotlib's PNG, written in a fifth of the time (its encoder filters every row and
     compresses at level 6, which took longer than the run it draws), the file about as large."""
+    import matplotlib
+
     opaque = bool((rgba[..., 3] == 255).all())
     pixels = rgba[..., :3] if opaque else rgba
     rows = np.zeros((pixels.shape[0], pixels.shape[1] * pixels.shape[2] + 1), np.uint8)  # filter byte 0: none
@@ -105,6 +110,8 @@ def legend_below(fig: Figure, axes: Any, ncol: int, **kw: Any) -> None:
 
 
 def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = None, cbar: bool = True) -> Any:
+    from matplotlib.collections import LineCollection
+
     x, K = arrays["x"], arrays["K"]
     T = x.shape[0]
     every = every or max(1, T // 10)
@@ -143,12 +150,33 @@ def _formation_axes(ax: Any, arrays: dict[str, np.ndarray], every: int | None = 
     return sc
 
 
-def formation_figure(arrays: dict[str, np.ndarray], path: Path, title: str = "") -> Figure:
-    """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K.
+# Who draws formation_figure's figure instead of this process: (arrays, path, title) -> drawn (formation_drawn_by).
+FormationDrawer = Callable[[dict[str, np.ndarray], Path, str], bool]
+_FORMATION_DRAWER: ContextVar[FormationDrawer | None] = ContextVar("formation_drawer", default=None)
+
+
+@contextmanager
+def formation_drawn_by(draw: FormationDrawer) -> Iterator[None]:
+    """Within the block, :func:`formation_figure` hands its figure to ``draw(arrays, path, title)`` (the CLI's
+    drawer process, which imports matplotlib while the run computes); when ``draw`` returns False the figure
+    is drawn here after all, so the file is the same either way."""
+    token = _FORMATION_DRAWER.set(draw)
+    try:
+        yield
+    finally:
+        _FORMATION_DRAWER.reset(token)
+
+
+def formation_figure(arrays: dict[str, np.ndarray], path: Path, title: str = "") -> Figure | None:
+    """Chart view of the lattice: head path, orthogonal geodesics every ~T/10, followers coloured by K; the
+    Figure, or None when the drawer of :func:`formation_drawn_by` wrote ``path``.
 
     Drawn on every ``simulate``, so it is kept cheap: fixed margins and legend place (``tight_layout`` and
     ``loc="best"`` measure every artist, which cost more than the run itself).
     """
+    draw = _FORMATION_DRAWER.get()
+    if draw is not None and draw(arrays, path, title):
+        return None
     fig = print_figure(5.6, constrained=False)
     fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.9)
     ax = fig.subplots()
@@ -225,6 +253,8 @@ def _root_points(arrays: dict[str, np.ndarray], roots: dict[str, list[float]], d
 def conjugate_figure(result: dict[str, Any], d: float, path: Path, title: str) -> Figure:
     """Formation with the zeros of J marked and an enlargement around the first one (top), J(s) per geodesic
     (bottom)."""
+    from matplotlib.patches import Rectangle
+
     arrays, roots = result["arrays"], result["roots"]
     pts = _root_points(arrays, roots, d)
     fig = print_figure(7.4)
@@ -286,6 +316,8 @@ def striction_figure(arrays: dict[str, np.ndarray], agent: int, names: list[str]
     axk.set_ylabel(f"curvature at follower {agent}")
     axk.set_title("chart_vector reads 0 on the striction curve;\nmetric-based estimators track K")
     axk.grid(alpha=0.3)
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
     engine = fig.get_layout_engine()
     if isinstance(engine, ConstrainedLayoutEngine):
         engine.set(wspace=0.08)  # the colour bar's label clear of the next panel's

@@ -5,6 +5,7 @@ assert on that set, never on a time (the timings are `geoswarm bench startup`'s)
 """
 
 import json
+import os
 import subprocess
 import sys
 
@@ -26,10 +27,12 @@ HEAVY = ("sympy", "mpmath", "casadi", "matplotlib", "PIL", "jinja2", "tqdm", "da
 HEAD = "--head=0,0,cos(pi/18),sin(pi/18)"  # the paper's: read without SymPy
 
 
-def loaded(tmp_path, *args: str) -> set[str]:
-    """The modules ``geoswarm ARGS...`` has imported when it returns (it must succeed)."""
+def loaded(tmp_path, *args: str, env: dict[str, str] | None = None) -> set[str]:
+    """The modules ``geoswarm ARGS...`` has imported when it returns (it must succeed), ``env`` added to
+    its environment."""
     out = tmp_path / "modules.json"
-    proc = subprocess.run([sys.executable, "-c", PROBE, str(out), *args], capture_output=True, text=True)
+    argv = [sys.executable, "-c", PROBE, str(out), *args]
+    proc = subprocess.run(argv, capture_output=True, text=True, env={**os.environ, **(env or {})})
     record = json.loads(out.read_text())
     assert record["code"] in (0, None), proc.stderr
     return set(record["modules"])
@@ -56,10 +59,44 @@ def test_simulate_without_its_figure_loads_no_sympy_casadi_matplotlib_or_jinja2(
 
 
 @pytest.mark.slow
-def test_the_figure_is_drawn_without_pyplot(golden_copy, tmp_path):
+def test_the_figure_is_drawn_by_a_forked_drawer_without_pyplot_and_the_same_bytes(golden_copy, tmp_path):
+    """The run's process loads no matplotlib (its drawer does, while the run computes); drawn here instead
+    (GEOSWARM_FIGURE_PROCESS=0) it loads Figure and Agg, never pyplot, and writes the same file."""
     d = golden_copy("sincos")
-    flags = [str(d), HEAD, *lattice("10", T="2"), "--force", "--out", str(tmp_path / "run")]
-    got = loaded(tmp_path, "simulate", *flags)
-    assert "matplotlib.figure" in got and (tmp_path / "run" / "formation.png").is_file()
-    assert "matplotlib.pyplot" not in got and not tops(got) & {"sympy", "casadi", "jinja2"}
-    assert "scipy.spatial" not in got
+    flags = [str(d), HEAD, *lattice("10", T="2"), "--force"]
+    forked = loaded(tmp_path, "simulate", *flags, "--out", str(tmp_path / "forked"))
+    assert not tops(forked) & {"matplotlib", "PIL", "scipy", "sympy", "casadi", "jinja2"}
+    here = loaded(tmp_path, "simulate", *flags, "--out", str(tmp_path / "here"), env={"GEOSWARM_FIGURE_PROCESS": "0"})
+    assert "matplotlib.figure" in here and "matplotlib.pyplot" not in here
+    assert not tops(here) & {"sympy", "casadi", "jinja2"} and "scipy.spatial" not in here
+    png = (tmp_path / "forked" / "formation.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and png == (tmp_path / "here" / "formation.png").read_bytes()
+
+
+def test_a_drawer_sent_no_figure_is_ended_and_reaped():
+    from geoswarm.runtime.cli.drawer import Drawer
+
+    drawer = Drawer()
+    pid = drawer._pid
+    drawer.close()
+    assert drawer._pid is None
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, os.WNOHANG)  # already reaped: no zombie left behind
+
+
+def test_a_drawer_that_died_leaves_the_figure_to_this_process(tmp_path):
+    import signal
+
+    import numpy as np
+
+    from geoswarm.runtime import plots
+    from geoswarm.runtime.cli.drawer import Drawer
+
+    t = np.linspace(0, 1, 11)[:, None]
+    x = np.stack([t + np.arange(4) * 0.1, t * 0.5 + np.zeros(4)], axis=-1)
+    drawer = Drawer()
+    os.kill(drawer._pid, signal.SIGKILL)
+    with plots.formation_drawn_by(drawer.draw):
+        fig = plots.formation_figure({"x": x, "K": np.ones(x.shape[:2])}, tmp_path / "f.png", "t")
+    drawer.close()
+    assert fig is not None and (tmp_path / "f.png").stat().st_size > 10_000

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
+from .drawer import figure_drawer
 from .inputs import (
     build_precision,
     check_out,
@@ -109,7 +110,8 @@ def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     handle = _opened(args)
     cfg = swarm_config(args, handle.manifest)
     compress = args.npz == "compressed"
-    summary = simulate(handle, cfg, args.out, args.backend, not args.no_plot, args.force, compress, not args.json)
+    with figure_drawer(not args.no_plot):  # matplotlib's import on the other core while the run computes
+        summary = simulate(handle, cfg, args.out, args.backend, not args.no_plot, args.force, compress, not args.json)
     return _finished(summary, args.out)
 
 
