@@ -197,9 +197,9 @@ def test_the_swarm_refuses_a_lorentzian_surface(tmp_path):
 
 
 def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_path):
-    """simulate with plain numbers imports no SymPy (its import costs more than a run), and SciPy only for the
-    jet estimator's neighbour search (geoswarm.runtime.sensing); --no-plot --npz plain writes no figure and
-    an uncompressed agents.npz with the same arrays."""
+    """simulate with plain numbers imports no SymPy (its import costs more than a run) and no SciPy (the jet
+    estimator runs on the lattice, geoswarm.runtime.sensing, with no k-d tree); --no-plot --npz plain writes
+    no figure and an uncompressed agents.npz with the same arrays."""
     import json
     import subprocess
     import sys
@@ -220,7 +220,7 @@ def test_a_run_command_reads_a_folder_without_sympy_or_scipy(golden_copy, tmp_pa
         capture_output=True,
         text=True,
     )
-    assert "LOADED False True True" in proc.stdout, proc.stderr
+    assert "LOADED False False True" in proc.stdout, proc.stderr
     assert not (tmp_path / "r" / "formation.png").exists()
     with zipfile.ZipFile(tmp_path / "r" / "agents.npz") as z:
         assert all(info.compress_type == zipfile.ZIP_STORED for info in z.infolist())
