@@ -3,7 +3,7 @@
 matplotlib's import is longer than the paper case's run; a process forked when the run starts spends that
 import on the other core, then draws the figure from the arrays it is sent (the same code and bytes as
 drawing here: :func:`geoswarm.runtime.plots.formation_figure`). Where a fork is not safe or not possible
-(no ``os.fork``, other Python threads running, ``GEOSWARM_FIGURE_PROCESS=0``), or the process fails, the
+(not Linux, other Python threads running, ``GEOSWARM_FIGURE_PROCESS=0``), or the process fails, the
 figure is drawn in this process as before.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -103,10 +104,11 @@ class Drawer:
 
 
 def forking_is_safe() -> bool:
-    """Whether a drawer may be forked here: the OS can fork, no other Python thread runs (a lock one holds
-    would stay held in the child), and ``GEOSWARM_FIGURE_PROCESS`` is not ``0``."""
+    """Whether a drawer may be forked here: on Linux (macOS's system libraries are not fork-safe, and
+    Windows has no fork), with no other Python thread running (a lock one holds would stay held in the
+    child), and ``GEOSWARM_FIGURE_PROCESS`` not ``0``."""
     wanted = os.environ.get("GEOSWARM_FIGURE_PROCESS", "1") != "0"
-    return wanted and hasattr(os, "fork") and threading.active_count() == 1
+    return wanted and sys.platform.startswith("linux") and threading.active_count() == 1
 
 
 @contextmanager
