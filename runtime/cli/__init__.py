@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from geoswarm.codegen.errors import GeoswarmError, InputError
 
-from .drawer import figure_drawer
 from .inputs import (
     build_precision,
     check_out,
@@ -106,6 +105,8 @@ def _opened(args: argparse.Namespace) -> Folder:
 
 def cmd_simulate(args: argparse.Namespace) -> SimulateSummary:
     from geoswarm.runtime.swarm import simulate
+
+    from .drawer import figure_drawer
 
     handle = _opened(args)
     cfg = swarm_config(args, handle.manifest)
