@@ -7,6 +7,7 @@ the domain conditions a function must check); ``c_emit`` only decides what to pr
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
@@ -33,6 +34,28 @@ class RealPrinter(C99CodePrinter):
         self.math = {fn: f"{self.macro}_{fn.upper()}" for fn in MATH_FUNCS}
         super().__init__(settings={"user_functions": dict(self.math)})
         self.names = names
+        self._memo: dict[sp.Basic, str] = {}
+
+    def doprint(self, expr: Any, assign_to: Any = None) -> str:
+        """SymPy's ``doprint``, memoised (the fused kernel and the steppers print the outputs of other
+        functions again), and without its rewrite of ``re`` nodes when there are none: that rewrite rebuilds
+        the whole tree and was a third of the printing time."""
+        if assign_to is not None or not isinstance(expr, sp.Basic):
+            return str(super().doprint(expr, assign_to))
+        text = self._memo.get(expr)
+        if text is None:
+            text = self._memo[expr] = self._plain(expr) if not expr.has(sp.re) else str(super().doprint(expr))
+        return text
+
+    def _plain(self, expr: sp.Basic) -> str:
+        """``doprint`` for a tree without ``re``: the same text, falling back to SymPy's own when the
+        printer had anything to say beside the code (an unsupported node, a named number constant)."""
+        self._not_supported: set[Any] = set()
+        self._number_symbols: set[Any] = set()
+        lines = self._print(expr).splitlines()
+        if self._not_supported or self._number_symbols:
+            return str(super().doprint(expr))
+        return "\n".join(self._format_code(lines))
 
     def lit(self, value: float) -> str:
         """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""

@@ -17,7 +17,7 @@ size of F or g instead of a 30-digit ``evalf`` of the whole derived tree.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import combinations_with_replacement
 from typing import Any
@@ -39,39 +39,54 @@ STEP_FRACTION = 1 / 40
 DRIFT_STEPS = 25  # coarse steps of the speed-drift check (the fine run takes twice as many of half the step)
 
 
-def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[Any, Any, Any]:
-    """g_ij, ∂_k g_ij and ∂_k∂_l g_ij at ``point`` as nested lists of mpf (``_d[i][j][k]``, ``_dd[i][j][k][l]``)."""
+Jets = Callable[[list[Any], list[Any]], tuple[Any, Any, Any]]
+
+
+def jet_function(geom: Geometry) -> Jets:
+    """``(point, params) ↦`` g_ij, ∂_k g_ij and ∂_k∂_l g_ij there as nested lists of mpf (``dg[i][j][k]``,
+    ``ddg[i][j][k][l]``), the derivatives taken and lambdified once: the self-test evaluates it at two points,
+    and lambdify and the derivatives are most of its cost."""
     n, x = geom.dim, geom.coords
     args = (*x, *geom.params)
     src = geom.source
     if isinstance(src, Potential):
         # g = I + ∇F ∇Fᵀ: every derivative of g is a product of derivatives of F up to order three.
         idx = [c for order in (1, 2, 3) for c in combinations_with_replacement(range(n), order)]
-        exprs = [sp.diff(src.F, *[x[i] for i in c]) for c in idx]
-        vals = dict(zip(idx, sp.lambdify(args, exprs, "mpmath")(*point, *params), strict=True))
-
-        def D(*c: int) -> Any:
-            return vals[tuple(sorted(c))]
-
-        g = [[int(i == j) + D(i) * D(j) for j in range(n)] for i in range(n)]
-        dg = [[[D(i, k) * D(j) + D(i) * D(j, k) for k in range(n)] for j in range(n)] for i in range(n)]
-        ddg = [
-            [
-                [
-                    [D(i, k, l) * D(j) + D(i, k) * D(j, l) + D(i, l) * D(j, k) + D(i) * D(j, k, l) for l in range(n)]
-                    for k in range(n)
-                ]
-                for j in range(n)
-            ]
-            for i in range(n)
-        ]
-        return g, dg, ddg
+        fn = sp.lambdify(args, [sp.diff(src.F, *[x[i] for i in c]) for c in idx], "mpmath")
+        return lambda point, params: _graph_jets(n, dict(zip(idx, fn(*point, *params), strict=True)))
     pairs = [(i, j) for i in range(n) for j in range(i, n)]
     kl = list(combinations_with_replacement(range(n), 2))
     exprs = [src.g[i, j] for i, j in pairs]
     exprs += [sp.diff(src.g[i, j], x[k]) for i, j in pairs for k in range(n)]
     exprs += [sp.diff(src.g[i, j], x[k], x[l]) for i, j in pairs for k, l in kl]
-    it = iter(sp.lambdify(args, exprs, "mpmath")(*point, *params))
+    fn = sp.lambdify(args, exprs, "mpmath")
+    return lambda point, params: _general_jets(n, pairs, kl, fn(*point, *params))
+
+
+def _graph_jets(n: int, vals: dict[tuple[int, ...], Any]) -> tuple[Any, Any, Any]:
+    """The jets of g = I + ∇F ∇Fᵀ from F's derivatives ``vals`` (keyed by sorted index tuples)."""
+
+    def D(*c: int) -> Any:
+        return vals[tuple(sorted(c))]
+
+    g = [[int(i == j) + D(i) * D(j) for j in range(n)] for i in range(n)]
+    dg = [[[D(i, k) * D(j) + D(i) * D(j, k) for k in range(n)] for j in range(n)] for i in range(n)]
+    ddg = [
+        [
+            [
+                [D(i, k, l) * D(j) + D(i, k) * D(j, l) + D(i, l) * D(j, k) + D(i) * D(j, k, l) for l in range(n)]
+                for k in range(n)
+            ]
+            for j in range(n)
+        ]
+        for i in range(n)
+    ]
+    return g, dg, ddg
+
+
+def _general_jets(n: int, pairs: list[tuple[int, int]], kl: list[tuple[int, int]], values: Any) -> tuple[Any, Any, Any]:
+    """The jets of a metric from its upper triangle's values, first and second derivatives, in that order."""
+    it = iter(values)
     G = {p: next(it) for p in pairs}
     dG = {(p, k): next(it) for p in pairs for k in range(n)}
     ddG = {(p, k, l): next(it) for p in pairs for k, l in kl}
@@ -88,11 +103,15 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
     return g, dg, ddg
 
 
-def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple[dict[str, Any], dict[str, Any], Any]:
+def _curvature(
+    geom: Geometry, point: list[float], params: list[float], jets: Jets | None = None
+) -> tuple[dict[str, Any], dict[str, Any], Any]:
     """S (and K) at ``point``, for each the sum of the absolute values of the terms it adds up (the size its
-    rounding error is relative to: S of a flat metric is 0, its terms are not), and g there."""
+    rounding error is relative to: S of a flat metric is 0, its terms are not), and g there; ``jets`` is
+    :func:`jet_function` of ``geom`` when the caller evaluates it at several points."""
     n = geom.dim
-    g, dg, ddg = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
+    jets = jets or jet_function(geom)
+    g, dg, ddg = jets([mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
     gi = mpmath.matrix(g) ** -1
     low = [[[(dg[a][c][b] + dg[a][b][c] - dg[b][c][a]) / 2 for c in range(n)] for b in range(n)] for a in range(n)]
     up = [[[sum(gi[e, a] * low[a][b][c] for a in range(n)) for c in range(n)] for b in range(n)] for e in range(n)]
@@ -189,11 +208,13 @@ def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCa
     box = [geom.source.domain[c.name] for c in geom.coords]
     ell = length_scale(geom.source, param_values, geom.params)
     cases: list[SelftestCase] = []
+    with mpmath.workdps(DPS):
+        jets = jet_function(geom)
     for frac in FRACTIONS:
         pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
         try:
             with mpmath.workdps(DPS):
-                values, sizes, g = _curvature(geom, pt, param_values)
+                values, sizes, g = _curvature(geom, pt, param_values, jets)
                 if not _defined_at(geom, pt, param_values):
                     continue  # F or g is not real there (the C says outside): no reference there
                 h = drift_step([[mpmath.re(v) for v in row] for row in g], ell)
