@@ -10,7 +10,7 @@ Symmetries (Γ^a_bc = Γ^a_cb, R^e_bcd = −R^e_bdc) halve the work.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 from typing import Any
@@ -72,13 +72,15 @@ class Geometry:
 
     ``christoffel[a, b, c] = Γ^a_bc``, ``riemann[e, b, c, d] = R^e_bcd``,
     ``riemann_lower[a, b, c, d] = R_abcd``, ``dchristoffel[a, b, c, d] = ∂_d Γ^a_bc``.
+    ``dchristoffel_of`` builds ∂Γ on first use: no generated function of a graph needs it (its Jacobi
+    right-hand side has a closed form), and its n⁴ entries were a third of a graph's derivation.
     """
 
     source: Potential | Metric
     metric: sp.Matrix
     metric_inv: sp.Matrix
     christoffel: sp.Array
-    dchristoffel: sp.Array
+    dchristoffel_of: Callable[[], sp.Array]
     riemann: sp.Array
     riemann_lower: sp.Array
     ricci: sp.Matrix
@@ -89,6 +91,14 @@ class Geometry:
     method: str = "closed"
     kernel: tuple[str, ...] | None = None  # the fused kernel's parts; None: every point quantity
     _specs: list[FunctionSpec] | None = field(default=None, repr=False)
+    _dchristoffel: sp.Array | None = field(default=None, repr=False)
+
+    @property
+    def dchristoffel(self) -> sp.Array:
+        """∂_d Γ^a_bc at ``[a, b, c, d]``, built on first use."""
+        if self._dchristoffel is None:
+            self._dchristoffel = self.dchristoffel_of()
+        return self._dchristoffel
 
     @property
     def coords(self) -> tuple[sp.Symbol, ...]:
@@ -108,13 +118,15 @@ class Geometry:
         Uses the antisymmetry of R in (a,b) and (c,d): the numerator is
         Σ_{a<b, c<d} R_abcd ω^ab ω^cd with ω^ab = u^a v^b − u^b v^a.
         """
-        n, R, g = self.dim, self.riemann_lower, self.metric
+        n, R, g = self.dim, flat_entries(self.riemann_lower), self.metric
         pairs = list(combinations(range(n), 2))
         omega = {(a, b): u[a] * v[b] - u[b] * v[a] for a, b in pairs}
-        num = sum(R[a, b, c, d] * omega[a, b] * omega[c, d] for a, b in pairs for c, d in pairs)
+        num = sp.Add(
+            *(R[((a * n + b) * n + c) * n + d] * omega[a, b] * omega[c, d] for a, b in pairs for c, d in pairs)
+        )
 
         def guv(s: Sequence[Any], t: Sequence[Any]) -> sp.Expr:
-            return sum(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n))
+            return sp.Add(*(g[i, j] * s[i] * t[j] for i in range(n) for j in range(n)))
 
         return num / (guv(u, u) * guv(v, v) - guv(u, v) ** 2)
 
@@ -131,10 +143,7 @@ class Geometry:
 
     def _functions(self) -> list[FunctionSpec]:
         n, x = self.dim, self.coords
-
-        def flat(arr: Any) -> tuple[sp.Expr, ...]:
-            return tuple(sp.flatten(arr))
-
+        flat = flat_entries
         v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
         u, w = state_symbols("u", n), state_symbols("w", n)
         specs = []
@@ -191,6 +200,14 @@ class Geometry:
 Parts = tuple[Any, ...]  # the derivation's intermediate tuples (matrices, arrays, expressions)
 
 
+def flat_entries(arr: Any) -> tuple[sp.Expr, ...]:
+    """The entries of a matrix or an N-dim array in row-major order. A dense SymPy array holds them as its
+    first argument: reading that is a thousand times faster than indexing (``sp.flatten`` indexes)."""
+    if isinstance(arr, sp.ImmutableDenseNDimArray):
+        return tuple(arr.args[0])
+    return tuple(sp.flatten(arr))
+
+
 def _sym_array(n: int, rank: int, fill: list[sp.Expr]) -> sp.Array:
     return sp.ImmutableDenseNDimArray(fill, (n,) * rank)
 
@@ -202,13 +219,13 @@ def _first_index(M: Any, T: Any, n: int) -> sp.Array:
     Array costs more than the products).
     """
     m = [[M[i, j] for j in range(n)] for i in range(n)]
-    t = list(sp.flatten(T)) if isinstance(T, sp.NDimArray) else [T[k] for k in _indices(n)]
+    t = flat_entries(T) if isinstance(T, sp.NDimArray) else [T[k] for k in _indices(n)]
     out: list[sp.Expr] = [sp.S.Zero] * n**4
     for x in range(n):
         for b in range(n):
             for c in range(n):
                 for d in range(c + 1, n):
-                    val = sum(m[x][a] * t[((a * n + b) * n + c) * n + d] for a in range(n))
+                    val = sp.Add(*(m[x][a] * t[((a * n + b) * n + c) * n + d] for a in range(n)))
                     out[((x * n + b) * n + c) * n + d] = val
                     out[((x * n + b) * n + d) * n + c] = -val
     return _sym_array(n, 4, out)
@@ -230,19 +247,20 @@ def _gamma_contract(
     n = len(x)
 
     def quad(a: int, s: Sequence[sp.Symbol], t: Sequence[sp.Symbol]) -> sp.Expr:  # Σ_bc Γ^a_bc s^b t^c
-        return sum(G[a, b, c] * s[b] * t[c] for b in range(n) for c in range(n))
+        return sp.Add(*(G[a, b, c] * s[b] * t[c] for b in range(n) for c in range(n)))
 
     acc = [-quad(a, v, v) for a in range(n)]
     jacc = [
         -2 * quad(a, v, Jd)
-        - sum(dG[a, b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n))
+        - sp.Add(*(dG[a, b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n)))
         for a in range(n)
     ]
     return tuple(v) + tuple(acc), tuple(v) + tuple(acc) + tuple(Jd) + tuple(jacc)
 
 
 def _graph_parts(pot: Potential) -> Parts:
-    """Closed forms for the graph of F: returns g, g⁻¹, Γ, ∂Γ, R_lower, K and the two ODE right-hand sides."""
+    """Closed forms for the graph of F: returns g, g⁻¹, Γ, a function building ∂Γ, R_lower, K and the two ODE
+    right-hand sides."""
     x, F, n = pot.coords, pot.F, pot.dim
     d1 = [sp.diff(F, xi) for xi in x]
     d2 = {}
@@ -256,23 +274,26 @@ def _graph_parts(pot: Potential) -> Parts:
                 val = sp.diff(d2[i, j], x[k])
                 for key in {(i, j, k), (i, k, j), (j, i, k), (j, k, i), (k, i, j), (k, j, i)}:
                     d3[key] = val
-    W2 = 1 + sum(f * f for f in d1)
+    W2 = 1 + sp.Add(*(f * f for f in d1))
     iW2 = 1 / W2
     g = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) + d1[i] * d1[j])
     ginv = sp.Matrix(n, n, lambda i, j: sp.KroneckerDelta(i, j) - d1[i] * d1[j] * iW2)
     G = _sym_array(n, 3, [d1[a] * d2[b, c] * iW2 for a in range(n) for b in range(n) for c in range(n)])
-    dW2 = [2 * sum(d1[k] * d2[k, d] for k in range(n)) for d in range(n)]
-    dG = _sym_array(
-        n,
-        4,
-        [
-            (d2[a, d] * d2[b, c] + d1[a] * d3[b, c, d]) * iW2 - d1[a] * d2[b, c] * dW2[d] * iW2**2
-            for a in range(n)
-            for b in range(n)
-            for c in range(n)
-            for d in range(n)
-        ],
-    )
+    dW2 = [2 * sp.Add(*(d1[k] * d2[k, d] for k in range(n))) for d in range(n)]
+
+    def dG() -> sp.Array:
+        return _sym_array(
+            n,
+            4,
+            [
+                (d2[a, d] * d2[b, c] + d1[a] * d3[b, c, d]) * iW2 - d1[a] * d2[b, c] * dW2[d] * iW2**2
+                for a in range(n)
+                for b in range(n)
+                for c in range(n)
+                for d in range(n)
+            ],
+        )
+
     Rl = _sym_array(
         n,
         4,
@@ -289,12 +310,12 @@ def _graph_parts(pot: Potential) -> Parts:
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
 
     def hess(s: Sequence[Any], t: Sequence[Any]) -> sp.Expr:
-        return sum(d2[b, c] * s[b] * t[c] for b in range(n) for c in range(n))
+        return sp.Add(*(d2[b, c] * s[b] * t[c] for b in range(n) for c in range(n)))
 
     Q = hess(v, v)
-    dQ = sum(d3[b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n))
-    dW2J = sum(dW2[d] * J[d] for d in range(n))
-    HJ = [sum(d2[a, d] * J[d] for d in range(n)) for a in range(n)]
+    dQ = sp.Add(*(d3[b, c, d] * v[b] * v[c] * J[d] for b in range(n) for c in range(n) for d in range(n)))
+    dW2J = sp.Add(*(dW2[d] * J[d] for d in range(n)))
+    HJ = [sp.Add(*(d2[a, d] * J[d] for d in range(n))) for a in range(n)]
     acc = [-d1[a] * Q * iW2 for a in range(n)]
     jacc = [
         -2 * d1[a] * hess(v, Jd) * iW2 - (HJ[a] * Q + d1[a] * dQ) * iW2 + d1[a] * Q * dW2J * iW2**2 for a in range(n)
@@ -321,6 +342,10 @@ def _general_parts(source: Potential | Metric) -> Parts:
     return g, ginv, G, dG, Rl, K, geo, jac, Ru
 
 
+def _constant(value: sp.Array) -> Callable[[], sp.Array]:
+    return lambda: value
+
+
 def derive(source: Potential | Metric, method: str = "auto", kernel: Sequence[str] | None = None) -> Geometry:
     """Derive the geometry of docs/conventions.md for a potential's graph or a general metric.
 
@@ -336,19 +361,21 @@ def derive(source: Potential | Metric, method: str = "auto", kernel: Sequence[st
     kernel_parts(kernel, n)  # a bad name fails before the derivation's work
     closed = isinstance(source, Potential) and method != "general"
     if isinstance(source, Potential) and closed:
-        g, ginv, G, dG, Rl, K, geo, jac = _graph_parts(source)
+        g, ginv, G, dG_of, Rl, K, geo, jac = _graph_parts(source)
         R = _first_index(ginv, Rl, n)
     else:
         g, ginv, G, dG, Rl, K, geo, jac, Ru = _general_parts(source)
+        dG_of = _constant(dG)
         R = _sym_array(n, 4, [Ru[e, b, c, d] for e in range(n) for b in range(n) for c in range(n) for d in range(n)])
-    ricci = sp.Matrix(n, n, lambda b, d: sum(R[a, b, a, d] for a in range(n)))
-    scalar = sum(ginv[b, d] * ricci[b, d] for b in range(n) for d in range(n))
+    Rf = flat_entries(R)
+    ricci = sp.Matrix(n, n, lambda b, d: sp.Add(*(Rf[((a * n + b) * n + a) * n + d] for a in range(n))))
+    scalar = sp.Add(*(ginv[b, d] * ricci[b, d] for b in range(n) for d in range(n)))
     return Geometry(
         source=source,
         metric=g,
         metric_inv=ginv,
         christoffel=G,
-        dchristoffel=dG,
+        dchristoffel_of=dG_of,
         riemann=R,
         riemann_lower=Rl,
         ricci=ricci,
