@@ -17,7 +17,7 @@ from typing import Any
 
 import sympy as sp
 
-from .c_printer import MATH_FUNCS, RealPrinter, domain_conditions
+from .c_printer import MATH_FUNCS, RealPrinter, domain_conditions, shared_cse
 from .c_templates import render, static_c
 from .geometry import FunctionSpec, Geometry, state_symbols
 from .names import ABI_VERSION, FORMAT_VERSION
@@ -87,7 +87,7 @@ class _SharedCSE:
     @classmethod
     def of(cls, specs: list[FunctionSpec], names: dict[sp.Symbol, str], prefix: str) -> _SharedCSE:
         exprs = list(dict.fromkeys(sp.sympify(o) for s in specs for o in s.outputs))
-        temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_t"), order="canonical")
+        temps, reduced = shared_cse(exprs)
         temp_names = {sym: f"t{k}" for k, (sym, _) in enumerate(temps)}
         printer = RealPrinter(prefix, {**names, **temp_names})
         real = f"{prefix}_real"

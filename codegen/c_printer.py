@@ -7,9 +7,12 @@ the domain conditions a function must check); ``c_emit`` only decides what to pr
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import sympy as sp
+import sympy.core.sorting as sorting
 from sympy.printing.c import C99CodePrinter
 
 from .errors import InputError
@@ -117,3 +120,32 @@ def domain_conditions(expr: sp.Basic) -> list[sp.Expr]:
         elif isinstance(node, (sp.asin, sp.acos)) and not node.args[0].is_number:
             conds.append(1 - node.args[0] ** 2)
     return list(dict.fromkeys(conds))
+
+
+@contextmanager
+def _memoised_node_count() -> Iterator[None]:
+    """SymPy's ``ordered`` (which the canonical CSE calls on the arguments of every Add and Mul it rebuilds)
+    first sorts by node count, and recounts each argument's whole subtree every time: on a big API that
+    recounting was a quarter of the CSE. A memoised count is the same pure function, so the CSE's result is
+    unchanged; it is swapped in only while :func:`shared_cse` runs."""
+    original = sorting._node_count
+    memo: dict[sp.Basic, float] = {}
+
+    def count(e: sp.Basic) -> float:
+        value = memo.get(e)
+        if value is None:
+            value = memo[e] = 0.5 if e.is_Float else 1 + sum(map(count, e.args))
+        return value
+
+    sorting._node_count = count
+    try:
+        yield
+    finally:
+        sorting._node_count = original
+
+
+def shared_cse(exprs: list[sp.Basic]) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """SymPy's canonical CSE of ``exprs`` with temporaries ``_t0, _t1, …``: exactly ``sympy.cse``'s result,
+    computed faster (:func:`_memoised_node_count`)."""
+    with _memoised_node_count():
+        return sp.cse(exprs, symbols=sp.numbered_symbols("_t"), order="canonical")
