@@ -181,13 +181,17 @@ def drift_step(g: Any, ell: float) -> float:
     return STEP_FRACTION * ell / speed
 
 
-def _defined_at(geom: Geometry, point: list[float], params: list[float]) -> bool:
-    """True where the source is finite and real: F and ∇F for a graph (g = I + ∇F ∇Fᵀ can be real where F is
-    not), g for a metric."""
+def _defined_at(geom: Geometry, points: list[list[float]], params: list[float]) -> list[bool]:
+    """For each of ``points``, whether the source is finite and real there: F and ∇F for a graph
+    (g = I + ∇F ∇Fᵀ can be real where F is not), g for a metric. One lambdify for all the points; a source
+    that cannot be evaluated is defined nowhere."""
     src, x = geom.source, geom.coords
     exprs = [src.F, *(sp.diff(src.F, c) for c in x)] if isinstance(src, Potential) else list(src.g)
     subs = dict(zip(geom.params, map(sp.Float, params), strict=True))
-    return bool(real_finite(evaluate([e.xreplace(subs) for e in exprs], x, np.array([point])))[0])
+    try:
+        return [bool(ok) for ok in real_finite(evaluate([e.xreplace(subs) for e in exprs], x, np.array(points)))]
+    except (ZeroDivisionError, ValueError, TypeError):
+        return [False] * len(points)
 
 
 @dataclass(frozen=True)
@@ -208,14 +212,17 @@ def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCa
     box = [geom.source.domain[c.name] for c in geom.coords]
     ell = length_scale(geom.source, param_values, geom.params)
     cases: list[SelftestCase] = []
-    with mpmath.workdps(DPS):
-        jets = jet_function(geom)
-    for frac in FRACTIONS:
-        pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
+    points = [[lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)] for frac in FRACTIONS]
+    try:
+        with mpmath.workdps(DPS):
+            jets = jet_function(geom)
+    except (ZeroDivisionError, ValueError, TypeError):
+        return cases  # the source's derivatives cannot be evaluated: no reference anywhere
+    for pt, defined in zip(points, _defined_at(geom, points, param_values), strict=True):
         try:
             with mpmath.workdps(DPS):
                 values, sizes, g = _curvature(geom, pt, param_values, jets)
-                if not _defined_at(geom, pt, param_values):
+                if not defined:
                     continue  # F or g is not real there (the C says outside): no reference there
                 h = drift_step([[mpmath.re(v) for v in row] for row in g], ell)
         except (ZeroDivisionError, ValueError, TypeError):
