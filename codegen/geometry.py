@@ -258,6 +258,23 @@ def _gamma_contract(
     return tuple(v) + tuple(acc), tuple(v) + tuple(acc) + tuple(Jd) + tuple(jacc)
 
 
+def _gauss_lower(d2: dict[tuple[int, int], sp.Expr], iW2: sp.Expr, n: int) -> list[sp.Expr]:
+    """R_abcd = (F_ac F_bd − F_ad F_bc) / W² in row-major order. The four index orders (a,b,c,d), (b,a,d,c),
+    (c,d,a,b), (d,c,b,a) give the same products of the same F_ij, so the same SymPy tree: each is built
+    once and shared (building the n⁴ entries was a quarter of a graph's derivation)."""
+    built: dict[tuple[int, int, int, int], sp.Expr] = {}
+    out = []
+    for a in range(n):
+        for b in range(n):
+            for c in range(n):
+                for d in range(n):
+                    key = min((a, b, c, d), (b, a, d, c), (c, d, a, b), (d, c, b, a))
+                    if key not in built:
+                        built[key] = (d2[a, c] * d2[b, d] - d2[a, d] * d2[b, c]) * iW2
+                    out.append(built[key])
+    return out
+
+
 def _graph_parts(pot: Potential) -> Parts:
     """Closed forms for the graph of F: returns g, g⁻¹, Γ, a function building ∂Γ, R_lower, K and the two ODE
     right-hand sides."""
@@ -294,17 +311,7 @@ def _graph_parts(pot: Potential) -> Parts:
             ],
         )
 
-    Rl = _sym_array(
-        n,
-        4,
-        [
-            (d2[a, c] * d2[b, d] - d2[a, d] * d2[b, c]) * iW2
-            for a in range(n)
-            for b in range(n)
-            for c in range(n)
-            for d in range(n)
-        ],
-    )
+    Rl = _sym_array(n, 4, _gauss_lower(d2, iW2, n))
     K = (d2[0, 0] * d2[1, 1] - d2[0, 1] ** 2) * iW2**2 if n == 2 else None
 
     v, J, Jd = state_symbols("v", n), state_symbols("J", n), state_symbols("Jd", n)
