@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import combinations_with_replacement
+from itertools import combinations_with_replacement, product
 from typing import Any
 
 import mpmath
@@ -116,21 +116,28 @@ def _curvature(
     low = [[[(dg[a][c][b] + dg[a][b][c] - dg[b][c][a]) / 2 for c in range(n)] for b in range(n)] for a in range(n)]
     up = [[[sum(gi[e, a] * low[a][b][c] for a in range(n)) for c in range(n)] for b in range(n)] for e in range(n)]
 
-    def R(a: int, b: int, c: int, d: int, size: bool = False) -> Any:
+    def R(a: int, b: int, c: int, d: int) -> tuple[Any, Any]:  # R_abcd, and the sum of its terms' sizes
         second = [ddg[a][d][b][c], ddg[b][c][a][d], -ddg[b][d][a][c], -ddg[a][c][b][d]]
         # g_ef Γ^e_bc = Γ_f,bc: n products instead of n²
         quad = [t for f in range(n) for t in (low[f][b][c] * up[f][a][d], -low[f][b][d] * up[f][a][c])]
-        if size:
-            return sum(abs(t) for t in second) / 2 + sum(abs(t) for t in quad)
-        return sum(second) / 2 + sum(quad)
+        size = sum(abs(t) for t in second) / 2 + sum(abs(t) for t in quad)
+        return sum(second) / 2 + sum(quad), size
 
-    quads = [(a, b, c, d) for a in range(n) for b in range(n) for c in range(n) for d in range(n) if a != b and c != d]
-    values = {"scalar_curvature": sum(gi[a, c] * gi[b, d] * R(a, b, c, d) for a, b, c, d in quads)}
-    sizes = {"scalar_curvature": sum(abs(gi[a, c] * gi[b, d]) * R(a, b, c, d, True) for a, b, c, d in quads)}
+    # S and its size in one pass, each term's products taken once (summed in the same order as two passes)
+    gl = [[gi[i, j] for j in range(n)] for i in range(n)]
+    value: Any = 0
+    size: Any = 0
+    for a, b, c, d in product(range(n), repeat=4):
+        if a != b and c != d:
+            r, r_size = R(a, b, c, d)
+            w = gl[a][c] * gl[b][d]
+            value, size = value + w * r, size + abs(w) * r_size
+    values, sizes = {"scalar_curvature": value}, {"scalar_curvature": size}
     if n == 2:
         det = mpmath.det(mpmath.matrix(g))
-        values["gaussian_curvature"] = R(0, 1, 0, 1) / det
-        sizes["gaussian_curvature"] = R(0, 1, 0, 1, True) / abs(det)
+        r, r_size = R(0, 1, 0, 1)
+        values["gaussian_curvature"] = r / det
+        sizes["gaussian_curvature"] = r_size / abs(det)
     return values, sizes, g
 
 
