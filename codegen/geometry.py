@@ -216,7 +216,7 @@ def _first_index(M: Any, T: Any, n: int) -> sp.Array:
     """``M_xa T^a_bcd``: moves the first index of a Riemann tensor with g (lower) or g⁻¹ (raise).
 
     Uses the antisymmetry in (c, d) of both sides: half the contractions, on plain lists (indexing a SymPy
-    Array costs more than the products).
+    Array costs more than the products); a zero entry of T (R_aacd) adds nothing, so its product is skipped.
     """
     m = [[M[i, j] for j in range(n)] for i in range(n)]
     t = flat_entries(T) if isinstance(T, sp.NDimArray) else [T[k] for k in _indices(n)]
@@ -225,7 +225,8 @@ def _first_index(M: Any, T: Any, n: int) -> sp.Array:
         for b in range(n):
             for c in range(n):
                 for d in range(c + 1, n):
-                    val = sp.Add(*(m[x][a] * t[((a * n + b) * n + c) * n + d] for a in range(n)))
+                    terms = (t[((a * n + b) * n + c) * n + d] for a in range(n))
+                    val = sp.Add(*(m[x][a] * ta for a, ta in enumerate(terms) if ta is not sp.S.Zero))
                     out[((x * n + b) * n + c) * n + d] = val
                     out[((x * n + b) * n + d) * n + c] = -val
     return _sym_array(n, 4, out)
