@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .codegen import bench_c, bench_codegen
+from .codegen import bench_c, bench_codegen, bench_generate
 from .core import BenchResult, Row, row
 from .dmd import bench_dmd
-from .kernel import bench_generate, bench_kernel
+from .kernel import bench_kernel
 from .m4 import bench_m4
 from .maps import bench_map
 from .metrics import bench_metrics

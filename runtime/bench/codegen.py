@@ -1,16 +1,21 @@
-"""``geoswarm bench codegen`` and ``bench c``: derivation against sympy.diffgeom, C against CasADi and lambdify."""
+"""``geoswarm bench codegen``, ``bench generate`` and ``bench c``: derivation against sympy.diffgeom, generating
+every file against SymForce, C against CasADi and lambdify."""
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from geoswarm.codegen.c_templates import render
 
-from .core import OPT_FLAGS, Row, compile_timer, golden_copy, median_time, row, run_peer, run_timer
+from .core import OPT_FLAGS, Row, compile_timer, golden_copy, median_time, row, run_peer, run_peer_values, run_timer
+from .peers import SYMFORCE_KERNEL
 
 CODEGEN_CASES = [
     ("elliptic", "(x**2+y**2)/a", "x,y", "a"),
@@ -74,6 +79,84 @@ def bench_codegen(repeats: int = 5) -> list[Row]:
                 "timeout" if peer is None else "derive + CasADi emit vs diffgeom Γ, Riemann, scalar",
             )
         )
+    return rows
+
+
+def cyclic(n: int) -> str:
+    """F = Σ sin(xᵢ/a)·cos(xᵢ₊₁/a) + xᵢ²/10 over a cycle of n coordinates: the generation-scaling case."""
+    return " + ".join(f"sin(x{i}/a)*cos(x{(i + 1) % n}/a) + x{i}**2/10" for i in range(n))
+
+
+GENERATE_SIZES = (2, 3, 4, 5, 6, 7, 8)
+GOAL_N6_S = 0.8  # issue 21, goal 5: n = 6, every file, in at most this many seconds
+
+
+def _generate_timed(n: int) -> tuple[float, dict[str, float]]:
+    """Wall seconds to write every file of the cyclic folder of dimension n from a cold SymPy cache (as a fresh
+    process has), and the seconds of each stage of :data:`geoswarm.codegen.folder.STAGES`."""
+    from sympy.core.cache import clear_cache
+
+    from geoswarm.codegen import Potential
+    from geoswarm.codegen.folder import write_generated
+
+    pot = Potential.parse(cyclic(n), [f"x{i}" for i in range(n)], {"a": None}, name=f"cyc{n}")
+    stages: dict[str, float] = {}
+    last: list[Any] = []
+
+    def stage(name: str) -> None:
+        now = time.perf_counter()
+        if last:
+            stages[last[0]] = now - last[1]
+        last[:] = [name, now]
+
+    with tempfile.TemporaryDirectory() as tmp:
+        clear_cache()
+        t0 = time.perf_counter()
+        write_generated(pot, Path(tmp) / pot.name, progress=stage)
+        total = time.perf_counter() - t0
+    stages[last[0]] = t0 + total - last[1]
+    return total, stages
+
+
+def _symforce_generate(n: int) -> tuple[float | None, str]:
+    """SymForce's seconds to generate its fused Γ + Riemann + scalar kernel of the same F, in its own process."""
+    coords = ",".join(f"x{i}" for i in range(n))
+    with tempfile.TemporaryDirectory() as tmp:
+        args = [cyclic(n), coords, "a", "christoffel,riemann,scalar_curvature", tmp]
+        try:
+            values = run_peer_values(SYMFORCE_KERNEL, args, cap=300)
+        except RuntimeError as exc:
+            return None, str(exc)
+    return (values[0], "") if values else (None, "timeout")
+
+
+def bench_generate(sizes: tuple[int, ...] = GENERATE_SIZES) -> list[Row]:
+    """Seconds to generate every file of the cyclic potential for each n, beside SymForce generating its fused
+    Γ + Riemann + scalar kernel of the same F (each n side by side); each row's note splits our time into
+    derive / CasADi / C (CSE, printing, the self-test's references) / manifest. Then the growth exponent from
+    n = 3 to 6 and the verdicts of issue 21's goal 5: ahead of SymForce at every n, and n = 6 in
+    :data:`GOAL_N6_S` seconds."""
+    rows, ours, ahead = [], {}, {}
+    short = {"deriving geometry": "derive", "building CasADi functions": "casadi", "printing C": "C"}
+    for n in sizes:
+        ours[n], stages = _generate_timed(n)
+        peer, note = _symforce_generate(n)
+        if peer is not None:
+            ahead[n] = peer > ours[n]
+        split = ", ".join(f"{short.get(k, 'manifest')} {v:.2f}" for k, v in stages.items())
+        note = f"{note}; ours: {split} s" if note else f"ours: {split} s"
+        rows.append(row("generate", f"cyclic n={n}", ours[n], "s", "symforce codegen (Γ+R+S kernel)", peer, note))
+    if 3 in ours and 6 in ours:
+        k = math.log(ours[6] / ours[3]) / math.log(2)
+        note = f"time ~ n^k; goal k <= 2: {'met' if k <= 2 else 'missed'} (SymPy's CSE and tree building)"
+        rows.append(row("generate", "growth exponent n=3..6", k, "", note=note))
+    if ahead:
+        behind = [str(n) for n, ok in ahead.items() if not ok]
+        verdict = "met" if not behind else f"missed at n = {', '.join(behind)}"
+        rows.append(row("generate", f"goal: ahead of symforce at n={min(ahead)}..{max(ahead)}", None, "", note=verdict))
+    if 6 in ours:
+        verdict = "met" if ours[6] <= GOAL_N6_S else f"missed by {ours[6] - GOAL_N6_S:.2g} s"
+        rows.append(row("generate", f"goal: n=6 every file <= {GOAL_N6_S} s", ours[6], "s", note=verdict))
     return rows
 
 

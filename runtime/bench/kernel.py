@@ -1,9 +1,8 @@
-"""``geoswarm bench kernel`` and ``bench generate``: the fused kernel against SymForce and CasADi's own C,
-and generation time against SymForce's, measured side by side in one run."""
+"""``geoswarm bench kernel``: the fused kernel against SymForce and CasADi's own C, measured side by side in one
+run (``bench generate``, generation time against SymForce's, is in :mod:`.codegen`)."""
 
 from __future__ import annotations
 
-import math
 import re
 import shutil
 import subprocess
@@ -231,49 +230,3 @@ def _kernel_rows(
         ),
         row("kernel", f"{name} generate (every file)", gen_s, "s", "symforce codegen", sf_gen, notes["symforce"]),
     ]
-
-
-def cyclic(n: int) -> str:
-    """F = Σ sin(xᵢ/a)·cos(xᵢ₊₁/a) + xᵢ²/10 over a cycle of n coordinates: the generation-scaling case."""
-    return " + ".join(f"sin(x{i}/a)*cos(x{(i + 1) % n}/a) + x{i}**2/10" for i in range(n))
-
-
-def bench_generate(sizes: tuple[int, ...] = (2, 3, 4, 5, 6)) -> list[Row]:
-    """Seconds to generate every file of the cyclic potential for n = 2…6, beside SymForce generating its
-    fused Γ + Riemann + scalar kernel of the same F; then the growth exponent from n = 3 to 6."""
-    from sympy.core.cache import clear_cache
-
-    from geoswarm.codegen import Potential
-    from geoswarm.codegen.folder import write_generated
-
-    rows, ours = [], {}
-    for n in sizes:
-        coords = [f"x{i}" for i in range(n)]
-        pot = Potential.parse(cyclic(n), coords, {"a": None}, name=f"cyc{n}")
-        with tempfile.TemporaryDirectory() as tmp:
-            clear_cache()
-            t0 = time.perf_counter()
-            write_generated(pot, Path(tmp) / pot.name)
-            ours[n] = time.perf_counter() - t0
-        with tempfile.TemporaryDirectory() as tmp:
-            args = [cyclic(n), ",".join(coords), "a", "christoffel,riemann,scalar_curvature", tmp]
-            sf, note = _peer(SYMFORCE_KERNEL, args)
-        rows.append(
-            row(
-                "generate",
-                f"cyclic n={n}",
-                ours[n],
-                "s",
-                "symforce codegen (Γ+R+S kernel)",
-                sf[0] if sf else None,
-                note,
-            )
-        )
-    if 3 in ours and 6 in ours:
-        k = math.log(ours[6] / ours[3]) / math.log(2)
-        note = f"time ~ n^k; goal k <= 2: {'met' if k <= 2 else 'missed'} (SymPy's CSE and tree building)"
-        rows.append(row("generate", "growth exponent n=3..6", k, "", note=note))
-    if 6 in ours:
-        verdict = "met" if ours[6] <= 1.5 else f"missed by {ours[6] - 1.5:.2g} s"
-        rows.append(row("generate", "goal: n=6 every file <= 1.5 s", ours[6], "s", note=verdict))
-    return rows
