@@ -78,3 +78,31 @@ def test_plain_casadi_load_without_geoswarm(tmp_path):
     hxx, hyy = -np.sin(x / a) / a**2, -np.cos(y / a) / a**2
     W2 = 1 + (np.cos(x / a) / a) ** 2 + (np.sin(y / a) / a) ** 2
     assert float(out.split()[-1]) == pytest.approx(hxx * hyy / W2**2, rel=1e-12)
+
+
+def test_level_by_level_translation_evaluates_every_node_kind(rng):
+    x, y = sp.symbols("x y", real=True)
+    exprs = [
+        x + 2 * y - 3,
+        x * y * sp.Rational(1, 3),
+        x**2,
+        x**-3,
+        x**5,
+        sp.sqrt(x),
+        1 / sp.sqrt(x + y),
+        x ** sp.Rational(1, 3),
+        x**y,
+        sp.sin(x) * sp.cos(y) + sp.exp(-x) + sp.log(y) + sp.atan(x * y),
+        sp.pi * x + sp.E,
+        sp.Integer(7),
+    ]
+    import casadi as ca
+
+    from geoswarm.codegen.casadi_emit import to_sx
+
+    sym = ca.SX.sym("s", 2)
+    f = ca.Function("f", [sym], [ca.vertcat(*to_sx(exprs, {x: sym[0], y: sym[1]}))])
+    g = sp.lambdify((x, y), exprs, "numpy")
+    for _ in range(10):
+        pt = rng.uniform(0.2, 2.0, 2)
+        assert rel_err(np.array(f(pt)).ravel(), np.array(g(*pt), dtype=float)) < 1e-14
