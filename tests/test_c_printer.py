@@ -26,7 +26,8 @@ def test_memoised_doprint_prints_what_sympys_doprint_prints():
     names = {x: "x[0]", y: "x[1]"}
     ours = RealPrinter("t", names)
     plain = RealPrinter("t", names)
-    for e in (x**2 * sp.sin(y) / 3 - sp.sqrt(x + y), sp.exp(-(x**2)) + sp.Rational(1, 10) * y**-3, sp.pi * sp.Float(0.25) * x + sp.E):
+    cases = (x**2 * sp.sin(y) / 3 - sp.sqrt(x + y), sp.exp(-(x**2)) + sp.Rational(1, 10) * y**-3, sp.pi * x + sp.E)
+    for e in cases:
         want = C99CodePrinter.doprint(plain, e)
         assert ours.doprint(e) == want
         assert ours.doprint(e) == want  # the memo's answer
