@@ -7,8 +7,12 @@ the domain conditions a function must check); ``c_emit`` only decides what to pr
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import sympy as sp
+import sympy.core.sorting as sorting
 from sympy.printing.c import C99CodePrinter
 
 from .errors import InputError
@@ -33,6 +37,28 @@ class RealPrinter(C99CodePrinter):
         self.math = {fn: f"{self.macro}_{fn.upper()}" for fn in MATH_FUNCS}
         super().__init__(settings={"user_functions": dict(self.math)})
         self.names = names
+        self._memo: dict[sp.Basic, str] = {}
+
+    def doprint(self, expr: Any, assign_to: Any = None) -> str:
+        """SymPy's ``doprint``, memoised (the fused kernel and the steppers print the outputs of other
+        functions again), and without its rewrite of ``re`` nodes when there are none: that rewrite rebuilds
+        the whole tree and was a third of the printing time."""
+        if assign_to is not None or not isinstance(expr, sp.Basic):
+            return str(super().doprint(expr, assign_to))
+        text = self._memo.get(expr)
+        if text is None:
+            text = self._memo[expr] = self._plain(expr) if not expr.has(sp.re) else str(super().doprint(expr))
+        return text
+
+    def _plain(self, expr: sp.Basic) -> str:
+        """``doprint`` for a tree without ``re``: the same text, falling back to SymPy's own when the
+        printer had anything to say beside the code (an unsupported node, a named number constant)."""
+        self._not_supported: set[Any] = set()
+        self._number_symbols: set[Any] = set()
+        lines = self._print(expr).splitlines()
+        if self._not_supported or self._number_symbols:
+            return str(super().doprint(expr))
+        return "\n".join(self._format_code(lines))
 
     def lit(self, value: float) -> str:
         """A ``NAME_LIT`` literal that round-trips the double ``value`` exactly; refuses one a float cannot hold."""
@@ -94,3 +120,32 @@ def domain_conditions(expr: sp.Basic) -> list[sp.Expr]:
         elif isinstance(node, (sp.asin, sp.acos)) and not node.args[0].is_number:
             conds.append(1 - node.args[0] ** 2)
     return list(dict.fromkeys(conds))
+
+
+@contextmanager
+def _memoised_node_count() -> Iterator[None]:
+    """SymPy's ``ordered`` (which the canonical CSE calls on the arguments of every Add and Mul it rebuilds)
+    first sorts by node count, and recounts each argument's whole subtree every time: on a big API that
+    recounting was a quarter of the CSE. A memoised count is the same pure function, so the CSE's result is
+    unchanged; it is swapped in only while :func:`shared_cse` runs."""
+    original = sorting._node_count
+    memo: dict[sp.Basic, float] = {}
+
+    def count(e: sp.Basic) -> float:
+        value = memo.get(e)
+        if value is None:
+            value = memo[e] = 0.5 if e.is_Float else 1 + sum(map(count, e.args))
+        return value
+
+    sorting._node_count = count
+    try:
+        yield
+    finally:
+        sorting._node_count = original
+
+
+def shared_cse(exprs: list[sp.Basic]) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """SymPy's canonical CSE of ``exprs`` with temporaries ``_t0, _t1, …``: exactly ``sympy.cse``'s result,
+    computed faster (:func:`_memoised_node_count`)."""
+    with _memoised_node_count():
+        return sp.cse(exprs, symbols=sp.numbered_symbols("_t"), order="canonical")

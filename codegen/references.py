@@ -17,9 +17,9 @@ size of F or g instead of a 30-digit ``evalf`` of the whole derived tree.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import combinations_with_replacement
+from itertools import combinations_with_replacement, product
 from typing import Any
 
 import mpmath
@@ -39,39 +39,54 @@ STEP_FRACTION = 1 / 40
 DRIFT_STEPS = 25  # coarse steps of the speed-drift check (the fine run takes twice as many of half the step)
 
 
-def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[Any, Any, Any]:
-    """g_ij, ∂_k g_ij and ∂_k∂_l g_ij at ``point`` as nested lists of mpf (``_d[i][j][k]``, ``_dd[i][j][k][l]``)."""
+Jets = Callable[[list[Any], list[Any]], tuple[Any, Any, Any]]
+
+
+def jet_function(geom: Geometry) -> Jets:
+    """``(point, params) ↦`` g_ij, ∂_k g_ij and ∂_k∂_l g_ij there as nested lists of mpf (``dg[i][j][k]``,
+    ``ddg[i][j][k][l]``), the derivatives taken and lambdified once: the self-test evaluates it at two points,
+    and lambdify and the derivatives are most of its cost."""
     n, x = geom.dim, geom.coords
     args = (*x, *geom.params)
     src = geom.source
     if isinstance(src, Potential):
         # g = I + ∇F ∇Fᵀ: every derivative of g is a product of derivatives of F up to order three.
         idx = [c for order in (1, 2, 3) for c in combinations_with_replacement(range(n), order)]
-        exprs = [sp.diff(src.F, *[x[i] for i in c]) for c in idx]
-        vals = dict(zip(idx, sp.lambdify(args, exprs, "mpmath")(*point, *params), strict=True))
-
-        def D(*c: int) -> Any:
-            return vals[tuple(sorted(c))]
-
-        g = [[int(i == j) + D(i) * D(j) for j in range(n)] for i in range(n)]
-        dg = [[[D(i, k) * D(j) + D(i) * D(j, k) for k in range(n)] for j in range(n)] for i in range(n)]
-        ddg = [
-            [
-                [
-                    [D(i, k, l) * D(j) + D(i, k) * D(j, l) + D(i, l) * D(j, k) + D(i) * D(j, k, l) for l in range(n)]
-                    for k in range(n)
-                ]
-                for j in range(n)
-            ]
-            for i in range(n)
-        ]
-        return g, dg, ddg
+        fn = sp.lambdify(args, [sp.diff(src.F, *[x[i] for i in c]) for c in idx], "mpmath")
+        return lambda point, params: _graph_jets(n, dict(zip(idx, fn(*point, *params), strict=True)))
     pairs = [(i, j) for i in range(n) for j in range(i, n)]
     kl = list(combinations_with_replacement(range(n), 2))
     exprs = [src.g[i, j] for i, j in pairs]
     exprs += [sp.diff(src.g[i, j], x[k]) for i, j in pairs for k in range(n)]
     exprs += [sp.diff(src.g[i, j], x[k], x[l]) for i, j in pairs for k, l in kl]
-    it = iter(sp.lambdify(args, exprs, "mpmath")(*point, *params))
+    fn = sp.lambdify(args, exprs, "mpmath")
+    return lambda point, params: _general_jets(n, pairs, kl, fn(*point, *params))
+
+
+def _graph_jets(n: int, vals: dict[tuple[int, ...], Any]) -> tuple[Any, Any, Any]:
+    """The jets of g = I + ∇F ∇Fᵀ from F's derivatives ``vals`` (keyed by sorted index tuples)."""
+
+    def D(*c: int) -> Any:
+        return vals[tuple(sorted(c))]
+
+    g = [[int(i == j) + D(i) * D(j) for j in range(n)] for i in range(n)]
+    dg = [[[D(i, k) * D(j) + D(i) * D(j, k) for k in range(n)] for j in range(n)] for i in range(n)]
+    ddg = [
+        [
+            [
+                [D(i, k, l) * D(j) + D(i, k) * D(j, l) + D(i, l) * D(j, k) + D(i) * D(j, k, l) for l in range(n)]
+                for k in range(n)
+            ]
+            for j in range(n)
+        ]
+        for i in range(n)
+    ]
+    return g, dg, ddg
+
+
+def _general_jets(n: int, pairs: list[tuple[int, int]], kl: list[tuple[int, int]], values: Any) -> tuple[Any, Any, Any]:
+    """The jets of a metric from its upper triangle's values, first and second derivatives, in that order."""
+    it = iter(values)
     G = {p: next(it) for p in pairs}
     dG = {(p, k): next(it) for p in pairs for k in range(n)}
     ddG = {(p, k, l): next(it) for p in pairs for k, l in kl}
@@ -88,30 +103,41 @@ def _metric_jets(geom: Geometry, point: list[Any], params: list[Any]) -> tuple[A
     return g, dg, ddg
 
 
-def _curvature(geom: Geometry, point: list[float], params: list[float]) -> tuple[dict[str, Any], dict[str, Any], Any]:
+def _curvature(
+    geom: Geometry, point: list[float], params: list[float], jets: Jets | None = None
+) -> tuple[dict[str, Any], dict[str, Any], Any]:
     """S (and K) at ``point``, for each the sum of the absolute values of the terms it adds up (the size its
-    rounding error is relative to: S of a flat metric is 0, its terms are not), and g there."""
+    rounding error is relative to: S of a flat metric is 0, its terms are not), and g there; ``jets`` is
+    :func:`jet_function` of ``geom`` when the caller evaluates it at several points."""
     n = geom.dim
-    g, dg, ddg = _metric_jets(geom, [mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
+    jets = jets or jet_function(geom)
+    g, dg, ddg = jets([mpmath.mpf(v) for v in point], [mpmath.mpf(v) for v in params])
     gi = mpmath.matrix(g) ** -1
     low = [[[(dg[a][c][b] + dg[a][b][c] - dg[b][c][a]) / 2 for c in range(n)] for b in range(n)] for a in range(n)]
     up = [[[sum(gi[e, a] * low[a][b][c] for a in range(n)) for c in range(n)] for b in range(n)] for e in range(n)]
 
-    def R(a: int, b: int, c: int, d: int, size: bool = False) -> Any:
+    def R(a: int, b: int, c: int, d: int) -> tuple[Any, Any]:  # R_abcd, and the sum of its terms' sizes
         second = [ddg[a][d][b][c], ddg[b][c][a][d], -ddg[b][d][a][c], -ddg[a][c][b][d]]
         # g_ef Γ^e_bc = Γ_f,bc: n products instead of n²
         quad = [t for f in range(n) for t in (low[f][b][c] * up[f][a][d], -low[f][b][d] * up[f][a][c])]
-        if size:
-            return sum(abs(t) for t in second) / 2 + sum(abs(t) for t in quad)
-        return sum(second) / 2 + sum(quad)
+        size = sum(abs(t) for t in second) / 2 + sum(abs(t) for t in quad)
+        return sum(second) / 2 + sum(quad), size
 
-    quads = [(a, b, c, d) for a in range(n) for b in range(n) for c in range(n) for d in range(n) if a != b and c != d]
-    values = {"scalar_curvature": sum(gi[a, c] * gi[b, d] * R(a, b, c, d) for a, b, c, d in quads)}
-    sizes = {"scalar_curvature": sum(abs(gi[a, c] * gi[b, d]) * R(a, b, c, d, True) for a, b, c, d in quads)}
+    # S and its size in one pass, each term's products taken once (summed in the same order as two passes)
+    gl = [[gi[i, j] for j in range(n)] for i in range(n)]
+    value: Any = 0
+    size: Any = 0
+    for a, b, c, d in product(range(n), repeat=4):
+        if a != b and c != d:
+            r, r_size = R(a, b, c, d)
+            w = gl[a][c] * gl[b][d]
+            value, size = value + w * r, size + abs(w) * r_size
+    values, sizes = {"scalar_curvature": value}, {"scalar_curvature": size}
     if n == 2:
         det = mpmath.det(mpmath.matrix(g))
-        values["gaussian_curvature"] = R(0, 1, 0, 1) / det
-        sizes["gaussian_curvature"] = R(0, 1, 0, 1, True) / abs(det)
+        r, r_size = R(0, 1, 0, 1)
+        values["gaussian_curvature"] = r / det
+        sizes["gaussian_curvature"] = r_size / abs(det)
     return values, sizes, g
 
 
@@ -162,13 +188,17 @@ def drift_step(g: Any, ell: float) -> float:
     return STEP_FRACTION * ell / speed
 
 
-def _defined_at(geom: Geometry, point: list[float], params: list[float]) -> bool:
-    """True where the source is finite and real: F and ∇F for a graph (g = I + ∇F ∇Fᵀ can be real where F is
-    not), g for a metric."""
+def _defined_at(geom: Geometry, points: list[list[float]], params: list[float]) -> list[bool]:
+    """For each of ``points``, whether the source is finite and real there: F and ∇F for a graph
+    (g = I + ∇F ∇Fᵀ can be real where F is not), g for a metric. One lambdify for all the points; a source
+    that cannot be evaluated is defined nowhere."""
     src, x = geom.source, geom.coords
     exprs = [src.F, *(sp.diff(src.F, c) for c in x)] if isinstance(src, Potential) else list(src.g)
     subs = dict(zip(geom.params, map(sp.Float, params), strict=True))
-    return bool(real_finite(evaluate([e.xreplace(subs) for e in exprs], x, np.array([point])))[0])
+    try:
+        return [bool(ok) for ok in real_finite(evaluate([e.xreplace(subs) for e in exprs], x, np.array(points)))]
+    except (ZeroDivisionError, ValueError, TypeError):
+        return [False] * len(points)
 
 
 @dataclass(frozen=True)
@@ -189,12 +219,17 @@ def selftest_cases(geom: Geometry, param_values: list[float]) -> list[SelftestCa
     box = [geom.source.domain[c.name] for c in geom.coords]
     ell = length_scale(geom.source, param_values, geom.params)
     cases: list[SelftestCase] = []
-    for frac in FRACTIONS:
-        pt = [lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)]
+    points = [[lo + (hi - lo) * ((frac + 0.13 * i) % 1.0) for i, (lo, hi) in enumerate(box)] for frac in FRACTIONS]
+    try:
+        with mpmath.workdps(DPS):
+            jets = jet_function(geom)
+    except (ZeroDivisionError, ValueError, TypeError):
+        return cases  # the source's derivatives cannot be evaluated: no reference anywhere
+    for pt, defined in zip(points, _defined_at(geom, points, param_values), strict=True):
         try:
             with mpmath.workdps(DPS):
-                values, sizes, g = _curvature(geom, pt, param_values)
-                if not _defined_at(geom, pt, param_values):
+                values, sizes, g = _curvature(geom, pt, param_values, jets)
+                if not defined:
                     continue  # F or g is not real there (the C says outside): no reference there
                 h = drift_step([[mpmath.re(v) for v in row] for row in g], ell)
         except (ZeroDivisionError, ValueError, TypeError):
