@@ -309,3 +309,24 @@ def test_the_windows_gathered_in_chunks_give_the_same_numbers(monkeypatch) -> No
         float(np.nanmedian(np.linalg.norm(np.diff(pts, axis=1), axis=-1))),
         float(np.nanmedian(np.linalg.norm(np.diff(pts, axis=0), axis=-1))),
     )  # the spacings' differences by blocks of rows too
+
+
+@pytest.mark.parametrize("model", ["ambient", "surface"])
+def test_the_separable_filters_are_the_window_by_window_fit(model: str) -> None:
+    """A band's centred windows (separable filters), its edge lines (one shared window each) and its corners
+    (the general path) give the general window-by-window fit's numbers up to round-off, NaN included."""
+    from geoswarm.runtime.sensing import lattice_jet as lj
+    from geoswarm.runtime.sensing.lattice_bands import band_fit
+
+    x, y = chart(41)
+    pts = measured(
+        waves((0.3, 1.1, 0.4, 0.2, 0.2, 0.3, 1.4, 1.0, 0.1, 0.9, 0.2, 0.5, 0.05, 0.02, -0.03)), x, y, 1e-3, model, 3
+    )
+    pts[30, 12] = np.nan
+    noise = (1e-3, 1e-3, model)
+    for halves in ((4, 3), (6, 5)):
+        jj, ii = (g.ravel() for g in np.indices(pts.shape[:2]))
+        want = lj.fixed(pts, jj, ii, halves, (3,), noise)[0]
+        got = band_fit(pts, 0, pts.shape[0], halves, 3, noise)
+        for f in ("K", "bias", "var", "var_bias", "n"):
+            np.testing.assert_allclose(getattr(got, f), getattr(want, f), rtol=1e-7, atol=1e-12)

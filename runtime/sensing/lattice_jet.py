@@ -29,7 +29,8 @@ MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 poin
 # (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
 WINDOW_VALUES = 2**21  # window values gathered per batch of probes (16 MB)
-BAND_POINTS = 2**15  # lattice points evaluated per band of rows (its last bits depend on it: keep it)
+BAND_POINTS = 2**18  # lattice points per band of rows (the edge bands' last bits depend on it; the centred
+# windows' filters read 2·half_times rows more than they fill: a band of a few rows would mostly re-read)
 
 
 @dataclass(frozen=True)
@@ -322,9 +323,10 @@ def _bands(
     nj, ni = points.shape[:2]
     per = max(1, BAND_POINTS // ni)
 
+    from .lattice_bands import band_fit  # the separable filters (it builds on this module's parts)
+
     def band(r0: int) -> tuple[int, FixedFit]:
-        jj, ii = (g.ravel() for g in np.indices((min(per, nj - r0), ni)))
-        return r0, fixed(points, jj + r0, ii, halves, (D,), noise)[0]
+        return r0, band_fit(points, r0, min(nj, r0 + per), halves, D, noise)
 
     starts = range(0, nj, per)
     if threads <= 1 or len(starts) == 1:

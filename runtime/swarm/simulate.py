@@ -24,6 +24,7 @@ from geoswarm.runtime.folder import Folder, open_folder
 from geoswarm.runtime.progress import bar as progress_bar
 from geoswarm.runtime.rundir import check_run_target, write_run
 
+from .blas import one_blas_thread
 from .config import PAD, SwarmConfig, run_record
 from .errorbars import stencil_error_bars
 from .estimators import (
@@ -70,7 +71,8 @@ def run_swarm(lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = Fal
     ``threads`` blocks of communication times are stepped at once (the outputs do not depend on it).
     """
     cfg.validate()
-    return _run(lib, cfg, mask, jet, threads=threads)
+    with one_blas_thread():
+        return _run(lib, cfg, mask, jet, threads=threads)
 
 
 @dataclass(frozen=True)
@@ -252,7 +254,7 @@ def simulate(
     check_head_start(lib, cfg.head, cfg.params)  # a head that starts where no run can: before anything is written
 
     def body(tmp: Path) -> str:
-        with progress_bar(0, "simulate", progress, unit="agent-step") as b:
+        with one_blas_thread(), progress_bar(0, "simulate", progress, unit="agent-step") as b:
             result = _run(lib, cfg, jet=True, bar=b, threads=workers)
         done.append(result)
         record.update({k: v for k, v in result.to_json().items() if k != "status"})
