@@ -142,4 +142,5 @@ def band_fit(points: np.ndarray, r0: int, r1: int, halves: tuple[int, int], D: i
         edge = fixed(points, jj + r0, ii, halves, (D,), noise)[0]
         for v, e in zip(fields, (edge.K, edge.bias, edge.var, edge.var_bias), strict=True):
             v[jj, ii] = e
-    return FixedFit(*(v.ravel() for v in fields), np.full((r1 - r0) * ni, (2 * a + 1) * (2 * b + 1)))
+    K, bias, var, var_bias = (v.ravel() for v in fields)
+    return FixedFit(K, bias, var, var_bias, np.full((r1 - r0) * ni, (2 * a + 1) * (2 * b + 1)))

@@ -23,7 +23,7 @@ signed speed of follower i measured at t_j from positions at t_{j±1}:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -34,6 +34,7 @@ from geoswarm.runtime.backends.source import RowFunction
 
 from .config import PAD
 from .lattice import Lattice
+from .rowfiles import Rows, kept
 
 STENCIL_ESTIMATORS = ("jacobi", "metric", "ambient", "chart", "chart_vector", "metric4", "metric_signed", "metric_lsq")
 ESTIMATORS = (*STENCIL_ESTIMATORS, "jet")  # jet: the sampled surface's osculating jets (swarm/sensed.py)
@@ -251,7 +252,7 @@ def _rule_i(J: np.ndarray) -> np.ndarray:
 
 
 def statistics(
-    kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray, errors: dict[str, np.ndarray] | None = None
+    kappa: Mapping[str, Rows], K: np.ndarray, J: np.ndarray, errors: Mapping[str, Rows] | None = None
 ) -> tuple[dict[str, EstimatorStats], dict[str, np.ndarray]]:
     """Exclusion rule (i)–(iii) of docs/swarm.md and the statistics; returns (stats, kept masks).
 
@@ -261,7 +262,8 @@ def statistics(
     fails there), so they also lose every point beyond it.
     ``n_lost_conjugate`` counts points that pass (i) and (iii) but are lost to
     a conjugate point. ``jet`` (no stencil along the geodesic) applies the rules as ``metric_signed``.
-    ``errors`` holds the error bars E of the estimators that have one. The masks are built in blocks of
+    ``errors`` holds the error bars E of the estimators that have one; either may hold RowFiles (a run on
+    disk, swarm/rowfiles.py), read a block of rows at a time. The masks are built in blocks of
     rows (the rules look along a geodesic only), so their temporaries stay small next to a long run's arrays.
     """
     blocks = _row_blocks(J)
@@ -283,9 +285,10 @@ def statistics(
             masks[name][sl] = candidates & usable & np.isfinite(kap[sl])
             lost[name] += int((candidates & ~usable).sum())
     stats: dict[str, EstimatorStats] = {}
+    step = blocks[0].stop - blocks[0].start if blocks else 1
     for name, kap in kappa.items():
         keep = masks[name]
-        err = kap[keep]  # one kept-size array at a time, worked in place: |κ − K|, then 100 |κ − K| / |K|
+        err = kept(kap, keep, step)  # one kept-size array at a time, worked in place: |κ − K|, then 100 |κ − K| / |K|
         err -= K[keep]
         np.abs(err, out=err)
 
@@ -293,7 +296,7 @@ def statistics(
             return float(f(a)) if a.size else None
 
         scaled = stat(np.mean, (100 * err) / kmax) if kmax > 0 else None
-        bar = _error_bar_stats(err, (errors or {}).get(name), keep)
+        bar = _error_bar_stats(err, (errors or {}).get(name), keep, step)
         err *= 100
         err /= np.abs(K[keep])
         stats[name] = EstimatorStats(
@@ -311,11 +314,14 @@ def statistics(
     return stats, masks
 
 
-def _error_bar_stats(err: np.ndarray, E: np.ndarray | None, keep: np.ndarray) -> tuple[float | None, float | None]:
-    """(median E, share with |κ − K| ≤ 2E) over the kept points; ``err`` holds their |κ − K|."""
+def _error_bar_stats(
+    err: np.ndarray, E: Any, keep: np.ndarray, step: int = STAT_BLOCK
+) -> tuple[float | None, float | None]:
+    """(median E, share with |κ − K| ≤ 2E) over the kept points; ``err`` holds their |κ − K|; ``E`` an array
+    or a RowFile read ``step`` rows at a time."""
     if E is None or not err.size:
         return None, None
-    e = E[keep]
+    e = kept(E, keep, step)
     return float(np.median(e)), float(np.mean(err <= 2 * e))
 
 
@@ -328,8 +334,17 @@ def applicable(name: str, followers: int) -> bool:
     return followers >= MIN_FOLLOWERS.get(name, 2)
 
 
+def _largest(kap: Any, rule: np.ndarray) -> float:
+    """max |κ| over the finite estimates where ``rule`` holds, a block of rows at a time (an array or a RowFile)."""
+    top = 0.0
+    for sl in _row_blocks(rule):
+        k = kap[sl]
+        top = max(top, float(np.max(np.abs(k[rule[sl] & np.isfinite(k)]), initial=0.0)))
+    return top
+
+
 def no_estimate_reason(
-    stats: dict[str, EstimatorStats], kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray, computed: list[str]
+    stats: dict[str, EstimatorStats], kappa: Mapping[str, Rows], K: np.ndarray, J: np.ndarray, computed: list[str]
 ) -> str | None:
     """Why estimators of ``computed`` (those the run evaluated, and whose stencil fits it) kept no point, in
     one line, or None when each kept some: K ≡ 0 (a flat surface: no relative error exists; the line gives the
@@ -340,7 +355,7 @@ def no_estimate_reason(
         return None
     if not np.any(K):
         rule = _rule_i(J)
-        largest = {k: float(np.max(np.abs(kappa[k][rule & np.isfinite(kappa[k])]), initial=0.0)) for k in computed}
+        largest = {k: _largest(kappa[k], rule) for k in computed}
         name = max(largest, key=lambda k: largest[k])
         return (
             "K = 0 at every point of the run (a flat surface): the relative error is undefined; the largest "

@@ -8,6 +8,8 @@ function of the samples and the declared noise (geoswarm.runtime.sensing), no ge
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from geoswarm.runtime.backends.source import RowFunction
@@ -23,16 +25,19 @@ def measured_points(x: np.ndarray, F: RowFunction, noise: np.ndarray | None) -> 
     return pts if noise is None else pts + noise
 
 
-def jet_on_lattice(points: np.ndarray, cfg: SwarmConfig, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def jet_on_lattice(
+    points: np.ndarray, cfg: SwarmConfig, threads: int = 1, out: tuple[Any, Any] | None = None
+) -> tuple[Any, Any]:
     """K and its error bar E [j, agent] of the ``jet`` estimator at every measured point of ``points``
     [j, agent, 3]: the lattice jet (sensing/lattice_jet.py; polynomials in the agent index and the time),
     told the run's declared noise (``noise_pos`` on x and y, ``sigma_height`` on the height; the ambient
     model) and ``cfg``'s ``jet_radius`` / ``jet_degree`` (None: chosen). The window is chosen once for the
     run and filtered band of rows by band of rows into K and E, so the jet holds a band's work, not the
-    lattice's (the numbers are the one-shot lattice_jet's, bit for bit), ``threads`` bands at once."""
+    lattice's (the numbers are the one-shot lattice_jet's, bit for bit), ``threads`` bands at once, into
+    ``out`` (K, E: arrays or RowFiles written by rows) when given."""
     from geoswarm.runtime.sensing.lattice_jet import lattice_jet_rows  # the sensing library: only when the jet runs
 
-    K, E = np.empty(points.shape[:2]), np.empty(points.shape[:2])
+    K, E = out if out is not None else (np.empty(points.shape[:2]), np.empty(points.shape[:2]))
     for rows, est in lattice_jet_rows(
         points,
         sigma_pos=cfg.noise_pos,

@@ -29,6 +29,7 @@ from .config import PAD, SwarmConfig, run_record
 from .errorbars import stencil_error_bars
 from .estimators import (
     ESTIMATORS,
+    STAT_BLOCK,
     WITH_ERROR_BAR,
     applicable,
     estimates,
@@ -39,6 +40,7 @@ from .estimators import (
 from .guards import check_head_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
+from .rowfiles import RowStore, set_where, write_npz
 from .sensed import jet_fits, jet_on_lattice, measured_points
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
@@ -164,20 +166,32 @@ def _lattice_blocks(
 
 
 def _run(
-    lib: Backend, cfg: SwarmConfig, mask: bool = True, jet: bool = True, bar: Any = None, threads: int = 1
+    lib: Backend,
+    cfg: SwarmConfig,
+    mask: bool = True,
+    jet: bool = True,
+    bar: Any = None,
+    threads: int = 1,
+    store: RowStore | None = None,
 ) -> SwarmResult:
     """:func:`run_swarm` on a config that was validated already; ``bar`` (a :func:`~geoswarm.runtime.progress.bar`
     or None) counts the agent-steps of the lattice, then the jet's points; ``threads`` steps that many blocks
-    of communication times at once (the numbers do not depend on it)."""
+    of communication times at once (the numbers do not depend on it); ``store``: the estimates and their error
+    bars go to its files as the blocks finish, not to memory (``arrays`` then holds them as RowFiles)."""
     manifest = lib.manifest
     _check_surface(manifest)
     t0 = time.perf_counter()
     heads = head(lib, cfg)
     J, N = cfg.steps, cfg.followers
+    shape = (J + 1, N + 1)
+
+    def alloc(name: str) -> Any:
+        return store.array(name, shape) if store is not None else np.empty(shape)
+
     X = np.empty((J + 1, N + 1, 2))
-    K, Jt = np.empty((J + 1, N + 1)), np.empty((J + 1, N + 1))
-    kappa = {k: np.empty((J + 1, N + 1)) for k in ESTIMATORS}
-    errors = {k: np.empty((J + 1, N + 1)) for k in WITH_ERROR_BAR}
+    K, Jt = np.empty(shape), np.empty(shape)
+    kappa = {k: alloc(f"kappa_{k}") for k in ESTIMATORS}
+    errors = {k: alloc(f"E_{k}") for k in WITH_ERROR_BAR}
     F = potential_function(manifest, cfg.params, lib)
     jet = jet and F is not None
     points = np.empty((J + 1, N + 1, 3)) if jet else None
@@ -187,11 +201,13 @@ def _run(
     if points is not None:
         if bar is not None:
             bar.set_postfix_str("jet estimate")
-        kappa["jet"], errors["jet"] = jet_on_lattice(points, cfg, threads)
+        jet_on_lattice(points, cfg, threads, out=(kappa["jet"], errors["jet"]))
         if bar is not None:
             bar.update(points.shape[0] * points.shape[1])
+    elif store is None:
+        kappa["jet"] = errors["jet"] = np.full(shape, np.nan)
     else:
-        kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
+        kappa["jet"][:] = errors["jet"][:] = np.nan
     # not evaluated, or a lattice narrower than the jet's least window: NaN, not "no estimate"
     skipped = {"ambient": F is None, "jet": points is None or not jet_fits(J + 1, N + 1)}
     del points, out  # the measured points go before the statistics
@@ -200,12 +216,13 @@ def _run(
     reason = no_estimate_reason(stats, kappa, K, Jt, computed)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
+    step = max(1, STAT_BLOCK // (N + 1))
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
         lost = ~masks.pop(k)
-        kappa[k][lost] = np.nan
+        set_where(kappa[k], lost, np.nan, step)
         if k in errors:
-            errors[k][lost] = np.nan
-    arrays = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
+            set_where(errors[k], lost, np.nan, step)
+    arrays: dict[str, Any] = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
     arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})
     arrays.update({f"E_{k}": errors[k] for k in WITH_ERROR_BAR})
     conjugate = Conjugate(conj["geodesics_with_zero"], conj["min_s"])
@@ -254,12 +271,15 @@ def simulate(
     check_head_start(lib, cfg.head, cfg.params)  # a head that starts where no run can: before anything is written
 
     def body(tmp: Path) -> str:
-        with one_blas_thread(), progress_bar(0, "simulate", progress, unit="agent-step") as b:
-            result = _run(lib, cfg, jet=True, bar=b, threads=workers)
-        done.append(result)
-        record.update({k: v for k, v in result.to_json().items() if k != "status"})
-        arrays: dict[str, Any] = result.arrays
-        (np.savez_compressed if compress else np.savez)(tmp / "agents.npz", **arrays)
+        store = RowStore(tmp / ".rows")  # the estimates on disk while the run goes: a long run's memory
+        try:
+            with one_blas_thread(), progress_bar(0, "simulate", progress, unit="agent-step") as b:
+                result = _run(lib, cfg, jet=True, bar=b, threads=workers, store=store)
+            done.append(result)
+            record.update({k: v for k, v in result.to_json().items() if k != "status"})
+            write_npz(tmp / "agents.npz", result.arrays, compress)
+        finally:
+            store.close()
         if plot:
             from geoswarm.runtime.plots import formation_figure, run_title
 
