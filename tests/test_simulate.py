@@ -408,3 +408,32 @@ def test_the_thread_count_is_the_usable_cores_unless_geoswarm_threads_says(monke
     monkeypatch.setenv("GEOSWARM_THREADS", "two")
     with pytest.raises(InputError, match="GEOSWARM_THREADS"):
         usable_cores()
+
+
+def test_row_files_write_the_npz_numpy_writes(tmp_path):
+    """A run's outputs on disk (swarm/rowfiles.py): read and written by rows, and agents.npz from them is
+    np.savez's, member by member and byte for byte (the zip's timestamps aside), plain and compressed."""
+    import zipfile
+
+    from geoswarm.runtime.swarm.rowfiles import RowStore, kept, set_where, write_npz
+
+    rng = np.random.default_rng(1)
+    a, x = rng.standard_normal((7, 5)), rng.standard_normal((7, 5, 2))
+    store = RowStore(tmp_path / ".rows")
+    f = store.array("a", a.shape)
+    f[0:4], f[4:7] = a[:4], a[4:]
+    np.testing.assert_array_equal(f[0:7], a)
+    keep = a > 0
+    np.testing.assert_array_equal(kept(f, keep, 2), a[keep])
+    set_where(f, ~keep, np.nan, 3)
+    b = np.where(keep, a, np.nan)
+    np.testing.assert_array_equal(f[:], b)
+    for compress in (False, True):
+        write_npz(tmp_path / "rows.npz", {"x": x, "a": f, "t": np.arange(3.0)}, compress)
+        (np.savez_compressed if compress else np.savez)(tmp_path / "ref.npz", x=x, a=b, t=np.arange(3.0))
+        with zipfile.ZipFile(tmp_path / "rows.npz") as got, zipfile.ZipFile(tmp_path / "ref.npz") as want:
+            assert [i.filename for i in got.infolist()] == [i.filename for i in want.infolist()]
+            assert all(got.read(n) == want.read(n) for n in want.namelist())
+            assert [i.compress_type for i in got.infolist()] == [i.compress_type for i in want.infolist()]
+    store.close()
+    assert not (tmp_path / ".rows").exists()

@@ -126,6 +126,31 @@ class CLibrary:
             raise NonFiniteError(name, rc - 1)
         return S
 
+    def march(self, name: str, states: Any, p: Any, h: float, steps: int, stations: int) -> np.ndarray:
+        """The states at ``stations`` + 1 equal stations, ``steps`` RK4 steps of ``h`` apart, from ``states``
+        (station 0): [stations + 1, rows, width], as :meth:`step` called once per station would give them
+        (the same C call on the same numbers), without its per-call checks and copies. A non-finite state
+        raises NonFiniteError with ``station`` set (the row as :meth:`step`'s)."""
+        if not name.endswith("_rk4"):
+            raise InputError(f"{name} is not a stepper (geodesic_rk4 or jacobi_rk4)")
+        if not (isinstance(steps, (int, np.integer)) and 0 <= steps < 2**31):
+            raise InputError(f"steps must be an integer in [0, 2^31) (got {steps!r})")
+        fn = self._fn(name, 2, stepper=True)
+        S = check_rows(states, state_width(name, self.dim), "states", self.dtype)
+        out = np.empty((stations + 1, *S.shape), self.dtype)
+        out[0] = S
+        pv = self._params(p)
+        base, stride, rows, pp, m = out.ctypes.data, out.strides[0], S.shape[0], pv.ctypes.data, int(steps)
+        for station in range(1, stations + 1):
+            at = base + station * stride
+            ctypes.memmove(at, at - stride, stride)
+            rc = fn(rows, at, pp, h, m)
+            if rc:
+                exc = NonFiniteError(name, rc - 1)
+                exc.station = station  # type: ignore[attr-defined]
+                raise exc
+        return out
+
 
 def _exactly(name: str, extra: tuple[Any, ...]) -> tuple[Any, ...]:
     want = extra_inputs(name)

@@ -86,9 +86,15 @@ class _MarchError(Exception):
 def _march(lib: Backend, stepper: str, S: np.ndarray, p: Any, length: float, stations: int, step: float) -> np.ndarray:
     """RK4 from S through ``stations`` equal intervals of ``length``; returns states at every station (incl. 0)."""
     m, h = _substeps(length, step)
+    pv = np.asarray(p, float)  # converted once, not at every station
+    march = getattr(lib, "march", None)  # the C backend's loop over the stations (less overhead per call)
+    if march is not None and len(S) and getattr(lib, "dtype", None) == np.float64:
+        try:
+            return np.asarray(march(stepper, S, pv, h, m, stations))
+        except NonFiniteError as exc:
+            raise _MarchError(getattr(exc, "station", 0), exc.row) from None
     out = np.empty((stations + 1, *S.shape))
     out[0] = S
-    pv = np.asarray(p, float)  # converted once, not at every station
     for station in range(1, stations + 1):
         try:
             out[station] = lib.step(stepper, out[station - 1], pv, h, steps=m)
