@@ -128,7 +128,7 @@ def bench_swarm(repeats: int = 5, step: float = 0.02) -> list[Row]:
 
     with golden_copy("sincos") as folder:
         lib = load(folder)
-        return _bench_swarm(folder, lib, repeats, step) + _bench_large(folder, lib)
+        return _bench_swarm(folder, lib, repeats, step) + _bench_large(folder, lib) + bench_simulate(folder)
 
 
 def _bench_large(folder: Path, lib: Any, followers: int = 2000, T: float = 50.0) -> list[Row]:
@@ -140,22 +140,27 @@ def _bench_large(folder: Path, lib: Any, followers: int = 2000, T: float = 50.0)
 
     cfg = SwarmConfig(head=(0.0, 0.0, 1.0, 0.0), followers=followers, d=0.001, ts=0.1, T=T, params=[2.0])
     inside = [0.0]
-    step = lib.step
+    originals = {name: getattr(lib, name) for name in ("step", "march") if hasattr(lib, name)}
 
-    def timed_step(*args: Any, **kw: Any) -> Any:
-        t0 = time.perf_counter()
-        try:
-            return step(*args, **kw)
-        finally:
-            inside[0] += time.perf_counter() - t0
+    def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any, **kw: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kw)
+            finally:
+                inside[0] += time.perf_counter() - t0
 
-    lib.step = timed_step
+        return call
+
+    for name, fn in originals.items():  # the lattice marches through march (C backend), the rest through step
+        setattr(lib, name, timed(fn))
     try:
         t0 = time.perf_counter()
         run_swarm(lib, cfg)
         wall = time.perf_counter() - t0
     finally:
-        lib.step = step
+        for name, fn in originals.items():
+            setattr(lib, name, fn)
     tracemalloc.start()
     run_swarm(lib, cfg)
     peak = tracemalloc.get_traced_memory()[1]
@@ -209,3 +214,43 @@ def _bench_swarm(folder: Path, lib: Any, repeats: int, step: float) -> list[Row]
             note += f", max position error {float(np.max(np.abs(pos[..., :2] - ref.x[sl]))):.1e}"
         rows.append(row("swarm", "sincos paper case", ours, "s", name, secs, note))
     return rows
+
+
+SIMULATE_CASE = (2000, 20.0)  # the bench's default: short; GEOSWARM_BENCH_SIMULATE=full runs issue 21's goal 3
+SIMULATE_FULL = (10_000, 100.0)
+_SIMULATE_CHILD = """
+import json, resource, sys, time
+from geoswarm.runtime.cli import main
+c0 = time.process_time()
+rc = main(sys.argv[1:])
+ru = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({"rc": rc, "cpu": ru.ru_utime + ru.ru_stime, "rss_kb": ru.ru_maxrss}), file=sys.stderr)
+"""
+
+
+def bench_simulate(folder: Path, case: tuple[int, float] | None = None) -> list[Row]:
+    """``geoswarm simulate`` of issue 21's goal 3 (sincos a = 2, head at 10°, d = t_s = 0.1, default outputs:
+    agents.npz, summary.json and the figure) in a fresh process: its wall time, with its CPU time and peak
+    RSS in the note. ``case`` (followers, T): default SIMULATE_CASE, or SIMULATE_FULL (N = 10⁴, T = 100)
+    when ``GEOSWARM_BENCH_SIMULATE=full``."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    full = os.environ.get("GEOSWARM_BENCH_SIMULATE", "").strip().lower() == "full"
+    N, T = case or (SIMULATE_FULL if full else SIMULATE_CASE)
+    head = "--head=0,0,cos(pi/18),sin(pi/18)"
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["simulate", str(folder), "--param", "a=2", head, "--followers", str(N), "--d", "0.1", "--ts", "0.1"]
+        argv += ["--T", f"{T:g}", "--out", str(Path(tmp) / "run"), "--json"]
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", _SIMULATE_CHILD, *argv], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    usage = json.loads(done.stderr.strip().splitlines()[-1])
+    n = (round(T / 0.1) + 1) * (N + 1)
+    gb = usage["rss_kb"] * 1024 / 1e9
+    goal = "goal at N=10^4, T=100: <= 15 s wall, <= 1.2 GB"
+    note = f"CPU {usage['cpu']:.1f} s, peak RSS {gb:.2f} GB, {n:.2g} agent-steps, exit {usage['rc']}; {goal}"
+    return [row("swarm", f"simulate sincos N={N} T={T:g} (default outputs, every core)", wall, "s", note=note)]

@@ -52,7 +52,9 @@ def _curvature(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _quad_shared(G: np.ndarray, g: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """Σ_mo G_mo g_m·diag(cov)·g_o per point for one Gram matrix G [5, 5] and g [5, 3, n]."""
     Gg = np.tensordot(G, g, axes=(1, 0))  # one matrix product: [5, 3, n]
-    return np.asarray(np.einsum("c,mcn,mcn->n", cov, g, Gg, optimize=False))
+    Gg *= g
+    Gg *= cov[:, None]
+    return np.asarray(Gg.reshape(-1, g.shape[-1]).sum(axis=0))
 
 
 def _fit_centred(d: dict[int, np.ndarray], G: np.ndarray, G2: np.ndarray, D: int, noise: Noise) -> list[np.ndarray]:
