@@ -79,8 +79,9 @@ def _gv(g: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.asarray(np.sum(g * v[..., None, :], axis=-1))
 
 
-def _speeds(lat: Lattice, ts: float, g: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
-    """The signed speeds σ [j, agent] of the estimator and their variance per unit S²."""
+def _speeds(lat: Lattice, ts: float, g: np.ndarray, name: str) -> tuple[np.ndarray, ...]:
+    """The signed speeds σ [j, agent] of the estimator, their variance per unit S², and the velocities v and
+    g v they came from (the bias terms reuse them: the same numbers)."""
     xs = lat.x
     T = xs.shape[0]
     c = TIME_STENCIL[name]
@@ -91,7 +92,7 @@ def _speeds(lat: Lattice, ts: float, g: np.ndarray, name: str) -> tuple[np.ndarr
     sig = np.sign(np.sum(gv * e, axis=-1)) * np.sqrt(speed2)
     with np.errstate(divide="ignore", invalid="ignore"):
         var = np.sum(c**2) / ts**2 * np.sum(gv * gv, axis=-1) / speed2
-    return sig, var
+    return sig, var, v, gv
 
 
 def _variance(sig: np.ndarray, var_sig: np.ndarray, kappa: np.ndarray, d: float, order: int) -> np.ndarray:
@@ -134,23 +135,29 @@ def stencil_error_bars(
 ) -> dict[str, np.ndarray]:
     """E [j, agent] of ``metric_lsq`` and ``metric4`` on the measured lattice ``lat`` (padded), from their
     estimates ``kappa`` (of this lattice) and the declared chart noise ``sigma`` (module docstring)."""
-    parts: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    parts: dict[str, tuple[np.ndarray, ...]] = {}
     g = _metric(lib, lat, p)
     for name in ("metric_lsq", "metric4"):
-        sig, var_unit = _speeds(lat, ts, g, name)
-        parts[name] = (sig, var_unit, _variance(sig, var_unit, kappa[name], d, ORDER[name]))
-    sig4, var4_unit, var4 = parts["metric4"]
+        sig, var_unit, v, gv = _speeds(lat, ts, g, name)
+        parts[name] = (sig, var_unit, _variance(sig, var_unit, kappa[name], d, ORDER[name]), v, gv)
+    sig4, var4_unit, var4, v4, gv4 = parts["metric4"]
     out = {}
-    sig_ls, var_ls_unit, var_lsq = parts["metric_lsq"]
-    b_lsq, var_b_lsq = _lsq_bias(lat, ts, d, g, sig_ls, kappa["metric_lsq"], var_ls_unit, var_lsq)
+    sig_ls, var_ls_unit, var_lsq, v_ls, gv_ls = parts["metric_lsq"]
+    b_lsq, var_b_lsq = _lsq_bias(lat, ts, d, (v_ls, gv_ls), sig_ls, kappa["metric_lsq"], var_ls_unit, var_lsq)
     out["metric_lsq"] = np.sqrt(_smoothed_square(b_lsq, sigma**2 * var_b_lsq) + sigma**2 * var_lsq)
-    b4, var_b4 = _metric4_bias(lat, ts, d, g, sig4, kappa["metric4"], var4_unit)
+    b4, var_b4 = _metric4_bias(lat, ts, d, (v4, gv4), sig4, kappa["metric4"], var4_unit)
     out["metric4"] = np.sqrt(_smoothed_square(b4, sigma**2 * var_b4) + sigma**2 * var4)
     return out
 
 
 def _metric4_bias(
-    lat: Lattice, ts: float, d: float, g: np.ndarray, sig: np.ndarray, kappa: np.ndarray, var_sig: np.ndarray
+    lat: Lattice,
+    ts: float,
+    d: float,
+    vgv: tuple[np.ndarray, np.ndarray],
+    sig: np.ndarray,
+    kappa: np.ndarray,
+    var_sig: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The next terms of metric4's stencils and the estimate's variance per unit S²: across agents
     δ⁶σ/(90 d² σ); in time, the velocity's −t_s⁴ x⁽⁵⁾/30, x⁽⁵⁾ from the second time difference of the
@@ -162,18 +169,17 @@ def _metric4_bias(
         d6[:, 3 : N - 3] = win @ DELTA6
         d6[:, :3], d6[:, N - 3 :] = d6[:, 3:4], d6[:, N - 4 : N - 3]
     xs = lat.x
-    T = xs.shape[0]
     d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
     d5 = np.zeros(d3.shape)
     if len(d3) >= 3:
         d5[1:-1] = d3[2:] - 2 * d3[1:-1] + d3[:-2]
         d5[0], d5[-1] = d5[1], d5[-2]
-    v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(TIME_STENCIL["metric4"])) / ts
+    gv = vgv[1]  # g v of metric4's velocities (_speeds)
     with np.errstate(divide="ignore", invalid="ignore"):
-        dsig = np.sum(_gv(g, v) * (-d5 / (30 * ts)), axis=-1) / sig  # g(v, δv)/σ
+        dsig = np.sum(gv * (-d5 / (30 * ts)), axis=-1) / sig  # g(v, δv)/σ
         b_time = -second_difference(dsig, 4) / (d**2 * sig) - kappa * dsig / sig
         b4 = d6 / (90 * d**2 * sig) + b_time
-        gvn = np.sum(_gv(g, v) ** 2, axis=-1) / sig**2
+        gvn = np.sum(gv**2, axis=-1) / sig**2
         # d5 sums x at 7 times with coefficients of squared sum 21 (per unit S²)
         var_time = gvn * 21.0 / (30 * ts) ** 2 * (kappa / sig) ** 2
         var_b4 = np.sum(DELTA6**2) * var_sig / (90 * d**2 * sig) ** 2 + var_time
@@ -230,7 +236,7 @@ def _lsq_bias(
     lat: Lattice,
     ts: float,
     d: float,
-    g: np.ndarray,
+    vgv: tuple[np.ndarray, np.ndarray],
     sig: np.ndarray,
     kappa: np.ndarray,
     var_sig: np.ndarray,
@@ -243,16 +249,14 @@ def _lsq_bias(
     m4 = _fourth_moments(n_agents)
     sg4 = _sg_fourth(sig)
     xs = lat.x
-    T = xs.shape[0]
     c = TIME_STENCIL["metric_lsq"]
     c3 = float(np.sum(c * (np.arange(5) - 2.0) ** 3) / 6)
     d3 = (xs[PAD + 2 :] - 2 * xs[PAD + 1 : -1] + 2 * xs[PAD - 1 : -3] - xs[PAD - 2 : -4]) / 2  # t_s³ x⁽³⁾
-    v = sum(cq * xs[q : T - 2 * PAD + q] for q, cq in enumerate(c)) / ts
     M = min(SG4_HALF, (n_agents - 1) // 2)
     k = np.arange(-M, M + 1.0)
     w4 = float(np.linalg.norm(24 * np.linalg.pinv(np.vander(k, 5, increasing=True))[4])) if M >= 2 else np.nan
     with np.errstate(divide="ignore", invalid="ignore"):
-        dsig = np.sum(_gv(g, v) * (c3 * d3 / ts), axis=-1) / sig
+        dsig = np.sum(vgv[1] * (c3 * d3 / ts), axis=-1) / sig  # g v of metric_lsq's velocities (_speeds)
         b_time = -second_difference(dsig, 0) / (d**2 * sig) - kappa * dsig / sig
         b = m4 * sg4 / (d**2 * sig) + b_time
         # d3's coefficients have squared sum 2.5: the time term is metric_lsq's own noise, scaled

@@ -40,18 +40,21 @@ class Lattice:
     J: np.ndarray
 
 
-def rotate(lib: Backend, X: np.ndarray, V: np.ndarray, p: Any, sign: float = 1.0) -> np.ndarray:
-    """R₊ v = √det g · g⁻¹ ε v (a +90° turn in the metric); ``sign = −1`` gives R₋."""
-    g = lib.call("metric", X, p).reshape(-1, 2, 2)
+def rotate(
+    lib: Backend, X: np.ndarray, V: np.ndarray, p: Any, sign: float = 1.0, g: np.ndarray | None = None
+) -> np.ndarray:
+    """R₊ v = √det g · g⁻¹ ε v (a +90° turn in the metric); ``sign = −1`` gives R₋; ``g`` [rows, 2, 2]: the
+    metric at X when the caller has it (the same numbers as evaluating it again)."""
+    g = lib.call("metric", X, p).reshape(-1, 2, 2) if g is None else g
     ginv = lib.call("metric_inv", X, p).reshape(-1, 2, 2)
     ev = V @ EPS.T
     turned: np.ndarray = sign * np.sqrt(np.linalg.det(g))[:, None] * np.einsum("xij,xj->xi", ginv, ev)
     return turned
 
 
-def gdot(lib: Backend, X: np.ndarray, A: np.ndarray, B: np.ndarray, p: Any) -> np.ndarray:
-    """g(A, B) row by row, with g evaluated at the rows of X."""
-    g = lib.call("metric", X, p).reshape(-1, 2, 2)
+def gdot(lib: Backend, X: np.ndarray, A: np.ndarray, B: np.ndarray, p: Any, g: np.ndarray | None = None) -> np.ndarray:
+    """g(A, B) row by row, with g evaluated at the rows of X (``g``: already evaluated there)."""
+    g = lib.call("metric", X, p).reshape(-1, 2, 2) if g is None else g
     out: np.ndarray = np.einsum("xi,xij,xj->x", A, g, B)
     return out
 
@@ -188,8 +191,9 @@ def build_lattice(
     flat = traj.reshape(-1, 4 * n)
     x, vel, jac, jac_d = (flat[:, i * n : (i + 1) * n] for i in range(4))
     try:
-        e = rotate(lib, x, vel, p, -side)
-        Jsc = gdot(lib, x, jac, e, p)
+        g = lib.call("metric", x, p).reshape(-1, n, n)  # once for the turn and the product
+        e = rotate(lib, x, vel, p, -side, g)
+        Jsc = gdot(lib, x, jac, e, p, g)
     except NonFiniteError as exc:
         raise nonfinite_at(exc, shape[1], t) from None
     bad = ~np.isfinite(Jsc.reshape(shape))
