@@ -311,12 +311,16 @@ def test_the_windows_gathered_in_chunks_give_the_same_numbers(monkeypatch) -> No
     )  # the spacings' differences by blocks of rows too
 
 
-@pytest.mark.parametrize("model", ["ambient", "surface"])
-def test_the_separable_filters_are_the_window_by_window_fit(model: str) -> None:
+@pytest.mark.parametrize("model, columns", [("ambient", 4096), ("surface", 4096), ("ambient", 7)])
+def test_the_separable_filters_are_the_window_by_window_fit(monkeypatch, model: str, columns: int) -> None:
     """A band's centred windows (separable filters), its edge lines (one shared window each) and its corners
-    (the general path) give the general window-by-window fit's numbers up to round-off, NaN included."""
+    (the general path) give the general window-by-window fit's numbers up to round-off, NaN included, in
+    chunks of any number of agents."""
+    from geoswarm.runtime.sensing import lattice_bands
     from geoswarm.runtime.sensing import lattice_jet as lj
     from geoswarm.runtime.sensing.lattice_bands import band_fit
+
+    monkeypatch.setattr(lattice_bands, "COLUMNS", columns)
 
     x, y = chart(41)
     pts = measured(

@@ -133,12 +133,16 @@ def band_fit(points: np.ndarray, r0: int, r1: int, halves: tuple[int, int], D: i
                 done[c0 - r0 : c1 - r0, cols.start : cols.stop] = True
         done[c0 - r0 : c1 - r0, a : ni - a] = True
     for rows, w0 in ((range(r0, min(r1, b)), 0), (range(max(r0, nj - b), r1), nj - 2 * b - 1)):
-        seg = points[w0 : w0 + 2 * b + 1]
-        if len(rows) and np.isfinite(seg).all():  # the times' edge rows, centred on the agents
-            q = placement(np.array(rows), b, nj)[1]
-            for v, f in zip(fields, _shifted(seg, ax, q, D, noise, False), strict=True):
-                v[rows.start - r0 : rows.stop - r0, a : ni - a] = f
-            done[rows.start - r0 : rows.stop - r0, a : ni - a] = True
+        if not len(rows):
+            continue
+        q = placement(np.array(rows), b, nj)[1]
+        for k0 in range(a, ni - a, COLUMNS):  # the times' edge rows, centred on the agents, COLUMNS at a time
+            k1 = min(ni - a, k0 + COLUMNS)
+            seg = points[w0 : w0 + 2 * b + 1, k0 - a : k1 + a]
+            if np.isfinite(seg).all():
+                for v, f in zip(fields, _shifted(seg, ax, q, D, noise, False), strict=True):
+                    v[rows.start - r0 : rows.stop - r0, k0:k1] = f
+                done[rows.start - r0 : rows.stop - r0, k0:k1] = True
     jj, ii = np.nonzero(~done)
     if len(jj):  # the corners, and the edge bands that hold a non-finite point
         edge = fixed(points, jj + r0, ii, halves, (D,), noise)[0]

@@ -113,8 +113,12 @@ def kept(a: Any, keep: np.ndarray, step: int) -> np.ndarray:
     """``a[keep]`` of an array or a RowFile (read ``step`` rows at a time): the same values in the same order."""
     if not isinstance(a, RowFile):
         return np.asarray(a[keep])
-    parts = [a[r0 : r0 + step][keep[r0 : r0 + step]] for r0 in range(0, len(a), step)]
-    return np.concatenate(parts) if parts else np.empty(0)
+    out, at = np.empty(int(np.count_nonzero(keep))), 0  # filled in place: no list of parts beside it
+    for r0 in range(0, len(a), step):
+        part = a[r0 : r0 + step][keep[r0 : r0 + step]]
+        out[at : at + len(part)] = part
+        at += len(part)
+    return out
 
 
 def set_where(a: Any, where: np.ndarray, value: float, step: int) -> None:
