@@ -15,8 +15,8 @@ import numpy as np
 
 # (α, β): ∂^α/∂u^α ∂^β/∂v^β of the derivatives K needs: r_u, r_v, r_uu, r_uv, r_vv (as lattice_jet.ORDERS)
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-AGENT_BLOCK = 64  # outputs per Toeplitz block along the agents: the band's zeros against BLAS's efficiency
-TIME_BLOCK = 16  # and along the times (shorter windows: smaller blocks waste fewer zeros; measured)
+AGENT_BLOCK = 8  # outputs per Toeplitz block along the agents: the band's zeros against BLAS's efficiency (measured)
+TIME_BLOCK = 4  # and along the times (measured at windows of 7 to 95 points: 4 to 8 were best)
 COLUMNS = 2048  # agents filtered per chunk of a band: bounds its temporaries to tens of MB
 ZERO = 1e-12  # a basis derivative at the centre below this (relative) is zero by parity, not a term
 
