@@ -17,7 +17,7 @@ import numpy as np
 ORDERS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
 AGENT_BLOCK = 8  # outputs per Toeplitz block along the agents: the band's zeros against BLAS's efficiency (measured)
 TIME_BLOCK = 4  # and along the times (measured at windows of 7 to 95 points: 4 to 8 were best)
-COLUMNS = 2048  # agents filtered per chunk of a band: bounds its temporaries to tens of MB
+COLUMNS = 1024  # agents filtered per chunk of a band: its temporaries stay near 60 MB at 45 × 3 (measured)
 ZERO = 1e-12  # a basis derivative at the centre below this (relative) is zero by parity, not a term
 
 
