@@ -425,7 +425,7 @@ def test_row_files_write_the_npz_numpy_writes(tmp_path):
     np.testing.assert_array_equal(f[0:7], a)
     keep = a > 0
     np.testing.assert_array_equal(kept(f, keep, 2), a[keep])
-    set_where(f, ~keep, np.nan, 3)
+    set_where(f, ~keep, np.nan)
     b = np.where(keep, a, np.nan)
     np.testing.assert_array_equal(f[:], b)
     for compress in (False, True):

@@ -22,12 +22,14 @@ CHUNK_BYTES = 2**24  # bytes copied per read when a file goes into the npz (16 M
 
 class RowFile:
     """A float64 array [rows, …] in a file, read and written by row slices (``a[r0:r1]``, ``a[r0:r1] = v``)
-    like the NumPy array it stands for; ``close`` removes the file."""
+    like the NumPy array it stands for; ``close`` removes the file. :func:`set_where` marks points to read
+    as a value (the masks: NaN) without rewriting the file, so the npz's copy applies them in passing."""
 
     def __init__(self, path: Path, shape: tuple[int, ...]) -> None:
         self.path, self.shape, self.dtype = path, shape, np.dtype(np.float64)
         self._row = int(np.prod(shape[1:], dtype=np.int64)) * self.dtype.itemsize
         self._fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
+        self._fills: list[tuple[np.ndarray, float]] = []  # (where, value): applied on every read, in order
         os.ftruncate(self._fd, self._row * shape[0])
 
     def _rows(self, sl: slice) -> tuple[int, int]:
@@ -42,10 +44,14 @@ class RowFile:
         view, done = out.reshape(-1).view(np.uint8).data, 0
         while done < len(view):
             done += os.preadv(self._fd, [view[done:]], r0 * self._row + done)
+        for where, value in self._fills:
+            out[where[r0:r1]] = value
         return out
 
     def __setitem__(self, sl: slice, value: Any) -> None:
         r0, r1 = self._rows(sl)
+        if self._fills:
+            raise ValueError("a RowFile is written before it is masked")
         data = np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (r1 - r0, *self.shape[1:])))
         view, done = data.reshape(-1).view(np.uint8).data, 0
         while done < len(view):
@@ -121,14 +127,10 @@ def kept(a: Any, keep: np.ndarray, step: int) -> np.ndarray:
     return out
 
 
-def set_where(a: Any, where: np.ndarray, value: float, step: int) -> None:
-    """``a[where] = value`` on an array in place, or on a RowFile ``step`` rows at a time."""
+def set_where(a: Any, where: np.ndarray, value: float) -> None:
+    """``a[where] = value``: on an array in place; a RowFile reads as if it had been written (its file is
+    left as it is: the npz's copy applies it, with no pass of its own over the file)."""
     if not isinstance(a, RowFile):
         a[where] = value
         return
-    for r0 in range(0, len(a), step):
-        sl = slice(r0, min(len(a), r0 + step))
-        if where[sl].any():
-            rows = a[sl]
-            rows[where[sl]] = value
-            a[sl] = rows
+    a._fills.append((where, value))

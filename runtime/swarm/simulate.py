@@ -29,7 +29,6 @@ from .config import PAD, SwarmConfig, run_record
 from .errorbars import stencil_error_bars
 from .estimators import (
     ESTIMATORS,
-    STAT_BLOCK,
     WITH_ERROR_BAR,
     applicable,
     estimates,
@@ -216,12 +215,11 @@ def _run(
     reason = no_estimate_reason(stats, kappa, K, Jt, computed)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
-    step = max(1, STAT_BLOCK // (N + 1))
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
         lost = ~masks.pop(k)
-        set_where(kappa[k], lost, np.nan, step)
+        set_where(kappa[k], lost, np.nan)
         if k in errors:
-            set_where(errors[k], lost, np.nan, step)
+            set_where(errors[k], lost, np.nan)
     arrays: dict[str, Any] = {"t": heads[0][PAD : PAD + J + 1], "x": X, "K": K, "J": Jt}
     arrays.update({f"kappa_{k}": kappa[k] for k in ESTIMATORS})
     arrays.update({f"E_{k}": errors[k] for k in WITH_ERROR_BAR})
