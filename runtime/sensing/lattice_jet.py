@@ -20,6 +20,7 @@ import numpy as np
 
 from .jet import BIAS_STEP, DEGREES, FixedFit, JetEstimate, estimate
 from .lattice_choice import Plan, _check, _relative, choose, halves_of, plan, probes, spacings  # noqa: F401 (re-exported)
+from .lattice_drift import drift
 
 TOP = max(DEGREES) + BIAS_STEP  # the highest degree any candidate fits (its bias jet)
 MIN_HALF = (TOP + 1) // 2  # the least window half-width that holds TOP + 1 points per axis
@@ -218,6 +219,9 @@ def fixed(
             var = _quad(G, g, cov)
             # Cov(d_D, d_{D+2}) = G_D (the D + 2 fit holds the D fit's terms), so Var(K_D − K_{D+2}) splits in two
             var_bias = _quad(G, g - g2, cov) + _quad(G2 - G, g2, cov)
+            if noise[2] == "surface":  # the height's noise moves with ∇F across the window (lattice_drift)
+                more = drift(ax, (p, q), (pc, qc), (Pc, Qc), d, D, (g, g2), noise[0])
+                var, var_bias = var + more[0], var_bias + more[1]
             out.append(FixedFit(K, K - K2, var, var_bias, n))
     return out
 
