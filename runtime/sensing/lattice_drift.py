@@ -37,14 +37,17 @@ def weighted_grams(
 ) -> np.ndarray:
     """Σ_s w_m(s) w'_o(s) Δu_s^e Δv_s^f [p, q, 5 (WEIGHTS), 5 (m), 5 (o)] per class of offsets, w the derivative
     filters of the fit of triangle mask ``masks[0]`` and w' of ``masks[1]`` (P [p, 5, k] and Q [q, 5, l] the
-    basis derivatives at ORDERS, Mu and Mv the axes' :func:`moments`)."""
-    A = P[:, None, :, :, None] * Q[None, :, :, None, :]  # [p, q, m, k, l]: filter m in the basis P_k Q_l
-    A1, A2 = A * masks[0], A * masks[1]
+    basis derivatives at ORDERS, Mu and Mv the axes' :func:`moments`). The masks couple k with l only, so the
+    sum splits into an agents' factor per (k, k') and a times' one with the masks inside it."""
     out = []
     for e, f in WEIGHTS:
-        # Σ_{k l k' l'} A1_m[k, l] Mu^e[k, k'] Mv^f[l, l'] A2_o[k', l']
-        left = np.einsum("pqmkl,pkK->pqmKl", A1, Mu[:, e])
-        out.append(np.einsum("pqmKl,qlL,pqoKL->pqmo", left, Mv[:, f], A2))
+        # agents: A[p, m, o, k, K] = P_mk P_oK Mu^e_kK
+        A = P[:, :, None, :, None] * P[:, None, :, None, :] * Mu[:, e][:, None, None]
+        # times: Z[q, m, o, k, K] = Σ_{l L} mask1[k, l] mask2[K, L] Q_ml Q_oL Mv^f_lL
+        Y = Q[:, :, None, :, None] * Q[:, None, :, None, :] * Mv[:, f][:, None, None]  # [q, m, o, l, L]
+        Z = masks[0] @ Y @ masks[1].T  # [q, m, o, k, K]
+        n_p, n_q = len(P), len(Q)
+        out.append(np.einsum("pmox,qmox->pqmo", A.reshape(n_p, 5, 5, -1), Z.reshape(n_q, 5, 5, -1)))
     return np.stack(out, axis=2)
 
 
