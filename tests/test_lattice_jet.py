@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from geoswarm.codegen.errors import InputError
@@ -97,28 +97,51 @@ def test_exact_lattices_give_the_closed_form_within_the_bar(p: tuple[float, ...]
     assert calibration(est, K) >= 0.90
 
 
-@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+# the three sensor models: off-surface (N(0, σ²) on x, y and the height), on-surface (x and y alone, the
+# height exact: simulate's --noise-height 0) and the height read at the perturbed chart point (``surface``)
+NOISES = {"off-surface": ("ambient", 1.0), "on-surface": ("ambient", 0.0), "read at the chart point": ("surface", 1.0)}
+
+
+def measured_as(F: Field, x: np.ndarray, y: np.ndarray, sigma: float, noise: str, seed: int) -> np.ndarray:
+    """:func:`measured` under one of NOISES."""
+    model, height = NOISES[noise]
+    pts = measured(F, x, y, sigma, model, seed)
+    if height == 0.0:  # the same draws on x and y, none on the height
+        pts[..., 2] = F(x, y)[0]
+    return pts
+
+
+@settings(
+    max_examples=8,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+    phases=[Phase.explicit, Phase.generate],  # a shrink re-runs three jets per step: minutes
+)
 @given(
     p=st.tuples(
         *([st.floats(-0.4, 0.4), st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(0, 6.3)] * 3),
         *([st.floats(-0.3, 0.3)] * 3),
     ),
-    sigma=st.sampled_from([1e-5, 1e-4, 1e-3]),
-    model=st.sampled_from(["ambient", "surface"]),
+    sigma=st.sampled_from([1e-5, 1e-4, 1e-3, 1e-2]),
+    noise=st.sampled_from(sorted(NOISES)),
 )
-def test_noisy_lattices_are_calibrated(p: tuple[float, ...], sigma: float, model: str) -> None:
-    """Under noise (either model) |κ̂ − K| ≤ 2E at 85–99.9 % of the kept points: the floor is below the issue's
-    90 % because hypothesis finds potentials at 87 % (σ = 1e-3, on-surface noise), and the ceiling above its
-    98 % because a near-flat surface's bias estimate, noise and all, enters E (docs/sensing.md, "Calibration:
-    the bias part of E"); the std part alone is held to the Monte Carlo spread below."""
+def test_noisy_lattices_are_calibrated(p: tuple[float, ...], sigma: float, noise: str) -> None:
+    """Under noise (every sensor model of NOISES) |κ̂ − K| ≤ 2E at 90–98 % of the kept points, averaged over three
+    runs (noise seeds): one 61 × 61 lattice holds few independent windows of the widths chosen here (30–45
+    points), so one run's share spreads by ±3 % around its expectation. At σ = 1e-2 the floor is 85 %: there
+    the window spans most of the lattice, the choice's probes share one window and so one draw of the bias
+    estimate, and the least predicted MSE picks a window whose bias read low (docs/sensing.md, "Calibration")."""
     F = waves(p)
     x, y = chart()
     K = F(x, y)[1]
     if np.abs(K).max() < 1e-4:
         return
-    est = lattice_jet(measured(F, x, y, sigma, model, 1), sigma, model=model)
-    cal = calibration(est, K)
-    assert 0.85 <= cal <= 0.999, (cal, est.radius[0, 0], est.degree[0, 0])
+    model, height = NOISES[noise]
+    runs = [lattice_jet(measured_as(F, x, y, sigma, noise, s), sigma, height * sigma, model=model) for s in (1, 2, 3)]
+    cal = float(np.mean([calibration(est, K) for est in runs]))
+    est = runs[0]
+    assert (0.90 if sigma < 1e-2 else 0.85) <= cal <= 0.98, (cal, est.radius[0, 0], est.degree[0, 0])
 
 
 def test_agrees_with_the_pca_jet_within_their_bars() -> None:
@@ -153,6 +176,28 @@ def test_std_matches_monte_carlo(model: str) -> None:
     assert 0.8 <= np.median(ratio) <= 1.2, np.median(ratio)
     assert 0.8 <= np.median(ratio[:, :3]) <= 1.2  # shifted windows: one axis's edge band
     assert 0.8 <= np.median(ratio[:3, :3]) <= 1.2  # a corner
+
+
+@pytest.mark.slow
+def test_the_height_read_at_the_chart_point_holds_its_std_on_a_wide_window() -> None:
+    """Under the ``surface`` model the height's noise moves with ∇F across the window (lattice_drift): on a
+    window of 30 spacings the predicted std of K matches 24 noise seeds' spread within
+    6 % (median), inside and at the edges. With ∇F frozen at the point they read 7 % low inside and 16 % at
+    the edges."""
+    F = waves((0.03, -0.14, 1.03, 0.26, 0.19, 0.27, -1.13, 4.53, -0.39, 0.62, 0.03, 5.85, -0.26, 0.2, -0.26))
+    x, y = chart()
+    fits = [
+        lattice_jet(measured(F, x, y, 1e-3, "surface", s), 1e-3, radius=1.5, degree=4, model="surface")
+        for s in range(24)
+    ]
+    std = np.sqrt(np.mean([e.std**2 for e in fits], axis=0))
+    ratio = std / np.std([e.K for e in fits], axis=0, ddof=1)
+    edge = np.zeros(ratio.shape, dtype=bool)
+    edge[:3], edge[-3:], edge[:, :3], edge[:, -3:] = True, True, True, True
+    inside = np.zeros(ratio.shape, dtype=bool)
+    inside[15:-15, 15:-15] = True
+    for where in (inside, edge):
+        assert 0.94 <= np.median(ratio[where]) <= 1.06, np.median(ratio[where])
 
 
 def test_more_noise_widens_the_window_or_lowers_the_degree() -> None:
