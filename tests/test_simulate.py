@@ -408,3 +408,29 @@ def test_the_thread_count_is_the_usable_cores_unless_geoswarm_threads_says(monke
     monkeypatch.setenv("GEOSWARM_THREADS", "two")
     with pytest.raises(InputError, match="GEOSWARM_THREADS"):
         usable_cores()
+
+
+@pytest.mark.parametrize(
+    ("flags", "shape"),
+    [(["--followers", "3", "--T", "10"], (101, 4)), (["--followers", "100", "--T", "0.4"], (5, 101))],
+)
+def test_a_lattice_narrower_than_the_lattice_jets_window_gets_the_pca_jet(golden_copy, tmp_path, flags, shape):
+    """Fewer than 6 followers, or under 7 communication times: the jet is the PCA jet on the run's measured
+    points (sensed.narrow_jet): K and E finite wherever the run keeps a point, E covering most of them."""
+    d = golden_copy("sincos")
+    out = tmp_path / "run"
+    args = [str(d), HEAD, *flags, "--d", "0.1", "--ts", "0.1", "--noise-pos", "1e-4", "--no-plot", "--out", str(out)]
+    summary = cli_json("simulate", *args, "--json")
+    jet = summary["estimators"]["jet"]
+    assert summary["status"] == "ok" and jet["n_kept"] > 0 and jet["calibration"] >= 0.8
+    z = np.load(out / "agents.npz")
+    assert z["kappa_jet"].shape == shape and np.isfinite(z["E_jet"][np.isfinite(z["kappa_jet"])]).all()
+
+
+def test_a_lattice_too_narrow_for_any_jet_is_no_estimate_with_the_reason(golden_copy, tmp_path):
+    """Two communication times: no jet determines the curvature across them, and the run says so."""
+    d = golden_copy("sincos")
+    args = [str(d), HEAD, "--followers", "20", "--d", "0.1", "--ts", "0.1", "--T", "0.1", "--no-plot"]
+    summary = cli_json("simulate", *args, "--out", str(tmp_path / "run"), "--json")
+    assert summary["status"] == "no_estimate"
+    assert "jet (the lattice of 21 agents x 2 communication times has fewer than 3 points" in summary["reason"]

@@ -329,12 +329,17 @@ def applicable(name: str, followers: int) -> bool:
 
 
 def no_estimate_reason(
-    stats: dict[str, EstimatorStats], kappa: dict[str, np.ndarray], K: np.ndarray, J: np.ndarray, computed: list[str]
+    stats: dict[str, EstimatorStats],
+    kappa: dict[str, np.ndarray],
+    K: np.ndarray,
+    J: np.ndarray,
+    computed: list[str],
+    notes: dict[str, str] | None = None,
 ) -> str | None:
     """Why estimators of ``computed`` (those the run evaluated, and whose stencil fits it) kept no point, in
     one line, or None when each kept some: K ≡ 0 (a flat surface: no relative error exists; the line gives the
-    largest |κ| instead), every point past a conjugate point, or |J| < J_MIN or a non-finite estimate
-    everywhere."""
+    largest |κ| instead), an estimator's own reason in ``notes`` (a lattice too narrow for any jet), every
+    point past a conjugate point, or |J| < J_MIN or a non-finite estimate everywhere."""
     empty = [k for k in computed if stats[k].n_kept == 0]
     if not empty:
         return None
@@ -348,7 +353,9 @@ def no_estimate_reason(
         )
     why = []
     for name in empty:
-        if stats[name].n_lost_conjugate:
+        if notes and name in notes:
+            why.append(f"{name} ({notes[name]})")
+        elif stats[name].n_lost_conjugate:
             why.append(f"{name} (every point lies past a conjugate point)")
         elif not np.any(_rule_i(J)):
             why.append(f"{name} (|J| < {J_MIN:g} everywhere)")

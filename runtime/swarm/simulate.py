@@ -38,7 +38,7 @@ from .estimators import (
 from .guards import check_head_start
 from .lattice import Brackets, build_lattice, conjugate_points, head
 from .results import Conjugate, SimulateSummary, SwarmResult
-from .sensed import jet_fits, jet_on_lattice, measured_points
+from .sensed import jet_on_lattice, measured_points, narrow_reason
 
 BLOCK_AGENT_STEPS = 2**16  # agent-steps per block of communication times: bounds a run's working memory
 
@@ -190,12 +190,13 @@ def _run(
             bar.update(points.shape[0] * points.shape[1])
     else:
         kappa["jet"] = errors["jet"] = np.full((J + 1, N + 1), np.nan)
-    # not evaluated, or a lattice narrower than the jet's least window: NaN, not "no estimate"
-    skipped = {"ambient": F is None, "jet": points is None or not jet_fits(J + 1, N + 1)}
+    # not evaluated: NaN, not "no estimate" (a lattice too narrow for any jet is one, with its reason)
+    skipped = {"ambient": F is None, "jet": points is None}
     del points, out  # the measured points go before the statistics
     stats, masks = statistics(kappa, K, Jt, errors)
     computed = [k for k in ESTIMATORS if not skipped.get(k) and applicable(k, N)]
-    reason = no_estimate_reason(stats, kappa, K, Jt, computed)
+    narrow = narrow_reason(J + 1, N + 1)
+    reason = no_estimate_reason(stats, kappa, K, Jt, computed, {"jet": narrow} if narrow else None)
     conj = conjugate_points(lib, cfg, Brackets.join(found))
     wall = time.perf_counter() - t0
     for k in ESTIMATORS if mask else ():  # in place: a masked copy of each would double the estimates' memory
