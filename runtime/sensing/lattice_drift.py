@@ -54,12 +54,15 @@ def weighted_grams(
 def gradients(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """∇F and its derivatives a = ∂∇F/∂u, b = ∂∇F/∂v [n, 2] at the points from the fitted r_u … r_vv d [n, 5, 3]:
     h_u = ∇F·X_u (X = (x, y)), and with Ĥ_uv = h_uv − ∇F·X_uv = X_uᵀ (Hess F) X_v, (a b) = J⁻¹ Ĥ, J = (X_u X_v)ᵀ."""
-    J = d[:, :2, :2]  # rows u, v: (x_u, y_u), (x_v, y_v)
-    grad = np.linalg.solve(J, d[:, :2, 2:])[..., 0]
+    (xu, yu), (xv, yv) = d[:, 0, :2].T, d[:, 1, :2].T
+    det = xu * yv - yu * xv  # J⁻¹ by Cramer, as noise_covariance's ∇F: a fold gives NaN, not an error
+
+    def solve(r: np.ndarray, s: np.ndarray) -> np.ndarray:  # J⁻¹ (r, s) for J = ((x_u, y_u), (x_v, y_v))
+        return np.stack([(r * yv - s * yu) / det, (xu * s - xv * r) / det], axis=1)
+
+    grad = solve(d[:, 0, 2], d[:, 1, 2])
     second = d[:, 2:, 2] - np.einsum("nmc,nc->nm", d[:, 2:, :2], grad)  # Ĥ_uu, Ĥ_uv, Ĥ_vv
-    H = np.stack([second[:, [0, 1]], second[:, [1, 2]]], axis=1)
-    ab = np.linalg.solve(J, H)  # columns a, b
-    return grad, ab[:, :, 0], ab[:, :, 1]
+    return grad, solve(second[:, 0], second[:, 1]), solve(second[:, 1], second[:, 2])
 
 
 def drift_variance(
