@@ -112,7 +112,7 @@ def measured_as(F: Field, x: np.ndarray, y: np.ndarray, sigma: float, noise: str
 
 
 @settings(
-    max_examples=8,
+    max_examples=12,
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow],
@@ -129,9 +129,9 @@ def measured_as(F: Field, x: np.ndarray, y: np.ndarray, sigma: float, noise: str
 def test_noisy_lattices_are_calibrated(p: tuple[float, ...], sigma: float, noise: str) -> None:
     """Under noise (every sensor model of NOISES) |κ̂ − K| ≤ 2E at 90–98 % of the kept points, averaged over three
     runs (noise seeds): one 61 × 61 lattice holds few independent windows of the widths chosen here (30–45
-    points), so one run's share spreads by ±3 % around its expectation. At σ = 1e-2 the floor is 85 %: there
-    the window spans most of the lattice, the choice's probes share one window and so one draw of the bias
-    estimate, and the least predicted MSE picks a window whose bias read low (docs/sensing.md, "Calibration")."""
+    points), so one run's share spreads by ±3 % around its expectation. The draw (σ = 1e-2) that read 88 % before
+    the choice bounded a hidden bias by a larger radius's (lattice_choice._hidden_bias) reads 93 %
+    (docs/sensing.md, "Calibration on hypothesis-drawn potentials")."""
     F = waves(p)
     x, y = chart()
     K = F(x, y)[1]
@@ -141,7 +141,7 @@ def test_noisy_lattices_are_calibrated(p: tuple[float, ...], sigma: float, noise
     runs = [lattice_jet(measured_as(F, x, y, sigma, noise, s), sigma, height * sigma, model=model) for s in (1, 2, 3)]
     cal = float(np.mean([calibration(est, K) for est in runs]))
     est = runs[0]
-    assert (0.90 if sigma < 1e-2 else 0.85) <= cal <= 0.98, (cal, est.radius[0, 0], est.degree[0, 0])
+    assert 0.90 <= cal <= 0.98, (cal, est.radius[0, 0], est.degree[0, 0])
 
 
 def test_agrees_with_the_pca_jet_within_their_bars() -> None:

@@ -86,6 +86,7 @@ def choose(
     radii = np.array([radius]) if radius is not None else select.LADDER * float(np.sqrt(h[0] * h[1]))
     mse = np.full((len(radii), len(degrees)), np.nan)
     parts = np.full((len(radii), len(degrees), 2), np.nan)
+    seen_bias = np.full((len(radii), len(degrees), 2), np.nan)  # mean b̂² − Var b̂ and mean Var b̂ (:func:`_seen`)
     seen: set[tuple[int, int]] = set()
     for k, R in enumerate(radii):
         halves = halves_of(R, h, points.shape)
@@ -105,11 +106,44 @@ def choose(
             scale = _relative(f.K)
             var_bias = 0.0 * f.var_bias if exact else f.var_bias * scale**2
             parts[k, m] = select.predicted_mse(f.K * scale, f.bias * scale, f.var * scale**2, var_bias)
+            seen_bias[k, m] = _seen(f.K * scale, f.bias * scale, f.var * scale**2, f.var_bias * scale**2)
             mse[k, m] = parts[k, m].sum()
+    if not exact:  # exact bias estimates hide nothing
+        _hidden_bias(parts, seen_bias, radii, degrees)
+        mse = parts.sum(axis=2)
     finite = np.isfinite(mse).any()
     best = np.unravel_index(np.nanargmin(mse), mse.shape) if finite else (0, len(degrees) - 1)
     b2, var = parts[best[0], best[1]]
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
+
+
+def _seen(K: np.ndarray, bias: np.ndarray, var: np.ndarray, var_bias: np.ndarray) -> tuple[float, float]:
+    """The probes' mean b̂² − Var b̂ and mean Var b̂, unfloored, over select.predicted_mse's probes (NaN where
+    it has too few): a bias is resolved where the first exceeds the second (b̂ at least twice its noise)."""
+    ok = np.isfinite(K) & np.isfinite(var) & np.isfinite(bias)
+    if ok.sum() < max(4, 0.5 * len(K)):
+        return float("nan"), float("nan")
+    keep = var[ok] <= np.quantile(var[ok], select.TRIM)
+    return float(np.mean((bias[ok] ** 2 - var_bias[ok])[keep])), float(np.mean(var_bias[ok][keep]))
+
+
+def _hidden_bias(parts: np.ndarray, seen: np.ndarray, radii: np.ndarray, degrees: tuple[int, ...]) -> None:
+    """Raise, in place, the predicted bias² ``parts[k, m, 0]`` of each candidate whose bias its noise hides
+    (:func:`_seen`) to the nearest larger radius's resolved bias² scaled down by the fit's order: K_D's bias
+    grows as R^(2·⌊D/2⌋) (a centred window's odd terms add nothing at its centre). Without it, where every
+    probe shares one wide window, their mean b̂² − Var b̂ is one draw of the bias estimate's noise, and the
+    least predicted MSE picks the window whose bias read low, where E under-covers (docs/sensing.md,
+    "Calibration on hypothesis-drawn potentials")."""
+    for m, D in enumerate(degrees):
+        resolved = [j for j in range(len(radii)) if np.isfinite(seen[j, m, 0]) and seen[j, m, 0] > seen[j, m, 1]]
+        for k in range(len(radii)):
+            if not np.isfinite(seen[k, m, 0]) or seen[k, m, 0] > seen[k, m, 1]:
+                continue  # not weighed, or its own bias is resolved
+            larger = [j for j in resolved if j > k]
+            if larger:
+                j = larger[0]
+                floor = seen[j, m, 0] * (radii[k] / radii[j]) ** (4 * (D // 2))
+                parts[k, m, 0] = max(parts[k, m, 0], floor)
 
 
 def _check(
