@@ -75,8 +75,9 @@ def choose(
 ) -> select.Choice | None:
     """The window (its radius) and degree of least predicted bias² + variance on the :func:`probes` of each
     window (select.predicted_mse), over the radii select.LADDER × the mean lattice spacing (ascending, each
-    degree of DEGREES walked two steps past its best), each probe's error relative to its |K̂| (:func:`_relative`);
-    a given ``radius`` or ``degree`` is kept. ``exact``: the points carry no noise (``design``'s model), so
+    degree of DEGREES walked two steps past its best), each probe's error relative to its |K̂| (:func:`_relative`),
+    a bias its noise hides bounded by a larger radius's (:func:`_hidden_bias`); a given ``radius`` or ``degree``
+    is kept. ``exact``: the points carry no noise (``design``'s model), so
     the bias estimates carry none either and their declared variance is not subtracted. None when the
     lattice is too small for any window."""
     from .lattice_jet import fixed
