@@ -14,7 +14,7 @@ import numpy as np
 
 from .jet import BIAS_STEP, FixedFit
 from .lattice_filters import COLUMNS, centred_derivatives, nonfinite_windows, shifted_derivatives
-from .lattice_jet import Axis, _diagonal, _quad, curvature, fixed, gram, noise_covariance, placement
+from .lattice_jet import Axis, _diagonal, _quad, curvature, fixed, gram, placement
 
 SWAP = [1, 0, 4, 3, 2]  # ORDERS with the axes' roles swapped: (α, β) → (β, α)
 Noise = tuple[float, float, str]
@@ -25,7 +25,7 @@ def _fit(d: dict[int, np.ndarray], G: np.ndarray, G2: np.ndarray, D: int, noise:
     their Gram matrices (shared [5, 5] or per point [n, 5, 5]), as lattice_jet.fixed forms them."""
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         (K, g), (K2, g2) = curvature(d[D]), curvature(d[D + BIAS_STEP])
-        cov = noise_covariance(d[D], noise) if noise[2] == "surface" else _diagonal(noise)
+        cov = _diagonal(noise)
         return [K, K - K2, _quad(G, g, cov), _quad(G, g - g2, cov) + _quad(G2 - G, g2, cov)]
 
 
@@ -59,8 +59,6 @@ def _quad_shared(G: np.ndarray, g: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 def _fit_centred(d: dict[int, np.ndarray], G: np.ndarray, G2: np.ndarray, D: int, noise: Noise) -> list[np.ndarray]:
     """:func:`_fit` for the centred windows, on component rows d [5, 3, n] and one Gram matrix per degree."""
-    if noise[2] == "surface":  # the per-point covariance: the general form
-        return _fit({k: np.moveaxis(v, -1, 0) for k, v in d.items()}, G, G2, D, noise)
     cov = _diagonal(noise)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         (K, g), (K2, g2) = _curvature(d[D]), _curvature(d[D + BIAS_STEP])
@@ -114,8 +112,11 @@ def _shifted(
 
 def band_fit(points: np.ndarray, r0: int, r1: int, halves: tuple[int, int], D: int, noise: Noise) -> FixedFit:
     """lattice_jet.fixed at every point of rows r0 … r1 − 1 of ``points``, row-major, each window by its
-    cheapest filter (module docstring)."""
+    cheapest filter (module docstring); under the ``surface`` model, the general path for every window."""
     (nj, ni), (a, b) = points.shape[:2], halves
+    if noise[2] == "surface":  # the drift of ∇F across a window (lattice_drift) is in the general path alone
+        jj, ii = (g.ravel() for g in np.indices((r1 - r0, ni)))
+        return fixed(points, jj + r0, ii, halves, (D,), noise)[0]
     ax = (Axis.of(a), Axis.of(b))
     fields = [np.full((r1 - r0, ni), np.nan) for _ in range(4)]
     done = np.zeros((r1 - r0, ni), dtype=bool)
