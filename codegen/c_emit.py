@@ -17,6 +17,7 @@ from typing import Any
 
 import sympy as sp
 
+from .c_batch import Batch, batch_body
 from .c_printer import MATH_FUNCS, RealPrinter, domain_conditions
 from .c_templates import render, static_c
 from .geometry import FunctionSpec, Geometry, state_symbols
@@ -44,6 +45,7 @@ class CFunction:
     metric: tuple[str, ...] = ()  # for a Metric: statements filling gm[], whose signature is then checked
     sums: tuple[str, ...] = ()  # the partial sums of the distinct outputs: finite when all the outputs are
     offsets: tuple[tuple[str, int], ...] = ()  # the kernel: (macro, offset) of each part
+    batch: Batch | None = None  # the _n function's blocks of rows (none: a loop calling the function per row)
 
 
 def _names(geom: Geometry) -> dict[sp.Symbol, str]:
@@ -161,6 +163,10 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
         unused = [arg for arg, syms in spec.inputs if not used & set(syms)]
         if not used & set(geom.params):
             unused.append("p")
+        batch = None
+        if not (guards or metric):  # a guarded row may return early: those keep the loop over the function
+            row_len = {arg: by_len[len(syms)] for arg, syms in spec.inputs}
+            batch = batch_body(cse, spec, prefix, set(geom.params), names, row_len, length_macro)
         offsets, at = [], 0
         for part in spec.parts:
             offsets.append((f"{macro}_KERNEL_{part.upper()}", at))
@@ -178,6 +184,7 @@ def print_functions(geom: Geometry, prefix: str) -> list[CFunction]:
                 metric=metric,
                 sums=tuple(f"s{j}" for j in range(nsums)),
                 offsets=tuple(offsets),
+                batch=batch,
             )
         )
     return funcs
@@ -318,6 +325,7 @@ def render_c(geom: Geometry, header: dict[str, Any]) -> dict[str, str]:
         "signature_neg": geom.source.signature[1],
         "is_metric": not isinstance(geom.source, Potential),
         "has_guards": any(f.guards or f.metric for f in funcs),
+        "has_batch": any(f.batch for f in funcs),
         "math_funcs": MATH_FUNCS,
         "param_values": [repr(v) for v in param_values],
         "cases": selftest_cases(geom, param_values),

@@ -57,6 +57,8 @@ def symforce_timer(dest: Path, dim: int, npar: int, sizes: list[int]) -> Path:
             outputs=[{"name": o, "size": s} for o, s in zip(names, sizes, strict=True)],
             args=", ".join(f"&{o}" for o in names),
             escape=", ".join(f'"r"(&{o})' for o in names),
+            rows_args=", ".join(f"&{o}_rows[i]" for o in names),
+            rows_escape=", ".join(f'"r"({o}_rows)' for o in names),
             sums=" + ".join(f"{o}.sum()" for o in names),
         )
     )
