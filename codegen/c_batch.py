@@ -76,16 +76,13 @@ def _stage(expr: sp.Expr, call: bool, stages: dict[sp.Basic, _Stmt]) -> int:
     return at
 
 
-def _outputs(cse: _SharedCSE, outputs: tuple[sp.Expr, ...]) -> tuple[list[tuple[int, str]], list[sp.Expr], list[int]]:
+def _outputs(cse: _SharedCSE, outputs: tuple[sp.Expr, ...]) -> tuple[list[tuple[int, str]], list[sp.Expr]]:
     """The stores of one row as (index, value), as :meth:`_SharedCSE.assigns` prints them (constants,
     copies and negated copies of an earlier distinct output), a distinct output's value being its slot
-    ``ob[j][{lane}]`` and a negated copy's ``on[m][{lane}]``; the distinct outputs' reduced expressions,
-    slot by slot; and the slot each negated copy negates (negated in the vectorised loop, so the stores are
-    copies alone, which pair into vector stores)."""
+    ``ob[j][{lane}]``; and the distinct outputs' reduced expressions, slot by slot."""
     first: dict[sp.Expr, int] = {}
     stores: list[tuple[int, str]] = []
     distinct: list[sp.Expr] = []
-    negated: list[int] = []
     for k, out in enumerate(outputs):
         e = cse.reduced[sp.sympify(out)]
         if e.is_number:
@@ -93,14 +90,12 @@ def _outputs(cse: _SharedCSE, outputs: tuple[sp.Expr, ...]) -> tuple[list[tuple[
         elif e in first:
             stores.append((k, f"ob[{first[e]}][{{lane}}]"))
         elif -e in first:
-            if first[-e] not in negated:
-                negated.append(first[-e])
-            stores.append((k, f"on[{negated.index(first[-e])}][{{lane}}]"))
+            stores.append((k, f"-ob[{first[-e]}][{{lane}}]"))
         else:
             first[e] = len(distinct)
             stores.append((k, f"ob[{len(distinct)}][{{lane}}]"))
             distinct.append(e)
-    return stores, distinct, negated
+    return stores, distinct
 
 
 def batch_body(
@@ -116,13 +111,12 @@ def batch_body(
     of the input symbols (p[k] for the parameters), ``row_len`` the length macro of each array argument and
     ``out_len`` the output's."""
     macro, real = prefix.upper(), f"{prefix}_real"
-    stores, distinct, negated = _outputs(cse, spec.outputs)
+    stores, distinct = _outputs(cse, spec.outputs)
     _, need = cse.needed(distinct)
     fixed = cse.param_only(params)
     hoisted = tuple(cse.printed[s] for s, _ in cse.temps if s in need and s in fixed)
     # p copied to locals: a store through out may alias p, and would make every later p[k] a reload
     local_p = {s: n.replace("[", "").replace("]", "") for s, n in names.items() if s in params}
-    hoisted += tuple(f"const {real} {local_p[s]} = {names[s]};" for s in local_p if s in need)
     stages: dict[sp.Basic, _Stmt] = {}
     for sym, expr in cse.temps:
         if sym in need and sym not in fixed:
@@ -132,6 +126,8 @@ def batch_body(
     for j, e in enumerate(distinct):
         call = _is_call(cse.printer.doprint(e), macro)
         outs.append(_Stmt(f"ob[{j}]", e, call, _stage(e, call, stages)))
+    in_loops: set[sp.Basic] = set().union(*(st.expr.free_symbols for st in (*stages.values(), *outs)))
+    hoisted += tuple(f"const {real} {local_p[s]} = {names[s]};" for s in local_p if s in in_loops)
     last = max([s.stage for s in (*stages.values(), *outs)], default=0)
     last += last % 2  # the last arithmetic loop comes after every call
     outs = [s if s.call else _Stmt(s.name, s.expr, False, last) for s in outs]
@@ -142,12 +138,11 @@ def batch_body(
     lane.update({s: cse.printer.doprint(s) for s in fixed})
     printer = RealPrinter(prefix, {**local_p, **lane})  # type: ignore[dict-item]
     block = _gather(spec, inputs, row_len, real)
-    block += _stages([*stages.values(), *outs], last, arrays, printer, real, negated)
+    block += _stages([*stages.values(), *outs], last, arrays, printer, real)
     block += _stores(stores, out_len, real)
     block += _check(prefix, out_len, real)
     decl = [f"{a}[{BLOCK}]" for a in [*inputs.values(), *sorted(arrays, key=_natural), "sum"]]
     decl += [f"ob[{len(distinct)}][{BLOCK}]"] if distinct else []
-    decl += [f"on[{len(negated)}][{BLOCK}]"] if negated else []
     return Batch(BLOCK, hoisted, (f"{real} {', '.join(decl)};", "int l;", *block))
 
 
@@ -192,9 +187,7 @@ def _loop(comment: str, body: list[str]) -> list[str]:
     return [f"for (l = 0; l < {BLOCK}; ++l) {{ /* {comment} */", *(f"    {b}" for b in body), "}"]
 
 
-def _stages(
-    stmts: list[_Stmt], last: int, arrays: set[str], printer: RealPrinter, real: str, negated: list[int]
-) -> list[str]:
+def _stages(stmts: list[_Stmt], last: int, arrays: set[str], printer: RealPrinter, real: str) -> list[str]:
     """One loop over the lanes per stage, its statements in the CSE's order; the last one also adds the
     distinct outputs into each row's sum (the per-point function's partial sums, in its order: the same
     value, so the same test)."""
@@ -207,7 +200,6 @@ def _stages(
             continue
         outs = [s.name for s in stmts if s.name.startswith("ob[")]
         adds = [f"s{j % SUMS} += {o}[l];" for j, o in enumerate(outs)]
-        body += [f"on[{m}][l] = -ob[{j}][l];" for m, j in enumerate(negated)]
         sums = [f"s{j}" for j in range(min(len(outs), SUMS))]
         head = [f"{real} {' = 0, '.join(sums)} = 0;"] if sums else []
         lines += _loop("arithmetic: vectorised", [*head, *body, *adds, f"sum[l] = {' + '.join(sums) or 0};"])

@@ -53,6 +53,13 @@ static int elliptic_nonfinite(const elliptic_real *v, int len)
     return 0;
 }
 
+/* The _n functions evaluate blocks of rows in loops the compiler vectorises (host builds); with
+ * ELLIPTIC_SCALAR_N, set by itself in a build for size (-Os, the microcontroller's), each loops over
+ * its rows calling the per-point function. Both give the same bits and report the same row. */
+#if defined(__OPTIMIZE_SIZE__) && !defined(ELLIPTIC_SCALAR_N)
+#define ELLIPTIC_SCALAR_N
+#endif
+
 int elliptic_abi_version(void) { return ELLIPTIC_ABI_VERSION; }
 int elliptic_real_size(void) { return (int)sizeof(elliptic_real); }
 int elliptic_dim(void) { return ELLIPTIC_DIM; }
@@ -98,7 +105,45 @@ int elliptic_potential(const elliptic_real *x, const elliptic_real *p, elliptic_
 int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                ob[0][l] = t0*(t1 + t2);
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_POTENTIAL_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_POTENTIAL_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_POTENTIAL_LEN, ELLIPTIC_POTENTIAL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_potential(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_POTENTIAL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -144,7 +189,62 @@ int elliptic_metric(const elliptic_real *x, const elliptic_real *p, elliptic_rea
 int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t7 = t4*bx0[l];
+                const elliptic_real t8 = t7*bx1[l];
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t10 = t9 + 1;
+                ob[0][l] = t6;
+                ob[1][l] = t8;
+                ob[2][l] = t10;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_METRIC_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_METRIC_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_LEN, ELLIPTIC_METRIC_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_metric(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_METRIC_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -193,7 +293,65 @@ int elliptic_metric_inv(const elliptic_real *x, const elliptic_real *p, elliptic
 int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t7 = t4*bx0[l];
+                const elliptic_real t8 = t7*bx1[l];
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t13 = -t12*t5 + 1;
+                const elliptic_real t14 = -t12*t9 + 1;
+                ob[0][l] = t13;
+                ob[1][l] = -t12*t8;
+                ob[2][l] = t14;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_METRIC_INV_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_METRIC_INV_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_INV_LEN, ELLIPTIC_METRIC_INV_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_metric_inv(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_METRIC_INV_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -243,7 +401,69 @@ int elliptic_christoffel(const elliptic_real *x, const elliptic_real *p, ellipti
 int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[2][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t7 = t4*bx0[l];
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t15 = t12*t4;
+                ob[0][l] = t12*t7;
+                ob[1][l] = t15*bx1[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                sum[l] = s0 + s1;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_CHRISTOFFEL_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_CHRISTOFFEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = 0;
+            r0[2] = 0;
+            r0[3] = ob[0][0];
+            r0[4] = ob[1][0];
+            r0[5] = 0;
+            r0[6] = 0;
+            r0[7] = ob[1][0];
+            r1[0] = ob[0][1];
+            r1[1] = 0;
+            r1[2] = 0;
+            r1[3] = ob[0][1];
+            r1[4] = ob[1][1];
+            r1[5] = 0;
+            r1[6] = 0;
+            r1[7] = ob[1][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_CHRISTOFFEL_LEN, ELLIPTIC_CHRISTOFFEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_christoffel(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_CHRISTOFFEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -307,7 +527,93 @@ int elliptic_riemann(const elliptic_real *x, const elliptic_real *p, elliptic_re
 int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t13 = -t12*t5 + 1;
+                const elliptic_real t14 = -t12*t9 + 1;
+                const elliptic_real t15 = t12*t4;
+                const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+                const elliptic_real t17 = 16*t16*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const elliptic_real t18 = t13*t15;
+                const elliptic_real t19 = t14*t15;
+                ob[0][l] = t17;
+                ob[1][l] = t18;
+                ob[2][l] = -t19;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_RIEMANN_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_RIEMANN_LEN;
+            r0[0] = 0;
+            r0[1] = ob[0][0];
+            r0[2] = -ob[0][0];
+            r0[3] = 0;
+            r0[4] = 0;
+            r0[5] = ob[1][0];
+            r0[6] = -ob[1][0];
+            r0[7] = 0;
+            r0[8] = 0;
+            r0[9] = ob[2][0];
+            r0[10] = -ob[2][0];
+            r0[11] = 0;
+            r0[12] = 0;
+            r0[13] = -ob[0][0];
+            r0[14] = ob[0][0];
+            r0[15] = 0;
+            r1[0] = 0;
+            r1[1] = ob[0][1];
+            r1[2] = -ob[0][1];
+            r1[3] = 0;
+            r1[4] = 0;
+            r1[5] = ob[1][1];
+            r1[6] = -ob[1][1];
+            r1[7] = 0;
+            r1[8] = 0;
+            r1[9] = ob[2][1];
+            r1[10] = -ob[2][1];
+            r1[11] = 0;
+            r1[12] = 0;
+            r1[13] = -ob[0][1];
+            r1[14] = ob[0][1];
+            r1[15] = 0;
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RIEMANN_LEN, ELLIPTIC_RIEMANN_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_riemann(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_RIEMANN_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -359,7 +665,69 @@ int elliptic_ricci(const elliptic_real *x, const elliptic_real *p, elliptic_real
 int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t13 = -t12*t5 + 1;
+                const elliptic_real t14 = -t12*t9 + 1;
+                const elliptic_real t15 = t12*t4;
+                const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+                const elliptic_real t17 = 16*t16*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const elliptic_real t18 = t13*t15;
+                const elliptic_real t19 = t14*t15;
+                ob[0][l] = t19;
+                ob[1][l] = t17;
+                ob[2][l] = t18;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_RICCI_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_RICCI_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RICCI_LEN, ELLIPTIC_RICCI_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_ricci(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_RICCI_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -402,7 +770,55 @@ int elliptic_scalar_curvature(const elliptic_real *x, const elliptic_real *p, el
 int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real t20 = 8*t3;
+        const elliptic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t13 = -t12*t5 + 1;
+                const elliptic_real t14 = -t12*t9 + 1;
+                ob[0][l] = -128*t1*t2/((t11*t11*t11)*(p0*p0*p0*p0*p0*p0)) + t12*t13*t14*t20;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_SCALAR_CURVATURE_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_SCALAR_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SCALAR_CURVATURE_LEN, ELLIPTIC_SCALAR_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_scalar_curvature(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_SCALAR_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -442,7 +858,51 @@ int elliptic_gaussian_curvature(const elliptic_real *x, const elliptic_real *p, 
 int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+                ob[0][l] = t16*t4;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN, ELLIPTIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_gaussian_curvature(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_GAUSSIAN_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -491,7 +951,66 @@ int elliptic_sectional_curvature(const elliptic_real *x, const elliptic_real *p,
 int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real t20 = 8*t3;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                const elliptic_real *const ru = u + (i + l) * ELLIPTIC_DIM;
+                bu0[l] = ru[0];
+                bu1[l] = ru[1];
+                const elliptic_real *const rv = v + (i + l) * ELLIPTIC_DIM;
+                bv0[l] = rv[0];
+                bv1[l] = rv[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t7 = t4*bx0[l];
+                const elliptic_real t8 = t7*bx1[l];
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t10 = t9 + 1;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t15 = t12*t4;
+                const elliptic_real t21 = bu0[l]*bv1[l];
+                const elliptic_real t22 = bu1[l]*bv0[l];
+                const elliptic_real t23 = t20*bx0[l];
+                const elliptic_real t24 = t23*bx1[l];
+                ob[0][l] = t15*((t21 - t22)*(t21 - t22))/((t10*(bu1[l]*bu1[l]) + t24*bu0[l]*bu1[l] + t6*(bu0[l]*bu0[l]))*(t10*(bv1[l]*bv1[l]) + t24*bv0[l]*bv1[l] + t6*(bv0[l]*bv0[l])) - ((t10*bu1[l]*bv1[l] + t21*t8 + t22*t8 + t6*bu0[l]*bv0[l])*(t10*bu1[l]*bv1[l] + t21*t8 + t22*t8 + t6*bu0[l]*bv0[l])));
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SECTIONAL_CURVATURE_LEN, ELLIPTIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_sectional_curvature(x + i * ELLIPTIC_DIM, p, u + i * ELLIPTIC_DIM, v + i * ELLIPTIC_DIM, out + i * ELLIPTIC_SECTIONAL_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -533,7 +1052,71 @@ int elliptic_geodesic_rhs(const elliptic_real *x, const elliptic_real *p, ellipt
 int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real t26 = 2*t0;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], bx2[2], bx3[2], sum[2], ob[4][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_GEODESIC_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t25 = t12*bx0[l];
+                const elliptic_real t27 = t26*(bx2[l]*bx2[l]) + t26*(bx3[l]*bx3[l]);
+                const elliptic_real t28 = t26*t27;
+                const elliptic_real t29 = t12*t28;
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t25*t28;
+                ob[3][l] = -t29*bx1[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_GEODESIC_RHS_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_GEODESIC_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GEODESIC_RHS_LEN, ELLIPTIC_GEODESIC_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_geodesic_rhs(x + i * ELLIPTIC_GEODESIC_STATE_LEN, p, out + i * ELLIPTIC_GEODESIC_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -584,7 +1167,96 @@ int elliptic_jacobi_rhs(const elliptic_real *x, const elliptic_real *p, elliptic
 int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real t20 = 8*t3;
+        const elliptic_real t26 = 2*t0;
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], sum[2], ob[8][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_JACOBI_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+                bx4[l] = rx[4];
+                bx5[l] = rx[5];
+                bx6[l] = rx[6];
+                bx7[l] = rx[7];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+                const elliptic_real t23 = t20*bx0[l];
+                const elliptic_real t25 = t12*bx0[l];
+                const elliptic_real t27 = t26*(bx2[l]*bx2[l]) + t26*(bx3[l]*bx3[l]);
+                const elliptic_real t28 = t26*t27;
+                const elliptic_real t29 = t12*t28;
+                const elliptic_real t30 = 4*t0*(bx6[l]*t26*bx2[l] + bx7[l]*t26*bx3[l]);
+                const elliptic_real t31 = bx4[l]*t23 + bx5[l]*t20*bx1[l];
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t25*t28;
+                ob[3][l] = -t29*bx1[l];
+                ob[4][l] = bx6[l];
+                ob[5][l] = bx7[l];
+                ob[6][l] = -bx4[l]*t29 + 2*t0*t16*t27*t31*bx0[l] - t25*t30;
+                ob[7][l] = -bx5[l]*t29 + 2*t0*t16*t27*t31*bx1[l] - t12*t30*bx1[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_JACOBI_RHS_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_JACOBI_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r0[6] = ob[6][0];
+            r0[7] = ob[7][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            r1[6] = ob[6][1];
+            r1[7] = ob[7][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_JACOBI_RHS_LEN, ELLIPTIC_JACOBI_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_jacobi_rhs(x + i * ELLIPTIC_JACOBI_STATE_LEN, p, out + i * ELLIPTIC_JACOBI_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -979,7 +1651,161 @@ int elliptic_kernel(const elliptic_real *x, const elliptic_real *p, elliptic_rea
 int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef ELLIPTIC_SCALAR_N
+    if (count >= 2) {
+        const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
+        const elliptic_real t4 = 4*t3;
+        const elliptic_real t20 = 8*t3;
+        const elliptic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            elliptic_real bx0[2], bx1[2], sum[2], ob[13][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const elliptic_real t1 = (bx0[l]*bx0[l]);
+                const elliptic_real t2 = (bx1[l]*bx1[l]);
+                const elliptic_real t5 = t1*t4;
+                const elliptic_real t6 = t5 + 1;
+                const elliptic_real t7 = t4*bx0[l];
+                const elliptic_real t8 = t7*bx1[l];
+                const elliptic_real t9 = t2*t4;
+                const elliptic_real t10 = t9 + 1;
+                const elliptic_real t11 = t6 + t9;
+                const elliptic_real t12 = (ELLIPTIC_LIT(1.0)/(t11));
+                const elliptic_real t13 = -t12*t5 + 1;
+                const elliptic_real t14 = -t12*t9 + 1;
+                const elliptic_real t15 = t12*t4;
+                const elliptic_real t16 = (ELLIPTIC_LIT(1.0)/(t11*t11));
+                const elliptic_real t17 = 16*t16*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const elliptic_real t18 = t13*t15;
+                const elliptic_real t19 = t14*t15;
+                ob[0][l] = t6;
+                ob[1][l] = t8;
+                ob[2][l] = t10;
+                ob[3][l] = t13;
+                ob[4][l] = -t12*t8;
+                ob[5][l] = t14;
+                ob[6][l] = t12*t7;
+                ob[7][l] = t15*bx1[l];
+                ob[8][l] = t17;
+                ob[9][l] = t18;
+                ob[10][l] = -t19;
+                ob[11][l] = -128*t1*t2/((t11*t11*t11)*(p0*p0*p0*p0*p0*p0)) + t12*t13*t14*t20;
+                ob[12][l] = t16*t4;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_KERNEL_LEN;
+            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_KERNEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[4][0];
+            r0[7] = ob[5][0];
+            r0[8] = ob[6][0];
+            r0[9] = 0;
+            r0[10] = 0;
+            r0[11] = ob[6][0];
+            r0[12] = ob[7][0];
+            r0[13] = 0;
+            r0[14] = 0;
+            r0[15] = ob[7][0];
+            r0[16] = 0;
+            r0[17] = ob[8][0];
+            r0[18] = -ob[8][0];
+            r0[19] = 0;
+            r0[20] = 0;
+            r0[21] = ob[9][0];
+            r0[22] = -ob[9][0];
+            r0[23] = 0;
+            r0[24] = 0;
+            r0[25] = ob[10][0];
+            r0[26] = -ob[10][0];
+            r0[27] = 0;
+            r0[28] = 0;
+            r0[29] = -ob[8][0];
+            r0[30] = ob[8][0];
+            r0[31] = 0;
+            r0[32] = -ob[10][0];
+            r0[33] = ob[8][0];
+            r0[34] = ob[8][0];
+            r0[35] = ob[9][0];
+            r0[36] = ob[11][0];
+            r0[37] = ob[12][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[4][1];
+            r1[7] = ob[5][1];
+            r1[8] = ob[6][1];
+            r1[9] = 0;
+            r1[10] = 0;
+            r1[11] = ob[6][1];
+            r1[12] = ob[7][1];
+            r1[13] = 0;
+            r1[14] = 0;
+            r1[15] = ob[7][1];
+            r1[16] = 0;
+            r1[17] = ob[8][1];
+            r1[18] = -ob[8][1];
+            r1[19] = 0;
+            r1[20] = 0;
+            r1[21] = ob[9][1];
+            r1[22] = -ob[9][1];
+            r1[23] = 0;
+            r1[24] = 0;
+            r1[25] = ob[10][1];
+            r1[26] = -ob[10][1];
+            r1[27] = 0;
+            r1[28] = 0;
+            r1[29] = -ob[8][1];
+            r1[30] = ob[8][1];
+            r1[31] = 0;
+            r1[32] = -ob[10][1];
+            r1[33] = ob[8][1];
+            r1[34] = ob[8][1];
+            r1[35] = ob[9][1];
+            r1[36] = ob[11][1];
+            r1[37] = ob[12][1];
+            {
+                elliptic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_KERNEL_LEN, ELLIPTIC_KERNEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (elliptic_kernel(x + i * ELLIPTIC_DIM, p, out + i * ELLIPTIC_KERNEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }

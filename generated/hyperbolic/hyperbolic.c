@@ -53,6 +53,13 @@ static int hyperbolic_nonfinite(const hyperbolic_real *v, int len)
     return 0;
 }
 
+/* The _n functions evaluate blocks of rows in loops the compiler vectorises (host builds); with
+ * HYPERBOLIC_SCALAR_N, set by itself in a build for size (-Os, the microcontroller's), each loops over
+ * its rows calling the per-point function. Both give the same bits and report the same row. */
+#if defined(__OPTIMIZE_SIZE__) && !defined(HYPERBOLIC_SCALAR_N)
+#define HYPERBOLIC_SCALAR_N
+#endif
+
 int hyperbolic_abi_version(void) { return HYPERBOLIC_ABI_VERSION; }
 int hyperbolic_real_size(void) { return (int)sizeof(hyperbolic_real); }
 int hyperbolic_dim(void) { return HYPERBOLIC_DIM; }
@@ -98,7 +105,45 @@ int hyperbolic_potential(const hyperbolic_real *x, const hyperbolic_real *p, hyp
 int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                ob[0][l] = t0*(t1 - t2);
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_POTENTIAL_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_POTENTIAL_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_POTENTIAL_LEN, HYPERBOLIC_POTENTIAL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_potential(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_POTENTIAL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -144,7 +189,62 @@ int hyperbolic_metric(const hyperbolic_real *x, const hyperbolic_real *p, hyperb
 int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t7 = t4*bx0[l];
+                const hyperbolic_real t8 = t7*bx1[l];
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t10 = t9 + 1;
+                ob[0][l] = t6;
+                ob[1][l] = -t8;
+                ob[2][l] = t10;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_METRIC_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_METRIC_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_LEN, HYPERBOLIC_METRIC_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_metric(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_METRIC_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -193,7 +293,65 @@ int hyperbolic_metric_inv(const hyperbolic_real *x, const hyperbolic_real *p, hy
 int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t7 = t4*bx0[l];
+                const hyperbolic_real t8 = t7*bx1[l];
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t13 = -t12*t5 + 1;
+                const hyperbolic_real t14 = -t12*t9 + 1;
+                ob[0][l] = t13;
+                ob[1][l] = t12*t8;
+                ob[2][l] = t14;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_METRIC_INV_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_METRIC_INV_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_INV_LEN, HYPERBOLIC_METRIC_INV_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_metric_inv(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_METRIC_INV_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -245,7 +403,71 @@ int hyperbolic_christoffel(const hyperbolic_real *x, const hyperbolic_real *p, h
 int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[2][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t7 = t4*bx0[l];
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t15 = t12*t7;
+                const hyperbolic_real t16 = t12*t4;
+                const hyperbolic_real t17 = t16*bx1[l];
+                ob[0][l] = t15;
+                ob[1][l] = -t17;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                sum[l] = s0 + s1;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_CHRISTOFFEL_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_CHRISTOFFEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = 0;
+            r0[2] = 0;
+            r0[3] = -ob[0][0];
+            r0[4] = ob[1][0];
+            r0[5] = 0;
+            r0[6] = 0;
+            r0[7] = -ob[1][0];
+            r1[0] = ob[0][1];
+            r1[1] = 0;
+            r1[2] = 0;
+            r1[3] = -ob[0][1];
+            r1[4] = ob[1][1];
+            r1[5] = 0;
+            r1[6] = 0;
+            r1[7] = -ob[1][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_CHRISTOFFEL_LEN, HYPERBOLIC_CHRISTOFFEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_christoffel(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_CHRISTOFFEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -309,7 +531,93 @@ int hyperbolic_riemann(const hyperbolic_real *x, const hyperbolic_real *p, hyper
 int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t13 = -t12*t5 + 1;
+                const hyperbolic_real t14 = -t12*t9 + 1;
+                const hyperbolic_real t16 = t12*t4;
+                const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+                const hyperbolic_real t19 = 16*t18*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const hyperbolic_real t20 = t13*t16;
+                const hyperbolic_real t21 = t14*t16;
+                ob[0][l] = t19;
+                ob[1][l] = -t20;
+                ob[2][l] = t21;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_RIEMANN_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_RIEMANN_LEN;
+            r0[0] = 0;
+            r0[1] = ob[0][0];
+            r0[2] = -ob[0][0];
+            r0[3] = 0;
+            r0[4] = 0;
+            r0[5] = ob[1][0];
+            r0[6] = -ob[1][0];
+            r0[7] = 0;
+            r0[8] = 0;
+            r0[9] = ob[2][0];
+            r0[10] = -ob[2][0];
+            r0[11] = 0;
+            r0[12] = 0;
+            r0[13] = -ob[0][0];
+            r0[14] = ob[0][0];
+            r0[15] = 0;
+            r1[0] = 0;
+            r1[1] = ob[0][1];
+            r1[2] = -ob[0][1];
+            r1[3] = 0;
+            r1[4] = 0;
+            r1[5] = ob[1][1];
+            r1[6] = -ob[1][1];
+            r1[7] = 0;
+            r1[8] = 0;
+            r1[9] = ob[2][1];
+            r1[10] = -ob[2][1];
+            r1[11] = 0;
+            r1[12] = 0;
+            r1[13] = -ob[0][1];
+            r1[14] = ob[0][1];
+            r1[15] = 0;
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RIEMANN_LEN, HYPERBOLIC_RIEMANN_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_riemann(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_RIEMANN_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -361,7 +669,69 @@ int hyperbolic_ricci(const hyperbolic_real *x, const hyperbolic_real *p, hyperbo
 int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t13 = -t12*t5 + 1;
+                const hyperbolic_real t14 = -t12*t9 + 1;
+                const hyperbolic_real t16 = t12*t4;
+                const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+                const hyperbolic_real t19 = 16*t18*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const hyperbolic_real t20 = t13*t16;
+                const hyperbolic_real t21 = t14*t16;
+                ob[0][l] = -t21;
+                ob[1][l] = t19;
+                ob[2][l] = -t20;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_RICCI_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_RICCI_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RICCI_LEN, HYPERBOLIC_RICCI_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_ricci(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_RICCI_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -404,7 +774,55 @@ int hyperbolic_scalar_curvature(const hyperbolic_real *x, const hyperbolic_real 
 int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real t22 = 8*t3;
+        const hyperbolic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t13 = -t12*t5 + 1;
+                const hyperbolic_real t14 = -t12*t9 + 1;
+                ob[0][l] = 128*t1*t2/((t11*t11*t11)*(p0*p0*p0*p0*p0*p0)) - t12*t13*t14*t22;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SCALAR_CURVATURE_LEN, HYPERBOLIC_SCALAR_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_scalar_curvature(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_SCALAR_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -444,7 +862,51 @@ int hyperbolic_gaussian_curvature(const hyperbolic_real *x, const hyperbolic_rea
 int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+                ob[0][l] = -t18*t4;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_gaussian_curvature(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -493,7 +955,66 @@ int hyperbolic_sectional_curvature(const hyperbolic_real *x, const hyperbolic_re
 int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real t22 = 8*t3;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                const hyperbolic_real *const ru = u + (i + l) * HYPERBOLIC_DIM;
+                bu0[l] = ru[0];
+                bu1[l] = ru[1];
+                const hyperbolic_real *const rv = v + (i + l) * HYPERBOLIC_DIM;
+                bv0[l] = rv[0];
+                bv1[l] = rv[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t7 = t4*bx0[l];
+                const hyperbolic_real t8 = t7*bx1[l];
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t10 = t9 + 1;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t16 = t12*t4;
+                const hyperbolic_real t23 = bu0[l]*bv1[l];
+                const hyperbolic_real t24 = bu1[l]*bv0[l];
+                const hyperbolic_real t25 = t22*bx0[l];
+                const hyperbolic_real t26 = t25*bx1[l];
+                ob[0][l] = -t16*((t23 - t24)*(t23 - t24))/((t10*(bu1[l]*bu1[l]) - t26*bu0[l]*bu1[l] + t6*(bu0[l]*bu0[l]))*(t10*(bv1[l]*bv1[l]) - t26*bv0[l]*bv1[l] + t6*(bv0[l]*bv0[l])) - ((t10*bu1[l]*bv1[l] - t23*t8 - t24*t8 + t6*bu0[l]*bv0[l])*(t10*bu1[l]*bv1[l] - t23*t8 - t24*t8 + t6*bu0[l]*bv0[l])));
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN, HYPERBOLIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_sectional_curvature(x + i * HYPERBOLIC_DIM, p, u + i * HYPERBOLIC_DIM, v + i * HYPERBOLIC_DIM, out + i * HYPERBOLIC_SECTIONAL_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -535,7 +1056,71 @@ int hyperbolic_geodesic_rhs(const hyperbolic_real *x, const hyperbolic_real *p, 
 int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real t28 = 2*t0;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], bx2[2], bx3[2], sum[2], ob[4][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_GEODESIC_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t27 = t12*bx0[l];
+                const hyperbolic_real t29 = t28*(bx2[l]*bx2[l]) - t28*(bx3[l]*bx3[l]);
+                const hyperbolic_real t30 = t28*t29;
+                const hyperbolic_real t31 = t12*t30;
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t27*t30;
+                ob[3][l] = t31*bx1[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_GEODESIC_RHS_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_GEODESIC_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GEODESIC_RHS_LEN, HYPERBOLIC_GEODESIC_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_geodesic_rhs(x + i * HYPERBOLIC_GEODESIC_STATE_LEN, p, out + i * HYPERBOLIC_GEODESIC_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -586,7 +1171,96 @@ int hyperbolic_jacobi_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hy
 int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real t22 = 8*t3;
+        const hyperbolic_real t28 = 2*t0;
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], sum[2], ob[8][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_JACOBI_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+                bx4[l] = rx[4];
+                bx5[l] = rx[5];
+                bx6[l] = rx[6];
+                bx7[l] = rx[7];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+                const hyperbolic_real t25 = t22*bx0[l];
+                const hyperbolic_real t27 = t12*bx0[l];
+                const hyperbolic_real t29 = t28*(bx2[l]*bx2[l]) - t28*(bx3[l]*bx3[l]);
+                const hyperbolic_real t30 = t28*t29;
+                const hyperbolic_real t31 = t12*t30;
+                const hyperbolic_real t32 = 4*t0*(bx6[l]*t28*bx2[l] - bx7[l]*t28*bx3[l]);
+                const hyperbolic_real t33 = bx4[l]*t25 + bx5[l]*t22*bx1[l];
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t27*t30;
+                ob[3][l] = t31*bx1[l];
+                ob[4][l] = bx6[l];
+                ob[5][l] = bx7[l];
+                ob[6][l] = -bx4[l]*t31 + 2*t0*t18*t29*t33*bx0[l] - t27*t32;
+                ob[7][l] = bx5[l]*t31 + t12*t32*bx1[l] - t18*t30*t33*bx1[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_JACOBI_RHS_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_JACOBI_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r0[6] = ob[6][0];
+            r0[7] = ob[7][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            r1[6] = ob[6][1];
+            r1[7] = ob[7][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_JACOBI_RHS_LEN, HYPERBOLIC_JACOBI_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_jacobi_rhs(x + i * HYPERBOLIC_JACOBI_STATE_LEN, p, out + i * HYPERBOLIC_JACOBI_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -983,7 +1657,163 @@ int hyperbolic_kernel(const hyperbolic_real *x, const hyperbolic_real *p, hyperb
 int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef HYPERBOLIC_SCALAR_N
+    if (count >= 2) {
+        const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
+        const hyperbolic_real t4 = 4*t3;
+        const hyperbolic_real t22 = 8*t3;
+        const hyperbolic_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            hyperbolic_real bx0[2], bx1[2], sum[2], ob[13][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const hyperbolic_real t1 = (bx0[l]*bx0[l]);
+                const hyperbolic_real t2 = (bx1[l]*bx1[l]);
+                const hyperbolic_real t5 = t1*t4;
+                const hyperbolic_real t6 = t5 + 1;
+                const hyperbolic_real t7 = t4*bx0[l];
+                const hyperbolic_real t8 = t7*bx1[l];
+                const hyperbolic_real t9 = t2*t4;
+                const hyperbolic_real t10 = t9 + 1;
+                const hyperbolic_real t11 = t6 + t9;
+                const hyperbolic_real t12 = (HYPERBOLIC_LIT(1.0)/(t11));
+                const hyperbolic_real t13 = -t12*t5 + 1;
+                const hyperbolic_real t14 = -t12*t9 + 1;
+                const hyperbolic_real t15 = t12*t7;
+                const hyperbolic_real t16 = t12*t4;
+                const hyperbolic_real t17 = t16*bx1[l];
+                const hyperbolic_real t18 = (HYPERBOLIC_LIT(1.0)/(t11*t11));
+                const hyperbolic_real t19 = 16*t18*bx0[l]*bx1[l]/(p0*p0*p0*p0);
+                const hyperbolic_real t20 = t13*t16;
+                const hyperbolic_real t21 = t14*t16;
+                ob[0][l] = t6;
+                ob[1][l] = -t8;
+                ob[2][l] = t10;
+                ob[3][l] = t13;
+                ob[4][l] = t12*t8;
+                ob[5][l] = t14;
+                ob[6][l] = t15;
+                ob[7][l] = -t17;
+                ob[8][l] = t19;
+                ob[9][l] = -t20;
+                ob[10][l] = t21;
+                ob[11][l] = 128*t1*t2/((t11*t11*t11)*(p0*p0*p0*p0*p0*p0)) - t12*t13*t14*t22;
+                ob[12][l] = -t18*t4;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_KERNEL_LEN;
+            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_KERNEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[4][0];
+            r0[7] = ob[5][0];
+            r0[8] = ob[6][0];
+            r0[9] = 0;
+            r0[10] = 0;
+            r0[11] = -ob[6][0];
+            r0[12] = ob[7][0];
+            r0[13] = 0;
+            r0[14] = 0;
+            r0[15] = -ob[7][0];
+            r0[16] = 0;
+            r0[17] = ob[8][0];
+            r0[18] = -ob[8][0];
+            r0[19] = 0;
+            r0[20] = 0;
+            r0[21] = ob[9][0];
+            r0[22] = -ob[9][0];
+            r0[23] = 0;
+            r0[24] = 0;
+            r0[25] = ob[10][0];
+            r0[26] = -ob[10][0];
+            r0[27] = 0;
+            r0[28] = 0;
+            r0[29] = -ob[8][0];
+            r0[30] = ob[8][0];
+            r0[31] = 0;
+            r0[32] = -ob[10][0];
+            r0[33] = ob[8][0];
+            r0[34] = ob[8][0];
+            r0[35] = ob[9][0];
+            r0[36] = ob[11][0];
+            r0[37] = ob[12][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[4][1];
+            r1[7] = ob[5][1];
+            r1[8] = ob[6][1];
+            r1[9] = 0;
+            r1[10] = 0;
+            r1[11] = -ob[6][1];
+            r1[12] = ob[7][1];
+            r1[13] = 0;
+            r1[14] = 0;
+            r1[15] = -ob[7][1];
+            r1[16] = 0;
+            r1[17] = ob[8][1];
+            r1[18] = -ob[8][1];
+            r1[19] = 0;
+            r1[20] = 0;
+            r1[21] = ob[9][1];
+            r1[22] = -ob[9][1];
+            r1[23] = 0;
+            r1[24] = 0;
+            r1[25] = ob[10][1];
+            r1[26] = -ob[10][1];
+            r1[27] = 0;
+            r1[28] = 0;
+            r1[29] = -ob[8][1];
+            r1[30] = ob[8][1];
+            r1[31] = 0;
+            r1[32] = -ob[10][1];
+            r1[33] = ob[8][1];
+            r1[34] = ob[8][1];
+            r1[35] = ob[9][1];
+            r1[36] = ob[11][1];
+            r1[37] = ob[12][1];
+            {
+                hyperbolic_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_KERNEL_LEN, HYPERBOLIC_KERNEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (hyperbolic_kernel(x + i * HYPERBOLIC_DIM, p, out + i * HYPERBOLIC_KERNEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }

@@ -53,6 +53,13 @@ static int sincos_nonfinite(const sincos_real *v, int len)
     return 0;
 }
 
+/* The _n functions evaluate blocks of rows in loops the compiler vectorises (host builds); with
+ * SINCOS_SCALAR_N, set by itself in a build for size (-Os, the microcontroller's), each loops over
+ * its rows calling the per-point function. Both give the same bits and report the same row. */
+#if defined(__OPTIMIZE_SIZE__) && !defined(SINCOS_SCALAR_N)
+#define SINCOS_SCALAR_N
+#endif
+
 int sincos_abi_version(void) { return SINCOS_ABI_VERSION; }
 int sincos_real_size(void) { return (int)sizeof(sincos_real); }
 int sincos_dim(void) { return SINCOS_DIM; }
@@ -100,7 +107,51 @@ int sincos_potential(const sincos_real *x, const sincos_real *p, sincos_real *ou
 int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0;
+                ob[0][l] = t2[l] + t4[l];
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_POTENTIAL_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_POTENTIAL_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_POTENTIAL_LEN, SINCOS_POTENTIAL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_potential(x + i * SINCOS_DIM, p, out + i * SINCOS_POTENTIAL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -150,7 +201,70 @@ int sincos_metric(const sincos_real *x, const sincos_real *p, sincos_real *out)
 int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t3[2], t6[2], t10[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t12 = t11*t5;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t15 = t14 + 1;
+                ob[0][l] = t9;
+                ob[1][l] = -t12;
+                ob[2][l] = t15;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_METRIC_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_METRIC_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_LEN, SINCOS_METRIC_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_metric(x + i * SINCOS_DIM, p, out + i * SINCOS_METRIC_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -203,7 +317,73 @@ int sincos_metric_inv(const sincos_real *x, const sincos_real *p, sincos_real *o
 int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t3[2], t6[2], t10[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t12 = t11*t5;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t18 = -t17*t8 + 1;
+                const sincos_real t19 = -t14*t17 + 1;
+                ob[0][l] = t18;
+                ob[1][l] = t12*t17;
+                ob[2][l] = t19;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_METRIC_INV_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_METRIC_INV_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_INV_LEN, SINCOS_METRIC_INV_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_metric_inv(x + i * SINCOS_DIM, p, out + i * SINCOS_METRIC_INV_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -263,7 +443,85 @@ int sincos_christoffel(const sincos_real *x, const sincos_real *p, sincos_real *
 int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[4][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t21 = t17*t20;
+                const sincos_real t22 = t21*t6[l];
+                const sincos_real t23 = t10[l]*t21;
+                ob[0][l] = -t2[l]*t22;
+                ob[1][l] = -t22*t4[l];
+                ob[2][l] = t2[l]*t23;
+                ob[3][l] = t23*t4[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_CHRISTOFFEL_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_CHRISTOFFEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = 0;
+            r0[2] = 0;
+            r0[3] = ob[1][0];
+            r0[4] = ob[2][0];
+            r0[5] = 0;
+            r0[6] = 0;
+            r0[7] = ob[3][0];
+            r1[0] = ob[0][1];
+            r1[1] = 0;
+            r1[2] = 0;
+            r1[3] = ob[1][1];
+            r1[4] = ob[2][1];
+            r1[5] = 0;
+            r1[6] = 0;
+            r1[7] = ob[3][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_CHRISTOFFEL_LEN, SINCOS_CHRISTOFFEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_christoffel(x + i * SINCOS_DIM, p, out + i * SINCOS_CHRISTOFFEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -336,7 +594,106 @@ int sincos_riemann(const sincos_real *x, const sincos_real *p, sincos_real *out)
 int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t18 = -t17*t8 + 1;
+                const sincos_real t19 = -t14*t17 + 1;
+                const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t26 = t11*t24*t25/(p0*p0*p0*p0*p0*p0);
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                const sincos_real t28 = t17*t27;
+                const sincos_real t29 = t18*t28;
+                const sincos_real t30 = t19*t28;
+                ob[0][l] = -t26;
+                ob[1][l] = t29;
+                ob[2][l] = -t30;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_RIEMANN_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_RIEMANN_LEN;
+            r0[0] = 0;
+            r0[1] = ob[0][0];
+            r0[2] = -ob[0][0];
+            r0[3] = 0;
+            r0[4] = 0;
+            r0[5] = ob[1][0];
+            r0[6] = -ob[1][0];
+            r0[7] = 0;
+            r0[8] = 0;
+            r0[9] = ob[2][0];
+            r0[10] = -ob[2][0];
+            r0[11] = 0;
+            r0[12] = 0;
+            r0[13] = -ob[0][0];
+            r0[14] = ob[0][0];
+            r0[15] = 0;
+            r1[0] = 0;
+            r1[1] = ob[0][1];
+            r1[2] = -ob[0][1];
+            r1[3] = 0;
+            r1[4] = 0;
+            r1[5] = ob[1][1];
+            r1[6] = -ob[1][1];
+            r1[7] = 0;
+            r1[8] = 0;
+            r1[9] = ob[2][1];
+            r1[10] = -ob[2][1];
+            r1[11] = 0;
+            r1[12] = 0;
+            r1[13] = -ob[0][1];
+            r1[14] = ob[0][1];
+            r1[15] = 0;
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RIEMANN_LEN, SINCOS_RIEMANN_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_riemann(x + i * SINCOS_DIM, p, out + i * SINCOS_RIEMANN_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -397,7 +754,82 @@ int sincos_ricci(const sincos_real *x, const sincos_real *p, sincos_real *out)
 int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[3][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t18 = -t17*t8 + 1;
+                const sincos_real t19 = -t14*t17 + 1;
+                const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t26 = t11*t24*t25/(p0*p0*p0*p0*p0*p0);
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                const sincos_real t28 = t17*t27;
+                const sincos_real t29 = t18*t28;
+                const sincos_real t30 = t19*t28;
+                ob[0][l] = t30;
+                ob[1][l] = -t26;
+                ob[2][l] = t29;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                sum[l] = s0 + s1 + s2;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_RICCI_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_RICCI_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RICCI_LEN, SINCOS_RICCI_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_ricci(x + i * SINCOS_DIM, p, out + i * SINCOS_RICCI_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -449,7 +881,68 @@ int sincos_scalar_curvature(const sincos_real *x, const sincos_real *p, sincos_r
 int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t18 = -t17*t8 + 1;
+                const sincos_real t19 = -t14*t17 + 1;
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                const sincos_real t28 = t17*t27;
+                const sincos_real t29 = t18*t28;
+                ob[0][l] = -2*t13*t25*t7/((t16*t16*t16)*(p0*p0*p0*p0*p0*p0*p0*p0)) + 2*t19*t29;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_SCALAR_CURVATURE_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_SCALAR_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SCALAR_CURVATURE_LEN, SINCOS_SCALAR_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_scalar_curvature(x + i * SINCOS_DIM, p, out + i * SINCOS_SCALAR_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -497,7 +990,64 @@ int sincos_gaussian_curvature(const sincos_real *x, const sincos_real *p, sincos
 int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                ob[0][l] = t24*t27;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_GAUSSIAN_CURVATURE_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_GAUSSIAN_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GAUSSIAN_CURVATURE_LEN, SINCOS_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_gaussian_curvature(x + i * SINCOS_DIM, p, out + i * SINCOS_GAUSSIAN_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -552,7 +1102,77 @@ int sincos_sectional_curvature(const sincos_real *x, const sincos_real *p, const
 int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t31[2], t32[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                const sincos_real *const ru = u + (i + l) * SINCOS_DIM;
+                bu0[l] = ru[0];
+                bu1[l] = ru[1];
+                const sincos_real *const rv = v + (i + l) * SINCOS_DIM;
+                bv0[l] = rv[0];
+                bv1[l] = rv[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+                t31[l] = bu0[l]*bv1[l];
+                t32[l] = bu1[l]*bv0[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t12 = t11*t5;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t15 = t14 + 1;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                const sincos_real t28 = t17*t27;
+                const sincos_real t33 = 2*t12;
+                ob[0][l] = t28*((t31[l] - t32[l])*(t31[l] - t32[l]))/((t15*(bu1[l]*bu1[l]) - t33*bu0[l]*bu1[l] + t9*(bu0[l]*bu0[l]))*(t15*(bv1[l]*bv1[l]) - t33*bv0[l]*bv1[l] + t9*(bv0[l]*bv0[l])) - ((-t12*t31[l] - t12*t32[l] + t15*bu1[l]*bv1[l] + t9*bu0[l]*bv0[l])*(-t12*t31[l] - t12*t32[l] + t15*bu1[l]*bv1[l] + t9*bu0[l]*bv0[l])));
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_SECTIONAL_CURVATURE_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_SECTIONAL_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SECTIONAL_CURVATURE_LEN, SINCOS_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_sectional_curvature(x + i * SINCOS_DIM, p, u + i * SINCOS_DIM, v + i * SINCOS_DIM, out + i * SINCOS_SECTIONAL_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -601,7 +1221,82 @@ int sincos_geodesic_rhs(const sincos_real *x, const sincos_real *p, sincos_real 
 int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], bx2[2], bx3[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t34[2], t36[2], sum[2], ob[4][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_GEODESIC_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+                t34[l] = (bx2[l]*bx2[l]);
+                t36[l] = (bx3[l]*bx3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t35 = t2[l]*t5;
+                const sincos_real t37 = t4[l]*t5;
+                const sincos_real t38 = -t34[l]*t35 - t36[l]*t37;
+                const sincos_real t39 = t0*t17;
+                const sincos_real t40 = t38*t39;
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t40*t6[l];
+                ob[3][l] = t10[l]*t40;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_GEODESIC_RHS_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_GEODESIC_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GEODESIC_RHS_LEN, SINCOS_GEODESIC_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_geodesic_rhs(x + i * SINCOS_GEODESIC_STATE_LEN, p, out + i * SINCOS_GEODESIC_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -660,7 +1355,108 @@ int sincos_jacobi_rhs(const sincos_real *x, const sincos_real *p, sincos_real *o
 int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t34[2], t36[2], sum[2], ob[8][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_JACOBI_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+                bx4[l] = rx[4];
+                bx5[l] = rx[5];
+                bx6[l] = rx[6];
+                bx7[l] = rx[7];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+                t34[l] = (bx2[l]*bx2[l]);
+                t36[l] = (bx3[l]*bx3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+                const sincos_real t35 = t2[l]*t5;
+                const sincos_real t37 = t4[l]*t5;
+                const sincos_real t38 = -t34[l]*t35 - t36[l]*t37;
+                const sincos_real t39 = t0*t17;
+                const sincos_real t40 = t38*t39;
+                const sincos_real t41 = -bx6[l]*t35*bx2[l] - bx7[l]*t37*bx3[l];
+                const sincos_real t42 = bx4[l]*t20*t6[l];
+                const sincos_real t43 = 2*bx5[l]*t10[l]*t20*t4[l] - 2*t2[l]*t42;
+                const sincos_real t44 = bx5[l]*t10[l]*t20*t36[l] - t34[l]*t42;
+                ob[0][l] = bx2[l];
+                ob[1][l] = bx3[l];
+                ob[2][l] = -t40*t6[l];
+                ob[3][l] = t10[l]*t40;
+                ob[4][l] = bx6[l];
+                ob[5][l] = bx7[l];
+                ob[6][l] = t0*t24*t38*t43*t6[l] - t17*(-bx4[l]*t35*t38 + t0*t44*t6[l]) - 2*t39*t41*t6[l];
+                ob[7][l] = 2*t0*t10[l]*t17*t41 - t0*t10[l]*t24*t38*t43 - t17*(-bx5[l]*t37*t38 - t0*t10[l]*t44);
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_JACOBI_RHS_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_JACOBI_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r0[6] = ob[6][0];
+            r0[7] = ob[7][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            r1[6] = ob[6][1];
+            r1[7] = ob[7][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_JACOBI_RHS_LEN, SINCOS_JACOBI_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_jacobi_rhs(x + i * SINCOS_JACOBI_STATE_LEN, p, out + i * SINCOS_JACOBI_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -1018,7 +1814,180 @@ int sincos_kernel(const sincos_real *x, const sincos_real *p, sincos_real *out)
 int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef SINCOS_SCALAR_N
+    if (count >= 2) {
+        const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
+        const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
+        const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
+        const sincos_real p0 = p[0];
+        for (; i + 2 <= count; i += 2) {
+            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[15][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t1[l] = t0*bx0[l];
+                t3[l] = t0*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t2[l] = SINCOS_SIN(t1[l]);
+                t4[l] = SINCOS_COS(t3[l]);
+                t6[l] = SINCOS_COS(t1[l]);
+                t10[l] = SINCOS_SIN(t3[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const sincos_real t7 = (t6[l]*t6[l]);
+                const sincos_real t8 = t5*t7;
+                const sincos_real t9 = t8 + 1;
+                const sincos_real t11 = t10[l]*t6[l];
+                const sincos_real t12 = t11*t5;
+                const sincos_real t13 = (t10[l]*t10[l]);
+                const sincos_real t14 = t13*t5;
+                const sincos_real t15 = t14 + 1;
+                const sincos_real t16 = t14 + t9;
+                const sincos_real t17 = (SINCOS_LIT(1.0)/(t16));
+                const sincos_real t18 = -t17*t8 + 1;
+                const sincos_real t19 = -t14*t17 + 1;
+                const sincos_real t21 = t17*t20;
+                const sincos_real t22 = t21*t6[l];
+                const sincos_real t23 = t10[l]*t21;
+                const sincos_real t24 = (SINCOS_LIT(1.0)/(t16*t16));
+                const sincos_real t25 = t2[l]*t4[l];
+                const sincos_real t26 = t11*t24*t25/(p0*p0*p0*p0*p0*p0);
+                const sincos_real t27 = t25/(p0*p0*p0*p0);
+                const sincos_real t28 = t17*t27;
+                const sincos_real t29 = t18*t28;
+                const sincos_real t30 = t19*t28;
+                ob[0][l] = t9;
+                ob[1][l] = -t12;
+                ob[2][l] = t15;
+                ob[3][l] = t18;
+                ob[4][l] = t12*t17;
+                ob[5][l] = t19;
+                ob[6][l] = -t2[l]*t22;
+                ob[7][l] = -t22*t4[l];
+                ob[8][l] = t2[l]*t23;
+                ob[9][l] = t23*t4[l];
+                ob[10][l] = -t26;
+                ob[11][l] = t29;
+                ob[12][l] = -t30;
+                ob[13][l] = -2*t13*t25*t7/((t16*t16*t16)*(p0*p0*p0*p0*p0*p0*p0*p0)) + 2*t19*t29;
+                ob[14][l] = t24*t27;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                s1 += ob[13][l];
+                s2 += ob[14][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            sincos_real *const r0 = out + (i + 0) * SINCOS_KERNEL_LEN;
+            sincos_real *const r1 = out + (i + 1) * SINCOS_KERNEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[1][0];
+            r0[3] = ob[2][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[4][0];
+            r0[7] = ob[5][0];
+            r0[8] = ob[6][0];
+            r0[9] = 0;
+            r0[10] = 0;
+            r0[11] = ob[7][0];
+            r0[12] = ob[8][0];
+            r0[13] = 0;
+            r0[14] = 0;
+            r0[15] = ob[9][0];
+            r0[16] = 0;
+            r0[17] = ob[10][0];
+            r0[18] = -ob[10][0];
+            r0[19] = 0;
+            r0[20] = 0;
+            r0[21] = ob[11][0];
+            r0[22] = -ob[11][0];
+            r0[23] = 0;
+            r0[24] = 0;
+            r0[25] = ob[12][0];
+            r0[26] = -ob[12][0];
+            r0[27] = 0;
+            r0[28] = 0;
+            r0[29] = -ob[10][0];
+            r0[30] = ob[10][0];
+            r0[31] = 0;
+            r0[32] = -ob[12][0];
+            r0[33] = ob[10][0];
+            r0[34] = ob[10][0];
+            r0[35] = ob[11][0];
+            r0[36] = ob[13][0];
+            r0[37] = ob[14][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[1][1];
+            r1[3] = ob[2][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[4][1];
+            r1[7] = ob[5][1];
+            r1[8] = ob[6][1];
+            r1[9] = 0;
+            r1[10] = 0;
+            r1[11] = ob[7][1];
+            r1[12] = ob[8][1];
+            r1[13] = 0;
+            r1[14] = 0;
+            r1[15] = ob[9][1];
+            r1[16] = 0;
+            r1[17] = ob[10][1];
+            r1[18] = -ob[10][1];
+            r1[19] = 0;
+            r1[20] = 0;
+            r1[21] = ob[11][1];
+            r1[22] = -ob[11][1];
+            r1[23] = 0;
+            r1[24] = 0;
+            r1[25] = ob[12][1];
+            r1[26] = -ob[12][1];
+            r1[27] = 0;
+            r1[28] = 0;
+            r1[29] = -ob[10][1];
+            r1[30] = ob[10][1];
+            r1[31] = 0;
+            r1[32] = -ob[12][1];
+            r1[33] = ob[10][1];
+            r1[34] = ob[10][1];
+            r1[35] = ob[11][1];
+            r1[36] = ob[13][1];
+            r1[37] = ob[14][1];
+            {
+                sincos_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_KERNEL_LEN, SINCOS_KERNEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (sincos_kernel(x + i * SINCOS_DIM, p, out + i * SINCOS_KERNEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }

@@ -53,6 +53,13 @@ static int wavy3_nonfinite(const wavy3_real *v, int len)
     return 0;
 }
 
+/* The _n functions evaluate blocks of rows in loops the compiler vectorises (host builds); with
+ * WAVY3_SCALAR_N, set by itself in a build for size (-Os, the microcontroller's), each loops over
+ * its rows calling the per-point function. Both give the same bits and report the same row. */
+#if defined(__OPTIMIZE_SIZE__) && !defined(WAVY3_SCALAR_N)
+#define WAVY3_SCALAR_N
+#endif
+
 int wavy3_abi_version(void) { return WAVY3_ABI_VERSION; }
 int wavy3_real_size(void) { return (int)sizeof(wavy3_real); }
 int wavy3_dim(void) { return WAVY3_DIM; }
@@ -100,7 +107,52 @@ int wavy3_potential(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t4[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                const wavy3_real t3 = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3*bx1[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                ob[0][l] = t2 + t4[l]*bx0[l] + (WAVY3_LIT(0.25))*(bx2[l]*bx2[l]);
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_POTENTIAL_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_POTENTIAL_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_POTENTIAL_LEN, WAVY3_POTENTIAL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_potential(x + i * WAVY3_DIM, p, out + i * WAVY3_POTENTIAL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -166,7 +218,94 @@ int wavy3_metric(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t21[2], sum[2], ob[6][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                const wavy3_real t14 = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14 + (WAVY3_LIT(0.5))*bx2[l];
+                const wavy3_real t20 = (t15[l]*t15[l]);
+                t21[l] = t20 + 1;
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t18 = t17 + 1;
+                const wavy3_real t19 = t12*t15[l];
+                ob[0][l] = t9;
+                ob[1][l] = t13;
+                ob[2][l] = t16;
+                ob[3][l] = t18;
+                ob[4][l] = t19;
+                ob[5][l] = t21[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_METRIC_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_METRIC_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[1][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[2][0];
+            r0[7] = ob[4][0];
+            r0[8] = ob[5][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[1][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[2][1];
+            r1[7] = ob[4][1];
+            r1[8] = ob[5][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_LEN, WAVY3_METRIC_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_metric(x + i * WAVY3_DIM, p, out + i * WAVY3_METRIC_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -238,7 +377,100 @@ int wavy3_metric_inv(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t20[2], sum[2], ob[6][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                const wavy3_real t14 = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14 + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t24 = -t23*t8 + 1;
+                const wavy3_real t25 = t13*t23;
+                const wavy3_real t26 = t16*t23;
+                const wavy3_real t27 = -t17*t23 + 1;
+                const wavy3_real t28 = t19*t23;
+                const wavy3_real t29 = -t20[l]*t23 + 1;
+                ob[0][l] = t24;
+                ob[1][l] = -t25;
+                ob[2][l] = -t26;
+                ob[3][l] = t27;
+                ob[4][l] = -t28;
+                ob[5][l] = t29;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_METRIC_INV_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_METRIC_INV_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[1][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[2][0];
+            r0[7] = ob[4][0];
+            r0[8] = ob[5][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[1][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[2][1];
+            r1[7] = ob[4][1];
+            r1[8] = ob[5][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_INV_LEN, WAVY3_METRIC_INV_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_metric_inv(x + i * WAVY3_DIM, p, out + i * WAVY3_METRIC_INV_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -338,7 +570,155 @@ int wavy3_christoffel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[15][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t30 = t23*t7;
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t33 = t23*t32;
+                const wavy3_real t37 = t12*t23;
+                const wavy3_real t38 = t15[l]*t23;
+                ob[0][l] = -t2*t30;
+                ob[1][l] = t33*t7;
+                ob[2][l] = t30*t34[l];
+                ob[3][l] = t30*t35[l];
+                ob[4][l] = t23*(t36[l]*bx1[l] + (WAVY3_LIT(0.5))*t6);
+                ob[5][l] = -t2*t37;
+                ob[6][l] = t12*t33;
+                ob[7][l] = t34[l]*t37;
+                ob[8][l] = t35[l]*t37;
+                ob[9][l] = t23*(-WAVY3_LIT(0.5)*t11 + t36[l]*bx0[l]);
+                ob[10][l] = -t2*t38;
+                ob[11][l] = t15[l]*t33;
+                ob[12][l] = t34[l]*t38;
+                ob[13][l] = t35[l]*t38;
+                ob[14][l] = t23*((WAVY3_LIT(0.1))*t14[l] + (WAVY3_LIT(0.25))*bx2[l]);
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                s1 += ob[13][l];
+                s2 += ob[14][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_CHRISTOFFEL_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_CHRISTOFFEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[1][0];
+            r0[4] = ob[0][0];
+            r0[5] = ob[3][0];
+            r0[6] = ob[2][0];
+            r0[7] = ob[3][0];
+            r0[8] = ob[4][0];
+            r0[9] = ob[5][0];
+            r0[10] = ob[6][0];
+            r0[11] = ob[7][0];
+            r0[12] = ob[6][0];
+            r0[13] = ob[5][0];
+            r0[14] = ob[8][0];
+            r0[15] = ob[7][0];
+            r0[16] = ob[8][0];
+            r0[17] = ob[9][0];
+            r0[18] = ob[10][0];
+            r0[19] = ob[11][0];
+            r0[20] = ob[12][0];
+            r0[21] = ob[11][0];
+            r0[22] = ob[10][0];
+            r0[23] = ob[13][0];
+            r0[24] = ob[12][0];
+            r0[25] = ob[13][0];
+            r0[26] = ob[14][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[1][1];
+            r1[4] = ob[0][1];
+            r1[5] = ob[3][1];
+            r1[6] = ob[2][1];
+            r1[7] = ob[3][1];
+            r1[8] = ob[4][1];
+            r1[9] = ob[5][1];
+            r1[10] = ob[6][1];
+            r1[11] = ob[7][1];
+            r1[12] = ob[6][1];
+            r1[13] = ob[5][1];
+            r1[14] = ob[8][1];
+            r1[15] = ob[7][1];
+            r1[16] = ob[8][1];
+            r1[17] = ob[9][1];
+            r1[18] = ob[10][1];
+            r1[19] = ob[11][1];
+            r1[20] = ob[12][1];
+            r1[21] = ob[11][1];
+            r1[22] = ob[10][1];
+            r1[23] = ob[13][1];
+            r1[24] = ob[12][1];
+            r1[25] = ob[13][1];
+            r1[26] = ob[14][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_CHRISTOFFEL_LEN, WAVY3_CHRISTOFFEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_christoffel(x + i * WAVY3_DIM, p, out + i * WAVY3_CHRISTOFFEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -570,7 +950,353 @@ int wavy3_riemann(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[27][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t24 = -t23*t8 + 1;
+                const wavy3_real t27 = -t17*t23 + 1;
+                const wavy3_real t29 = -t20[l]*t23 + 1;
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t39 = (WAVY3_LIT(0.2))*t32;
+                const wavy3_real t40 = t2*t35[l] + t39*bx1[l];
+                const wavy3_real t41 = (WAVY3_LIT(1.0)/(t22*t22));
+                const wavy3_real t42 = t16*t41;
+                const wavy3_real t43 = -(t0[l]*t0[l])*(t1[l]*t1[l]) + (t32*t32);
+                const wavy3_real t44 = t13*t41;
+                const wavy3_real t45 = t40*t42 + t43*t44;
+                const wavy3_real t46 = (WAVY3_LIT(0.5))*t2;
+                const wavy3_real t47 = t46 + (WAVY3_LIT(0.04))*(bx1[l]*bx1[l]);
+                const wavy3_real t48 = t40*t44 + t42*t47;
+                const wavy3_real t49 = (WAVY3_LIT(0.04))*t14[l] + (WAVY3_LIT(0.5))*t31 - t36[l];
+                const wavy3_real t50 = t42*t49;
+                const wavy3_real t51 = t2*t34[l] + t39*bx0[l];
+                const wavy3_real t52 = -t51;
+                const wavy3_real t53 = t44*t52 + t50;
+                const wavy3_real t54 = -t43;
+                const wavy3_real t55 = -t23*t24*t54 + t42*t52;
+                const wavy3_real t56 = -t40;
+                const wavy3_real t57 = -t23*t24*t56;
+                const wavy3_real t58 = t50 + t57;
+                const wavy3_real t59 = t46 + (WAVY3_LIT(0.04))*(bx0[l]*bx0[l]);
+                const wavy3_real t60 = -t23*t24*t51 + t42*t59;
+                const wavy3_real t61 = t44*t51;
+                const wavy3_real t62 = t57 + t61;
+                const wavy3_real t63 = -t49;
+                const wavy3_real t64 = t44*t63;
+                const wavy3_real t65 = -t64;
+                const wavy3_real t66 = -t47;
+                const wavy3_real t67 = t23*t24;
+                const wavy3_real t68 = t66*t67;
+                const wavy3_real t69 = t65 + t68;
+                const wavy3_real t70 = -t59;
+                const wavy3_real t71 = -t23*t24*t63 + t44*t70;
+                const wavy3_real t72 = t19*t41;
+                const wavy3_real t73 = t40*t72;
+                const wavy3_real t74 = t23*t27;
+                const wavy3_real t75 = t43*t74;
+                const wavy3_real t76 = t73 - t75;
+                const wavy3_real t77 = -t23*t27*t40 + t47*t72;
+                const wavy3_real t78 = t49*t72;
+                const wavy3_real t79 = -t23*t27*t52 + t78;
+                const wavy3_real t80 = t52*t72;
+                const wavy3_real t81 = t44*t54 + t80;
+                const wavy3_real t82 = t44*t56;
+                const wavy3_real t83 = t78 + t82;
+                const wavy3_real t84 = t59*t72 + t61;
+                const wavy3_real t85 = -t51*t74 + t82;
+                const wavy3_real t86 = -t23*t27*t63 + t44*t66;
+                const wavy3_real t87 = t70*t74;
+                const wavy3_real t88 = t65 + t87;
+                const wavy3_real t89 = -t23*t29*t40 + t43*t72;
+                const wavy3_real t90 = t23*t29;
+                const wavy3_real t91 = t47*t90;
+                const wavy3_real t92 = -t73 + t91;
+                const wavy3_real t93 = t49*t90;
+                const wavy3_real t94 = -t93;
+                const wavy3_real t95 = t80 + t94;
+                const wavy3_real t96 = -t23*t29*t52 + t42*t54;
+                const wavy3_real t97 = t42*t56;
+                const wavy3_real t98 = t94 + t97;
+                const wavy3_real t99 = -t42*t51 + t59*t90;
+                const wavy3_real t100 = t51*t72 + t97;
+                const wavy3_real t101 = t42*t66 + t63*t72;
+                const wavy3_real t102 = t42*t63 + t70*t72;
+                ob[0][l] = -t45;
+                ob[1][l] = -t48;
+                ob[2][l] = -t53;
+                ob[3][l] = -t55;
+                ob[4][l] = -t58;
+                ob[5][l] = -t60;
+                ob[6][l] = -t62;
+                ob[7][l] = t69;
+                ob[8][l] = -t71;
+                ob[9][l] = -t76;
+                ob[10][l] = -t77;
+                ob[11][l] = -t79;
+                ob[12][l] = -t81;
+                ob[13][l] = -t83;
+                ob[14][l] = -t84;
+                ob[15][l] = -t85;
+                ob[16][l] = -t86;
+                ob[17][l] = t88;
+                ob[18][l] = -t89;
+                ob[19][l] = t92;
+                ob[20][l] = -t95;
+                ob[21][l] = -t96;
+                ob[22][l] = -t98;
+                ob[23][l] = t99;
+                ob[24][l] = -t100;
+                ob[25][l] = -t101;
+                ob[26][l] = -t102;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                s1 += ob[13][l];
+                s2 += ob[14][l];
+                s3 += ob[15][l];
+                s0 += ob[16][l];
+                s1 += ob[17][l];
+                s2 += ob[18][l];
+                s3 += ob[19][l];
+                s0 += ob[20][l];
+                s1 += ob[21][l];
+                s2 += ob[22][l];
+                s3 += ob[23][l];
+                s0 += ob[24][l];
+                s1 += ob[25][l];
+                s2 += ob[26][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_RIEMANN_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_RIEMANN_LEN;
+            r0[0] = 0;
+            r0[1] = ob[0][0];
+            r0[2] = ob[1][0];
+            r0[3] = -ob[0][0];
+            r0[4] = 0;
+            r0[5] = ob[2][0];
+            r0[6] = -ob[1][0];
+            r0[7] = -ob[2][0];
+            r0[8] = 0;
+            r0[9] = 0;
+            r0[10] = ob[3][0];
+            r0[11] = ob[4][0];
+            r0[12] = -ob[3][0];
+            r0[13] = 0;
+            r0[14] = ob[5][0];
+            r0[15] = -ob[4][0];
+            r0[16] = -ob[5][0];
+            r0[17] = 0;
+            r0[18] = 0;
+            r0[19] = ob[6][0];
+            r0[20] = ob[7][0];
+            r0[21] = -ob[6][0];
+            r0[22] = 0;
+            r0[23] = ob[8][0];
+            r0[24] = -ob[7][0];
+            r0[25] = -ob[8][0];
+            r0[26] = 0;
+            r0[27] = 0;
+            r0[28] = ob[9][0];
+            r0[29] = ob[10][0];
+            r0[30] = -ob[9][0];
+            r0[31] = 0;
+            r0[32] = ob[11][0];
+            r0[33] = -ob[10][0];
+            r0[34] = -ob[11][0];
+            r0[35] = 0;
+            r0[36] = 0;
+            r0[37] = ob[12][0];
+            r0[38] = ob[13][0];
+            r0[39] = -ob[12][0];
+            r0[40] = 0;
+            r0[41] = ob[14][0];
+            r0[42] = -ob[13][0];
+            r0[43] = -ob[14][0];
+            r0[44] = 0;
+            r0[45] = 0;
+            r0[46] = ob[15][0];
+            r0[47] = ob[16][0];
+            r0[48] = -ob[15][0];
+            r0[49] = 0;
+            r0[50] = ob[17][0];
+            r0[51] = -ob[16][0];
+            r0[52] = -ob[17][0];
+            r0[53] = 0;
+            r0[54] = 0;
+            r0[55] = ob[18][0];
+            r0[56] = ob[19][0];
+            r0[57] = -ob[18][0];
+            r0[58] = 0;
+            r0[59] = ob[20][0];
+            r0[60] = -ob[19][0];
+            r0[61] = -ob[20][0];
+            r0[62] = 0;
+            r0[63] = 0;
+            r0[64] = ob[21][0];
+            r0[65] = ob[22][0];
+            r0[66] = -ob[21][0];
+            r0[67] = 0;
+            r0[68] = ob[23][0];
+            r0[69] = -ob[22][0];
+            r0[70] = -ob[23][0];
+            r0[71] = 0;
+            r0[72] = 0;
+            r0[73] = ob[24][0];
+            r0[74] = ob[25][0];
+            r0[75] = -ob[24][0];
+            r0[76] = 0;
+            r0[77] = ob[26][0];
+            r0[78] = -ob[25][0];
+            r0[79] = -ob[26][0];
+            r0[80] = 0;
+            r1[0] = 0;
+            r1[1] = ob[0][1];
+            r1[2] = ob[1][1];
+            r1[3] = -ob[0][1];
+            r1[4] = 0;
+            r1[5] = ob[2][1];
+            r1[6] = -ob[1][1];
+            r1[7] = -ob[2][1];
+            r1[8] = 0;
+            r1[9] = 0;
+            r1[10] = ob[3][1];
+            r1[11] = ob[4][1];
+            r1[12] = -ob[3][1];
+            r1[13] = 0;
+            r1[14] = ob[5][1];
+            r1[15] = -ob[4][1];
+            r1[16] = -ob[5][1];
+            r1[17] = 0;
+            r1[18] = 0;
+            r1[19] = ob[6][1];
+            r1[20] = ob[7][1];
+            r1[21] = -ob[6][1];
+            r1[22] = 0;
+            r1[23] = ob[8][1];
+            r1[24] = -ob[7][1];
+            r1[25] = -ob[8][1];
+            r1[26] = 0;
+            r1[27] = 0;
+            r1[28] = ob[9][1];
+            r1[29] = ob[10][1];
+            r1[30] = -ob[9][1];
+            r1[31] = 0;
+            r1[32] = ob[11][1];
+            r1[33] = -ob[10][1];
+            r1[34] = -ob[11][1];
+            r1[35] = 0;
+            r1[36] = 0;
+            r1[37] = ob[12][1];
+            r1[38] = ob[13][1];
+            r1[39] = -ob[12][1];
+            r1[40] = 0;
+            r1[41] = ob[14][1];
+            r1[42] = -ob[13][1];
+            r1[43] = -ob[14][1];
+            r1[44] = 0;
+            r1[45] = 0;
+            r1[46] = ob[15][1];
+            r1[47] = ob[16][1];
+            r1[48] = -ob[15][1];
+            r1[49] = 0;
+            r1[50] = ob[17][1];
+            r1[51] = -ob[16][1];
+            r1[52] = -ob[17][1];
+            r1[53] = 0;
+            r1[54] = 0;
+            r1[55] = ob[18][1];
+            r1[56] = ob[19][1];
+            r1[57] = -ob[18][1];
+            r1[58] = 0;
+            r1[59] = ob[20][1];
+            r1[60] = -ob[19][1];
+            r1[61] = -ob[20][1];
+            r1[62] = 0;
+            r1[63] = 0;
+            r1[64] = ob[21][1];
+            r1[65] = ob[22][1];
+            r1[66] = -ob[21][1];
+            r1[67] = 0;
+            r1[68] = ob[23][1];
+            r1[69] = -ob[22][1];
+            r1[70] = -ob[23][1];
+            r1[71] = 0;
+            r1[72] = 0;
+            r1[73] = ob[24][1];
+            r1[74] = ob[25][1];
+            r1[75] = -ob[24][1];
+            r1[76] = 0;
+            r1[77] = ob[26][1];
+            r1[78] = -ob[25][1];
+            r1[79] = -ob[26][1];
+            r1[80] = 0;
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RIEMANN_LEN, WAVY3_RIEMANN_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_riemann(x + i * WAVY3_DIM, p, out + i * WAVY3_RIEMANN_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -704,7 +1430,165 @@ int wavy3_ricci(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[9][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t24 = -t23*t8 + 1;
+                const wavy3_real t27 = -t17*t23 + 1;
+                const wavy3_real t29 = -t20[l]*t23 + 1;
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t39 = (WAVY3_LIT(0.2))*t32;
+                const wavy3_real t40 = t2*t35[l] + t39*bx1[l];
+                const wavy3_real t41 = (WAVY3_LIT(1.0)/(t22*t22));
+                const wavy3_real t42 = t16*t41;
+                const wavy3_real t43 = -(t0[l]*t0[l])*(t1[l]*t1[l]) + (t32*t32);
+                const wavy3_real t44 = t13*t41;
+                const wavy3_real t45 = t40*t42 + t43*t44;
+                const wavy3_real t46 = (WAVY3_LIT(0.5))*t2;
+                const wavy3_real t47 = t46 + (WAVY3_LIT(0.04))*(bx1[l]*bx1[l]);
+                const wavy3_real t48 = t40*t44 + t42*t47;
+                const wavy3_real t49 = (WAVY3_LIT(0.04))*t14[l] + (WAVY3_LIT(0.5))*t31 - t36[l];
+                const wavy3_real t50 = t42*t49;
+                const wavy3_real t51 = t2*t34[l] + t39*bx0[l];
+                const wavy3_real t52 = -t51;
+                const wavy3_real t54 = -t43;
+                const wavy3_real t55 = -t23*t24*t54 + t42*t52;
+                const wavy3_real t56 = -t40;
+                const wavy3_real t57 = -t23*t24*t56;
+                const wavy3_real t58 = t50 + t57;
+                const wavy3_real t59 = t46 + (WAVY3_LIT(0.04))*(bx0[l]*bx0[l]);
+                const wavy3_real t61 = t44*t51;
+                const wavy3_real t63 = -t49;
+                const wavy3_real t64 = t44*t63;
+                const wavy3_real t66 = -t47;
+                const wavy3_real t67 = t23*t24;
+                const wavy3_real t68 = t66*t67;
+                const wavy3_real t70 = -t59;
+                const wavy3_real t72 = t19*t41;
+                const wavy3_real t74 = t23*t27;
+                const wavy3_real t75 = t43*t74;
+                const wavy3_real t78 = t49*t72;
+                const wavy3_real t79 = -t23*t27*t52 + t78;
+                const wavy3_real t80 = t52*t72;
+                const wavy3_real t81 = t44*t54 + t80;
+                const wavy3_real t82 = t44*t56;
+                const wavy3_real t84 = t59*t72 + t61;
+                const wavy3_real t85 = -t51*t74 + t82;
+                const wavy3_real t87 = t70*t74;
+                const wavy3_real t90 = t23*t29;
+                const wavy3_real t91 = t47*t90;
+                const wavy3_real t93 = t49*t90;
+                const wavy3_real t94 = -t93;
+                const wavy3_real t97 = t42*t56;
+                const wavy3_real t98 = t94 + t97;
+                const wavy3_real t99 = -t42*t51 + t59*t90;
+                const wavy3_real t101 = t42*t66 + t63*t72;
+                const wavy3_real t102 = t42*t63 + t70*t72;
+                const wavy3_real t103 = 2*t12*t15[l]*t40*t41 - t75 - t91;
+                const wavy3_real t104 = -t45 + t80 - t93;
+                const wavy3_real t105 = -t48 - t79;
+                const wavy3_real t106 = t81 + t98;
+                const wavy3_real t107 = -t55 - t99;
+                const wavy3_real t108 = -t58 - t84;
+                const wavy3_real t109 = t101 + t85;
+                const wavy3_real t110 = t102 + t56*t67 - t61;
+                const wavy3_real t111 = -2*t64 + t68 + t87;
+                ob[0][l] = t103;
+                ob[1][l] = t104;
+                ob[2][l] = t105;
+                ob[3][l] = t106;
+                ob[4][l] = t107;
+                ob[5][l] = t108;
+                ob[6][l] = t109;
+                ob[7][l] = t110;
+                ob[8][l] = t111;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_RICCI_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_RICCI_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r0[6] = ob[6][0];
+            r0[7] = ob[7][0];
+            r0[8] = ob[8][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            r1[6] = ob[6][1];
+            r1[7] = ob[7][1];
+            r1[8] = ob[8][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RICCI_LEN, WAVY3_RICCI_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_ricci(x + i * WAVY3_DIM, p, out + i * WAVY3_RICCI_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -825,7 +1709,136 @@ int wavy3_scalar_curvature(const wavy3_real *x, const wavy3_real *p, wavy3_real 
 int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t24 = -t23*t8 + 1;
+                const wavy3_real t25 = t13*t23;
+                const wavy3_real t26 = t16*t23;
+                const wavy3_real t27 = -t17*t23 + 1;
+                const wavy3_real t28 = t19*t23;
+                const wavy3_real t29 = -t20[l]*t23 + 1;
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t39 = (WAVY3_LIT(0.2))*t32;
+                const wavy3_real t40 = t2*t35[l] + t39*bx1[l];
+                const wavy3_real t41 = (WAVY3_LIT(1.0)/(t22*t22));
+                const wavy3_real t42 = t16*t41;
+                const wavy3_real t43 = -(t0[l]*t0[l])*(t1[l]*t1[l]) + (t32*t32);
+                const wavy3_real t44 = t13*t41;
+                const wavy3_real t45 = t40*t42 + t43*t44;
+                const wavy3_real t46 = (WAVY3_LIT(0.5))*t2;
+                const wavy3_real t47 = t46 + (WAVY3_LIT(0.04))*(bx1[l]*bx1[l]);
+                const wavy3_real t48 = t40*t44 + t42*t47;
+                const wavy3_real t49 = (WAVY3_LIT(0.04))*t14[l] + (WAVY3_LIT(0.5))*t31 - t36[l];
+                const wavy3_real t50 = t42*t49;
+                const wavy3_real t51 = t2*t34[l] + t39*bx0[l];
+                const wavy3_real t52 = -t51;
+                const wavy3_real t54 = -t43;
+                const wavy3_real t55 = -t23*t24*t54 + t42*t52;
+                const wavy3_real t56 = -t40;
+                const wavy3_real t57 = -t23*t24*t56;
+                const wavy3_real t58 = t50 + t57;
+                const wavy3_real t59 = t46 + (WAVY3_LIT(0.04))*(bx0[l]*bx0[l]);
+                const wavy3_real t61 = t44*t51;
+                const wavy3_real t63 = -t49;
+                const wavy3_real t64 = t44*t63;
+                const wavy3_real t66 = -t47;
+                const wavy3_real t67 = t23*t24;
+                const wavy3_real t68 = t66*t67;
+                const wavy3_real t70 = -t59;
+                const wavy3_real t72 = t19*t41;
+                const wavy3_real t74 = t23*t27;
+                const wavy3_real t75 = t43*t74;
+                const wavy3_real t78 = t49*t72;
+                const wavy3_real t79 = -t23*t27*t52 + t78;
+                const wavy3_real t80 = t52*t72;
+                const wavy3_real t81 = t44*t54 + t80;
+                const wavy3_real t82 = t44*t56;
+                const wavy3_real t84 = t59*t72 + t61;
+                const wavy3_real t85 = -t51*t74 + t82;
+                const wavy3_real t87 = t70*t74;
+                const wavy3_real t90 = t23*t29;
+                const wavy3_real t91 = t47*t90;
+                const wavy3_real t93 = t49*t90;
+                const wavy3_real t94 = -t93;
+                const wavy3_real t97 = t42*t56;
+                const wavy3_real t98 = t94 + t97;
+                const wavy3_real t99 = -t42*t51 + t59*t90;
+                const wavy3_real t101 = t42*t66 + t63*t72;
+                const wavy3_real t102 = t42*t63 + t70*t72;
+                const wavy3_real t103 = 2*t12*t15[l]*t40*t41 - t75 - t91;
+                const wavy3_real t104 = -t45 + t80 - t93;
+                const wavy3_real t105 = -t48 - t79;
+                const wavy3_real t106 = t81 + t98;
+                const wavy3_real t107 = -t55 - t99;
+                const wavy3_real t108 = -t58 - t84;
+                const wavy3_real t109 = t101 + t85;
+                const wavy3_real t110 = t102 + t56*t67 - t61;
+                const wavy3_real t111 = -2*t64 + t68 + t87;
+                ob[0][l] = t103*t24 - t104*t25 - t105*t26 - t106*t25 + t107*t27 - t108*t28 - t109*t26 - t110*t28 + t111*t29;
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_SCALAR_CURVATURE_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_SCALAR_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SCALAR_CURVATURE_LEN, WAVY3_SCALAR_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_scalar_curvature(x + i * WAVY3_DIM, p, out + i * WAVY3_SCALAR_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -912,7 +1925,110 @@ int wavy3_sectional_curvature(const wavy3_real *x, const wavy3_real *p, const wa
 int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], bu0[2], bu1[2], bu2[2], bv0[2], bv1[2], bv2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t21[2], t34[2], t35[2], t36[2], t112[2], t113[2], t114[2], t115[2], t116[2], t117[2], t118[2], t119[2], t120[2], t122[2], t124[2], sum[2], ob[1][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                const wavy3_real *const ru = u + (i + l) * WAVY3_DIM;
+                bu0[l] = ru[0];
+                bu1[l] = ru[1];
+                bu2[l] = ru[2];
+                const wavy3_real *const rv = v + (i + l) * WAVY3_DIM;
+                bv0[l] = rv[0];
+                bv1[l] = rv[1];
+                bv2[l] = rv[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t21[l] = t20[l] + 1;
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+                t112[l] = bu1[l]*bv2[l];
+                t113[l] = bu2[l]*bv1[l];
+                t114[l] = t112[l] - t113[l];
+                t115[l] = bu0[l]*bv2[l];
+                t116[l] = bu2[l]*bv0[l];
+                t117[l] = t115[l] - t116[l];
+                t118[l] = bu0[l]*bv1[l];
+                t119[l] = bu1[l]*bv0[l];
+                t120[l] = t118[l] - t119[l];
+                t122[l] = 2*bu0[l];
+                t124[l] = 2*bv0[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t18 = t17 + 1;
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t39 = (WAVY3_LIT(0.2))*t32;
+                const wavy3_real t40 = t2*t35[l] + t39*bx1[l];
+                const wavy3_real t43 = -(t0[l]*t0[l])*(t1[l]*t1[l]) + (t32*t32);
+                const wavy3_real t46 = (WAVY3_LIT(0.5))*t2;
+                const wavy3_real t47 = t46 + (WAVY3_LIT(0.04))*(bx1[l]*bx1[l]);
+                const wavy3_real t49 = (WAVY3_LIT(0.04))*t14[l] + (WAVY3_LIT(0.5))*t31 - t36[l];
+                const wavy3_real t51 = t2*t34[l] + t39*bx0[l];
+                const wavy3_real t54 = -t43;
+                const wavy3_real t56 = -t40;
+                const wavy3_real t59 = t46 + (WAVY3_LIT(0.04))*(bx0[l]*bx0[l]);
+                const wavy3_real t63 = -t49;
+                const wavy3_real t66 = -t47;
+                const wavy3_real t70 = -t59;
+                const wavy3_real t121 = 2*t120[l]*t23;
+                const wavy3_real t123 = 2*t19;
+                ob[0][l] = ((t114[l]*t114[l])*t23*t70 + 2*t114[l]*t117[l]*t23*t63 + t114[l]*t121*t51 + (t117[l]*t117[l])*t23*t66 + t117[l]*t121*t56 + (t120[l]*t120[l])*t23*t54)/((t122[l]*t13*bu1[l] + t122[l]*t16*bu2[l] + t123*bu1[l]*bu2[l] + t18*(bu1[l]*bu1[l]) + t21[l]*(bu2[l]*bu2[l]) + t9*(bu0[l]*bu0[l]))*(t123*bv1[l]*bv2[l] + t124[l]*t13*bv1[l] + t124[l]*t16*bv2[l] + t18*(bv1[l]*bv1[l]) + t21[l]*(bv2[l]*bv2[l]) + t9*(bv0[l]*bv0[l])) - ((t112[l]*t19 + t113[l]*t19 + t115[l]*t16 + t116[l]*t16 + t118[l]*t13 + t119[l]*t13 + t18*bu1[l]*bv1[l] + t21[l]*bu2[l]*bv2[l] + t9*bu0[l]*bv0[l])*(t112[l]*t19 + t113[l]*t19 + t115[l]*t16 + t116[l]*t16 + t118[l]*t13 + t119[l]*t13 + t18*bu1[l]*bv1[l] + t21[l]*bu2[l]*bv2[l] + t9*bu0[l]*bv0[l])));
+                s0 += ob[0][l];
+                sum[l] = s0;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_SECTIONAL_CURVATURE_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_SECTIONAL_CURVATURE_LEN;
+            r0[0] = ob[0][0];
+            r1[0] = ob[0][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SECTIONAL_CURVATURE_LEN, WAVY3_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_sectional_curvature(x + i * WAVY3_DIM, p, u + i * WAVY3_DIM, v + i * WAVY3_DIM, out + i * WAVY3_SECTIONAL_CURVATURE_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -972,7 +2088,100 @@ int wavy3_geodesic_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out
 int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t20[2], t125[2], t126[2], t127[2], t128[2], t129[2], t130[2], sum[2], ob[6][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_GEODESIC_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+                bx4[l] = rx[4];
+                bx5[l] = rx[5];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                const wavy3_real t14 = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14 + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t125[l] = (WAVY3_LIT(0.4))*bx1[l];
+                t126[l] = bx3[l]*bx5[l];
+                t127[l] = (WAVY3_LIT(0.4))*bx0[l];
+                t128[l] = bx4[l]*bx5[l];
+                t129[l] = (bx3[l]*bx3[l]);
+                t130[l] = (bx4[l]*bx4[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t131 = t32*bx4[l];
+                const wavy3_real t132 = t125[l]*t126[l] + t127[l]*t128[l] - t129[l]*t2 - t130[l]*t2 + 2*t131*bx3[l] + (WAVY3_LIT(0.5))*(bx5[l]*bx5[l]);
+                const wavy3_real t133 = t132*t23;
+                ob[0][l] = bx3[l];
+                ob[1][l] = bx4[l];
+                ob[2][l] = bx5[l];
+                ob[3][l] = -t133*t7;
+                ob[4][l] = -t12*t133;
+                ob[5][l] = -t133*t15[l];
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_GEODESIC_RHS_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_GEODESIC_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_GEODESIC_RHS_LEN, WAVY3_GEODESIC_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_geodesic_rhs(x + i * WAVY3_GEODESIC_STATE_LEN, p, out + i * WAVY3_GEODESIC_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -1051,7 +2260,143 @@ int wavy3_jacobi_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], bx8[2], bx9[2], bx10[2], bx11[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t125[2], t126[2], t127[2], t128[2], t129[2], t130[2], t136[2], t137[2], sum[2], ob[12][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_JACOBI_STATE_LEN;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+                bx3[l] = rx[3];
+                bx4[l] = rx[4];
+                bx5[l] = rx[5];
+                bx6[l] = rx[6];
+                bx7[l] = rx[7];
+                bx8[l] = rx[8];
+                bx9[l] = rx[9];
+                bx10[l] = rx[10];
+                bx11[l] = rx[11];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t125[l] = (WAVY3_LIT(0.4))*bx1[l];
+                t126[l] = bx3[l]*bx5[l];
+                t127[l] = (WAVY3_LIT(0.4))*bx0[l];
+                t128[l] = bx4[l]*bx5[l];
+                t129[l] = (bx3[l]*bx3[l]);
+                t130[l] = (bx4[l]*bx4[l]);
+                t136[l] = (WAVY3_LIT(0.2))*bx8[l];
+                t137[l] = bx3[l]*bx4[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t41 = (WAVY3_LIT(1.0)/(t22*t22));
+                const wavy3_real t131 = t32*bx4[l];
+                const wavy3_real t132 = t125[l]*t126[l] + t127[l]*t128[l] - t129[l]*t2 - t130[l]*t2 + 2*t131*bx3[l] + (WAVY3_LIT(0.5))*(bx5[l]*bx5[l]);
+                const wavy3_real t133 = t132*t23;
+                const wavy3_real t134 = 2*t6;
+                const wavy3_real t135 = t23*(bx9[l]*t131 - bx9[l]*t2*bx3[l] + bx9[l]*t34[l]*bx5[l] - bx10[l]*t2*bx4[l] + bx10[l]*t32*bx3[l] + bx10[l]*t35[l]*bx5[l] + bx11[l]*t34[l]*bx3[l] + bx11[l]*t35[l]*bx4[l] + (WAVY3_LIT(0.5))*bx11[l]*bx5[l]);
+                const wavy3_real t138 = bx7[l]*t11;
+                const wavy3_real t139 = bx6[l]*t6;
+                const wavy3_real t140 = 2*bx6[l]*t11*t137[l] + (WAVY3_LIT(0.4))*bx6[l]*t128[l] + (WAVY3_LIT(0.4))*bx7[l]*t126[l] - bx7[l]*t134*t137[l] + (WAVY3_LIT(0.4))*bx8[l]*t137[l] + t129[l]*t138 - t129[l]*t139 + t130[l]*t138 - t130[l]*t139;
+                const wavy3_real t141 = 2*t2;
+                const wavy3_real t142 = 2*t32;
+                const wavy3_real t143 = t132*t41*(bx6[l]*(t12*t142 + t125[l]*t15[l] - t141*t7) + bx7[l]*(-t12*t141 + t127[l]*t15[l] + t142*t7) + bx8[l]*(t12*t127[l] + t125[l]*t7 + t15[l]));
+                ob[0][l] = bx3[l];
+                ob[1][l] = bx4[l];
+                ob[2][l] = bx5[l];
+                ob[3][l] = -t133*t7;
+                ob[4][l] = -t12*t133;
+                ob[5][l] = -t133*t15[l];
+                ob[6][l] = bx9[l];
+                ob[7][l] = bx10[l];
+                ob[8][l] = bx11[l];
+                ob[9][l] = t135*(-t125[l]*bx2[l] - t134) + t143*t7 - t23*(t132*(-bx6[l]*t2 + bx7[l]*t32 + t136[l]*bx1[l]) + t140*t7);
+                ob[10][l] = t12*t143 + t135*(2*t0[l]*t10[l] - t127[l]*bx2[l]) - t23*(t12*t140 + t132*(bx6[l]*t32 - bx7[l]*t2 + t136[l]*bx0[l]));
+                ob[11][l] = t135*(-WAVY3_LIT(0.4)*t14[l] - bx2[l]) + t143*t15[l] - t23*(t132*(bx6[l]*t34[l] + bx7[l]*t35[l] + (WAVY3_LIT(0.5))*bx8[l]) + t140*t15[l]);
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_JACOBI_RHS_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_JACOBI_RHS_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[3][0];
+            r0[4] = ob[4][0];
+            r0[5] = ob[5][0];
+            r0[6] = ob[6][0];
+            r0[7] = ob[7][0];
+            r0[8] = ob[8][0];
+            r0[9] = ob[9][0];
+            r0[10] = ob[10][0];
+            r0[11] = ob[11][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[3][1];
+            r1[4] = ob[4][1];
+            r1[5] = ob[5][1];
+            r1[6] = ob[6][1];
+            r1[7] = ob[7][1];
+            r1[8] = ob[8][1];
+            r1[9] = ob[9][1];
+            r1[10] = ob[10][1];
+            r1[11] = ob[11][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_JACOBI_RHS_LEN, WAVY3_JACOBI_RHS_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_jacobi_rhs(x + i * WAVY3_JACOBI_STATE_LEN, p, out + i * WAVY3_JACOBI_RHS_LEN) != 0 && first == 0) {
             first = i + 1;
         }
@@ -1719,7 +3064,555 @@ int wavy3_kernel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
-    for (i = 0; i < count; ++i) {
+    i = 0;
+#ifndef WAVY3_SCALAR_N
+    if (count >= 2) {
+        for (; i + 2 <= count; i += 2) {
+            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t21[2], t34[2], t35[2], t36[2], sum[2], ob[64][2];
+            int l;
+            for (l = 0; l < 2; ++l) {
+                const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
+                bx0[l] = rx[0];
+                bx1[l] = rx[1];
+                bx2[l] = rx[2];
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                t3[l] = (WAVY3_LIT(0.2))*bx2[l];
+                t4[l] = t3[l]*bx1[l];
+                t14[l] = bx0[l]*bx1[l];
+                t15[l] = (WAVY3_LIT(0.2))*t14[l] + (WAVY3_LIT(0.5))*bx2[l];
+                t20[l] = (t15[l]*t15[l]);
+                t21[l] = t20[l] + 1;
+                t34[l] = (WAVY3_LIT(0.2))*bx1[l];
+                t35[l] = (WAVY3_LIT(0.2))*bx0[l];
+                t36[l] = (WAVY3_LIT(0.1))*bx2[l];
+            }
+            for (l = 0; l < 2; ++l) { /* calls: scalar */
+                t0[l] = WAVY3_SIN(bx0[l]);
+                t1[l] = WAVY3_COS(bx1[l]);
+                t5[l] = WAVY3_COS(bx0[l]);
+                t10[l] = WAVY3_SIN(bx1[l]);
+            }
+            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+                wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+                const wavy3_real t2 = t0[l]*t1[l];
+                const wavy3_real t6 = t1[l]*t5[l];
+                const wavy3_real t7 = t4[l] + t6;
+                const wavy3_real t8 = (t7*t7);
+                const wavy3_real t9 = t8 + 1;
+                const wavy3_real t11 = t0[l]*t10[l];
+                const wavy3_real t12 = -t11 + t3[l]*bx0[l];
+                const wavy3_real t13 = t12*t7;
+                const wavy3_real t16 = t15[l]*t7;
+                const wavy3_real t17 = (t12*t12);
+                const wavy3_real t18 = t17 + 1;
+                const wavy3_real t19 = t12*t15[l];
+                const wavy3_real t22 = t17 + t20[l] + t9;
+                const wavy3_real t23 = (WAVY3_LIT(1.0)/(t22));
+                const wavy3_real t24 = -t23*t8 + 1;
+                const wavy3_real t25 = t13*t23;
+                const wavy3_real t26 = t16*t23;
+                const wavy3_real t27 = -t17*t23 + 1;
+                const wavy3_real t28 = t19*t23;
+                const wavy3_real t29 = -t20[l]*t23 + 1;
+                const wavy3_real t30 = t23*t7;
+                const wavy3_real t31 = t10[l]*t5[l];
+                const wavy3_real t32 = t3[l] - t31;
+                const wavy3_real t33 = t23*t32;
+                const wavy3_real t37 = t12*t23;
+                const wavy3_real t38 = t15[l]*t23;
+                const wavy3_real t39 = (WAVY3_LIT(0.2))*t32;
+                const wavy3_real t40 = t2*t35[l] + t39*bx1[l];
+                const wavy3_real t41 = (WAVY3_LIT(1.0)/(t22*t22));
+                const wavy3_real t42 = t16*t41;
+                const wavy3_real t43 = -(t0[l]*t0[l])*(t1[l]*t1[l]) + (t32*t32);
+                const wavy3_real t44 = t13*t41;
+                const wavy3_real t45 = t40*t42 + t43*t44;
+                const wavy3_real t46 = (WAVY3_LIT(0.5))*t2;
+                const wavy3_real t47 = t46 + (WAVY3_LIT(0.04))*(bx1[l]*bx1[l]);
+                const wavy3_real t48 = t40*t44 + t42*t47;
+                const wavy3_real t49 = (WAVY3_LIT(0.04))*t14[l] + (WAVY3_LIT(0.5))*t31 - t36[l];
+                const wavy3_real t50 = t42*t49;
+                const wavy3_real t51 = t2*t34[l] + t39*bx0[l];
+                const wavy3_real t52 = -t51;
+                const wavy3_real t53 = t44*t52 + t50;
+                const wavy3_real t54 = -t43;
+                const wavy3_real t55 = -t23*t24*t54 + t42*t52;
+                const wavy3_real t56 = -t40;
+                const wavy3_real t57 = -t23*t24*t56;
+                const wavy3_real t58 = t50 + t57;
+                const wavy3_real t59 = t46 + (WAVY3_LIT(0.04))*(bx0[l]*bx0[l]);
+                const wavy3_real t60 = -t23*t24*t51 + t42*t59;
+                const wavy3_real t61 = t44*t51;
+                const wavy3_real t62 = t57 + t61;
+                const wavy3_real t63 = -t49;
+                const wavy3_real t64 = t44*t63;
+                const wavy3_real t65 = -t64;
+                const wavy3_real t66 = -t47;
+                const wavy3_real t67 = t23*t24;
+                const wavy3_real t68 = t66*t67;
+                const wavy3_real t69 = t65 + t68;
+                const wavy3_real t70 = -t59;
+                const wavy3_real t71 = -t23*t24*t63 + t44*t70;
+                const wavy3_real t72 = t19*t41;
+                const wavy3_real t73 = t40*t72;
+                const wavy3_real t74 = t23*t27;
+                const wavy3_real t75 = t43*t74;
+                const wavy3_real t76 = t73 - t75;
+                const wavy3_real t77 = -t23*t27*t40 + t47*t72;
+                const wavy3_real t78 = t49*t72;
+                const wavy3_real t79 = -t23*t27*t52 + t78;
+                const wavy3_real t80 = t52*t72;
+                const wavy3_real t81 = t44*t54 + t80;
+                const wavy3_real t82 = t44*t56;
+                const wavy3_real t83 = t78 + t82;
+                const wavy3_real t84 = t59*t72 + t61;
+                const wavy3_real t85 = -t51*t74 + t82;
+                const wavy3_real t86 = -t23*t27*t63 + t44*t66;
+                const wavy3_real t87 = t70*t74;
+                const wavy3_real t88 = t65 + t87;
+                const wavy3_real t89 = -t23*t29*t40 + t43*t72;
+                const wavy3_real t90 = t23*t29;
+                const wavy3_real t91 = t47*t90;
+                const wavy3_real t92 = -t73 + t91;
+                const wavy3_real t93 = t49*t90;
+                const wavy3_real t94 = -t93;
+                const wavy3_real t95 = t80 + t94;
+                const wavy3_real t96 = -t23*t29*t52 + t42*t54;
+                const wavy3_real t97 = t42*t56;
+                const wavy3_real t98 = t94 + t97;
+                const wavy3_real t99 = -t42*t51 + t59*t90;
+                const wavy3_real t100 = t51*t72 + t97;
+                const wavy3_real t101 = t42*t66 + t63*t72;
+                const wavy3_real t102 = t42*t63 + t70*t72;
+                const wavy3_real t103 = 2*t12*t15[l]*t40*t41 - t75 - t91;
+                const wavy3_real t104 = -t45 + t80 - t93;
+                const wavy3_real t105 = -t48 - t79;
+                const wavy3_real t106 = t81 + t98;
+                const wavy3_real t107 = -t55 - t99;
+                const wavy3_real t108 = -t58 - t84;
+                const wavy3_real t109 = t101 + t85;
+                const wavy3_real t110 = t102 + t56*t67 - t61;
+                const wavy3_real t111 = -2*t64 + t68 + t87;
+                ob[0][l] = t9;
+                ob[1][l] = t13;
+                ob[2][l] = t16;
+                ob[3][l] = t18;
+                ob[4][l] = t19;
+                ob[5][l] = t21[l];
+                ob[6][l] = t24;
+                ob[7][l] = -t25;
+                ob[8][l] = -t26;
+                ob[9][l] = t27;
+                ob[10][l] = -t28;
+                ob[11][l] = t29;
+                ob[12][l] = -t2*t30;
+                ob[13][l] = t33*t7;
+                ob[14][l] = t30*t34[l];
+                ob[15][l] = t30*t35[l];
+                ob[16][l] = t23*(t36[l]*bx1[l] + (WAVY3_LIT(0.5))*t6);
+                ob[17][l] = -t2*t37;
+                ob[18][l] = t12*t33;
+                ob[19][l] = t34[l]*t37;
+                ob[20][l] = t35[l]*t37;
+                ob[21][l] = t23*(-WAVY3_LIT(0.5)*t11 + t36[l]*bx0[l]);
+                ob[22][l] = -t2*t38;
+                ob[23][l] = t15[l]*t33;
+                ob[24][l] = t34[l]*t38;
+                ob[25][l] = t35[l]*t38;
+                ob[26][l] = t23*((WAVY3_LIT(0.1))*t14[l] + (WAVY3_LIT(0.25))*bx2[l]);
+                ob[27][l] = -t45;
+                ob[28][l] = -t48;
+                ob[29][l] = -t53;
+                ob[30][l] = -t55;
+                ob[31][l] = -t58;
+                ob[32][l] = -t60;
+                ob[33][l] = -t62;
+                ob[34][l] = t69;
+                ob[35][l] = -t71;
+                ob[36][l] = -t76;
+                ob[37][l] = -t77;
+                ob[38][l] = -t79;
+                ob[39][l] = -t81;
+                ob[40][l] = -t83;
+                ob[41][l] = -t84;
+                ob[42][l] = -t85;
+                ob[43][l] = -t86;
+                ob[44][l] = t88;
+                ob[45][l] = -t89;
+                ob[46][l] = t92;
+                ob[47][l] = -t95;
+                ob[48][l] = -t96;
+                ob[49][l] = -t98;
+                ob[50][l] = t99;
+                ob[51][l] = -t100;
+                ob[52][l] = -t101;
+                ob[53][l] = -t102;
+                ob[54][l] = t103;
+                ob[55][l] = t104;
+                ob[56][l] = t105;
+                ob[57][l] = t106;
+                ob[58][l] = t107;
+                ob[59][l] = t108;
+                ob[60][l] = t109;
+                ob[61][l] = t110;
+                ob[62][l] = t111;
+                ob[63][l] = t103*t24 - t104*t25 - t105*t26 - t106*t25 + t107*t27 - t108*t28 - t109*t26 - t110*t28 + t111*t29;
+                s0 += ob[0][l];
+                s1 += ob[1][l];
+                s2 += ob[2][l];
+                s3 += ob[3][l];
+                s0 += ob[4][l];
+                s1 += ob[5][l];
+                s2 += ob[6][l];
+                s3 += ob[7][l];
+                s0 += ob[8][l];
+                s1 += ob[9][l];
+                s2 += ob[10][l];
+                s3 += ob[11][l];
+                s0 += ob[12][l];
+                s1 += ob[13][l];
+                s2 += ob[14][l];
+                s3 += ob[15][l];
+                s0 += ob[16][l];
+                s1 += ob[17][l];
+                s2 += ob[18][l];
+                s3 += ob[19][l];
+                s0 += ob[20][l];
+                s1 += ob[21][l];
+                s2 += ob[22][l];
+                s3 += ob[23][l];
+                s0 += ob[24][l];
+                s1 += ob[25][l];
+                s2 += ob[26][l];
+                s3 += ob[27][l];
+                s0 += ob[28][l];
+                s1 += ob[29][l];
+                s2 += ob[30][l];
+                s3 += ob[31][l];
+                s0 += ob[32][l];
+                s1 += ob[33][l];
+                s2 += ob[34][l];
+                s3 += ob[35][l];
+                s0 += ob[36][l];
+                s1 += ob[37][l];
+                s2 += ob[38][l];
+                s3 += ob[39][l];
+                s0 += ob[40][l];
+                s1 += ob[41][l];
+                s2 += ob[42][l];
+                s3 += ob[43][l];
+                s0 += ob[44][l];
+                s1 += ob[45][l];
+                s2 += ob[46][l];
+                s3 += ob[47][l];
+                s0 += ob[48][l];
+                s1 += ob[49][l];
+                s2 += ob[50][l];
+                s3 += ob[51][l];
+                s0 += ob[52][l];
+                s1 += ob[53][l];
+                s2 += ob[54][l];
+                s3 += ob[55][l];
+                s0 += ob[56][l];
+                s1 += ob[57][l];
+                s2 += ob[58][l];
+                s3 += ob[59][l];
+                s0 += ob[60][l];
+                s1 += ob[61][l];
+                s2 += ob[62][l];
+                s3 += ob[63][l];
+                sum[l] = s0 + s1 + s2 + s3;
+            }
+            wavy3_real *const r0 = out + (i + 0) * WAVY3_KERNEL_LEN;
+            wavy3_real *const r1 = out + (i + 1) * WAVY3_KERNEL_LEN;
+            r0[0] = ob[0][0];
+            r0[1] = ob[1][0];
+            r0[2] = ob[2][0];
+            r0[3] = ob[1][0];
+            r0[4] = ob[3][0];
+            r0[5] = ob[4][0];
+            r0[6] = ob[2][0];
+            r0[7] = ob[4][0];
+            r0[8] = ob[5][0];
+            r0[9] = ob[6][0];
+            r0[10] = ob[7][0];
+            r0[11] = ob[8][0];
+            r0[12] = ob[7][0];
+            r0[13] = ob[9][0];
+            r0[14] = ob[10][0];
+            r0[15] = ob[8][0];
+            r0[16] = ob[10][0];
+            r0[17] = ob[11][0];
+            r0[18] = ob[12][0];
+            r0[19] = ob[13][0];
+            r0[20] = ob[14][0];
+            r0[21] = ob[13][0];
+            r0[22] = ob[12][0];
+            r0[23] = ob[15][0];
+            r0[24] = ob[14][0];
+            r0[25] = ob[15][0];
+            r0[26] = ob[16][0];
+            r0[27] = ob[17][0];
+            r0[28] = ob[18][0];
+            r0[29] = ob[19][0];
+            r0[30] = ob[18][0];
+            r0[31] = ob[17][0];
+            r0[32] = ob[20][0];
+            r0[33] = ob[19][0];
+            r0[34] = ob[20][0];
+            r0[35] = ob[21][0];
+            r0[36] = ob[22][0];
+            r0[37] = ob[23][0];
+            r0[38] = ob[24][0];
+            r0[39] = ob[23][0];
+            r0[40] = ob[22][0];
+            r0[41] = ob[25][0];
+            r0[42] = ob[24][0];
+            r0[43] = ob[25][0];
+            r0[44] = ob[26][0];
+            r0[45] = 0;
+            r0[46] = ob[27][0];
+            r0[47] = ob[28][0];
+            r0[48] = -ob[27][0];
+            r0[49] = 0;
+            r0[50] = ob[29][0];
+            r0[51] = -ob[28][0];
+            r0[52] = -ob[29][0];
+            r0[53] = 0;
+            r0[54] = 0;
+            r0[55] = ob[30][0];
+            r0[56] = ob[31][0];
+            r0[57] = -ob[30][0];
+            r0[58] = 0;
+            r0[59] = ob[32][0];
+            r0[60] = -ob[31][0];
+            r0[61] = -ob[32][0];
+            r0[62] = 0;
+            r0[63] = 0;
+            r0[64] = ob[33][0];
+            r0[65] = ob[34][0];
+            r0[66] = -ob[33][0];
+            r0[67] = 0;
+            r0[68] = ob[35][0];
+            r0[69] = -ob[34][0];
+            r0[70] = -ob[35][0];
+            r0[71] = 0;
+            r0[72] = 0;
+            r0[73] = ob[36][0];
+            r0[74] = ob[37][0];
+            r0[75] = -ob[36][0];
+            r0[76] = 0;
+            r0[77] = ob[38][0];
+            r0[78] = -ob[37][0];
+            r0[79] = -ob[38][0];
+            r0[80] = 0;
+            r0[81] = 0;
+            r0[82] = ob[39][0];
+            r0[83] = ob[40][0];
+            r0[84] = -ob[39][0];
+            r0[85] = 0;
+            r0[86] = ob[41][0];
+            r0[87] = -ob[40][0];
+            r0[88] = -ob[41][0];
+            r0[89] = 0;
+            r0[90] = 0;
+            r0[91] = ob[42][0];
+            r0[92] = ob[43][0];
+            r0[93] = -ob[42][0];
+            r0[94] = 0;
+            r0[95] = ob[44][0];
+            r0[96] = -ob[43][0];
+            r0[97] = -ob[44][0];
+            r0[98] = 0;
+            r0[99] = 0;
+            r0[100] = ob[45][0];
+            r0[101] = ob[46][0];
+            r0[102] = -ob[45][0];
+            r0[103] = 0;
+            r0[104] = ob[47][0];
+            r0[105] = -ob[46][0];
+            r0[106] = -ob[47][0];
+            r0[107] = 0;
+            r0[108] = 0;
+            r0[109] = ob[48][0];
+            r0[110] = ob[49][0];
+            r0[111] = -ob[48][0];
+            r0[112] = 0;
+            r0[113] = ob[50][0];
+            r0[114] = -ob[49][0];
+            r0[115] = -ob[50][0];
+            r0[116] = 0;
+            r0[117] = 0;
+            r0[118] = ob[51][0];
+            r0[119] = ob[52][0];
+            r0[120] = -ob[51][0];
+            r0[121] = 0;
+            r0[122] = ob[53][0];
+            r0[123] = -ob[52][0];
+            r0[124] = -ob[53][0];
+            r0[125] = 0;
+            r0[126] = ob[54][0];
+            r0[127] = ob[55][0];
+            r0[128] = ob[56][0];
+            r0[129] = ob[57][0];
+            r0[130] = ob[58][0];
+            r0[131] = ob[59][0];
+            r0[132] = ob[60][0];
+            r0[133] = ob[61][0];
+            r0[134] = ob[62][0];
+            r0[135] = ob[63][0];
+            r1[0] = ob[0][1];
+            r1[1] = ob[1][1];
+            r1[2] = ob[2][1];
+            r1[3] = ob[1][1];
+            r1[4] = ob[3][1];
+            r1[5] = ob[4][1];
+            r1[6] = ob[2][1];
+            r1[7] = ob[4][1];
+            r1[8] = ob[5][1];
+            r1[9] = ob[6][1];
+            r1[10] = ob[7][1];
+            r1[11] = ob[8][1];
+            r1[12] = ob[7][1];
+            r1[13] = ob[9][1];
+            r1[14] = ob[10][1];
+            r1[15] = ob[8][1];
+            r1[16] = ob[10][1];
+            r1[17] = ob[11][1];
+            r1[18] = ob[12][1];
+            r1[19] = ob[13][1];
+            r1[20] = ob[14][1];
+            r1[21] = ob[13][1];
+            r1[22] = ob[12][1];
+            r1[23] = ob[15][1];
+            r1[24] = ob[14][1];
+            r1[25] = ob[15][1];
+            r1[26] = ob[16][1];
+            r1[27] = ob[17][1];
+            r1[28] = ob[18][1];
+            r1[29] = ob[19][1];
+            r1[30] = ob[18][1];
+            r1[31] = ob[17][1];
+            r1[32] = ob[20][1];
+            r1[33] = ob[19][1];
+            r1[34] = ob[20][1];
+            r1[35] = ob[21][1];
+            r1[36] = ob[22][1];
+            r1[37] = ob[23][1];
+            r1[38] = ob[24][1];
+            r1[39] = ob[23][1];
+            r1[40] = ob[22][1];
+            r1[41] = ob[25][1];
+            r1[42] = ob[24][1];
+            r1[43] = ob[25][1];
+            r1[44] = ob[26][1];
+            r1[45] = 0;
+            r1[46] = ob[27][1];
+            r1[47] = ob[28][1];
+            r1[48] = -ob[27][1];
+            r1[49] = 0;
+            r1[50] = ob[29][1];
+            r1[51] = -ob[28][1];
+            r1[52] = -ob[29][1];
+            r1[53] = 0;
+            r1[54] = 0;
+            r1[55] = ob[30][1];
+            r1[56] = ob[31][1];
+            r1[57] = -ob[30][1];
+            r1[58] = 0;
+            r1[59] = ob[32][1];
+            r1[60] = -ob[31][1];
+            r1[61] = -ob[32][1];
+            r1[62] = 0;
+            r1[63] = 0;
+            r1[64] = ob[33][1];
+            r1[65] = ob[34][1];
+            r1[66] = -ob[33][1];
+            r1[67] = 0;
+            r1[68] = ob[35][1];
+            r1[69] = -ob[34][1];
+            r1[70] = -ob[35][1];
+            r1[71] = 0;
+            r1[72] = 0;
+            r1[73] = ob[36][1];
+            r1[74] = ob[37][1];
+            r1[75] = -ob[36][1];
+            r1[76] = 0;
+            r1[77] = ob[38][1];
+            r1[78] = -ob[37][1];
+            r1[79] = -ob[38][1];
+            r1[80] = 0;
+            r1[81] = 0;
+            r1[82] = ob[39][1];
+            r1[83] = ob[40][1];
+            r1[84] = -ob[39][1];
+            r1[85] = 0;
+            r1[86] = ob[41][1];
+            r1[87] = -ob[40][1];
+            r1[88] = -ob[41][1];
+            r1[89] = 0;
+            r1[90] = 0;
+            r1[91] = ob[42][1];
+            r1[92] = ob[43][1];
+            r1[93] = -ob[42][1];
+            r1[94] = 0;
+            r1[95] = ob[44][1];
+            r1[96] = -ob[43][1];
+            r1[97] = -ob[44][1];
+            r1[98] = 0;
+            r1[99] = 0;
+            r1[100] = ob[45][1];
+            r1[101] = ob[46][1];
+            r1[102] = -ob[45][1];
+            r1[103] = 0;
+            r1[104] = ob[47][1];
+            r1[105] = -ob[46][1];
+            r1[106] = -ob[47][1];
+            r1[107] = 0;
+            r1[108] = 0;
+            r1[109] = ob[48][1];
+            r1[110] = ob[49][1];
+            r1[111] = -ob[48][1];
+            r1[112] = 0;
+            r1[113] = ob[50][1];
+            r1[114] = -ob[49][1];
+            r1[115] = -ob[50][1];
+            r1[116] = 0;
+            r1[117] = 0;
+            r1[118] = ob[51][1];
+            r1[119] = ob[52][1];
+            r1[120] = -ob[51][1];
+            r1[121] = 0;
+            r1[122] = ob[53][1];
+            r1[123] = -ob[52][1];
+            r1[124] = -ob[53][1];
+            r1[125] = 0;
+            r1[126] = ob[54][1];
+            r1[127] = ob[55][1];
+            r1[128] = ob[56][1];
+            r1[129] = ob[57][1];
+            r1[130] = ob[58][1];
+            r1[131] = ob[59][1];
+            r1[132] = ob[60][1];
+            r1[133] = ob[61][1];
+            r1[134] = ob[62][1];
+            r1[135] = ob[63][1];
+            {
+                wavy3_real total = 0;
+                for (l = 0; l < 2; ++l) total += sum[l];
+                if (!(total - total == 0)) {
+                    for (l = 0; l < 2; ++l) {
+                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_KERNEL_LEN, WAVY3_KERNEL_LEN) && first == 0) {
+                            first = i + l + 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+#endif
+    for (; i < count; ++i) {
         if (wavy3_kernel(x + i * WAVY3_DIM, p, out + i * WAVY3_KERNEL_LEN) != 0 && first == 0) {
             first = i + 1;
         }
