@@ -72,12 +72,13 @@ def test_kernel_section_parts_time_and_count(golden_copy, tmp_path):
 
     import pytest
 
-    from geoswarm.runtime.bench.kernel import _alternate, _our_timer, check_share
+    from geoswarm.runtime.bench.kernel import _alternate, _our_timer, batched_same, check_share
 
     d = golden_copy("wavy3")
     exe = _our_timer(d, "wavy3", ("christoffel", "riemann", "scalar_curvature"), tmp_path)
-    fused, separate = _alternate({"ours": exe}, rounds=1)["ours"].ns
-    assert fused > 0 and separate > 0
+    fused, separate, batched = _alternate({"ours": exe}, rounds=1)["ours"].ns
+    assert fused > 0 and separate > 0 and batched > 0
+    assert batched_same(exe)  # NAME_kernel_n over the rows has the bits of NAME_kernel on each row
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind not installed")
     share = check_share(d, "wavy3")

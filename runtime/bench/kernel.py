@@ -13,13 +13,15 @@ from pathlib import Path
 
 from geoswarm.codegen.c_templates import render
 
-from .core import OPT_FLAGS, Row, Timing, compile_timer, row, run_peer_values, run_timer
+from .core import OPT_FLAGS, PARAM, Row, Timing, compile_timer, row, run_peer_values, run_timer
 from .peers import CASADI_C_KERNEL, SYMFORCE_KERNEL
 
 KERNEL_CASES = [
     ("wavy3", "sin(x)*cos(y) + z**2/4 + x*y*z/5", "x,y,z", "", ("christoffel", "riemann", "scalar_curvature")),
     ("sincos", "sin(x/a)+cos(y/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
+    ("bump", "exp(-(x**2+y**2)/a)", "x,y", "a", ("christoffel", "gaussian_curvature")),
 ]
+BATCH_GOAL = 1.3  # issue 21: NAME_kernel_n at least this much ahead of CasADi's C over the same rows
 
 
 def _our_timer(folder: Path, name: str, parts: tuple[str, ...], dest: Path) -> Path:
@@ -84,6 +86,12 @@ def casadi_timer(dest: Path, dim: int, sizes: list[int]) -> Path:
     return compile_timer(src, dest / "casadi_timer", (dest / "casadi",), dest / "casadi" / "peer.c")
 
 
+def batched_same(exe: Path) -> bool:
+    """Whether every row of NAME_kernel_n has the bits of NAME_kernel on that row (the timer's third line)."""
+    lines = subprocess.run([str(exe), PARAM], check=True, capture_output=True, text=True).stdout.splitlines()
+    return lines[2].split()[1] == "same"
+
+
 def _alternate(programs: dict[str, Path], rounds: int = 5) -> dict[str, Timing]:
     """Run the timing programs in turn, ``rounds`` times, keeping each one's best: interleaved, so a noisy
     stretch of the machine slows all of them instead of one. A program's checksum must be the same every run."""
@@ -107,7 +115,8 @@ def check_share(folder: Path, name: str) -> float | None:
     # the baseline: a copy of the code without the partial sums (what the kernel would be with no check)
     bare = re.sub(r"^\s+s\d+ \+= out\[\d+\];\n", "", code, flags=re.M)
     bare = re.sub(r"^(\s+)\*sum = [^;]*;", r"\1*sum = 0;", bare, flags=re.M)
-    bare = re.sub(r"^(\s+)" + name + r"_real s0 = [^;]*;\n", "", bare, flags=re.M)
+    # the per-point functions' sums only (at the function's indent): the batched _n bodies keep theirs
+    bare = re.sub(r"^ {4}" + name + r"_real s0 = [^;]*;\n", "", bare, flags=re.M)
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / f"{name}_bare.c").write_text(bare)
         kernel = f"{name}_kernel(x + i * {name.upper()}_DIM, p, out)"
@@ -187,8 +196,11 @@ def bench_kernel() -> list[Row]:
             gen_s = time.perf_counter() - t0
             peers, sf_gen, notes = _build_peers(name, expr, coords, params, parts, dest)
             share = check_share(folder, name)
-            best = _alternate({"ours": _our_timer(folder, name, parts, dest), **peers})
+            ours = _our_timer(folder, name, parts, dest)
+            best = _alternate({"ours": ours, **peers})
+            same = batched_same(ours)
         rows += _kernel_rows(name, parts, best, notes, share, gen_s, sf_gen)
+        rows += _batched_rows(name, parts, best, notes, same)
     return rows
 
 
@@ -202,7 +214,7 @@ def _kernel_rows(
     sf_gen: float | None,
 ) -> list[Row]:
     ours = best["ours"]
-    fused, separate = ours.ns
+    fused, separate = ours.ns[:2]
     case = f"{name} kernel {'+'.join(parts)}"
     how = f"best of 5 alternating runs x 15 x 20480 calls, {' '.join(OPT_FLAGS)}, p read at run time"
 
@@ -232,6 +244,29 @@ def _kernel_rows(
             note=check_note,
         ),
         row("kernel", f"{name} generate (every file)", gen_s, "s", "symforce codegen", sf_gen, notes["symforce"]),
+    ]
+
+
+def _batched_rows(
+    name: str, parts: tuple[str, ...], best: dict[str, Timing], notes: dict[str, str], same: bool
+) -> list[Row]:
+    """NAME_kernel_n over the 1024 rows in one call (as the runtime calls it) beside each peer's function
+    called row by row into rows of its own: the same rows, the same output bytes written."""
+    ours = best["ours"].ns[2]
+    case = f"{name} kernel_n {'+'.join(parts)}, 1024 rows"
+    bits = "bit-identical to the per-point kernel" if same else "DIFFERS from the per-point kernel"
+    how = f"best of 5 alternating runs x 15 x 20 calls of 1024 rows, {' '.join(OPT_FLAGS)}; batched rows {bits}"
+
+    def peer(key: str, goal: float | None) -> tuple[float | None, str]:
+        if key not in best:
+            return None, notes[key]
+        ns = best[key].ns[1]
+        met = "" if goal is None else f"; goal >= {goal}x: {'met' if ns / ours >= goal else 'missed'}"
+        return ns, how + met
+
+    return [
+        row("kernel", case, ours, "ns/point", "casadi C, row by row", *peer("casadi", BATCH_GOAL)),
+        row("kernel", case, ours, "ns/point", "symforce fused C++, row by row", *peer("symforce", None)),
     ]
 
 
