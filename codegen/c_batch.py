@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
 __all__ = ["BLOCK", "Batch", "batch_body"]
 
-BLOCK = 2  # rows per block: one SSE2 vector of doubles (the two rows of a pair of outputs, shuffled, are two stores)
+BLOCK = 8  # rows per block: four SSE2 vectors of doubles (two of floats); fewer blocks, fewer call loops
 SUMS = 4  # as the per-point functions: the partial sums of the finiteness check
 _CALL = re.compile(r"\b([A-Za-z_]\w*)\(")
 
@@ -206,14 +206,19 @@ def _stages(stmts: list[_Stmt], last: int, arrays: set[str], printer: RealPrinte
     return lines
 
 
+PAIR = 2  # rows stored together: two lanes of a vector, written as two neighbouring outputs of each row
+
+
 def _stores(stores: list[tuple[int, str]], out_len: str, real: str) -> list[str]:
-    """Every store of the block's rows, unrolled: a pair of neighbouring outputs of one row is then one
-    vector store, taken from the two rows' lanes by a shuffle (a loop over the rows would store each value
-    alone: a row's stores, at the constant stride of a row, are a group the vectoriser refuses)."""
-    lines = [f"{real} *const r{lane} = out + (i + {lane}) * {out_len};" for lane in range(BLOCK)]
-    for lane in range(BLOCK):
-        lines += [f"r{lane}[{k}] = {value.format(lane=lane)};" for k, value in stores]
-    return lines
+    """Every store of the block's rows, a pair of rows at a time: a pair of neighbouring outputs of one row
+    is then one vector store, taken from the two rows' lanes by a shuffle (a loop over single rows would
+    store each value alone: a row's stores, at the constant stride of a row, are a group the vectoriser
+    refuses)."""
+    lines = [f"for (l = 0; l < {BLOCK}; l += {PAIR}) {{ /* the stores */"]
+    lines += [f"    {real} *const r{lane} = out + (i + l + {lane}) * {out_len};" for lane in range(PAIR)]
+    for lane in range(PAIR):
+        lines += [f"    r{lane}[{k}] = {value.format(lane=f'l + {lane}')};" for k, value in stores]
+    return [*lines, "}"]
 
 
 def _check(prefix: str, out_len: str, real: str) -> list[str]:

@@ -107,17 +107,17 @@ int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real 
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -125,15 +125,17 @@ int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real 
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_POTENTIAL_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_POTENTIAL_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_POTENTIAL_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_POTENTIAL_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_POTENTIAL_LEN, ELLIPTIC_POTENTIAL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -191,18 +193,18 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -220,21 +222,23 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_METRIC_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_METRIC_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_METRIC_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_METRIC_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_LEN, ELLIPTIC_METRIC_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -295,18 +299,18 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -327,21 +331,23 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_METRIC_INV_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_METRIC_INV_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_METRIC_INV_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_METRIC_INV_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_INV_LEN, ELLIPTIC_METRIC_INV_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -403,18 +409,18 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[2][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[2][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -431,29 +437,31 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
                 s1 += ob[1][l];
                 sum[l] = s0 + s1;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_CHRISTOFFEL_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_CHRISTOFFEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = 0;
-            r0[2] = 0;
-            r0[3] = ob[0][0];
-            r0[4] = ob[1][0];
-            r0[5] = 0;
-            r0[6] = 0;
-            r0[7] = ob[1][0];
-            r1[0] = ob[0][1];
-            r1[1] = 0;
-            r1[2] = 0;
-            r1[3] = ob[0][1];
-            r1[4] = ob[1][1];
-            r1[5] = 0;
-            r1[6] = 0;
-            r1[7] = ob[1][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_CHRISTOFFEL_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_CHRISTOFFEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = 0;
+                r0[2] = 0;
+                r0[3] = ob[0][l + 0];
+                r0[4] = ob[1][l + 0];
+                r0[5] = 0;
+                r0[6] = 0;
+                r0[7] = ob[1][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = 0;
+                r1[2] = 0;
+                r1[3] = ob[0][l + 1];
+                r1[4] = ob[1][l + 1];
+                r1[5] = 0;
+                r1[6] = 0;
+                r1[7] = ob[1][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_CHRISTOFFEL_LEN, ELLIPTIC_CHRISTOFFEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -529,19 +537,19 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -565,45 +573,47 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_RIEMANN_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_RIEMANN_LEN;
-            r0[0] = 0;
-            r0[1] = ob[0][0];
-            r0[2] = -ob[0][0];
-            r0[3] = 0;
-            r0[4] = 0;
-            r0[5] = ob[1][0];
-            r0[6] = -ob[1][0];
-            r0[7] = 0;
-            r0[8] = 0;
-            r0[9] = ob[2][0];
-            r0[10] = -ob[2][0];
-            r0[11] = 0;
-            r0[12] = 0;
-            r0[13] = -ob[0][0];
-            r0[14] = ob[0][0];
-            r0[15] = 0;
-            r1[0] = 0;
-            r1[1] = ob[0][1];
-            r1[2] = -ob[0][1];
-            r1[3] = 0;
-            r1[4] = 0;
-            r1[5] = ob[1][1];
-            r1[6] = -ob[1][1];
-            r1[7] = 0;
-            r1[8] = 0;
-            r1[9] = ob[2][1];
-            r1[10] = -ob[2][1];
-            r1[11] = 0;
-            r1[12] = 0;
-            r1[13] = -ob[0][1];
-            r1[14] = ob[0][1];
-            r1[15] = 0;
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_RIEMANN_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_RIEMANN_LEN;
+                r0[0] = 0;
+                r0[1] = ob[0][l + 0];
+                r0[2] = -ob[0][l + 0];
+                r0[3] = 0;
+                r0[4] = 0;
+                r0[5] = ob[1][l + 0];
+                r0[6] = -ob[1][l + 0];
+                r0[7] = 0;
+                r0[8] = 0;
+                r0[9] = ob[2][l + 0];
+                r0[10] = -ob[2][l + 0];
+                r0[11] = 0;
+                r0[12] = 0;
+                r0[13] = -ob[0][l + 0];
+                r0[14] = ob[0][l + 0];
+                r0[15] = 0;
+                r1[0] = 0;
+                r1[1] = ob[0][l + 1];
+                r1[2] = -ob[0][l + 1];
+                r1[3] = 0;
+                r1[4] = 0;
+                r1[5] = ob[1][l + 1];
+                r1[6] = -ob[1][l + 1];
+                r1[7] = 0;
+                r1[8] = 0;
+                r1[9] = ob[2][l + 1];
+                r1[10] = -ob[2][l + 1];
+                r1[11] = 0;
+                r1[12] = 0;
+                r1[13] = -ob[0][l + 1];
+                r1[14] = ob[0][l + 1];
+                r1[15] = 0;
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RIEMANN_LEN, ELLIPTIC_RIEMANN_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -667,19 +677,19 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -703,21 +713,23 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_RICCI_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_RICCI_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_RICCI_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_RICCI_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RICCI_LEN, ELLIPTIC_RICCI_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -772,20 +784,20 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real t20 = 8*t3;
         const elliptic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -800,15 +812,17 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_SCALAR_CURVATURE_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_SCALAR_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_SCALAR_CURVATURE_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_SCALAR_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SCALAR_CURVATURE_LEN, ELLIPTIC_SCALAR_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -860,18 +874,18 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -884,15 +898,17 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN, ELLIPTIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -953,14 +969,14 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real t20 = 8*t3;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], bu0[8], bu1[8], bv0[8], bv1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -971,7 +987,7 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
                 bv0[l] = rv[0];
                 bv1[l] = rv[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -992,15 +1008,17 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_SECTIONAL_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SECTIONAL_CURVATURE_LEN, ELLIPTIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1054,22 +1072,22 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real t26 = 2*t0;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], bx2[2], bx3[2], sum[2], ob[4][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], bx2[8], bx3[8], sum[8], ob[4][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_GEODESIC_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
                 bx3[l] = rx[3];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -1092,21 +1110,23 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
                 s3 += ob[3][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_GEODESIC_RHS_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_GEODESIC_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_GEODESIC_RHS_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_GEODESIC_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GEODESIC_RHS_LEN, ELLIPTIC_GEODESIC_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1169,16 +1189,16 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t0 = (ELLIPTIC_LIT(1.0)/(p[0]));
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real t20 = 8*t3;
         const elliptic_real t26 = 2*t0;
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], sum[2], ob[8][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], bx2[8], bx3[8], bx4[8], bx5[8], bx6[8], bx7[8], sum[8], ob[8][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_JACOBI_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -1189,7 +1209,7 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
                 bx6[l] = rx[6];
                 bx7[l] = rx[7];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -1224,29 +1244,31 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
                 s3 += ob[7][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_JACOBI_RHS_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_JACOBI_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r0[6] = ob[6][0];
-            r0[7] = ob[7][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
-            r1[6] = ob[6][1];
-            r1[7] = ob[7][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_JACOBI_RHS_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_JACOBI_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r0[6] = ob[6][l + 0];
+                r0[7] = ob[7][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+                r1[6] = ob[6][l + 1];
+                r1[7] = ob[7][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_JACOBI_RHS_LEN, ELLIPTIC_JACOBI_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1653,20 +1675,20 @@ int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p,
     int i, first = 0;
     i = 0;
 #ifndef ELLIPTIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const elliptic_real t3 = (ELLIPTIC_LIT(1.0)/(p[0]*p[0]));
         const elliptic_real t4 = 4*t3;
         const elliptic_real t20 = 8*t3;
         const elliptic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            elliptic_real bx0[2], bx1[2], sum[2], ob[13][2];
+        for (; i + 8 <= count; i += 8) {
+            elliptic_real bx0[8], bx1[8], sum[8], ob[13][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const elliptic_real *const rx = x + (i + l) * ELLIPTIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 elliptic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const elliptic_real t1 = (bx0[l]*bx0[l]);
                 const elliptic_real t2 = (bx1[l]*bx1[l]);
@@ -1713,89 +1735,91 @@ int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p,
                 s0 += ob[12][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            elliptic_real *const r0 = out + (i + 0) * ELLIPTIC_KERNEL_LEN;
-            elliptic_real *const r1 = out + (i + 1) * ELLIPTIC_KERNEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[4][0];
-            r0[7] = ob[5][0];
-            r0[8] = ob[6][0];
-            r0[9] = 0;
-            r0[10] = 0;
-            r0[11] = ob[6][0];
-            r0[12] = ob[7][0];
-            r0[13] = 0;
-            r0[14] = 0;
-            r0[15] = ob[7][0];
-            r0[16] = 0;
-            r0[17] = ob[8][0];
-            r0[18] = -ob[8][0];
-            r0[19] = 0;
-            r0[20] = 0;
-            r0[21] = ob[9][0];
-            r0[22] = -ob[9][0];
-            r0[23] = 0;
-            r0[24] = 0;
-            r0[25] = ob[10][0];
-            r0[26] = -ob[10][0];
-            r0[27] = 0;
-            r0[28] = 0;
-            r0[29] = -ob[8][0];
-            r0[30] = ob[8][0];
-            r0[31] = 0;
-            r0[32] = -ob[10][0];
-            r0[33] = ob[8][0];
-            r0[34] = ob[8][0];
-            r0[35] = ob[9][0];
-            r0[36] = ob[11][0];
-            r0[37] = ob[12][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[4][1];
-            r1[7] = ob[5][1];
-            r1[8] = ob[6][1];
-            r1[9] = 0;
-            r1[10] = 0;
-            r1[11] = ob[6][1];
-            r1[12] = ob[7][1];
-            r1[13] = 0;
-            r1[14] = 0;
-            r1[15] = ob[7][1];
-            r1[16] = 0;
-            r1[17] = ob[8][1];
-            r1[18] = -ob[8][1];
-            r1[19] = 0;
-            r1[20] = 0;
-            r1[21] = ob[9][1];
-            r1[22] = -ob[9][1];
-            r1[23] = 0;
-            r1[24] = 0;
-            r1[25] = ob[10][1];
-            r1[26] = -ob[10][1];
-            r1[27] = 0;
-            r1[28] = 0;
-            r1[29] = -ob[8][1];
-            r1[30] = ob[8][1];
-            r1[31] = 0;
-            r1[32] = -ob[10][1];
-            r1[33] = ob[8][1];
-            r1[34] = ob[8][1];
-            r1[35] = ob[9][1];
-            r1[36] = ob[11][1];
-            r1[37] = ob[12][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                elliptic_real *const r0 = out + (i + l + 0) * ELLIPTIC_KERNEL_LEN;
+                elliptic_real *const r1 = out + (i + l + 1) * ELLIPTIC_KERNEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[4][l + 0];
+                r0[7] = ob[5][l + 0];
+                r0[8] = ob[6][l + 0];
+                r0[9] = 0;
+                r0[10] = 0;
+                r0[11] = ob[6][l + 0];
+                r0[12] = ob[7][l + 0];
+                r0[13] = 0;
+                r0[14] = 0;
+                r0[15] = ob[7][l + 0];
+                r0[16] = 0;
+                r0[17] = ob[8][l + 0];
+                r0[18] = -ob[8][l + 0];
+                r0[19] = 0;
+                r0[20] = 0;
+                r0[21] = ob[9][l + 0];
+                r0[22] = -ob[9][l + 0];
+                r0[23] = 0;
+                r0[24] = 0;
+                r0[25] = ob[10][l + 0];
+                r0[26] = -ob[10][l + 0];
+                r0[27] = 0;
+                r0[28] = 0;
+                r0[29] = -ob[8][l + 0];
+                r0[30] = ob[8][l + 0];
+                r0[31] = 0;
+                r0[32] = -ob[10][l + 0];
+                r0[33] = ob[8][l + 0];
+                r0[34] = ob[8][l + 0];
+                r0[35] = ob[9][l + 0];
+                r0[36] = ob[11][l + 0];
+                r0[37] = ob[12][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[4][l + 1];
+                r1[7] = ob[5][l + 1];
+                r1[8] = ob[6][l + 1];
+                r1[9] = 0;
+                r1[10] = 0;
+                r1[11] = ob[6][l + 1];
+                r1[12] = ob[7][l + 1];
+                r1[13] = 0;
+                r1[14] = 0;
+                r1[15] = ob[7][l + 1];
+                r1[16] = 0;
+                r1[17] = ob[8][l + 1];
+                r1[18] = -ob[8][l + 1];
+                r1[19] = 0;
+                r1[20] = 0;
+                r1[21] = ob[9][l + 1];
+                r1[22] = -ob[9][l + 1];
+                r1[23] = 0;
+                r1[24] = 0;
+                r1[25] = ob[10][l + 1];
+                r1[26] = -ob[10][l + 1];
+                r1[27] = 0;
+                r1[28] = 0;
+                r1[29] = -ob[8][l + 1];
+                r1[30] = ob[8][l + 1];
+                r1[31] = 0;
+                r1[32] = -ob[10][l + 1];
+                r1[33] = ob[8][l + 1];
+                r1[34] = ob[8][l + 1];
+                r1[35] = ob[9][l + 1];
+                r1[36] = ob[11][l + 1];
+                r1[37] = ob[12][l + 1];
+            }
             {
                 elliptic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_KERNEL_LEN, ELLIPTIC_KERNEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }

@@ -107,17 +107,17 @@ int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -125,15 +125,17 @@ int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_POTENTIAL_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_POTENTIAL_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_POTENTIAL_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_POTENTIAL_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_POTENTIAL_LEN, HYPERBOLIC_POTENTIAL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -191,18 +193,18 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -220,21 +222,23 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_METRIC_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_METRIC_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_METRIC_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_METRIC_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_LEN, HYPERBOLIC_METRIC_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -295,18 +299,18 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -327,21 +331,23 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_METRIC_INV_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_METRIC_INV_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_METRIC_INV_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_METRIC_INV_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_INV_LEN, HYPERBOLIC_METRIC_INV_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -405,18 +411,18 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[2][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[2][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -435,29 +441,31 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
                 s1 += ob[1][l];
                 sum[l] = s0 + s1;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_CHRISTOFFEL_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_CHRISTOFFEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = 0;
-            r0[2] = 0;
-            r0[3] = -ob[0][0];
-            r0[4] = ob[1][0];
-            r0[5] = 0;
-            r0[6] = 0;
-            r0[7] = -ob[1][0];
-            r1[0] = ob[0][1];
-            r1[1] = 0;
-            r1[2] = 0;
-            r1[3] = -ob[0][1];
-            r1[4] = ob[1][1];
-            r1[5] = 0;
-            r1[6] = 0;
-            r1[7] = -ob[1][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_CHRISTOFFEL_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_CHRISTOFFEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = 0;
+                r0[2] = 0;
+                r0[3] = -ob[0][l + 0];
+                r0[4] = ob[1][l + 0];
+                r0[5] = 0;
+                r0[6] = 0;
+                r0[7] = -ob[1][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = 0;
+                r1[2] = 0;
+                r1[3] = -ob[0][l + 1];
+                r1[4] = ob[1][l + 1];
+                r1[5] = 0;
+                r1[6] = 0;
+                r1[7] = -ob[1][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_CHRISTOFFEL_LEN, HYPERBOLIC_CHRISTOFFEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -533,19 +541,19 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -569,45 +577,47 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_RIEMANN_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_RIEMANN_LEN;
-            r0[0] = 0;
-            r0[1] = ob[0][0];
-            r0[2] = -ob[0][0];
-            r0[3] = 0;
-            r0[4] = 0;
-            r0[5] = ob[1][0];
-            r0[6] = -ob[1][0];
-            r0[7] = 0;
-            r0[8] = 0;
-            r0[9] = ob[2][0];
-            r0[10] = -ob[2][0];
-            r0[11] = 0;
-            r0[12] = 0;
-            r0[13] = -ob[0][0];
-            r0[14] = ob[0][0];
-            r0[15] = 0;
-            r1[0] = 0;
-            r1[1] = ob[0][1];
-            r1[2] = -ob[0][1];
-            r1[3] = 0;
-            r1[4] = 0;
-            r1[5] = ob[1][1];
-            r1[6] = -ob[1][1];
-            r1[7] = 0;
-            r1[8] = 0;
-            r1[9] = ob[2][1];
-            r1[10] = -ob[2][1];
-            r1[11] = 0;
-            r1[12] = 0;
-            r1[13] = -ob[0][1];
-            r1[14] = ob[0][1];
-            r1[15] = 0;
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_RIEMANN_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_RIEMANN_LEN;
+                r0[0] = 0;
+                r0[1] = ob[0][l + 0];
+                r0[2] = -ob[0][l + 0];
+                r0[3] = 0;
+                r0[4] = 0;
+                r0[5] = ob[1][l + 0];
+                r0[6] = -ob[1][l + 0];
+                r0[7] = 0;
+                r0[8] = 0;
+                r0[9] = ob[2][l + 0];
+                r0[10] = -ob[2][l + 0];
+                r0[11] = 0;
+                r0[12] = 0;
+                r0[13] = -ob[0][l + 0];
+                r0[14] = ob[0][l + 0];
+                r0[15] = 0;
+                r1[0] = 0;
+                r1[1] = ob[0][l + 1];
+                r1[2] = -ob[0][l + 1];
+                r1[3] = 0;
+                r1[4] = 0;
+                r1[5] = ob[1][l + 1];
+                r1[6] = -ob[1][l + 1];
+                r1[7] = 0;
+                r1[8] = 0;
+                r1[9] = ob[2][l + 1];
+                r1[10] = -ob[2][l + 1];
+                r1[11] = 0;
+                r1[12] = 0;
+                r1[13] = -ob[0][l + 1];
+                r1[14] = ob[0][l + 1];
+                r1[15] = 0;
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RIEMANN_LEN, HYPERBOLIC_RIEMANN_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -671,19 +681,19 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -707,21 +717,23 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_RICCI_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_RICCI_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_RICCI_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_RICCI_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RICCI_LEN, HYPERBOLIC_RICCI_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -776,20 +788,20 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real t22 = 8*t3;
         const hyperbolic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -804,15 +816,17 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_SCALAR_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SCALAR_CURVATURE_LEN, HYPERBOLIC_SCALAR_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -864,18 +878,18 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -888,15 +902,17 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -957,14 +973,14 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real t22 = 8*t3;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], bu0[8], bu1[8], bv0[8], bv1[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -975,7 +991,7 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
                 bv0[l] = rv[0];
                 bv1[l] = rv[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -996,15 +1012,17 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN, HYPERBOLIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1058,22 +1076,22 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real t28 = 2*t0;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], bx2[2], bx3[2], sum[2], ob[4][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], bx2[8], bx3[8], sum[8], ob[4][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_GEODESIC_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
                 bx3[l] = rx[3];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -1096,21 +1114,23 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
                 s3 += ob[3][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_GEODESIC_RHS_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_GEODESIC_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_GEODESIC_RHS_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_GEODESIC_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GEODESIC_RHS_LEN, HYPERBOLIC_GEODESIC_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1173,16 +1193,16 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t0 = (HYPERBOLIC_LIT(1.0)/(p[0]));
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real t22 = 8*t3;
         const hyperbolic_real t28 = 2*t0;
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], sum[2], ob[8][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], bx2[8], bx3[8], bx4[8], bx5[8], bx6[8], bx7[8], sum[8], ob[8][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_JACOBI_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -1193,7 +1213,7 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
                 bx6[l] = rx[6];
                 bx7[l] = rx[7];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -1228,29 +1248,31 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
                 s3 += ob[7][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_JACOBI_RHS_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_JACOBI_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r0[6] = ob[6][0];
-            r0[7] = ob[7][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
-            r1[6] = ob[6][1];
-            r1[7] = ob[7][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_JACOBI_RHS_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_JACOBI_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r0[6] = ob[6][l + 0];
+                r0[7] = ob[7][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+                r1[6] = ob[6][l + 1];
+                r1[7] = ob[7][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_JACOBI_RHS_LEN, HYPERBOLIC_JACOBI_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1659,20 +1681,20 @@ int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_re
     int i, first = 0;
     i = 0;
 #ifndef HYPERBOLIC_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const hyperbolic_real t3 = (HYPERBOLIC_LIT(1.0)/(p[0]*p[0]));
         const hyperbolic_real t4 = 4*t3;
         const hyperbolic_real t22 = 8*t3;
         const hyperbolic_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            hyperbolic_real bx0[2], bx1[2], sum[2], ob[13][2];
+        for (; i + 8 <= count; i += 8) {
+            hyperbolic_real bx0[8], bx1[8], sum[8], ob[13][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const hyperbolic_real *const rx = x + (i + l) * HYPERBOLIC_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 hyperbolic_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const hyperbolic_real t1 = (bx0[l]*bx0[l]);
                 const hyperbolic_real t2 = (bx1[l]*bx1[l]);
@@ -1721,89 +1743,91 @@ int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_re
                 s0 += ob[12][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            hyperbolic_real *const r0 = out + (i + 0) * HYPERBOLIC_KERNEL_LEN;
-            hyperbolic_real *const r1 = out + (i + 1) * HYPERBOLIC_KERNEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[4][0];
-            r0[7] = ob[5][0];
-            r0[8] = ob[6][0];
-            r0[9] = 0;
-            r0[10] = 0;
-            r0[11] = -ob[6][0];
-            r0[12] = ob[7][0];
-            r0[13] = 0;
-            r0[14] = 0;
-            r0[15] = -ob[7][0];
-            r0[16] = 0;
-            r0[17] = ob[8][0];
-            r0[18] = -ob[8][0];
-            r0[19] = 0;
-            r0[20] = 0;
-            r0[21] = ob[9][0];
-            r0[22] = -ob[9][0];
-            r0[23] = 0;
-            r0[24] = 0;
-            r0[25] = ob[10][0];
-            r0[26] = -ob[10][0];
-            r0[27] = 0;
-            r0[28] = 0;
-            r0[29] = -ob[8][0];
-            r0[30] = ob[8][0];
-            r0[31] = 0;
-            r0[32] = -ob[10][0];
-            r0[33] = ob[8][0];
-            r0[34] = ob[8][0];
-            r0[35] = ob[9][0];
-            r0[36] = ob[11][0];
-            r0[37] = ob[12][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[4][1];
-            r1[7] = ob[5][1];
-            r1[8] = ob[6][1];
-            r1[9] = 0;
-            r1[10] = 0;
-            r1[11] = -ob[6][1];
-            r1[12] = ob[7][1];
-            r1[13] = 0;
-            r1[14] = 0;
-            r1[15] = -ob[7][1];
-            r1[16] = 0;
-            r1[17] = ob[8][1];
-            r1[18] = -ob[8][1];
-            r1[19] = 0;
-            r1[20] = 0;
-            r1[21] = ob[9][1];
-            r1[22] = -ob[9][1];
-            r1[23] = 0;
-            r1[24] = 0;
-            r1[25] = ob[10][1];
-            r1[26] = -ob[10][1];
-            r1[27] = 0;
-            r1[28] = 0;
-            r1[29] = -ob[8][1];
-            r1[30] = ob[8][1];
-            r1[31] = 0;
-            r1[32] = -ob[10][1];
-            r1[33] = ob[8][1];
-            r1[34] = ob[8][1];
-            r1[35] = ob[9][1];
-            r1[36] = ob[11][1];
-            r1[37] = ob[12][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                hyperbolic_real *const r0 = out + (i + l + 0) * HYPERBOLIC_KERNEL_LEN;
+                hyperbolic_real *const r1 = out + (i + l + 1) * HYPERBOLIC_KERNEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[4][l + 0];
+                r0[7] = ob[5][l + 0];
+                r0[8] = ob[6][l + 0];
+                r0[9] = 0;
+                r0[10] = 0;
+                r0[11] = -ob[6][l + 0];
+                r0[12] = ob[7][l + 0];
+                r0[13] = 0;
+                r0[14] = 0;
+                r0[15] = -ob[7][l + 0];
+                r0[16] = 0;
+                r0[17] = ob[8][l + 0];
+                r0[18] = -ob[8][l + 0];
+                r0[19] = 0;
+                r0[20] = 0;
+                r0[21] = ob[9][l + 0];
+                r0[22] = -ob[9][l + 0];
+                r0[23] = 0;
+                r0[24] = 0;
+                r0[25] = ob[10][l + 0];
+                r0[26] = -ob[10][l + 0];
+                r0[27] = 0;
+                r0[28] = 0;
+                r0[29] = -ob[8][l + 0];
+                r0[30] = ob[8][l + 0];
+                r0[31] = 0;
+                r0[32] = -ob[10][l + 0];
+                r0[33] = ob[8][l + 0];
+                r0[34] = ob[8][l + 0];
+                r0[35] = ob[9][l + 0];
+                r0[36] = ob[11][l + 0];
+                r0[37] = ob[12][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[4][l + 1];
+                r1[7] = ob[5][l + 1];
+                r1[8] = ob[6][l + 1];
+                r1[9] = 0;
+                r1[10] = 0;
+                r1[11] = -ob[6][l + 1];
+                r1[12] = ob[7][l + 1];
+                r1[13] = 0;
+                r1[14] = 0;
+                r1[15] = -ob[7][l + 1];
+                r1[16] = 0;
+                r1[17] = ob[8][l + 1];
+                r1[18] = -ob[8][l + 1];
+                r1[19] = 0;
+                r1[20] = 0;
+                r1[21] = ob[9][l + 1];
+                r1[22] = -ob[9][l + 1];
+                r1[23] = 0;
+                r1[24] = 0;
+                r1[25] = ob[10][l + 1];
+                r1[26] = -ob[10][l + 1];
+                r1[27] = 0;
+                r1[28] = 0;
+                r1[29] = -ob[8][l + 1];
+                r1[30] = ob[8][l + 1];
+                r1[31] = 0;
+                r1[32] = -ob[10][l + 1];
+                r1[33] = ob[8][l + 1];
+                r1[34] = ob[8][l + 1];
+                r1[35] = ob[9][l + 1];
+                r1[36] = ob[11][l + 1];
+                r1[37] = ob[12][l + 1];
+            }
             {
                 hyperbolic_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_KERNEL_LEN, HYPERBOLIC_KERNEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }

@@ -109,39 +109,41 @@ int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, si
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0;
                 ob[0][l] = t2[l] + t4[l];
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_POTENTIAL_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_POTENTIAL_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_POTENTIAL_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_POTENTIAL_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_POTENTIAL_LEN, SINCOS_POTENTIAL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -203,26 +205,26 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t3[2], t6[2], t10[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t3[8], t6[8], t10[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -240,21 +242,23 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_METRIC_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_METRIC_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_METRIC_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_METRIC_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_LEN, SINCOS_METRIC_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -319,26 +323,26 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t3[2], t6[2], t10[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t3[8], t6[8], t10[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -359,21 +363,23 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_METRIC_INV_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_METRIC_INV_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_METRIC_INV_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_METRIC_INV_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_INV_LEN, SINCOS_METRIC_INV_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -445,29 +451,29 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[4][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[4][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -489,29 +495,31 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
                 s3 += ob[3][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_CHRISTOFFEL_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_CHRISTOFFEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = 0;
-            r0[2] = 0;
-            r0[3] = ob[1][0];
-            r0[4] = ob[2][0];
-            r0[5] = 0;
-            r0[6] = 0;
-            r0[7] = ob[3][0];
-            r1[0] = ob[0][1];
-            r1[1] = 0;
-            r1[2] = 0;
-            r1[3] = ob[1][1];
-            r1[4] = ob[2][1];
-            r1[5] = 0;
-            r1[6] = 0;
-            r1[7] = ob[3][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_CHRISTOFFEL_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_CHRISTOFFEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = 0;
+                r0[2] = 0;
+                r0[3] = ob[1][l + 0];
+                r0[4] = ob[2][l + 0];
+                r0[5] = 0;
+                r0[6] = 0;
+                r0[7] = ob[3][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = 0;
+                r1[2] = 0;
+                r1[3] = ob[1][l + 1];
+                r1[4] = ob[2][l + 1];
+                r1[5] = 0;
+                r1[6] = 0;
+                r1[7] = ob[3][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_CHRISTOFFEL_LEN, SINCOS_CHRISTOFFEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -596,29 +604,29 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -645,45 +653,47 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_RIEMANN_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_RIEMANN_LEN;
-            r0[0] = 0;
-            r0[1] = ob[0][0];
-            r0[2] = -ob[0][0];
-            r0[3] = 0;
-            r0[4] = 0;
-            r0[5] = ob[1][0];
-            r0[6] = -ob[1][0];
-            r0[7] = 0;
-            r0[8] = 0;
-            r0[9] = ob[2][0];
-            r0[10] = -ob[2][0];
-            r0[11] = 0;
-            r0[12] = 0;
-            r0[13] = -ob[0][0];
-            r0[14] = ob[0][0];
-            r0[15] = 0;
-            r1[0] = 0;
-            r1[1] = ob[0][1];
-            r1[2] = -ob[0][1];
-            r1[3] = 0;
-            r1[4] = 0;
-            r1[5] = ob[1][1];
-            r1[6] = -ob[1][1];
-            r1[7] = 0;
-            r1[8] = 0;
-            r1[9] = ob[2][1];
-            r1[10] = -ob[2][1];
-            r1[11] = 0;
-            r1[12] = 0;
-            r1[13] = -ob[0][1];
-            r1[14] = ob[0][1];
-            r1[15] = 0;
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_RIEMANN_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_RIEMANN_LEN;
+                r0[0] = 0;
+                r0[1] = ob[0][l + 0];
+                r0[2] = -ob[0][l + 0];
+                r0[3] = 0;
+                r0[4] = 0;
+                r0[5] = ob[1][l + 0];
+                r0[6] = -ob[1][l + 0];
+                r0[7] = 0;
+                r0[8] = 0;
+                r0[9] = ob[2][l + 0];
+                r0[10] = -ob[2][l + 0];
+                r0[11] = 0;
+                r0[12] = 0;
+                r0[13] = -ob[0][l + 0];
+                r0[14] = ob[0][l + 0];
+                r0[15] = 0;
+                r1[0] = 0;
+                r1[1] = ob[0][l + 1];
+                r1[2] = -ob[0][l + 1];
+                r1[3] = 0;
+                r1[4] = 0;
+                r1[5] = ob[1][l + 1];
+                r1[6] = -ob[1][l + 1];
+                r1[7] = 0;
+                r1[8] = 0;
+                r1[9] = ob[2][l + 1];
+                r1[10] = -ob[2][l + 1];
+                r1[11] = 0;
+                r1[12] = 0;
+                r1[13] = -ob[0][l + 1];
+                r1[14] = ob[0][l + 1];
+                r1[15] = 0;
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RIEMANN_LEN, SINCOS_RIEMANN_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -756,29 +766,29 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[3][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[3][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -805,21 +815,23 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
                 s2 += ob[2][l];
                 sum[l] = s0 + s1 + s2;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_RICCI_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_RICCI_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_RICCI_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_RICCI_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RICCI_LEN, SINCOS_RICCI_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -883,29 +895,29 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -924,15 +936,17 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_SCALAR_CURVATURE_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_SCALAR_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_SCALAR_CURVATURE_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_SCALAR_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SCALAR_CURVATURE_LEN, SINCOS_SCALAR_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -992,29 +1006,29 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -1029,15 +1043,17 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_GAUSSIAN_CURVATURE_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_GAUSSIAN_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_GAUSSIAN_CURVATURE_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_GAUSSIAN_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GAUSSIAN_CURVATURE_LEN, SINCOS_GAUSSIAN_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1104,14 +1120,14 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], bu0[2], bu1[2], bv0[2], bv1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t31[2], t32[2], sum[2], ob[1][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], bu0[8], bu1[8], bv0[8], bv1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], t31[8], t32[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -1122,19 +1138,19 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
                 bv0[l] = rv[0];
                 bv1[l] = rv[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
                 t31[l] = bu0[l]*bv1[l];
                 t32[l] = bu1[l]*bv0[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -1154,15 +1170,17 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_SECTIONAL_CURVATURE_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_SECTIONAL_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_SECTIONAL_CURVATURE_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_SECTIONAL_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SECTIONAL_CURVATURE_LEN, SINCOS_SECTIONAL_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1223,32 +1241,32 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], bx2[2], bx3[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t34[2], t36[2], sum[2], ob[4][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], bx2[8], bx3[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], t34[8], t36[8], sum[8], ob[4][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_GEODESIC_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
                 bx3[l] = rx[3];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
                 t34[l] = (bx2[l]*bx2[l]);
                 t36[l] = (bx3[l]*bx3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -1272,21 +1290,23 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
                 s3 += ob[3][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_GEODESIC_RHS_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_GEODESIC_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_GEODESIC_RHS_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_GEODESIC_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GEODESIC_RHS_LEN, SINCOS_GEODESIC_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1357,14 +1377,14 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], t34[2], t36[2], sum[2], ob[8][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], bx2[8], bx3[8], bx4[8], bx5[8], bx6[8], bx7[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], t34[8], t36[8], sum[8], ob[8][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_JACOBI_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -1375,19 +1395,19 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
                 bx6[l] = rx[6];
                 bx7[l] = rx[7];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
                 t34[l] = (bx2[l]*bx2[l]);
                 t36[l] = (bx3[l]*bx3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -1424,29 +1444,31 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
                 s3 += ob[7][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_JACOBI_RHS_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_JACOBI_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r0[6] = ob[6][0];
-            r0[7] = ob[7][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
-            r1[6] = ob[6][1];
-            r1[7] = ob[7][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_JACOBI_RHS_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_JACOBI_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r0[6] = ob[6][l + 0];
+                r0[7] = ob[7][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+                r1[6] = ob[6][l + 1];
+                r1[7] = ob[7][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_JACOBI_RHS_LEN, SINCOS_JACOBI_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1816,30 +1838,30 @@ int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sinco
     int i, first = 0;
     i = 0;
 #ifndef SINCOS_SCALAR_N
-    if (count >= 2) {
+    if (count >= 8) {
         const sincos_real t0 = (SINCOS_LIT(1.0)/(p[0]));
         const sincos_real t5 = (SINCOS_LIT(1.0)/(p[0]*p[0]));
         const sincos_real t20 = (SINCOS_LIT(1.0)/(p[0]*p[0]*p[0]));
         const sincos_real p0 = p[0];
-        for (; i + 2 <= count; i += 2) {
-            sincos_real bx0[2], bx1[2], t1[2], t2[2], t3[2], t4[2], t6[2], t10[2], sum[2], ob[15][2];
+        for (; i + 8 <= count; i += 8) {
+            sincos_real bx0[8], bx1[8], t1[8], t2[8], t3[8], t4[8], t6[8], t10[8], sum[8], ob[15][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const sincos_real *const rx = x + (i + l) * SINCOS_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t1[l] = t0*bx0[l];
                 t3[l] = t0*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t2[l] = SINCOS_SIN(t1[l]);
                 t4[l] = SINCOS_COS(t3[l]);
                 t6[l] = SINCOS_COS(t1[l]);
                 t10[l] = SINCOS_SIN(t3[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 sincos_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const sincos_real t7 = (t6[l]*t6[l]);
                 const sincos_real t8 = t5*t7;
@@ -1895,89 +1917,91 @@ int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sinco
                 s2 += ob[14][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            sincos_real *const r0 = out + (i + 0) * SINCOS_KERNEL_LEN;
-            sincos_real *const r1 = out + (i + 1) * SINCOS_KERNEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[1][0];
-            r0[3] = ob[2][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[4][0];
-            r0[7] = ob[5][0];
-            r0[8] = ob[6][0];
-            r0[9] = 0;
-            r0[10] = 0;
-            r0[11] = ob[7][0];
-            r0[12] = ob[8][0];
-            r0[13] = 0;
-            r0[14] = 0;
-            r0[15] = ob[9][0];
-            r0[16] = 0;
-            r0[17] = ob[10][0];
-            r0[18] = -ob[10][0];
-            r0[19] = 0;
-            r0[20] = 0;
-            r0[21] = ob[11][0];
-            r0[22] = -ob[11][0];
-            r0[23] = 0;
-            r0[24] = 0;
-            r0[25] = ob[12][0];
-            r0[26] = -ob[12][0];
-            r0[27] = 0;
-            r0[28] = 0;
-            r0[29] = -ob[10][0];
-            r0[30] = ob[10][0];
-            r0[31] = 0;
-            r0[32] = -ob[12][0];
-            r0[33] = ob[10][0];
-            r0[34] = ob[10][0];
-            r0[35] = ob[11][0];
-            r0[36] = ob[13][0];
-            r0[37] = ob[14][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[1][1];
-            r1[3] = ob[2][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[4][1];
-            r1[7] = ob[5][1];
-            r1[8] = ob[6][1];
-            r1[9] = 0;
-            r1[10] = 0;
-            r1[11] = ob[7][1];
-            r1[12] = ob[8][1];
-            r1[13] = 0;
-            r1[14] = 0;
-            r1[15] = ob[9][1];
-            r1[16] = 0;
-            r1[17] = ob[10][1];
-            r1[18] = -ob[10][1];
-            r1[19] = 0;
-            r1[20] = 0;
-            r1[21] = ob[11][1];
-            r1[22] = -ob[11][1];
-            r1[23] = 0;
-            r1[24] = 0;
-            r1[25] = ob[12][1];
-            r1[26] = -ob[12][1];
-            r1[27] = 0;
-            r1[28] = 0;
-            r1[29] = -ob[10][1];
-            r1[30] = ob[10][1];
-            r1[31] = 0;
-            r1[32] = -ob[12][1];
-            r1[33] = ob[10][1];
-            r1[34] = ob[10][1];
-            r1[35] = ob[11][1];
-            r1[36] = ob[13][1];
-            r1[37] = ob[14][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                sincos_real *const r0 = out + (i + l + 0) * SINCOS_KERNEL_LEN;
+                sincos_real *const r1 = out + (i + l + 1) * SINCOS_KERNEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = ob[2][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[4][l + 0];
+                r0[7] = ob[5][l + 0];
+                r0[8] = ob[6][l + 0];
+                r0[9] = 0;
+                r0[10] = 0;
+                r0[11] = ob[7][l + 0];
+                r0[12] = ob[8][l + 0];
+                r0[13] = 0;
+                r0[14] = 0;
+                r0[15] = ob[9][l + 0];
+                r0[16] = 0;
+                r0[17] = ob[10][l + 0];
+                r0[18] = -ob[10][l + 0];
+                r0[19] = 0;
+                r0[20] = 0;
+                r0[21] = ob[11][l + 0];
+                r0[22] = -ob[11][l + 0];
+                r0[23] = 0;
+                r0[24] = 0;
+                r0[25] = ob[12][l + 0];
+                r0[26] = -ob[12][l + 0];
+                r0[27] = 0;
+                r0[28] = 0;
+                r0[29] = -ob[10][l + 0];
+                r0[30] = ob[10][l + 0];
+                r0[31] = 0;
+                r0[32] = -ob[12][l + 0];
+                r0[33] = ob[10][l + 0];
+                r0[34] = ob[10][l + 0];
+                r0[35] = ob[11][l + 0];
+                r0[36] = ob[13][l + 0];
+                r0[37] = ob[14][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = ob[2][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[4][l + 1];
+                r1[7] = ob[5][l + 1];
+                r1[8] = ob[6][l + 1];
+                r1[9] = 0;
+                r1[10] = 0;
+                r1[11] = ob[7][l + 1];
+                r1[12] = ob[8][l + 1];
+                r1[13] = 0;
+                r1[14] = 0;
+                r1[15] = ob[9][l + 1];
+                r1[16] = 0;
+                r1[17] = ob[10][l + 1];
+                r1[18] = -ob[10][l + 1];
+                r1[19] = 0;
+                r1[20] = 0;
+                r1[21] = ob[11][l + 1];
+                r1[22] = -ob[11][l + 1];
+                r1[23] = 0;
+                r1[24] = 0;
+                r1[25] = ob[12][l + 1];
+                r1[26] = -ob[12][l + 1];
+                r1[27] = 0;
+                r1[28] = 0;
+                r1[29] = -ob[10][l + 1];
+                r1[30] = ob[10][l + 1];
+                r1[31] = 0;
+                r1[32] = -ob[12][l + 1];
+                r1[33] = ob[10][l + 1];
+                r1[34] = ob[10][l + 1];
+                r1[35] = ob[11][l + 1];
+                r1[36] = ob[13][l + 1];
+                r1[37] = ob[14][l + 1];
+            }
             {
                 sincos_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_KERNEL_LEN, SINCOS_KERNEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }

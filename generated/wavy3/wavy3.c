@@ -109,40 +109,42 @@ int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t4[2], sum[2], ob[1][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t4[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 const wavy3_real t3 = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3*bx1[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 ob[0][l] = t2 + t4[l]*bx0[l] + (WAVY3_LIT(0.25))*(bx2[l]*bx2[l]);
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_POTENTIAL_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_POTENTIAL_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_POTENTIAL_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_POTENTIAL_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_POTENTIAL_LEN, WAVY3_POTENTIAL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -220,17 +222,17 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t21[2], sum[2], ob[6][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t15[8], t21[8], sum[8], ob[6][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 const wavy3_real t14 = bx0[l]*bx1[l];
@@ -238,13 +240,13 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 const wavy3_real t20 = (t15[l]*t15[l]);
                 t21[l] = t20 + 1;
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t6 = t1[l]*t5[l];
                 const wavy3_real t7 = t4[l] + t6;
@@ -271,31 +273,33 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 s1 += ob[5][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_METRIC_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_METRIC_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[1][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[2][0];
-            r0[7] = ob[4][0];
-            r0[8] = ob[5][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[1][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[2][1];
-            r1[7] = ob[4][1];
-            r1[8] = ob[5][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_METRIC_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_METRIC_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[1][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[2][l + 0];
+                r0[7] = ob[4][l + 0];
+                r0[8] = ob[5][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[1][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[2][l + 1];
+                r1[7] = ob[4][l + 1];
+                r1[8] = ob[5][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_LEN, WAVY3_METRIC_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -379,30 +383,30 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t20[2], sum[2], ob[6][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t15[8], t20[8], sum[8], ob[6][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 const wavy3_real t14 = bx0[l]*bx1[l];
                 t15[l] = (WAVY3_LIT(0.2))*t14 + (WAVY3_LIT(0.5))*bx2[l];
                 t20[l] = (t15[l]*t15[l]);
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t6 = t1[l]*t5[l];
                 const wavy3_real t7 = t4[l] + t6;
@@ -436,31 +440,33 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 s1 += ob[5][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_METRIC_INV_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_METRIC_INV_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[1][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[2][0];
-            r0[7] = ob[4][0];
-            r0[8] = ob[5][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[1][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[2][1];
-            r1[7] = ob[4][1];
-            r1[8] = ob[5][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_METRIC_INV_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_METRIC_INV_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[1][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[2][l + 0];
+                r0[7] = ob[4][l + 0];
+                r0[8] = ob[5][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[1][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[2][l + 1];
+                r1[7] = ob[4][l + 1];
+                r1[8] = ob[5][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_INV_LEN, WAVY3_METRIC_INV_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -572,17 +578,17 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[15][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t34[8], t35[8], t36[8], sum[8], ob[15][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -592,13 +598,13 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
                 t35[l] = (WAVY3_LIT(0.2))*bx0[l];
                 t36[l] = (WAVY3_LIT(0.1))*bx2[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -648,67 +654,69 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
                 s2 += ob[14][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_CHRISTOFFEL_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_CHRISTOFFEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[1][0];
-            r0[4] = ob[0][0];
-            r0[5] = ob[3][0];
-            r0[6] = ob[2][0];
-            r0[7] = ob[3][0];
-            r0[8] = ob[4][0];
-            r0[9] = ob[5][0];
-            r0[10] = ob[6][0];
-            r0[11] = ob[7][0];
-            r0[12] = ob[6][0];
-            r0[13] = ob[5][0];
-            r0[14] = ob[8][0];
-            r0[15] = ob[7][0];
-            r0[16] = ob[8][0];
-            r0[17] = ob[9][0];
-            r0[18] = ob[10][0];
-            r0[19] = ob[11][0];
-            r0[20] = ob[12][0];
-            r0[21] = ob[11][0];
-            r0[22] = ob[10][0];
-            r0[23] = ob[13][0];
-            r0[24] = ob[12][0];
-            r0[25] = ob[13][0];
-            r0[26] = ob[14][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[1][1];
-            r1[4] = ob[0][1];
-            r1[5] = ob[3][1];
-            r1[6] = ob[2][1];
-            r1[7] = ob[3][1];
-            r1[8] = ob[4][1];
-            r1[9] = ob[5][1];
-            r1[10] = ob[6][1];
-            r1[11] = ob[7][1];
-            r1[12] = ob[6][1];
-            r1[13] = ob[5][1];
-            r1[14] = ob[8][1];
-            r1[15] = ob[7][1];
-            r1[16] = ob[8][1];
-            r1[17] = ob[9][1];
-            r1[18] = ob[10][1];
-            r1[19] = ob[11][1];
-            r1[20] = ob[12][1];
-            r1[21] = ob[11][1];
-            r1[22] = ob[10][1];
-            r1[23] = ob[13][1];
-            r1[24] = ob[12][1];
-            r1[25] = ob[13][1];
-            r1[26] = ob[14][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_CHRISTOFFEL_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_CHRISTOFFEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[1][l + 0];
+                r0[4] = ob[0][l + 0];
+                r0[5] = ob[3][l + 0];
+                r0[6] = ob[2][l + 0];
+                r0[7] = ob[3][l + 0];
+                r0[8] = ob[4][l + 0];
+                r0[9] = ob[5][l + 0];
+                r0[10] = ob[6][l + 0];
+                r0[11] = ob[7][l + 0];
+                r0[12] = ob[6][l + 0];
+                r0[13] = ob[5][l + 0];
+                r0[14] = ob[8][l + 0];
+                r0[15] = ob[7][l + 0];
+                r0[16] = ob[8][l + 0];
+                r0[17] = ob[9][l + 0];
+                r0[18] = ob[10][l + 0];
+                r0[19] = ob[11][l + 0];
+                r0[20] = ob[12][l + 0];
+                r0[21] = ob[11][l + 0];
+                r0[22] = ob[10][l + 0];
+                r0[23] = ob[13][l + 0];
+                r0[24] = ob[12][l + 0];
+                r0[25] = ob[13][l + 0];
+                r0[26] = ob[14][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[1][l + 1];
+                r1[4] = ob[0][l + 1];
+                r1[5] = ob[3][l + 1];
+                r1[6] = ob[2][l + 1];
+                r1[7] = ob[3][l + 1];
+                r1[8] = ob[4][l + 1];
+                r1[9] = ob[5][l + 1];
+                r1[10] = ob[6][l + 1];
+                r1[11] = ob[7][l + 1];
+                r1[12] = ob[6][l + 1];
+                r1[13] = ob[5][l + 1];
+                r1[14] = ob[8][l + 1];
+                r1[15] = ob[7][l + 1];
+                r1[16] = ob[8][l + 1];
+                r1[17] = ob[9][l + 1];
+                r1[18] = ob[10][l + 1];
+                r1[19] = ob[11][l + 1];
+                r1[20] = ob[12][l + 1];
+                r1[21] = ob[11][l + 1];
+                r1[22] = ob[10][l + 1];
+                r1[23] = ob[13][l + 1];
+                r1[24] = ob[12][l + 1];
+                r1[25] = ob[13][l + 1];
+                r1[26] = ob[14][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_CHRISTOFFEL_LEN, WAVY3_CHRISTOFFEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -952,17 +960,17 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[27][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t34[8], t35[8], t36[8], sum[8], ob[27][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -972,13 +980,13 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
                 t35[l] = (WAVY3_LIT(0.2))*bx0[l];
                 t36[l] = (WAVY3_LIT(0.1))*bx2[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -1118,175 +1126,177 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
                 s2 += ob[26][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_RIEMANN_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_RIEMANN_LEN;
-            r0[0] = 0;
-            r0[1] = ob[0][0];
-            r0[2] = ob[1][0];
-            r0[3] = -ob[0][0];
-            r0[4] = 0;
-            r0[5] = ob[2][0];
-            r0[6] = -ob[1][0];
-            r0[7] = -ob[2][0];
-            r0[8] = 0;
-            r0[9] = 0;
-            r0[10] = ob[3][0];
-            r0[11] = ob[4][0];
-            r0[12] = -ob[3][0];
-            r0[13] = 0;
-            r0[14] = ob[5][0];
-            r0[15] = -ob[4][0];
-            r0[16] = -ob[5][0];
-            r0[17] = 0;
-            r0[18] = 0;
-            r0[19] = ob[6][0];
-            r0[20] = ob[7][0];
-            r0[21] = -ob[6][0];
-            r0[22] = 0;
-            r0[23] = ob[8][0];
-            r0[24] = -ob[7][0];
-            r0[25] = -ob[8][0];
-            r0[26] = 0;
-            r0[27] = 0;
-            r0[28] = ob[9][0];
-            r0[29] = ob[10][0];
-            r0[30] = -ob[9][0];
-            r0[31] = 0;
-            r0[32] = ob[11][0];
-            r0[33] = -ob[10][0];
-            r0[34] = -ob[11][0];
-            r0[35] = 0;
-            r0[36] = 0;
-            r0[37] = ob[12][0];
-            r0[38] = ob[13][0];
-            r0[39] = -ob[12][0];
-            r0[40] = 0;
-            r0[41] = ob[14][0];
-            r0[42] = -ob[13][0];
-            r0[43] = -ob[14][0];
-            r0[44] = 0;
-            r0[45] = 0;
-            r0[46] = ob[15][0];
-            r0[47] = ob[16][0];
-            r0[48] = -ob[15][0];
-            r0[49] = 0;
-            r0[50] = ob[17][0];
-            r0[51] = -ob[16][0];
-            r0[52] = -ob[17][0];
-            r0[53] = 0;
-            r0[54] = 0;
-            r0[55] = ob[18][0];
-            r0[56] = ob[19][0];
-            r0[57] = -ob[18][0];
-            r0[58] = 0;
-            r0[59] = ob[20][0];
-            r0[60] = -ob[19][0];
-            r0[61] = -ob[20][0];
-            r0[62] = 0;
-            r0[63] = 0;
-            r0[64] = ob[21][0];
-            r0[65] = ob[22][0];
-            r0[66] = -ob[21][0];
-            r0[67] = 0;
-            r0[68] = ob[23][0];
-            r0[69] = -ob[22][0];
-            r0[70] = -ob[23][0];
-            r0[71] = 0;
-            r0[72] = 0;
-            r0[73] = ob[24][0];
-            r0[74] = ob[25][0];
-            r0[75] = -ob[24][0];
-            r0[76] = 0;
-            r0[77] = ob[26][0];
-            r0[78] = -ob[25][0];
-            r0[79] = -ob[26][0];
-            r0[80] = 0;
-            r1[0] = 0;
-            r1[1] = ob[0][1];
-            r1[2] = ob[1][1];
-            r1[3] = -ob[0][1];
-            r1[4] = 0;
-            r1[5] = ob[2][1];
-            r1[6] = -ob[1][1];
-            r1[7] = -ob[2][1];
-            r1[8] = 0;
-            r1[9] = 0;
-            r1[10] = ob[3][1];
-            r1[11] = ob[4][1];
-            r1[12] = -ob[3][1];
-            r1[13] = 0;
-            r1[14] = ob[5][1];
-            r1[15] = -ob[4][1];
-            r1[16] = -ob[5][1];
-            r1[17] = 0;
-            r1[18] = 0;
-            r1[19] = ob[6][1];
-            r1[20] = ob[7][1];
-            r1[21] = -ob[6][1];
-            r1[22] = 0;
-            r1[23] = ob[8][1];
-            r1[24] = -ob[7][1];
-            r1[25] = -ob[8][1];
-            r1[26] = 0;
-            r1[27] = 0;
-            r1[28] = ob[9][1];
-            r1[29] = ob[10][1];
-            r1[30] = -ob[9][1];
-            r1[31] = 0;
-            r1[32] = ob[11][1];
-            r1[33] = -ob[10][1];
-            r1[34] = -ob[11][1];
-            r1[35] = 0;
-            r1[36] = 0;
-            r1[37] = ob[12][1];
-            r1[38] = ob[13][1];
-            r1[39] = -ob[12][1];
-            r1[40] = 0;
-            r1[41] = ob[14][1];
-            r1[42] = -ob[13][1];
-            r1[43] = -ob[14][1];
-            r1[44] = 0;
-            r1[45] = 0;
-            r1[46] = ob[15][1];
-            r1[47] = ob[16][1];
-            r1[48] = -ob[15][1];
-            r1[49] = 0;
-            r1[50] = ob[17][1];
-            r1[51] = -ob[16][1];
-            r1[52] = -ob[17][1];
-            r1[53] = 0;
-            r1[54] = 0;
-            r1[55] = ob[18][1];
-            r1[56] = ob[19][1];
-            r1[57] = -ob[18][1];
-            r1[58] = 0;
-            r1[59] = ob[20][1];
-            r1[60] = -ob[19][1];
-            r1[61] = -ob[20][1];
-            r1[62] = 0;
-            r1[63] = 0;
-            r1[64] = ob[21][1];
-            r1[65] = ob[22][1];
-            r1[66] = -ob[21][1];
-            r1[67] = 0;
-            r1[68] = ob[23][1];
-            r1[69] = -ob[22][1];
-            r1[70] = -ob[23][1];
-            r1[71] = 0;
-            r1[72] = 0;
-            r1[73] = ob[24][1];
-            r1[74] = ob[25][1];
-            r1[75] = -ob[24][1];
-            r1[76] = 0;
-            r1[77] = ob[26][1];
-            r1[78] = -ob[25][1];
-            r1[79] = -ob[26][1];
-            r1[80] = 0;
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_RIEMANN_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_RIEMANN_LEN;
+                r0[0] = 0;
+                r0[1] = ob[0][l + 0];
+                r0[2] = ob[1][l + 0];
+                r0[3] = -ob[0][l + 0];
+                r0[4] = 0;
+                r0[5] = ob[2][l + 0];
+                r0[6] = -ob[1][l + 0];
+                r0[7] = -ob[2][l + 0];
+                r0[8] = 0;
+                r0[9] = 0;
+                r0[10] = ob[3][l + 0];
+                r0[11] = ob[4][l + 0];
+                r0[12] = -ob[3][l + 0];
+                r0[13] = 0;
+                r0[14] = ob[5][l + 0];
+                r0[15] = -ob[4][l + 0];
+                r0[16] = -ob[5][l + 0];
+                r0[17] = 0;
+                r0[18] = 0;
+                r0[19] = ob[6][l + 0];
+                r0[20] = ob[7][l + 0];
+                r0[21] = -ob[6][l + 0];
+                r0[22] = 0;
+                r0[23] = ob[8][l + 0];
+                r0[24] = -ob[7][l + 0];
+                r0[25] = -ob[8][l + 0];
+                r0[26] = 0;
+                r0[27] = 0;
+                r0[28] = ob[9][l + 0];
+                r0[29] = ob[10][l + 0];
+                r0[30] = -ob[9][l + 0];
+                r0[31] = 0;
+                r0[32] = ob[11][l + 0];
+                r0[33] = -ob[10][l + 0];
+                r0[34] = -ob[11][l + 0];
+                r0[35] = 0;
+                r0[36] = 0;
+                r0[37] = ob[12][l + 0];
+                r0[38] = ob[13][l + 0];
+                r0[39] = -ob[12][l + 0];
+                r0[40] = 0;
+                r0[41] = ob[14][l + 0];
+                r0[42] = -ob[13][l + 0];
+                r0[43] = -ob[14][l + 0];
+                r0[44] = 0;
+                r0[45] = 0;
+                r0[46] = ob[15][l + 0];
+                r0[47] = ob[16][l + 0];
+                r0[48] = -ob[15][l + 0];
+                r0[49] = 0;
+                r0[50] = ob[17][l + 0];
+                r0[51] = -ob[16][l + 0];
+                r0[52] = -ob[17][l + 0];
+                r0[53] = 0;
+                r0[54] = 0;
+                r0[55] = ob[18][l + 0];
+                r0[56] = ob[19][l + 0];
+                r0[57] = -ob[18][l + 0];
+                r0[58] = 0;
+                r0[59] = ob[20][l + 0];
+                r0[60] = -ob[19][l + 0];
+                r0[61] = -ob[20][l + 0];
+                r0[62] = 0;
+                r0[63] = 0;
+                r0[64] = ob[21][l + 0];
+                r0[65] = ob[22][l + 0];
+                r0[66] = -ob[21][l + 0];
+                r0[67] = 0;
+                r0[68] = ob[23][l + 0];
+                r0[69] = -ob[22][l + 0];
+                r0[70] = -ob[23][l + 0];
+                r0[71] = 0;
+                r0[72] = 0;
+                r0[73] = ob[24][l + 0];
+                r0[74] = ob[25][l + 0];
+                r0[75] = -ob[24][l + 0];
+                r0[76] = 0;
+                r0[77] = ob[26][l + 0];
+                r0[78] = -ob[25][l + 0];
+                r0[79] = -ob[26][l + 0];
+                r0[80] = 0;
+                r1[0] = 0;
+                r1[1] = ob[0][l + 1];
+                r1[2] = ob[1][l + 1];
+                r1[3] = -ob[0][l + 1];
+                r1[4] = 0;
+                r1[5] = ob[2][l + 1];
+                r1[6] = -ob[1][l + 1];
+                r1[7] = -ob[2][l + 1];
+                r1[8] = 0;
+                r1[9] = 0;
+                r1[10] = ob[3][l + 1];
+                r1[11] = ob[4][l + 1];
+                r1[12] = -ob[3][l + 1];
+                r1[13] = 0;
+                r1[14] = ob[5][l + 1];
+                r1[15] = -ob[4][l + 1];
+                r1[16] = -ob[5][l + 1];
+                r1[17] = 0;
+                r1[18] = 0;
+                r1[19] = ob[6][l + 1];
+                r1[20] = ob[7][l + 1];
+                r1[21] = -ob[6][l + 1];
+                r1[22] = 0;
+                r1[23] = ob[8][l + 1];
+                r1[24] = -ob[7][l + 1];
+                r1[25] = -ob[8][l + 1];
+                r1[26] = 0;
+                r1[27] = 0;
+                r1[28] = ob[9][l + 1];
+                r1[29] = ob[10][l + 1];
+                r1[30] = -ob[9][l + 1];
+                r1[31] = 0;
+                r1[32] = ob[11][l + 1];
+                r1[33] = -ob[10][l + 1];
+                r1[34] = -ob[11][l + 1];
+                r1[35] = 0;
+                r1[36] = 0;
+                r1[37] = ob[12][l + 1];
+                r1[38] = ob[13][l + 1];
+                r1[39] = -ob[12][l + 1];
+                r1[40] = 0;
+                r1[41] = ob[14][l + 1];
+                r1[42] = -ob[13][l + 1];
+                r1[43] = -ob[14][l + 1];
+                r1[44] = 0;
+                r1[45] = 0;
+                r1[46] = ob[15][l + 1];
+                r1[47] = ob[16][l + 1];
+                r1[48] = -ob[15][l + 1];
+                r1[49] = 0;
+                r1[50] = ob[17][l + 1];
+                r1[51] = -ob[16][l + 1];
+                r1[52] = -ob[17][l + 1];
+                r1[53] = 0;
+                r1[54] = 0;
+                r1[55] = ob[18][l + 1];
+                r1[56] = ob[19][l + 1];
+                r1[57] = -ob[18][l + 1];
+                r1[58] = 0;
+                r1[59] = ob[20][l + 1];
+                r1[60] = -ob[19][l + 1];
+                r1[61] = -ob[20][l + 1];
+                r1[62] = 0;
+                r1[63] = 0;
+                r1[64] = ob[21][l + 1];
+                r1[65] = ob[22][l + 1];
+                r1[66] = -ob[21][l + 1];
+                r1[67] = 0;
+                r1[68] = ob[23][l + 1];
+                r1[69] = -ob[22][l + 1];
+                r1[70] = -ob[23][l + 1];
+                r1[71] = 0;
+                r1[72] = 0;
+                r1[73] = ob[24][l + 1];
+                r1[74] = ob[25][l + 1];
+                r1[75] = -ob[24][l + 1];
+                r1[76] = 0;
+                r1[77] = ob[26][l + 1];
+                r1[78] = -ob[25][l + 1];
+                r1[79] = -ob[26][l + 1];
+                r1[80] = 0;
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RIEMANN_LEN, WAVY3_RIEMANN_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1432,17 +1442,17 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[9][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t34[8], t35[8], t36[8], sum[8], ob[9][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -1452,13 +1462,13 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
                 t35[l] = (WAVY3_LIT(0.2))*bx0[l];
                 t36[l] = (WAVY3_LIT(0.1))*bx2[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -1554,31 +1564,33 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
                 s0 += ob[8][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_RICCI_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_RICCI_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r0[6] = ob[6][0];
-            r0[7] = ob[7][0];
-            r0[8] = ob[8][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
-            r1[6] = ob[6][1];
-            r1[7] = ob[7][1];
-            r1[8] = ob[8][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_RICCI_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_RICCI_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r0[6] = ob[6][l + 0];
+                r0[7] = ob[7][l + 0];
+                r0[8] = ob[8][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+                r1[6] = ob[6][l + 1];
+                r1[7] = ob[7][l + 1];
+                r1[8] = ob[8][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RICCI_LEN, WAVY3_RICCI_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1711,17 +1723,17 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t36[2], sum[2], ob[1][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t34[8], t35[8], t36[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -1731,13 +1743,13 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
                 t35[l] = (WAVY3_LIT(0.2))*bx0[l];
                 t36[l] = (WAVY3_LIT(0.1))*bx2[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -1820,15 +1832,17 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_SCALAR_CURVATURE_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_SCALAR_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_SCALAR_CURVATURE_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_SCALAR_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SCALAR_CURVATURE_LEN, WAVY3_SCALAR_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -1927,11 +1941,11 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], bu0[2], bu1[2], bu2[2], bv0[2], bv1[2], bv2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t21[2], t34[2], t35[2], t36[2], t112[2], t113[2], t114[2], t115[2], t116[2], t117[2], t118[2], t119[2], t120[2], t122[2], t124[2], sum[2], ob[1][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], bu0[8], bu1[8], bu2[8], bv0[8], bv1[8], bv2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t21[8], t34[8], t35[8], t36[8], t112[8], t113[8], t114[8], t115[8], t116[8], t117[8], t118[8], t119[8], t120[8], t122[8], t124[8], sum[8], ob[1][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -1945,7 +1959,7 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
                 bv1[l] = rv[1];
                 bv2[l] = rv[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -1967,13 +1981,13 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
                 t122[l] = 2*bu0[l];
                 t124[l] = 2*bv0[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -2010,15 +2024,17 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
                 s0 += ob[0][l];
                 sum[l] = s0;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_SECTIONAL_CURVATURE_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_SECTIONAL_CURVATURE_LEN;
-            r0[0] = ob[0][0];
-            r1[0] = ob[0][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_SECTIONAL_CURVATURE_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_SECTIONAL_CURVATURE_LEN;
+                r0[0] = ob[0][l + 0];
+                r1[0] = ob[0][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SECTIONAL_CURVATURE_LEN, WAVY3_SECTIONAL_CURVATURE_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -2090,11 +2106,11 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t15[2], t20[2], t125[2], t126[2], t127[2], t128[2], t129[2], t130[2], sum[2], ob[6][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], bx3[8], bx4[8], bx5[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t15[8], t20[8], t125[8], t126[8], t127[8], t128[8], t129[8], t130[8], sum[8], ob[6][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_GEODESIC_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -2103,7 +2119,7 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
                 bx4[l] = rx[4];
                 bx5[l] = rx[5];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 const wavy3_real t14 = bx0[l]*bx1[l];
@@ -2116,13 +2132,13 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
                 t129[l] = (bx3[l]*bx3[l]);
                 t130[l] = (bx4[l]*bx4[l]);
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -2153,25 +2169,27 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
                 s1 += ob[5][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_GEODESIC_RHS_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_GEODESIC_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_GEODESIC_RHS_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_GEODESIC_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_GEODESIC_RHS_LEN, WAVY3_GEODESIC_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -2262,11 +2280,11 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], bx3[2], bx4[2], bx5[2], bx6[2], bx7[2], bx8[2], bx9[2], bx10[2], bx11[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t34[2], t35[2], t125[2], t126[2], t127[2], t128[2], t129[2], t130[2], t136[2], t137[2], sum[2], ob[12][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], bx3[8], bx4[8], bx5[8], bx6[8], bx7[8], bx8[8], bx9[8], bx10[8], bx11[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t34[8], t35[8], t125[8], t126[8], t127[8], t128[8], t129[8], t130[8], t136[8], t137[8], sum[8], ob[12][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_JACOBI_STATE_LEN;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
@@ -2281,7 +2299,7 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 bx10[l] = rx[10];
                 bx11[l] = rx[11];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -2298,13 +2316,13 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 t136[l] = (WAVY3_LIT(0.2))*bx8[l];
                 t137[l] = bx3[l]*bx4[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -2356,37 +2374,39 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 s3 += ob[11][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_JACOBI_RHS_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_JACOBI_RHS_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[3][0];
-            r0[4] = ob[4][0];
-            r0[5] = ob[5][0];
-            r0[6] = ob[6][0];
-            r0[7] = ob[7][0];
-            r0[8] = ob[8][0];
-            r0[9] = ob[9][0];
-            r0[10] = ob[10][0];
-            r0[11] = ob[11][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[3][1];
-            r1[4] = ob[4][1];
-            r1[5] = ob[5][1];
-            r1[6] = ob[6][1];
-            r1[7] = ob[7][1];
-            r1[8] = ob[8][1];
-            r1[9] = ob[9][1];
-            r1[10] = ob[10][1];
-            r1[11] = ob[11][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_JACOBI_RHS_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_JACOBI_RHS_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[3][l + 0];
+                r0[4] = ob[4][l + 0];
+                r0[5] = ob[5][l + 0];
+                r0[6] = ob[6][l + 0];
+                r0[7] = ob[7][l + 0];
+                r0[8] = ob[8][l + 0];
+                r0[9] = ob[9][l + 0];
+                r0[10] = ob[10][l + 0];
+                r0[11] = ob[11][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[3][l + 1];
+                r1[4] = ob[4][l + 1];
+                r1[5] = ob[5][l + 1];
+                r1[6] = ob[6][l + 1];
+                r1[7] = ob[7][l + 1];
+                r1[8] = ob[8][l + 1];
+                r1[9] = ob[9][l + 1];
+                r1[10] = ob[10][l + 1];
+                r1[11] = ob[11][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_JACOBI_RHS_LEN, WAVY3_JACOBI_RHS_LEN) && first == 0) {
                             first = i + l + 1;
                         }
@@ -3066,17 +3086,17 @@ int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     int i, first = 0;
     i = 0;
 #ifndef WAVY3_SCALAR_N
-    if (count >= 2) {
-        for (; i + 2 <= count; i += 2) {
-            wavy3_real bx0[2], bx1[2], bx2[2], t0[2], t1[2], t3[2], t4[2], t5[2], t10[2], t14[2], t15[2], t20[2], t21[2], t34[2], t35[2], t36[2], sum[2], ob[64][2];
+    if (count >= 8) {
+        for (; i + 8 <= count; i += 8) {
+            wavy3_real bx0[8], bx1[8], bx2[8], t0[8], t1[8], t3[8], t4[8], t5[8], t10[8], t14[8], t15[8], t20[8], t21[8], t34[8], t35[8], t36[8], sum[8], ob[64][8];
             int l;
-            for (l = 0; l < 2; ++l) {
+            for (l = 0; l < 8; ++l) {
                 const wavy3_real *const rx = x + (i + l) * WAVY3_DIM;
                 bx0[l] = rx[0];
                 bx1[l] = rx[1];
                 bx2[l] = rx[2];
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 t3[l] = (WAVY3_LIT(0.2))*bx2[l];
                 t4[l] = t3[l]*bx1[l];
                 t14[l] = bx0[l]*bx1[l];
@@ -3087,13 +3107,13 @@ int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 t35[l] = (WAVY3_LIT(0.2))*bx0[l];
                 t36[l] = (WAVY3_LIT(0.1))*bx2[l];
             }
-            for (l = 0; l < 2; ++l) { /* calls: scalar */
+            for (l = 0; l < 8; ++l) { /* calls: scalar */
                 t0[l] = WAVY3_SIN(bx0[l]);
                 t1[l] = WAVY3_COS(bx1[l]);
                 t5[l] = WAVY3_COS(bx0[l]);
                 t10[l] = WAVY3_SIN(bx1[l]);
             }
-            for (l = 0; l < 2; ++l) { /* arithmetic: vectorised */
+            for (l = 0; l < 8; ++l) { /* arithmetic: vectorised */
                 wavy3_real s0 = 0, s1 = 0, s2 = 0, s3 = 0;
                 const wavy3_real t2 = t0[l]*t1[l];
                 const wavy3_real t6 = t1[l]*t5[l];
@@ -3324,285 +3344,287 @@ int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 s3 += ob[63][l];
                 sum[l] = s0 + s1 + s2 + s3;
             }
-            wavy3_real *const r0 = out + (i + 0) * WAVY3_KERNEL_LEN;
-            wavy3_real *const r1 = out + (i + 1) * WAVY3_KERNEL_LEN;
-            r0[0] = ob[0][0];
-            r0[1] = ob[1][0];
-            r0[2] = ob[2][0];
-            r0[3] = ob[1][0];
-            r0[4] = ob[3][0];
-            r0[5] = ob[4][0];
-            r0[6] = ob[2][0];
-            r0[7] = ob[4][0];
-            r0[8] = ob[5][0];
-            r0[9] = ob[6][0];
-            r0[10] = ob[7][0];
-            r0[11] = ob[8][0];
-            r0[12] = ob[7][0];
-            r0[13] = ob[9][0];
-            r0[14] = ob[10][0];
-            r0[15] = ob[8][0];
-            r0[16] = ob[10][0];
-            r0[17] = ob[11][0];
-            r0[18] = ob[12][0];
-            r0[19] = ob[13][0];
-            r0[20] = ob[14][0];
-            r0[21] = ob[13][0];
-            r0[22] = ob[12][0];
-            r0[23] = ob[15][0];
-            r0[24] = ob[14][0];
-            r0[25] = ob[15][0];
-            r0[26] = ob[16][0];
-            r0[27] = ob[17][0];
-            r0[28] = ob[18][0];
-            r0[29] = ob[19][0];
-            r0[30] = ob[18][0];
-            r0[31] = ob[17][0];
-            r0[32] = ob[20][0];
-            r0[33] = ob[19][0];
-            r0[34] = ob[20][0];
-            r0[35] = ob[21][0];
-            r0[36] = ob[22][0];
-            r0[37] = ob[23][0];
-            r0[38] = ob[24][0];
-            r0[39] = ob[23][0];
-            r0[40] = ob[22][0];
-            r0[41] = ob[25][0];
-            r0[42] = ob[24][0];
-            r0[43] = ob[25][0];
-            r0[44] = ob[26][0];
-            r0[45] = 0;
-            r0[46] = ob[27][0];
-            r0[47] = ob[28][0];
-            r0[48] = -ob[27][0];
-            r0[49] = 0;
-            r0[50] = ob[29][0];
-            r0[51] = -ob[28][0];
-            r0[52] = -ob[29][0];
-            r0[53] = 0;
-            r0[54] = 0;
-            r0[55] = ob[30][0];
-            r0[56] = ob[31][0];
-            r0[57] = -ob[30][0];
-            r0[58] = 0;
-            r0[59] = ob[32][0];
-            r0[60] = -ob[31][0];
-            r0[61] = -ob[32][0];
-            r0[62] = 0;
-            r0[63] = 0;
-            r0[64] = ob[33][0];
-            r0[65] = ob[34][0];
-            r0[66] = -ob[33][0];
-            r0[67] = 0;
-            r0[68] = ob[35][0];
-            r0[69] = -ob[34][0];
-            r0[70] = -ob[35][0];
-            r0[71] = 0;
-            r0[72] = 0;
-            r0[73] = ob[36][0];
-            r0[74] = ob[37][0];
-            r0[75] = -ob[36][0];
-            r0[76] = 0;
-            r0[77] = ob[38][0];
-            r0[78] = -ob[37][0];
-            r0[79] = -ob[38][0];
-            r0[80] = 0;
-            r0[81] = 0;
-            r0[82] = ob[39][0];
-            r0[83] = ob[40][0];
-            r0[84] = -ob[39][0];
-            r0[85] = 0;
-            r0[86] = ob[41][0];
-            r0[87] = -ob[40][0];
-            r0[88] = -ob[41][0];
-            r0[89] = 0;
-            r0[90] = 0;
-            r0[91] = ob[42][0];
-            r0[92] = ob[43][0];
-            r0[93] = -ob[42][0];
-            r0[94] = 0;
-            r0[95] = ob[44][0];
-            r0[96] = -ob[43][0];
-            r0[97] = -ob[44][0];
-            r0[98] = 0;
-            r0[99] = 0;
-            r0[100] = ob[45][0];
-            r0[101] = ob[46][0];
-            r0[102] = -ob[45][0];
-            r0[103] = 0;
-            r0[104] = ob[47][0];
-            r0[105] = -ob[46][0];
-            r0[106] = -ob[47][0];
-            r0[107] = 0;
-            r0[108] = 0;
-            r0[109] = ob[48][0];
-            r0[110] = ob[49][0];
-            r0[111] = -ob[48][0];
-            r0[112] = 0;
-            r0[113] = ob[50][0];
-            r0[114] = -ob[49][0];
-            r0[115] = -ob[50][0];
-            r0[116] = 0;
-            r0[117] = 0;
-            r0[118] = ob[51][0];
-            r0[119] = ob[52][0];
-            r0[120] = -ob[51][0];
-            r0[121] = 0;
-            r0[122] = ob[53][0];
-            r0[123] = -ob[52][0];
-            r0[124] = -ob[53][0];
-            r0[125] = 0;
-            r0[126] = ob[54][0];
-            r0[127] = ob[55][0];
-            r0[128] = ob[56][0];
-            r0[129] = ob[57][0];
-            r0[130] = ob[58][0];
-            r0[131] = ob[59][0];
-            r0[132] = ob[60][0];
-            r0[133] = ob[61][0];
-            r0[134] = ob[62][0];
-            r0[135] = ob[63][0];
-            r1[0] = ob[0][1];
-            r1[1] = ob[1][1];
-            r1[2] = ob[2][1];
-            r1[3] = ob[1][1];
-            r1[4] = ob[3][1];
-            r1[5] = ob[4][1];
-            r1[6] = ob[2][1];
-            r1[7] = ob[4][1];
-            r1[8] = ob[5][1];
-            r1[9] = ob[6][1];
-            r1[10] = ob[7][1];
-            r1[11] = ob[8][1];
-            r1[12] = ob[7][1];
-            r1[13] = ob[9][1];
-            r1[14] = ob[10][1];
-            r1[15] = ob[8][1];
-            r1[16] = ob[10][1];
-            r1[17] = ob[11][1];
-            r1[18] = ob[12][1];
-            r1[19] = ob[13][1];
-            r1[20] = ob[14][1];
-            r1[21] = ob[13][1];
-            r1[22] = ob[12][1];
-            r1[23] = ob[15][1];
-            r1[24] = ob[14][1];
-            r1[25] = ob[15][1];
-            r1[26] = ob[16][1];
-            r1[27] = ob[17][1];
-            r1[28] = ob[18][1];
-            r1[29] = ob[19][1];
-            r1[30] = ob[18][1];
-            r1[31] = ob[17][1];
-            r1[32] = ob[20][1];
-            r1[33] = ob[19][1];
-            r1[34] = ob[20][1];
-            r1[35] = ob[21][1];
-            r1[36] = ob[22][1];
-            r1[37] = ob[23][1];
-            r1[38] = ob[24][1];
-            r1[39] = ob[23][1];
-            r1[40] = ob[22][1];
-            r1[41] = ob[25][1];
-            r1[42] = ob[24][1];
-            r1[43] = ob[25][1];
-            r1[44] = ob[26][1];
-            r1[45] = 0;
-            r1[46] = ob[27][1];
-            r1[47] = ob[28][1];
-            r1[48] = -ob[27][1];
-            r1[49] = 0;
-            r1[50] = ob[29][1];
-            r1[51] = -ob[28][1];
-            r1[52] = -ob[29][1];
-            r1[53] = 0;
-            r1[54] = 0;
-            r1[55] = ob[30][1];
-            r1[56] = ob[31][1];
-            r1[57] = -ob[30][1];
-            r1[58] = 0;
-            r1[59] = ob[32][1];
-            r1[60] = -ob[31][1];
-            r1[61] = -ob[32][1];
-            r1[62] = 0;
-            r1[63] = 0;
-            r1[64] = ob[33][1];
-            r1[65] = ob[34][1];
-            r1[66] = -ob[33][1];
-            r1[67] = 0;
-            r1[68] = ob[35][1];
-            r1[69] = -ob[34][1];
-            r1[70] = -ob[35][1];
-            r1[71] = 0;
-            r1[72] = 0;
-            r1[73] = ob[36][1];
-            r1[74] = ob[37][1];
-            r1[75] = -ob[36][1];
-            r1[76] = 0;
-            r1[77] = ob[38][1];
-            r1[78] = -ob[37][1];
-            r1[79] = -ob[38][1];
-            r1[80] = 0;
-            r1[81] = 0;
-            r1[82] = ob[39][1];
-            r1[83] = ob[40][1];
-            r1[84] = -ob[39][1];
-            r1[85] = 0;
-            r1[86] = ob[41][1];
-            r1[87] = -ob[40][1];
-            r1[88] = -ob[41][1];
-            r1[89] = 0;
-            r1[90] = 0;
-            r1[91] = ob[42][1];
-            r1[92] = ob[43][1];
-            r1[93] = -ob[42][1];
-            r1[94] = 0;
-            r1[95] = ob[44][1];
-            r1[96] = -ob[43][1];
-            r1[97] = -ob[44][1];
-            r1[98] = 0;
-            r1[99] = 0;
-            r1[100] = ob[45][1];
-            r1[101] = ob[46][1];
-            r1[102] = -ob[45][1];
-            r1[103] = 0;
-            r1[104] = ob[47][1];
-            r1[105] = -ob[46][1];
-            r1[106] = -ob[47][1];
-            r1[107] = 0;
-            r1[108] = 0;
-            r1[109] = ob[48][1];
-            r1[110] = ob[49][1];
-            r1[111] = -ob[48][1];
-            r1[112] = 0;
-            r1[113] = ob[50][1];
-            r1[114] = -ob[49][1];
-            r1[115] = -ob[50][1];
-            r1[116] = 0;
-            r1[117] = 0;
-            r1[118] = ob[51][1];
-            r1[119] = ob[52][1];
-            r1[120] = -ob[51][1];
-            r1[121] = 0;
-            r1[122] = ob[53][1];
-            r1[123] = -ob[52][1];
-            r1[124] = -ob[53][1];
-            r1[125] = 0;
-            r1[126] = ob[54][1];
-            r1[127] = ob[55][1];
-            r1[128] = ob[56][1];
-            r1[129] = ob[57][1];
-            r1[130] = ob[58][1];
-            r1[131] = ob[59][1];
-            r1[132] = ob[60][1];
-            r1[133] = ob[61][1];
-            r1[134] = ob[62][1];
-            r1[135] = ob[63][1];
+            for (l = 0; l < 8; l += 2) { /* the stores */
+                wavy3_real *const r0 = out + (i + l + 0) * WAVY3_KERNEL_LEN;
+                wavy3_real *const r1 = out + (i + l + 1) * WAVY3_KERNEL_LEN;
+                r0[0] = ob[0][l + 0];
+                r0[1] = ob[1][l + 0];
+                r0[2] = ob[2][l + 0];
+                r0[3] = ob[1][l + 0];
+                r0[4] = ob[3][l + 0];
+                r0[5] = ob[4][l + 0];
+                r0[6] = ob[2][l + 0];
+                r0[7] = ob[4][l + 0];
+                r0[8] = ob[5][l + 0];
+                r0[9] = ob[6][l + 0];
+                r0[10] = ob[7][l + 0];
+                r0[11] = ob[8][l + 0];
+                r0[12] = ob[7][l + 0];
+                r0[13] = ob[9][l + 0];
+                r0[14] = ob[10][l + 0];
+                r0[15] = ob[8][l + 0];
+                r0[16] = ob[10][l + 0];
+                r0[17] = ob[11][l + 0];
+                r0[18] = ob[12][l + 0];
+                r0[19] = ob[13][l + 0];
+                r0[20] = ob[14][l + 0];
+                r0[21] = ob[13][l + 0];
+                r0[22] = ob[12][l + 0];
+                r0[23] = ob[15][l + 0];
+                r0[24] = ob[14][l + 0];
+                r0[25] = ob[15][l + 0];
+                r0[26] = ob[16][l + 0];
+                r0[27] = ob[17][l + 0];
+                r0[28] = ob[18][l + 0];
+                r0[29] = ob[19][l + 0];
+                r0[30] = ob[18][l + 0];
+                r0[31] = ob[17][l + 0];
+                r0[32] = ob[20][l + 0];
+                r0[33] = ob[19][l + 0];
+                r0[34] = ob[20][l + 0];
+                r0[35] = ob[21][l + 0];
+                r0[36] = ob[22][l + 0];
+                r0[37] = ob[23][l + 0];
+                r0[38] = ob[24][l + 0];
+                r0[39] = ob[23][l + 0];
+                r0[40] = ob[22][l + 0];
+                r0[41] = ob[25][l + 0];
+                r0[42] = ob[24][l + 0];
+                r0[43] = ob[25][l + 0];
+                r0[44] = ob[26][l + 0];
+                r0[45] = 0;
+                r0[46] = ob[27][l + 0];
+                r0[47] = ob[28][l + 0];
+                r0[48] = -ob[27][l + 0];
+                r0[49] = 0;
+                r0[50] = ob[29][l + 0];
+                r0[51] = -ob[28][l + 0];
+                r0[52] = -ob[29][l + 0];
+                r0[53] = 0;
+                r0[54] = 0;
+                r0[55] = ob[30][l + 0];
+                r0[56] = ob[31][l + 0];
+                r0[57] = -ob[30][l + 0];
+                r0[58] = 0;
+                r0[59] = ob[32][l + 0];
+                r0[60] = -ob[31][l + 0];
+                r0[61] = -ob[32][l + 0];
+                r0[62] = 0;
+                r0[63] = 0;
+                r0[64] = ob[33][l + 0];
+                r0[65] = ob[34][l + 0];
+                r0[66] = -ob[33][l + 0];
+                r0[67] = 0;
+                r0[68] = ob[35][l + 0];
+                r0[69] = -ob[34][l + 0];
+                r0[70] = -ob[35][l + 0];
+                r0[71] = 0;
+                r0[72] = 0;
+                r0[73] = ob[36][l + 0];
+                r0[74] = ob[37][l + 0];
+                r0[75] = -ob[36][l + 0];
+                r0[76] = 0;
+                r0[77] = ob[38][l + 0];
+                r0[78] = -ob[37][l + 0];
+                r0[79] = -ob[38][l + 0];
+                r0[80] = 0;
+                r0[81] = 0;
+                r0[82] = ob[39][l + 0];
+                r0[83] = ob[40][l + 0];
+                r0[84] = -ob[39][l + 0];
+                r0[85] = 0;
+                r0[86] = ob[41][l + 0];
+                r0[87] = -ob[40][l + 0];
+                r0[88] = -ob[41][l + 0];
+                r0[89] = 0;
+                r0[90] = 0;
+                r0[91] = ob[42][l + 0];
+                r0[92] = ob[43][l + 0];
+                r0[93] = -ob[42][l + 0];
+                r0[94] = 0;
+                r0[95] = ob[44][l + 0];
+                r0[96] = -ob[43][l + 0];
+                r0[97] = -ob[44][l + 0];
+                r0[98] = 0;
+                r0[99] = 0;
+                r0[100] = ob[45][l + 0];
+                r0[101] = ob[46][l + 0];
+                r0[102] = -ob[45][l + 0];
+                r0[103] = 0;
+                r0[104] = ob[47][l + 0];
+                r0[105] = -ob[46][l + 0];
+                r0[106] = -ob[47][l + 0];
+                r0[107] = 0;
+                r0[108] = 0;
+                r0[109] = ob[48][l + 0];
+                r0[110] = ob[49][l + 0];
+                r0[111] = -ob[48][l + 0];
+                r0[112] = 0;
+                r0[113] = ob[50][l + 0];
+                r0[114] = -ob[49][l + 0];
+                r0[115] = -ob[50][l + 0];
+                r0[116] = 0;
+                r0[117] = 0;
+                r0[118] = ob[51][l + 0];
+                r0[119] = ob[52][l + 0];
+                r0[120] = -ob[51][l + 0];
+                r0[121] = 0;
+                r0[122] = ob[53][l + 0];
+                r0[123] = -ob[52][l + 0];
+                r0[124] = -ob[53][l + 0];
+                r0[125] = 0;
+                r0[126] = ob[54][l + 0];
+                r0[127] = ob[55][l + 0];
+                r0[128] = ob[56][l + 0];
+                r0[129] = ob[57][l + 0];
+                r0[130] = ob[58][l + 0];
+                r0[131] = ob[59][l + 0];
+                r0[132] = ob[60][l + 0];
+                r0[133] = ob[61][l + 0];
+                r0[134] = ob[62][l + 0];
+                r0[135] = ob[63][l + 0];
+                r1[0] = ob[0][l + 1];
+                r1[1] = ob[1][l + 1];
+                r1[2] = ob[2][l + 1];
+                r1[3] = ob[1][l + 1];
+                r1[4] = ob[3][l + 1];
+                r1[5] = ob[4][l + 1];
+                r1[6] = ob[2][l + 1];
+                r1[7] = ob[4][l + 1];
+                r1[8] = ob[5][l + 1];
+                r1[9] = ob[6][l + 1];
+                r1[10] = ob[7][l + 1];
+                r1[11] = ob[8][l + 1];
+                r1[12] = ob[7][l + 1];
+                r1[13] = ob[9][l + 1];
+                r1[14] = ob[10][l + 1];
+                r1[15] = ob[8][l + 1];
+                r1[16] = ob[10][l + 1];
+                r1[17] = ob[11][l + 1];
+                r1[18] = ob[12][l + 1];
+                r1[19] = ob[13][l + 1];
+                r1[20] = ob[14][l + 1];
+                r1[21] = ob[13][l + 1];
+                r1[22] = ob[12][l + 1];
+                r1[23] = ob[15][l + 1];
+                r1[24] = ob[14][l + 1];
+                r1[25] = ob[15][l + 1];
+                r1[26] = ob[16][l + 1];
+                r1[27] = ob[17][l + 1];
+                r1[28] = ob[18][l + 1];
+                r1[29] = ob[19][l + 1];
+                r1[30] = ob[18][l + 1];
+                r1[31] = ob[17][l + 1];
+                r1[32] = ob[20][l + 1];
+                r1[33] = ob[19][l + 1];
+                r1[34] = ob[20][l + 1];
+                r1[35] = ob[21][l + 1];
+                r1[36] = ob[22][l + 1];
+                r1[37] = ob[23][l + 1];
+                r1[38] = ob[24][l + 1];
+                r1[39] = ob[23][l + 1];
+                r1[40] = ob[22][l + 1];
+                r1[41] = ob[25][l + 1];
+                r1[42] = ob[24][l + 1];
+                r1[43] = ob[25][l + 1];
+                r1[44] = ob[26][l + 1];
+                r1[45] = 0;
+                r1[46] = ob[27][l + 1];
+                r1[47] = ob[28][l + 1];
+                r1[48] = -ob[27][l + 1];
+                r1[49] = 0;
+                r1[50] = ob[29][l + 1];
+                r1[51] = -ob[28][l + 1];
+                r1[52] = -ob[29][l + 1];
+                r1[53] = 0;
+                r1[54] = 0;
+                r1[55] = ob[30][l + 1];
+                r1[56] = ob[31][l + 1];
+                r1[57] = -ob[30][l + 1];
+                r1[58] = 0;
+                r1[59] = ob[32][l + 1];
+                r1[60] = -ob[31][l + 1];
+                r1[61] = -ob[32][l + 1];
+                r1[62] = 0;
+                r1[63] = 0;
+                r1[64] = ob[33][l + 1];
+                r1[65] = ob[34][l + 1];
+                r1[66] = -ob[33][l + 1];
+                r1[67] = 0;
+                r1[68] = ob[35][l + 1];
+                r1[69] = -ob[34][l + 1];
+                r1[70] = -ob[35][l + 1];
+                r1[71] = 0;
+                r1[72] = 0;
+                r1[73] = ob[36][l + 1];
+                r1[74] = ob[37][l + 1];
+                r1[75] = -ob[36][l + 1];
+                r1[76] = 0;
+                r1[77] = ob[38][l + 1];
+                r1[78] = -ob[37][l + 1];
+                r1[79] = -ob[38][l + 1];
+                r1[80] = 0;
+                r1[81] = 0;
+                r1[82] = ob[39][l + 1];
+                r1[83] = ob[40][l + 1];
+                r1[84] = -ob[39][l + 1];
+                r1[85] = 0;
+                r1[86] = ob[41][l + 1];
+                r1[87] = -ob[40][l + 1];
+                r1[88] = -ob[41][l + 1];
+                r1[89] = 0;
+                r1[90] = 0;
+                r1[91] = ob[42][l + 1];
+                r1[92] = ob[43][l + 1];
+                r1[93] = -ob[42][l + 1];
+                r1[94] = 0;
+                r1[95] = ob[44][l + 1];
+                r1[96] = -ob[43][l + 1];
+                r1[97] = -ob[44][l + 1];
+                r1[98] = 0;
+                r1[99] = 0;
+                r1[100] = ob[45][l + 1];
+                r1[101] = ob[46][l + 1];
+                r1[102] = -ob[45][l + 1];
+                r1[103] = 0;
+                r1[104] = ob[47][l + 1];
+                r1[105] = -ob[46][l + 1];
+                r1[106] = -ob[47][l + 1];
+                r1[107] = 0;
+                r1[108] = 0;
+                r1[109] = ob[48][l + 1];
+                r1[110] = ob[49][l + 1];
+                r1[111] = -ob[48][l + 1];
+                r1[112] = 0;
+                r1[113] = ob[50][l + 1];
+                r1[114] = -ob[49][l + 1];
+                r1[115] = -ob[50][l + 1];
+                r1[116] = 0;
+                r1[117] = 0;
+                r1[118] = ob[51][l + 1];
+                r1[119] = ob[52][l + 1];
+                r1[120] = -ob[51][l + 1];
+                r1[121] = 0;
+                r1[122] = ob[53][l + 1];
+                r1[123] = -ob[52][l + 1];
+                r1[124] = -ob[53][l + 1];
+                r1[125] = 0;
+                r1[126] = ob[54][l + 1];
+                r1[127] = ob[55][l + 1];
+                r1[128] = ob[56][l + 1];
+                r1[129] = ob[57][l + 1];
+                r1[130] = ob[58][l + 1];
+                r1[131] = ob[59][l + 1];
+                r1[132] = ob[60][l + 1];
+                r1[133] = ob[61][l + 1];
+                r1[134] = ob[62][l + 1];
+                r1[135] = ob[63][l + 1];
+            }
             {
                 wavy3_real total = 0;
-                for (l = 0; l < 2; ++l) total += sum[l];
+                for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
-                    for (l = 0; l < 2; ++l) {
+                    for (l = 0; l < 8; ++l) {
                         if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_KERNEL_LEN, WAVY3_KERNEL_LEN) && first == 0) {
                             first = i + l + 1;
                         }
