@@ -136,7 +136,7 @@ def batch_body(
     lane = {s: f"{a}[l]" for s, a in inputs.items()}
     lane.update({s: f"{st.name}[l]" if st.name in arrays else st.name for s, st in stages.items()})
     lane.update({s: cse.printer.doprint(s) for s in fixed})
-    printer = RealPrinter(prefix, {**local_p, **lane})  # type: ignore[dict-item]
+    printer = RealPrinter(prefix, {**local_p, **lane})
     block = _gather(spec, inputs, row_len, real)
     block += _stages([*stages.values(), *outs], last, arrays, printer, real)
     block += _stores(stores, out_len, real)
@@ -230,7 +230,8 @@ def _check(prefix: str, out_len: str, real: str) -> list[str]:
         f"    for (l = 0; l < {BLOCK}; ++l) total += sum[l];",
         "    if (!(total - total == 0)) {",
         f"        for (l = 0; l < {BLOCK}; ++l) {{",
-        f"            if (!(sum[l] - sum[l] == 0) && {prefix}_nonfinite(out + (i + l) * {out_len}, {out_len}) && first == 0) {{",
+        "            if (!(sum[l] - sum[l] == 0) && first == 0",
+        f"                && {prefix}_nonfinite(out + (i + l) * {out_len}, {out_len})) {{",
         "                first = i + l + 1;",
         "            }",
         "        }",

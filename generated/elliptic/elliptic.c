@@ -102,6 +102,10 @@ int elliptic_potential(const elliptic_real *x, const elliptic_real *p, elliptic_
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_POTENTIAL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -136,7 +140,8 @@ int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real 
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_POTENTIAL_LEN, ELLIPTIC_POTENTIAL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_POTENTIAL_LEN, ELLIPTIC_POTENTIAL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -152,6 +157,9 @@ int elliptic_potential_n(int count, const elliptic_real *x, const elliptic_real 
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_metric_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -188,6 +196,10 @@ int elliptic_metric(const elliptic_real *x, const elliptic_real *p, elliptic_rea
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_METRIC_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -239,7 +251,8 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_LEN, ELLIPTIC_METRIC_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_LEN, ELLIPTIC_METRIC_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -255,6 +268,9 @@ int elliptic_metric_n(int count, const elliptic_real *x, const elliptic_real *p,
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_metric_inv_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -294,6 +310,10 @@ int elliptic_metric_inv(const elliptic_real *x, const elliptic_real *p, elliptic
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_METRIC_INV_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -348,7 +368,8 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_INV_LEN, ELLIPTIC_METRIC_INV_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_METRIC_INV_LEN, ELLIPTIC_METRIC_INV_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -364,6 +385,9 @@ int elliptic_metric_inv_n(int count, const elliptic_real *x, const elliptic_real
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_christoffel_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -404,6 +428,10 @@ int elliptic_christoffel(const elliptic_real *x, const elliptic_real *p, ellipti
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_CHRISTOFFEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -462,7 +490,8 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_CHRISTOFFEL_LEN, ELLIPTIC_CHRISTOFFEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_CHRISTOFFEL_LEN, ELLIPTIC_CHRISTOFFEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -478,6 +507,9 @@ int elliptic_christoffel_n(int count, const elliptic_real *x, const elliptic_rea
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_riemann_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -532,6 +564,10 @@ int elliptic_riemann(const elliptic_real *x, const elliptic_real *p, elliptic_re
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_RIEMANN_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -614,7 +650,8 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RIEMANN_LEN, ELLIPTIC_RIEMANN_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RIEMANN_LEN, ELLIPTIC_RIEMANN_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -630,6 +667,9 @@ int elliptic_riemann_n(int count, const elliptic_real *x, const elliptic_real *p
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_ricci_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -672,6 +712,10 @@ int elliptic_ricci(const elliptic_real *x, const elliptic_real *p, elliptic_real
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_RICCI_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -730,7 +774,8 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RICCI_LEN, ELLIPTIC_RICCI_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_RICCI_LEN, ELLIPTIC_RICCI_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -746,6 +791,9 @@ int elliptic_ricci_n(int count, const elliptic_real *x, const elliptic_real *p, 
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_scalar_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -779,6 +827,10 @@ int elliptic_scalar_curvature(const elliptic_real *x, const elliptic_real *p, el
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_SCALAR_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -823,7 +875,8 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SCALAR_CURVATURE_LEN, ELLIPTIC_SCALAR_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SCALAR_CURVATURE_LEN, ELLIPTIC_SCALAR_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -839,6 +892,9 @@ int elliptic_scalar_curvature_n(int count, const elliptic_real *x, const ellipti
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_gaussian_curvature_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out, elliptic_real *sum)
@@ -869,6 +925,10 @@ int elliptic_gaussian_curvature(const elliptic_real *x, const elliptic_real *p, 
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_GAUSSIAN_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -909,7 +969,8 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN, ELLIPTIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GAUSSIAN_CURVATURE_LEN, ELLIPTIC_GAUSSIAN_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -925,6 +986,9 @@ int elliptic_gaussian_curvature_n(int count, const elliptic_real *x, const ellip
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int elliptic_sectional_curvature_eval(const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out, elliptic_real *sum)
@@ -964,6 +1028,10 @@ int elliptic_sectional_curvature(const elliptic_real *x, const elliptic_real *p,
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_SECTIONAL_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elliptic_real *p, const elliptic_real *u, const elliptic_real *v, elliptic_real *out)
 {
     int i, first = 0;
@@ -1019,7 +1087,8 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SECTIONAL_CURVATURE_LEN, ELLIPTIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_SECTIONAL_CURVATURE_LEN, ELLIPTIC_SECTIONAL_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1035,6 +1104,9 @@ int elliptic_sectional_curvature_n(int count, const elliptic_real *x, const elli
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* geodesic_rhs without the finiteness test. */
 static int elliptic_geodesic_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -1067,6 +1139,10 @@ int elliptic_geodesic_rhs(const elliptic_real *x, const elliptic_real *p, ellipt
     return rc ? rc : elliptic_nonfinite(out, ELLIPTIC_GEODESIC_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -1127,7 +1203,8 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GEODESIC_RHS_LEN, ELLIPTIC_GEODESIC_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_GEODESIC_RHS_LEN, ELLIPTIC_GEODESIC_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1143,6 +1220,9 @@ int elliptic_geodesic_rhs_n(int count, const elliptic_real *x, const elliptic_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* jacobi_rhs without the finiteness test. */
 static int elliptic_jacobi_rhs_eval(const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
@@ -1184,6 +1264,10 @@ int elliptic_jacobi_rhs(const elliptic_real *x, const elliptic_real *p, elliptic
     return rc ? rc : elliptic_nonfinite(out, ELLIPTIC_JACOBI_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -1269,7 +1353,8 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_JACOBI_RHS_LEN, ELLIPTIC_JACOBI_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_JACOBI_RHS_LEN, ELLIPTIC_JACOBI_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1285,6 +1370,9 @@ int elliptic_jacobi_rhs_n(int count, const elliptic_real *x, const elliptic_real
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 int elliptic_geodesic_rk4(elliptic_real *state, const elliptic_real *p, elliptic_real h)
 {
@@ -1670,6 +1758,10 @@ int elliptic_kernel(const elliptic_real *x, const elliptic_real *p, elliptic_rea
     return sum - sum == 0 ? 0 : elliptic_nonfinite(out, ELLIPTIC_KERNEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p, elliptic_real *out)
 {
     int i, first = 0;
@@ -1820,7 +1912,8 @@ int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p,
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && elliptic_nonfinite(out + (i + l) * ELLIPTIC_KERNEL_LEN, ELLIPTIC_KERNEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && elliptic_nonfinite(out + (i + l) * ELLIPTIC_KERNEL_LEN, ELLIPTIC_KERNEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1836,3 +1929,6 @@ int elliptic_kernel_n(int count, const elliptic_real *x, const elliptic_real *p,
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif

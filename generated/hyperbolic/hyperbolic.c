@@ -102,6 +102,10 @@ int hyperbolic_potential(const hyperbolic_real *x, const hyperbolic_real *p, hyp
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_POTENTIAL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -136,7 +140,8 @@ int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_POTENTIAL_LEN, HYPERBOLIC_POTENTIAL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_POTENTIAL_LEN, HYPERBOLIC_POTENTIAL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -152,6 +157,9 @@ int hyperbolic_potential_n(int count, const hyperbolic_real *x, const hyperbolic
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_metric_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -188,6 +196,10 @@ int hyperbolic_metric(const hyperbolic_real *x, const hyperbolic_real *p, hyperb
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -239,7 +251,8 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_LEN, HYPERBOLIC_METRIC_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_LEN, HYPERBOLIC_METRIC_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -255,6 +268,9 @@ int hyperbolic_metric_n(int count, const hyperbolic_real *x, const hyperbolic_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_metric_inv_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -294,6 +310,10 @@ int hyperbolic_metric_inv(const hyperbolic_real *x, const hyperbolic_real *p, hy
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_METRIC_INV_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -348,7 +368,8 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_INV_LEN, HYPERBOLIC_METRIC_INV_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_METRIC_INV_LEN, HYPERBOLIC_METRIC_INV_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -364,6 +385,9 @@ int hyperbolic_metric_inv_n(int count, const hyperbolic_real *x, const hyperboli
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_christoffel_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -406,6 +430,10 @@ int hyperbolic_christoffel(const hyperbolic_real *x, const hyperbolic_real *p, h
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_CHRISTOFFEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -466,7 +494,8 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_CHRISTOFFEL_LEN, HYPERBOLIC_CHRISTOFFEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_CHRISTOFFEL_LEN, HYPERBOLIC_CHRISTOFFEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -482,6 +511,9 @@ int hyperbolic_christoffel_n(int count, const hyperbolic_real *x, const hyperbol
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_riemann_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -536,6 +568,10 @@ int hyperbolic_riemann(const hyperbolic_real *x, const hyperbolic_real *p, hyper
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_RIEMANN_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -618,7 +654,8 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RIEMANN_LEN, HYPERBOLIC_RIEMANN_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RIEMANN_LEN, HYPERBOLIC_RIEMANN_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -634,6 +671,9 @@ int hyperbolic_riemann_n(int count, const hyperbolic_real *x, const hyperbolic_r
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_ricci_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -676,6 +716,10 @@ int hyperbolic_ricci(const hyperbolic_real *x, const hyperbolic_real *p, hyperbo
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_RICCI_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -734,7 +778,8 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RICCI_LEN, HYPERBOLIC_RICCI_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_RICCI_LEN, HYPERBOLIC_RICCI_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -750,6 +795,9 @@ int hyperbolic_ricci_n(int count, const hyperbolic_real *x, const hyperbolic_rea
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_scalar_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -783,6 +831,10 @@ int hyperbolic_scalar_curvature(const hyperbolic_real *x, const hyperbolic_real 
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_SCALAR_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -827,7 +879,8 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SCALAR_CURVATURE_LEN, HYPERBOLIC_SCALAR_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SCALAR_CURVATURE_LEN, HYPERBOLIC_SCALAR_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -843,6 +896,9 @@ int hyperbolic_scalar_curvature_n(int count, const hyperbolic_real *x, const hyp
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_gaussian_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out, hyperbolic_real *sum)
@@ -873,6 +929,10 @@ int hyperbolic_gaussian_curvature(const hyperbolic_real *x, const hyperbolic_rea
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -913,7 +973,8 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GAUSSIAN_CURVATURE_LEN, HYPERBOLIC_GAUSSIAN_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -929,6 +990,9 @@ int hyperbolic_gaussian_curvature_n(int count, const hyperbolic_real *x, const h
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int hyperbolic_sectional_curvature_eval(const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out, hyperbolic_real *sum)
@@ -968,6 +1032,10 @@ int hyperbolic_sectional_curvature(const hyperbolic_real *x, const hyperbolic_re
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_SECTIONAL_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, const hyperbolic_real *u, const hyperbolic_real *v, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -1023,7 +1091,8 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN, HYPERBOLIC_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_SECTIONAL_CURVATURE_LEN, HYPERBOLIC_SECTIONAL_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1039,6 +1108,9 @@ int hyperbolic_sectional_curvature_n(int count, const hyperbolic_real *x, const 
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* geodesic_rhs without the finiteness test. */
 static int hyperbolic_geodesic_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -1071,6 +1143,10 @@ int hyperbolic_geodesic_rhs(const hyperbolic_real *x, const hyperbolic_real *p, 
     return rc ? rc : hyperbolic_nonfinite(out, HYPERBOLIC_GEODESIC_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -1131,7 +1207,8 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GEODESIC_RHS_LEN, HYPERBOLIC_GEODESIC_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_GEODESIC_RHS_LEN, HYPERBOLIC_GEODESIC_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1147,6 +1224,9 @@ int hyperbolic_geodesic_rhs_n(int count, const hyperbolic_real *x, const hyperbo
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* jacobi_rhs without the finiteness test. */
 static int hyperbolic_jacobi_rhs_eval(const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
@@ -1188,6 +1268,10 @@ int hyperbolic_jacobi_rhs(const hyperbolic_real *x, const hyperbolic_real *p, hy
     return rc ? rc : hyperbolic_nonfinite(out, HYPERBOLIC_JACOBI_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -1273,7 +1357,8 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_JACOBI_RHS_LEN, HYPERBOLIC_JACOBI_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_JACOBI_RHS_LEN, HYPERBOLIC_JACOBI_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1289,6 +1374,9 @@ int hyperbolic_jacobi_rhs_n(int count, const hyperbolic_real *x, const hyperboli
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 int hyperbolic_geodesic_rk4(hyperbolic_real *state, const hyperbolic_real *p, hyperbolic_real h)
 {
@@ -1676,6 +1764,10 @@ int hyperbolic_kernel(const hyperbolic_real *x, const hyperbolic_real *p, hyperb
     return sum - sum == 0 ? 0 : hyperbolic_nonfinite(out, HYPERBOLIC_KERNEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_real *p, hyperbolic_real *out)
 {
     int i, first = 0;
@@ -1828,7 +1920,8 @@ int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_KERNEL_LEN, HYPERBOLIC_KERNEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && hyperbolic_nonfinite(out + (i + l) * HYPERBOLIC_KERNEL_LEN, HYPERBOLIC_KERNEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1844,3 +1937,6 @@ int hyperbolic_kernel_n(int count, const hyperbolic_real *x, const hyperbolic_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif

@@ -104,6 +104,10 @@ int sincos_potential(const sincos_real *x, const sincos_real *p, sincos_real *ou
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_POTENTIAL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -144,7 +148,8 @@ int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, si
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_POTENTIAL_LEN, SINCOS_POTENTIAL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_POTENTIAL_LEN, SINCOS_POTENTIAL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -160,6 +165,9 @@ int sincos_potential_n(int count, const sincos_real *x, const sincos_real *p, si
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_metric_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -200,6 +208,10 @@ int sincos_metric(const sincos_real *x, const sincos_real *p, sincos_real *out)
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_METRIC_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -259,7 +271,8 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_LEN, SINCOS_METRIC_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_LEN, SINCOS_METRIC_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -275,6 +288,9 @@ int sincos_metric_n(int count, const sincos_real *x, const sincos_real *p, sinco
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_metric_inv_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -318,6 +334,10 @@ int sincos_metric_inv(const sincos_real *x, const sincos_real *p, sincos_real *o
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_METRIC_INV_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -380,7 +400,8 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_INV_LEN, SINCOS_METRIC_INV_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_METRIC_INV_LEN, SINCOS_METRIC_INV_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -396,6 +417,9 @@ int sincos_metric_inv_n(int count, const sincos_real *x, const sincos_real *p, s
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_christoffel_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -446,6 +470,10 @@ int sincos_christoffel(const sincos_real *x, const sincos_real *p, sincos_real *
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_CHRISTOFFEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -520,7 +548,8 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_CHRISTOFFEL_LEN, SINCOS_CHRISTOFFEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_CHRISTOFFEL_LEN, SINCOS_CHRISTOFFEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -536,6 +565,9 @@ int sincos_christoffel_n(int count, const sincos_real *x, const sincos_real *p, 
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_riemann_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -599,6 +631,10 @@ int sincos_riemann(const sincos_real *x, const sincos_real *p, sincos_real *out)
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_RIEMANN_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -694,7 +730,8 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RIEMANN_LEN, SINCOS_RIEMANN_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_RIEMANN_LEN, SINCOS_RIEMANN_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -710,6 +747,9 @@ int sincos_riemann_n(int count, const sincos_real *x, const sincos_real *p, sinc
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_ricci_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -761,6 +801,10 @@ int sincos_ricci(const sincos_real *x, const sincos_real *p, sincos_real *out)
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_RICCI_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -832,7 +876,8 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_RICCI_LEN, SINCOS_RICCI_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_RICCI_LEN, SINCOS_RICCI_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -848,6 +893,9 @@ int sincos_ricci_n(int count, const sincos_real *x, const sincos_real *p, sincos
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_scalar_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -890,6 +938,10 @@ int sincos_scalar_curvature(const sincos_real *x, const sincos_real *p, sincos_r
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_SCALAR_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -947,7 +999,8 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SCALAR_CURVATURE_LEN, SINCOS_SCALAR_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_SCALAR_CURVATURE_LEN, SINCOS_SCALAR_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -963,6 +1016,9 @@ int sincos_scalar_curvature_n(int count, const sincos_real *x, const sincos_real
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* gaussian_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_gaussian_curvature_eval(const sincos_real *x, const sincos_real *p, sincos_real *out, sincos_real *sum)
@@ -1001,6 +1057,10 @@ int sincos_gaussian_curvature(const sincos_real *x, const sincos_real *p, sincos
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_GAUSSIAN_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -1054,7 +1114,8 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GAUSSIAN_CURVATURE_LEN, SINCOS_GAUSSIAN_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_GAUSSIAN_CURVATURE_LEN, SINCOS_GAUSSIAN_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1070,6 +1131,9 @@ int sincos_gaussian_curvature_n(int count, const sincos_real *x, const sincos_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int sincos_sectional_curvature_eval(const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out, sincos_real *sum)
@@ -1115,6 +1179,10 @@ int sincos_sectional_curvature(const sincos_real *x, const sincos_real *p, const
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_SECTIONAL_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_real *p, const sincos_real *u, const sincos_real *v, sincos_real *out)
 {
     int i, first = 0;
@@ -1181,7 +1249,8 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_SECTIONAL_CURVATURE_LEN, SINCOS_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_SECTIONAL_CURVATURE_LEN, SINCOS_SECTIONAL_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1197,6 +1266,9 @@ int sincos_sectional_curvature_n(int count, const sincos_real *x, const sincos_r
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* geodesic_rhs without the finiteness test. */
 static int sincos_geodesic_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -1236,6 +1308,10 @@ int sincos_geodesic_rhs(const sincos_real *x, const sincos_real *p, sincos_real 
     return rc ? rc : sincos_nonfinite(out, SINCOS_GEODESIC_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -1307,7 +1383,8 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_GEODESIC_RHS_LEN, SINCOS_GEODESIC_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_GEODESIC_RHS_LEN, SINCOS_GEODESIC_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1323,6 +1400,9 @@ int sincos_geodesic_rhs_n(int count, const sincos_real *x, const sincos_real *p,
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* jacobi_rhs without the finiteness test. */
 static int sincos_jacobi_rhs_eval(const sincos_real *x, const sincos_real *p, sincos_real *out)
@@ -1372,6 +1452,10 @@ int sincos_jacobi_rhs(const sincos_real *x, const sincos_real *p, sincos_real *o
     return rc ? rc : sincos_nonfinite(out, SINCOS_JACOBI_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -1469,7 +1553,8 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_JACOBI_RHS_LEN, SINCOS_JACOBI_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_JACOBI_RHS_LEN, SINCOS_JACOBI_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1485,6 +1570,9 @@ int sincos_jacobi_rhs_n(int count, const sincos_real *x, const sincos_real *p, s
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 int sincos_geodesic_rk4(sincos_real *state, const sincos_real *p, sincos_real h)
 {
@@ -1833,6 +1921,10 @@ int sincos_kernel(const sincos_real *x, const sincos_real *p, sincos_real *out)
     return sum - sum == 0 ? 0 : sincos_nonfinite(out, SINCOS_KERNEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sincos_real *out)
 {
     int i, first = 0;
@@ -2002,7 +2094,8 @@ int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sinco
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && sincos_nonfinite(out + (i + l) * SINCOS_KERNEL_LEN, SINCOS_KERNEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && sincos_nonfinite(out + (i + l) * SINCOS_KERNEL_LEN, SINCOS_KERNEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -2018,3 +2111,6 @@ int sincos_kernel_n(int count, const sincos_real *x, const sincos_real *p, sinco
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif

@@ -104,6 +104,10 @@ int wavy3_potential(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_POTENTIAL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -145,7 +149,8 @@ int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_POTENTIAL_LEN, WAVY3_POTENTIAL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_POTENTIAL_LEN, WAVY3_POTENTIAL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -161,6 +166,9 @@ int wavy3_potential_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_metric_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -217,6 +225,10 @@ int wavy3_metric(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_METRIC_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -300,7 +312,8 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_LEN, WAVY3_METRIC_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_LEN, WAVY3_METRIC_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -316,6 +329,9 @@ int wavy3_metric_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* metric_inv without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_metric_inv_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -378,6 +394,10 @@ int wavy3_metric_inv(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_METRIC_INV_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -467,7 +487,8 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_INV_LEN, WAVY3_METRIC_INV_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_METRIC_INV_LEN, WAVY3_METRIC_INV_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -483,6 +504,9 @@ int wavy3_metric_inv_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* christoffel without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_christoffel_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -573,6 +597,10 @@ int wavy3_christoffel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_CHRISTOFFEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -717,7 +745,8 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_CHRISTOFFEL_LEN, WAVY3_CHRISTOFFEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_CHRISTOFFEL_LEN, WAVY3_CHRISTOFFEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -733,6 +762,9 @@ int wavy3_christoffel_n(int count, const wavy3_real *x, const wavy3_real *p, wav
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* riemann without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_riemann_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -955,6 +987,10 @@ int wavy3_riemann(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_RIEMANN_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -1297,7 +1333,8 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RIEMANN_LEN, WAVY3_RIEMANN_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_RIEMANN_LEN, WAVY3_RIEMANN_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1313,6 +1350,9 @@ int wavy3_riemann_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_r
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* ricci without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_ricci_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -1437,6 +1477,10 @@ int wavy3_ricci(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_RICCI_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -1591,7 +1635,8 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_RICCI_LEN, WAVY3_RICCI_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_RICCI_LEN, WAVY3_RICCI_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1607,6 +1652,9 @@ int wavy3_ricci_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_rea
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* scalar_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_scalar_curvature_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out, wavy3_real *sum)
@@ -1718,6 +1766,10 @@ int wavy3_scalar_curvature(const wavy3_real *x, const wavy3_real *p, wavy3_real 
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_SCALAR_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -1843,7 +1895,8 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SCALAR_CURVATURE_LEN, WAVY3_SCALAR_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_SCALAR_CURVATURE_LEN, WAVY3_SCALAR_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -1859,6 +1912,9 @@ int wavy3_scalar_curvature_n(int count, const wavy3_real *x, const wavy3_real *p
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* sectional_curvature without the finiteness test; *sum is the sum of its distinct outputs (finite when they all are). */
 static int wavy3_sectional_curvature_eval(const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out, wavy3_real *sum)
@@ -1936,6 +1992,10 @@ int wavy3_sectional_curvature(const wavy3_real *x, const wavy3_real *p, const wa
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_SECTIONAL_CURVATURE_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real *p, const wavy3_real *u, const wavy3_real *v, wavy3_real *out)
 {
     int i, first = 0;
@@ -2035,7 +2095,8 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_SECTIONAL_CURVATURE_LEN, WAVY3_SECTIONAL_CURVATURE_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_SECTIONAL_CURVATURE_LEN, WAVY3_SECTIONAL_CURVATURE_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -2051,6 +2112,9 @@ int wavy3_sectional_curvature_n(int count, const wavy3_real *x, const wavy3_real
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* geodesic_rhs without the finiteness test. */
 static int wavy3_geodesic_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -2101,6 +2165,10 @@ int wavy3_geodesic_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out
     return rc ? rc : wavy3_nonfinite(out, WAVY3_GEODESIC_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -2190,7 +2258,8 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_GEODESIC_RHS_LEN, WAVY3_GEODESIC_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_GEODESIC_RHS_LEN, WAVY3_GEODESIC_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -2206,6 +2275,9 @@ int wavy3_geodesic_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wa
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 /* jacobi_rhs without the finiteness test. */
 static int wavy3_jacobi_rhs_eval(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
@@ -2275,6 +2347,10 @@ int wavy3_jacobi_rhs(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return rc ? rc : wavy3_nonfinite(out, WAVY3_JACOBI_RHS_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -2407,7 +2483,8 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_JACOBI_RHS_LEN, WAVY3_JACOBI_RHS_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_JACOBI_RHS_LEN, WAVY3_JACOBI_RHS_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -2423,6 +2500,9 @@ int wavy3_jacobi_rhs_n(int count, const wavy3_real *x, const wavy3_real *p, wavy
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
 
 int wavy3_geodesic_rk4(wavy3_real *state, const wavy3_real *p, wavy3_real h)
 {
@@ -3081,6 +3161,10 @@ int wavy3_kernel(const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
     return sum - sum == 0 ? 0 : wavy3_nonfinite(out, WAVY3_KERNEL_LEN);
 }
 
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize ("no-var-tracking-assignments")
+#endif
 int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_real *out)
 {
     int i, first = 0;
@@ -3625,7 +3709,8 @@ int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
                 for (l = 0; l < 8; ++l) total += sum[l];
                 if (!(total - total == 0)) {
                     for (l = 0; l < 8; ++l) {
-                        if (!(sum[l] - sum[l] == 0) && wavy3_nonfinite(out + (i + l) * WAVY3_KERNEL_LEN, WAVY3_KERNEL_LEN) && first == 0) {
+                        if (!(sum[l] - sum[l] == 0) && first == 0
+                            && wavy3_nonfinite(out + (i + l) * WAVY3_KERNEL_LEN, WAVY3_KERNEL_LEN)) {
                             first = i + l + 1;
                         }
                     }
@@ -3641,3 +3726,6 @@ int wavy3_kernel_n(int count, const wavy3_real *x, const wavy3_real *p, wavy3_re
     }
     return first;
 }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
