@@ -23,8 +23,6 @@ from typing import TYPE_CHECKING
 
 import sympy as sp
 
-from .c_printer import RealPrinter
-
 if TYPE_CHECKING:
     from .c_emit import _SharedCSE
     from .geometry import FunctionSpec
@@ -52,6 +50,7 @@ class _Stmt:
 
     name: str
     expr: sp.Expr
+    text: str  # its C with the per-point function's names (t<k>, x[i], p[k]); renamed per lane by _lane
     call: bool
     stage: int
 
@@ -86,7 +85,7 @@ def _outputs(cse: _SharedCSE, outputs: tuple[sp.Expr, ...]) -> tuple[list[tuple[
     for k, out in enumerate(outputs):
         e = cse.reduced[sp.sympify(out)]
         if e.is_number:
-            stores.append((k, cse.printer.doprint(e)))
+            stores.append((k, cse.text(e)))
         elif e in first:
             stores.append((k, f"ob[{first[e]}][{{lane}}]"))
         elif -e in first:
@@ -116,29 +115,27 @@ def batch_body(
     fixed = cse.param_only(params)
     hoisted = tuple(cse.printed[s] for s, _ in cse.temps if s in need and s in fixed)
     # p copied to locals: a store through out may alias p, and would make every later p[k] a reload
-    local_p = {s: n.replace("[", "").replace("]", "") for s, n in names.items() if s in params}
+    local_p = {s: n.replace("[", "").replace("]", "") for s, n in names.items() if s in params}  # p[k] -> pk
     stages: dict[sp.Basic, _Stmt] = {}
     for sym, expr in cse.temps:
         if sym in need and sym not in fixed:
-            call = _is_call(cse.printer.doprint(expr), macro)
-            stages[sym] = _Stmt(cse.printer.doprint(sym), expr, call, _stage(expr, call, stages))
+            name, text = cse.printed[sym].split(" ", 2)[2].rstrip(";").split(" = ", 1)  # const real tK = …;
+            call = _is_call(text, macro)
+            stages[sym] = _Stmt(name, expr, text, call, _stage(expr, call, stages))
     outs = []
     for j, e in enumerate(distinct):
-        call = _is_call(cse.printer.doprint(e), macro)
-        outs.append(_Stmt(f"ob[{j}]", e, call, _stage(e, call, stages)))
+        call = _is_call(cse.text(e), macro)
+        outs.append(_Stmt(f"ob[{j}]", e, cse.text(e), call, _stage(e, call, stages)))
     in_loops: set[sp.Basic] = set().union(*(st.expr.free_symbols for st in (*stages.values(), *outs)))
     hoisted += tuple(f"const {real} {local_p[s]} = {names[s]};" for s in local_p if s in in_loops)
     last = max([s.stage for s in (*stages.values(), *outs)], default=0)
     last += last % 2  # the last arithmetic loop comes after every call
-    outs = [s if s.call else _Stmt(s.name, s.expr, False, last) for s in outs]
+    outs = [s if s.call else _Stmt(s.name, s.expr, s.text, False, last) for s in outs]
     inputs = {s: f"b{arg}{k}" for arg, syms in spec.inputs for k, s in enumerate(syms) if s in need}
     arrays = _crossing(stages, outs)
-    lane = {s: f"{a}[l]" for s, a in inputs.items()}
-    lane.update({s: f"{st.name}[l]" if st.name in arrays else st.name for s, st in stages.items()})
-    lane.update({s: cse.printer.doprint(s) for s in fixed})
-    printer = RealPrinter(prefix, {**local_p, **lane})
+    lane = _Lane({st.name: f"{st.name}[l]" for st in stages.values() if st.name in arrays})
     block = _gather(spec, inputs, row_len, real)
-    block += _stages([*stages.values(), *outs], last, arrays, printer, real)
+    block += _stages([*stages.values(), *outs], last, arrays, lane, real)
     block += _stores(stores, out_len, real)
     block += _check(prefix, out_len, real)
     decl = [f"{a}[{BLOCK}]" for a in [*inputs.values(), *sorted(arrays, key=_natural), "sum"]]
@@ -174,8 +171,28 @@ def _gather(spec: FunctionSpec, inputs: dict[sp.Symbol, str], row_len: dict[str,
     return [*lines, "}"]
 
 
-def _assign(st: _Stmt, arrays: set[str], printer: RealPrinter, real: str) -> str:
-    value = printer.doprint(st.expr)
+@dataclass(frozen=True)
+class _Lane:
+    """Renames the per-point function's C for one lane ``l``: a crossing temporary ``tK`` becomes ``tK[l]``,
+    an input ``x[i]`` its block array ``bxi[l]`` (likewise ``u``, ``v``), a parameter ``p[k]`` its local
+    ``pk``; hoisted and loop-local temporaries keep their names. Text, not a second SymPy print: printing
+    is most of generation's time."""
+
+    arrays: dict[str, str]
+
+    def __call__(self, text: str) -> str:
+        text = _TEMP.sub(lambda m: self.arrays.get(m.group(0), m.group(0)), text)
+        text = _INPUT.sub(lambda m: f"b{m.group(1)}{m.group(2)}[l]", text)
+        return _PARAM.sub(lambda m: f"p{m.group(1)}", text)
+
+
+_TEMP = re.compile(r"\bt\d+\b")
+_INPUT = re.compile(r"\b([xuv])\[(\d+)\]")
+_PARAM = re.compile(r"\bp\[(\d+)\]")
+
+
+def _assign(st: _Stmt, arrays: set[str], lane: _Lane, real: str) -> str:
+    value = lane(st.text)
     return (
         f"{st.name}[l] = {value};"
         if st.name in arrays or st.name.startswith("ob[")
@@ -187,13 +204,13 @@ def _loop(comment: str, body: list[str]) -> list[str]:
     return [f"for (l = 0; l < {BLOCK}; ++l) {{ /* {comment} */", *(f"    {b}" for b in body), "}"]
 
 
-def _stages(stmts: list[_Stmt], last: int, arrays: set[str], printer: RealPrinter, real: str) -> list[str]:
+def _stages(stmts: list[_Stmt], last: int, arrays: set[str], lane: _Lane, real: str) -> list[str]:
     """One loop over the lanes per stage, its statements in the CSE's order; the last one also adds the
     distinct outputs into each row's sum (the per-point function's partial sums, in its order: the same
     value, so the same test)."""
     lines: list[str] = []
     for stage in range(last + 1):
-        body = [_assign(s, arrays, printer, real) for s in stmts if s.stage == stage]
+        body = [_assign(s, arrays, lane, real) for s in stmts if s.stage == stage]
         if stage < last:
             if body:
                 lines += _loop("calls: scalar" if stage % 2 else "arithmetic: vectorised", body)

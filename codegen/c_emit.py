@@ -12,7 +12,7 @@ check. All maths and naming is decided here; the templates only lay out text.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import sympy as sp
@@ -85,6 +85,13 @@ class _SharedCSE:
     temps: list[tuple[sp.Symbol, sp.Expr]]
     printed: dict[sp.Symbol, str]
     reduced: dict[sp.Basic, sp.Expr]
+    texts: dict[sp.Basic, str] = field(default_factory=dict)
+
+    def text(self, e: sp.Expr) -> str:
+        """The C of a reduced output ``e``, printed once however many functions (and bodies) store it."""
+        if e not in self.texts:
+            self.texts[e] = self.printer.doprint(e)
+        return self.texts[e]
 
     @classmethod
     def of(cls, specs: list[FunctionSpec], names: dict[sp.Symbol, str], prefix: str) -> _SharedCSE:
@@ -114,7 +121,7 @@ class _SharedCSE:
         for k, out in enumerate(outputs):
             e = self.reduced[sp.sympify(out)]
             if e.is_number:
-                lines.append(f"out[{k}] = {self.printer.doprint(e)};")
+                lines.append(f"out[{k}] = {self.text(e)};")
             elif e in first:
                 lines.append(f"out[{k}] = out[{first[e]}];")
             elif -e in first:
@@ -122,7 +129,7 @@ class _SharedCSE:
             else:
                 first[e] = k
                 printed.append(e)
-                lines.append(f"out[{k}] = {self.printer.doprint(e)};")
+                lines.append(f"out[{k}] = {self.text(e)};")
                 if summed:  # added while the value is still in a register: a sum after the stores reloads them
                     lines.append(f"s{count % SUMS} += out[{k}];")
                     count += 1
