@@ -11,6 +11,7 @@ $(VENV)/.installed: pyproject.toml setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev,sweep,maps]'
+	$(PY) -m compileall -q codegen runtime  # an editable install's modules, compiled once (start-up)
 	touch $@
 
 venv: $(VENV)/.installed
