@@ -14,7 +14,7 @@ from geoswarm.runtime.folder import open_folder
 from geoswarm.runtime.maps import MapConfig, Region, curvature_map
 from geoswarm.runtime.maps.map import plan, run_passes
 from geoswarm.runtime.maps.passes import grid_faces, mesh_curvature
-from geoswarm.runtime.maps.pooled import cells, jet_map, pool
+from geoswarm.runtime.maps.pooled import cells, jet_map, jet_plan, pool
 from geoswarm.runtime.maps.reconstruct import scaled_error
 from geoswarm.runtime.sensing import jet_curvature
 
@@ -226,8 +226,9 @@ def small_map(d, tmp_path, name, **kw):
 
 @pytest.mark.slow
 def test_the_maps_jet_is_the_library_on_the_pooled_samples(golden_copy, tmp_path):
-    """The map's jet is a pure function of the samples: one library call on every pass's measured points,
-    pooled, at the grid cells as chart queries, with the declared noise (surface model)."""
+    """The map's jet is a pure function of the samples: the library's plan (R, D and sharing, once over every
+    cell) and one library call on every pass's measured points, pooled, at the grid cells as chart queries,
+    with the declared noise (surface model)."""
     d = golden_copy("sincos")
     cfg = MapConfig(**SMALL, noise_pos=1e-4, noise_height=3e-5, seed=3)
     s, z = small_map(d, tmp_path, "m", noise_pos=1e-4, noise_height=3e-5, seed=3)
@@ -235,7 +236,9 @@ def test_the_maps_jet_is_the_library_on_the_pooled_samples(golden_copy, tmp_path
     results = run_passes(lib, plan(lib, cfg), cfg.pass_methods(), 0, None, False)
     pooled = pool([r.samples for r in results])
     assert len(pooled) == s["estimators"]["jet"]["points"] == s["jet"]["samples"]
-    est = jet_curvature(pooled, cells(z["x"], z["y"]), 1e-4, 3e-5, model="surface")
+    at = cells(z["x"], z["y"])
+    chosen = jet_plan(pooled, at, 1e-4, 3e-5)  # the map's one global step, on every cell
+    est = jet_curvature(pooled, at, 1e-4, 3e-5, chosen.radius, chosen.degree, model="surface", share=chosen.share)
     shape = z["K"].shape
     assert np.array_equal(z["K_jet"], est.K.reshape(shape), equal_nan=True)
     assert np.array_equal(z["E_jet"], est.E.reshape(shape), equal_nan=True)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geoswarm.runtime.sensing import JetEstimate, Progress, jet_curvature
+from geoswarm.runtime.sensing import JetEstimate, JetPlan, Progress, jet_curvature, plan
 
 from .results import JetChoice
 
@@ -40,6 +40,20 @@ def cells(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     return np.column_stack([X.ravel(), Y.ravel()])
 
 
+def jet_plan(
+    pooled: np.ndarray,
+    at: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float,
+    radius: float | None = None,
+    degree: int | None = None,
+) -> JetPlan:
+    """The map's one global step: the jet's (R, D) and sharing, chosen once from the pooled samples and
+    every cell ``at`` (sensing.plan), with the declared noise; after it each cell's K and E depend on the
+    samples and that cell alone (:func:`jet_call`), so the cells may be split into chunks."""
+    return plan(pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL)
+
+
 def jet_call(
     pooled: np.ndarray,
     at: np.ndarray,
@@ -48,11 +62,14 @@ def jet_call(
     radius: float | None = None,
     degree: int | None = None,
     progress: Progress | None = None,
+    chosen: JetPlan | None = None,
 ) -> JetEstimate:
     """The library call the map makes, and nothing more: K of the surface fitted to ``pooled`` above each
-    chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height)."""
+    chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height), at
+    the (R, D) and sharing of ``chosen`` (:func:`jet_plan` on ``at`` when not given)."""
+    p = chosen or jet_plan(pooled, at, sigma_pos, sigma_height, radius, degree)
     return jet_curvature(
-        pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL, progress=progress
+        pooled, at, sigma_pos, sigma_height, p.radius, p.degree, model=MODEL, share=p.share, progress=progress
     )
 
 

@@ -3,16 +3,18 @@
 Pure NumPy/SciPy on arrays; nothing here knows the field, the swarm or the generated code."""
 
 from .calibration import calibration, relative_error, scaled_error
-from .jet import DEGREES, MODELS, JetEstimate, Progress, choose, jet_curvature
+from .jet import DEGREES, MODELS, JetEstimate, JetPlan, Progress, choose, jet_curvature, plan
 
 __all__ = [
     "DEGREES",
     "MODELS",
     "JetEstimate",
+    "JetPlan",
     "Progress",
     "calibration",
     "choose",
     "jet_curvature",
+    "plan",
     "relative_error",
     "scaled_error",
 ]

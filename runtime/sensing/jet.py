@@ -191,6 +191,99 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
+@dataclass(frozen=True)
+class JetPlan:
+    """The (R, D) and centre sharing a jet uses on every query (:func:`plan`), the predicted mean bias² and
+    variance at that R over the probes, and the coarse choice it refined (``coarse``: :func:`choose`'s)."""
+
+    radius: float
+    degree: int
+    share: float
+    bias2: float
+    var: float
+    coarse: select.Choice | None = None
+
+
+def refine(
+    nb: Neighbours,
+    at: np.ndarray,
+    coarse: select.Choice,
+    noise: tuple[float, float, str],
+    floor: float,
+    h: float,
+    degrees: tuple[int, ...] = DEGREES,
+) -> tuple[float, int, float, float]:
+    """(R, D) on the fine ladder around the coarse choice (select.FINE × its radius, every degree of
+    ``degrees``, each probe of select.FINE_PROBES on a ball of its own) of least predicted β_D²R^(2p) +
+    mean Var K, β_D² from the differences across radii (select.cross_radius_bias); returns (R, D, bias²,
+    var) there. The coarse choice stands where no degree has a usable pair of radii."""
+    radii = coarse.radius * select.FINE
+    radii = radii[[select.usable(R, h, min(degrees), len(nb.samples)) for R in radii]]
+    probes = at[np.unique(np.linspace(0, len(at) - 1, min(select.FINE_PROBES, len(at))).astype(int))]
+    noisy = (float(np.hypot(noise[0], floor)), float(np.hypot(noise[1], floor)), noise[2])
+    K = np.full((len(degrees), len(radii), len(probes)), np.nan)
+    var = np.full_like(K, np.nan)
+    for k, R in enumerate(radii):
+        use = [j for j, D in enumerate(degrees) if select.usable(R, h, D, len(nb.samples))]
+        if use:
+            for j, f in zip(use, _probe(nb, probes, float(R), tuple(degrees[j] for j in use), noisy), strict=True):
+                K[j, k], var[j, k] = f.K, f.var
+    best = (coarse.radius, coarse.degree, coarse.bias2, coarse.var)
+    mse = np.inf
+    for j, D in enumerate(degrees):
+        rows = np.nonzero(np.isfinite(K[j]).any(axis=1))[0]
+        fine = np.all(np.isfinite(K[j, rows]) & np.isfinite(var[j, rows]), axis=0)
+        if len(rows) <= select.FINE_GAP or fine.sum() < 8:
+            continue
+        # the TRIM share of probes with the smallest variance: edge points, with half a ball, would decide
+        keep = fine & (var[j, rows[0]] <= np.quantile(var[j, rows[0]][fine], select.TRIM))
+        beta2 = select.cross_radius_bias(radii[rows], K[j][rows][:, keep], var[j][rows][:, keep], select.bias_power(D))
+        if not np.isfinite(beta2):
+            continue
+        b2 = beta2 * radii[rows] ** (2 * select.bias_power(D))
+        v = np.mean(var[j][rows][:, keep], axis=1)
+        m = int(np.argmin(b2 + v))
+        if b2[m] + v[m] < mse:
+            mse, best = b2[m] + v[m], (float(radii[rows[m]]), D, float(b2[m]), float(v[m]))
+    return best
+
+
+def plan(
+    samples: np.ndarray,
+    at: np.ndarray,
+    sigma_pos: float,
+    sigma_height: float | None = None,
+    radius: float | None = None,
+    degree: int | None = None,
+    model: str = "ambient",
+    share: float = 0.25,
+) -> JetPlan:
+    """The (R, D) and sharing for :func:`jet_curvature` on these samples and queries, chosen once for every
+    query: :func:`choose`'s coarse (R, D), then (R, D) refined on a finer ladder of radii around it by the
+    bias measured across radii (:func:`refine`) unless the radius is given; a given ``radius`` or ``degree``
+    is kept. The
+    sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance. Given to
+    :func:`jet_curvature` (radius, degree, share), every query's K and E depend on the samples and on that
+    query alone: a map may split its queries into chunks after planning on all of them. Raises InputError
+    on unusable input."""
+    samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
+    H = sigma_pos if sigma_height is None else sigma_height
+    _check(samples, at, (sigma_pos, H), radius, degree, model)
+    nb = Neighbours(samples, chart=at.shape[1] == 2)
+    floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
+    noise = (float(sigma_pos), float(H), model)
+    if radius is not None and degree is not None:
+        return JetPlan(float(radius), int(degree), share, float("nan"), float("nan"))
+    h = select.spacing(samples, nb.chart)
+    c = choose(nb, at, noise, floor, radius, degree, h=h)
+    R, D, b2, var = c.radius, c.degree, c.bias2, c.var
+    if radius is None:
+        R, D, b2, var = refine(nb, at, c, noise, floor, h, DEGREES if degree is None else (degree,))
+    if not b2 <= SHARE_BIAS * var:
+        share = share / 2  # off-centre jets are more biased: finer cells
+    return JetPlan(float(R), int(D), share, float(b2), float(var), c)
+
+
 def _check(
     samples: np.ndarray,
     at: np.ndarray,

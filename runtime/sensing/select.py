@@ -66,3 +66,43 @@ def usable(R: float, h: float, degree: int, n_samples: int) -> bool:
     sampled patch, where the bias estimate is weakest)."""
     area = np.pi * (R / h) ** 2
     return bool(2 * n_terms(degree + 2) <= area <= n_samples / 4)
+
+
+# The refinement of a map's choice (docs/sensing.md, "Refining R across radii"): the coarse choice's degree, on
+# radii R0·2^(k/4) around its R0, on more probes, each with a ball of its own.
+FINE = 2.0 ** (np.arange(-4, 4) / 4)  # 0.5 … 1.68 × the coarse radius, steps of 2^(1/4)
+FINE_PROBES = 128
+FINE_GAP = 2  # pairs of radii at least two fine steps (√2) apart estimate the bias
+
+
+def bias_power(degree: int) -> int:
+    """The power p of R in the leading bias of K from a degree-D jet on a ball symmetric about the point:
+    the even terms of degree D + 2 (D even) or D + 1 (D odd) bias the second derivatives by O(R^p),
+    p = 2⌊D/2⌋."""
+    return 2 * (degree // 2)
+
+
+def cross_radius_bias(radii: np.ndarray, K: np.ndarray, var: np.ndarray, power: int) -> float:
+    """β² in the mean bias² β²·R^(2p) of K at the probes, from the jets of one degree at several radii
+    (``K``, ``var`` [radii, probes], own balls, NaN where a ball is too small): for R_i < R_j the
+    difference K_j − K_i is (b_j − b_i) plus noise of variance Var K_i − Var K_j (the larger ball's fit is
+    the efficient one, so the difference is uncorrelated with it), and b_i = b_j·(R_i/R_j)^p. Each pair
+    FINE_GAP or more steps apart gives mean (K_j − K_i)² − mean(Var K_i − Var K_j) over the probes fine at
+    both, divided by (1 − (R_i/R_j)^p)²·R_j^(2p); β² is their mean, floored at 0. The noise enters as a
+    difference of variances, which an own ball predicts well, and not as the D + 2 jet's bias estimate,
+    whose own noise is 3–8 times Var K. The pairs are averaged weighted by their precision (the pairs of
+    small balls, where the noise hides the bias, count little)."""
+    est, weight = [], []
+    for j in range(len(radii)):
+        for i in range(j - FINE_GAP + 1):
+            ok = np.isfinite(K[i]) & np.isfinite(K[j]) & np.isfinite(var[i]) & np.isfinite(var[j])
+            if ok.sum() < 8:
+                continue
+            noise = float(np.mean(var[i, ok] - var[j, ok]))
+            scale = (1.0 - (radii[i] / radii[j]) ** power) ** 2 * radii[j] ** (2 * power)
+            est.append((float(np.mean((K[j, ok] - K[i, ok]) ** 2)) - noise) / scale)
+            # the estimate's own noise: a mean of squared differences over n probes, √(2/n)·noise
+            weight.append(ok.sum() * scale**2 / max(2 * noise**2, 1e-300))
+    if not est:
+        return float("nan")
+    return max(float(np.average(est, weights=weight)), 0.0)
