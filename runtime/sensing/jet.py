@@ -28,6 +28,9 @@ ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on 
 SHARE_CELLS = 2.0  # queries share centre jets only in cells at least two sample spacings wide (fewer centres
 SHARE_DEGREE = 3  # than queries), and only a jet whose K varies over the ball (a quadric's K is one number),
 SHARE_BIAS = 0.02  # in cells half as wide when the chosen (R, D)'s predicted bias² exceeds 2 % of its variance
+# ... or, for a plan's refined (R, D), its variance: at the least bias² + variance the bias² is ~3/4 of the
+# variance by construction, and cells a quarter of R wide were measured as accurate there (docs/sensing.md)
+SHARE_BIAS_FINE = 1.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class FixedFit:
 
 Progress = Callable[[int, int], None]  # progress(done, total) as a jet's fits advance
 
+COVER_STRIDE = 1000  # strided queries (besides the outermost) a refined radius must keep covered
 EVAL_BLOCK = 4096  # (query, centre) pairs evaluated per batch: the gathered [n, 28, 28] matrices stay ~25 MB
 
 
@@ -242,10 +246,22 @@ def refine(
             continue
         b2 = beta2 * radii[rows] ** (2 * select.bias_power(D))
         v = np.mean(var[j][rows][:, keep], axis=1)
-        m = int(np.argmin(b2 + v))
+        m = int(np.argmin(np.where(_covers(nb, at, radii[rows], coarse.radius, D), b2 + v, np.inf)))
         if b2[m] + v[m] < mse:
             mse, best = b2[m] + v[m], (float(radii[rows[m]]), D, float(b2[m]), float(v[m]))
     return best
+
+
+def _covers(nb: Neighbours, at: np.ndarray, radii: np.ndarray, R0: float, D: int) -> np.ndarray:
+    """Whether each radius leaves no more queries without enough samples for the jet and its bias jet than
+    R0 does, counted on the outermost queries (a smaller ball drops a map's corner cells first, where no
+    probe sits) and COVER_STRIDE more, evenly strided."""
+    xy = at[:, :2]
+    rim = np.any((xy == xy.min(axis=0)) | (xy == xy.max(axis=0)), axis=1)  # the outermost queries, and a stride
+    check = at[rim | (np.arange(len(at)) % max(1, len(at) // COVER_STRIDE) == 0)]
+    need = fit.n_terms(D + BIAS_STEP)
+    lost0 = int(np.sum(nb.counts(check, R0) < need)) if np.any(radii < R0) else 0
+    return np.array([R >= R0 or int(np.sum(nb.counts(check, float(R)) < need)) <= lost0 for R in radii])
 
 
 def plan(
@@ -262,7 +278,8 @@ def plan(
     query: :func:`choose`'s coarse (R, D), then (R, D) refined on a finer ladder of radii around it by the
     bias measured across radii (:func:`refine`) unless the radius is given; a given ``radius`` or ``degree``
     is kept. The
-    sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance. Given to
+    sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance (SHARE_BIAS_FINE
+    for a refined choice). Given to
     :func:`jet_curvature` (radius, degree, share), every query's K and E depend on the samples and on that
     query alone: a map may split its queries into chunks after planning on all of them. Raises InputError
     on unusable input."""
@@ -277,9 +294,11 @@ def plan(
     h = select.spacing(samples, nb.chart)
     c = choose(nb, at, noise, floor, radius, degree, h=h)
     R, D, b2, var = c.radius, c.degree, c.bias2, c.var
+    limit = SHARE_BIAS
     if radius is None:
         R, D, b2, var = refine(nb, at, c, noise, floor, h, DEGREES if degree is None else (degree,))
-    if not b2 <= SHARE_BIAS * var:
+        limit = SHARE_BIAS_FINE
+    if not b2 <= limit * var:
         share = share / 2  # off-centre jets are more biased: finer cells
     return JetPlan(float(R), int(D), share, float(b2), float(var), c)
 
