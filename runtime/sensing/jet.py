@@ -277,12 +277,10 @@ def plan(
     """The (R, D) and sharing for :func:`jet_curvature` on these samples and queries, chosen once for every
     query: :func:`choose`'s coarse (R, D), then (R, D) refined on a finer ladder of radii around it by the
     bias measured across radii (:func:`refine`) unless the radius is given; a given ``radius`` or ``degree``
-    is kept. The
-    sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance (SHARE_BIAS_FINE
-    for a refined choice). Given to
-    :func:`jet_curvature` (radius, degree, share), every query's K and E depend on the samples and on that
-    query alone: a map may split its queries into chunks after planning on all of them. Raises InputError
-    on unusable input."""
+    is kept. The sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance
+    (SHARE_BIAS_FINE for a refined choice). Given to :func:`jet_curvature` (radius, degree, share), every
+    query's K and E depend on the samples and on that query alone: a map may split its queries into chunks
+    after planning on all of them. Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     _check(samples, at, (sigma_pos, H), radius, degree, model)
