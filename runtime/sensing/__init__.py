@@ -3,7 +3,8 @@
 Pure NumPy/SciPy on arrays; nothing here knows the field, the swarm or the generated code."""
 
 from .calibration import calibration, relative_error, scaled_error
-from .jet import DEGREES, MODELS, JetEstimate, JetPlan, Progress, choose, jet_curvature, plan
+from .jet import DEGREES, MODELS, JetEstimate, Progress, choose, jet_curvature
+from .planning import JetPlan, plan
 
 __all__ = [
     "DEGREES",

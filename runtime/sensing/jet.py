@@ -28,9 +28,6 @@ ROUNDOFF = 16.0  # the round-off floor: ROUNDOFF·eps·(1 + max|x|) of noise on 
 SHARE_CELLS = 2.0  # queries share centre jets only in cells at least two sample spacings wide (fewer centres
 SHARE_DEGREE = 3  # than queries), and only a jet whose K varies over the ball (a quadric's K is one number),
 SHARE_BIAS = 0.02  # in cells half as wide when the chosen (R, D)'s predicted bias² exceeds 2 % of its variance
-# ... or, for a plan's refined (R, D), its variance: at the least bias² + variance the bias² is ~3/4 of the
-# variance by construction, and cells a quarter of R wide were measured as accurate there (docs/sensing.md)
-SHARE_BIAS_FINE = 1.0
 
 
 @dataclass(frozen=True)
@@ -62,7 +59,6 @@ class FixedFit:
 
 Progress = Callable[[int, int], None]  # progress(done, total) as a jet's fits advance
 
-COVER_STRIDE = 1000  # strided queries (besides the outermost) a refined radius must keep covered
 EVAL_BLOCK = 4096  # (query, centre) pairs evaluated per batch: the gathered [n, 28, 28] matrices stay ~25 MB
 
 
@@ -142,7 +138,7 @@ def _own_balls(
     return FixedFit(K, bias, var, var_bias, n)
 
 
-def _probe(
+def probe(
     nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], noise: tuple[float, float, str]
 ) -> list[FixedFit]:
     """Every degree's K and error parts at the probe points ``at``, each on its own ball of radius R."""
@@ -183,7 +179,7 @@ def choose(
         use = [j for j, D in enumerate(degrees) if radius is not None or select.usable(R, h, D, len(nb.samples))]
         if not use:
             continue
-        fits = _probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
+        fits = probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
         for j, f in zip(use, fits, strict=True):
             parts[i, j] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
             mse[i, j] = parts[i, j].sum()
@@ -195,113 +191,7 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
-@dataclass(frozen=True)
-class JetPlan:
-    """The (R, D) and centre sharing a jet uses on every query (:func:`plan`), the predicted mean bias² and
-    variance at that R over the probes, and the coarse choice it refined (``coarse``: :func:`choose`'s)."""
-
-    radius: float
-    degree: int
-    share: float
-    bias2: float
-    var: float
-    coarse: select.Choice | None = None
-
-
-def refine(
-    nb: Neighbours,
-    at: np.ndarray,
-    coarse: select.Choice,
-    noise: tuple[float, float, str],
-    floor: float,
-    h: float,
-    degrees: tuple[int, ...] = DEGREES,
-) -> tuple[float, int, float, float]:
-    """(R, D) on the fine ladder around the coarse choice (select.FINE × its radius, every degree of
-    ``degrees``, each probe of select.FINE_PROBES on a ball of its own) of least predicted β_D²R^(2p) +
-    mean Var K, β_D² from the differences across radii (select.cross_radius_bias); returns (R, D, bias²,
-    var) there. The coarse choice stands where no degree has a usable pair of radii."""
-    radii = coarse.radius * select.FINE
-    radii = radii[[select.usable(R, h, min(degrees), len(nb.samples)) for R in radii]]
-    probes = at[np.unique(np.linspace(0, len(at) - 1, min(select.FINE_PROBES, len(at))).astype(int))]
-    noisy = (float(np.hypot(noise[0], floor)), float(np.hypot(noise[1], floor)), noise[2])
-    K = np.full((len(degrees), len(radii), len(probes)), np.nan)
-    var = np.full_like(K, np.nan)
-    for k, R in enumerate(radii):
-        use = [j for j, D in enumerate(degrees) if select.usable(R, h, D, len(nb.samples))]
-        if use:
-            for j, f in zip(use, _probe(nb, probes, float(R), tuple(degrees[j] for j in use), noisy), strict=True):
-                K[j, k], var[j, k] = f.K, f.var
-    best = (coarse.radius, coarse.degree, coarse.bias2, coarse.var)
-    mse = np.inf
-    for j, D in enumerate(degrees):
-        rows = np.nonzero(np.isfinite(K[j]).any(axis=1))[0]
-        fine = np.all(np.isfinite(K[j, rows]) & np.isfinite(var[j, rows]), axis=0)
-        if len(rows) <= select.FINE_GAP or fine.sum() < 8:
-            continue
-        # the TRIM share of probes with the smallest variance: edge points, with half a ball, would decide
-        keep = fine & (var[j, rows[0]] <= np.quantile(var[j, rows[0]][fine], select.TRIM))
-        beta2 = select.cross_radius_bias(radii[rows], K[j][rows][:, keep], var[j][rows][:, keep], select.bias_power(D))
-        if not np.isfinite(beta2):
-            continue
-        b2 = beta2 * radii[rows] ** (2 * select.bias_power(D))
-        v = np.mean(var[j][rows][:, keep], axis=1)
-        m = int(np.argmin(np.where(_covers(nb, at, radii[rows], coarse.radius, D), b2 + v, np.inf)))
-        if b2[m] + v[m] < mse:
-            mse, best = b2[m] + v[m], (float(radii[rows[m]]), D, float(b2[m]), float(v[m]))
-    return best
-
-
-def _covers(nb: Neighbours, at: np.ndarray, radii: np.ndarray, R0: float, D: int) -> np.ndarray:
-    """Whether each radius leaves no more queries without enough samples for the jet and its bias jet than
-    R0 does, counted on the outermost queries (a smaller ball drops a map's corner cells first, where no
-    probe sits) and COVER_STRIDE more, evenly strided."""
-    xy = at[:, :2]
-    rim = np.any((xy == xy.min(axis=0)) | (xy == xy.max(axis=0)), axis=1)  # the outermost queries, and a stride
-    check = at[rim | (np.arange(len(at)) % max(1, len(at) // COVER_STRIDE) == 0)]
-    need = fit.n_terms(D + BIAS_STEP)
-    lost0 = int(np.sum(nb.counts(check, R0) < need)) if np.any(radii < R0) else 0
-    return np.array([R >= R0 or int(np.sum(nb.counts(check, float(R)) < need)) <= lost0 for R in radii])
-
-
-def plan(
-    samples: np.ndarray,
-    at: np.ndarray,
-    sigma_pos: float,
-    sigma_height: float | None = None,
-    radius: float | None = None,
-    degree: int | None = None,
-    model: str = "ambient",
-    share: float = 0.25,
-) -> JetPlan:
-    """The (R, D) and sharing for :func:`jet_curvature` on these samples and queries, chosen once for every
-    query: :func:`choose`'s coarse (R, D), then (R, D) refined on a finer ladder of radii around it by the
-    bias measured across radii (:func:`refine`) unless the radius is given; a given ``radius`` or ``degree``
-    is kept. The sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance
-    (SHARE_BIAS_FINE for a refined choice). Given to :func:`jet_curvature` (radius, degree, share), every
-    query's K and E depend on the samples and on that query alone: a map may split its queries into chunks
-    after planning on all of them. Raises InputError on unusable input."""
-    samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
-    H = sigma_pos if sigma_height is None else sigma_height
-    _check(samples, at, (sigma_pos, H), radius, degree, model)
-    nb = Neighbours(samples, chart=at.shape[1] == 2)
-    floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
-    noise = (float(sigma_pos), float(H), model)
-    if radius is not None and degree is not None:
-        return JetPlan(float(radius), int(degree), share, float("nan"), float("nan"))
-    h = select.spacing(samples, nb.chart)
-    c = choose(nb, at, noise, floor, radius, degree, h=h)
-    R, D, b2, var = c.radius, c.degree, c.bias2, c.var
-    limit = SHARE_BIAS
-    if radius is None:
-        R, D, b2, var = refine(nb, at, c, noise, floor, h, DEGREES if degree is None else (degree,))
-        limit = SHARE_BIAS_FINE
-    if not b2 <= limit * var:
-        share = share / 2  # off-centre jets are more biased: finer cells
-    return JetPlan(float(R), int(D), share, float(b2), float(var), c)
-
-
-def _check(
+def check_input(
     samples: np.ndarray,
     at: np.ndarray,
     sigmas: tuple[float, float],
@@ -337,6 +227,7 @@ def jet_curvature(
     model: str = "ambient",
     share: float = 0.25,
     progress: Progress | None = None,
+    bias_prior: float | None = None,
 ) -> JetEstimate:
     """K at every query point ``at`` ([Q, 3] measured points, or [Q, 2] chart points: K of the fitted surface
     above them) from the measured ``samples`` [M, 3] (x, y, height) within the jet's radius, with its error
@@ -347,11 +238,12 @@ def jet_curvature(
     that where the bias is a visible part of the predicted error) spans at least SHARE_CELLS sample spacings,
     the jets are fitted at the centres of a grid of such cells and each query blends its four centres'
     (0: every query fits its own ball). ``progress(done, total)``, when given, is called as the fits advance
-    (units: balls fitted, then queries evaluated; ``done == total`` at the end). Raises InputError on
-    unusable input."""
+    (units: balls fitted, then queries evaluated; ``done == total`` at the end). ``bias_prior``: a mean
+    bias² measured apart from the bias estimate (a plan's ``prior``), so that E takes
+    :func:`shrunk_bias_squared` instead of :func:`bias_squared`. Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
-    _check(samples, at, (sigma_pos, H), radius, degree, model)
+    check_input(samples, at, (sigma_pos, H), radius, degree, model)
     nb = Neighbours(samples, chart=at.shape[1] == 2)
     floor = ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)
@@ -364,13 +256,19 @@ def jet_curvature(
             share = share / 2  # off-centre jets are more biased: finer cells
     if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
         share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
-    return estimate(fixed_fit(nb, at, R, D, noise, floor, share, progress), float(R), int(D))
+    f = fixed_fit(nb, at, R, D, noise, floor, share, progress)
+    if bias_prior is None or not np.isfinite(bias_prior):
+        return estimate(f, float(R), int(D))
+    return _with_bias(f, float(R), int(D), shrunk_bias_squared(f.bias, f.var_bias, float(bias_prior)))
 
 
 def estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
     """The estimate of a fit, every jet's (this one's and the lattice jet's): E = √(bias² + std²) with bias²
     from :func:`bias_squared`, the radius and degree repeated per point."""
-    bias2 = bias_squared(f.bias, f.var_bias)
+    return _with_bias(f, radius, degree, bias_squared(f.bias, f.var_bias))
+
+
+def _with_bias(f: FixedFit, radius: float, degree: int, bias2: np.ndarray) -> JetEstimate:
     return JetEstimate(
         K=f.K,
         E=np.sqrt(bias2 + f.var),
@@ -392,3 +290,15 @@ def bias_squared(bias: np.ndarray, var_bias: np.ndarray) -> np.ndarray:
     "Calibration")."""
     del var_bias  # kept in the signature: every jet passes its bias estimate's noise
     return np.asarray(np.where(np.isfinite(bias), np.asarray(bias, dtype=float) ** 2, np.nan))
+
+
+def shrunk_bias_squared(bias: np.ndarray, var_bias: np.ndarray, prior: float) -> np.ndarray:
+    """The bias² that enters E given a prior mean bias² τ² = ``prior`` measured apart from b̂ (across radii,
+    planning.refine): E[b² | b̂] = λ²b̂² + λ·Var b̂, λ = τ²/(τ² + Var b̂), for b ~ N(0, τ²) and b̂ = b + m,
+    m ~ N(0, Var b̂). Where b̂ is mostly its own noise (Var b̂ ≫ τ²) this is about τ², not b̂² (which carries
+    Var b̂, 3–8 × Var K); where the bias is well measured (Var b̂ ≪ τ², as at σ = 0) it is b̂². The prior is
+    what b̂²'s own rule lacks (docs/sensing.md, "Calibration"): a mean bias² whose noise is not Var b̂."""
+    b = np.asarray(bias, dtype=float)
+    w = np.asarray(var_bias, dtype=float)
+    lam = prior / np.maximum(prior + w, 1e-300) if prior > 0 else np.zeros_like(w)
+    return np.asarray(np.where(np.isfinite(b), lam**2 * b**2 + lam * w, np.nan))
