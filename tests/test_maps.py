@@ -238,9 +238,7 @@ def test_the_maps_jet_is_the_library_on_the_pooled_samples(golden_copy, tmp_path
     assert len(pooled) == s["estimators"]["jet"]["points"] == s["jet"]["samples"]
     at = cells(z["x"], z["y"])
     chosen = jet_plan(pooled, at, 1e-4, 3e-5)  # the map's one global step, on every cell
-    est = jet_curvature(
-        pooled, at, 1e-4, 3e-5, chosen.radius, chosen.degree, "surface", chosen.share, bias_prior=chosen.prior
-    )
+    est = jet_curvature(pooled, at, 1e-4, 3e-5, chosen.radius, chosen.degree, "surface", chosen.share)
     shape = z["K"].shape
     assert np.array_equal(z["K_jet"], est.K.reshape(shape), equal_nan=True)
     assert np.array_equal(z["E_jet"], est.E.reshape(shape), equal_nan=True)

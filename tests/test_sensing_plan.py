@@ -60,12 +60,10 @@ def test_a_planned_query_does_not_depend_on_the_others() -> None:
     X, Y = np.meshgrid(g, g)
     at = np.column_stack([X.ravel(), Y.ravel()])
     chosen = plan(pooled, at, 1e-3, 1e-3, model="surface")
-    assert isinstance(chosen, JetPlan) and chosen.coarse is not None and chosen.prior is not None
+    assert isinstance(chosen, JetPlan) and chosen.coarse is not None
 
     def call(q: np.ndarray):
-        return jet_curvature(
-            pooled, q, 1e-3, 1e-3, chosen.radius, chosen.degree, "surface", chosen.share, bias_prior=chosen.prior
-        )
+        return jet_curvature(pooled, q, 1e-3, 1e-3, chosen.radius, chosen.degree, "surface", chosen.share)
 
     whole = call(at)
     for chunk in (slice(0, 100), slice(100, 333), slice(333, None)):

@@ -66,7 +66,7 @@ def jet_call(
 ) -> JetEstimate:
     """The library call the map makes, and nothing more: K of the surface fitted to ``pooled`` above each
     chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height), at
-    the (R, D), sharing and bias prior of ``chosen`` (:func:`jet_plan` on ``at`` when not given)."""
+    the (R, D) and sharing of ``chosen`` (:func:`jet_plan` on ``at`` when not given)."""
     p = chosen or jet_plan(pooled, at, sigma_pos, sigma_height, radius, degree)
     return jet_curvature(
         pooled,
@@ -78,7 +78,6 @@ def jet_call(
         model=MODEL,
         share=p.share,
         progress=progress,
-        bias_prior=p.prior,
     )
 
 

@@ -227,7 +227,6 @@ def jet_curvature(
     model: str = "ambient",
     share: float = 0.25,
     progress: Progress | None = None,
-    bias_prior: float | None = None,
 ) -> JetEstimate:
     """K at every query point ``at`` ([Q, 3] measured points, or [Q, 2] chart points: K of the fitted surface
     above them) from the measured ``samples`` [M, 3] (x, y, height) within the jet's radius, with its error
@@ -238,9 +237,8 @@ def jet_curvature(
     that where the bias is a visible part of the predicted error) spans at least SHARE_CELLS sample spacings,
     the jets are fitted at the centres of a grid of such cells and each query blends its four centres'
     (0: every query fits its own ball). ``progress(done, total)``, when given, is called as the fits advance
-    (units: balls fitted, then queries evaluated; ``done == total`` at the end). ``bias_prior``: a mean
-    bias² measured apart from the bias estimate (a plan's ``prior``), so that E takes
-    :func:`shrunk_bias_squared` instead of :func:`bias_squared`. Raises InputError on unusable input."""
+    (units: balls fitted, then queries evaluated; ``done == total`` at the end). Raises InputError on
+    unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     check_input(samples, at, (sigma_pos, H), radius, degree, model)
@@ -256,19 +254,13 @@ def jet_curvature(
             share = share / 2  # off-centre jets are more biased: finer cells
     if D < SHARE_DEGREE or share * R < SHARE_CELLS * h:
         share = 0.0  # a cell would hold a query or two, or a quadric's K is one number: every query its own ball
-    f = fixed_fit(nb, at, R, D, noise, floor, share, progress)
-    if bias_prior is None or not np.isfinite(bias_prior):
-        return estimate(f, float(R), int(D))
-    return _with_bias(f, float(R), int(D), shrunk_bias_squared(f.bias, f.var_bias, float(bias_prior)))
+    return estimate(fixed_fit(nb, at, R, D, noise, floor, share, progress), float(R), int(D))
 
 
 def estimate(f: FixedFit, radius: float, degree: int) -> JetEstimate:
     """The estimate of a fit, every jet's (this one's and the lattice jet's): E = √(bias² + std²) with bias²
     from :func:`bias_squared`, the radius and degree repeated per point."""
-    return _with_bias(f, radius, degree, bias_squared(f.bias, f.var_bias))
-
-
-def _with_bias(f: FixedFit, radius: float, degree: int, bias2: np.ndarray) -> JetEstimate:
+    bias2 = bias_squared(f.bias, f.var_bias)
     return JetEstimate(
         K=f.K,
         E=np.sqrt(bias2 + f.var),
@@ -290,15 +282,3 @@ def bias_squared(bias: np.ndarray, var_bias: np.ndarray) -> np.ndarray:
     "Calibration")."""
     del var_bias  # kept in the signature: every jet passes its bias estimate's noise
     return np.asarray(np.where(np.isfinite(bias), np.asarray(bias, dtype=float) ** 2, np.nan))
-
-
-def shrunk_bias_squared(bias: np.ndarray, var_bias: np.ndarray, prior: float) -> np.ndarray:
-    """The bias² that enters E given a prior mean bias² τ² = ``prior`` measured apart from b̂ (across radii,
-    planning.refine): E[b² | b̂] = λ²b̂² + λ·Var b̂, λ = τ²/(τ² + Var b̂), for b ~ N(0, τ²) and b̂ = b + m,
-    m ~ N(0, Var b̂). Where b̂ is mostly its own noise (Var b̂ ≫ τ²) this is about τ², not b̂² (which carries
-    Var b̂, 3–8 × Var K); where the bias is well measured (Var b̂ ≪ τ², as at σ = 0) it is b̂². The prior is
-    what b̂²'s own rule lacks (docs/sensing.md, "Calibration"): a mean bias² whose noise is not Var b̂."""
-    b = np.asarray(bias, dtype=float)
-    w = np.asarray(var_bias, dtype=float)
-    lam = prior / np.maximum(prior + w, 1e-300) if prior > 0 else np.zeros_like(w)
-    return np.asarray(np.where(np.isfinite(b), lam**2 * b**2 + lam * w, np.nan))

@@ -21,9 +21,7 @@ COVER_STRIDE = 1000  # strided queries (besides the outermost) a refined radius 
 @dataclass(frozen=True)
 class JetPlan:
     """The (R, D) and centre sharing a jet uses on every query (:func:`plan`), the predicted mean bias² and
-    variance at that R over the probes, the coarse choice it refined (``coarse``: jet.choose's) and, when
-    refined, the mean bias² measured across radii as the prior of E's bias part (``prior``, for
-    jet_curvature's ``bias_prior``; None when the radius was given)."""
+    variance at that R over the probes, and the coarse choice it refined (``coarse``: jet.choose's)."""
 
     radius: float
     degree: int
@@ -31,7 +29,6 @@ class JetPlan:
     bias2: float
     var: float
     coarse: select.Choice | None = None
-    prior: float | None = None
 
 
 def refine(
@@ -104,10 +101,9 @@ def plan(
     query: jet.choose's coarse (R, D), then (R, D) refined on a finer ladder of radii around it by the
     bias measured across radii (:func:`refine`) unless the radius is given; a given ``radius`` or ``degree``
     is kept. The sharing is ``share``, halved where the predicted bias² exceeds SHARE_BIAS of the variance
-    (SHARE_BIAS_FINE for a refined choice). Given to jet.jet_curvature (radius, degree, share and the
-    ``prior`` as its ``bias_prior``), every query's K and E depend on the samples and on that query alone:
-    a map may split its queries into chunks after planning on all of them. Raises InputError on unusable
-    input."""
+    (SHARE_BIAS_FINE for a refined choice). Given to jet.jet_curvature (radius, degree, share), every
+    query's K and E depend on the samples and on that query alone: a map may split its queries into chunks
+    after planning on all of them. Raises InputError on unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     jet.check_input(samples, at, (sigma_pos, H), radius, degree, model)
@@ -125,4 +121,4 @@ def plan(
         limit = SHARE_BIAS_FINE
     if not b2 <= limit * var:
         share = share / 2  # off-centre jets are more biased: finer cells
-    return JetPlan(float(R), int(D), share, float(b2), float(var), c, float(b2) if radius is None else None)
+    return JetPlan(float(R), int(D), share, float(b2), float(var), c)
