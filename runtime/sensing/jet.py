@@ -141,7 +141,7 @@ def _own_balls(
     return FixedFit(K, bias, var, var_bias, n)
 
 
-def _probe(
+def probe(
     nb: Neighbours, at: np.ndarray, R: float, degrees: tuple[int, ...], noise: tuple[float, float, str]
 ) -> list[FixedFit]:
     """Every degree's K and error parts at the probe points ``at``, each on its own ball of radius R."""
@@ -182,7 +182,7 @@ def choose(
         use = [j for j, D in enumerate(degrees) if radius is not None or select.usable(R, h, D, len(nb.samples))]
         if not use:
             continue
-        fits = _probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
+        fits = probe(nb, probes, R, tuple(degrees[j] for j in use), noisy)
         for j, f in zip(use, fits, strict=True):
             parts[i, j] = select.predicted_mse(f.K, f.bias, f.var, f.var_bias)
             mse[i, j] = parts[i, j].sum()
@@ -194,7 +194,7 @@ def choose(
     return select.Choice(float(radii[best[0]]), int(degrees[best[1]]), radii, degrees, mse, float(b2), float(var))
 
 
-def _check(
+def check_input(
     samples: np.ndarray,
     at: np.ndarray,
     sigmas: tuple[float, float],
@@ -244,7 +244,7 @@ def jet_curvature(
     unusable input."""
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
-    _check(samples, at, (sigma_pos, H), radius, degree, model)
+    check_input(samples, at, (sigma_pos, H), radius, degree, model)
     from .neighbours import Neighbours
 
     nb = Neighbours(samples, chart=at.shape[1] == 2)
