@@ -5,11 +5,14 @@ query's K and E depend on the samples and on that query alone."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import fit, jet, select
-from .neighbours import Neighbours
+
+if TYPE_CHECKING:  # SciPy's k-d tree loads only when a plan is made (a run's lattice jet never needs it)
+    from .neighbours import Neighbours
 
 # A refined (R, D) halves its cells only where its bias² exceeds its variance: at the least bias² + variance
 # the bias² is ~3/4 of the variance by construction, and cells a quarter of R wide were measured as accurate
@@ -107,6 +110,8 @@ def plan(
     samples, at = np.asarray(samples, dtype=float), np.asarray(at, dtype=float)
     H = sigma_pos if sigma_height is None else sigma_height
     jet.check_input(samples, at, (sigma_pos, H), radius, degree, model)
+    from .neighbours import Neighbours
+
     nb = Neighbours(samples, chart=at.shape[1] == 2)
     floor = jet.ROUNDOFF * fit.EPS * (1.0 + float(np.max(np.abs(samples), initial=0.0)))
     noise = (float(sigma_pos), float(H), model)
