@@ -324,6 +324,14 @@ def _cluster(workers: int | None, address: Address | None, timeout: float) -> It
                     cluster.close()
 
 
+@contextmanager
+def cluster_client(scheduler: str, timeout: float = CONNECT_SECONDS) -> Iterator[Any]:
+    """A Dask client of the running cluster at ``scheduler`` (``tcp://host:port``), with Dask quiet and the
+    engine's settings on, for work that is no run of a folder (the map's jet blocks); closed on the way out."""
+    with _cluster(None, parse_scheduler(scheduler), timeout) as (client, _):
+        yield client
+
+
 def _local_cluster(
     runs: Iterable[Run[C]], total: int | None, task: Task[C, R], workers: int | None, libs: dict[Path, Backend]
 ) -> Generator[tuple[Run[C], Outcome[R]], None, None]:

@@ -106,10 +106,16 @@ def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.
 
 
 def assemble(
-    lib: Backend, cfg: MapConfig, results: list[PassResult], progress: bool = False
+    lib: Backend,
+    cfg: MapConfig,
+    results: list[PassResult],
+    progress: bool = False,
+    workers: int | None = 0,
+    scheduler: str | None = None,
 ) -> tuple[dict[str, np.ndarray], MapErrors]:
     """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), the
-    jet's K and error bar from every pass's samples pooled, and each method's errors against K."""
+    jet's K and error bar from every pass's samples pooled (its blocks on ``workers`` or the cluster at
+    ``scheduler``, as the passes), and each method's errors against K."""
     gx, gy = cfg.region.grid(cfg.grid)
     X, Y = np.meshgrid(gx, gy)
     K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
@@ -125,6 +131,8 @@ def assemble(
         cfg.jet_radius,
         cfg.jet_degree,
         progress=progress,
+        workers=workers,
+        scheduler=scheduler,
     )
     for name in [*cfg.methods(), "mesh"]:
         if name == JET:
@@ -198,7 +206,7 @@ def curvature_map(
     def body(tmp: Path) -> str | None:
         t0 = time.perf_counter()
         results = run_passes(lib, runs, cfg.pass_methods(), workers, scheduler, progress)
-        arrays, errors = assemble(lib, cfg, results, progress)
+        arrays, errors = assemble(lib, cfg, results, progress, workers, scheduler)
         reason = no_estimate_reason(cfg, arrays, errors)
         status = "no_estimate" if reason else "ok"
         done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0, status=status, reason=reason))

@@ -1,20 +1,31 @@
 """The map's ``jet``: K and its error bar at every grid cell straight from the pooled measured samples of every
-pass (docs/maps.md), by the jet library (geoswarm.runtime.sensing) with the map's declared noise."""
+pass (docs/maps.md), by the jet library (geoswarm.runtime.sensing) with the map's declared noise.
+
+The radius and degree are chosen once over every cell; then the library runs on fixed blocks of grid rows
+(:func:`~.parallel.row_blocks`), here or on workers (:mod:`.parallel`): a cell's K depends on its block (the
+library batches its balls), never on where the block ran, so the map is byte-identical on any workers."""
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from geoswarm.runtime.sensing import JetEstimate, Progress, jet_curvature
+from geoswarm.runtime.sensing import JetEstimate, Progress, choose, jet_curvature
+from geoswarm.runtime.sensing import jet as jetlib
+from geoswarm.runtime.sensing.fit import EPS
+from geoswarm.runtime.sensing.neighbours import Neighbours
 
+from .parallel import row_blocks, run_blocks
 from .results import JetChoice
 
 # A pass reads its height at the measured chart point (passes.py): chart noise slides a sample along the
 # surface, the height's own noise moves it off. That is the library's "surface" model.
 MODEL = "surface"
+JET_BLOCK = 4096  # cells per block of the jet: a 200² grid is 10 blocks, a map of <= 64² cells is one call
 
 
 @dataclass(frozen=True)
@@ -48,12 +59,51 @@ def jet_call(
     radius: float | None = None,
     degree: int | None = None,
     progress: Progress | None = None,
+    share: float | None = None,
 ) -> JetEstimate:
     """The library call the map makes, and nothing more: K of the surface fitted to ``pooled`` above each
-    chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height)."""
+    chart query ``at``, with the declared noise (``sigma_pos`` on x, y; ``sigma_height`` on the height);
+    ``share``: the library's cell size for shared centre jets (None: its default)."""
+    more = {} if share is None else {"share": share}
     return jet_curvature(
-        pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL, progress=progress
+        pooled, at, sigma_pos, sigma_height, radius=radius, degree=degree, model=MODEL, progress=progress, **more
     )
+
+
+@dataclass(frozen=True)
+class JetPlan:
+    """What every block of the map's jet is given: the radius, degree and share-cell size, chosen once over
+    every cell (the library's choice probes all the queries), and the declared noise."""
+
+    radius: float
+    degree: int
+    share: float
+    sigmas: tuple[float, float]
+
+
+def plan_jet(
+    pooled: np.ndarray, at: np.ndarray, sigmas: tuple[float, float], radius: float | None, degree: int | None
+) -> JetPlan:
+    """The library's global step, taken once before the cells are split: its (R, D) choice on probes over
+    every query ``at`` (:func:`~geoswarm.runtime.sensing.choose`) and the finer share cells it takes when the
+    chosen jet's predicted bias is a visible part of its error, exactly as one :func:`jet_curvature` call
+    makes them; a given ``radius`` or ``degree`` is kept."""
+    share = float(inspect.signature(jet_curvature).parameters["share"].default)
+    if radius is not None and degree is not None:
+        return JetPlan(float(radius), int(degree), share, sigmas)
+    floor = jetlib.ROUNDOFF * EPS * (1.0 + float(np.max(np.abs(pooled), initial=0.0)))
+    c = choose(Neighbours(pooled, chart=True), at, (float(sigmas[0]), float(sigmas[1]), MODEL), floor, radius, degree)
+    if not c.bias2 <= jetlib.SHARE_BIAS * c.var:
+        share = share / 2
+    return JetPlan(c.radius, c.degree, share, sigmas)
+
+
+def jet_block(at: np.ndarray, shared: tuple[np.ndarray, JetPlan]) -> tuple[np.ndarray, np.ndarray]:
+    """K and E of one block of cells ``at`` from the pooled samples and the plan (``shared``: what every
+    block receives once), by the library call with the plan's radius, degree and share cells."""
+    pooled, p = shared
+    est = jet_call(pooled, at, p.sigmas[0], p.sigmas[1], p.radius, p.degree, share=p.share)
+    return est.K, est.E
 
 
 def jet_map(
@@ -64,10 +114,13 @@ def jet_map(
     radius: float | None = None,
     degree: int | None = None,
     progress: bool = False,
+    workers: int | None = 0,
+    scheduler: str | None = None,
 ) -> JetMap:
     """K and E at every cell of ``gx × gy`` from every pass's measured ``samples`` pooled (a pure function of
-    the samples: whatever pass a sample came from, it counts in every ball it falls in); ``progress``: a bar
-    over the jet's fits (silent off a terminal, as every bar)."""
+    the samples: whatever pass a sample came from, it counts in every ball it falls in), the cells in blocks
+    of JET_BLOCK here or on workers (:func:`~.parallel.run_blocks`: ``workers``, ``scheduler``), the same
+    bytes either way; ``progress``: a bar over the blocks (silent off a terminal, as every bar)."""
     pooled = pool(samples)
     shape = (len(gy), len(gx))
     if len(pooled) == 0:
@@ -76,14 +129,15 @@ def jet_map(
     from geoswarm.runtime.progress import bar  # tqdm only when a map is made
 
     t0 = time.process_time()
-    with bar(100, "jet", progress, unit="%") as pb:
-
-        def tick(done: int, total: int) -> None:
-            pb.update(max(100 * done // max(total, 1) - pb.n, 0))
-
-        est = jet_call(pooled, cells(gx, gy), sigmas[0], sigmas[1], radius, degree, tick)
-    cpu = time.process_time() - t0
-    covered = np.isfinite(est.K) & np.isfinite(est.E)  # a cell is covered only with its error bar
-    K, E = np.where(covered, est.K, np.nan), np.where(covered, est.E, np.nan)
-    choice = JetChoice(float(est.radius[0]), int(est.degree[0]), len(pooled), MODEL, cpu)
+    at = cells(gx, gy)
+    plan = plan_jet(pooled, at, sigmas, radius, degree)
+    jobs = [at[a:b] for a, b in row_blocks(shape, JET_BLOCK)]
+    shared: Any = (pooled, plan)
+    with bar(len(jobs), "jet", progress, unit="block") as pb:
+        done = run_blocks(jet_block, jobs, shared, workers, scheduler, "the map's jet", pb.update)
+    cpu = time.process_time() - t0 + sum(d.cpu_s for d in done if d.elsewhere)  # the workers' CPU too
+    K, E = (np.concatenate([d.value[i] for d in done]) for i in (0, 1))
+    covered = np.isfinite(K) & np.isfinite(E)  # a cell is covered only with its error bar
+    K, E = np.where(covered, K, np.nan), np.where(covered, E, np.nan)
+    choice = JetChoice(plan.radius, plan.degree, len(pooled), MODEL, cpu)
     return JetMap(K=K.reshape(shape), E=E.reshape(shape), choice=choice)
