@@ -1,0 +1,112 @@
+"""The map's jet on workers: fixed blocks of grid rows, the same bytes here, on forked processes, on threads and
+on a running cluster; the choice made once; the engine's rule (too little work runs here, says so)."""
+
+import numpy as np
+import pytest
+
+from geoswarm.runtime import engine
+from geoswarm.runtime.maps import parallel, pooled
+from geoswarm.runtime.maps.parallel import row_blocks, run_blocks
+from geoswarm.runtime.maps.pooled import cells, jet_block, jet_map, plan_jet
+from geoswarm.runtime.sensing import jet as jetlib
+from geoswarm.runtime.sensing import jet_curvature, select
+
+GX, GY = np.linspace(-1.8, 1.8, 36), np.linspace(-1.6, 1.6, 30)
+
+
+def samples(sigma=0.0, n=8000, seed=0):
+    """Scattered samples of sin(x/2) + cos(y/2) on [-2, 2]², their chart points and heights noisy by sigma."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-2, 2, (n, 2))
+    z = np.sin(xy[:, 0] / 2) + np.cos(xy[:, 1] / 2)
+    return np.column_stack([xy + sigma * rng.standard_normal(xy.shape), z + sigma * rng.standard_normal(n)])
+
+
+def same(a, b):
+    return a.tobytes() == b.tobytes()
+
+
+def test_row_blocks_are_whole_rows_of_the_grid_and_cover_it_once():
+    assert row_blocks((30, 36), 200) == [(36 * r, min(36 * (r + 5), 30 * 36)) for r in range(0, 30, 5)]
+    assert row_blocks((30, 36), 10) == [(36 * r, 36 * (r + 1)) for r in range(30)]  # at least a row
+    assert row_blocks((30, 36), 10**6) == [(0, 30 * 36)]
+
+
+@pytest.mark.parametrize("sigma", [0.0, 1e-3])
+def test_one_block_is_one_library_call_with_the_choice_made_once(sigma, monkeypatch):
+    """A grid within one block is exactly today's single library call; the plan is the library's own choice
+    (radius, degree and the share cells, halved when the bias shows: at sigma = 1e-3 the centres are
+    shared, at 0 every cell has its own ball)."""
+    pts = samples(sigma)
+    at = cells(GX, GY)
+    plan = plan_jet(pts, at, (sigma, sigma), None, None)
+    shared = plan.share * plan.radius >= jetlib.SHARE_CELLS * select.spacing(pts, True)
+    assert shared == (sigma > 0)
+    one = jet_curvature(pts, at, sigma, sigma, model=pooled.MODEL)
+    assert (plan.radius, plan.degree) == (one.radius[0], one.degree[0])
+    K, E = jet_block(at, (pts, plan))
+    assert same(K, one.K) and same(E, one.E)
+    got = jet_map([pts], GX, GY, (sigma, sigma))
+    covered = np.isfinite(one.K) & np.isfinite(one.E)
+    assert same(got.K.ravel(), np.where(covered, one.K, np.nan)) and got.choice.radius == one.radius[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["processes", "threads"])
+def test_the_blocks_give_the_same_bytes_here_and_on_two_workers(kind, monkeypatch, capsys):
+    """Many blocks (a few grid rows each), here and on two local workers, in whatever order they finish:
+    byte-identical K and E; each block is the library call on its cells with the plan's radius, degree
+    and share cells."""
+    monkeypatch.setenv(engine.KIND_ENV, kind)
+    monkeypatch.setattr(pooled, "JET_BLOCK", 150)
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)
+    pts = samples(1e-3)
+    here = jet_map([pts], GX, GY, (1e-3, 1e-3))
+    there = jet_map([pts], GX, GY, (1e-3, 1e-3), workers=2)
+    assert same(here.K, there.K) and same(here.E, there.E)
+    assert capsys.readouterr().err == ""  # it ran on the workers
+    plan = plan_jet(pts, cells(GX, GY), (1e-3, 1e-3), None, None)
+    at = cells(GX, GY)
+    blocks = [
+        jet_curvature(pts, at[a:b], 1e-3, 1e-3, plan.radius, plan.degree, pooled.MODEL, plan.share)
+        for a, b in row_blocks((len(GY), len(GX)), 150)
+    ]
+    K = np.concatenate([b.K for b in blocks])
+    ok = np.isfinite(K) & np.isfinite(np.concatenate([b.E for b in blocks]))
+    assert same(here.K.ravel(), np.where(ok, K, np.nan))
+    # another blocking differs from it in round-off only (the library batches its balls)
+    one = jet_curvature(pts, at, 1e-3, 1e-3, model=pooled.MODEL).K
+    assert np.allclose(K, one, rtol=1e-9, atol=1e-12, equal_nan=True)
+    assert there.choice.cpu_s > 0
+
+
+def job(x, shared):
+    return x * shared
+
+
+def test_run_blocks_keeps_the_order_and_runs_too_little_work_here_with_one_note(monkeypatch, capsys):
+    assert [d.value for d in run_blocks(job, [1, 2, 3], 10)] == [10, 20, 30]
+    assert capsys.readouterr().err == ""
+    got = run_blocks(job, [1, 2, 3], 10, workers=2, what="the test's jobs")
+    assert [d.value for d in got] == [10, 20, 30] and not any(d.elsewhere for d in got)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the test's jobs: 3 block(s)" in err and "serially" in err
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)
+    got = run_blocks(job, list(range(8)), 3, workers=2)
+    assert [d.value for d in got] == [3 * i for i in range(8)]
+    assert not got[0].elsewhere and all(d.elsewhere for d in got[1:])  # the first one is timed here
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_the_blocks_give_the_same_bytes_on_a_running_cluster(monkeypatch):
+    """A real Dask cluster on 127.0.0.1: the samples and the plan scattered to every worker once, every block
+    (the first too) run there, the same bytes as here."""
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(pooled, "JET_BLOCK", 300)
+    pts = samples(1e-3)
+    here = jet_map([pts], GX, GY, (1e-3, 1e-3))
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cl:
+        there = jet_map([pts], GX, GY, (1e-3, 1e-3), scheduler=cl.scheduler_address)
+    assert same(here.K, there.K) and same(here.E, there.E)
