@@ -334,12 +334,15 @@ class FiguresIndex:
 def make_figures(
     out: str | Path, progress: bool = True, force: bool = False, workers: int = 0, scheduler: str | None = None
 ) -> FiguresIndex:
-    """Regenerate every figure into ``out``; returns the index of the figures. The grid of
-    Figs. 3–4 runs on the sweep engine (``workers`` local processes, 0 = in this process, or ``scheduler``).
+    """Regenerate every figure into ``out``; returns the index of the figures. On local ``workers`` (0: in
+    this process) every figure is a job of its own (:mod:`.jobs`); with a ``scheduler``, the figures are
+    made here and the runs of Figs. 3–4, 8 and 9 go to that cluster.
 
     The working copies of the generated folders live inside the temporary
     output folder, so a killed run leaves nothing elsewhere.
     """
+    from .jobs import ORDER, make_one, on_workers
+
     out = Path(out)
     total = 1 + 3 * 4 * 2 + 3 * 4 * 3 + 2 + 2 + 1 + 1
     with (
@@ -349,16 +352,10 @@ def make_figures(
         work = tmp / ".work"
         work.mkdir()
         libs = _golden(work)
-        figs = [
-            fig1(libs, tmp, bar),
-            fig34(libs, tmp, bar, "ts", workers, scheduler),
-            fig34(libs, tmp, bar, "d", workers, scheduler),
-            fig5(libs, tmp, bar),
-            fig6(libs, tmp, bar),
-            fig7(libs, tmp, bar),
-            fig8(libs, tmp, bar, workers, scheduler),
-            fig9(libs, tmp, bar, workers, scheduler),
-        ]
+        if workers != 0 and scheduler is None:  # local workers: whole figures on them, longest first
+            figs = on_workers(libs, tmp, work, bar, workers)
+        else:  # here, or here with the runs on the running cluster
+            figs = [make_one(name, libs, tmp, bar, workers, scheduler) for name in ORDER]
         figs = [{k: (str(out / Path(v).name) if k != "name" else v) for k, v in f.items()} for f in figs]
         shutil.rmtree(work)
         index = FiguresIndex(tuple(figs))

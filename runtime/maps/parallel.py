@@ -108,17 +108,19 @@ def run_blocks(
     workers: int | None = 0,
     scheduler: str | None = None,
     what: str = "blocks",
-    tick: Callable[[], None] | None = None,
+    tick: Callable[[Done], None] | None = None,
+    estimate_s: float | None = None,
 ) -> list[Done]:
     """``fn(job, shared)`` for every job, in order of ``jobs`` whatever order they finished in: here
     (``workers=0`` and no scheduler), on local workers (``workers`` processes, or threads: the engine's
     :func:`~geoswarm.runtime.engine.worker_kind`; None: one per core) or on the cluster at ``scheduler``
-    (``auto``: the running one, else local workers). Locally, the first job is timed here and the rest stay
-    here (one note on stderr) when they would take less than POOL_PAYS_S. ``fn`` must be module-level (it
-    travels by name); ``tick()`` is called as each job finishes."""
+    (``auto``: the running one, else local workers). Locally, the jobs stay here (one note on stderr) when
+    they would take less than POOL_PAYS_S serially: by ``estimate_s`` (the serial seconds of them all) when
+    the caller can predict it, else by the first job, timed here. ``fn`` must be module-level (it travels by
+    name); ``tick(done)`` is called as each job finishes."""
     from geoswarm.runtime import cluster
 
-    step = tick or (lambda: None)
+    step = tick or (lambda done: None)
     if scheduler == cluster.AUTO:
         scheduler = cluster.running_address()
         workers = None if scheduler is None and workers == 0 else workers
@@ -127,23 +129,28 @@ def run_blocks(
     if scheduler is None:
         if workers == 0 or not jobs:
             return [_serial(fn, job, shared, step) for job in jobs]
-        t0 = time.perf_counter()
-        out[0] = first = _serial(fn, jobs[0], shared, step)
-        one, start = time.perf_counter() - t0, 1
-        if (len(jobs) - 1) * one < POOL_PAYS_S:
+        if estimate_s is None:
+            t0 = time.perf_counter()
+            out[0] = first = _serial(fn, jobs[0], shared, step)
+            one, start = time.perf_counter() - t0, 1
+            rest = (len(jobs) - 1) * one
+        else:
+            one, rest = estimate_s / len(jobs), estimate_s
+        if rest < POOL_PAYS_S:
             print(_serial_note(what, len(jobs), one), file=sys.stderr)
-            return [first, *(_serial(fn, job, shared, step) for job in jobs[1:])]
+            done = [_serial(fn, job, shared, step) for job in jobs[start:]]
+            return [first, *done] if start else done
     with _executor(workers, scheduler, shared) as (pool, send):
         futures: dict[Future[Done], int] = {pool.submit(_call, fn, jobs[i], send): i for i in range(start, len(jobs))}
         for fut in as_completed(futures):
-            out[futures[fut]] = fut.result()
-            step()
+            out[futures[fut]] = got = fut.result()
+            step(got)
     return [d for d in out if d is not None]
 
 
-def _serial(fn: Callable[[Any, Any], Any], job: Any, shared: Any, step: Callable[[], None]) -> Done:
+def _serial(fn: Callable[[Any, Any], Any], job: Any, shared: Any, step: Callable[[Done], None]) -> Done:
     done = _call(fn, job, shared)
-    step()
+    step(done)
     return done
 
 

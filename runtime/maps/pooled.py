@@ -134,7 +134,7 @@ def jet_map(
     jobs = [at[a:b] for a, b in row_blocks(shape, JET_BLOCK)]
     shared: Any = (pooled, plan)
     with bar(len(jobs), "jet", progress, unit="block") as pb:
-        done = run_blocks(jet_block, jobs, shared, workers, scheduler, "the map's jet", pb.update)
+        done = run_blocks(jet_block, jobs, shared, workers, scheduler, "the map's jet", lambda d: pb.update())
     cpu = time.process_time() - t0 + sum(d.cpu_s for d in done if d.elsewhere)  # the workers' CPU too
     K, E = (np.concatenate([d.value[i] for d in done]) for i in (0, 1))
     covered = np.isfinite(K) & np.isfinite(E)  # a cell is covered only with its error bar
