@@ -267,3 +267,20 @@ def test_the_print_check_catches_a_crowded_figure():
     assert any("wider than a page" in p for p in problems)
     assert any("under 6.0 pt" in p for p in problems) and any("crowds" in p for p in problems)
     assert any("outside the canvas" in p for p in problems)
+
+
+@pytest.mark.slow  # every paper figure, twice
+def test_figures_on_two_local_workers_are_the_same_bytes(tmp_path, capsys):
+    """Each figure a job of its own on two forked workers, the longest first: the same index (in the order
+    of docs/cli.md) and byte-identical CSVs and PNGs as serially; no note (the work is known to pay)."""
+    from geoswarm.runtime.figures import make_figures
+
+    serial = make_figures(tmp_path / "serial", progress=False)
+    capsys.readouterr()
+    local = make_figures(tmp_path / "local", progress=False, workers=2)
+    assert "serially" not in capsys.readouterr().err
+    assert [f["name"] for f in local.figures] == [f["name"] for f in serial.figures] == NAMES
+    for f in NAMES:
+        for ext in ("csv", "png"):
+            name = f"{f}.{ext}"
+            assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name

@@ -123,6 +123,8 @@ def assemble(
     radius = 1.5 * max(cfg.d, cfg.ts)
     arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
     errors: dict[str, MethodError] = {}
+    names = [n for n in [*cfg.methods(), "mesh"] if n != JET]
+    parts = {name: per_pass(results, name) for name in names}
     jet = jet_map(
         [r.samples for r in results],
         gx,
@@ -133,16 +135,17 @@ def assemble(
         progress=progress,
         workers=workers,
         scheduler=scheduler,
+        beside=[(reconstruct_passes, (parts[n], gx, gy, radius, cfg.method)) for n in names],
     )
+    grids = dict(zip(names, jet.beside, strict=True))  # each method's reconstruction, beside the jet's blocks
     for name in [*cfg.methods(), "mesh"]:
         if name == JET:
             arrays[f"K_{JET}"], arrays[f"E_{JET}"] = jet.K, jet.E
             stats = scaled_error(jet.K, K, kmax, jet.E)
             errors[name] = MethodError(**stats, points=jet.choice.samples)
             continue
-        parts = per_pass(results, name)
-        arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
-        points = sum(int(np.isfinite(v).sum()) for _, v in parts)
+        arrays[f"K_{name}"] = grids[name]
+        points = sum(int(np.isfinite(v).sum()) for _, v in parts[name])
         errors[name] = MethodError(**scaled_error(arrays[f"K_{name}"], K, kmax), points=points)
     arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
     mesh = errors.pop("mesh")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,11 +32,12 @@ JET_BLOCK = 4096  # cells per block of the jet: a 200² grid is 10 blocks, a map
 @dataclass(frozen=True)
 class JetMap:
     """The jet on the grid: K and its error bar E [len(gy), len(gx)] (NaN where a cell's ball holds too few
-    samples), and what it used (:class:`~.results.JetChoice`)."""
+    samples), what it used (:class:`~.results.JetChoice`), and the values of the calls run beside it."""
 
     K: np.ndarray
     E: np.ndarray
     choice: JetChoice
+    beside: tuple[Any, ...] = ()
 
 
 def pool(samples: list[np.ndarray]) -> np.ndarray:
@@ -106,6 +108,16 @@ def jet_block(at: np.ndarray, shared: tuple[np.ndarray, JetPlan]) -> tuple[np.nd
     return est.K, est.E
 
 
+def grid_job(job: tuple[str, Any], shared: tuple[np.ndarray, JetPlan]) -> Any:
+    """One job of the map's grid on a worker: ``("jet", cells)``, a block of the jet (:func:`jet_block`), or
+    ``("call", (fn, args))``, a module-level ``fn(*args)`` that runs beside it (a method's reconstruction)."""
+    kind, payload = job
+    if kind == "jet":
+        return jet_block(payload, shared)
+    fn, args = payload
+    return fn(*args)
+
+
 def jet_map(
     samples: list[np.ndarray],
     gx: np.ndarray,
@@ -116,28 +128,34 @@ def jet_map(
     progress: bool = False,
     workers: int | None = 0,
     scheduler: str | None = None,
+    beside: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]] = (),
 ) -> JetMap:
     """K and E at every cell of ``gx × gy`` from every pass's measured ``samples`` pooled (a pure function of
     the samples: whatever pass a sample came from, it counts in every ball it falls in), the cells in blocks
     of JET_BLOCK here or on workers (:func:`~.parallel.run_blocks`: ``workers``, ``scheduler``), the same
-    bytes either way; ``progress``: a bar over the blocks (silent off a terminal, as every bar)."""
+    bytes either way; ``beside``: other calls ``(fn, args)`` run on the same workers (their values in
+    ``JetMap.beside``); ``progress``: a bar over the jobs (silent off a terminal, as every bar)."""
+    t0 = time.process_time()
     pooled = pool(samples)
     shape = (len(gy), len(gx))
     if len(pooled) == 0:
         nan = np.full(shape, np.nan)
-        return JetMap(nan, nan.copy(), JetChoice(float("nan"), 0, 0, MODEL, 0.0))
+        return JetMap(nan, nan.copy(), JetChoice(float("nan"), 0, 0, MODEL, 0.0), tuple(fn(*a) for fn, a in beside))
     from geoswarm.runtime.progress import bar  # tqdm only when a map is made
 
-    t0 = time.process_time()
     at = cells(gx, gy)
     plan = plan_jet(pooled, at, sigmas, radius, degree)
-    jobs = [at[a:b] for a, b in row_blocks(shape, JET_BLOCK)]
+    blocks: list[tuple[str, Any]] = [("jet", at[a:b]) for a, b in row_blocks(shape, JET_BLOCK)]
+    # the first block is timed here (the engine's rule); the longer calls go out next, the other blocks last
+    jobs = [blocks[0], *(("call", b) for b in beside), *blocks[1:]]
     shared: Any = (pooled, plan)
-    with bar(len(jobs), "jet", progress, unit="block") as pb:
-        done = run_blocks(jet_block, jobs, shared, workers, scheduler, "the map's jet", lambda d: pb.update())
-    cpu = time.process_time() - t0 + sum(d.cpu_s for d in done if d.elsewhere)  # the workers' CPU too
-    K, E = (np.concatenate([d.value[i] for d in done]) for i in (0, 1))
+    with bar(len(jobs), "jet", progress, unit="job") as pb:
+        done = run_blocks(grid_job, jobs, shared, workers, scheduler, "the map's jet", lambda d: pb.update())
+    jet = [done[0], *done[1 + len(beside) :]]
+    cpu = time.process_time() - t0 - sum(d.cpu_s for d in done if not d.elsewhere) + sum(d.cpu_s for d in jet)
+    K, E = (np.concatenate([d.value[i] for d in jet]) for i in (0, 1))
     covered = np.isfinite(K) & np.isfinite(E)  # a cell is covered only with its error bar
     K, E = np.where(covered, K, np.nan), np.where(covered, E, np.nan)
     choice = JetChoice(plan.radius, plan.degree, len(pooled), MODEL, cpu)
-    return JetMap(K=K.reshape(shape), E=E.reshape(shape), choice=choice)
+    others = tuple(d.value for d in done[1 : 1 + len(beside)])
+    return JetMap(K=K.reshape(shape), E=E.reshape(shape), choice=choice, beside=others)
