@@ -110,3 +110,22 @@ def test_the_blocks_give_the_same_bytes_on_a_running_cluster(monkeypatch):
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cl:
         there = jet_map([pts], GX, GY, (1e-3, 1e-3), scheduler=cl.scheduler_address)
     assert same(here.K, there.K) and same(here.E, there.E)
+
+
+def test_with_another_thread_running_the_workers_fork_from_a_fresh_server(monkeypatch):
+    """A fork copies only the forking thread, and a lock another thread holds would stay locked in the
+    child: with a second thread alive the pool forks from a forkserver, and the jobs still run there."""
+    import threading
+
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert parallel._context().get_start_method() == "forkserver"
+        got = run_blocks(job, [1, 2, 3, 4], 5, workers=2)
+    finally:
+        stop.set()
+        other.join()
+    assert [d.value for d in got] == [5, 10, 15, 20] and all(d.elsewhere for d in got[1:])
+    assert parallel._context().get_start_method() == "fork"
