@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from geoswarm.runtime import engine
 from geoswarm.runtime.backends import load
 from geoswarm.runtime.folder import open_folder
-from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+from geoswarm.runtime.maps import MapConfig, Region, curvature_map, parallel
 from geoswarm.runtime.maps.map import plan, run_passes
 from geoswarm.runtime.maps.passes import grid_faces, mesh_curvature
 from geoswarm.runtime.maps.pooled import cells, jet_map, pool
@@ -189,6 +189,7 @@ def test_an_existing_map_is_replaced_only_with_force(golden_copy, tmp_path):
 def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path, monkeypatch, kind):
     monkeypatch.setenv(engine.KIND_ENV, kind)
     monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)  # the passes and the jet's jobs on the local pool
     d = golden_copy("hyperbolic")
     cfg = MapConfig(region=Region(-1.5, 1.0, -1.0, 1.2), params=[4.0], noise_pos=1e-6, seed=5, **FAST)
     curvature_map(d, cfg, tmp_path / "serial", progress=False)

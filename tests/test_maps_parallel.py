@@ -129,3 +129,22 @@ def test_with_another_thread_running_the_workers_fork_from_a_fresh_server(monkey
         other.join()
     assert [d.value for d in got] == [5, 10, 15, 20] and all(d.elsewhere for d in got[1:])
     assert parallel._context().get_start_method() == "fork"
+
+
+def test_passes_on_the_local_pool_fail_the_map_in_the_engines_words(golden_copy, tmp_path, monkeypatch):
+    """On local workers the passes run on the forked pool, the loaded library inherited; a pass that fails
+    there fails the map in one line naming the pass, its head and its side, as on the engine."""
+    import re
+
+    from geoswarm.codegen.errors import SimulationError
+    from geoswarm.runtime.maps import MapConfig, Region, curvature_map
+    from geoswarm.runtime.maps import map as mapmod
+
+    def leaves(lib, config):
+        raise SimulationError("agent 3 left the domain at t = 0.5")
+
+    monkeypatch.setattr(mapmod, "run_pass", leaves)
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)
+    cfg = MapConfig(region=Region(-1, 1, -1, 1), params=[2.0], followers=10, d=0.1, ts=0.1, grid=20, passes=2)
+    s = curvature_map(golden_copy("sincos"), cfg, tmp_path / "m", workers=2, progress=False)
+    assert s.status == "failed" and re.match(r"pass 0 \(head [-0-9.e, ]+, (left|right)\): agent 3 left", s.error)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError, NonFiniteError, SimulationError
+from geoswarm.codegen.errors import GeoswarmError, InputError, NonFiniteError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.folder import Folder, open_folder
@@ -19,6 +19,7 @@ from geoswarm.runtime.swarm import SwarmConfig
 from geoswarm.runtime.swarm.estimators import MIN_FOLLOWERS, applicable
 
 from .config import JET, MapConfig
+from .parallel import run_blocks
 from .passes import PassConfig, PassResult, run_pass
 from .pooled import jet_map
 from .reconstruct import reconstruct_passes, scaled_error
@@ -80,24 +81,54 @@ def run_passes(
     scheduler: str | None,
     progress: bool,
 ) -> list[PassResult]:
-    """Every pass on the engine (in this process on ``lib``, on local workers or a cluster); a failed pass
-    fails the map."""
+    """Every pass here on ``lib``, on local workers (the forked pool the jet's blocks use next:
+    :func:`~.parallel.run_blocks`, the loaded library inherited) or on the engine's cluster at ``scheduler``;
+    a failed pass fails the map."""
+    from geoswarm.runtime import cluster
     from geoswarm.runtime.engine import execute, runs_of
     from geoswarm.runtime.progress import bar
 
-    items = list(runs_of(lib.handle, [PassConfig(r, tuple(methods)) for r in runs]))
+    address = cluster.running_address() if scheduler == cluster.AUTO else scheduler
+    configs = [PassConfig(r, tuple(methods)) for r in runs]
+    if address is None and (workers != 0 or scheduler == cluster.AUTO):  # auto without a cluster: local
+        local = None if workers == 0 else workers
+        _LIBS[lib.handle.path] = lib  # forked workers inherit it, loaded
+        with bar(len(configs), "map", progress, "pass") as pb:
+            done = run_blocks(pass_job, configs, lib.handle, local, None, "the map's passes", lambda d: pb.update())
+        return [_passed(i, configs[i], d.value) for i, d in enumerate(done)]
+    items = list(runs_of(lib.handle, configs))
     results: dict[int, PassResult] = {}
     with (
-        execute(items, run_pass, workers, scheduler, libs=[lib]) as done,
+        execute(items, run_pass, workers, address, libs=[lib]) as done_runs,
         bar(len(items), "map", progress, "pass") as pb,
     ):
-        for run, outcome in done:
-            if outcome.value is None:
-                head = ", ".join(f"{v:g}" for v in run.config.run.head)
-                raise SimulationError(f"pass {run.tag} (head {head}, {run.config.run.side}): {outcome.error}")
-            results[run.tag] = outcome.value
+        for run, outcome in done_runs:
+            results[run.tag] = _passed(run.tag, run.config, outcome.value, outcome.error)
             pb.update()
     return [results[i] for i in range(len(items))]
+
+
+_LIBS: dict[Path, Backend] = {}  # the map's loaded library, per process (a forked worker inherits it)
+
+
+def pass_job(pc: PassConfig, folder: Folder) -> PassResult | str:
+    """One pass on a pool worker, on the library of ``folder`` (inherited, or loaded here once); a pass that
+    fails is its one-line error, as the engine's outcome would be."""
+    from geoswarm.runtime.backends import load
+
+    try:
+        if folder.path not in _LIBS:
+            _LIBS[folder.path] = load(folder)
+        return run_pass(_LIBS[folder.path], pc)
+    except GeoswarmError as exc:
+        return str(exc).splitlines()[0]
+
+
+def _passed(tag: int, pc: PassConfig, value: PassResult | str | None, error: str = "") -> PassResult:
+    if isinstance(value, PassResult):
+        return value
+    head = ", ".join(f"{v:g}" for v in pc.run.head)
+    raise SimulationError(f"pass {tag} (head {head}, {pc.run.side}): {value if isinstance(value, str) else error}")
 
 
 def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.ndarray]]:
