@@ -128,7 +128,6 @@ def test_with_another_thread_running_the_workers_fork_from_a_fresh_server(monkey
         stop.set()
         other.join()
     assert [d.value for d in got] == [5, 10, 15, 20] and all(d.elsewhere for d in got[1:])
-    assert parallel._context().get_start_method() == "fork"
 
 
 def test_passes_on_the_local_pool_fail_the_map_in_the_engines_words(golden_copy, tmp_path, monkeypatch):

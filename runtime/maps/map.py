@@ -3,6 +3,7 @@ exact K of the generated code and the mesh angle defect of the same agent positi
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -25,6 +26,8 @@ from .pooled import jet_map
 from .reconstruct import reconstruct_passes, scaled_error
 from .region import crossing_time, plan_passes
 from .results import MapErrors, MapSummary, MethodError
+
+RECONSTRUCT_IMPORTS = ("matplotlib.tri", "scipy.interpolate")  # what the reconstructions import when first run
 
 
 def check_folder(manifest: Manifest) -> None:
@@ -154,6 +157,8 @@ def assemble(
     radius = 1.5 * max(cfg.d, cfg.ts)
     arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
     errors: dict[str, MethodError] = {}
+    for module in RECONSTRUCT_IMPORTS:  # once here, before workers fork: not once in each of them
+        importlib.import_module(module)
     names = [n for n in [*cfg.methods(), "mesh"] if n != JET]
     parts = {name: per_pass(results, name) for name in names}
     jet = jet_map(

@@ -110,6 +110,7 @@ def run_blocks(
     what: str = "blocks",
     tick: Callable[[Done], None] | None = None,
     estimate_s: float | None = None,
+    meanwhile: Callable[[], None] | None = None,
 ) -> list[Done]:
     """``fn(job, shared)`` for every job, in order of ``jobs`` whatever order they finished in: here
     (``workers=0`` and no scheduler), on local workers (``workers`` processes, or threads: the engine's
@@ -117,10 +118,12 @@ def run_blocks(
     (``auto``: the running one, else local workers). Locally, the jobs stay here (one note on stderr) when
     they would take less than POOL_PAYS_S serially: by ``estimate_s`` (the serial seconds of them all) when
     the caller can predict it, else by the first job, timed here. ``fn`` must be module-level (it travels by
-    name); ``tick(done)`` is called as each job finishes."""
+    name); ``tick(done)`` is called as each job finishes; ``meanwhile()``, when given, runs in this process
+    while the workers work (after the jobs, when they run here)."""
     from geoswarm.runtime import cluster
 
     step = tick or (lambda done: None)
+    idle = meanwhile or (lambda: None)
     if scheduler == cluster.AUTO:
         scheduler = cluster.running_address()
         workers = None if scheduler is None and workers == 0 else workers
@@ -128,7 +131,9 @@ def run_blocks(
     start = 0
     if scheduler is None:
         if workers == 0 or not jobs:
-            return [_serial(fn, job, shared, step) for job in jobs]
+            here = [_serial(fn, job, shared, step) for job in jobs]
+            idle()
+            return here
         if estimate_s is None:
             t0 = time.perf_counter()
             out[0] = first = _serial(fn, jobs[0], shared, step)
@@ -139,9 +144,11 @@ def run_blocks(
         if rest < POOL_PAYS_S:
             print(_serial_note(what, len(jobs), one), file=sys.stderr)
             done = [_serial(fn, job, shared, step) for job in jobs[start:]]
+            idle()
             return [first, *done] if start else done
     with _executor(workers, scheduler, shared) as (pool, send):
         futures: dict[Future[Done], int] = {pool.submit(_call, fn, jobs[i], send): i for i in range(start, len(jobs))}
+        idle()
         for fut in as_completed(futures):
             out[futures[fut]] = got = fut.result()
             step(got)

@@ -108,16 +108,6 @@ def jet_block(at: np.ndarray, shared: tuple[np.ndarray, JetPlan]) -> tuple[np.nd
     return est.K, est.E
 
 
-def grid_job(job: tuple[str, Any], shared: tuple[np.ndarray, JetPlan]) -> Any:
-    """One job of the map's grid on a worker: ``("jet", cells)``, a block of the jet (:func:`jet_block`), or
-    ``("call", (fn, args))``, a module-level ``fn(*args)`` that runs beside it (a method's reconstruction)."""
-    kind, payload = job
-    if kind == "jet":
-        return jet_block(payload, shared)
-    fn, args = payload
-    return fn(*args)
-
-
 def jet_map(
     samples: list[np.ndarray],
     gx: np.ndarray,
@@ -133,8 +123,9 @@ def jet_map(
     """K and E at every cell of ``gx × gy`` from every pass's measured ``samples`` pooled (a pure function of
     the samples: whatever pass a sample came from, it counts in every ball it falls in), the cells in blocks
     of JET_BLOCK here or on workers (:func:`~.parallel.run_blocks`: ``workers``, ``scheduler``), the same
-    bytes either way; ``beside``: other calls ``(fn, args)`` run on the same workers (their values in
-    ``JetMap.beside``); ``progress``: a bar over the jobs (silent off a terminal, as every bar)."""
+    bytes either way; ``beside``: other calls ``(fn, args)``, run in this process while the workers run the
+    blocks (their values in ``JetMap.beside``); ``progress``: a bar over the blocks (silent off a terminal,
+    as every bar)."""
     t0 = time.process_time()
     pooled = pool(samples)
     shape = (len(gy), len(gx))
@@ -145,17 +136,24 @@ def jet_map(
 
     at = cells(gx, gy)
     plan = plan_jet(pooled, at, sigmas, radius, degree)
-    blocks: list[tuple[str, Any]] = [("jet", at[a:b]) for a, b in row_blocks(shape, JET_BLOCK)]
-    # the first block is timed here (the engine's rule); the longer calls go out next, the other blocks last
-    jobs = [blocks[0], *(("call", b) for b in beside), *blocks[1:]]
+    jobs = [at[a:b] for a, b in row_blocks(shape, JET_BLOCK)]
+    others: list[Any] = []
+    t_beside = 0.0
+
+    def meanwhile() -> None:  # this process would only wait for the workers: it runs the other calls
+        nonlocal t_beside
+        t1 = time.process_time()
+        others.extend(fn(*args) for fn, args in beside)
+        t_beside = time.process_time() - t1
+
     shared: Any = (pooled, plan)
-    with bar(len(jobs), "jet", progress, unit="job") as pb:
-        done = run_blocks(grid_job, jobs, shared, workers, scheduler, "the map's jet", lambda d: pb.update())
-    jet = [done[0], *done[1 + len(beside) :]]
-    cpu = time.process_time() - t0 - sum(d.cpu_s for d in done if not d.elsewhere) + sum(d.cpu_s for d in jet)
-    K, E = (np.concatenate([d.value[i] for d in jet]) for i in (0, 1))
+    with bar(len(jobs), "jet", progress, unit="block") as pb:
+        done = run_blocks(
+            jet_block, jobs, shared, workers, scheduler, "the map's jet", lambda d: pb.update(), meanwhile=meanwhile
+        )
+    cpu = time.process_time() - t0 - t_beside + sum(d.cpu_s for d in done if d.elsewhere)  # the workers' too
+    K, E = (np.concatenate([d.value[i] for d in done]) for i in (0, 1))
     covered = np.isfinite(K) & np.isfinite(E)  # a cell is covered only with its error bar
     K, E = np.where(covered, K, np.nan), np.where(covered, E, np.nan)
     choice = JetChoice(plan.radius, plan.degree, len(pooled), MODEL, cpu)
-    others = tuple(d.value for d in done[1 : 1 + len(beside)])
-    return JetMap(K=K.reshape(shape), E=E.reshape(shape), choice=choice, beside=others)
+    return JetMap(K=K.reshape(shape), E=E.reshape(shape), choice=choice, beside=tuple(others))
