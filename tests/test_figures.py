@@ -270,11 +270,13 @@ def test_the_print_check_catches_a_crowded_figure():
 
 
 @pytest.mark.slow  # every paper figure, twice
-def test_figures_on_two_local_workers_are_the_same_bytes(tmp_path, capsys):
+def test_figures_on_two_local_workers_are_the_same_bytes(tmp_path, capsys, monkeypatch):
     """Each figure a job of its own on two forked workers, the longest first: the same index (in the order
     of docs/cli.md) and byte-identical CSVs and PNGs as serially; no note (the work is known to pay)."""
     from geoswarm.runtime.figures import make_figures
+    from geoswarm.runtime.maps import parallel
 
+    monkeypatch.setattr(parallel, "BUSY_LOAD", float("inf"))  # on the workers whatever the machine's load
     serial = make_figures(tmp_path / "serial", progress=False)
     capsys.readouterr()
     local = make_figures(tmp_path / "local", progress=False, workers=2)

@@ -190,6 +190,7 @@ def test_a_map_is_the_same_serially_and_on_two_workers(golden_copy, tmp_path, mo
     monkeypatch.setenv(engine.KIND_ENV, kind)
     monkeypatch.setattr(engine, "CLUSTER_PAYS_S", 0.0)
     monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)  # the passes and the jet's jobs on the local pool
+    monkeypatch.setattr(parallel, "BUSY_LOAD", float("inf"))  # whatever the machine's load
     d = golden_copy("hyperbolic")
     cfg = MapConfig(region=Region(-1.5, 1.0, -1.0, 1.2), params=[4.0], noise_pos=1e-6, seed=5, **FAST)
     curvature_map(d, cfg, tmp_path / "serial", progress=False)

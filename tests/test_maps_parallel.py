@@ -14,6 +14,12 @@ from geoswarm.runtime.sensing import jet_curvature, select
 GX, GY = np.linspace(-1.8, 1.8, 36), np.linspace(-1.6, 1.6, 30)
 
 
+@pytest.fixture(autouse=True)
+def free_cores(monkeypatch):
+    """The tests run the pool whatever the machine's load (the busy-cores rule has a test of its own)."""
+    monkeypatch.setattr(parallel, "BUSY_LOAD", float("inf"))
+
+
 def samples(sigma=0.0, n=8000, seed=0):
     """Scattered samples of sin(x/2) + cos(y/2) on [-2, 2]², their chart points and heights noisy by sigma."""
     rng = np.random.default_rng(seed)
@@ -147,3 +153,20 @@ def test_passes_on_the_local_pool_fail_the_map_in_the_engines_words(golden_copy,
     cfg = MapConfig(region=Region(-1, 1, -1, 1), params=[2.0], followers=10, d=0.1, ts=0.1, grid=20, passes=2)
     s = curvature_map(golden_copy("sincos"), cfg, tmp_path / "m", workers=2, progress=False)
     assert s.status == "failed" and re.match(r"pass 0 \(head [-0-9.e, ]+, (left|right)\): agent 3 left", s.error)
+
+
+def test_on_busy_cores_the_jobs_run_here_with_one_note(monkeypatch, capsys):
+    """Linux shares the CPU between sessions: on cores busy with other work, workers get no more CPU than
+    this process, so the jobs stay here, with one note naming the load."""
+    import os
+
+    monkeypatch.setattr(parallel, "BUSY_LOAD", 1.0)
+    monkeypatch.setattr(parallel, "POOL_PAYS_S", 0.0)
+    cores = engine.usable_cores()
+    monkeypatch.setattr(os, "getloadavg", lambda: (cores + 1.5, 0.0, 0.0))
+    got = run_blocks(job, [1, 2, 3], 2, workers=2, what="the test's jobs")
+    assert [d.value for d in got] == [2, 4, 6] and not any(d.elsewhere for d in got)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"the test's jobs: the {cores} core(s) are busy (load {cores + 1.5:.1f})" in err
+    monkeypatch.setattr(os, "getloadavg", lambda: (cores + 0.5, 0.0, 0.0))  # this process's own 1 aside
+    assert all(d.elsewhere for d in run_blocks(job, [1, 2, 3], 2, workers=2)[1:])

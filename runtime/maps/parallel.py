@@ -29,6 +29,11 @@ import numpy as np
 # engine.CLUSTER_PAYS_S), and a job's result travels back pickled, so the pool pays from about 1 s of work.
 POOL_START_S = 0.3
 POOL_PAYS_S = 1.0
+# Workers only pay on cores that are free. Linux shares the CPU between sessions (autogroups), not processes:
+# on cores already busy with other jobs, two workers get no more CPU than one process, and their BLAS threads
+# spin (measured: the map on 2 workers 0.83x serial at load 4.6-7.6 on 2 cores, 1.2-1.5x the CPU). So when
+# the 1-minute load, this process's own 1 aside, is at least the cores, local work stays here (noted).
+BUSY_LOAD = 1.0  # load per usable core that counts as busy (math.inf: never)
 _SHARED: dict[str, Any] = {}  # a pool process's copy of the shared data, sent once when it starts
 
 
@@ -57,6 +62,18 @@ def _call(fn: Callable[[Any, Any], Any], job: Any, shared: Any = None) -> Done:
     t0 = time.process_time()
     value = fn(job, data)
     return Done(value, time.process_time() - t0, os.getpid())
+
+
+def busy() -> str | None:
+    """Why local workers would not pay now (the cores busy with other work), or None."""
+    from geoswarm.runtime import engine
+
+    if not hasattr(os, "getloadavg"):
+        return None
+    load, cores = os.getloadavg()[0], engine.usable_cores()
+    if load - 1.0 >= BUSY_LOAD * cores:
+        return f"the {cores} core(s) are busy (load {load:.1f}): workers would get no more CPU than this process"
+    return None
 
 
 def _serial_note(what: str, total: int, one: float) -> str:
@@ -116,10 +133,11 @@ def run_blocks(
     (``workers=0`` and no scheduler), on local workers (``workers`` processes, or threads: the engine's
     :func:`~geoswarm.runtime.engine.worker_kind`; None: one per core) or on the cluster at ``scheduler``
     (``auto``: the running one, else local workers). Locally, the jobs stay here (one note on stderr) when
-    they would take less than POOL_PAYS_S serially: by ``estimate_s`` (the serial seconds of them all) when
-    the caller can predict it, else by the first job, timed here. ``fn`` must be module-level (it travels by
-    name); ``tick(done)`` is called as each job finishes; ``meanwhile()``, when given, runs in this process
-    while the workers work (after the jobs, when they run here)."""
+    the cores are busy with other work (:func:`busy`), or when they would take less than POOL_PAYS_S
+    serially: by ``estimate_s`` (the serial seconds of them all) when the caller can predict it, else by the
+    first job, timed here. ``fn`` must be module-level (it travels by name); ``tick(done)`` is called as each
+    job finishes; ``meanwhile()``, when given, runs in this process while the workers work (after the jobs,
+    when they run here)."""
     from geoswarm.runtime import cluster
 
     step = tick or (lambda done: None)
@@ -141,8 +159,10 @@ def run_blocks(
             rest = (len(jobs) - 1) * one
         else:
             one, rest = estimate_s / len(jobs), estimate_s
-        if rest < POOL_PAYS_S:
-            print(_serial_note(what, len(jobs), one), file=sys.stderr)
+        why = busy() if rest >= POOL_PAYS_S else None
+        if rest < POOL_PAYS_S or why:
+            note = f"geoswarm: {what}: {why}; running here, serially" if why else _serial_note(what, len(jobs), one)
+            print(note, file=sys.stderr)
             done = [_serial(fn, job, shared, step) for job in jobs[start:]]
             idle()
             return [first, *done] if start else done
