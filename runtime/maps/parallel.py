@@ -54,6 +54,32 @@ class Done:
 
 def _init(shared: Any) -> None:
     _SHARED["data"] = shared
+    one_blas_thread()
+
+
+BLAS_THREADS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads", "openblas_set_num_threads")
+
+
+def one_blas_thread() -> None:
+    """One OpenBLAS thread in a pool worker (every OpenBLAS this process has loaded: NumPy's and SciPy's), as
+    Dask's workers have: N workers with a thread per core each would spin on each other's cores (measured:
+    the figures on 2 workers took 1.6x the CPU of serial)."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = {line.split()[-1] for line in fh if "openblas" in line.split()[-1]}
+    except OSError:  # no /proc (macOS): the workers keep OpenBLAS's default
+        return
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in BLAS_THREADS:
+            if hasattr(lib, name):
+                getattr(lib, name)(1)
+                break
 
 
 def _call(fn: Callable[[Any, Any], Any], job: Any, shared: Any = None) -> Done:
