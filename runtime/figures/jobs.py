@@ -10,8 +10,8 @@ from typing import Any
 
 from geoswarm.runtime.progress import Silent
 
-# Every figure's serial seconds measured on the 2-core machine (idle-ish; docs/sweep.md), the estimate of the
-# work the engine's rule judges, and the order the workers take them in (the longest first).
+# Every figure's serial seconds, roughly, on the 2-core machine (from a profile of one serial run): the
+# estimate of the work the engine's rule judges, and the order the workers take them in (the longest first).
 SERIAL_S = {
     "fig8": 9.0,
     "fig34:d": 4.5,

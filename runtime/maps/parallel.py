@@ -28,9 +28,9 @@ from typing import Any
 POOL_START_S = 0.3
 POOL_PAYS_S = 1.0
 # Workers only pay on cores that are free. Linux shares the CPU between sessions (autogroups), not processes:
-# on cores already busy with other jobs, two workers get no more CPU than one process, and their BLAS threads
-# spin (measured: the map on 2 workers 0.83x serial at load 4.6-7.6 on 2 cores, 1.2-1.5x the CPU). So when
-# the 1-minute load, this process's own 1 aside, is at least the cores, local work stays here (noted).
+# on cores already busy with other jobs, two workers get no more CPU than one process (measured: the map on 2
+# workers 0.83x serial at load 4.6-7.6 on 2 cores). So when the 1-minute load, this process's own 1 aside, is
+# at least the cores, local work stays here (noted).
 BUSY_LOAD = 1.0  # load per usable core that counts as busy (math.inf: never)
 _SHARED: dict[str, Any] = {}  # a pool process's copy of the shared data, sent once when it starts
 
