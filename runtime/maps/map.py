@@ -3,6 +3,7 @@ exact K of the generated code and the mesh angle defect of the same agent positi
 
 from __future__ import annotations
 
+import importlib
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from geoswarm.codegen.errors import InputError, NonFiniteError, SimulationError
+from geoswarm.codegen.errors import GeoswarmError, InputError, NonFiniteError, SimulationError
 from geoswarm.codegen.manifest import Manifest
 from geoswarm.runtime.backends import Backend
 from geoswarm.runtime.folder import Folder, open_folder
@@ -19,11 +20,14 @@ from geoswarm.runtime.swarm import SwarmConfig
 from geoswarm.runtime.swarm.estimators import MIN_FOLLOWERS, applicable
 
 from .config import JET, MapConfig
+from .parallel import run_blocks
 from .passes import PassConfig, PassResult, run_pass
 from .pooled import jet_map
 from .reconstruct import reconstruct_passes, scaled_error
 from .region import crossing_time, plan_passes
 from .results import MapErrors, MapSummary, MethodError
+
+RECONSTRUCT_IMPORTS = ("matplotlib.tri", "scipy.interpolate")  # what the reconstructions import when first run
 
 
 def check_folder(manifest: Manifest) -> None:
@@ -80,24 +84,54 @@ def run_passes(
     scheduler: str | None,
     progress: bool,
 ) -> list[PassResult]:
-    """Every pass on the engine (in this process on ``lib``, on local workers or a cluster); a failed pass
-    fails the map."""
+    """Every pass here on ``lib``, on local workers (the forked pool the jet's blocks use next:
+    :func:`~.parallel.run_blocks`, the loaded library inherited) or on the engine's cluster at ``scheduler``;
+    a failed pass fails the map."""
+    from geoswarm.runtime import cluster
     from geoswarm.runtime.engine import execute, runs_of
     from geoswarm.runtime.progress import bar
 
-    items = list(runs_of(lib.handle, [PassConfig(r, tuple(methods)) for r in runs]))
+    address = cluster.running_address() if scheduler == cluster.AUTO else scheduler
+    configs = [PassConfig(r, tuple(methods)) for r in runs]
+    if address is None and (workers != 0 or scheduler == cluster.AUTO):  # auto without a cluster: local
+        local = None if workers == 0 else workers
+        _LIBS[lib.handle.path] = lib  # forked workers inherit it, loaded
+        with bar(len(configs), "map", progress, "pass") as pb:
+            done = run_blocks(pass_job, configs, lib.handle, local, None, "the map's passes", lambda d: pb.update())
+        return [_passed(i, configs[i], d.value) for i, d in enumerate(done)]
+    items = list(runs_of(lib.handle, configs))
     results: dict[int, PassResult] = {}
     with (
-        execute(items, run_pass, workers, scheduler, libs=[lib]) as done,
+        execute(items, run_pass, workers, address, libs=[lib]) as done_runs,
         bar(len(items), "map", progress, "pass") as pb,
     ):
-        for run, outcome in done:
-            if outcome.value is None:
-                head = ", ".join(f"{v:g}" for v in run.config.run.head)
-                raise SimulationError(f"pass {run.tag} (head {head}, {run.config.run.side}): {outcome.error}")
-            results[run.tag] = outcome.value
+        for run, outcome in done_runs:
+            results[run.tag] = _passed(run.tag, run.config, outcome.value, outcome.error)
             pb.update()
     return [results[i] for i in range(len(items))]
+
+
+_LIBS: dict[Path, Backend] = {}  # the map's loaded library, per process (a forked worker inherits it)
+
+
+def pass_job(pc: PassConfig, folder: Folder) -> PassResult | str:
+    """One pass on a pool worker, on the library of ``folder`` (inherited, or loaded here once); a pass that
+    fails is its one-line error, as the engine's outcome would be."""
+    from geoswarm.runtime.backends import load
+
+    try:
+        if folder.path not in _LIBS:
+            _LIBS[folder.path] = load(folder)
+        return run_pass(_LIBS[folder.path], pc)
+    except GeoswarmError as exc:
+        return str(exc).splitlines()[0]
+
+
+def _passed(tag: int, pc: PassConfig, value: PassResult | str | None, error: str = "") -> PassResult:
+    if isinstance(value, PassResult):
+        return value
+    head = ", ".join(f"{v:g}" for v in pc.run.head)
+    raise SimulationError(f"pass {tag} (head {head}, {pc.run.side}): {value if isinstance(value, str) else error}")
 
 
 def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -106,10 +140,16 @@ def per_pass(results: list[PassResult], name: str) -> list[tuple[np.ndarray, np.
 
 
 def assemble(
-    lib: Backend, cfg: MapConfig, results: list[PassResult], progress: bool = False
+    lib: Backend,
+    cfg: MapConfig,
+    results: list[PassResult],
+    progress: bool = False,
+    workers: int | None = 0,
+    scheduler: str | None = None,
 ) -> tuple[dict[str, np.ndarray], MapErrors]:
     """The grid: exact K from the generated code, each method's reconstruction (the arrays of map.npz), the
-    jet's K and error bar from every pass's samples pooled, and each method's errors against K."""
+    jet's K and error bar from every pass's samples pooled (its blocks on ``workers`` or the cluster at
+    ``scheduler``, as the passes), and each method's errors against K."""
     gx, gy = cfg.region.grid(cfg.grid)
     X, Y = np.meshgrid(gx, gy)
     K = lib.call("gaussian_curvature", np.column_stack([X.ravel(), Y.ravel()]), cfg.params).reshape(X.shape)
@@ -117,6 +157,10 @@ def assemble(
     radius = 1.5 * max(cfg.d, cfg.ts)
     arrays: dict[str, np.ndarray] = {"x": gx, "y": gy, "K": K}
     errors: dict[str, MethodError] = {}
+    for module in RECONSTRUCT_IMPORTS:  # once here, before workers fork: not once in each of them
+        importlib.import_module(module)
+    names = [n for n in [*cfg.methods(), "mesh"] if n != JET]
+    parts = {name: per_pass(results, name) for name in names}
     jet = jet_map(
         [r.samples for r in results],
         gx,
@@ -125,16 +169,19 @@ def assemble(
         cfg.jet_radius,
         cfg.jet_degree,
         progress=progress,
+        workers=workers,
+        scheduler=scheduler,
+        beside=[(reconstruct_passes, (parts[n], gx, gy, radius, cfg.method)) for n in names],
     )
+    grids = dict(zip(names, jet.beside, strict=True))  # each method's reconstruction, beside the jet's blocks
     for name in [*cfg.methods(), "mesh"]:
         if name == JET:
             arrays[f"K_{JET}"], arrays[f"E_{JET}"] = jet.K, jet.E
             stats = scaled_error(jet.K, K, kmax, jet.E)
             errors[name] = MethodError(**stats, points=jet.choice.samples)
             continue
-        parts = per_pass(results, name)
-        arrays[f"K_{name}"] = reconstruct_passes(parts, gx, gy, radius, cfg.method)
-        points = sum(int(np.isfinite(v).sum()) for _, v in parts)
+        arrays[f"K_{name}"] = grids[name]
+        points = sum(int(np.isfinite(v).sum()) for _, v in parts[name])
         errors[name] = MethodError(**scaled_error(arrays[f"K_{name}"], K, kmax), points=points)
     arrays["covered"] = np.isfinite(arrays[f"K_{cfg.estimator}"])
     mesh = errors.pop("mesh")
@@ -198,7 +245,7 @@ def curvature_map(
     def body(tmp: Path) -> str | None:
         t0 = time.perf_counter()
         results = run_passes(lib, runs, cfg.pass_methods(), workers, scheduler, progress)
-        arrays, errors = assemble(lib, cfg, results, progress)
+        arrays, errors = assemble(lib, cfg, results, progress, workers, scheduler)
         reason = no_estimate_reason(cfg, arrays, errors)
         status = "no_estimate" if reason else "ok"
         done.append(MapSummary(config, errors, wall_s=time.perf_counter() - t0, status=status, reason=reason))
