@@ -8,8 +8,7 @@ from geoswarm.runtime import engine
 from geoswarm.runtime.maps import parallel, pooled
 from geoswarm.runtime.maps.parallel import row_blocks, run_blocks
 from geoswarm.runtime.maps.pooled import cells, jet_block, jet_map, plan_jet
-from geoswarm.runtime.sensing import jet as jetlib
-from geoswarm.runtime.sensing import jet_curvature, select
+from geoswarm.runtime.sensing import jet_curvature
 
 GX, GY = np.linspace(-1.8, 1.8, 36), np.linspace(-1.6, 1.6, 30)
 
@@ -40,21 +39,19 @@ def test_row_blocks_are_whole_rows_of_the_grid_and_cover_it_once():
 
 @pytest.mark.parametrize("sigma", [0.0, 1e-3])
 def test_one_block_is_one_library_call_with_the_choice_made_once(sigma, monkeypatch):
-    """A grid within one block is exactly today's single library call; the plan is the library's own choice
-    (radius, degree and the share cells, halved when the bias shows: at sigma = 1e-3 the centres are
-    shared, at 0 every cell has its own ball)."""
+    """A grid within one block is exactly one library call at the map's plan, made once over every cell
+    (pooled.jet_plan: radius, degree and share cells)."""
     pts = samples(sigma)
     at = cells(GX, GY)
-    plan = plan_jet(pts, at, (sigma, sigma), None, None)
-    shared = plan.share * plan.radius >= jetlib.SHARE_CELLS * select.spacing(pts, True)
-    assert shared == (sigma > 0)
-    one = jet_curvature(pts, at, sigma, sigma, model=pooled.MODEL)
-    assert (plan.radius, plan.degree) == (one.radius[0], one.degree[0])
-    K, E = jet_block(at, (pts, plan))
+    plan = plan_jet(pts, at, (sigma, sigma), None, None).chosen
+    again = pooled.jet_plan(pts, at, sigma, sigma)
+    assert (plan.radius, plan.degree, plan.share) == (again.radius, again.degree, again.share)
+    one = jet_curvature(pts, at, sigma, sigma, plan.radius, plan.degree, model=pooled.MODEL, share=plan.share)
+    K, E = jet_block(at, (pts, plan_jet(pts, at, (sigma, sigma), None, None)))
     assert same(K, one.K) and same(E, one.E)
     got = jet_map([pts], GX, GY, (sigma, sigma))
     covered = np.isfinite(one.K) & np.isfinite(one.E)
-    assert same(got.K.ravel(), np.where(covered, one.K, np.nan)) and got.choice.radius == one.radius[0]
+    assert same(got.K.ravel(), np.where(covered, one.K, np.nan)) and got.choice.radius == plan.radius
 
 
 @pytest.mark.slow
@@ -71,7 +68,7 @@ def test_the_blocks_give_the_same_bytes_here_and_on_two_workers(kind, monkeypatc
     there = jet_map([pts], GX, GY, (1e-3, 1e-3), workers=2)
     assert same(here.K, there.K) and same(here.E, there.E)
     assert capsys.readouterr().err == ""  # it ran on the workers
-    plan = plan_jet(pts, cells(GX, GY), (1e-3, 1e-3), None, None)
+    plan = plan_jet(pts, cells(GX, GY), (1e-3, 1e-3), None, None).chosen
     at = cells(GX, GY)
     blocks = [
         jet_curvature(pts, at[a:b], 1e-3, 1e-3, plan.radius, plan.degree, pooled.MODEL, plan.share)
@@ -81,7 +78,7 @@ def test_the_blocks_give_the_same_bytes_here_and_on_two_workers(kind, monkeypatc
     ok = np.isfinite(K) & np.isfinite(np.concatenate([b.E for b in blocks]))
     assert same(here.K.ravel(), np.where(ok, K, np.nan))
     # another blocking differs from it in round-off only (the library batches its balls)
-    one = jet_curvature(pts, at, 1e-3, 1e-3, model=pooled.MODEL).K
+    one = jet_curvature(pts, at, 1e-3, 1e-3, plan.radius, plan.degree, pooled.MODEL, plan.share).K
     assert np.allclose(K, one, rtol=1e-9, atol=1e-12, equal_nan=True)
     assert there.choice.cpu_s > 0
 
