@@ -267,4 +267,3 @@ def _batched_rows(
         row("kernel", case, ours, "ns/point", "casadi C, row by row", *peer("casadi", BATCH_GOAL)),
         row("kernel", case, ours, "ns/point", "symforce fused C++, row by row", *peer("symforce", None)),
     ]
-
