@@ -45,5 +45,8 @@ def regenerate(root: str | Path) -> list[Path]:
 
 
 if __name__ == "__main__":
-    for path in regenerate(sys.argv[1] if len(sys.argv) > 1 else "generated"):
+    args = sys.argv[1:] or ["generated"]
+    if len(args) != 1 or args[0].startswith("-"):  # `--help` is not a folder to write into
+        sys.exit("usage: python -m geoswarm.codegen.golden [FOLDER]  (default: generated; what `make generated` runs)")
+    for path in regenerate(args[0]):
         print(f"wrote {path}")

@@ -67,3 +67,16 @@ def test_version_bump_alone_rewrites_no_golden_content(tmp_path, monkeypatch):
     differ = sorted(k for k in a if a[k] != b[k])
     assert differ == sorted(f"{name}/manifest.json" for name in GOLDEN)
     assert all(_content(k, a[k]) == _content(k, b[k]) for k in differ)
+
+
+def test_the_golden_writer_refuses_a_flag_for_a_folder(tmp_path):
+    """`python -m geoswarm.codegen.golden --help` prints its usage and writes nothing (it once made a folder
+    named `--help`)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "geoswarm.codegen.golden", "--help"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert proc.returncode != 0 and "usage:" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
