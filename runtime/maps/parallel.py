@@ -18,9 +18,11 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
-from contextlib import contextmanager, suppress
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
+
+from geoswarm.runtime.swarm import blas
 
 # A forked pool of 2 starts in ~0.03 s, one from a fresh server in 0.5-2 s (it imports NumPy and SciPy) on
 # this loaded 2-core machine; 1.6x at 2 workers needs a serial remainder of 2.7x the start (as
@@ -51,53 +53,11 @@ class Done:
 
 
 def _init(shared: Any) -> None:
+    """A pool worker's start: the shared data, and one OpenBLAS thread for good, as Dask's workers have (N
+    workers with a thread per core each spin on each other's cores: the figures on 2 workers took 1.6x the
+    CPU of serial)."""
     _SHARED["data"] = shared
-    one_blas_thread()
-
-
-BLAS_THREADS = ("scipy_openblas_{}_num_threads64_", "scipy_openblas_{}_num_threads", "openblas_{}_num_threads")
-
-
-def _blas() -> list[tuple[Any, Any]]:
-    """The (get, set) thread-count functions of every OpenBLAS this process has loaded (NumPy's, SciPy's)."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as fh:
-            paths = {line.split()[-1] for line in fh if "openblas" in line.split()[-1]}
-    except OSError:  # no /proc (macOS): OpenBLAS keeps its default
-        return []
-    found = []
-    for path in sorted(paths):
-        with suppress(OSError):
-            lib = ctypes.CDLL(path)
-            for name in BLAS_THREADS:
-                if hasattr(lib, name.format("set")) and hasattr(lib, name.format("get")):
-                    found.append((getattr(lib, name.format("get")), getattr(lib, name.format("set"))))
-                    break
-    return found
-
-
-def one_blas_thread() -> None:
-    """One OpenBLAS thread in a pool worker, as Dask's workers have: N workers with a thread per core each
-    spin on each other's cores (measured: the figures on 2 workers took 1.6x the CPU of serial)."""
-    for _, set_threads in _blas():
-        set_threads(1)
-
-
-@contextmanager
-def _one_blas_thread_here() -> Iterator[None]:
-    """One OpenBLAS thread in this process while its workers run (what it computes meanwhile, a map's
-    reconstructions, took 3x its CPU with two threads spinning against the workers); restored after."""
-    libs = _blas()
-    before = [get() for get, _ in libs]
-    for _, set_threads in libs:
-        set_threads(1)
-    try:
-        yield
-    finally:
-        for (_, set_threads), n in zip(libs, before, strict=True):
-            set_threads(n)
+    blas.set_one_thread()
 
 
 def _call(fn: Callable[[Any, Any], Any], job: Any, shared: Any = None) -> Done:
@@ -210,7 +170,7 @@ def run_blocks(
             done = [_serial(fn, job, shared, step) for job in jobs[start:]]
             idle()
             return [first, *done] if start else done
-    with _executor(workers, scheduler, shared) as (pool, send), _one_blas_thread_here():
+    with _executor(workers, scheduler, shared) as (pool, send), blas.one_blas_thread():
         futures: dict[Future[Done], int] = {pool.submit(_call, fn, jobs[i], send): i for i in range(start, len(jobs))}
         idle()
         for fut in as_completed(futures):

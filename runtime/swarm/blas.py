@@ -10,7 +10,6 @@ elsewhere (no ``/proc``, another BLAS) nothing is changed. The results do not de
 from __future__ import annotations
 
 import ctypes
-import functools
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -35,9 +34,9 @@ def _pair(path: str) -> tuple[Any, Any] | None:
     return None
 
 
-@functools.cache
 def _numpy_blas() -> tuple[tuple[Any, Any], ...]:
-    """The (get, set) thread-count functions of every OpenBLAS this process has loaded (NumPy's among them)."""
+    """The (get, set) thread-count functions of every OpenBLAS this process has loaded now (NumPy's, and
+    SciPy's once it is loaded)."""
     import numpy  # noqa: F401  (loads its OpenBLAS, if nothing has yet)
 
     try:
@@ -62,3 +61,9 @@ def one_blas_thread() -> Iterator[None]:
         for (_, set_), n in zip(pairs, before, strict=True):
             if n != 1:
                 set_(n)
+
+
+def set_one_thread() -> None:
+    """Every loaded OpenBLAS on one thread for the rest of the process (a pool worker's start)."""
+    for _, set_ in _numpy_blas():
+        set_(1)
